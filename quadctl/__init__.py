@@ -1,0 +1,42 @@
+"""quadctl: a control-design workbench for quadrotor hover stabilisation.
+
+The plant, linearisation and vehicle API import eagerly (numpy, scipy,
+pydantic); simulation, controllers and analysis are loaded on first use so that
+``import quadctl`` and the CLI start quickly.
+"""
+
+from __future__ import annotations
+
+from importlib import import_module
+from typing import Any
+
+from quadctl.errors import ConfigError, DesignError, QuadctlError, SingularityError
+from quadctl.linearize import LinearModel, linearize
+from quadctl.plant import Equilibrium, PlanarQuadrotor, Quadrotor
+from quadctl.vehicle import Vehicle, load_vehicle, preset_names
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ConfigError",
+    "DesignError",
+    "QuadctlError",
+    "SingularityError",
+    "LinearModel",
+    "linearize",
+    "Equilibrium",
+    "PlanarQuadrotor",
+    "Quadrotor",
+    "Vehicle",
+    "load_vehicle",
+    "preset_names",
+    "__version__",
+]
+
+_LAZY: dict[str, str] = {}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'quadctl' has no attribute {name!r}")

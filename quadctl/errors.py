@@ -1,0 +1,66 @@
+"""Exception hierarchy of quadctl.
+
+Every error a user can cause derives from :class:`QuadctlError`, so the CLI can
+turn it into one clear line and exit code 2 instead of a traceback.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+__all__ = ["QuadctlError", "ConfigError", "DesignError", "SingularityError", "format_path"]
+
+
+class QuadctlError(Exception):
+    """Base class of every error raised on purpose by quadctl."""
+
+
+def format_path(loc: Sequence[str | int]) -> str:
+    """Render a field location as ``controller.Q.position[2]``.
+
+    Parameters
+    ----------
+    loc : sequence of str or int
+        Keys (str) and list indices (int), outermost first.
+    """
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out or "<root>"
+
+
+class ConfigError(QuadctlError, ValueError):
+    """A configuration value is missing, malformed or out of range.
+
+    Parameters
+    ----------
+    path : str
+        Dotted path of the offending field, e.g. ``rotor_speed.max``.
+    message : str
+        What was expected, e.g. ``must be > 0``.
+    value : object, optional
+        The offending value, repeated in the message.
+    """
+
+    def __init__(self, path: str, message: str, value: object = ...) -> None:
+        self.path = path
+        self.message = message
+        self.value = value
+        text = f"{path}: {message}"
+        if value is not ...:
+            text += f", got {value!r}"
+        super().__init__(text)
+
+
+class DesignError(QuadctlError):
+    """A controller design cannot work (not stabilisable, Riccati failed, MPC infeasible).
+
+    The underlying cause is chained with ``raise ... from exc``.
+    """
+
+
+class SingularityError(QuadctlError, ValueError):
+    """A Z-X-Y Euler-angle map was evaluated at (or too near) cos(phi) = 0."""

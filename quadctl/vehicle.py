@@ -1,0 +1,383 @@
+"""Vehicle parameters: a validated YAML schema and the immutable :class:`Vehicle` record.
+
+Conventions (DESIGN.md): body frame b3 along the total thrust, rotor *i* at
+``r_i`` (body frame, m) with yaw sign ``s_i`` (+1: its drag moment on the body
+is ``+k_moment w_i^2`` about b3). The mixer maps rotor thrusts to the wrench
+``[u1, Mx, My, Mz] = M @ F`` with columns ``[1, r_iy, -r_ix, s_i * gamma]``,
+``gamma = k_moment / k_thrust``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import Field, field_validator, model_validator
+
+from quadctl.errors import ConfigError
+from quadctl.validation import StrictModel, load_yaml, validate
+
+__all__ = ["VehicleSpec", "Vehicle", "load_vehicle", "preset_names", "mixer_matrix"]
+
+
+
+class RotorSpeedSpec(StrictModel):
+    """Rotor speed limits [rad/s]."""
+
+    min: float = Field(ge=0.0, description="minimum rotor speed [rad/s]")
+    max: float = Field(gt=0.0, description="maximum rotor speed [rad/s]")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> RotorSpeedSpec:
+        if self.max <= self.min:
+            raise ValueError(f"max must be > min = {self.min} rad/s, got max = {self.max}")
+        return self
+
+
+class RotorsSpec(StrictModel):
+    """Rotor geometry: ``plus`` and ``x`` from ``arm_length``; ``custom`` from positions and signs."""
+
+    layout: Literal["plus", "x", "custom"]
+    arm_length: float | None = Field(default=None, gt=0.0, description="[m], plus and x layouts")
+    positions: list[tuple[float, float, float]] | None = Field(
+        default=None, description="[m] body-frame rotor positions, custom layout"
+    )
+    yaw_signs: list[Literal[-1, 1]] | None = Field(default=None, description="+1 or -1 per rotor, custom layout")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> RotorsSpec:
+        if self.layout in ("plus", "x"):
+            if self.arm_length is None:
+                raise ValueError(f"arm_length is required for layout '{self.layout}'")
+            if self.positions is not None or self.yaw_signs is not None:
+                raise ValueError(f"positions/yaw_signs are only allowed with layout 'custom', not '{self.layout}'")
+        else:
+            if self.positions is None or self.yaw_signs is None:
+                raise ValueError("layout 'custom' needs both positions and yaw_signs")
+            if self.arm_length is not None:
+                raise ValueError("arm_length is not used with layout 'custom'; give positions")
+            if len(self.positions) < 4:
+                raise ValueError(f"custom layout needs at least 4 rotors, got {len(self.positions)}")
+            if len(self.positions) != len(self.yaw_signs):
+                raise ValueError(
+                    f"positions has {len(self.positions)} rotors but yaw_signs has {len(self.yaw_signs)}"
+                )
+        return self
+
+
+class VehicleSpec(StrictModel):
+    """The YAML schema of a vehicle (SI units)."""
+
+    name: str = Field(min_length=1)
+    source: str | None = Field(default=None, description="where the numbers come from")
+    mass: float = Field(gt=0.0, description="[kg]")
+    inertia: list[float] | list[list[float]] = Field(
+        description="[kg m^2] principal values [Ixx, Iyy, Izz] or a full symmetric 3x3 tensor"
+    )
+    gravity: float = Field(default=9.81, gt=0.0, description="[m/s^2]")
+    k_thrust: float = Field(gt=0.0, description="[N/(rad/s)^2], F_i = k_thrust w_i^2")
+    k_moment: float = Field(ge=0.0, description="[N m/(rad/s)^2], M_i = k_moment w_i^2")
+    rotor_speed: RotorSpeedSpec
+    motor_time_constant: float = Field(default=0.0, ge=0.0, le=10.0, description="[s], 0 = ideal motors")
+    rotors: RotorsSpec
+
+    @field_validator("inertia")
+    @classmethod
+    def _inertia_pd(cls, v: list[float] | list[list[float]]) -> list[float] | list[list[float]]:
+        arr = np.asarray(v, dtype=float)
+        if arr.shape == (3,):
+            if np.any(arr <= 0):
+                raise ValueError(f"principal moments must all be > 0, got {arr.tolist()}")
+            return v
+        if arr.shape != (3, 3):
+            raise ValueError(f"must be 3 principal values or a 3x3 matrix, got shape {arr.shape}")
+        if not np.allclose(arr, arr.T, rtol=1e-9, atol=0.0):
+            raise ValueError("3x3 inertia tensor must be symmetric")
+        eig = np.linalg.eigvalsh(arr)
+        if eig[0] <= 0:
+            raise ValueError(f"inertia tensor must be positive definite, eigenvalues {np.round(eig, 12).tolist()}")
+        # The triangle inequality holds for every physical rigid body.
+        if eig[2] > eig[0] + eig[1] * (1 + 1e-9):
+            raise ValueError(f"principal moments violate the triangle inequality: {eig.tolist()}")
+        return v
+
+
+def mixer_matrix(positions: np.ndarray, yaw_signs: np.ndarray, gamma: float) -> np.ndarray:
+    """Mixer mapping rotor thrusts to the body wrench.
+
+    Parameters
+    ----------
+    positions : ndarray, shape (n, 3)
+        Rotor positions in the body frame [m].
+    yaw_signs : ndarray, shape (n,)
+        +1 / -1 per rotor.
+    gamma : float
+        k_moment / k_thrust [m].
+
+    Returns
+    -------
+    ndarray, shape (4, n)
+        ``[u1, Mx, My, Mz] = M @ F`` (from ``r_i x (F_i b3) + s_i gamma F_i b3``).
+    """
+    pos = np.asarray(positions, dtype=float)
+    return np.vstack([np.ones(len(pos)), pos[:, 1], -pos[:, 0], gamma * np.asarray(yaw_signs, dtype=float)])
+
+
+def _layout_geometry(rotors: RotorsSpec) -> tuple[np.ndarray, np.ndarray]:
+    if rotors.layout == "custom":
+        return np.asarray(rotors.positions, dtype=float), np.asarray(rotors.yaw_signs, dtype=float)
+    L = float(rotors.arm_length)  # type: ignore[arg-type]
+    offset = 0.0 if rotors.layout == "plus" else math.pi / 4
+    # Rotor 1 on +x (plus) or at +45 deg (x), then counter-clockwise seen from above.
+    ang = offset + np.arange(4) * math.pi / 2
+    pos = np.column_stack([L * np.cos(ang), L * np.sin(ang), np.zeros(4)])
+    pos[np.abs(pos) < 1e-15] = 0.0
+    return pos, np.array([1.0, -1.0, 1.0, -1.0])
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Vehicle:
+    """Immutable, validated vehicle with its derived quantities.
+
+    Attributes
+    ----------
+    spec : VehicleSpec
+        The validated configuration it was built from.
+    mass : float
+        [kg].
+    inertia : ndarray, shape (3, 3)
+        [kg m^2], symmetric positive definite.
+    inertia_inv : ndarray, shape (3, 3)
+        [1/(kg m^2)].
+    gravity : float
+        [m/s^2].
+    rotor_positions : ndarray, shape (n, 3)
+        [m], body frame.
+    yaw_signs : ndarray, shape (n,)
+    mixer : ndarray, shape (4, n)
+        ``wrench = mixer @ thrusts``.
+    mixer_inv : ndarray, shape (n, 4)
+        Inverse (n = 4) or Moore-Penrose pseudo-inverse (n > 4).
+    thrust_min, thrust_max : ndarray, shape (n,)
+        [N], from the rotor speed limits.
+    hover_thrusts : ndarray, shape (n,)
+        [N], solving ``mixer @ F = [m g, 0, 0, 0]`` (minimum norm).
+    hover_speeds : ndarray, shape (n,)
+        [rad/s].
+    """
+
+    spec: VehicleSpec
+    name: str
+    mass: float
+    inertia: np.ndarray
+    inertia_inv: np.ndarray
+    gravity: float
+    k_thrust: float
+    k_moment: float
+    rotor_speed_min: float
+    rotor_speed_max: float
+    motor_time_constant: float
+    rotor_positions: np.ndarray
+    yaw_signs: np.ndarray
+    mixer: np.ndarray
+    mixer_inv: np.ndarray
+    thrust_min: np.ndarray
+    thrust_max: np.ndarray
+    hover_thrusts: np.ndarray
+    hover_speeds: np.ndarray
+
+    @property
+    def n_rotors(self) -> int:
+        """Number of rotors."""
+        return len(self.yaw_signs)
+
+    @property
+    def gamma(self) -> float:
+        """Drag-to-thrust ratio k_moment / k_thrust [m]."""
+        return self.k_moment / self.k_thrust
+
+    @property
+    def weight(self) -> float:
+        """m g [N]."""
+        return self.mass * self.gravity
+
+    @property
+    def thrust_to_weight(self) -> float:
+        """Total maximum thrust over weight [-]."""
+        return float(self.thrust_max.sum() / self.weight)
+
+    @property
+    def arm_length(self) -> float:
+        """Largest horizontal rotor distance from the centre of mass [m]."""
+        return float(np.max(np.hypot(self.rotor_positions[:, 0], self.rotor_positions[:, 1])))
+
+    def thrust_from_speed(self, speed: np.ndarray) -> np.ndarray:
+        """F = k_thrust w^2 [N] from rotor speed w [rad/s] (any shape)."""
+        return self.k_thrust * np.square(speed)
+
+    def speed_from_thrust(self, thrust: np.ndarray) -> np.ndarray:
+        """w = sqrt(F / k_thrust) [rad/s]; negative thrusts map to 0."""
+        return np.sqrt(np.maximum(thrust, 0.0) / self.k_thrust)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The vehicle's configuration as plain data (round-trips through :func:`load_vehicle`)."""
+        return self.spec.model_dump(mode="json", exclude_none=True)
+
+    def perturbed(
+        self,
+        *,
+        mass_scale: float = 1.0,
+        inertia_scale: float | tuple[float, float, float] = 1.0,
+        k_thrust_scale: float = 1.0,
+        k_moment_scale: float = 1.0,
+        motor_time_constant: float | None = None,
+    ) -> Vehicle:
+        """A copy with scaled parameters, for model-mismatch studies.
+
+        Parameters
+        ----------
+        mass_scale, k_thrust_scale, k_moment_scale : float
+            Multipliers (> 0).
+        inertia_scale : float or (3,) floats
+            Multiplier of the whole tensor, or per body axis (``S I S`` with
+            ``S = diag(sqrt(s))``, which keeps the tensor positive definite).
+        motor_time_constant : float, optional
+            Replacement motor time constant [s].
+        """
+        s = np.broadcast_to(np.asarray(inertia_scale, dtype=float), (3,))
+        inertia = self.inertia * np.sqrt(np.outer(s, s))
+        data = self.to_dict()
+        data["mass"] = self.mass * mass_scale
+        data["inertia"] = inertia.tolist()
+        data["k_thrust"] = self.k_thrust * k_thrust_scale
+        data["k_moment"] = self.k_moment * k_moment_scale
+        if motor_time_constant is not None:
+            data["motor_time_constant"] = motor_time_constant
+        data["name"] = f"{self.name} (perturbed)"
+        return build_vehicle(data, path="mismatch")
+
+
+def build_vehicle(data: Mapping[str, Any], *, path: str = "vehicle") -> Vehicle:
+    """Validate a vehicle mapping and derive mixer, limits and hover point.
+
+    Raises
+    ------
+    ConfigError
+        For every invalid or physically impossible value, naming the field.
+    """
+    prefix: tuple[str | int, ...] = tuple(path.split(".")) if path else ()
+    spec = validate(VehicleSpec, dict(data) if isinstance(data, Mapping) else data, prefix=prefix)
+
+    def where(field: str) -> str:
+        return f"{path}.{field}" if path else field
+
+    inertia = np.asarray(spec.inertia, dtype=float)
+    if inertia.shape == (3,):
+        inertia = np.diag(inertia)
+    inertia = 0.5 * (inertia + inertia.T)
+    pos, signs = _layout_geometry(spec.rotors)
+    gamma = spec.k_moment / spec.k_thrust
+    mixer = mixer_matrix(pos, signs, gamma)
+    rank = np.linalg.matrix_rank(mixer, tol=1e-9 * max(1.0, np.abs(mixer).max()))
+    if rank < 4:
+        raise ConfigError(
+            where("rotors"),
+            f"mixer is singular (rank {rank} < 4): these rotor positions/yaw signs cannot produce "
+            "independent thrust, roll, pitch and yaw (a zero k_moment also makes yaw uncontrollable)",
+        )
+    mixer_inv = np.linalg.pinv(mixer)
+    hover = mixer_inv @ np.array([spec.mass * spec.gravity, 0.0, 0.0, 0.0])
+    t_min = np.full(len(signs), spec.k_thrust * spec.rotor_speed.min**2)
+    t_max = np.full(len(signs), spec.k_thrust * spec.rotor_speed.max**2)
+    if np.any(hover > t_max):
+        raise ConfigError(
+            where("rotor_speed.max"),
+            f"too low to hover: hover needs {hover.max():.4g} N per rotor but the maximum thrust is "
+            f"{t_max[0]:.4g} N (rotor speed >= {math.sqrt(hover.max() / spec.k_thrust):.4g} rad/s needed)",
+            spec.rotor_speed.max,
+        )
+    if np.any(hover < t_min):
+        raise ConfigError(
+            where("rotor_speed.min"),
+            f"too high to hover: hover needs {hover.min():.4g} N per rotor but the minimum thrust is {t_min[0]:.4g} N",
+            spec.rotor_speed.min,
+        )
+    return Vehicle(
+        spec=spec,
+        name=spec.name,
+        mass=spec.mass,
+        inertia=inertia,
+        inertia_inv=np.linalg.inv(inertia),
+        gravity=spec.gravity,
+        k_thrust=spec.k_thrust,
+        k_moment=spec.k_moment,
+        rotor_speed_min=spec.rotor_speed.min,
+        rotor_speed_max=spec.rotor_speed.max,
+        motor_time_constant=spec.motor_time_constant,
+        rotor_positions=pos,
+        yaw_signs=signs,
+        mixer=mixer,
+        mixer_inv=mixer_inv,
+        thrust_min=t_min,
+        thrust_max=t_max,
+        hover_thrusts=hover,
+        hover_speeds=np.sqrt(hover / spec.k_thrust),
+    )
+
+
+def preset_names() -> list[str]:
+    """Names of the vehicle presets shipped with the package."""
+    files = resources.files("quadctl").joinpath("presets").iterdir()
+    return sorted(f.name[:-5] for f in files if f.name.endswith(".yaml"))
+
+
+def load_vehicle(source: str | Path | Mapping[str, Any] | Vehicle, *, base_dir: Path | None = None,
+                 path: str = "vehicle") -> Vehicle:
+    """Load a vehicle from a preset name, a YAML file path or a mapping.
+
+    Parameters
+    ----------
+    source : str, Path, mapping or Vehicle
+        A preset name (see :func:`preset_names`), a path to a YAML file, or the
+        vehicle's keys directly.
+    base_dir : Path, optional
+        Folder that a relative file path is resolved against.
+    path : str
+        Field path used in error messages.
+
+    Raises
+    ------
+    ConfigError
+        Unknown preset, missing file, or any invalid value.
+    """
+    if isinstance(source, Vehicle):
+        return source
+    if isinstance(source, Mapping):
+        return build_vehicle(source, path=path)
+    if isinstance(source, str) and source in preset_names():
+        text = resources.files("quadctl").joinpath("presets").joinpath(f"{source}.yaml").read_text(encoding="utf-8")
+        import yaml
+
+        return build_vehicle(yaml.safe_load(text), path=path)
+    if isinstance(source, str | Path):
+        p = Path(source)
+        if base_dir is not None and not p.is_absolute():
+            p = base_dir / p
+        if p.suffix.lower() in (".yaml", ".yml") or p.exists():
+            data = load_yaml(p)
+            if not isinstance(data, dict):
+                raise ConfigError(str(p), "a vehicle file must hold a mapping of keys", type(data).__name__)
+            return build_vehicle(data, path=path)
+        import difflib
+
+        close = difflib.get_close_matches(str(source), preset_names(), n=1)
+        hint = f"did you mean '{close[0]}'? " if close else ""
+        raise ConfigError(
+            path, f"unknown vehicle preset; {hint}presets: {', '.join(preset_names())} (or give a .yaml path)", str(source)
+        )
+    raise ConfigError(path, "expected a preset name, a YAML path or a mapping", type(source).__name__)
