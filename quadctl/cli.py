@@ -15,8 +15,12 @@ import typer
 
 from quadctl.errors import QuadctlError
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
-                  help="Control-design workbench for quadrotor hover stabilisation.")
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    help="Control-design workbench for quadrotor hover stabilisation.",
+)
 
 _STATE = {"debug": False}
 
@@ -83,17 +87,22 @@ def linearize(
     con = Console()
     v = plant.vehicle
     con.print(f"[bold]{v.name}[/]: m = {v.mass:g} kg, {v.n_rotors} rotors, thrust/weight = {v.thrust_to_weight:.3g}")
-    con.print(f"hover at {list(model.equilibrium.position)} m, yaw {yaw:g} rad: thrusts "
-              f"{[round(f, 6) for f in model.equilibrium.thrusts.tolist()]} N, rotor speeds "
-              f"{[round(w, 1) for w in v.hover_speeds.tolist()]} rad/s")
+    con.print(
+        f"hover at {list(model.equilibrium.position)} m, yaw {yaw:g} rad: thrusts "
+        f"{[round(f, 6) for f in model.equilibrium.thrusts.tolist()]} N, rotor speeds "
+        f"{[round(w, 1) for w in v.hover_speeds.tolist()]} rad/s"
+    )
     con.print(_matrix_table("A", model.A, model.state_names, model.state_names))
     con.print(_matrix_table("B", model.B, model.state_names, model.input_names))
     ev = ", ".join(f"{e[0]:.3g}{e[1]:+.3g}j" for e in data["eigenvalues"])
     con.print(f"open-loop eigenvalues: {ev}")
-    con.print(f"controllability rank: {data['controllability_rank']} of {model.n_states} "
-              f"({'controllable' if data['controllable'] else 'NOT controllable'})")
-    con.print("decoupled subsystems: " + "; ".join(
-        f"{s['name']} <- {', '.join(s['inputs'])}" for s in data["subsystems"]))
+    con.print(
+        f"controllability rank: {data['controllability_rank']} of {model.n_states} "
+        f"({'controllable' if data['controllable'] else 'NOT controllable'})"
+    )
+    con.print(
+        "decoupled subsystems: " + "; ".join(f"{s['name']} <- {', '.join(s['inputs'])}" for s in data["subsystems"])
+    )
 
 
 def main() -> None:

@@ -136,10 +136,16 @@ class LinearModel:
         import control
 
         n = self.n_states
-        return control.ss(self.A, self.B, np.eye(n), np.zeros((n, self.n_inputs)),
-                          dt=0 if self.dt is None else self.dt,
-                          states=list(self.state_names), inputs=list(self.input_names),
-                          outputs=list(self.state_names))
+        return control.ss(
+            self.A,
+            self.B,
+            np.eye(n),
+            np.zeros((n, self.n_inputs)),
+            dt=0 if self.dt is None else self.dt,
+            states=list(self.state_names),
+            inputs=list(self.input_names),
+            outputs=list(self.state_names),
+        )
 
     def discretize(self, rate_hz: float) -> LinearModel:
         """Zero-order-hold discretisation at ``rate_hz`` [Hz] (exact matrix exponential)."""
@@ -155,7 +161,7 @@ class LinearModel:
         E = scipy.linalg.expm(blk)
         return dataclasses.replace(self, A=E[:n, :n], B=E[:n, n:], dt=dt)
 
-    def subsystems(self, tol: float = 1e-12) -> list[Subsystem]:
+    def subsystems(self, tol: float = 1e-9) -> list[Subsystem]:
         """Split into decoupled blocks (connected components of the A/B coupling graph).
 
         For thrust inputs every rotor drives several states, so the split is
@@ -186,7 +192,7 @@ class LinearModel:
         for i, j in zip(*np.nonzero(np.abs(self.A) > tol * scale_a), strict=True):
             union(int(i), int(j))
         scale_b = max(np.abs(B).max(), 1.0)
-        for i, j in zip(*np.nonzero(np.abs(B) > tol * scale_b * 1e-6), strict=True):
+        for i, j in zip(*np.nonzero(np.abs(B) > tol * scale_b), strict=True):
             union(int(i), n + int(j))
         groups: dict[int, list[int]] = {}
         for k in range(n + m):
@@ -197,11 +203,19 @@ class LinearModel:
             i_idx = [k - n for k in members if k >= n]
             if not s_idx:
                 continue
-            config = [self.state_names[k] for k in s_idx if self.state_names[k] in ("x", "y", "z", "phi", "theta", "psi")]
+            config = [
+                self.state_names[k] for k in s_idx if self.state_names[k] in ("x", "y", "z", "phi", "theta", "psi")
+            ]
             name = "-".join(config) if config else "-".join(self.state_names[k] for k in s_idx)
-            out.append(Subsystem(name=name, states=tuple(self.state_names[k] for k in s_idx),
-                                 inputs=tuple(names_in[k] for k in i_idx),
-                                 A=self.A[np.ix_(s_idx, s_idx)], B=B[np.ix_(s_idx, i_idx)]))
+            out.append(
+                Subsystem(
+                    name=name,
+                    states=tuple(self.state_names[k] for k in s_idx),
+                    inputs=tuple(names_in[k] for k in i_idx),
+                    A=self.A[np.ix_(s_idx, s_idx)],
+                    B=B[np.ix_(s_idx, i_idx)],
+                )
+            )
         return out
 
     def to_dict(self) -> dict[str, Any]:
@@ -212,20 +226,29 @@ class LinearModel:
             "inputs": list(self.input_names),
             "input_kind": self.inputs,
             "dt": self.dt,
-            "equilibrium": {"x": self.equilibrium.x.tolist(), "thrusts": self.equilibrium.thrusts.tolist(),
-                            "wrench": self.equilibrium.wrench.tolist()},
+            "equilibrium": {
+                "x": self.equilibrium.x.tolist(),
+                "thrusts": self.equilibrium.thrusts.tolist(),
+                "wrench": self.equilibrium.wrench.tolist(),
+            },
             "A": self.A.tolist(),
             "B": self.B.tolist(),
             "eigenvalues": [[float(e.real), float(e.imag)] for e in ev],
             "controllability_rank": self.controllability_rank,
             "controllable": self.controllable,
-            "subsystems": [{"name": s.name, "states": list(s.states), "inputs": list(s.inputs)}
-                           for s in self.subsystems()],
+            "subsystems": [
+                {"name": s.name, "states": list(s.states), "inputs": list(s.inputs)} for s in self.subsystems()
+            ],
         }
 
 
-def linearize(plant: Quadrotor | PlanarQuadrotor, equilibrium: Equilibrium | None = None, *,
-              inputs: str = "thrusts", method: str = "analytic") -> LinearModel:
+def linearize(
+    plant: Quadrotor | PlanarQuadrotor,
+    equilibrium: Equilibrium | None = None,
+    *,
+    inputs: str = "thrusts",
+    method: str = "analytic",
+) -> LinearModel:
     """Linearise ``plant`` about ``equilibrium`` (default: hover at the origin, yaw 0).
 
     Parameters
@@ -253,6 +276,12 @@ def linearize(plant: Quadrotor | PlanarQuadrotor, equilibrium: Equilibrium | Non
         A, B = plant.jacobian(eq.x, u, inputs)
     else:
         A, B = numeric_jacobian(lambda x, uu: plant.f(x, uu, inputs), eq.x, u)
-    return LinearModel(A=A, B=B, state_names=tuple(plant.state_names), input_names=plant.input_names(inputs),
-                       equilibrium=eq, inputs=inputs,
-                       mixer=plant.vehicle.mixer if isinstance(plant, Quadrotor) else None)
+    return LinearModel(
+        A=A,
+        B=B,
+        state_names=tuple(plant.state_names),
+        input_names=plant.input_names(inputs),
+        equilibrium=eq,
+        inputs=inputs,
+        mixer=plant.vehicle.mixer if isinstance(plant, Quadrotor) else None,
+    )

@@ -25,10 +25,10 @@ from quadctl.errors import ConfigError
 from quadctl.rotations import (
     euler_rate_matrix_inv,
     euler_to_quat,
+    euler_to_rotmat,
     quat_multiply,
     quat_to_euler,
     quat_to_rotmat,
-    euler_to_rotmat,
 )
 from quadctl.vehicle import Vehicle, load_vehicle
 
@@ -83,9 +83,11 @@ class Equilibrium:
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     # np.cross is slow for small batched arrays and awkward with complex steps.
     return np.stack(
-        [a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-         a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-         a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]],
+        [
+            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
+        ],
         axis=-1,
     )
 
@@ -152,8 +154,9 @@ class Quadrotor:
         return np.asarray(wrench, dtype=float) @ self.vehicle.mixer_inv.T
 
     # -- dynamics -------------------------------------------------------------
-    def _accelerations(self, R: np.ndarray, omega: np.ndarray, wrench: np.ndarray,
-                       force: np.ndarray | None, torque: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    def _accelerations(
+        self, R: np.ndarray, omega: np.ndarray, wrench: np.ndarray, force: np.ndarray | None, torque: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray]:
         acc = R[..., :, 2] * (wrench[..., 0:1] / self._m)
         acc = acc + np.array([0.0, 0.0, -self._g])
         if force is not None:
@@ -163,8 +166,9 @@ class Quadrotor:
             moment = moment + np.asarray(torque)
         return acc, moment @ self._Iinv.T
 
-    def dynamics_wrench(self, x: np.ndarray, wrench: np.ndarray, *, force: np.ndarray | None = None,
-                        torque: np.ndarray | None = None) -> np.ndarray:
+    def dynamics_wrench(
+        self, x: np.ndarray, wrench: np.ndarray, *, force: np.ndarray | None = None, torque: np.ndarray | None = None
+    ) -> np.ndarray:
         """12-state derivative for a body wrench input.
 
         Parameters
@@ -195,8 +199,9 @@ class Quadrotor:
         rates = np.einsum("...ij,...j->...i", euler_rate_matrix_inv(x[..., 3], x[..., 4]), omega)
         return np.concatenate([x[..., 6:9], rates, acc, alpha], axis=-1)
 
-    def dynamics(self, x: np.ndarray, thrusts: np.ndarray, *, force: np.ndarray | None = None,
-                 torque: np.ndarray | None = None) -> np.ndarray:
+    def dynamics(
+        self, x: np.ndarray, thrusts: np.ndarray, *, force: np.ndarray | None = None, torque: np.ndarray | None = None
+    ) -> np.ndarray:
         """12-state derivative ``x_dot = f(x, F)`` for rotor thrusts ``F`` [N], shape (..., n).
 
         See :meth:`dynamics_wrench` for the state layout and the optional
@@ -204,8 +209,15 @@ class Quadrotor:
         """
         return self.dynamics_wrench(x, self.wrench(thrusts), force=force, torque=torque)
 
-    def dynamics_quat(self, s: np.ndarray, thrusts: np.ndarray | None = None, *, wrench: np.ndarray | None = None,
-                      force: np.ndarray | None = None, torque: np.ndarray | None = None) -> np.ndarray:
+    def dynamics_quat(
+        self,
+        s: np.ndarray,
+        thrusts: np.ndarray | None = None,
+        *,
+        wrench: np.ndarray | None = None,
+        force: np.ndarray | None = None,
+        torque: np.ndarray | None = None,
+    ) -> np.ndarray:
         """Singularity-free 13-state derivative.
 
         Parameters
@@ -290,8 +302,9 @@ class Quadrotor:
         x[0:3] = pos
         x[5] = yaw
         thrusts = self.vehicle.hover_thrusts.copy()
-        return Equilibrium(x=x, thrusts=thrusts, wrench=self.wrench(thrusts), position=tuple(pos.tolist()),
-                           yaw=float(yaw))
+        return Equilibrium(
+            x=x, thrusts=thrusts, wrench=self.wrench(thrusts), position=tuple(pos.tolist()), yaw=float(yaw)
+        )
 
 
 class PlanarQuadrotor:
@@ -320,10 +333,14 @@ class PlanarQuadrotor:
         x, u = np.asarray(x), np.asarray(u)
         phi = x[..., 2]
         return np.stack(
-            [x[..., 3], x[..., 4], x[..., 5],
-             -u[..., 0] * np.sin(phi) / self._m,
-             u[..., 0] * np.cos(phi) / self._m - self._g,
-             u[..., 1] / self._Ixx],
+            [
+                x[..., 3],
+                x[..., 4],
+                x[..., 5],
+                -u[..., 0] * np.sin(phi) / self._m,
+                u[..., 0] * np.cos(phi) / self._m - self._g,
+                u[..., 1] / self._Ixx,
+            ],
             axis=-1,
         )
 
@@ -348,8 +365,9 @@ class PlanarQuadrotor:
         """Hover at ``position = (y0, z0)`` [m]: ``u = [m g, 0]``."""
         pos = np.asarray(position, dtype=float)
         if pos.shape != (2,) or not np.all(np.isfinite(pos)):
-            raise ConfigError("hover.position", "must be 2 finite numbers (y, z) [m] for the planar model",
-                              list(np.ravel(pos)))
+            raise ConfigError(
+                "hover.position", "must be 2 finite numbers (y, z) [m] for the planar model", list(np.ravel(pos))
+            )
         x = np.zeros(6)
         x[0:2] = pos
         u = np.array([self._m * self._g, 0.0])

@@ -126,9 +126,7 @@ def rotmat_to_quat(R: np.ndarray) -> np.ndarray:
     """
     R = np.asarray(R, dtype=float)
     tr = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
-    cand = np.stack(
-        [1 + tr, 1 + 2 * R[..., 0, 0] - tr, 1 + 2 * R[..., 1, 1] - tr, 1 + 2 * R[..., 2, 2] - tr], axis=-1
-    )
+    cand = np.stack([1 + tr, 1 + 2 * R[..., 0, 0] - tr, 1 + 2 * R[..., 1, 1] - tr, 1 + 2 * R[..., 2, 2] - tr], axis=-1)
     k = np.argmax(cand, axis=-1)
     s = np.sqrt(np.maximum(np.take_along_axis(cand, k[..., None], axis=-1)[..., 0], 0.0)) * 2.0  # = 4 |q_k|
     d10, d01 = R[..., 1, 0], R[..., 0, 1]

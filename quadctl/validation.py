@@ -35,9 +35,7 @@ class StrictModel(BaseModel):
             allowed = set(cls.model_fields)
             for key in data:
                 if not isinstance(key, str):
-                    raise PydanticCustomError(
-                        "bad_key", "keys must be strings, got {key}", {"key": repr(key)}
-                    )
+                    raise PydanticCustomError("bad_key", "keys must be strings, got {key}", {"key": repr(key)})
                 if key not in allowed:
                     close = difflib.get_close_matches(key, sorted(allowed), n=1)
                     hint = f"did you mean '{close[0]}'? " if close else ""
@@ -56,8 +54,12 @@ def finite(value: float, name: str = "value") -> float:
     return value
 
 
-_BOUND_WORDS = {"greater_than": ("gt", ">"), "greater_than_equal": ("ge", ">="),
-                "less_than": ("lt", "<"), "less_than_equal": ("le", "<=")}
+_BOUND_WORDS = {
+    "greater_than": ("gt", ">"),
+    "greater_than_equal": ("ge", ">="),
+    "less_than": ("lt", "<"),
+    "less_than_equal": ("le", "<="),
+}
 
 
 def _message(err: Any) -> str:
@@ -74,7 +76,7 @@ def _message(err: Any) -> str:
     msg = str(err["msg"])
     for lead in ("Value error, ", "Assertion failed, "):
         if msg.startswith(lead):
-            msg = msg[len(lead):]
+            msg = msg[len(lead) :]
     return msg
 
 
@@ -85,7 +87,7 @@ def _first_error(exc: ValidationError, prefix: tuple[str | int, ...]) -> ConfigE
     # ``inertia.list[float][0]``; those tags are noise to a user.
     loc = tuple(p for p in loc if not (isinstance(p, str) and ("[" in p or p.startswith("function-"))))
     if err["type"] == "unknown_key":
-        loc = loc + (err["ctx"]["key"],)
+        loc = (*loc, err["ctx"]["key"])
     value: object = ...
     # Our own validators already quote the value; pydantic's built-in checks do not.
     if err["type"] not in ("missing", "unknown_key", "value_error") and "input" in err:

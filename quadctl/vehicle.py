@@ -25,7 +25,6 @@ from quadctl.validation import StrictModel, load_yaml, validate
 __all__ = ["VehicleSpec", "Vehicle", "load_vehicle", "preset_names", "mixer_matrix"]
 
 
-
 class RotorSpeedSpec(StrictModel):
     """Rotor speed limits [rad/s]."""
 
@@ -64,9 +63,7 @@ class RotorsSpec(StrictModel):
             if len(self.positions) < 4:
                 raise ValueError(f"custom layout needs at least 4 rotors, got {len(self.positions)}")
             if len(self.positions) != len(self.yaw_signs):
-                raise ValueError(
-                    f"positions has {len(self.positions)} rotors but yaw_signs has {len(self.yaw_signs)}"
-                )
+                raise ValueError(f"positions has {len(self.positions)} rotors but yaw_signs has {len(self.yaw_signs)}")
         return self
 
 
@@ -336,8 +333,9 @@ def preset_names() -> list[str]:
     return sorted(f.name[:-5] for f in files if f.name.endswith(".yaml"))
 
 
-def load_vehicle(source: str | Path | Mapping[str, Any] | Vehicle, *, base_dir: Path | None = None,
-                 path: str = "vehicle") -> Vehicle:
+def load_vehicle(
+    source: str | Path | Mapping[str, Any] | Vehicle, *, base_dir: Path | None = None, path: str = "vehicle"
+) -> Vehicle:
     """Load a vehicle from a preset name, a YAML file path or a mapping.
 
     Parameters
@@ -378,6 +376,8 @@ def load_vehicle(source: str | Path | Mapping[str, Any] | Vehicle, *, base_dir: 
         close = difflib.get_close_matches(str(source), preset_names(), n=1)
         hint = f"did you mean '{close[0]}'? " if close else ""
         raise ConfigError(
-            path, f"unknown vehicle preset; {hint}presets: {', '.join(preset_names())} (or give a .yaml path)", str(source)
+            path,
+            f"unknown vehicle preset; {hint}presets: {', '.join(preset_names())} (or give a .yaml path)",
+            str(source),
         )
     raise ConfigError(path, "expected a preset name, a YAML path or a mapping", type(source).__name__)

@@ -1,0 +1,19 @@
+"""The code base stays ruff clean (lint and format)."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("args", [["check", "."], ["format", "--check", "."]])
+def test_ruff(args: list[str]) -> None:
+    ruff = shutil.which("ruff")
+    assert ruff, "ruff is part of the test extra"
+    proc = subprocess.run([ruff, *args], cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
