@@ -98,9 +98,6 @@ class VehicleSpec(StrictModel):
         eig = np.linalg.eigvalsh(arr)
         if eig[0] <= 0:
             raise ValueError(f"inertia tensor must be positive definite, eigenvalues {np.round(eig, 12).tolist()}")
-        # The triangle inequality holds for every physical rigid body.
-        if eig[2] > eig[0] + eig[1] * (1 + 1e-9):
-            raise ValueError(f"principal moments violate the triangle inequality: {eig.tolist()}")
         return v
 
 

@@ -1,0 +1,156 @@
+"""The controller protocol the simulator talks to, and the simplest controllers.
+
+A controller maps the measured 12-state to rotor thrusts [N]. ``rate_hz`` is
+its sample rate (``None``: every physics step). The simulator applies the
+rotor limits itself; a controller may saturate too (the state-feedback laws do,
+so their output is what the rotors can give).
+
+Controllers that are linear state feedback (LQR, LQI, PD cascade at hover)
+also accept a batch of states ``(N, 12)``, which is what lets
+:func:`quadctl.simulate_batch` run thousands of vehicles in one pass.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from quadctl.errors import ConfigError
+from quadctl.plant import Equilibrium, Quadrotor
+
+__all__ = ["Controller", "ConstantThrusts", "HoverFeedforward", "StateFeedback"]
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """What the simulator needs from a controller."""
+
+    rate_hz: float | None
+
+    def compute(self, t: float, x: np.ndarray) -> np.ndarray:
+        """Rotor thrusts [N], shape (n,) for x of shape (12,) (or (N, n) for (N, 12) where supported)."""
+        ...
+
+    def reset(self) -> None:
+        """Forget internal state (integrators, warm starts) before a new run."""
+        ...
+
+
+class ConstantThrusts:
+    """Open loop: the same rotor thrusts at every sample.
+
+    Parameters
+    ----------
+    thrusts : array_like, shape (n,)
+        [N].
+    rate_hz : float, optional
+    """
+
+    def __init__(self, thrusts: Sequence[float] | np.ndarray, rate_hz: float | None = None) -> None:
+        self.thrusts = np.asarray(thrusts, dtype=float).copy()
+        self.rate_hz = rate_hz
+
+    def compute(self, t: float, x: np.ndarray) -> np.ndarray:
+        if np.ndim(x) == 2:
+            return np.broadcast_to(self.thrusts, (len(x), len(self.thrusts))).copy()
+        return self.thrusts.copy()
+
+    def reset(self) -> None:
+        return None
+
+
+class HoverFeedforward(ConstantThrusts):
+    """Open loop: the nominal hover thrusts of the vehicle it was designed for (no feedback)."""
+
+    def __init__(self, plant: Quadrotor, rate_hz: float | None = None) -> None:
+        super().__init__(plant.vehicle.hover_thrusts, rate_hz)
+
+
+class StateFeedback:
+    """Saturated linear state feedback about an equilibrium.
+
+    ``u = u_ref - K (x - x_ref)`` in the chosen input channel, mapped to rotor
+    thrusts through the mixer inverse (``input="wrench"``) and clipped at the
+    rotor limits. Works on a single state (12,) or a batch (N, 12).
+
+    Parameters
+    ----------
+    plant : Quadrotor
+        The design model (nominal vehicle).
+    K : ndarray, shape (m, 12)
+        Gain; m = 4 for ``input="wrench"`` or n rotors for ``"thrusts"``.
+    equilibrium : Equilibrium
+        Operating point; its position and yaw are the initial set-point.
+    input : {"wrench", "thrusts"}
+    rate_hz : float, optional
+    """
+
+    def __init__(
+        self,
+        plant: Quadrotor,
+        K: np.ndarray,
+        equilibrium: Equilibrium | None = None,
+        *,
+        input: str = "wrench",
+        rate_hz: float | None = None,
+    ) -> None:
+        if input not in ("wrench", "thrusts"):
+            raise ConfigError("controller.input", "must be 'wrench' or 'thrusts'", input)
+        eq = plant.hover() if equilibrium is None else equilibrium
+        K = np.asarray(K, dtype=float)
+        m = 4 if input == "wrench" else plant.n_inputs
+        if K.shape != (m, 12) or not np.all(np.isfinite(K)):
+            raise ConfigError("controller.K", f"gain must be a finite {m} x 12 matrix for input '{input}'", K.shape)
+        self.plant = plant
+        self.K = K
+        self.input = input
+        self.rate_hz = rate_hz
+        self.equilibrium = eq
+        self._u_ref = eq.inputs(input).astype(float)
+        self._x_ref = eq.x.astype(float).copy()
+        v = plant.vehicle
+        # Thrusts = T_in @ u: mixer inverse for the wrench channel, identity for thrusts.
+        self._to_thrusts = v.mixer_inv if input == "wrench" else np.eye(v.n_rotors)
+        self._fmin, self._fmax = v.thrust_min, v.thrust_max
+        # Thrust-space law F = F_ref - (x - x_ref) @ Kt^T, precomputed: this runs at every sample.
+        self._Kt_T = (self._to_thrusts @ K).T.copy()
+        self._f_ref = self._to_thrusts @ self._u_ref
+
+    @property
+    def x_ref(self) -> np.ndarray:
+        """Current set-point state (12,)."""
+        return self._x_ref.copy()
+
+    def set_reference(self, position: Sequence[float] | None = None, yaw: float | None = None) -> None:
+        """Move the position [m] and/or yaw [rad] set-point (takes effect at the next sample)."""
+        if position is not None:
+            pos = np.asarray(position, dtype=float)
+            if pos.shape != (3,) or not np.all(np.isfinite(pos)):
+                raise ConfigError("reference.position", "must be 3 finite numbers [m]", position)
+            self._x_ref[0:3] = pos
+        if yaw is not None:
+            if not np.isfinite(yaw):
+                raise ConfigError("reference.yaw", "must be finite [rad]", yaw)
+            self._x_ref[5] = float(yaw)
+
+    def linear_gain(self) -> np.ndarray:
+        """K (m x 12) about the equilibrium, in the channel :attr:`input`."""
+        return self.K.copy()
+
+    def error(self, x: np.ndarray) -> np.ndarray:
+        """``x - x_ref`` with the yaw error wrapped to (-pi, pi], shape like x."""
+        e = x - self._x_ref
+        e[..., 5] = (e[..., 5] + np.pi) % (2 * np.pi) - np.pi
+        return e
+
+    def compute(self, t: float, x: np.ndarray) -> np.ndarray:
+        f = self._f_ref - self.error(np.asarray(x, dtype=float)) @ self._Kt_T
+        return np.minimum(np.maximum(f, self._fmin), self._fmax)
+
+    def reset(self) -> None:
+        return None
+
+    def info(self) -> dict[str, Any]:
+        return {}

@@ -1,0 +1,287 @@
+"""Compiled fixed-step integrator of the quaternion rigid-body model (numba).
+
+This is the simulator's hot loop: RK4 on the 13-state ``[r, q, v, w]`` with
+rotor speeds integrated exactly (first-order lag with a held command is an
+exponential), external disturbances, status checks and recording, for a batch
+of N vehicles with their own parameters. The equations are those of
+:meth:`quadctl.plant.Quadrotor.dynamics_quat`, written here as scalar loops so
+numba can compile them; ``tests/test_sim.py`` checks the two agree to 1e-12.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+try:  # numba is a runtime dependency; the fallback keeps the code importable (slowly) without it.
+    from numba import njit
+except ImportError:  # pragma: no cover
+
+    def njit(*args, **kwargs):  # type: ignore[no-redef]
+        if args and callable(args[0]):
+            return args[0]
+        return lambda f: f
+
+
+__all__ = [
+    "PARAM_LEN",
+    "pack_params",
+    "advance",
+    "profile",
+    "derivative",
+    "STATUS_OK",
+    "STATUS_DIVERGED",
+    "STATUS_CRASHED",
+]
+
+STATUS_OK, STATUS_DIVERGED, STATUS_CRASHED = 0, 1, 2
+_EDGE = 1e-9  # s
+# Parameter vector: m, g, kF, w_min, w_max, tau, I (9), I^-1 (9), then the 4 x n mixer row-major.
+_HEAD = 24
+
+
+def PARAM_LEN(n_rotors: int) -> int:
+    """Length of one vehicle's packed parameter vector."""
+    return _HEAD + 4 * n_rotors
+
+
+def pack_params(vehicle) -> np.ndarray:
+    """Packed parameter vector (``PARAM_LEN(n)``,) of a :class:`~quadctl.vehicle.Vehicle`."""
+    head = [
+        vehicle.mass,
+        vehicle.gravity,
+        vehicle.k_thrust,
+        vehicle.rotor_speed_min,
+        vehicle.rotor_speed_max,
+        vehicle.motor_time_constant,
+    ]
+    return np.concatenate([head, vehicle.inertia.ravel(), vehicle.inertia_inv.ravel(), vehicle.mixer.ravel()])
+
+
+@njit(cache=True)
+def profile(row: np.ndarray, t: float) -> float:
+    """Scale factor of one encoded disturbance row at time t (see :mod:`quadctl.sim.disturbances`)."""
+    kind, start, end = int(row[0]), row[6], row[7]
+    # Switching times are matched to 1 ns so an edge that falls on a step boundary is seen by the
+    # whole step, whatever the rounding of t0 + k dt.
+    if t < start - _EDGE:
+        return 0.0
+    if kind == 1:
+        return min(max((t - start) / (end - start), 0.0), 1.0)
+    if t >= end - _EDGE:
+        return 0.0
+    if kind == 0:
+        return 1.0
+    if kind == 2:
+        return math.sin(2.0 * math.pi * row[8] * (t - start) + row[9])
+    return 0.5 * (1.0 - math.cos(2.0 * math.pi * (t - start) / (end - start)))
+
+
+@njit(cache=True)
+def derivative(s: np.ndarray, F: np.ndarray, t: float, p: np.ndarray, D: np.ndarray, out: np.ndarray) -> None:
+    """13-state derivative into ``out`` for applied rotor thrusts F [N] at time t [s]."""
+    n = F.shape[0]
+    m, g = p[0], p[1]
+    qw, qx, qy, qz = s[3], s[4], s[5], s[6]
+    nq = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    a, b, c, d = qw / nq, qx / nq, qy / nq, qz / nq
+    r00 = 1 - 2 * (c * c + d * d)
+    r01 = 2 * (b * c - a * d)
+    r02 = 2 * (b * d + a * c)
+    r10 = 2 * (b * c + a * d)
+    r11 = 1 - 2 * (b * b + d * d)
+    r12 = 2 * (c * d - a * b)
+    r20 = 2 * (b * d - a * c)
+    r21 = 2 * (c * d + a * b)
+    r22 = 1 - 2 * (b * b + c * c)
+    u0 = 0.0
+    u1 = 0.0
+    u2 = 0.0
+    u3 = 0.0
+    for i in range(n):
+        u0 += p[_HEAD + i] * F[i]
+        u1 += p[_HEAD + n + i] * F[i]
+        u2 += p[_HEAD + 2 * n + i] * F[i]
+        u3 += p[_HEAD + 3 * n + i] * F[i]
+    fx = 0.0
+    fy = 0.0
+    fz = 0.0
+    tx = 0.0
+    ty = 0.0
+    tz = 0.0
+    for k in range(D.shape[0]):
+        sc = profile(D[k], t)
+        if sc == 0.0:
+            continue
+        vx, vy, vz = D[k, 3] * sc, D[k, 4] * sc, D[k, 5] * sc
+        is_torque = D[k, 1] != 0.0
+        is_body = D[k, 2] != 0.0
+        if is_torque:
+            if is_body:
+                tx += vx
+                ty += vy
+                tz += vz
+            else:  # world torque into the body frame: R^T v
+                tx += r00 * vx + r10 * vy + r20 * vz
+                ty += r01 * vx + r11 * vy + r21 * vz
+                tz += r02 * vx + r12 * vy + r22 * vz
+        else:
+            if is_body:  # body force into the world frame: R v
+                fx += r00 * vx + r01 * vy + r02 * vz
+                fy += r10 * vx + r11 * vy + r12 * vz
+                fz += r20 * vx + r21 * vy + r22 * vz
+            else:
+                fx += vx
+                fy += vy
+                fz += vz
+    out[0] = s[7]
+    out[1] = s[8]
+    out[2] = s[9]
+    wx, wy, wz = s[10], s[11], s[12]
+    out[3] = 0.5 * (-qx * wx - qy * wy - qz * wz)
+    out[4] = 0.5 * (qw * wx + qy * wz - qz * wy)
+    out[5] = 0.5 * (qw * wy - qx * wz + qz * wx)
+    out[6] = 0.5 * (qw * wz + qx * wy - qy * wx)
+    out[7] = r02 * u0 / m + fx / m
+    out[8] = r12 * u0 / m + fy / m
+    out[9] = r22 * u0 / m - g + fz / m
+    # I w and the gyroscopic moment w x I w.
+    I = p[6:15]
+    Ii = p[15:24]
+    hx = I[0] * wx + I[1] * wy + I[2] * wz
+    hy = I[3] * wx + I[4] * wy + I[5] * wz
+    hz = I[6] * wx + I[7] * wy + I[8] * wz
+    mx = u1 - (wy * hz - wz * hy) + tx
+    my = u2 - (wz * hx - wx * hz) + ty
+    mz = u3 - (wx * hy - wy * hx) + tz
+    out[10] = Ii[0] * mx + Ii[1] * my + Ii[2] * mz
+    out[11] = Ii[3] * mx + Ii[4] * my + Ii[5] * mz
+    out[12] = Ii[6] * mx + Ii[7] * my + Ii[8] * mz
+
+
+@njit(cache=True)
+def rotor_speed_at(w0: float, wc: float, tau: float, dt: float) -> float:
+    """Speed after dt [s] of a first-order motor from w0 toward the held command wc (exact)."""
+    if tau <= 0.0:
+        return wc
+    return wc + (w0 - wc) * math.exp(-dt / tau)
+
+
+@njit(cache=True)
+def _euler(s: np.ndarray, x: np.ndarray) -> None:
+    """12-state (Z-X-Y angles) of a 13-state into x."""
+    qw, qx, qy, qz = s[3], s[4], s[5], s[6]
+    r01 = 2 * (qx * qy - qw * qz)
+    r11 = 1 - 2 * (qx * qx + qz * qz)
+    r20 = 2 * (qx * qz - qw * qy)
+    r21 = 2 * (qy * qz + qw * qx)
+    r22 = 1 - 2 * (qx * qx + qy * qy)
+    x[0] = s[0]
+    x[1] = s[1]
+    x[2] = s[2]
+    x[3] = math.asin(min(1.0, max(-1.0, r21)))
+    if math.hypot(r20, r22) < 1e-12:  # gimbal lock: keep psi from R[1,0], R[0,0]
+        r00 = 1 - 2 * (qy * qy + qz * qz)
+        r10 = 2 * (qx * qy + qw * qz)
+        x[4] = 0.0
+        x[5] = math.atan2(r10, r00)
+    else:
+        x[4] = math.atan2(-r20, r22)
+        x[5] = math.atan2(-r01, r11)
+    for k in range(6):
+        x[6 + k] = s[7 + k]
+
+
+@njit(cache=True)
+def advance(
+    S, W, cmd, t0, dt, nsteps, P, D, limits, status, event_t, X, rec_x, rec_q, rec_w, rec_f, rec_cmd, k0, stride
+):
+    """Advance N vehicles by ``nsteps`` RK4 steps of ``dt`` from time ``t0`` with held thrust commands.
+
+    Parameters
+    ----------
+    S : (N, 13) state, updated in place.          W : (N, n) rotor speeds [rad/s], in place.
+    cmd : (N, n) commanded thrusts [N] (clipped to the rotor limits here).
+    P : (N, PARAM_LEN) parameters.                 D : (d, 10) disturbance table.
+    limits : [pos_bound, vel_bound, rate_bound, ground_z, ground_on, cx, cy, cz].
+    status : (N,) int, 0 ok / 1 diverged / 2 crashed; runs already ended are skipped.
+    event_t : (N,) time of the status change [s].   X : (N, 12) latest Euler state, written.
+    rec_* : recordings (N, K, .) written at global steps k0+k+1 that are multiples of ``stride``.
+    """
+    N = S.shape[0]
+    n = W.shape[1]
+    k1 = np.empty(13)
+    k2 = np.empty(13)
+    k3 = np.empty(13)
+    k4 = np.empty(13)
+    tmp = np.empty(13)
+    F = np.empty(n)
+    wc = np.empty(n)
+    fap = np.empty(n)
+    for j in range(N):
+        if status[j] != 0:
+            continue
+        p = P[j]
+        kF, wmin, wmax, tau = p[2], p[3], p[4], p[5]
+        for i in range(n):
+            c = cmd[j, i]
+            fmin, fmax = kF * wmin * wmin, kF * wmax * wmax
+            c = min(max(c, fmin), fmax)
+            wc[i] = math.sqrt(c / kF)
+        s = S[j]
+        for k in range(nsteps):
+            t = t0 + k * dt
+            for i in range(n):
+                F[i] = kF * rotor_speed_at(W[j, i], wc[i], tau, 0.0) ** 2
+            derivative(s, F, t, p, D, k1)
+            for i in range(n):
+                F[i] = kF * rotor_speed_at(W[j, i], wc[i], tau, 0.5 * dt) ** 2
+            for q in range(13):
+                tmp[q] = s[q] + 0.5 * dt * k1[q]
+            derivative(tmp, F, t + 0.5 * dt, p, D, k2)
+            for q in range(13):
+                tmp[q] = s[q] + 0.5 * dt * k2[q]
+            derivative(tmp, F, t + 0.5 * dt, p, D, k3)
+            for i in range(n):
+                W[j, i] = rotor_speed_at(W[j, i], wc[i], tau, dt)
+                F[i] = kF * W[j, i] ** 2
+                fap[i] = F[i]
+            for q in range(13):
+                tmp[q] = s[q] + dt * k3[q]
+            # Last stage just inside the step: an edge exactly at t + dt belongs to the next step.
+            derivative(tmp, F, t + dt - 2.0 * _EDGE, p, D, k4)
+            for q in range(13):
+                s[q] = s[q] + dt / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+            nq = math.sqrt(s[3] * s[3] + s[4] * s[4] + s[5] * s[5] + s[6] * s[6])
+            for q in range(3, 7):
+                s[q] = s[q] / nq
+            # Status: non-finite or out of bounds is divergence; below the ground plane a crash.
+            finite = True
+            for q in range(13):
+                if not math.isfinite(s[q]):
+                    finite = False
+            dpos = math.sqrt((s[0] - limits[5]) ** 2 + (s[1] - limits[6]) ** 2 + (s[2] - limits[7]) ** 2)
+            vel = math.sqrt(s[7] ** 2 + s[8] ** 2 + s[9] ** 2)
+            rate = math.sqrt(s[10] ** 2 + s[11] ** 2 + s[12] ** 2)
+            tnext = t0 + (k + 1) * dt
+            if not finite or dpos > limits[0] or vel > limits[1] or rate > limits[2]:
+                status[j] = STATUS_DIVERGED
+                event_t[j] = tnext
+            elif limits[4] != 0.0 and s[2] < limits[3]:
+                status[j] = STATUS_CRASHED
+                event_t[j] = tnext
+            g = k0 + k + 1
+            if g % stride == 0 or status[j] != 0:
+                r = g // stride if g % stride == 0 else g // stride + 1
+                if r < rec_x.shape[1]:
+                    _euler(s, rec_x[j, r])
+                    for q in range(4):
+                        rec_q[j, r, q] = s[3 + q]
+                    for i in range(n):
+                        rec_w[j, r, i] = W[j, i]
+                        rec_f[j, r, i] = fap[i]
+                        rec_cmd[j, r, i] = cmd[j, i]
+            if status[j] != 0:
+                break
+        _euler(s, X[j])

@@ -1,0 +1,176 @@
+"""Simulation results: :class:`SimResult` (one run) and :class:`BatchResult` (many)."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quadctl.metrics import StepMetrics, step_metrics
+from quadctl.plant import STATE_NAMES
+
+__all__ = ["SimResult", "BatchResult", "STATUSES", "AXES"]
+
+STATUSES = ("ok", "diverged", "crashed", "controller_error")
+#: Step-response axes and the state index they read.
+AXES = {"x": 0, "y": 1, "z": 2, "roll": 3, "pitch": 4, "yaw": 5, "phi": 3, "theta": 4, "psi": 5}
+
+
+def _tilt(q: np.ndarray) -> np.ndarray:
+    # Angle between b3 and a3: cos(tilt) = R[2, 2] = 1 - 2 (qx^2 + qy^2).
+    return np.arccos(np.clip(1.0 - 2.0 * (q[..., 1] ** 2 + q[..., 2] ** 2), -1.0, 1.0))
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SimResult:
+    """One simulated run, sampled at the output rate.
+
+    Attributes
+    ----------
+    t : ndarray, shape (k,)
+        [s].
+    x : ndarray, shape (k, 12)
+        ``[x, y, z, phi, theta, psi, vx, vy, vz, p, q, r]`` (angles derived from the quaternion).
+    quat : ndarray, shape (k, 4)
+        Attitude quaternion ``[w, x, y, z]`` (the integrated attitude).
+    thrust_cmd : ndarray, shape (k, n)
+        Thrusts the controller asked for [N] (held value at each sample).
+    thrust : ndarray, shape (k, n)
+        Thrusts the rotors gave [N] (saturated, after motor lag).
+    wrench : ndarray, shape (k, 4)
+        ``mixer @ thrust`` [N, N m].
+    rotor_speed : ndarray, shape (k, n)
+        [rad/s].
+    thrust_min, thrust_max : ndarray, shape (n,)
+        Rotor limits of the flown vehicle [N].
+    status : {"ok", "diverged", "crashed", "controller_error"}
+    message : str
+        What happened, and when.
+    info : tuple of dict
+        The controller's ``info()`` after each of its samples (empty when it has none).
+    info_t : ndarray
+        Times of those samples [s].
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    quat: np.ndarray
+    thrust_cmd: np.ndarray
+    thrust: np.ndarray
+    wrench: np.ndarray
+    rotor_speed: np.ndarray
+    thrust_min: np.ndarray
+    thrust_max: np.ndarray
+    status: str
+    message: str
+    info: tuple[dict[str, Any], ...] = ()
+    info_t: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    @property
+    def tilt(self) -> np.ndarray:
+        """Angle between body b3 and world a3 at each sample [rad]."""
+        return _tilt(self.quat)
+
+    @property
+    def max_tilt(self) -> float:
+        """[rad]."""
+        return float(self.tilt.max())
+
+    @property
+    def saturation_fraction(self) -> float:
+        """Fraction of samples where at least one rotor command was beyond its limits (clipped)."""
+        tol = 1e-9 * self.thrust_max
+        clipped = (self.thrust_cmd > self.thrust_max + tol) | (self.thrust_cmd < self.thrust_min - tol)
+        return float(np.any(clipped, axis=1).mean())
+
+    def step_metrics(self, axis: str, reference: float) -> StepMetrics:
+        """Step metrics of ``axis`` (x, y, z, yaw, roll, pitch or a state name) toward ``reference``."""
+        idx = AXES.get(axis, STATE_NAMES.index(axis) if axis in STATE_NAMES else None)
+        if idx is None:
+            raise ValueError(f"unknown axis {axis!r}; use one of {', '.join(AXES)}")
+        return step_metrics(self.t, self.x[:, idx], reference)
+
+    def to_npz(self, path: str | Path) -> None:
+        """Write every array (and status, message) to a NumPy ``.npz`` file."""
+        np.savez(
+            path,
+            t=self.t,
+            x=self.x,
+            quat=self.quat,
+            thrust_cmd=self.thrust_cmd,
+            thrust=self.thrust,
+            wrench=self.wrench,
+            rotor_speed=self.rotor_speed,
+            status=self.status,
+            message=self.message,
+        )
+
+    def to_csv(self, path: str | Path) -> None:
+        """Write one row per sample: t, the 12 states, quaternion, commanded/applied thrusts, wrench, speeds."""
+        n = self.thrust.shape[1]
+        cols = (
+            ["t", *STATE_NAMES, "qw", "qx", "qy", "qz"]
+            + [f"F{i + 1}_cmd" for i in range(n)]
+            + [f"F{i + 1}" for i in range(n)]
+            + ["u1", "Mx", "My", "Mz"]
+            + [f"w{i + 1}" for i in range(n)]
+        )
+        data = np.column_stack([self.t, self.x, self.quat, self.thrust_cmd, self.thrust, self.wrench, self.rotor_speed])
+        header = f"status={self.status}: {self.message}\n" + ",".join(cols)
+        np.savetxt(path, data, delimiter=",", header=header, comments="# ", fmt="%.10g")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class BatchResult:
+    """N runs flown together. Arrays have a leading run axis; ``x`` is (runs, samples, 12).
+
+    After a run ends early (diverged or crashed) its samples hold the last state;
+    ``n_valid[i]`` says how many samples of run i are real. ``mixer`` is
+    (runs, 4, n), one per flown vehicle.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    quat: np.ndarray
+    thrust_cmd: np.ndarray
+    thrust: np.ndarray
+    rotor_speed: np.ndarray
+    thrust_min: np.ndarray
+    thrust_max: np.ndarray
+    mixer: np.ndarray
+    status: tuple[str, ...]
+    message: tuple[str, ...]
+    n_valid: np.ndarray
+
+    @property
+    def n_runs(self) -> int:
+        return self.x.shape[0]
+
+    def run(self, i: int) -> SimResult:
+        """Run i as a :class:`SimResult` (truncated to its valid samples)."""
+        k = int(self.n_valid[i])
+        thrust = self.thrust[i, :k]
+        return SimResult(
+            t=self.t[:k],
+            x=self.x[i, :k],
+            quat=self.quat[i, :k],
+            thrust_cmd=self.thrust_cmd[i, :k],
+            thrust=thrust,
+            wrench=thrust @ self.mixer[i].T,
+            rotor_speed=self.rotor_speed[i, :k],
+            thrust_min=self.thrust_min[i],
+            thrust_max=self.thrust_max[i],
+            status=self.status[i],
+            message=self.message[i],
+        )
+
+    @property
+    def max_tilt(self) -> np.ndarray:
+        """Per-run maximum tilt [rad], shape (runs,)."""
+        return _tilt(self.quat).max(axis=1)
