@@ -80,12 +80,25 @@ def _message(err: Any) -> str:
     return msg
 
 
+def _model_names() -> set[str]:
+    """Class names of every StrictModel (pydantic puts the union member's name into error locations)."""
+    names, todo = set(), [StrictModel]
+    while todo:
+        cls = todo.pop()
+        names.add(cls.__name__)
+        todo.extend(cls.__subclasses__())
+    return names
+
+
 def _first_error(exc: ValidationError, prefix: tuple[str | int, ...]) -> ConfigError:
-    err = exc.errors(include_url=False)[0]
+    errors = exc.errors(include_url=False)
+    # A union reports one error per member; the deepest location is the member the input was meant for.
+    err = max(errors, key=lambda e: len(e["loc"]))
     loc = prefix + tuple(err["loc"])
     # pydantic reports which union member failed as an extra loc item, e.g.
     # ``inertia.list[float][0]``; those tags are noise to a user.
-    loc = tuple(p for p in loc if not (isinstance(p, str) and ("[" in p or p.startswith("function-"))))
+    tags = _model_names()
+    loc = tuple(p for p in loc if not (isinstance(p, str) and ("[" in p or p.startswith("function-") or p in tags)))
     if err["type"] == "unknown_key":
         loc = (*loc, err["ctx"]["key"])
     value: object = ...

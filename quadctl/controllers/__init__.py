@@ -1,7 +1,66 @@
-"""Controllers: the :class:`~quadctl.controllers.base.Controller` protocol and its implementations."""
+"""Controllers: the :class:`~quadctl.controllers.base.Controller` protocol and its implementations.
+
+:func:`build_controller` turns the ``controller:`` section of a study into a
+controller designed on the plant's hover linearisation.
+"""
 
 from __future__ import annotations
 
-from quadctl.controllers.base import ConstantThrusts, Controller, HoverFeedforward, StateFeedback
+import difflib
+from collections.abc import Mapping
+from typing import Any
 
-__all__ = ["ConstantThrusts", "Controller", "HoverFeedforward", "StateFeedback"]
+from quadctl.controllers.base import ConstantThrusts, Controller, HoverFeedforward, LinearController, StateFeedback
+from quadctl.controllers.spec import LQISpec, LQRSpec, MPCSpec, PDCascadeSpec
+from quadctl.errors import ConfigError
+from quadctl.plant import Equilibrium, Quadrotor
+from quadctl.validation import StrictModel, validate
+
+__all__ = [
+    "ConstantThrusts",
+    "Controller",
+    "HoverFeedforward",
+    "LinearController",
+    "StateFeedback",
+    "build_controller",
+    "parse_controller_spec",
+    "SPECS",
+]
+
+SPECS: dict[str, type[StrictModel]] = {"lqr": LQRSpec, "lqi": LQISpec, "pd_cascade": PDCascadeSpec, "mpc": MPCSpec}
+
+
+def parse_controller_spec(data: Any, path: str = "controller") -> StrictModel:
+    """Validate a ``controller:`` mapping into its typed spec (dispatching on ``type``)."""
+    if isinstance(data, StrictModel) and type(data) in SPECS.values():
+        return data
+    if not isinstance(data, Mapping):
+        raise ConfigError(path, "expected a mapping with a 'type' key", type(data).__name__)
+    kind = data.get("type")
+    if kind not in SPECS:
+        close = difflib.get_close_matches(str(kind), list(SPECS), n=1)
+        hint = f"did you mean '{close[0]}'? " if close else ""
+        raise ConfigError(f"{path}.type", f"{hint}must be one of {', '.join(SPECS)}", kind)
+    return validate(SPECS[kind], dict(data), prefix=tuple(path.split(".")))
+
+
+def build_controller(
+    spec: Any, plant: Quadrotor, equilibrium: Equilibrium | None = None, *, path: str = "controller"
+) -> Any:
+    """Design the controller described by ``spec`` (a mapping or a parsed spec) for ``plant`` at ``equilibrium``.
+
+    Raises
+    ------
+    ConfigError
+        A bad setting, naming its field.
+    DesignError
+        A design that cannot work (e.g. Riccati without a stabilising solution).
+    """
+    from quadctl.controllers.lqr import LQI, LQR
+    from quadctl.controllers.mpc import MPC
+    from quadctl.controllers.pd_cascade import PDCascade
+
+    s = parse_controller_spec(spec, path)
+    eq = plant.hover() if equilibrium is None else equilibrium
+    cls = {LQRSpec: LQR, LQISpec: LQI, PDCascadeSpec: PDCascade, MPCSpec: MPC}[type(s)]
+    return cls(plant, eq, s, path=path)

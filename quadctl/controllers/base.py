@@ -12,6 +12,7 @@ also accept a batch of states ``(N, 12)``, which is what lets
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from typing import Any, Protocol, runtime_checkable
 
@@ -20,7 +21,7 @@ import numpy as np
 from quadctl.errors import ConfigError
 from quadctl.plant import Equilibrium, Quadrotor
 
-__all__ = ["Controller", "ConstantThrusts", "HoverFeedforward", "StateFeedback"]
+__all__ = ["Controller", "ConstantThrusts", "HoverFeedforward", "LinearController", "StateFeedback"]
 
 
 @runtime_checkable
@@ -139,6 +140,10 @@ class StateFeedback:
         """K (m x 12) about the equilibrium, in the channel :attr:`input`."""
         return self.K.copy()
 
+    def linear_controller(self) -> LinearController:
+        """The law as a :class:`LinearController` (static gain)."""
+        return LinearController.static(self.K, None if self.rate_hz is None else 1.0 / self.rate_hz, self.input)
+
     def error(self, x: np.ndarray) -> np.ndarray:
         """``x - x_ref`` with the yaw error wrapped to (-pi, pi], shape like x."""
         e = x - self._x_ref
@@ -154,3 +159,88 @@ class StateFeedback:
 
     def info(self) -> dict[str, Any]:
         return {}
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class LinearController:
+    """A controller's exact linearisation about the equilibrium, for the stability analysis.
+
+    ``du = Cc xi + Dc dx`` and ``xi' = Ac xi + Bc dx`` (continuous, ``dt is None``)
+    or ``xi[k+1] = Ac xi[k] + Bc dx[k]`` (discrete at ``dt``), where ``dx = x - x_ref``
+    is the 12-state deviation and ``du`` the input deviation in channel ``input``.
+    Static feedback (LQR, PD without integrators) has no states: ``Dc = -K``.
+
+    Attributes
+    ----------
+    Ac : ndarray, shape (q, q)
+    Bc : ndarray, shape (q, 12)
+    Cc : ndarray, shape (m, q)
+    Dc : ndarray, shape (m, 12)
+    dt : float or None
+        Sample period [s].
+    input : {"wrench", "thrusts"}
+    state_names : tuple of str
+        Names of the q controller states (integrators).
+    """
+
+    Ac: np.ndarray
+    Bc: np.ndarray
+    Cc: np.ndarray
+    Dc: np.ndarray
+    dt: float | None
+    input: str
+    state_names: tuple[str, ...] = ()
+
+    @staticmethod
+    def static(K: np.ndarray, dt: float | None, input: str) -> LinearController:
+        """Static gain ``du = -K dx``."""
+        m = K.shape[0]
+        return LinearController(np.zeros((0, 0)), np.zeros((0, 12)), np.zeros((m, 0)), -np.asarray(K), dt, input)
+
+    @property
+    def n_states(self) -> int:
+        return self.Ac.shape[0]
+
+    @property
+    def gain(self) -> np.ndarray:
+        """``K = [-Dc, -Cc]`` over ``[dx, xi]`` (m x (12 + q))."""
+        return np.hstack([-self.Dc, -self.Cc])
+
+
+class Integrator:
+    """Error integrator shared by the controllers with integral action.
+
+    Discrete controllers (``rate_hz`` set) add ``dt * e`` after each sample;
+    continuous ones (run at the physics rate) integrate the previous sample's
+    error over the elapsed time. ``hold`` masks runs (or the whole vector)
+    whose integration is frozen this sample (anti-windup). Handles a batch
+    axis: the state takes the shape of the first error it sees.
+    """
+
+    def __init__(self, rate_hz: float | None) -> None:
+        self.rate_hz = rate_hz
+        self.reset()
+
+    def reset(self) -> None:
+        self.value: np.ndarray | None = None
+        self._t_prev: float | None = None
+        self._pending: np.ndarray | None = None
+
+    def before(self, t: float, shape: tuple[int, ...]) -> np.ndarray:
+        """The integral to use at time t (call once per sample, before :meth:`after`)."""
+        if self.value is None or self.value.shape != shape:
+            self.value = np.zeros(shape)
+            self._t_prev = None
+            self._pending = None
+        if self.rate_hz is None and self._t_prev is not None and self._pending is not None:
+            self.value = self.value + (t - self._t_prev) * self._pending
+        return self.value
+
+    def after(self, t: float, e: np.ndarray, active: np.ndarray | bool = True) -> None:
+        """Record this sample's error ``e`` (masked by ``active``)."""
+        de = e * (np.asarray(active)[..., None] if np.ndim(active) else float(active))
+        if self.rate_hz is not None:
+            self.value = self.value + de / self.rate_hz
+        else:
+            self._pending = de
+            self._t_prev = t

@@ -84,10 +84,11 @@ class SimResult:
 
     @property
     def saturation_fraction(self) -> float:
-        """Fraction of samples where at least one rotor command was beyond its limits (clipped)."""
+        """Fraction of samples where at least one rotor is at a thrust limit or was asked beyond it."""
         tol = 1e-9 * self.thrust_max
-        clipped = (self.thrust_cmd > self.thrust_max + tol) | (self.thrust_cmd < self.thrust_min - tol)
-        return float(np.any(clipped, axis=1).mean())
+        at_limit = (self.thrust >= self.thrust_max - tol) | (self.thrust <= self.thrust_min + tol)
+        beyond = (self.thrust_cmd > self.thrust_max + tol) | (self.thrust_cmd < self.thrust_min - tol)
+        return float(np.any(at_limit | beyond, axis=1).mean())
 
     def step_metrics(self, axis: str, reference: float) -> StepMetrics:
         """Step metrics of ``axis`` (x, y, z, yaw, roll, pitch or a state name) toward ``reference``."""

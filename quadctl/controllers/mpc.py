@@ -1,0 +1,347 @@
+"""Linear MPC about hover, solved with OSQP.
+
+Formulation (chosen by measurement, see ``benchmarks/bench_mpc.py``): the
+*condensed* QP over the input sequence ``U = [du_0 .. du_{N-1}]`` (plus one
+slack per softened state group), with the predictions ``X = Phi dx0 + Gamma U``
+eliminated. ``min 1/2 U' H U + (G dx0)' U`` subject to rotor-thrust bounds
+through the mixer and tilt / velocity / body-rate bounds on the predicted
+states. The QP is built once by the pure :func:`build_qp`; OSQP is set up once
+and each step only updates the linear term and the bounds, warm-started from
+the shifted previous plan.
+
+Every solve's status is checked. **Fallback** when OSQP does not return
+``solved`` (infeasible, iteration or time limit): apply the next input of the
+last good plan (shifted plan) while one is left, otherwise the saturated LQR law
+with the same weights. Each fallback is counted and reported by :meth:`MPC.info`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from quadctl.controllers.base import LinearController, StateFeedback
+from quadctl.controllers.lqr import design_lqr
+from quadctl.controllers.spec import MPCSpec, TerminalP, _square, cross_weight, input_weight, state_weight
+from quadctl.errors import ConfigError, DesignError, QuadctlError
+from quadctl.linearize import linearize
+from quadctl.plant import Equilibrium, Quadrotor
+
+__all__ = ["MPC", "CondensedQP", "build_qp", "prediction_matrices"]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class CondensedQP:
+    """``min 1/2 z' H z + (G dx0 + h)' z`` s.t. ``l0 + L dx0 <= A z <= u0 + L dx0``, z = [U, slacks].
+
+    Attributes
+    ----------
+    H : ndarray, shape (nz, nz)
+    G : ndarray, shape (nz, n)
+    h : ndarray, shape (nz,)
+    A : ndarray, shape (nc, nz)
+    l0, u0 : ndarray, shape (nc,)
+    L : ndarray, shape (nc, n)
+    n_inputs, horizon, n_slack : int
+    """
+
+    H: np.ndarray
+    G: np.ndarray
+    h: np.ndarray
+    A: np.ndarray
+    l0: np.ndarray
+    u0: np.ndarray
+    L: np.ndarray
+    n_inputs: int
+    horizon: int
+    n_slack: int
+
+    def bounds(self, dx0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        shift = self.L @ dx0
+        return self.l0 + shift, self.u0 + shift
+
+    def unconstrained_gain(self) -> np.ndarray:
+        """K with ``du_0 = -K dx0`` when no constraint is active (m x n)."""
+        m, nu = self.n_inputs, self.n_inputs * self.horizon
+        return np.linalg.solve(self.H[:nu, :nu], self.G[:nu])[:m]
+
+
+def prediction_matrices(Ad: np.ndarray, Bd: np.ndarray, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """``X = Phi dx0 + Gamma U`` with ``X = [dx_1 .. dx_N]``: Phi (N n, n), Gamma (N n, N m)."""
+    n, m = Bd.shape
+    Phi = np.zeros((N * n, n))
+    Gam = np.zeros((N * n, N * m))
+    Ak = np.eye(n)
+    powers = [np.eye(n)]
+    for k in range(N):
+        Ak = Ad @ Ak
+        Phi[k * n : (k + 1) * n] = Ak
+        powers.append(Ak)
+    for k in range(N):
+        for j in range(k + 1):
+            Gam[k * n : (k + 1) * n, j * m : (j + 1) * m] = powers[k - j] @ Bd
+    return Phi, Gam
+
+
+def build_qp(
+    Ad: np.ndarray,
+    Bd: np.ndarray,
+    Q: np.ndarray,
+    R: np.ndarray,
+    P: np.ndarray,
+    N: int,
+    *,
+    input_map: np.ndarray,
+    input_lower: np.ndarray,
+    input_upper: np.ndarray,
+    state_groups: list[tuple[np.ndarray, float]] = (),
+    soft_weight: float | None = None,
+) -> CondensedQP:
+    """Condensed MPC QP (pure function).
+
+    Parameters
+    ----------
+    Ad, Bd : ndarray
+        Discrete model (n x n, n x m) in deviation coordinates.
+    Q, R, P : ndarray
+        Stage state, stage input and terminal weights.
+    N : int
+        Horizon.
+    input_map : ndarray, shape (r, m)
+        Rotor-thrust deviations ``dF = input_map @ du`` (mixer inverse for the wrench).
+    input_lower, input_upper : ndarray, shape (r,)
+        Bounds on ``dF`` (rotor limits minus hover thrusts) [N].
+    state_groups : list of (indices, limit)
+        ``|dx_k[i]| <= limit`` for k = 1..N and each i in indices.
+    soft_weight : float, optional
+        Soften the state bounds: one slack per group, cost ``w (s^2 + s)``.
+    """
+    n, m = Bd.shape
+    Phi, Gam = prediction_matrices(Ad, Bd, N)
+    Qbar = np.kron(np.eye(N), Q)
+    Qbar[-n:, -n:] = P
+    Rbar = np.kron(np.eye(N), R)
+    nu = N * m
+    ns = len(state_groups) if soft_weight is not None else 0
+    H = np.zeros((nu + ns, nu + ns))
+    H[:nu, :nu] = 2.0 * (Gam.T @ Qbar @ Gam + Rbar)
+    H = 0.5 * (H + H.T)
+    G = np.zeros((nu + ns, n))
+    G[:nu] = 2.0 * Gam.T @ Qbar @ Phi
+    h = np.zeros(nu + ns)
+    if ns:
+        H[nu:, nu:] = 2.0 * soft_weight * np.eye(ns)
+        h[nu:] = soft_weight
+    rows, lo, up, Lrows = [], [], [], []
+    r = input_map.shape[0]
+    for k in range(N):
+        blk = np.zeros((r, nu + ns))
+        blk[:, k * m : (k + 1) * m] = input_map
+        rows.append(blk)
+        lo.append(input_lower)
+        up.append(input_upper)
+        Lrows.append(np.zeros((r, n)))
+    for gi, (idx, lim) in enumerate(state_groups):
+        idx = np.asarray(idx)
+        sel = np.concatenate([k * n + idx for k in range(N)])
+        SG, SP = Gam[sel], Phi[sel]
+        blk = np.zeros((len(sel), nu + ns))
+        blk[:, :nu] = SG
+        if ns:
+            # dx - s <= lim and dx + s >= -lim, each one-sided.
+            up_blk, lo_blk = blk.copy(), blk.copy()
+            up_blk[:, nu + gi] = -1.0
+            lo_blk[:, nu + gi] = 1.0
+            rows += [up_blk, lo_blk]
+            lo += [np.full(len(sel), -np.inf), np.full(len(sel), -lim)]
+            up += [np.full(len(sel), lim), np.full(len(sel), np.inf)]
+            Lrows += [-SP, -SP]
+        else:
+            rows.append(blk)
+            lo.append(np.full(len(sel), -lim))
+            up.append(np.full(len(sel), lim))
+            Lrows.append(-SP)
+    if ns:
+        blk = np.zeros((ns, nu + ns))
+        blk[:, nu:] = np.eye(ns)
+        rows.append(blk)
+        lo.append(np.zeros(ns))
+        up.append(np.full(ns, np.inf))
+        Lrows.append(np.zeros((ns, n)))
+    return CondensedQP(
+        H=H,
+        G=G,
+        h=h,
+        A=np.vstack(rows),
+        l0=np.concatenate(lo),
+        u0=np.concatenate(up),
+        L=np.vstack(Lrows),
+        n_inputs=m,
+        horizon=N,
+        n_slack=ns,
+    )
+
+
+class MPC(StateFeedback):
+    """Linear MPC at ``rate_hz`` on the ZOH hover model (single state only; no batch).
+
+    ``linear_gain()`` is the unconstrained MPC gain (the dlqr gain when the
+    terminal cost is the DARE solution); constraints are covered by simulation.
+    """
+
+    def __init__(self, plant: Quadrotor, equilibrium: Equilibrium, spec: MPCSpec, *, path: str = "controller") -> None:
+        import osqp
+        import scipy.linalg
+        import scipy.sparse as sp
+
+        v = plant.vehicle
+        m = 4 if spec.input == "wrench" else plant.n_inputs
+        Q = state_weight(spec, path)
+        R = input_weight(spec, m, path)
+        Ncross = cross_weight(spec, m, path)
+        if Ncross is not None:
+            raise ConfigError(f"{path}.N", "cross weights are not supported by the MPC (use lqr)")
+        lin = linearize(plant, equilibrium, inputs=spec.input).discretize(spec.rate_hz)
+        Ad, Bd = lin.A, lin.B
+        if spec.terminal == "dare":
+            try:
+                P = scipy.linalg.solve_discrete_are(Ad, Bd, Q, R)
+            except (np.linalg.LinAlgError, ValueError) as exc:
+                raise DesignError(f"DARE for the MPC terminal cost failed: {exc}") from exc
+        elif spec.terminal == "none":
+            P = np.zeros((12, 12))
+        elif isinstance(spec.terminal, TerminalP):
+            P = _square(f"{path}.terminal.P", spec.terminal.P, 12, psd=True, pd=False)
+        else:  # pragma: no cover - the schema admits nothing else
+            raise ConfigError(f"{path}.terminal", "must be 'dare', 'none' or {P: matrix}", spec.terminal)
+        to_thrusts = v.mixer_inv if spec.input == "wrench" else np.eye(v.n_rotors)
+        fmin, fmax = v.thrust_min.copy(), v.thrust_max.copy()
+        if spec.thrust_limits is not None:
+            lo, hi = spec.thrust_limits
+            if not (v.thrust_min[0] <= lo < hi <= v.thrust_max[0]):
+                raise ConfigError(
+                    f"{path}.thrust_limits",
+                    f"must satisfy {v.thrust_min[0]:.4g} <= min < max <= {v.thrust_max[0]:.4g} N (the rotor limits)",
+                    list(spec.thrust_limits),
+                )
+            fmin, fmax = np.full_like(fmin, lo), np.full_like(fmax, hi)
+        Fe = equilibrium.thrusts
+        if np.any(Fe <= fmin) or np.any(Fe >= fmax):
+            raise ConfigError(
+                f"{path}.thrust_limits",
+                f"exclude the hover thrust {Fe.max():.4g} N: hover would be infeasible",
+                list(spec.thrust_limits or ()),
+            )
+        groups: list[tuple[np.ndarray, float]] = []
+        if spec.max_tilt_deg is not None:
+            groups.append((np.array([3, 4]), math.radians(spec.max_tilt_deg)))
+        if spec.max_velocity is not None:
+            groups.append((np.array([6, 7, 8]), spec.max_velocity))
+        if spec.max_body_rate is not None:
+            groups.append((np.array([9, 10, 11]), spec.max_body_rate))
+        self.qp = build_qp(
+            Ad,
+            Bd,
+            Q,
+            R,
+            P,
+            spec.horizon,
+            input_map=to_thrusts,
+            input_lower=fmin - Fe,
+            input_upper=fmax - Fe,
+            state_groups=groups,
+            soft_weight=None if spec.soft is None else spec.soft.weight,
+        )
+        K_mpc = self.qp.unconstrained_gain()
+        super().__init__(plant, K_mpc, equilibrium, input=spec.input, rate_hz=spec.rate_hz)
+        self.spec, self.Q, self.R, self.P, self.model = spec, Q, R, P, lin
+        self._fmin, self._fmax = fmin, fmax
+        # LQR fallback with the same weights (its gain equals K_mpc when P is the DARE solution).
+        self.K_lqr = design_lqr(Ad, Bd, Q, R, None, lin.dt)
+        self._lqr_Kt_T = (to_thrusts @ self.K_lqr).T.copy()
+        self._osqp = osqp.OSQP()
+        l, u = self.qp.bounds(np.zeros(12))
+        if np.any(l > 1e-12) or np.any(u < -1e-12):
+            raise DesignError("the MPC constraints exclude the equilibrium itself (infeasible at x_e)")
+        self._osqp.setup(
+            sp.triu(sp.csc_matrix(self.qp.H), format="csc"),
+            self.qp.h.copy(),
+            sp.csc_matrix(self.qp.A),
+            l,
+            u,
+            verbose=False,
+            eps_abs=spec.eps_abs,
+            eps_rel=spec.eps_rel,
+            max_iter=spec.max_iter,
+            warm_starting=True,
+            polishing=spec.polishing,
+        )
+        self._solved = int(osqp.SolverStatus.OSQP_SOLVED)
+        self.reset()
+
+    def reset(self) -> None:
+        self._plan: np.ndarray | None = None
+        self._plan_age = 0
+        self._last: dict[str, Any] = {}
+        self.fallbacks = 0
+        self.solves = 0
+        nz = self.qp.H.shape[0]
+        self._osqp.warm_start(x=np.zeros(nz))
+
+    def solve(self, dx0: np.ndarray) -> tuple[np.ndarray | None, Any]:
+        """One QP solve for the deviation ``dx0``; returns (z or None on failure, OSQP result)."""
+        l, u = self.qp.bounds(dx0)
+        self._osqp.update(q=self.qp.G @ dx0 + self.qp.h, l=l, u=u)
+        res = self._osqp.solve(raise_error=False)
+        ok = res.info.status_val == self._solved and res.x is not None and np.all(np.isfinite(res.x))
+        return (res.x if ok else None), res
+
+    def compute(self, t: float, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        if x.ndim != 1:
+            raise QuadctlError("the MPC runs one vehicle at a time: use simulate(), not simulate_batch()")
+        t0 = time.perf_counter()
+        dx0 = self.error(x)
+        z, res = self.solve(dx0)
+        m, N = self.qp.n_inputs, self.qp.horizon
+        self.solves += 1
+        if z is not None:
+            U = z[: m * N].reshape(N, m)
+            self._plan, self._plan_age = U, 0
+            du = U[0]
+            fallback = "none"
+            # Warm start the next solve from the plan shifted by one sample.
+            nxt = z.copy()
+            nxt[: m * (N - 1)] = z[m : m * N]
+            self._osqp.warm_start(x=nxt)
+            f = self._f_ref + du @ self._to_thrusts.T
+        else:
+            self.fallbacks += 1
+            self._plan_age += 1
+            if self._plan is not None and self._plan_age < N:
+                fallback = "shifted_plan"
+                f = self._f_ref + self._plan[self._plan_age] @ self._to_thrusts.T
+            else:
+                fallback = "lqr"
+                f = self._f_ref - dx0 @ self._lqr_Kt_T
+        out = np.minimum(np.maximum(f, self._fmin), self._fmax)
+        self._last = {
+            "status": res.info.status,
+            "iterations": int(res.info.iter),
+            "solve_time": float(res.info.solve_time),
+            "step_time": time.perf_counter() - t0,
+            "fallback": fallback,
+            "fallbacks": self.fallbacks,
+        }
+        return out
+
+    def info(self) -> dict[str, Any]:
+        """Last step: OSQP status, iterations, solve time [s], step time [s], fallback used, fallbacks so far."""
+        return dict(self._last)
+
+    def linear_controller(self) -> LinearController:
+        return LinearController.static(self.K, 1.0 / self.spec.rate_hz, self.input)

@@ -1,0 +1,284 @@
+"""The ``controller:`` section of a study: validated schemas and weight matrices.
+
+Weights (LQR, LQI, MPC) come in three forms:
+
+* full diagonals ``Q: [12 numbers]``, ``R: [m numbers]`` (or full symmetric matrices),
+* named groups ``Q: {position: [3], attitude: [3], velocity: [3], body_rates: [3]}``,
+* Bryson's rule ``bryson: {max_state: {...groups...}, max_input: [m numbers]}``
+  giving ``Q_ii = 1 / max_i^2`` (a group left out gets zero weight).
+
+Rates are in Hz, angles in radians unless the key ends in ``_deg``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from quadctl.errors import ConfigError
+from quadctl.validation import StrictModel
+
+__all__ = [
+    "StateGroups",
+    "BrysonSpec",
+    "LQRSpec",
+    "LQISpec",
+    "PDCascadeSpec",
+    "MPCSpec",
+    "ControllerSpec",
+    "state_weight",
+    "input_weight",
+    "GROUPS",
+]
+
+Vec3 = tuple[float, float, float]
+NonNeg3 = tuple[Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)]]
+Pos3 = tuple[Annotated[float, Field(gt=0)], Annotated[float, Field(gt=0)], Annotated[float, Field(gt=0)]]
+#: State index ranges of the named groups.
+GROUPS = {"position": slice(0, 3), "attitude": slice(3, 6), "velocity": slice(6, 9), "body_rates": slice(9, 12)}
+
+
+class StateGroups(StrictModel):
+    """Per-group weights on the 12-state, each three numbers >= 0."""
+
+    position: NonNeg3 = (0.0, 0.0, 0.0)
+    attitude: NonNeg3 = (0.0, 0.0, 0.0)
+    velocity: NonNeg3 = (0.0, 0.0, 0.0)
+    body_rates: NonNeg3 = (0.0, 0.0, 0.0)
+
+
+class BrysonMaxState(StrictModel):
+    """Largest acceptable excursion per state group [m, rad, m/s, rad/s] (``*_deg``: degrees)."""
+
+    position: Pos3 | None = None
+    attitude: Pos3 | None = None
+    attitude_deg: Pos3 | None = None
+    velocity: Pos3 | None = None
+    body_rates: Pos3 | None = None
+    body_rates_deg: Pos3 | None = None
+
+    @model_validator(mode="after")
+    def _one_unit(self) -> BrysonMaxState:
+        for g in ("attitude", "body_rates"):
+            if getattr(self, g) is not None and getattr(self, g + "_deg") is not None:
+                raise ValueError(f"give {g} or {g}_deg, not both")
+        return self
+
+
+class BrysonSpec(StrictModel):
+    """Bryson's rule: ``Q_ii = 1 / max_state_i^2``, ``R_jj = 1 / max_input_j^2``."""
+
+    max_state: BrysonMaxState
+    max_input: list[Annotated[float, Field(gt=0)]]
+    max_integral: list[Annotated[float, Field(gt=0)]] | None = None
+
+
+Matrix = list[list[float]]
+
+
+class _WeightsBase(StrictModel):
+    rate_hz: float | None = Field(default=None, gt=0, description="[Hz]; omit for a continuous-time design")
+    input: Literal["wrench", "thrusts"] = "wrench"
+    Q: list[float] | Matrix | StateGroups | None = None
+    R: list[float] | Matrix | None = None
+    N: Matrix | None = Field(default=None, description="cross weight, 12 x m")
+    bryson: BrysonSpec | None = None
+
+    @model_validator(mode="after")
+    def _weights_given(self) -> _WeightsBase:
+        if self.bryson is not None and (self.Q is not None or self.R is not None):
+            raise ValueError("give either Q and R, or bryson, not both")
+        if self.bryson is None and (self.Q is None or self.R is None):
+            raise ValueError("weights missing: give Q and R, or bryson")
+        return self
+
+
+class LQRSpec(_WeightsBase):
+    """Linear-quadratic regulator (``control.lqr`` or ``control.dlqr`` at ``rate_hz``)."""
+
+    type: Literal["lqr"]
+
+
+class LQISpec(_WeightsBase):
+    """LQR with integral action on the x, y, z and yaw errors (16-state augmented design)."""
+
+    type: Literal["lqi"]
+    Qi: (
+        tuple[
+            Annotated[float, Field(ge=0)],
+            Annotated[float, Field(ge=0)],
+            Annotated[float, Field(ge=0)],
+            Annotated[float, Field(ge=0)],
+        ]
+        | None
+    ) = Field(default=None, description="weights on the integrals of the x, y, z, yaw errors")
+    anti_windup: bool = True
+
+    @model_validator(mode="after")
+    def _qi(self) -> LQISpec:
+        if self.bryson is None and self.Qi is None:
+            raise ValueError("lqi needs Qi (4 weights on the x, y, z, yaw error integrals)")
+        if self.bryson is not None and self.bryson.max_integral is None:
+            raise ValueError("lqi with bryson needs bryson.max_integral (4 numbers)")
+        return self
+
+
+class LoopGains(StrictModel):
+    """One PD(+I) loop per axis: ``kp`` [1/s^2], ``kd`` [1/s], ``ki`` [1/s^3], or ``wn`` [rad/s] and ``zeta``."""
+
+    kp: NonNeg3 | None = None
+    kd: NonNeg3 | None = None
+    ki: NonNeg3 = (0.0, 0.0, 0.0)
+    wn: Pos3 | None = None
+    zeta: NonNeg3 | None = None
+
+    @model_validator(mode="after")
+    def _one_form(self) -> LoopGains:
+        gains = self.kp is not None or self.kd is not None
+        modal = self.wn is not None or self.zeta is not None
+        if gains and modal:
+            raise ValueError("give kp and kd, or wn and zeta, not both")
+        if modal and (self.wn is None or self.zeta is None):
+            raise ValueError("wn and zeta go together")
+        if not modal and (self.kp is None or self.kd is None):
+            raise ValueError("give kp and kd (or wn and zeta)")
+        return self
+
+    def pd(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(kp, kd)``; from ``s^2 + kd s + kp = s^2 + 2 zeta wn s + wn^2`` when modal."""
+        if self.wn is not None and self.zeta is not None:
+            wn, z = np.asarray(self.wn), np.asarray(self.zeta)
+            return wn**2, 2 * z * wn
+        return np.asarray(self.kp, dtype=float), np.asarray(self.kd, dtype=float)
+
+
+class AttitudeGains(LoopGains):
+    """Inner loop; ``mode: split`` is the PX4/Crazyflie form (attitude P -> body-rate PI)."""
+
+    mode: Literal["pd", "split"] = "pd"
+    rate_p: Pos3 | None = Field(default=None, description="[1/s] body-rate P (split mode)")
+    rate_i: NonNeg3 = (0.0, 0.0, 0.0)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _split_needs(cls, data: object) -> object:
+        if isinstance(data, dict) and data.get("mode") == "split":
+            if "kd" in data or "wn" in data or "zeta" in data:
+                raise ValueError("split mode takes kp (attitude P, 1/s) and rate_p, rate_i; not kd, wn or zeta")
+            data = {**data, "kd": (0.0, 0.0, 0.0)}
+            if "rate_p" not in data:
+                raise ValueError("split mode needs rate_p (body-rate P gains, 1/s)")
+        return data
+
+
+class PDCascadeSpec(StrictModel):
+    """Near-hover PD cascade: position PD(+I) -> desired accelerations -> roll/pitch/thrust; attitude PD."""
+
+    type: Literal["pd_cascade"]
+    rate_hz: float | None = Field(default=None, gt=0)
+    input: Literal["wrench"] = "wrench"
+    position: LoopGains
+    attitude: AttitudeGains
+    gyroscopic_compensation: bool = False
+    tilt_compensation: bool = False
+    max_tilt_deg: float | None = Field(default=None, gt=0, lt=90)
+    max_acceleration: float | None = Field(default=None, gt=0, description="[m/s^2] horizontal")
+
+
+class MPCSoft(StrictModel):
+    """Soft state constraints: slack penalised by ``weight * (s^2 + s)`` per constrained group."""
+
+    weight: float = Field(gt=0)
+
+
+class TerminalP(StrictModel):
+    """An explicit terminal weight P (12 x 12, symmetric PSD)."""
+
+    P: Matrix
+
+
+class MPCSpec(_WeightsBase):
+    """Linear MPC on OSQP (condensed QP, warm-started)."""
+
+    type: Literal["mpc"]
+    rate_hz: float = Field(gt=0)
+    horizon: int = Field(ge=1, le=500)
+    terminal: Literal["dare", "none"] | TerminalP = "dare"
+    max_tilt_deg: float | None = Field(default=None, gt=0, lt=90)
+    max_velocity: float | None = Field(default=None, gt=0, description="[m/s] per axis")
+    max_body_rate: float | None = Field(default=None, gt=0, description="[rad/s] per axis")
+    thrust_limits: tuple[float, float] | None = Field(default=None, description="[N] per rotor, inside the vehicle's")
+    soft: MPCSoft | None = None
+    eps_abs: float = Field(default=1e-4, gt=0)
+    eps_rel: float = Field(default=1e-4, gt=0)
+    max_iter: int = Field(default=4000, ge=1)
+    polishing: bool = False
+
+
+ControllerSpec = Annotated[LQRSpec | LQISpec | PDCascadeSpec | MPCSpec, Field(discriminator="type")]
+
+
+def _square(path: str, value: list[float] | Matrix, n: int, *, psd: bool, pd: bool) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 1:
+        if arr.shape != (n,):
+            raise ConfigError(path, f"needs {n} diagonal entries (or an {n} x {n} matrix), got {arr.shape[0]}")
+        if np.any(arr < 0) or (pd and np.any(arr <= 0)):
+            bad = int(np.argmax(arr <= 0 if pd else arr < 0))
+            raise ConfigError(f"{path}[{bad}]", "must be > 0" if pd else "must be >= 0", float(arr[bad]))
+        return np.diag(arr)
+    if arr.shape != (n, n):
+        raise ConfigError(path, f"must be {n} numbers or an {n} x {n} matrix", list(arr.shape))
+    if not np.allclose(arr, arr.T, rtol=1e-10, atol=1e-14):
+        raise ConfigError(path, "matrix must be symmetric")
+    ev = np.linalg.eigvalsh(arr)
+    tol = 1e-12 * max(1.0, float(np.abs(ev).max()))
+    if pd and ev[0] <= tol:
+        raise ConfigError(path, f"must be positive definite (smallest eigenvalue {ev[0]:.3g})")
+    if psd and ev[0] < -tol:
+        raise ConfigError(path, f"must be positive semidefinite (smallest eigenvalue {ev[0]:.3g})")
+    return 0.5 * (arr + arr.T)
+
+
+def state_weight(spec: _WeightsBase, path: str = "controller") -> np.ndarray:
+    """Q (12 x 12) of a weights section."""
+    if spec.bryson is not None:
+        ms = spec.bryson.max_state
+        q = np.zeros(12)
+        for group, sl in GROUPS.items():
+            val = getattr(ms, group, None)
+            deg = getattr(ms, group + "_deg", None) if group in ("attitude", "body_rates") else None
+            if deg is not None:
+                val = tuple(math.radians(d) for d in deg)
+            if val is not None:
+                q[sl] = 1.0 / np.square(val)
+        return np.diag(q)
+    if isinstance(spec.Q, StateGroups):
+        q = np.zeros(12)
+        for group, sl in GROUPS.items():
+            q[sl] = getattr(spec.Q, group)
+        return np.diag(q)
+    return _square(f"{path}.Q", spec.Q, 12, psd=True, pd=False)  # type: ignore[arg-type]
+
+
+def input_weight(spec: _WeightsBase, m: int, path: str = "controller") -> np.ndarray:
+    """R (m x m) of a weights section; m = 4 (wrench) or the rotor count (thrusts)."""
+    if spec.bryson is not None:
+        mi = np.asarray(spec.bryson.max_input, dtype=float)
+        if mi.shape != (m,):
+            raise ConfigError(f"{path}.bryson.max_input", f"needs {m} numbers for input '{spec.input}'", len(mi))
+        return np.diag(1.0 / mi**2)
+    return _square(f"{path}.R", spec.R, m, psd=True, pd=True)  # type: ignore[arg-type]
+
+
+def cross_weight(spec: _WeightsBase, m: int, path: str = "controller") -> np.ndarray | None:
+    """N (12 x m) or None."""
+    if spec.N is None:
+        return None
+    N = np.asarray(spec.N, dtype=float)
+    if N.shape != (12, m):
+        raise ConfigError(f"{path}.N", f"must be a 12 x {m} matrix", list(N.shape))
+    return N
