@@ -279,6 +279,8 @@ class MPC(StateFeedback):
             max_iter=spec.max_iter,
             warm_starting=True,
             polishing=spec.polishing,
+            check_termination=spec.check_termination,
+            **({} if spec.time_limit_s is None else {"time_limit": spec.time_limit_s}),
         )
         self._solved = int(osqp.SolverStatus.OSQP_SOLVED)
         self.reset()

@@ -215,6 +215,9 @@ class MPCSpec(_WeightsBase):
     eps_abs: float = Field(default=1e-4, gt=0)
     eps_rel: float = Field(default=1e-4, gt=0)
     max_iter: int = Field(default=4000, ge=1)
+    # OSQP checks convergence every 25 iterations by default; near-converged warm starts need ~5.
+    check_termination: int = Field(default=5, ge=1)
+    time_limit_s: float | None = Field(default=None, gt=0, description="per-solve OSQP time limit [s]")
     polishing: bool = False
 
 
