@@ -1,0 +1,1 @@
+"""Stability analysis: closed-loop construction, modes, margins, nonlinear verification, the report."""

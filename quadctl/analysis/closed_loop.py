@@ -1,0 +1,182 @@
+"""The linearised closed loop: plant (+ motor lag) x controller (+ computation delay).
+
+Continuous controllers give ``dx/dt = A_cl x``; sampled ones (``rate_hz``) the
+sampled loop ``x[k+1] = A_cl x[k]`` with the plant (and motor lag) discretised by
+zero-order hold and a k-sample computation delay as a shift register.
+:func:`broken_loop` opens the loop at one plant input channel for the margins.
+
+State order: plant 12-state, rotor-thrust lag states (one per rotor, when the
+vehicle has a motor time constant), controller states (integrators), delay
+registers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import scipy.linalg
+
+from quadctl.controllers.base import LinearController
+from quadctl.linearize import LinearModel
+
+__all__ = ["ClosedLoop", "closed_loop", "broken_loop"]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class ClosedLoop:
+    """Pieces of the linear loop, and its closed-loop matrix.
+
+    Attributes
+    ----------
+    A : ndarray
+        Closed-loop matrix (continuous or sampled).
+    dt : float or None
+        Sample period [s] of a sampled loop.
+    state_names : tuple of str
+    Ap, Bp : ndarray
+        Plant (with motor lag) in the loop's domain; input = rotor thrust commands (n).
+    T : ndarray, shape (n, m)
+        Controller channel -> rotor thrusts (mixer inverse for the wrench).
+    ctrl : LinearController
+    delay : int
+        Computation delay [samples].
+    channel_names : tuple of str
+        Names of the controller's m input channels.
+    """
+
+    A: np.ndarray
+    dt: float | None
+    state_names: tuple[str, ...]
+    Ap: np.ndarray
+    Bp: np.ndarray
+    T: np.ndarray
+    ctrl: LinearController
+    delay: int
+    channel_names: tuple[str, ...]
+
+    @property
+    def n_plant(self) -> int:
+        return self.Ap.shape[0]
+
+    def eigen(self) -> tuple[np.ndarray, np.ndarray]:
+        """Eigenvalues (sorted by real part, then imaginary) and eigenvectors (columns)."""
+        ev, V = np.linalg.eig(self.A)
+        order = np.lexsort((ev.imag, ev.real))
+        return ev[order], V[:, order]
+
+    def command(self, X: np.ndarray) -> np.ndarray:
+        """Controller output deviation du (..., m) at closed-loop states X (..., N)."""
+        npl, q = self.n_plant, self.ctrl.n_states
+        return X[..., :12] @ self.ctrl.Dc.T + X[..., npl:npl + q] @ self.ctrl.Cc.T
+
+    def applied(self, X: np.ndarray) -> np.ndarray:
+        """Input deviation reaching the plant (..., m): the delayed command when there is a delay."""
+        if self.delay == 0:
+            return self.command(X)
+        m = self.T.shape[1]
+        return X[..., -m:]
+
+
+def _plant_with_lag(lin: LinearModel, tau: float) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+    A, B = lin.A, lin.B
+    n = B.shape[1]
+    names = tuple(lin.state_names)
+    if tau <= 0:
+        return A, B, names
+    # Linearised first-order motor: the applied thrust lags the command with time constant tau
+    # (F = kF w^2 with w' = (w_c - w) / tau gives dF' = (dF_c - dF) / tau about hover).
+    Ap = np.zeros((12 + n, 12 + n))
+    Ap[:12, :12] = A
+    Ap[:12, 12:] = B
+    Ap[12:, 12:] = -np.eye(n) / tau
+    Bp = np.zeros((12 + n, n))
+    Bp[12:] = np.eye(n) / tau
+    return Ap, Bp, names + tuple(f"F{i + 1}_lag" for i in range(n))
+
+
+def _zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    n, m = B.shape
+    blk = np.zeros((n + m, n + m))
+    blk[:n, :n] = A * dt
+    blk[:n, n:] = B * dt
+    E = scipy.linalg.expm(blk)
+    return E[:n, :n], E[:n, n:]
+
+
+def _assemble(Ap, Bp, T, ctrl, delay, cut: int | None):  # noqa: ANN001, ANN202
+    """Matrices (A, B, C) of the loop; with ``cut = i`` channel i is opened (input w, output its command)."""
+    npl, q, m = Ap.shape[0], ctrl.n_states, T.shape[1]
+    S = np.zeros((12, npl))
+    S[:, :12] = np.eye(12)
+    P = np.eye(m)
+    if cut is not None:
+        P[cut, cut] = 0.0
+    nd = delay * m
+    N = npl + q + nd
+    A = np.zeros((N, N))
+    B = np.zeros((N, 1))
+    C = np.zeros((1, N))
+    # Controller command du = Cc xi + Dc S xp, as a row block over the loop state.
+    cmd = np.zeros((m, N))
+    cmd[:, :npl] = ctrl.Dc @ S
+    cmd[:, npl:npl + q] = ctrl.Cc
+    if delay == 0:
+        arriving = cmd
+    else:
+        arriving = np.zeros((m, N))
+        arriving[:, N - m:] = np.eye(m)
+    A[:npl] = Bp @ T @ P @ arriving
+    A[:npl, :npl] += Ap
+    A[npl:npl + q, :npl] = ctrl.Bc @ S
+    A[npl:npl + q, npl:npl + q] = ctrl.Ac
+    for j in range(delay):
+        rows = slice(npl + q + j * m, npl + q + (j + 1) * m)
+        if j == 0:
+            A[rows] = cmd
+        else:
+            A[rows, npl + q + (j - 1) * m:npl + q + j * m] = np.eye(m)
+    if cut is not None:
+        B[:npl, 0] = Bp @ T[:, cut]
+        C[0] = arriving[cut]
+    return A, B, C
+
+
+def closed_loop(lin: LinearModel, ctrl: LinearController, *, motor_time_constant: float = 0.0,
+                delay_steps: int = 0) -> ClosedLoop:
+    """Closed-loop matrix of ``ctrl`` on the continuous thrust-input plant ``lin``.
+
+    Parameters
+    ----------
+    lin : LinearModel
+        Continuous hover linearisation with ``inputs="thrusts"``.
+    ctrl : LinearController
+        The controller's linearisation (sampled when ``ctrl.dt`` is set).
+    motor_time_constant : float
+        [s]; adds one first-order lag per rotor.
+    delay_steps : int
+        Computation delay in controller samples (sampled loops only).
+    """
+    if lin.inputs != "thrusts" or lin.dt is not None:
+        raise ValueError("closed_loop needs the continuous thrust-input linearisation")
+    if delay_steps and ctrl.dt is None:
+        raise ValueError("a computation delay needs a sampled controller")
+    n = lin.B.shape[1]
+    T = np.linalg.pinv(lin.mixer) if ctrl.input == "wrench" else np.eye(n)
+    Ap, Bp, names = _plant_with_lag(lin, motor_time_constant)
+    if ctrl.dt is not None:
+        Ap, Bp = _zoh(Ap, Bp, ctrl.dt)
+    A, _, _ = _assemble(Ap, Bp, T, ctrl, delay_steps, None)
+    channels = ("u1", "Mx", "My", "Mz") if ctrl.input == "wrench" else tuple(f"F{i + 1}" for i in range(n))
+    names = names + ctrl.state_names + tuple(f"delay{j + 1}_{c}" for j in range(delay_steps) for c in channels)
+    return ClosedLoop(A=A, dt=ctrl.dt, state_names=names, Ap=Ap, Bp=Bp, T=T, ctrl=ctrl, delay=delay_steps,
+                      channel_names=channels)
+
+
+def broken_loop(loop: ClosedLoop, channel: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """State-space (A, B, C) from an injection at plant input ``channel`` to the command arriving there.
+
+    With the other channels closed, the loop transfer is ``L = -C (sI - A)^-1 B`` (or in z),
+    in the negative-feedback convention of ``control.stability_margins``.
+    """
+    return _assemble(loop.Ap, loop.Bp, loop.T, loop.ctrl, loop.delay, channel)

@@ -1,0 +1,254 @@
+"""The stability report: one record with everything ``quadctl report`` prints.
+
+JSON contract (``StabilityReport.to_dict()``, documented in the README): top-level
+``stable``, ``verdict``, ``open_loop``, ``closed_loop``, ``margins``, ``steps``,
+``requirements``, ``controller``, ``study``, ``quadctl_version``. Eigenvalues are
+``[re, im]`` pairs; no NaN or infinity appears anywhere (``null`` plus a
+``<key>_reason`` sibling instead).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import numpy as np
+
+from quadctl.analysis.closed_loop import ClosedLoop, closed_loop
+from quadctl.analysis.margins import ChannelMargins, channel_margins
+from quadctl.analysis.modes import Mode, modes, verdict
+from quadctl.analysis.verification import StepResult, run_step
+
+__all__ = ["Requirement", "StabilityReport", "build_report", "json_safe"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Requirement:
+    """One pass/fail check: ``value`` against ``limit`` (``kind`` "min" or "max")."""
+
+    name: str
+    limit: float
+    value: float | None
+    passed: bool
+    reason: str = ""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class StabilityReport:
+    """Everything the report shows; :meth:`to_dict` is the JSON contract."""
+
+    verdict: str
+    stability_margin: float
+    open_loop_eigenvalues: np.ndarray
+    controllable: bool
+    controllability_rank: int
+    loop: ClosedLoop
+    eigenvalues: np.ndarray
+    modes: tuple[Mode, ...]
+    margins: tuple[ChannelMargins, ...]
+    steps: tuple[StepResult, ...]
+    requirements: tuple[Requirement, ...]
+    controller: dict[str, Any]
+    study: dict[str, Any]
+    version: str
+
+    @property
+    def stable(self) -> bool:
+        return self.verdict == "stable"
+
+    @property
+    def passed(self) -> bool:
+        """Stable and every requirement passed (exit code 0)."""
+        return self.stable and all(r.passed for r in self.requirements)
+
+    @property
+    def exit_code(self) -> int:
+        return 0 if self.passed else 1
+
+    @property
+    def domain(self) -> str:
+        return "continuous" if self.loop.dt is None else "discrete"
+
+    def slowest_mode(self) -> Mode | None:
+        finite = [m for m in self.modes if math.isfinite(m.time_constant) and m.time_constant > 0]
+        return max(finite, key=lambda m: m.time_constant) if finite else None
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready data (the documented contract)."""
+        dt = self.loop.dt
+        data: dict[str, Any] = {
+            "stable": self.stable,
+            "verdict": self.verdict,
+            "open_loop": {
+                "eigenvalues": _pairs(self.open_loop_eigenvalues),
+                "controllable": self.controllable,
+                "controllability_rank": self.controllability_rank,
+            },
+            "closed_loop": {
+                "domain": self.domain,
+                "rate_hz": None if dt is None else 1.0 / dt,
+                "eigenvalues": _pairs(self.eigenvalues),
+                "stability_margin": self.stability_margin,
+                "stability_margin_kind": "max Re(s)" if dt is None else "max |z|",
+                "states": list(self.loop.state_names),
+                "modes": [
+                    {"eigenvalue": [m.eigenvalue.real, m.eigenvalue.imag], "natural_frequency": m.natural_frequency,
+                     "damping": m.damping, "time_constant": m.time_constant, "axis": m.axis}
+                    for m in self.modes
+                ],
+            },
+            "margins": {
+                m.channel: {
+                    "gain_margin_db": m.gain_margin_db,
+                    "phase_margin_deg": m.phase_margin_deg,
+                    "delay_margin_s": m.delay_margin_s,
+                    "disk_margin": m.disk_margin,
+                    "gain_crossover_rad_s": m.gain_crossover_rad_s,
+                    "phase_crossover_rad_s": m.phase_crossover_rad_s,
+                    **{f"{k}_reason": v for k, v in m.reasons.items()},
+                }
+                for m in self.margins
+            },
+            "steps": [
+                {"axis": s.axis, "size": s.size, "status": s.status, "message": s.message, "nonlinear": s.nonlinear,
+                 "linear": s.linear}
+                for s in self.steps
+            ],
+            "requirements": [
+                {"name": r.name, "limit": r.limit, "value": r.value, "passed": r.passed,
+                 **({"reason": r.reason} if r.reason else {})}
+                for r in self.requirements
+            ],
+            "passed": self.passed,
+            "controller": self.controller,
+            "study": self.study,
+            "quadctl_version": self.version,
+        }
+        return json_safe(data)
+
+
+def _pairs(ev: np.ndarray) -> list[list[float]]:
+    return [[float(e.real), float(e.imag)] for e in ev]
+
+
+def json_safe(obj: Any, key: str = "") -> Any:
+    """Replace NaN/inf by None, adding a ``<key>_reason`` next to it; numpy scalars become floats."""
+    if isinstance(obj, dict):
+        out: dict[str, Any] = {}
+        for k, v in obj.items():
+            fv = json_safe(v, k)
+            out[k] = fv
+            if fv is None and isinstance(v, float | np.floating) and not math.isfinite(v) and f"{k}_reason" not in obj:
+                out[f"{k}_reason"] = {math.inf: "infinite", -math.inf: "minus infinity"}.get(float(v), "undefined")
+        return out
+    if isinstance(obj, list | tuple):
+        return [json_safe(v, key) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return json_safe(obj.tolist(), key)
+    if isinstance(obj, bool | np.bool_):
+        return bool(obj)
+    if isinstance(obj, int | np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        return float(obj) if math.isfinite(obj) else None
+    return obj
+
+
+def _requirements(study: Any, mds: tuple[Mode, ...], margins: tuple[ChannelMargins, ...],
+                  steps: tuple[StepResult, ...], verdict_: str) -> list[Requirement]:
+    req = study.spec.requirements
+    out: list[Requirement] = []
+
+    def worst_margin(attr: str) -> tuple[float | None, str]:
+        # A negative gain margin in dB is a gain-reduction margin; its size is the distance to instability.
+        vals = [abs(v) if attr == "gain_margin_db" and v is not None else v for v in (getattr(m, attr) for m in margins)]
+        finite = [v for v in vals if v is not None]
+        if not finite:
+            return math.inf, "infinite on every channel"
+        return min(finite), ""
+
+    def check_min(name: str, limit: float | None, value: float | None, reason: str = "") -> None:
+        if limit is None:
+            return
+        passed = value is not None and value >= limit
+        out.append(Requirement(name, limit, value, passed, reason))
+
+    def check_max(name: str, limit: float | None, value: float | None, reason: str = "") -> None:
+        if limit is None:
+            return
+        passed = value is not None and value <= limit
+        out.append(Requirement(name, limit, value, passed, reason))
+
+    damping = min((m.damping for m in mds), default=None)
+    check_min("min_damping", req.min_damping, damping, "" if verdict_ == "stable" else f"closed loop {verdict_}")
+    for name, attr in (("min_phase_margin_deg", "phase_margin_deg"), ("min_gain_margin_db", "gain_margin_db"),
+                       ("min_delay_margin_s", "delay_margin_s"), ("min_disk_margin", "disk_margin")):
+        limit = getattr(req, name)
+        if limit is not None:
+            value, why = worst_margin(attr)
+            check_min(name, limit, value, why)
+    runs = [s for s in steps if s.nonlinear]
+
+    def over_steps(key: str, absolute: bool = False) -> tuple[float | None, str]:
+        if not steps:
+            return None, "no steps configured"
+        vals = [s.nonlinear.get(key) for s in steps]
+        if any(v is None for v in vals) or len(runs) < len(steps):
+            return None, "a step did not reach or settle at its set-point"
+        return max(abs(v) if absolute else v for v in vals), ""
+
+    for name, key, absolute in (("max_settling_time_s", "settling_time", False), ("max_overshoot", "overshoot", False),
+                                ("max_steady_state_error", "steady_state_error", True),
+                                ("max_tilt_deg", "peak_tilt_deg", False),
+                                ("max_rotor_saturation", "saturation", False)):
+        limit = getattr(req, name)
+        if limit is not None:
+            value, why = over_steps(key, absolute)
+            check_max(name, limit, value, why)
+    if steps:
+        bad = [f"{s.axis} {s.status}" for s in steps if s.status != "ok"]
+        out.append(Requirement("nonlinear_runs_ok", 0.0, float(len(bad)), not bad, "; ".join(bad)))
+    return out
+
+
+def build_report(study: Any) -> StabilityReport:
+    """Analyse ``study`` (a :class:`~quadctl.config.Study`): linear loop, margins, steps, requirements."""
+    from quadctl import __version__
+
+    ctrl = study.build_controller()
+    lc = ctrl.linear_controller()
+    lin = study.linear_model
+    loop = closed_loop(lin, lc, motor_time_constant=study.vehicle.motor_time_constant,
+                       delay_steps=study.spec.simulation.delay_steps)
+    ev, V = loop.eigen()
+    verdict_, margin = verdict(ev, loop.dt)
+    mds = tuple(modes(ev, V, loop.state_names, loop.dt))
+    margins = tuple(channel_margins(loop, i) for i in range(len(loop.channel_names)))
+    steps = tuple(run_step(study, loop, s.axis, s.value) for s in study.spec.steps)
+    info: dict[str, Any] = {"type": study.spec.controller.type, "input": lc.input,
+                            "rate_hz": None if lc.dt is None else 1.0 / lc.dt,
+                            "gain": ctrl.linear_gain().tolist()}
+    if hasattr(ctrl, "bandwidth_ratio"):
+        info["bandwidth_ratio"] = ctrl.bandwidth_ratio
+        info["note"] = ("inner/outer bandwidth ratio = roll/pitch natural frequency over x/y natural frequency; "
+                        "the cascade analysis is valid when it is well above 1 (time-scale separation)")
+    if study.spec.controller.type == "mpc":
+        info["note"] = ("linear analysis of the unconstrained MPC gain; the constraints (rotor thrust, tilt, ...) "
+                        "are covered by the nonlinear simulation")
+    return StabilityReport(
+        verdict=verdict_,
+        stability_margin=margin,
+        open_loop_eigenvalues=lin.eigenvalues(),
+        controllable=lin.controllable,
+        controllability_rank=lin.controllability_rank,
+        loop=loop,
+        eigenvalues=ev,
+        modes=mds,
+        margins=margins,
+        steps=steps,
+        requirements=tuple(_requirements(study, mds, margins, steps, verdict_)),
+        controller=info,
+        study=study.resolved(),
+        version=__version__,
+    )
