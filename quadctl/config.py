@@ -120,7 +120,7 @@ class SimulationSpec(StrictModel):
     delay_steps: int = Field(default=0, ge=0, le=100, description="computation delay [controller samples]")
     noise: NoiseSpec | None = None
     mismatch: MismatchSpec | None = None
-    disturbances: list[DisturbanceSpec] = []
+    disturbances: list[DisturbanceSpec] = Field(default_factory=list)
     bounds: BoundsSpec = BoundsSpec()
     initial_offset: OffsetSpec = OffsetSpec()
 
@@ -171,7 +171,7 @@ class StudySpec(StrictModel):
     hover: HoverSpec = HoverSpec()
     controller: ControllerSpec
     simulation: SimulationSpec = SimulationSpec()
-    steps: list[StepSpec] = []
+    steps: list[StepSpec] = Field(default_factory=list)
     requirements: RequirementsSpec = RequirementsSpec()
 
 
@@ -245,28 +245,28 @@ class Study:
         return None if self.path is None else self.path.parent
 
     @cached_property
-    def vehicle(self):  # noqa: ANN201 - Vehicle
+    def vehicle(self):
         return load_vehicle(self.raw["vehicle"], base_dir=self.base_dir, path="vehicle")
 
     @cached_property
-    def plant(self):  # noqa: ANN201 - Quadrotor
+    def plant(self):
         from quadctl.plant import Quadrotor
 
         return Quadrotor(self.vehicle)
 
     @cached_property
-    def equilibrium(self):  # noqa: ANN201 - Equilibrium
+    def equilibrium(self):
         return self.plant.hover(self.spec.hover.position, self.spec.hover.yaw_rad)
 
     @cached_property
-    def linear_model(self):  # noqa: ANN201 - LinearModel
+    def linear_model(self):
         """Continuous hover linearisation with rotor-thrust inputs."""
         from quadctl.linearize import linearize
 
         return linearize(self.plant, self.equilibrium, inputs="thrusts")
 
     @property
-    def flown_plant(self):  # noqa: ANN201 - Quadrotor
+    def flown_plant(self):
         """The vehicle the simulator flies (the design model with the study's mismatch)."""
         from quadctl.plant import Quadrotor
         from quadctl.sim import Mismatch
@@ -287,8 +287,12 @@ class Study:
         from quadctl.sim import Bounds, Disturbance
 
         s = self.spec.simulation
-        dist = [Disturbance(d.kind, d.target, d.vector, d.frame, d.start, math.inf if d.end is None else d.end,
-                            d.freq_hz, d.phase) for d in s.disturbances]
+        dist = [
+            Disturbance(
+                d.kind, d.target, d.vector, d.frame, d.start, math.inf if d.end is None else d.end, d.freq_hz, d.phase
+            )
+            for d in s.disturbances
+        ]
         return {
             "physics_rate_hz": s.physics_rate_hz,
             "method": s.method,
@@ -305,18 +309,28 @@ class Study:
         from quadctl.sim import initial_state
 
         o = self.spec.simulation.initial_offset
-        return initial_state(self.equilibrium, position=o.position, attitude=np.radians(o.attitude_deg),
-                             velocity=o.velocity, rates=o.rates)
+        return initial_state(
+            self.equilibrium,
+            position=o.position,
+            attitude=np.radians(o.attitude_deg),
+            velocity=o.velocity,
+            rates=o.rates,
+        )
 
-    def simulate(self, controller: Any = None, x0: np.ndarray | None = None, duration: float | None = None):  # noqa: ANN201
+    def simulate(self, controller: Any = None, x0: np.ndarray | None = None, duration: float | None = None):
         """Fly the study's controller on the (mismatched) vehicle from the initial offset."""
         from quadctl.sim import simulate
 
         ctrl = self.build_controller() if controller is None else controller
-        return simulate(self.flown_plant, ctrl, self.initial_state() if x0 is None else x0,
-                        self.spec.simulation.duration if duration is None else duration, **self.sim_kwargs())
+        return simulate(
+            self.flown_plant,
+            ctrl,
+            self.initial_state() if x0 is None else x0,
+            self.spec.simulation.duration if duration is None else duration,
+            **self.sim_kwargs(),
+        )
 
-    def report(self):  # noqa: ANN201 - StabilityReport
+    def report(self):
         """The full stability report (analysis, margins, nonlinear verification, requirements)."""
         from quadctl.analysis.stability import build_report
 
@@ -331,8 +345,9 @@ class Study:
 
 def _check_top(data: Any, where: str) -> dict[str, Any]:
     if not isinstance(data, Mapping):
-        raise ConfigError(where, "a study must be a mapping with the keys vehicle, controller, ...",
-                          type(data).__name__)
+        raise ConfigError(
+            where, "a study must be a mapping with the keys vehicle, controller, ...", type(data).__name__
+        )
     return dict(data)
 
 
@@ -372,6 +387,9 @@ def load_study(source: str | Path | Mapping[str, Any] | None = None, *, override
     spec = validate(StudySpec, data)
     study = Study(spec, data, path)
     if spec.simulation.delay_steps and spec.controller.rate_hz is None:
-        raise ConfigError("simulation.delay_steps", "a computation delay needs a sampled controller "
-                          "(set controller.rate_hz)", spec.simulation.delay_steps)
+        raise ConfigError(
+            "simulation.delay_steps",
+            "a computation delay needs a sampled controller (set controller.rate_hz)",
+            spec.simulation.delay_steps,
+        )
     return study

@@ -115,8 +115,9 @@ def bode_plots(report: StabilityReport, folder: Path) -> list[Path]:
         a1.semilogx(w, 20 * np.log10(np.maximum(mag, 1e-300)), label="|L|")
         a1.axhline(0, color="k", lw=0.6)
         a1.set_ylabel("magnitude [dB]")
-        a1.set_title(f"Loop broken at {m.channel}: GM {m.gain_margin_db if m.gain_margin_db is None else round(m.gain_margin_db, 2)} dB, "
-                     f"PM {m.phase_margin_deg if m.phase_margin_deg is None else round(m.phase_margin_deg, 1)} deg")
+        gm = "∞" if m.gain_margin_db is None else f"{m.gain_margin_db:.2f}"
+        pm = "∞" if m.phase_margin_deg is None else f"{m.phase_margin_deg:.1f}"
+        a1.set_title(f"Loop broken at {m.channel}: GM {gm} dB, PM {pm} deg")
         a2.semilogx(w, ph, label="∠L")
         for k in range(-3, 2):
             a2.axhline(-180 + 360 * k, color="k", lw=0.5, ls=":")

@@ -403,10 +403,19 @@ BAD_SPECS = [
     (
         {
             "type": "pd_cascade",
-            "position": {"kp": [1, 1, 1], "kd": [1, -1, 1]},
+            "position": {"kp": [1, 0, 1], "kd": [1, 1, 1]},
             "attitude": {"kp": [1, 1, 1], "kd": [1, 1, 1]},
         },
-        "controller.position.kd[1]",
+        "controller.position.kp[1]",
+        "> 0",
+    ),
+    (
+        {
+            "type": "pd_cascade",
+            "position": {"kp": [1, 1, 1], "kd": [1, 1, 1], "ki": [0, -1, 0]},
+            "attitude": {"kp": [1, 1, 1], "kd": [1, 1, 1]},
+        },
+        "controller.position.ki[1]",
         ">= 0",
     ),
     (

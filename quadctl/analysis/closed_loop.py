@@ -68,7 +68,7 @@ class ClosedLoop:
     def command(self, X: np.ndarray) -> np.ndarray:
         """Controller output deviation du (..., m) at closed-loop states X (..., N)."""
         npl, q = self.n_plant, self.ctrl.n_states
-        return X[..., :12] @ self.ctrl.Dc.T + X[..., npl:npl + q] @ self.ctrl.Cc.T
+        return X[..., :12] @ self.ctrl.Dc.T + X[..., npl : npl + q] @ self.ctrl.Cc.T
 
     def applied(self, X: np.ndarray) -> np.ndarray:
         """Input deviation reaching the plant (..., m): the delayed command when there is a delay."""
@@ -104,7 +104,7 @@ def _zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarra
     return E[:n, :n], E[:n, n:]
 
 
-def _assemble(Ap, Bp, T, ctrl, delay, cut: int | None):  # noqa: ANN001, ANN202
+def _assemble(Ap, Bp, T, ctrl, delay, cut: int | None):
     """Matrices (A, B, C) of the loop; with ``cut = i`` channel i is opened (input w, output its command)."""
     npl, q, m = Ap.shape[0], ctrl.n_states, T.shape[1]
     S = np.zeros((12, npl))
@@ -120,30 +120,31 @@ def _assemble(Ap, Bp, T, ctrl, delay, cut: int | None):  # noqa: ANN001, ANN202
     # Controller command du = Cc xi + Dc S xp, as a row block over the loop state.
     cmd = np.zeros((m, N))
     cmd[:, :npl] = ctrl.Dc @ S
-    cmd[:, npl:npl + q] = ctrl.Cc
+    cmd[:, npl : npl + q] = ctrl.Cc
     if delay == 0:
         arriving = cmd
     else:
         arriving = np.zeros((m, N))
-        arriving[:, N - m:] = np.eye(m)
+        arriving[:, N - m :] = np.eye(m)
     A[:npl] = Bp @ T @ P @ arriving
     A[:npl, :npl] += Ap
-    A[npl:npl + q, :npl] = ctrl.Bc @ S
-    A[npl:npl + q, npl:npl + q] = ctrl.Ac
+    A[npl : npl + q, :npl] = ctrl.Bc @ S
+    A[npl : npl + q, npl : npl + q] = ctrl.Ac
     for j in range(delay):
         rows = slice(npl + q + j * m, npl + q + (j + 1) * m)
         if j == 0:
             A[rows] = cmd
         else:
-            A[rows, npl + q + (j - 1) * m:npl + q + j * m] = np.eye(m)
+            A[rows, npl + q + (j - 1) * m : npl + q + j * m] = np.eye(m)
     if cut is not None:
         B[:npl, 0] = Bp @ T[:, cut]
         C[0] = arriving[cut]
     return A, B, C
 
 
-def closed_loop(lin: LinearModel, ctrl: LinearController, *, motor_time_constant: float = 0.0,
-                delay_steps: int = 0) -> ClosedLoop:
+def closed_loop(
+    lin: LinearModel, ctrl: LinearController, *, motor_time_constant: float = 0.0, delay_steps: int = 0
+) -> ClosedLoop:
     """Closed-loop matrix of ``ctrl`` on the continuous thrust-input plant ``lin``.
 
     Parameters
@@ -169,8 +170,9 @@ def closed_loop(lin: LinearModel, ctrl: LinearController, *, motor_time_constant
     A, _, _ = _assemble(Ap, Bp, T, ctrl, delay_steps, None)
     channels = ("u1", "Mx", "My", "Mz") if ctrl.input == "wrench" else tuple(f"F{i + 1}" for i in range(n))
     names = names + ctrl.state_names + tuple(f"delay{j + 1}_{c}" for j in range(delay_steps) for c in channels)
-    return ClosedLoop(A=A, dt=ctrl.dt, state_names=names, Ap=Ap, Bp=Bp, T=T, ctrl=ctrl, delay=delay_steps,
-                      channel_names=channels)
+    return ClosedLoop(
+        A=A, dt=ctrl.dt, state_names=names, Ap=Ap, Bp=Bp, T=T, ctrl=ctrl, delay=delay_steps, channel_names=channels
+    )
 
 
 def broken_loop(loop: ClosedLoop, channel: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

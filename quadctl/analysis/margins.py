@@ -55,8 +55,9 @@ class ChannelMargins:
     reasons: dict[str, str]
 
 
-def frequency_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, dt: float | None,
-                       w: np.ndarray) -> np.ndarray:
+def frequency_response(
+    A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, dt: float | None, w: np.ndarray
+) -> np.ndarray:
     """SISO frequency response at ``w`` [rad/s] by batched linear solves, shape (len(w),)."""
     w = np.atleast_1d(np.asarray(w, dtype=float))
     s = 1j * w if dt is None else np.exp(1j * w * dt)
@@ -67,12 +68,13 @@ def frequency_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarra
     return x @ C[0] + D[0, 0]
 
 
-def ss_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, dt: float | None,
-               w: np.ndarray | None = None) -> Margins:
+def ss_margins(
+    A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, dt: float | None, w: np.ndarray | None = None
+) -> Margins:
     """Gain, phase and delay margins of the SISO loop ``L = C (sI - A)^-1 B + D``."""
     if w is None:
         hi = 1e4 if dt is None else 0.9999 * math.pi / dt
-        w = np.logspace(-4, math.log10(hi), 3000)
+        w = np.logspace(-4, math.log10(hi), 2000)
 
     def H(x: float) -> complex:
         return complex(frequency_response(A, B, C, D, dt, np.array([x]))[0])
@@ -104,7 +106,7 @@ def ss_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, dt: f
     return Margins(gm, pm, wpc, wgc, dm, PM, wc)
 
 
-def loop_transfer(loop: ClosedLoop, channel: int):  # noqa: ANN201 - control.StateSpace
+def loop_transfer(loop: ClosedLoop, channel: int):
     """Loop transfer ``L`` at plant input ``channel`` as a python-control system (negative feedback)."""
     import control
 
@@ -138,7 +140,7 @@ def channel_margins(loop: ClosedLoop, channel: int) -> ChannelMargins:
     dm: float | None
     try:
         L = control.ss(A, B, C, D, dt=0 if loop.dt is None else loop.dt)
-        dm_val, _, _ = control.disk_margins(L, np.logspace(-3, math.log10(hi), 500))
+        dm_val, _, _ = control.disk_margins(L, np.logspace(-3, math.log10(hi), 400))
         dm = float(dm_val) if np.isfinite(dm_val) else None
         if dm is None:
             reasons["disk_margin"] = "not finite"

@@ -13,9 +13,27 @@ import numpy as np
 
 __all__ = ["Mode", "modes", "verdict", "axis_of"]
 
-_AXIS = {"x": "x", "vx": "x", "y": "y", "vy": "y", "z": "z", "vz": "z", "phi": "roll", "p": "roll",
-         "theta": "pitch", "q": "pitch", "psi": "yaw", "r": "yaw", "int_x": "x", "int_y": "y", "int_z": "z",
-         "int_psi": "yaw", "int_p": "roll", "int_q": "pitch", "int_r": "yaw"}
+_AXIS = {
+    "x": "x",
+    "vx": "x",
+    "y": "y",
+    "vy": "y",
+    "z": "z",
+    "vz": "z",
+    "phi": "roll",
+    "p": "roll",
+    "theta": "pitch",
+    "q": "pitch",
+    "psi": "yaw",
+    "r": "yaw",
+    "int_x": "x",
+    "int_y": "y",
+    "int_z": "z",
+    "int_psi": "yaw",
+    "int_p": "roll",
+    "int_q": "pitch",
+    "int_r": "yaw",
+}
 
 
 _CONFIG = {"x", "y", "z", "phi", "theta", "psi", "int_x", "int_y", "int_z", "int_psi", "int_p", "int_q", "int_r"}

@@ -93,8 +93,13 @@ class StabilityReport:
                 "stability_margin_kind": "max Re(s)" if dt is None else "max |z|",
                 "states": list(self.loop.state_names),
                 "modes": [
-                    {"eigenvalue": [m.eigenvalue.real, m.eigenvalue.imag], "natural_frequency": m.natural_frequency,
-                     "damping": m.damping, "time_constant": m.time_constant, "axis": m.axis}
+                    {
+                        "eigenvalue": [m.eigenvalue.real, m.eigenvalue.imag],
+                        "natural_frequency": m.natural_frequency,
+                        "damping": m.damping,
+                        "time_constant": m.time_constant,
+                        "axis": m.axis,
+                    }
                     for m in self.modes
                 ],
             },
@@ -111,13 +116,24 @@ class StabilityReport:
                 for m in self.margins
             },
             "steps": [
-                {"axis": s.axis, "size": s.size, "status": s.status, "message": s.message, "nonlinear": s.nonlinear,
-                 "linear": s.linear}
+                {
+                    "axis": s.axis,
+                    "size": s.size,
+                    "status": s.status,
+                    "message": s.message,
+                    "nonlinear": s.nonlinear,
+                    "linear": s.linear,
+                }
                 for s in self.steps
             ],
             "requirements": [
-                {"name": r.name, "limit": r.limit, "value": r.value, "passed": r.passed,
-                 **({"reason": r.reason} if r.reason else {})}
+                {
+                    "name": r.name,
+                    "limit": r.limit,
+                    "value": r.value,
+                    "passed": r.passed,
+                    **({"reason": r.reason} if r.reason else {}),
+                }
                 for r in self.requirements
             ],
             "passed": self.passed,
@@ -155,14 +171,17 @@ def json_safe(obj: Any, key: str = "") -> Any:
     return obj
 
 
-def _requirements(study: Any, mds: tuple[Mode, ...], margins: tuple[ChannelMargins, ...],
-                  steps: tuple[StepResult, ...], verdict_: str) -> list[Requirement]:
+def _requirements(
+    study: Any, mds: tuple[Mode, ...], margins: tuple[ChannelMargins, ...], steps: tuple[StepResult, ...], verdict_: str
+) -> list[Requirement]:
     req = study.spec.requirements
     out: list[Requirement] = []
 
     def worst_margin(attr: str) -> tuple[float | None, str]:
         # A negative gain margin in dB is a gain-reduction margin; its size is the distance to instability.
-        vals = [abs(v) if attr == "gain_margin_db" and v is not None else v for v in (getattr(m, attr) for m in margins)]
+        vals = [
+            abs(v) if attr == "gain_margin_db" and v is not None else v for v in (getattr(m, attr) for m in margins)
+        ]
         finite = [v for v in vals if v is not None]
         if not finite:
             return math.inf, "infinite on every channel"
@@ -182,8 +201,12 @@ def _requirements(study: Any, mds: tuple[Mode, ...], margins: tuple[ChannelMargi
 
     damping = min((m.damping for m in mds), default=None)
     check_min("min_damping", req.min_damping, damping, "" if verdict_ == "stable" else f"closed loop {verdict_}")
-    for name, attr in (("min_phase_margin_deg", "phase_margin_deg"), ("min_gain_margin_db", "gain_margin_db"),
-                       ("min_delay_margin_s", "delay_margin_s"), ("min_disk_margin", "disk_margin")):
+    for name, attr in (
+        ("min_phase_margin_deg", "phase_margin_deg"),
+        ("min_gain_margin_db", "gain_margin_db"),
+        ("min_delay_margin_s", "delay_margin_s"),
+        ("min_disk_margin", "disk_margin"),
+    ):
         limit = getattr(req, name)
         if limit is not None:
             value, why = worst_margin(attr)
@@ -198,10 +221,13 @@ def _requirements(study: Any, mds: tuple[Mode, ...], margins: tuple[ChannelMargi
             return None, "a step did not reach or settle at its set-point"
         return max(abs(v) if absolute else v for v in vals), ""
 
-    for name, key, absolute in (("max_settling_time_s", "settling_time", False), ("max_overshoot", "overshoot", False),
-                                ("max_steady_state_error", "steady_state_error", True),
-                                ("max_tilt_deg", "peak_tilt_deg", False),
-                                ("max_rotor_saturation", "saturation", False)):
+    for name, key, absolute in (
+        ("max_settling_time_s", "settling_time", False),
+        ("max_overshoot", "overshoot", False),
+        ("max_steady_state_error", "steady_state_error", True),
+        ("max_tilt_deg", "peak_tilt_deg", False),
+        ("max_rotor_saturation", "saturation", False),
+    ):
         limit = getattr(req, name)
         if limit is not None:
             value, why = over_steps(key, absolute)
@@ -219,23 +245,31 @@ def build_report(study: Any) -> StabilityReport:
     ctrl = study.build_controller()
     lc = ctrl.linear_controller()
     lin = study.linear_model
-    loop = closed_loop(lin, lc, motor_time_constant=study.vehicle.motor_time_constant,
-                       delay_steps=study.spec.simulation.delay_steps)
+    loop = closed_loop(
+        lin, lc, motor_time_constant=study.vehicle.motor_time_constant, delay_steps=study.spec.simulation.delay_steps
+    )
     ev, V = loop.eigen()
     verdict_, margin = verdict(ev, loop.dt)
     mds = tuple(modes(ev, V, loop.state_names, loop.dt))
     margins = tuple(channel_margins(loop, i) for i in range(len(loop.channel_names)))
     steps = tuple(run_step(study, loop, s.axis, s.value) for s in study.spec.steps)
-    info: dict[str, Any] = {"type": study.spec.controller.type, "input": lc.input,
-                            "rate_hz": None if lc.dt is None else 1.0 / lc.dt,
-                            "gain": ctrl.linear_gain().tolist()}
+    info: dict[str, Any] = {
+        "type": study.spec.controller.type,
+        "input": lc.input,
+        "rate_hz": None if lc.dt is None else 1.0 / lc.dt,
+        "gain": ctrl.linear_gain().tolist(),
+    }
     if hasattr(ctrl, "bandwidth_ratio"):
         info["bandwidth_ratio"] = ctrl.bandwidth_ratio
-        info["note"] = ("inner/outer bandwidth ratio = roll/pitch natural frequency over x/y natural frequency; "
-                        "the cascade analysis is valid when it is well above 1 (time-scale separation)")
+        info["note"] = (
+            "inner/outer bandwidth ratio = roll/pitch natural frequency over x/y natural frequency; "
+            "the cascade analysis is valid when it is well above 1 (time-scale separation)"
+        )
     if study.spec.controller.type == "mpc":
-        info["note"] = ("linear analysis of the unconstrained MPC gain; the constraints (rotor thrust, tilt, ...) "
-                        "are covered by the nonlinear simulation")
+        info["note"] = (
+            "linear analysis of the unconstrained MPC gain; the constraints (rotor thrust, tilt, ...) "
+            "are covered by the nonlinear simulation"
+        )
     return StabilityReport(
         verdict=verdict_,
         stability_margin=margin,

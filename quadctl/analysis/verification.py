@@ -36,8 +36,9 @@ class StepResult:
     linear_thrust: np.ndarray
 
 
-def linear_step(loop: ClosedLoop, axis: str, size: float, duration: float,
-                dt_out: float) -> tuple[np.ndarray, np.ndarray]:
+def linear_step(
+    loop: ClosedLoop, axis: str, size: float, duration: float, dt_out: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Linear response to a set-point step: the loop started at ``-size`` on ``axis`` (error coordinates).
 
     Every quadctl law acts on ``x - x_ref``, so a set-point step is an initial error.
@@ -52,7 +53,7 @@ def linear_step(loop: ClosedLoop, axis: str, size: float, duration: float,
     X0 = np.zeros(loop.A.shape[0])
     X0[AXES[axis]] = -size
     step = dt_out if loop.dt is None else loop.dt
-    k = int(math.floor(duration / step + 1e-9)) + 1
+    k = math.floor(duration / step + 1e-9) + 1
     E = scipy.linalg.expm(loop.A * step) if loop.dt is None else loop.A
     X = np.empty((k, len(X0)))
     X[0] = X0
@@ -61,14 +62,14 @@ def linear_step(loop: ClosedLoop, axis: str, size: float, duration: float,
     return np.arange(k) * step, X
 
 
-def _metrics(t: np.ndarray, y: np.ndarray, size: float, tilt: np.ndarray, thrust: np.ndarray, fmin: np.ndarray,
-             fmax: np.ndarray) -> dict[str, Any]:
+def _metrics(
+    t: np.ndarray, y: np.ndarray, size: float, tilt: np.ndarray, thrust: np.ndarray, fmin: np.ndarray, fmax: np.ndarray
+) -> dict[str, Any]:
     m = step_metrics(t, y, size).to_dict()
     m.pop("step")
     tol = 1e-9 * fmax
     at = np.any((thrust >= fmax - tol) | (thrust <= fmin + tol), axis=1)
-    m.update(peak_tilt_deg=float(np.degrees(tilt.max())), peak_thrust=float(thrust.max()),
-             saturation=float(at.mean()))
+    m.update(peak_tilt_deg=float(np.degrees(tilt.max())), peak_thrust=float(thrust.max()), saturation=float(at.mean()))
     return m
 
 
@@ -87,13 +88,21 @@ def run_step(study: Any, loop: ClosedLoop, axis: str, size: float) -> StepResult
     idx = AXES[axis]
     v = study.vehicle
     y = sim.x[:, idx] - eq.x[idx]
-    nonlinear = _metrics(sim.t, y, size, sim.tilt, sim.thrust, sim.thrust_min, sim.thrust_max) if len(sim.t) > 1 \
-        else {}
-    lt, X = linear_step(loop, axis, size, study.spec.simulation.duration,
-                        1.0 / study.spec.simulation.physics_rate_hz)
+    nonlinear = _metrics(sim.t, y, size, sim.tilt, sim.thrust, sim.thrust_min, sim.thrust_max) if len(sim.t) > 1 else {}
+    lt, X = linear_step(loop, axis, size, study.spec.simulation.duration, 1.0 / study.spec.simulation.physics_rate_hz)
     ly = size + X[:, idx]
     lthrust = eq.thrusts + loop.applied(X) @ loop.T.T
     tilt_lin = np.hypot(X[:, 3], X[:, 4])  # small-angle tilt of the linear model
     linear = _metrics(lt, ly, size, tilt_lin, lthrust, v.thrust_min, v.thrust_max)
-    return StepResult(axis=axis, size=size, status=sim.status, message=sim.message, nonlinear=nonlinear,
-                      linear=linear, sim=sim, linear_t=lt, linear_y=ly, linear_thrust=lthrust)
+    return StepResult(
+        axis=axis,
+        size=size,
+        status=sim.status,
+        message=sim.message,
+        nonlinear=nonlinear,
+        linear=linear,
+        sim=sim,
+        linear_t=lt,
+        linear_y=ly,
+        linear_thrust=lthrust,
+    )

@@ -52,12 +52,6 @@ class PDCascade:
         self.rate_i = np.asarray(spec.attitude.rate_i, dtype=float)
         if not self.split and np.any(self.rate_i > 0):
             raise ConfigError(f"{path}.attitude.rate_i", "only used with mode: split")
-        if np.any(self.kp_pos[:2] <= 0) or self.kp_pos[2] <= 0 or np.any(self.kp_att <= 0):
-            raise ConfigError(
-                f"{path}.position.kp",
-                "proportional gains must be > 0 on every axis (position and "
-                "attitude): a zero gain leaves that axis uncontrolled",
-            )
         v = plant.vehicle
         self._m, self._g, self._I = v.mass, v.gravity, v.inertia
         self._Minv, self._fmin, self._fmax = v.mixer_inv, v.thrust_min, v.thrust_max

@@ -127,13 +127,18 @@ class LQISpec(_WeightsBase):
 
 
 class LoopGains(StrictModel):
-    """One PD(+I) loop per axis: ``kp`` [1/s^2], ``kd`` [1/s], ``ki`` [1/s^3], or ``wn`` [rad/s] and ``zeta``."""
+    """One PD(+I) loop per axis: ``kp`` [1/s^2], ``kd`` [1/s], ``ki`` [1/s^3], or ``wn`` [rad/s] and ``zeta``.
 
-    kp: NonNeg3 | None = None
-    kd: NonNeg3 | None = None
+    ``kp`` (and ``wn``) must be > 0: a zero proportional gain leaves the axis uncontrolled.
+    ``kd`` and ``zeta`` may be zero or negative, so that what-if studies of lost or
+    inverted damping can be analysed (the report then says marginal or unstable).
+    """
+
+    kp: Pos3 | None = None
+    kd: Vec3 | None = None
     ki: NonNeg3 = (0.0, 0.0, 0.0)
     wn: Pos3 | None = None
-    zeta: NonNeg3 | None = None
+    zeta: Vec3 | None = None
 
     @model_validator(mode="after")
     def _one_form(self) -> LoopGains:

@@ -1,0 +1,20 @@
+# Linear MPC on OSQP at 100 Hz with rotor-thrust and 15 deg tilt limits (soft).
+name: crazyflie-mpc
+vehicle: crazyflie
+hover: {position: [0, 0, 1]}
+controller:
+  type: mpc
+  rate_hz: 100
+  horizon: 20
+  Q: [10, 10, 10, 1, 1, 1, 1, 1, 1, 0.1, 0.1, 0.1]
+  R: [10, 1.0e4, 1.0e4, 1.0e4]
+  terminal: dare
+  max_tilt_deg: 15
+  soft: {weight: 1.0e4}
+simulation: {duration: 5.0}
+steps:
+  - {axis: x, size: 1.0}
+  - {axis: z, size: 0.5}
+requirements:
+  min_damping: 0.5
+  max_tilt_deg: 16

@@ -1,0 +1,21 @@
+# The seeds' near-hover PD cascade, continuous time, gains as natural frequency and damping.
+name: crazyflie-pd-cascade
+vehicle: crazyflie
+hover: {position: [0, 0, 1]}
+controller:
+  type: pd_cascade
+  position: {wn: [2.0, 2.0, 3.0], zeta: [0.9, 0.9, 0.9]}      # rad/s, -
+  attitude: {wn: [15.0, 15.0, 8.0], zeta: [0.8, 0.8, 0.8]}    # rad/s, -
+  max_tilt_deg: 30
+  tilt_compensation: true
+simulation: {duration: 5.0}
+steps:
+  - {axis: x, size: 0.5}
+  - {axis: y, size: -0.5}
+  - {axis: z, size: 0.5}
+  - {axis: yaw, size_deg: 45}
+requirements:
+  min_damping: 0.5
+  min_phase_margin_deg: 40
+  max_settling_time_s: 3.0
+  max_overshoot: 10

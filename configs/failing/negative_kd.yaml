@@ -1,0 +1,11 @@
+# Expected to FAIL (exit 1): a negative attitude derivative gain destabilises the cascade.
+name: negative-attitude-kd
+vehicle: crazyflie
+hover: {position: [0, 0, 2]}
+controller:
+  type: pd_cascade
+  position: {kp: [4, 4, 9], kd: [4, 4, 6]}
+  attitude: {kp: [200, 200, 60], kd: [-5, -5, 10]}
+simulation: {duration: 3.0, bounds: {position: 3.0, velocity: 10.0, rate: 60.0}}
+steps:
+  - {axis: x, size: 0.2}

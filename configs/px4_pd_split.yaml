@@ -1,0 +1,16 @@
+# PX4-style cascade on the 1 kg SIH quad: attitude P -> body-rate PI at 250 Hz, 50 ms motor lag.
+name: px4-cascade-split
+vehicle: px4-quadx
+hover: {position: [0, 0, 5]}
+controller:
+  type: pd_cascade
+  rate_hz: 250
+  position: {wn: [1.2, 1.2, 2.0], zeta: [0.9, 0.9, 0.9], ki: [0.0, 0.0, 0.3]}
+  attitude: {mode: split, kp: [4.0, 4.0, 2.0], rate_p: [14.0, 14.0, 8.0], rate_i: [2.0, 2.0, 0.5]}
+  max_tilt_deg: 35
+simulation: {duration: 10.0}
+steps:
+  - {axis: x, size: 2.0}
+  - {axis: z, size: 1.0}
+requirements:
+  min_damping: 0.3

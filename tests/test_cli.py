@@ -1,0 +1,215 @@
+"""The quadctl CLI: report formats and exit codes, simulate/step/compare/schema, malformed studies."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from quadctl.cli import app
+from quadctl.config import default_study_path
+
+ROOT = Path(__file__).resolve().parents[1]
+runner = CliRunner()
+DEFAULT = yaml.safe_load(default_study_path().read_text())
+
+
+def cli(*args: str) -> object:
+    return runner.invoke(app, list(args))
+
+
+def test_report_json_contract() -> None:
+    res = cli("report", "--format", "json")
+    assert res.exit_code == 0, res.output
+    d = json.loads(res.stdout)
+    assert set(d) >= {
+        "stable",
+        "verdict",
+        "open_loop",
+        "closed_loop",
+        "margins",
+        "steps",
+        "requirements",
+        "study",
+        "quadctl_version",
+    }
+    assert d["stable"] is True and d["verdict"] == "stable"
+    assert set(d["open_loop"]) >= {"eigenvalues", "controllable"}
+    assert set(d["closed_loop"]) >= {"domain", "rate_hz", "eigenvalues", "stability_margin", "modes"}
+    for ch in d["margins"].values():
+        assert set(ch) >= {"gain_margin_db", "phase_margin_deg", "delay_margin_s", "disk_margin"}
+    for s in d["steps"]:
+        assert set(s) >= {"axis", "size", "status", "nonlinear", "linear"}
+    for r in d["requirements"]:
+        assert set(r) >= {"name", "limit", "value", "passed"}
+    assert d["study"]["vehicle"]["name"] == "crazyflie"
+
+
+def test_report_text_and_markdown() -> None:
+    res = cli("report")
+    assert res.exit_code == 0
+    assert res.stdout.startswith("PASS: closed loop STABLE")
+    md = cli("report", "--format", "markdown")
+    assert md.exit_code == 0 and "### Requirements" in md.stdout and "| min_damping |" in md.stdout
+
+
+def test_report_failing_study_exit_1() -> None:
+    res = cli("report", str(ROOT / "configs" / "failing" / "negative_kd.yaml"), "--format", "json")
+    assert res.exit_code == 1
+    d = json.loads(res.stdout)
+    assert d["verdict"] == "unstable" and d["steps"][0]["status"] == "diverged"
+
+
+def test_set_override() -> None:
+    res = cli("report", "--format", "json", "--set", "requirements.min_phase_margin_deg=89", "--set", "steps=[]")
+    assert res.exit_code == 1
+    d = json.loads(res.stdout)
+    assert d["steps"] == [] and not next(r for r in d["requirements"] if r["name"] == "min_phase_margin_deg")["passed"]
+
+
+def test_plots(tmp_path: Path) -> None:
+    res = cli("report", "--plots", str(tmp_path / "figs"), "--format", "json", "--set", "steps=[{axis: x, size: 0.3}]")
+    assert res.exit_code == 0, res.output
+    names = {p.name for p in (tmp_path / "figs").iterdir()}
+    assert names == {"poles.png", "step_1_x.png", "bode_u1.png", "bode_Mx.png", "bode_My.png", "bode_Mz.png"}
+    assert all((tmp_path / "figs" / n).stat().st_size > 10_000 for n in names)
+
+
+def test_simulate_exports(tmp_path: Path) -> None:
+    study = tmp_path / "s.yaml"
+    data = {**DEFAULT, "simulation": {**DEFAULT["simulation"], "initial_offset": {"position": [0.3, 0, 0]}}}
+    study.write_text(yaml.safe_dump(data))
+    res = cli(
+        "simulate",
+        str(study),
+        "--csv",
+        str(tmp_path / "r.csv"),
+        "--npz",
+        str(tmp_path / "r.npz"),
+        "--plot",
+        str(tmp_path / "r.png"),
+    )
+    assert res.exit_code == 0, res.output
+    assert "status: ok" in res.stdout
+    z = np.load(tmp_path / "r.npz")
+    assert abs(z["x"][-1, 0]) < 0.01 and z["x"][0, 0] == pytest.approx(0.3)
+    assert (tmp_path / "r.png").stat().st_size > 10_000
+    assert np.loadtxt(tmp_path / "r.csv", delimiter=",").shape[0] == len(z["t"])
+
+
+def test_step_and_compare() -> None:
+    path = str(default_study_path())
+    res = cli("step", path, "--axis", "z", "--size", "0.2", "--format", "json")
+    assert res.exit_code == 0, res.output
+    s = json.loads(res.stdout)
+    assert s["axis"] == "z" and s["status"] == "ok" and s["nonlinear"]["rise_time"] > 0
+    res = cli("compare", path, str(ROOT / "configs" / "crazyflie_pd_cascade.yaml"), "--format", "json")
+    assert res.exit_code == 0, res.output
+    rows = json.loads(res.stdout)
+    assert [r["controller"] for r in rows] == ["lqr", "pd_cascade"]
+    assert all(r["verdict"] == "stable" and r["min_phase_margin_deg"] > 30 for r in rows)
+    txt = cli("compare", path, str(ROOT / "configs" / "failing" / "kd_zero.yaml"))
+    assert txt.exit_code == 1 and "unstable" in txt.stdout
+
+
+def test_schema() -> None:
+    res = cli("schema")
+    assert res.exit_code == 0
+    schema = json.loads(res.stdout)
+    assert schema["title"] == "quadctl study"
+    assert {"vehicle", "controller", "simulation", "steps", "requirements"} <= set(schema["properties"])
+    assert "LQRSpec" in schema["$defs"] and "MPCSpec" in schema["$defs"]
+
+
+def _write(tmp_path: Path, name: str, text: str) -> str:
+    p = tmp_path / name
+    p.write_text(text)
+    return str(p)
+
+
+def _with(**changes: object) -> str:
+    data = json.loads(json.dumps(DEFAULT))
+    for key, value in changes.items():
+        node = data
+        parts = key.split("__")
+        for part in parts[:-1]:
+            node = node[part]
+        if value is KeyError:
+            del node[parts[-1]]
+        else:
+            node[parts[-1]] = value
+    return yaml.safe_dump(data)
+
+
+MALFORMED = [
+    ("empty", "", "file is empty"),
+    ("list", "- vehicle: crazyflie\n", "must be a mapping"),
+    ("python_tag", "vehicle: !!python/object/apply:os.system ['echo pwned']\n", "invalid YAML"),
+    ("broken_yaml", "vehicle: [crazyflie\n", "invalid YAML"),
+    ("no_vehicle", _with(vehicle=KeyError), "vehicle: required"),
+    ("no_controller", _with(controller=KeyError), "controller: required"),
+    ("unknown_top", _with(requirments={"min_damping": 0.5}), "did you mean 'requirements'"),
+    ("unknown_controller_key", _with(controller__gains=1), "controller.gains: unknown key"),
+    ("bad_type", _with(controller__type="pid"), "controller.type"),
+    ("negative_weight", _with(controller__bryson__max_input=[0.1, -1, 1, 1]), "controller.bryson.max_input[1]"),
+    ("nan_weight", _with(controller__bryson__max_input=[0.1, float("nan"), 1, 1]), "controller.bryson.max_input[1]"),
+    ("wrong_type_rate", _with(controller__rate_hz="fast"), "controller.rate_hz"),
+    ("negative_rate", _with(controller__rate_hz=-500), "controller.rate_hz"),
+    ("bad_vehicle_preset", _with(vehicle="crazyfly"), "did you mean 'crazyflie'"),
+    ("missing_vehicle_file", _with(vehicle="no/such/vehicle.yaml"), "file not found"),
+    ("inline_vehicle_bad", _with(vehicle={"name": "x", "mass": -1}), "vehicle.mass"),
+    ("bad_hover", _with(hover={"position": [0, 0]}), "hover.position"),
+    ("bad_step_axis", _with(steps=[{"axis": "w", "size": 1}]), "steps[0].axis"),
+    ("zero_step", _with(steps=[{"axis": "x", "size": 0}]), "steps[0]"),
+    ("negative_duration", _with(simulation={"duration": -1}), "simulation.duration"),
+    ("bad_requirement", _with(requirements={"min_damping": 2}), "requirements.min_damping"),
+    ("unknown_requirement", _with(requirements={"max_settling": 2}), "requirements.max_settling"),
+    (
+        "bad_disturbance",
+        _with(simulation={"disturbances": [{"kind": "gust", "vector": [1, 0, 0]}]}),
+        "simulation.disturbances[0].kind",
+    ),
+    ("delay_without_rate", _with(controller__rate_hz=KeyError), "simulation.delay_steps"),
+    ("rate_not_divisor", _with(controller__rate_hz=300), "controller.rate_hz"),
+    ("mismatch_negative", _with(simulation={"mismatch": {"mass_scale": 0}}), "simulation.mismatch.mass_scale"),
+]
+
+
+@pytest.mark.parametrize(("name", "text", "words"), MALFORMED, ids=[m[0] for m in MALFORMED])
+def test_malformed_study_exit_2_one_line(tmp_path: Path, name: str, text: str, words: str) -> None:
+    res = runner.invoke(app, ["report", _write(tmp_path, f"{name}.yaml", text)])
+    assert res.exit_code == 2, (res.output, res.exception)
+    err = res.stderr.strip()
+    assert err.count("\n") == 0, err
+    assert words in err, err
+    assert "Traceback" not in res.output
+
+
+def test_bad_set_and_usage_exit_2() -> None:
+    for args in (
+        ["report", "--set", "controller.rate_hz"],
+        ["report", "--set", "controller.rate_hz=abc"],
+        ["report", "--format", "pdf"],
+        ["report", "a.yaml", "b.yaml"],
+        ["step", str(default_study_path()), "--axis", "w", "--size", "1"],
+    ):
+        res = runner.invoke(app, args)
+        assert res.exit_code == 2, (args, res.output)
+        assert "Traceback" not in res.output
+
+
+def test_real_subprocess_one_line_and_debug(tmp_path: Path) -> None:
+    bad = _write(tmp_path, "bad.yaml", _with(controller__bryson__max_input=[0.1, -1, 1, 1]))
+    proc = subprocess.run([sys.executable, "-m", "quadctl.cli", "report", bad], capture_output=True, text=True)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert proc.stderr.startswith("error: controller.bryson.max_input[1]") and proc.stderr.count("\n") == 1
+    dbg = subprocess.run(
+        [sys.executable, "-m", "quadctl.cli", "--debug", "report", bad], capture_output=True, text=True
+    )
+    assert dbg.returncode != 0 and "Traceback" in dbg.stderr
