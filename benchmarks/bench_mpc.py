@@ -33,15 +33,19 @@ R4 = [10, 1e4, 1e4, 1e4]
 N, RATE, TILT = 20, 100.0, 10.0
 
 
+def _problem(mpc):
+    """The MPC's model, weights, thrust map and deviation bounds (shared by the peers)."""
+    eq = mpc.equilibrium
+    lo, hi = mpc._fmin - eq.thrusts, mpc._fmax - eq.thrusts
+    return mpc.model.A, mpc.model.B, mpc.Q, mpc.R, mpc.P, mpc._to_thrusts, lo, hi
+
+
 def sparse_osqp(mpc, states: np.ndarray) -> np.ndarray:
     """Per-step times of OSQP on the sparse (non-condensed) formulation of the same MPC."""
     import osqp
 
-    Ad, Bd, Q, R, P = mpc.model.A, mpc.model.B, mpc.Q, mpc.R, mpc.P
+    Ad, Bd, Q, R, P, Minv, lo, hi = _problem(mpc)
     n, m = Bd.shape
-    Minv = mpc._to_thrusts
-    eq = mpc.equilibrium
-    lo, hi = mpc._fmin - eq.thrusts, mpc._fmax - eq.thrusts
     tilt = math.radians(TILT)
     Hx = sp.block_diag([sp.kron(sp.eye(N - 1), Q), P])
     H = 2 * sp.block_diag([Hx, sp.kron(sp.eye(N), R)], format="csc")
@@ -97,11 +101,8 @@ def cvxpy_times(mpc, states: np.ndarray) -> np.ndarray | None:
         import cvxpy as cp
     except ImportError:
         return None
-    Ad, Bd, Q, R, P = mpc.model.A, mpc.model.B, mpc.Q, mpc.R, mpc.P
+    Ad, Bd, Q, R, P, Minv, lo, hi = _problem(mpc)
     n, m = Bd.shape
-    eq = mpc.equilibrium
-    Minv = mpc._to_thrusts
-    lo, hi = mpc._fmin - eq.thrusts, mpc._fmax - eq.thrusts
     x0 = cp.Parameter(n)
     X = cp.Variable((N + 1, n))
     U = cp.Variable((N, m))
@@ -129,9 +130,7 @@ def control_optimal_times(mpc, states: np.ndarray) -> np.ndarray:
     sys = control.ss(mpc.model.A, mpc.model.B, np.eye(12), 0, dt=mpc.model.dt)
     cost = opt.quadratic_cost(sys, mpc.Q, mpc.R)
     term = opt.quadratic_cost(sys, mpc.P, None)
-    eq = mpc.equilibrium
-    Minv = mpc._to_thrusts
-    lo, hi = mpc._fmin - eq.thrusts, mpc._fmax - eq.thrusts
+    *_, Minv, lo, hi = _problem(mpc)
     tilt = math.radians(TILT)
     sel = np.zeros((2, 16))
     sel[0, 3] = sel[1, 4] = 1

@@ -21,7 +21,7 @@ import numpy as np
 import yaml
 from pydantic import Field, model_validator
 
-from quadctl.controllers.spec import ControllerSpec
+from quadctl.controllers.spec import ControllerSpec, StateGroups
 from quadctl.errors import ConfigError
 from quadctl.validation import StrictModel, load_yaml, validate
 from quadctl.vehicle import VehicleSpec, load_vehicle
@@ -50,20 +50,10 @@ class HoverSpec(StrictModel):
         return math.radians(self.yaw_deg) if self.yaw_deg is not None else (self.yaw or 0.0)
 
 
-class NoiseStd(StrictModel):
-    """Sensor-noise standard deviation per state group [m, rad, m/s, rad/s]."""
-
-    position: NonNeg3 = (0.0, 0.0, 0.0)
-    attitude: NonNeg3 = (0.0, 0.0, 0.0)
-    velocity: NonNeg3 = (0.0, 0.0, 0.0)
-    body_rates: NonNeg3 = (0.0, 0.0, 0.0)
-
-    def vector(self) -> np.ndarray:
-        return np.concatenate([self.position, self.attitude, self.velocity, self.body_rates])
-
-
 class NoiseSpec(StrictModel):
-    std: NoiseStd
+    """White sensor noise on the state the controller sees; ``std`` per group [m, rad, m/s, rad/s]."""
+
+    std: StateGroups
     seed: int = Field(default=0, ge=0)
 
 

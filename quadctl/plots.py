@@ -22,6 +22,21 @@ def _plt() -> Any:
     return plt
 
 
+def _save(fig: Any, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    _plt().close(fig)
+    return path
+
+
+def _thrusts(ax: Any, t: np.ndarray, thrust: np.ndarray, fmin: np.ndarray, fmax: np.ndarray) -> None:
+    for i in range(thrust.shape[1]):
+        ax.plot(t, thrust[:, i], label=f"F{i + 1}")
+    ax.axhline(fmax[0], color="r", ls="--", lw=0.8, label="limits")
+    ax.axhline(fmin[0], color="r", ls="--", lw=0.8)
+    ax.set_ylabel("rotor thrust [N]")
+
+
 def pole_map(report: StabilityReport, path: Path) -> Path:
     """s- or z-plane pole map with constant-damping lines."""
     plt = _plt()
@@ -57,10 +72,7 @@ def pole_map(report: StabilityReport, path: Path) -> Path:
     ax.plot(ev.real, ev.imag, "x", color="C3", ms=8, label="closed loop")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def step_plots(report: StabilityReport, folder: Path) -> list[Path]:
@@ -78,20 +90,12 @@ def step_plots(report: StabilityReport, folder: Path) -> list[Path]:
         a1.set_title(f"Step {s.axis} = {s.size:.3g} {unit}")
         a1.legend()
         a1.grid(True, alpha=0.3)
-        for i in range(s.sim.thrust.shape[1]):
-            a2.plot(s.sim.t, s.sim.thrust[:, i], label=f"F{i + 1}")
-        a2.axhline(s.sim.thrust_max[0], color="r", ls="--", lw=0.8, label="limits")
-        a2.axhline(s.sim.thrust_min[0], color="r", ls="--", lw=0.8)
+        _thrusts(a2, s.sim.t, s.sim.thrust, s.sim.thrust_min, s.sim.thrust_max)
         a2.set_xlabel("t [s]")
-        a2.set_ylabel("rotor thrust [N]")
         a2.set_title("Applied rotor thrusts (nonlinear run)")
         a2.legend(ncol=5, fontsize=8)
         a2.grid(True, alpha=0.3)
-        fig.tight_layout()
-        p = folder / f"step_{k + 1}_{s.axis}.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        paths.append(p)
+        paths.append(_save(fig, folder / f"step_{k + 1}_{s.axis}.png"))
     return paths
 
 
@@ -133,11 +137,7 @@ def bode_plots(report: StabilityReport, folder: Path) -> list[Path]:
         a2.legend(fontsize=8)
         a1.grid(True, which="both", alpha=0.3)
         a2.grid(True, which="both", alpha=0.3)
-        fig.tight_layout()
-        p = folder / f"bode_{m.channel}.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        paths.append(p)
+        paths.append(_save(fig, folder / f"bode_{m.channel}.png"))
     return paths
 
 
@@ -159,17 +159,9 @@ def plot_simulation(result: Any, path: str | Path) -> Path:
     for i, n in enumerate(("roll φ", "pitch θ", "yaw ψ")):
         axes[1].plot(result.t, np.degrees(result.x[:, 3 + i]), label=n)
     axes[1].set_ylabel("attitude [deg]")
-    for i in range(result.thrust.shape[1]):
-        axes[2].plot(result.t, result.thrust[:, i], label=f"F{i + 1}")
-    axes[2].axhline(result.thrust_max[0], color="r", ls="--", lw=0.8, label="limits")
-    axes[2].axhline(result.thrust_min[0], color="r", ls="--", lw=0.8)
-    axes[2].set_ylabel("rotor thrust [N]")
+    _thrusts(axes[2], result.t, result.thrust, result.thrust_min, result.thrust_max)
     axes[2].set_xlabel("t [s]")
     for a in axes:
         a.legend(fontsize=8, ncol=5)
         a.grid(True, alpha=0.3)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, Path(path))

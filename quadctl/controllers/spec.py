@@ -42,12 +42,16 @@ GROUPS = {"position": slice(0, 3), "attitude": slice(3, 6), "velocity": slice(6,
 
 
 class StateGroups(StrictModel):
-    """Per-group weights on the 12-state, each three numbers >= 0."""
+    """Per-group values on the 12-state (weights, noise levels), each three numbers >= 0."""
 
     position: NonNeg3 = (0.0, 0.0, 0.0)
     attitude: NonNeg3 = (0.0, 0.0, 0.0)
     velocity: NonNeg3 = (0.0, 0.0, 0.0)
     body_rates: NonNeg3 = (0.0, 0.0, 0.0)
+
+    def vector(self) -> np.ndarray:
+        """The 12 values in state order, shape (12,)."""
+        return np.concatenate([self.position, self.attitude, self.velocity, self.body_rates])
 
 
 class BrysonMaxState(StrictModel):
@@ -265,10 +269,7 @@ def state_weight(spec: _WeightsBase, path: str = "controller") -> np.ndarray:
                 q[sl] = 1.0 / np.square(val)
         return np.diag(q)
     if isinstance(spec.Q, StateGroups):
-        q = np.zeros(12)
-        for group, sl in GROUPS.items():
-            q[sl] = getattr(spec.Q, group)
-        return np.diag(q)
+        return np.diag(spec.Q.vector())
     return _square(f"{path}.Q", spec.Q, 12, psd=True, pd=False)  # type: ignore[arg-type]
 
 
