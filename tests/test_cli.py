@@ -213,3 +213,16 @@ def test_real_subprocess_one_line_and_debug(tmp_path: Path) -> None:
         [sys.executable, "-m", "quadctl.cli", "--debug", "report", bad], capture_output=True, text=True
     )
     assert dbg.returncode != 0 and "Traceback" in dbg.stderr
+
+
+def test_default_report_runs_from_any_folder(tmp_path: Path) -> None:
+    # The bundled default study is package data: no checkout-relative paths.
+    proc = subprocess.run(
+        [sys.executable, "-m", "quadctl.cli", "report", "--format", "json"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["verdict"] == "stable"

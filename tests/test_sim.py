@@ -304,3 +304,16 @@ def test_bad_simulation_settings(cf: quadctl.Quadrotor, kwargs: dict, path: str)
 def test_controller_rate_must_divide_physics_rate(cf: quadctl.Quadrotor) -> None:
     with pytest.raises(quadctl.ConfigError, match="whole multiple"):
         simulate(cf, HoverFeedforward(cf, rate_hz=300.0), cf.hover(), 0.1)
+
+
+def test_bounds_are_per_run_and_adaptive_runs_check_them(cf: quadctl.Quadrotor) -> None:
+    eq = cf.hover((0, 0, 1))
+    far = cf.hover((50, -40, 30))
+    X0 = np.stack([eq.x, far.x])
+    b = simulate_batch(cf, HoverFeedforward(cf), X0, 0.5, bounds=Bounds(position=1.0))
+    assert b.status == ("ok", "ok")  # each run measured from its own start, not from the batch's
+    res = simulate(
+        cf, ConstantThrusts(np.zeros(4), rate_hz=100.0), eq, 2.0, method="dop853", bounds=Bounds(ground_z=0.0)
+    )
+    assert res.status == "crashed"
+    assert res.t[-1] == pytest.approx(np.sqrt(2 / cf.vehicle.gravity), abs=2e-3)

@@ -194,19 +194,15 @@ def _run(
     Q0 = S[:, 3:7].copy()
     if ground is not None and np.any(S[:, 2] < ground):
         raise ConfigError("x0", f"starts below the ground plane z = {ground} m")
-    centre = X0[0, 0:3]
-    if N > 1 and not np.allclose(X0[:, 0:3], centre, atol=bounds.position / 10):
-        centre = X0[:, 0:3].mean(axis=0)
-    limits = np.array(
-        [
-            bounds.position,
-            bounds.velocity,
-            bounds.rate,
-            -np.inf if ground is None else ground,
-            0.0 if ground is None else 1.0,
-            *centre,
-        ]
-    )
+    # One row per run: the position bound is measured from that run's own start.
+    head = [
+        bounds.position,
+        bounds.velocity,
+        bounds.rate,
+        -np.inf if ground is None else ground,
+        0.0 if ground is None else 1.0,
+    ]
+    limits = np.column_stack([np.tile(head, (N, 1)), X0[:, 0:3]])
     fmin = np.stack([p.vehicle.thrust_min for p in plants])
     fmax = np.stack([p.vehicle.thrust_max for p in plants])
     kF = P[:, 2:3]
@@ -335,8 +331,17 @@ def _advance_adaptive(S, W, cmd, t0, dt, sub, P, D, limits, status, event_t, X, 
             rec["w"][0, r] = w
             rec["f"][0, r] = kF * w**2
             rec["cmd"][0, r] = cmd[0]
-        if not np.all(np.isfinite(s)):
+        lim = limits[0]
+        if (
+            not np.all(np.isfinite(s))
+            or np.linalg.norm(s[0:3] - lim[5:8]) > lim[0]
+            or np.linalg.norm(s[7:10]) > lim[1]
+            or np.linalg.norm(s[10:13]) > lim[2]
+        ):
             status[0], event_t[0] = kernel.STATUS_DIVERGED, t_eval[k]
+            break
+        if lim[4] != 0.0 and s[2] < lim[3]:
+            status[0], event_t[0] = kernel.STATUS_CRASHED, t_eval[k]
             break
     S[0] = s
     W[0] = w

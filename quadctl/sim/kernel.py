@@ -204,7 +204,7 @@ def advance(
     S : (N, 13) state, updated in place.          W : (N, n) rotor speeds [rad/s], in place.
     cmd : (N, n) commanded thrusts [N] (clipped to the rotor limits here).
     P : (N, PARAM_LEN) parameters.                 D : (d, 10) disturbance table.
-    limits : [pos_bound, vel_bound, rate_bound, ground_z, ground_on, cx, cy, cz].
+    limits : (N, 8) per run: [pos_bound, vel_bound, rate_bound, ground_z, ground_on, x0, y0, z0].
     status : (N,) int, 0 ok / 1 diverged / 2 crashed; runs already ended are skipped.
     event_t : (N,) time of the status change [s].   X : (N, 12) latest Euler state, written.
     rec_* : recordings (N, K, .) written at global steps k0+k+1 that are multiples of ``stride``.
@@ -223,6 +223,7 @@ def advance(
         if status[j] != 0:
             continue
         p = P[j]
+        lim = limits[j]
         kF, wmin, wmax, tau = p[2], p[3], p[4], p[5]
         for i in range(n):
             c = cmd[j, i]
@@ -261,14 +262,14 @@ def advance(
             for q in range(13):
                 if not math.isfinite(s[q]):
                     finite = False
-            dpos = math.sqrt((s[0] - limits[5]) ** 2 + (s[1] - limits[6]) ** 2 + (s[2] - limits[7]) ** 2)
+            dpos = math.sqrt((s[0] - lim[5]) ** 2 + (s[1] - lim[6]) ** 2 + (s[2] - lim[7]) ** 2)
             vel = math.sqrt(s[7] ** 2 + s[8] ** 2 + s[9] ** 2)
             rate = math.sqrt(s[10] ** 2 + s[11] ** 2 + s[12] ** 2)
             tnext = t0 + (k + 1) * dt
-            if not finite or dpos > limits[0] or vel > limits[1] or rate > limits[2]:
+            if not finite or dpos > lim[0] or vel > lim[1] or rate > lim[2]:
                 status[j] = STATUS_DIVERGED
                 event_t[j] = tnext
-            elif limits[4] != 0.0 and s[2] < limits[3]:
+            elif lim[4] != 0.0 and s[2] < lim[3]:
                 status[j] = STATUS_CRASHED
                 event_t[j] = tnext
             g = k0 + k + 1
