@@ -33,7 +33,25 @@ __all__ = [
     "__version__",
 ]
 
-_LAZY: dict[str, str] = {}
+# Loaded on first use: the simulator pulls in numba, the analysis python-control.
+_LAZY: dict[str, str] = {
+    "simulate": "quadctl.sim",
+    "simulate_batch": "quadctl.sim",
+    "initial_state": "quadctl.sim",
+    "Disturbance": "quadctl.sim",
+    "Mismatch": "quadctl.sim",
+    "Bounds": "quadctl.sim",
+    "SimResult": "quadctl.sim",
+    "BatchResult": "quadctl.sim",
+    "build_controller": "quadctl.controllers",
+    "load_study": "quadctl.config",
+    "Study": "quadctl.config",
+    "StabilityReport": "quadctl.analysis.stability",
+}
+
+
+def __dir__() -> list[str]:
+    return sorted([*__all__, *_LAZY])
 
 
 def __getattr__(name: str) -> Any:

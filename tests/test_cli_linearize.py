@@ -102,3 +102,26 @@ def test_readme_main_job_runs() -> None:
         [sys.executable, "-m", "quadctl.cli", *argv[1:]], capture_output=True, text=True, cwd=ROOT, timeout=300
     )
     assert proc.returncode == 0, proc.stderr
+
+
+def test_top_level_api_is_exported() -> None:
+    import quadctl
+
+    for name in (
+        "simulate",
+        "simulate_batch",
+        "load_study",
+        "build_controller",
+        "Quadrotor",
+        "linearize",
+        "load_vehicle",
+        "SimResult",
+        "StabilityReport",
+        "initial_state",
+        "Disturbance",
+        "Mismatch",
+    ):
+        assert getattr(quadctl, name) is not None
+    study = quadctl.load_study()
+    res = quadctl.simulate(study.plant, study.build_controller(), study.equilibrium, 0.1)
+    assert res.ok
