@@ -317,3 +317,12 @@ def test_bounds_are_per_run_and_adaptive_runs_check_them(cf: quadctl.Quadrotor) 
     )
     assert res.status == "crashed"
     assert res.t[-1] == pytest.approx(np.sqrt(2 / cf.vehicle.gravity), abs=2e-3)
+
+
+def test_noise_needs_an_explicit_seed(cf: quadctl.Quadrotor) -> None:
+    with pytest.raises(quadctl.ConfigError, match="explicit seed") as info:
+        simulate(cf, HoverFeedforward(cf), cf.hover(), 0.1, noise_std=0.01)
+    assert info.value.path == "simulation.seed"
+    with pytest.raises(quadctl.ConfigError) as info:
+        simulate(cf, HoverFeedforward(cf), cf.hover(), 0.1, output_rate_hz=300.0)
+    assert info.value.path == "simulation.output_rate_hz"

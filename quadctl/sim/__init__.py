@@ -110,18 +110,18 @@ def initial_state(
     return x
 
 
-def _substeps(physics_rate_hz: float, rate_hz: float | None) -> int:
+def _substeps(physics_rate_hz: float, rate_hz: float | None, what: str = "controller.rate_hz") -> int:
     if not (math.isfinite(physics_rate_hz) and physics_rate_hz > 0):
         raise ConfigError("simulation.physics_rate_hz", "must be > 0", physics_rate_hz)
     if rate_hz is None:
         return 1
     if not (math.isfinite(rate_hz) and 0 < rate_hz <= physics_rate_hz):
-        raise ConfigError("controller.rate_hz", f"must be in (0, physics_rate_hz = {physics_rate_hz:g}]", rate_hz)
+        raise ConfigError(what, f"must be in (0, physics_rate_hz = {physics_rate_hz:g}]", rate_hz)
     ratio = physics_rate_hz / rate_hz
     if abs(ratio - round(ratio)) > 1e-9 * ratio:
         raise ConfigError(
-            "controller.rate_hz",
-            f"physics_rate_hz = {physics_rate_hz:g} must be a whole multiple of the controller rate",
+            what,
+            f"physics_rate_hz = {physics_rate_hz:g} must be a whole multiple of this rate",
             rate_hz,
         )
     return round(ratio)
@@ -180,11 +180,13 @@ def _run(
     dt = 1.0 / physics_rate_hz
     n_ctrl = math.ceil(duration * physics_rate_hz / sub - 1e-9)
     total = n_ctrl * sub
-    stride = 1 if output_rate_hz is None else _substeps(physics_rate_hz, output_rate_hz)
+    stride = 1 if output_rate_hz is None else _substeps(physics_rate_hz, output_rate_hz, "simulation.output_rate_hz")
     K = total // stride + 1
     std = np.zeros(12) if noise_std is None else np.broadcast_to(np.asarray(noise_std, dtype=float), (12,))
     if np.any(std < 0) or not np.all(np.isfinite(std)):
         raise ConfigError("simulation.noise_std", "must be finite and >= 0", list(std))
+    if std.any() and seed is None:
+        raise ConfigError("simulation.seed", "sensor noise needs an explicit seed (an int or a numpy Generator)")
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
 
     P = np.stack([kernel.pack_params(p.vehicle) for p in plants])
