@@ -115,16 +115,21 @@ def bode_plots(report: StabilityReport, folder: Path) -> list[Path]:
         resp = control.frequency_response(L, w)
         mag = np.abs(resp.complex).ravel()
         ph = np.degrees(np.unwrap(np.angle(resp.complex).ravel()))
+        # Shift by whole turns so the phase at the gain crossover reads in (-360, 0]: PM = 180 + phase there.
+        ref = np.interp(m.gain_crossover_rad_s, w, ph) if m.gain_crossover_rad_s else ph[0]
+        ph = ph - 360.0 * math.ceil(ref / 360.0)
         fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
         a1.semilogx(w, 20 * np.log10(np.maximum(mag, 1e-300)), label="|L|")
         a1.axhline(0, color="k", lw=0.6)
         a1.set_ylabel("magnitude [dB]")
-        gm = "∞" if m.gain_margin_db is None else f"{m.gain_margin_db:.2f}"
+        gm = "∞ dB" if m.gain_margin_db is None else f"{m.gain_margin_db:.2f} dB"
+        if m.gain_margin_db is not None and m.gain_margin_db < 0:
+            gm += " (gain reduction)"
         pm = "∞" if m.phase_margin_deg is None else f"{m.phase_margin_deg:.1f}"
-        a1.set_title(f"Loop broken at {m.channel}: GM {gm} dB, PM {pm} deg")
+        a1.set_title(f"Loop broken at {m.channel}: GM {gm}, PM {pm} deg")
         a2.semilogx(w, ph, label="∠L")
-        for k in range(-3, 2):
-            a2.axhline(-180 + 360 * k, color="k", lw=0.5, ls=":")
+        for k in range(math.floor((ph.min() + 180) / 360), math.ceil((ph.max() + 180) / 360) + 1):
+            a2.axhline(-180 + 360 * k, color="k", lw=0.6, ls=":")
         if m.gain_crossover_rad_s:
             a1.axvline(m.gain_crossover_rad_s, color="C2", ls="--", lw=0.8, label="gain crossover")
             a2.axvline(m.gain_crossover_rad_s, color="C2", ls="--", lw=0.8, label="PM at gain crossover")
