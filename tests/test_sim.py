@@ -326,3 +326,34 @@ def test_noise_needs_an_explicit_seed(cf: quadctl.Quadrotor) -> None:
     with pytest.raises(quadctl.ConfigError) as info:
         simulate(cf, HoverFeedforward(cf), cf.hover(), 0.1, output_rate_hz=300.0)
     assert info.value.path == "simulation.output_rate_hz"
+
+
+@pytest.mark.parametrize("kind", ["lqi", "pd_cascade"])
+def test_batch_equals_sequential_with_integrators(cf: quadctl.Quadrotor, kind: str, rng: np.random.Generator) -> None:
+    from quadctl.controllers import build_controller
+
+    eq = cf.hover((0, 0, 1))
+    spec = {
+        "lqi": {
+            "type": "lqi",
+            "rate_hz": 500,
+            "Q": [10, 10, 10, 1, 1, 1, 1, 1, 1, 0.1, 0.1, 0.1],
+            "R": [10, 1e4, 1e4, 1e4],
+            "Qi": [5, 5, 20, 1],
+        },
+        "pd_cascade": {
+            "type": "pd_cascade",
+            "rate_hz": 500,
+            "position": {"wn": [2, 2, 3], "zeta": [0.9, 0.9, 0.9], "ki": [0.2, 0.2, 0.5]},
+            "attitude": {"mode": "split", "kp": [6, 6, 3], "rate_p": [40, 40, 20], "rate_i": [5, 5, 1]},
+        },
+    }[kind]
+    ctrl = build_controller(spec, cf, eq)
+    X0 = np.stack(
+        [initial_state(eq, position=rng.normal(scale=0.4, size=3), attitude=(0.1, -0.1, 0.3)) for _ in range(4)]
+    )
+    vehicles = [cf.vehicle.perturbed(mass_scale=s) for s in (1.0, 1.1, 1.2, 0.95)]
+    batch = simulate_batch(cf, ctrl, X0, 2.0, vehicles=vehicles)
+    for i in range(4):
+        seq = simulate(quadctl.Quadrotor(vehicles[i]), ctrl, X0[i], 2.0)
+        np.testing.assert_allclose(batch.x[i], seq.x, rtol=0, atol=1e-12)
