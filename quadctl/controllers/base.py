@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
-from typing import Any, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -156,9 +156,6 @@ class StateFeedback:
 
     def reset(self) -> None:
         return None
-
-    def info(self) -> dict[str, Any]:
-        return {}
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

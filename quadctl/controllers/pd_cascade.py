@@ -169,6 +169,3 @@ class PDCascade:
     def linear_gain(self) -> np.ndarray:
         """The cascade's static gain at hover, K (4 x 12) with ``du = -K dx`` (integrators excluded)."""
         return -self.linear_controller().Dc
-
-    def info(self) -> dict[str, Any]:
-        return {}

@@ -242,7 +242,7 @@ def _run(
             # The rotors never see a non-finite command: that run ends here with its own status.
             bad = ~np.isfinite(cmd).all(axis=1) & (status == 0)
             event_t[bad] = t
-            status[bad] = 3
+            status[bad] = kernel.STATUS_CONTROLLER
             cmd = np.where(np.isfinite(cmd), cmd, 0.0)
         if W is None:
             # Motors start in steady state at the first command (a vehicle already flying), so a
@@ -350,6 +350,18 @@ def _advance_adaptive(S, W, cmd, t0, dt, sub, P, D, limits, status, event_t, X, 
     X[0] = quat_state_to_state(s)
 
 
+def _valid_samples(status: np.ndarray, event_t: np.ndarray, step_t: float, K: int) -> np.ndarray:
+    """Recorded samples that are real, per run: up to the end event (divergence or crash is recorded at
+    the step it happened; a controller error stops the run before the sample that asked for it)."""
+    n = np.full(len(status), K)
+    for i in np.nonzero(status)[0]:
+        if status[i] == kernel.STATUS_CONTROLLER:
+            n[i] = math.floor(event_t[i] / step_t + 1e-9) + 1
+        else:
+            n[i] = math.ceil(event_t[i] / step_t - 1e-9) + 1
+    return np.clip(n, 1, K)
+
+
 def _messages(status: np.ndarray, event_t: np.ndarray, bounds: Bounds, duration: float) -> list[str]:
     out = []
     for st, te in zip(status, event_t, strict=True):
@@ -447,15 +459,10 @@ def simulate(
         batched=False,
     )
     rec, status, event_t = out["rec"], out["status"], out["event_t"]
-    t = np.arange(out["K"]) * out["stride"] * out["dt"]
-    k = out["K"]
-    if status[0] != 0:
-        k = min(math.ceil(event_t[0] / (out["stride"] * out["dt"]) - 1e-9) + 1, out["K"])
-        if status[0] == 3:
-            k = max(math.floor(event_t[0] / (out["stride"] * out["dt"]) + 1e-9) + 1, 1)
-        t = t[:k].copy()
-        if status[0] != 3:
-            t[-1] = event_t[0]
+    k = int(_valid_samples(status, event_t, out["stride"] * out["dt"], out["K"])[0])
+    t = np.arange(k) * out["stride"] * out["dt"]
+    if status[0] not in (kernel.STATUS_OK, kernel.STATUS_CONTROLLER):
+        t[-1] = event_t[0]  # the last sample is the state at the moment the run ended
     thrust = rec["f"][0, :k]
     msg = _messages(status, event_t, bounds, duration)[0]
     n_info = len(info) if status[0] == 0 else int(np.searchsorted(info_t, event_t[0], side="right"))
@@ -545,10 +552,8 @@ def simulate_batch(
     )
     rec, status, event_t = out["rec"], out["status"], out["event_t"]
     K, step_t = out["K"], out["stride"] * out["dt"]
-    n_valid = np.full(len(X0), K)
+    n_valid = _valid_samples(status, event_t, step_t, K)
     for i in np.nonzero(status)[0]:
-        k = math.ceil(event_t[i] / step_t - 1e-9) + 1 if status[i] != 3 else int(event_t[i] / step_t + 1e-9) + 1
-        n_valid[i] = min(k, K)
         # Hold the last real sample so the arrays never carry zeros or NaN past the end of a run.
         for key in rec:
             rec[key][i, n_valid[i] :] = rec[key][i, n_valid[i] - 1]

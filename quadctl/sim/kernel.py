@@ -33,9 +33,10 @@ __all__ = [
     "STATUS_OK",
     "STATUS_DIVERGED",
     "STATUS_CRASHED",
+    "STATUS_CONTROLLER",
 ]
 
-STATUS_OK, STATUS_DIVERGED, STATUS_CRASHED = 0, 1, 2
+STATUS_OK, STATUS_DIVERGED, STATUS_CRASHED, STATUS_CONTROLLER = 0, 1, 2, 3
 _EDGE = 1e-9  # s
 # Parameter vector: m, g, kF, w_min, w_max, tau, I (9), I^-1 (9), then the 4 x n mixer row-major.
 _HEAD = 24
