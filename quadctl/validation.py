@@ -8,7 +8,6 @@ one :class:`~quadctl.errors.ConfigError` naming the field path.
 from __future__ import annotations
 
 import difflib
-import math
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -18,7 +17,7 @@ from pydantic_core import PydanticCustomError
 
 from quadctl.errors import ConfigError, format_path
 
-__all__ = ["StrictModel", "validate", "load_yaml", "finite"]
+__all__ = ["StrictModel", "validate", "load_yaml"]
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -45,39 +44,6 @@ class StrictModel(BaseModel):
                         {"key": key, "hint": hint, "allowed": ", ".join(sorted(allowed))},
                     )
         return data
-
-
-def finite(value: float, name: str = "value") -> float:
-    """Raise ``ValueError`` unless *value* is a finite float (used inside validators)."""
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite")
-    return value
-
-
-_BOUND_WORDS = {
-    "greater_than": ("gt", ">"),
-    "greater_than_equal": ("ge", ">="),
-    "less_than": ("lt", "<"),
-    "less_than_equal": ("le", "<="),
-}
-
-
-def _message(err: Any) -> str:
-    kind, ctx = err["type"], err.get("ctx") or {}
-    if kind in _BOUND_WORDS:
-        key, word = _BOUND_WORDS[kind]
-        return f"must be {word} {ctx[key]}"
-    if kind == "finite_number":
-        return "must be a finite number"
-    if kind in ("float_parsing", "float_type", "int_parsing", "int_type"):
-        return "must be a number"
-    if kind == "missing":
-        return "required field is missing"
-    msg = str(err["msg"])
-    for lead in ("Value error, ", "Assertion failed, "):
-        if msg.startswith(lead):
-            msg = msg[len(lead) :]
-    return msg
 
 
 def _model_names() -> set[str]:
