@@ -46,6 +46,32 @@ class StrictModel(BaseModel):
         return data
 
 
+_BOUND_WORDS = {
+    "greater_than": ("gt", ">"),
+    "greater_than_equal": ("ge", ">="),
+    "less_than": ("lt", "<"),
+    "less_than_equal": ("le", "<="),
+}
+
+
+def _message(err: Any) -> str:
+    kind, ctx = err["type"], err.get("ctx") or {}
+    if kind in _BOUND_WORDS:
+        key, word = _BOUND_WORDS[kind]
+        return f"must be {word} {ctx[key]}"
+    if kind == "finite_number":
+        return "must be a finite number"
+    if kind in ("float_parsing", "float_type", "int_parsing", "int_type"):
+        return "must be a number"
+    if kind == "missing":
+        return "required field is missing"
+    msg = str(err["msg"])
+    for lead in ("Value error, ", "Assertion failed, "):
+        if msg.startswith(lead):
+            msg = msg[len(lead) :]
+    return msg
+
+
 def _model_names() -> set[str]:
     """Class names of every StrictModel (pydantic puts the union member's name into error locations)."""
     names, todo = set(), [StrictModel]
