@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["StepMetrics", "step_metrics"]
+__all__ = ["StepMetrics", "at_rotor_limit", "step_metrics"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,3 +94,21 @@ def step_metrics(
         steady_state_error=float(reference - y[-1]),
         step=step,
     )
+
+
+def at_rotor_limit(thrust: np.ndarray, fmin: np.ndarray, fmax: np.ndarray) -> np.ndarray:
+    """Per sample: is any rotor at (within 1e-9 of) or beyond its thrust limits?
+
+    Parameters
+    ----------
+    thrust : ndarray, shape (k, n)
+        [N].
+    fmin, fmax : ndarray, shape (n,)
+        [N].
+
+    Returns
+    -------
+    ndarray of bool, shape (k,)
+    """
+    tol = 1e-9 * fmax
+    return np.any((thrust >= fmax - tol) | (thrust <= fmin + tol), axis=1)

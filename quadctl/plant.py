@@ -45,7 +45,6 @@ __all__ = [
 ]
 
 STATE_NAMES: tuple[str, ...] = ("x", "y", "z", "phi", "theta", "psi", "vx", "vy", "vz", "p", "q", "r")
-QUAT_STATE_NAMES: tuple[str, ...] = ("x", "y", "z", "qw", "qx", "qy", "qz", "vx", "vy", "vz", "p", "q", "r")
 WRENCH_NAMES: tuple[str, ...] = ("u1", "Mx", "My", "Mz")
 PLANAR_STATE_NAMES: tuple[str, ...] = ("y", "z", "phi", "vy", "vz", "phi_dot")
 PLANAR_INPUT_NAMES: tuple[str, ...] = ("u1", "u2")

@@ -186,3 +186,19 @@ def test_motor_lag_and_delay_enter_the_sampled_loop() -> None:
     for m0, m2 in zip(rep.margins, delayed.margins, strict=True):
         assert m0.gain_crossover_rad_s == pytest.approx(m2.gain_crossover_rad_s, rel=1e-9)
         assert m0.delay_margin_s - m2.delay_margin_s == pytest.approx(2 / 100, rel=1e-6)
+
+
+def test_yaw_step_across_pi_is_measured_continuously() -> None:
+    # Hover at 170 deg, step +30 deg: the Euler output wraps at +-180 deg, the metrics must not.
+    rep = load_study(
+        {
+            "vehicle": "crazyflie",
+            "hover": {"position": [0, 0, 1], "yaw_deg": 170},
+            "controller": {"type": "lqr", "Q": Q12, "R": R4, "rate_hz": 500},
+            "steps": [{"axis": "yaw", "size_deg": 30}],
+        }
+    ).report()
+    s = rep.steps[0]
+    assert s.status == "ok"
+    assert s.nonlinear["settling_time"] == pytest.approx(s.linear["settling_time"], rel=0.05)
+    assert abs(s.nonlinear["steady_state_error"]) < 1e-3

@@ -10,7 +10,7 @@ import numpy as np
 import scipy.linalg
 
 from quadctl.analysis.closed_loop import ClosedLoop
-from quadctl.metrics import step_metrics
+from quadctl.metrics import at_rotor_limit, step_metrics
 from quadctl.sim.result import AXES, SimResult
 
 __all__ = ["StepResult", "linear_step", "run_step"]
@@ -67,9 +67,8 @@ def _metrics(
 ) -> dict[str, Any]:
     m = step_metrics(t, y, size).to_dict()
     m.pop("step")
-    tol = 1e-9 * fmax
-    at = np.any((thrust >= fmax - tol) | (thrust <= fmin + tol), axis=1)
-    m.update(peak_tilt_deg=float(np.degrees(tilt.max())), peak_thrust=float(thrust.max()), saturation=float(at.mean()))
+    saturation = float(at_rotor_limit(thrust, fmin, fmax).mean())
+    m.update(peak_tilt_deg=float(np.degrees(tilt.max())), peak_thrust=float(thrust.max()), saturation=saturation)
     return m
 
 
@@ -87,7 +86,7 @@ def run_step(study: Any, loop: ClosedLoop, axis: str, size: float) -> StepResult
     sim = study.simulate(controller=ctrl, x0=eq.x.copy())
     idx = AXES[axis]
     v = study.vehicle
-    y = sim.x[:, idx] - eq.x[idx]
+    y = sim.signal(idx) - eq.x[idx]
     nonlinear = _metrics(sim.t, y, size, sim.tilt, sim.thrust, sim.thrust_min, sim.thrust_max) if len(sim.t) > 1 else {}
     lt, X = linear_step(loop, axis, size, study.spec.simulation.duration, 1.0 / study.spec.simulation.physics_rate_hz)
     ly = size + X[:, idx]

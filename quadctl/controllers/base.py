@@ -209,7 +209,7 @@ class Integrator:
 
     Discrete controllers (``rate_hz`` set) add ``dt * e`` after each sample;
     continuous ones (run at the physics rate) integrate the previous sample's
-    error over the elapsed time. ``hold`` masks runs (or the whole vector)
+    error over the elapsed time. ``active`` (in :meth:`after`) masks out runs
     whose integration is frozen this sample (anti-windup). Handles a batch
     axis: the state takes the shape of the first error it sees.
     """

@@ -122,18 +122,12 @@ class LQI(StateFeedback):
         C = np.zeros((4, 12))
         C[np.arange(4), INTEGRATED] = 1.0
         self.C = C
-        dt = self.model.dt
         A = np.zeros((16, 16))
         A[:12, :12] = self.model.A
         B = np.zeros((16, m))
         B[:12] = self.model.B
-        if dt is None:
-            A[12:, :12] = C
-        else:
-            A[12:, :12] = dt * C
-            A[12:, 12:] = np.eye(4)
-        K = design_lqr(A, B, self.Q, self.R, self.N, dt)
-        self.K_full = K
+        A[12:, 12:], A[12:, :12] = self._integrator_matrices()
+        K = design_lqr(A, B, self.Q, self.R, self.N, self.model.dt)
         super().__init__(plant, K[:, :12], equilibrium, input=spec.input, rate_hz=spec.rate_hz)
         self.Ki = K[:, 12:]
         self._Ki_T = (self._to_thrusts @ self.Ki).T.copy()
@@ -162,15 +156,22 @@ class LQI(StateFeedback):
         self._int.after(t, ei, ~clipped)
         return sat
 
-    def linear_controller(self) -> LinearController:
+    def _integrator_matrices(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(Ac, Bc)`` of the error integrators: ``xi' = C dx`` or ``xi[k+1] = xi[k] + dt C dx[k]``."""
         dt = self.model.dt
-        Ac = np.zeros((4, 4)) if dt is None else np.eye(4)
-        Bc = self.C if dt is None else dt * self.C
-        return LinearController(Ac, Bc, -self.Ki, -self.K, dt, self.input, ("int_x", "int_y", "int_z", "int_psi"))
+        if dt is None:
+            return np.zeros((4, 4)), self.C
+        return np.eye(4), dt * self.C
+
+    def linear_controller(self) -> LinearController:
+        Ac, Bc = self._integrator_matrices()
+        return LinearController(
+            Ac, Bc, -self.Ki, -self.K, self.model.dt, self.input, ("int_x", "int_y", "int_z", "int_psi")
+        )
 
     def linear_gain(self) -> np.ndarray:
         """``[Kx, Ki]`` (m x 16) over ``[dx, xi]``."""
-        return self.K_full.copy()
+        return self.linear_controller().gain
 
     def info(self) -> dict[str, Any]:
         return {"integrator_held": self._held}

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from quadctl.metrics import StepMetrics, step_metrics
+from quadctl.metrics import StepMetrics, at_rotor_limit, step_metrics
 from quadctl.plant import STATE_NAMES
 
 __all__ = ["SimResult", "BatchResult", "STATUSES", "AXES"]
@@ -86,16 +86,20 @@ class SimResult:
     def saturation_fraction(self) -> float:
         """Fraction of samples where at least one rotor is at a thrust limit or was asked beyond it."""
         tol = 1e-9 * self.thrust_max
-        at_limit = (self.thrust >= self.thrust_max - tol) | (self.thrust <= self.thrust_min + tol)
-        beyond = (self.thrust_cmd > self.thrust_max + tol) | (self.thrust_cmd < self.thrust_min - tol)
-        return float(np.any(at_limit | beyond, axis=1).mean())
+        beyond = np.any((self.thrust_cmd > self.thrust_max + tol) | (self.thrust_cmd < self.thrust_min - tol), axis=1)
+        return float((at_rotor_limit(self.thrust, self.thrust_min, self.thrust_max) | beyond).mean())
 
     def step_metrics(self, axis: str, reference: float) -> StepMetrics:
         """Step metrics of ``axis`` (x, y, z, yaw, roll, pitch or a state name) toward ``reference``."""
         idx = AXES.get(axis, STATE_NAMES.index(axis) if axis in STATE_NAMES else None)
         if idx is None:
             raise ValueError(f"unknown axis {axis!r}; use one of {', '.join(AXES)}")
-        return step_metrics(self.t, self.x[:, idx], reference)
+        return step_metrics(self.t, self.signal(idx), reference)
+
+    def signal(self, idx: int) -> np.ndarray:
+        """State ``idx`` over time; the yaw is unwrapped so a step across +-pi stays continuous."""
+        y = self.x[:, idx]
+        return np.unwrap(y) if idx == 5 else y
 
     def to_npz(self, path: str | Path) -> None:
         """Write every array (and status, message) to a NumPy ``.npz`` file."""
