@@ -123,7 +123,7 @@ SetOpt = Annotated[list[str] | None, typer.Option("--set", help="Override a fiel
 
 
 def _study(path: str | None, sets: list[str] | None) -> Any:
-    from quadctl.config import load_study
+    from quadctl.study import load_study
 
     return load_study(path, overrides=sets or ())
 

@@ -47,6 +47,8 @@ class ConfigError(QuadctlError, ValueError):
 
     def __init__(self, path: str, message: str, value: object = ...) -> None:
         self.path = path
+        #: Location of the field inside the record that raised it (set by the validation layer).
+        self.loc: tuple[str | int, ...] | None = None
         self.message = message
         self.value = value
         text = f"{path}: {message}"
@@ -58,9 +60,38 @@ class ConfigError(QuadctlError, ValueError):
 class DesignError(QuadctlError):
     """A controller design cannot work (not stabilisable, Riccati failed, MPC infeasible).
 
+    Parameters
+    ----------
+    stage : str
+        Which step of the design failed, e.g. ``"riccati"``, ``"closed_loop"``,
+        ``"mpc_terminal_cost"``, ``"mpc_feasibility"``.
+    reason : str
+        What went wrong and how to fix it.
+
     The underlying cause is chained with ``raise ... from exc``.
     """
 
+    def __init__(self, stage: str, reason: str) -> None:
+        self.stage = stage
+        self.reason = reason
+        super().__init__(reason)
+
 
 class SingularityError(QuadctlError, ValueError):
-    """A Z-X-Y Euler-angle map was evaluated at (or too near) cos(phi) = 0."""
+    """A Z-X-Y Euler-angle map was evaluated at (or too near) cos(phi) = 0.
+
+    Parameters
+    ----------
+    phi : float
+        The roll angle closest to the singularity [rad].
+    tolerance : float
+        The ``|cos phi|`` threshold that was crossed.
+    """
+
+    def __init__(self, phi: float, tolerance: float) -> None:
+        self.phi = phi
+        self.tolerance = tolerance
+        super().__init__(
+            f"Z-X-Y Euler rates are undefined at roll phi = +-90 deg (phi = {phi:.6g} rad, |cos phi| < "
+            f"{tolerance:g}); use the quaternion form of the dynamics"
+        )

@@ -7,18 +7,17 @@ independent check by central differences on the nonlinear dynamics.
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
-import scipy.linalg
 
 from quadctl.errors import ConfigError
-from quadctl.plant import Equilibrium, PlanarQuadrotor, Quadrotor
+from quadctl.plant import Equilibrium, InputKind, PlanarQuadrotor, Quadrotor, input_kind
 
 if TYPE_CHECKING:
     import control
 
-__all__ = ["LinearModel", "Subsystem", "linearize", "numeric_jacobian", "controllability_rank"]
+__all__ = ["LinearModel", "Subsystem", "linearize", "numeric_jacobian", "controllability_rank", "zoh"]
 
 
 def numeric_jacobian(f: Any, x: np.ndarray, u: np.ndarray, *, rel_step: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
@@ -48,6 +47,18 @@ def numeric_jacobian(f: Any, x: np.ndarray, u: np.ndarray, *, rel_step: float = 
     A = columns(x, lambda z: f(z, u))
     B = columns(u, lambda z: f(x, z))
     return A, B
+
+
+def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold discretisation ``(Ad, Bd)`` of ``(A, B)`` over ``dt`` [s] (exact matrix exponential)."""
+    import scipy.linalg  # scipy.linalg costs ~0.2 s to import; most callers never discretise
+
+    n, m = B.shape
+    blk = np.zeros((n + m, n + m))
+    blk[:n, :n] = A * dt
+    blk[:n, n:] = B * dt
+    E = scipy.linalg.expm(blk)
+    return E[:n, :n], E[:n, n:]
 
 
 def controllability_rank(A: np.ndarray, B: np.ndarray) -> int:
@@ -101,7 +112,7 @@ class LinearModel:
     state_names: tuple[str, ...]
     input_names: tuple[str, ...]
     equilibrium: Equilibrium
-    inputs: str
+    inputs: InputKind
     dt: float | None = None
     mixer: np.ndarray | None = None
 
@@ -154,12 +165,8 @@ class LinearModel:
         if not (np.isfinite(rate_hz) and rate_hz > 0):
             raise ConfigError("rate_hz", "must be > 0", rate_hz)
         dt = 1.0 / rate_hz
-        n, m = self.n_states, self.n_inputs
-        blk = np.zeros((n + m, n + m))
-        blk[:n, :n] = self.A * dt
-        blk[:n, n:] = self.B * dt
-        E = scipy.linalg.expm(blk)
-        return dataclasses.replace(self, A=E[:n, :n], B=E[:n, n:], dt=dt)
+        Ad, Bd = zoh(self.A, self.B, dt)
+        return dataclasses.replace(self, A=Ad, B=Bd, dt=dt)
 
     def subsystems(self, tol: float = 1e-9) -> list[Subsystem]:
         """Split into decoupled blocks (connected components of the A/B coupling graph).
@@ -246,8 +253,8 @@ def linearize(
     plant: Quadrotor | PlanarQuadrotor,
     equilibrium: Equilibrium | None = None,
     *,
-    inputs: str = "thrusts",
-    method: str = "analytic",
+    inputs: InputKind = "thrusts",
+    method: Literal["analytic", "numeric"] = "analytic",
 ) -> LinearModel:
     """Linearise ``plant`` about ``equilibrium`` (default: hover at the origin, yaw 0).
 
@@ -264,8 +271,7 @@ def linearize(
     -------
     LinearModel
     """
-    if inputs not in ("thrusts", "wrench"):
-        raise ConfigError("inputs", "must be 'thrusts' or 'wrench'", inputs)
+    inputs = input_kind(inputs)
     if method not in ("analytic", "numeric"):
         raise ConfigError("method", "must be 'analytic' or 'numeric'", method)
     if isinstance(plant, PlanarQuadrotor):

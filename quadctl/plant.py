@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from typing import Literal, cast
 
 import numpy as np
 
@@ -30,11 +31,14 @@ from quadctl.rotations import (
     quat_to_euler,
     quat_to_rotmat,
 )
+from quadctl.states import STATE_NAMES, WRENCH_NAMES
 from quadctl.vehicle import Vehicle, load_vehicle
 
 __all__ = [
     "STATE_NAMES",
     "WRENCH_NAMES",
+    "InputKind",
+    "input_kind",
     "PLANAR_STATE_NAMES",
     "PLANAR_INPUT_NAMES",
     "Equilibrium",
@@ -44,10 +48,17 @@ __all__ = [
     "quat_state_to_state",
 ]
 
-STATE_NAMES: tuple[str, ...] = ("x", "y", "z", "phi", "theta", "psi", "vx", "vy", "vz", "p", "q", "r")
-WRENCH_NAMES: tuple[str, ...] = ("u1", "Mx", "My", "Mz")
+#: Input channels: rotor thrusts F_i [N] or the body wrench [u1 N, Mx, My, Mz N m].
+InputKind = Literal["thrusts", "wrench"]
 PLANAR_STATE_NAMES: tuple[str, ...] = ("y", "z", "phi", "vy", "vz", "phi_dot")
 PLANAR_INPUT_NAMES: tuple[str, ...] = ("u1", "u2")
+
+
+def input_kind(kind: str, path: str = "inputs") -> InputKind:
+    """``kind`` checked to be ``"thrusts"`` or ``"wrench"`` (a typo is an error, never a default branch)."""
+    if kind not in ("thrusts", "wrench"):
+        raise ConfigError(path, "must be 'thrusts' or 'wrench'", kind)
+    return cast(InputKind, kind)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -74,9 +85,9 @@ class Equilibrium:
     position: tuple[float, ...]
     yaw: float
 
-    def inputs(self, kind: str) -> np.ndarray:
+    def inputs(self, kind: InputKind) -> np.ndarray:
         """Equilibrium input vector for ``kind`` = ``"thrusts"`` or ``"wrench"``."""
-        return self.thrusts if kind == "thrusts" else self.wrench
+        return self.thrusts if input_kind(kind) == "thrusts" else self.wrench
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -135,13 +146,11 @@ class Quadrotor:
         """Number of rotors."""
         return self.vehicle.n_rotors
 
-    def input_names(self, inputs: str = "thrusts") -> tuple[str, ...]:
+    def input_names(self, inputs: InputKind = "thrusts") -> tuple[str, ...]:
         """Input names for ``inputs`` = ``"thrusts"`` (``F1..Fn``) or ``"wrench"``."""
-        if inputs == "thrusts":
+        if input_kind(inputs) == "thrusts":
             return tuple(f"F{i + 1}" for i in range(self.n_inputs))
-        if inputs == "wrench":
-            return WRENCH_NAMES
-        raise ConfigError("inputs", "must be 'thrusts' or 'wrench'", inputs)
+        return WRENCH_NAMES
 
     # -- inputs ---------------------------------------------------------------
     def wrench(self, thrusts: np.ndarray) -> np.ndarray:
@@ -244,7 +253,7 @@ class Quadrotor:
         qdot = 0.5 * quat_multiply(q, omega_q)
         return np.concatenate([s[..., 7:10], qdot, acc, alpha], axis=-1)
 
-    def jacobian(self, x: np.ndarray, u: np.ndarray, inputs: str = "thrusts") -> tuple[np.ndarray, np.ndarray]:
+    def jacobian(self, x: np.ndarray, u: np.ndarray, inputs: InputKind = "thrusts") -> tuple[np.ndarray, np.ndarray]:
         """Analytic Jacobians ``A = df/dx`` (12x12) and ``B = df/du`` of the 12-state model at any state.
 
         Parameters
@@ -254,7 +263,7 @@ class Quadrotor:
         inputs : {"thrusts", "wrench"}
         """
         x = np.asarray(x, dtype=float)
-        wrench = self.wrench(u) if inputs == "thrusts" else np.asarray(u, dtype=float)
+        wrench = self.wrench(u) if input_kind(inputs) == "thrusts" else np.asarray(u, dtype=float)
         phi, th, psi = x[3:6]
         omega = x[9:12]
         cf, sf, ct, st, cp, sp = np.cos(phi), np.sin(phi), np.cos(th), np.sin(th), np.cos(psi), np.sin(psi)
@@ -281,9 +290,9 @@ class Quadrotor:
             return A, Bw
         return A, Bw @ self._mixer
 
-    def f(self, x: np.ndarray, u: np.ndarray, inputs: str = "thrusts") -> np.ndarray:
+    def f(self, x: np.ndarray, u: np.ndarray, inputs: InputKind = "thrusts") -> np.ndarray:
         """``x_dot`` for an input of kind ``inputs`` (``"thrusts"`` or ``"wrench"``)."""
-        return self.dynamics(x, u) if inputs == "thrusts" else self.dynamics_wrench(x, u)
+        return self.dynamics(x, u) if input_kind(inputs) == "thrusts" else self.dynamics_wrench(x, u)
 
     # -- equilibrium ----------------------------------------------------------
     def hover(self, position: Sequence[float] = (0.0, 0.0, 0.0), yaw: float = 0.0) -> Equilibrium:
@@ -323,7 +332,7 @@ class PlanarQuadrotor:
         self._m, self._g = self.vehicle.mass, self.vehicle.gravity
         self._Ixx = float(self.vehicle.inertia[0, 0])
 
-    def input_names(self, inputs: str = "wrench") -> tuple[str, ...]:
+    def input_names(self, inputs: InputKind = "wrench") -> tuple[str, ...]:
         """``("u1", "u2")`` (the planar model has only virtual inputs)."""
         return PLANAR_INPUT_NAMES
 
@@ -343,11 +352,11 @@ class PlanarQuadrotor:
             axis=-1,
         )
 
-    def f(self, x: np.ndarray, u: np.ndarray, inputs: str = "wrench") -> np.ndarray:
+    def f(self, x: np.ndarray, u: np.ndarray, inputs: InputKind = "wrench") -> np.ndarray:
         """Same as :meth:`dynamics` (one input kind)."""
         return self.dynamics(x, u)
 
-    def jacobian(self, x: np.ndarray, u: np.ndarray, inputs: str = "wrench") -> tuple[np.ndarray, np.ndarray]:
+    def jacobian(self, x: np.ndarray, u: np.ndarray, inputs: InputKind = "wrench") -> tuple[np.ndarray, np.ndarray]:
         """Analytic ``A`` (6x6) and ``B`` (6x2) at any state."""
         phi, u1 = float(x[2]), float(u[0])
         A = np.zeros((6, 6))

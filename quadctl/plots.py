@@ -82,8 +82,7 @@ def step_plots(report: StabilityReport, folder: Path) -> list[Path]:
     for k, s in enumerate(report.steps):
         unit = "rad" if s.axis == "yaw" else "m"
         fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
-        idx = {"x": 0, "y": 1, "z": 2, "yaw": 5}[s.axis]
-        a1.plot(s.sim.t, s.sim.x[:, idx] - s.sim.x[0, idx], label=f"nonlinear ({s.status})")
+        a1.plot(s.sim.t, s.nonlinear_y, label=f"nonlinear ({s.status})")
         a1.plot(s.linear_t, s.linear_y, "--", label="linear prediction")
         a1.axhline(s.size, color="k", lw=0.6, ls=":", label="set-point")
         a1.set_ylabel(f"{s.axis} - {s.axis}0 [{unit}]")

@@ -34,43 +34,39 @@ def _ev(e: complex) -> str:
 
 
 def _rows(report: StabilityReport) -> dict[str, list[list[str]]]:
-    d = report.to_dict()
     modes = [
         [_ev(m.eigenvalue), fmt(m.natural_frequency), fmt(m.damping, 3), fmt(m.time_constant), m.axis]
         for m in report.modes
     ]
     margins = [
         [
-            name,
-            fmt(m["gain_margin_db"], 3),
-            fmt(m["phase_margin_deg"], 3),
-            fmt(m["delay_margin_s"], 3),
-            fmt(m["disk_margin"], 3),
+            m.channel,
+            fmt(m.gain_margin_db, 3),
+            fmt(m.phase_margin_deg, 3),
+            fmt(m.delay_margin_s, 3),
+            fmt(m.disk_margin, 3),
         ]
-        for name, m in d["margins"].items()
+        for m in report.margins
     ]
     steps = []
-    for s in d["steps"]:
-        for kind in ("nonlinear", "linear"):
-            m = s[kind]
+    for s in report.steps:
+        for kind, fig in (("nonlinear", s.nonlinear), ("linear", s.linear)):
+            m = None if fig is None else fig.metrics
             steps.append(
                 [
-                    f"{s['axis']} {s['size']:.3g}",
+                    f"{s.axis} {s.size:.3g}",
                     kind,
-                    s["status"] if kind == "nonlinear" else "",
-                    fmt(m.get("rise_time"), 3),
-                    fmt(m.get("settling_time"), 3),
-                    fmt(m.get("overshoot"), 3),
-                    fmt(m.get("steady_state_error"), 3),
-                    fmt(m.get("peak_tilt_deg"), 3),
-                    fmt(m.get("peak_thrust"), 3),
-                    fmt(m.get("saturation"), 3),
+                    s.status if kind == "nonlinear" else "",
+                    fmt(None if m is None else m.rise_time, 3),
+                    fmt(None if m is None else m.settling_time, 3),
+                    fmt(None if m is None else m.overshoot, 3),
+                    fmt(None if m is None else m.steady_state_error, 3),
+                    fmt(None if fig is None else fig.peak_tilt_deg, 3),
+                    fmt(None if fig is None else fig.peak_thrust, 3),
+                    fmt(None if fig is None else fig.saturation, 3),
                 ]
             )
-    reqs = [
-        [r["name"], fmt(r["value"]), fmt(r["limit"]), "PASS" if r["passed"] else "FAIL", r.get("reason", "")]
-        for r in d["requirements"]
-    ]
+    reqs = [[r.name, fmt(r.value), fmt(r.limit), "PASS" if r.passed else "FAIL", r.reason] for r in report.requirements]
     return {"modes": modes, "margins": margins, "steps": steps, "requirements": reqs}
 
 
@@ -94,15 +90,12 @@ HEAD = {
 
 
 def _headline(report: StabilityReport) -> str:
-    d = report.to_dict()
-    cl = d["closed_loop"]
-    where = "continuous time" if cl["domain"] == "continuous" else f"sampled at {cl['rate_hz']:g} Hz"
-    failed = [r["name"] for r in d["requirements"] if not r["passed"]]
+    dt = report.loop.dt
+    where = "continuous time" if dt is None else f"sampled at {1.0 / dt:g} Hz"
+    kind = "max Re(s)" if dt is None else "max |z|"
+    failed = [r.name for r in report.requirements if not r.passed]
     result = "PASS" if report.passed else "FAIL"
-    text = (
-        f"{result}: closed loop {report.verdict.upper()} ({where}, {cl['stability_margin_kind']} = "
-        f"{fmt(cl['stability_margin'], 6)})"
-    )
+    text = f"{result}: closed loop {report.verdict.upper()} ({where}, {kind} = {fmt(report.stability_margin, 6)})"
     if failed:
         text += f"; failed: {', '.join(failed)}"
     return text
@@ -113,27 +106,26 @@ def print_text(report: StabilityReport, console: Any = None) -> None:
     import sys
 
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     # Piped output (CI logs) gets a wide fixed width instead of rich's 80 columns.
     con = console or Console(width=None if sys.stdout.isatty() else 140)
-    d = report.to_dict()
     colour = "green" if report.passed else "red"
-    con.print(f"[bold {colour}]{_headline(report)}[/]")
-    st = d["study"]
-    ctrl = d["controller"]
+    con.print(f"[bold {colour}]{_headline(report)}[/]", markup=True)
+    st, d = report.study, report.design
     con.print(
-        f"study [bold]{st['name']}[/]: vehicle {st['vehicle']['name']}, controller {ctrl['type']} "
-        f"({ctrl['input']} input), hover at {st['hover']['position']} m"
+        f"study [bold]{escape(str(st['name']))}[/]: vehicle {escape(str(st['vehicle']['name']))}, controller {d.kind} "
+        f"({d.linear.input} input), hover at {escape(str(st['hover']['position']))} m"
     )
     con.print(
-        f"open loop: {len(d['open_loop']['eigenvalues'])} eigenvalues at hover, controllable: "
-        f"{fmt(d['open_loop']['controllable'])} (rank {d['open_loop']['controllability_rank']})"
+        f"open loop: {len(report.open_loop_eigenvalues)} eigenvalues at hover, controllable: "
+        f"{fmt(report.controllable)} (rank {report.controllability_rank})"
     )
-    if "bandwidth_ratio" in ctrl:
-        con.print(f"inner/outer bandwidth ratio: {ctrl['bandwidth_ratio']:.3g}")
-    if "note" in ctrl:
-        con.print(f"[dim]{ctrl['note']}[/]")
+    if d.bandwidth_ratio is not None:
+        con.print(f"inner/outer bandwidth ratio: {d.bandwidth_ratio:.3g}")
+    if d.note is not None:
+        con.print(f"[dim]{escape(d.note)}[/]")
     for key, title in (
         ("modes", "Closed-loop modes"),
         ("margins", "Margins (loop broken at each plant input)"),
@@ -145,7 +137,7 @@ def print_text(report: StabilityReport, console: Any = None) -> None:
             continue
         t = Table(title=title)
         for h in HEAD[key]:
-            t.add_column(h)
+            t.add_column(escape(h))
         for r in rows:
             t.add_row(*r)
         con.print(t)
@@ -153,20 +145,19 @@ def print_text(report: StabilityReport, console: Any = None) -> None:
 
 def to_markdown(report: StabilityReport) -> str:
     """A Markdown page that pastes into a pull request."""
-    d = report.to_dict()
+    st, d = report.study, report.design
     out = [
-        f"## quadctl stability report: {d['study']['name']}",
+        f"## quadctl stability report: {st['name']}",
         "",
         f"**{_headline(report)}**",
         "",
-        f"Vehicle `{d['study']['vehicle']['name']}`, controller `{d['controller']['type']}` "
-        f"({d['controller']['input']} input), quadctl {d['quadctl_version']}.",
+        f"Vehicle `{st['vehicle']['name']}`, controller `{d.kind}` ({d.linear.input} input), quadctl {report.version}.",
         "",
     ]
-    if "bandwidth_ratio" in d["controller"]:
-        out += [f"Inner/outer bandwidth ratio: {d['controller']['bandwidth_ratio']:.3g}", ""]
-    if "note" in d["controller"]:
-        out += [f"_{d['controller']['note']}_", ""]
+    if d.bandwidth_ratio is not None:
+        out += [f"Inner/outer bandwidth ratio: {d.bandwidth_ratio:.3g}", ""]
+    if d.note is not None:
+        out += [f"_{d.note}_", ""]
     rows = _rows(report)
     for key, title in (
         ("requirements", "Requirements"),

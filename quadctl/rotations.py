@@ -188,10 +188,8 @@ def euler_rate_matrix_inv(phi: np.ndarray, theta: np.ndarray, *, check: bool = T
     cf, sf = np.cos(phi), np.sin(phi)
     ct, st = np.cos(theta), np.sin(theta)
     if check and np.any(np.abs(cf) < SINGULARITY_TOL):
-        raise SingularityError(
-            f"Z-X-Y Euler rates are undefined at roll phi = +-90 deg (|cos phi| < {SINGULARITY_TOL}); "
-            "use the quaternion form of the dynamics"
-        )
+        bad = np.asarray(phi, dtype=float).ravel()[int(np.argmin(np.abs(np.ravel(cf))))]
+        raise SingularityError(float(bad), SINGULARITY_TOL)
     tf = sf / cf
     zero, one = np.zeros_like(cf * ct), np.ones_like(cf * ct)
     rows = [[ct, zero, st], [st * tf, one, -ct * tf], [-st / cf, zero, ct / cf]]

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import difflib
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, ClassVar, Literal, TypeVar, get_args, get_origin
 
 import yaml
 from pydantic import BaseModel, ConfigDict, ValidationError, model_validator
@@ -17,7 +17,7 @@ from pydantic_core import PydanticCustomError
 
 from quadctl.errors import ConfigError, format_path
 
-__all__ = ["StrictModel", "validate", "load_yaml"]
+__all__ = ["StrictModel", "Record", "validate", "load_yaml"]
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -46,6 +46,38 @@ class StrictModel(BaseModel):
         return data
 
 
+class Record(StrictModel):
+    """A frozen record that is both a schema section and a plain value type.
+
+    Built directly (``Bounds(position=5.0)``, positional arguments in field
+    order allowed) it validates like the schema and raises
+    :class:`~quadctl.errors.ConfigError` under ``_path`` (e.g.
+    ``simulation.bounds.position``); inside a study it validates as part of the
+    document, with the document's full paths.
+    """
+
+    _path: ClassVar[str] = ""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        names = list(type(self).model_fields)
+        if len(args) > len(names):
+            raise TypeError(f"{type(self).__name__} takes at most {len(names)} positional arguments")
+        for name, value in zip(names, args, strict=False):
+            if name in kwargs:
+                raise TypeError(f"{type(self).__name__} got {name!r} twice")
+            kwargs[name] = value
+        try:
+            super().__init__(**kwargs)
+        except ValidationError as exc:
+            # pydantic also calls this __init__ for a record nested in a document; the error then keeps
+            # its location inside the record so the document's error can name the full path.
+            inner = _first_error(exc, ())
+            prefix = tuple(self._path.split(".")) if self._path else ()
+            err = ConfigError(format_path(prefix + inner.loc), inner.message, inner.value)
+            err.loc = inner.loc
+            raise err from None
+
+
 _BOUND_WORDS = {
     "greater_than": ("gt", ">"),
     "greater_than_equal": ("ge", ">="),
@@ -65,6 +97,11 @@ def _message(err: Any) -> str:
         return "must be a number"
     if kind == "missing":
         return "required field is missing"
+    if kind == "union_tag_invalid":
+        tags = [t.strip().strip("'") for t in str(ctx.get("expected_tags", "")).split(",")]
+        close = difflib.get_close_matches(str(ctx.get("tag", "")), tags, n=1)
+        hint = f"did you mean '{close[0]}'? " if close else ""
+        return f"{hint}must be one of {', '.join(tags)}"
     msg = str(err["msg"])
     for lead in ("Value error, ", "Assertion failed, "):
         if msg.startswith(lead):
@@ -73,13 +110,30 @@ def _message(err: Any) -> str:
 
 
 def _model_names() -> set[str]:
-    """Class names of every StrictModel (pydantic puts the union member's name into error locations)."""
-    names, todo = set(), [StrictModel]
+    """Union-member tags pydantic puts into error locations: every StrictModel's class name, and the
+    discriminator values (``type: lqr``) of the tagged unions."""
+    names: set[str] = set()
+    todo: list[type[BaseModel]] = [StrictModel]
     while todo:
         cls = todo.pop()
         names.add(cls.__name__)
+        kind = cls.model_fields.get("type")
+        if kind is not None and get_origin(kind.annotation) is Literal:
+            names.update(str(a) for a in get_args(kind.annotation))
         todo.extend(cls.__subclasses__())
     return names
+
+
+_TYPE_TAGS = frozenset({"float", "int", "str", "bool", "none", "list", "tuple", "dict"})
+
+
+def _is_union_tag(part: str, model_names: set[str]) -> bool:
+    return "[" in part or part.startswith(("function-", "constrained-")) or part in model_names or part in _TYPE_TAGS
+
+
+def _strip_tags(loc: tuple[str | int, ...]) -> tuple[str | int, ...]:
+    tags = _model_names()
+    return tuple(p for p in loc if not (isinstance(p, str) and _is_union_tag(p, tags)))
 
 
 def _first_error(exc: ValidationError, prefix: tuple[str | int, ...]) -> ConfigError:
@@ -87,19 +141,30 @@ def _first_error(exc: ValidationError, prefix: tuple[str | int, ...]) -> ConfigE
     # A union reports one error per member; the deepest location is the member the input was meant for.
     err = max(errors, key=lambda e: len(e["loc"]))
     loc = prefix + tuple(err["loc"])
+    nested = (err.get("ctx") or {}).get("error")
+    if err["type"] == "value_error" and isinstance(nested, ConfigError) and nested.loc is not None:
+        # A Record validated inside a document (see Record.__init__): its own location continues ours.
+        loc = _strip_tags(loc) + nested.loc
+        return ConfigError(format_path(loc), nested.message, nested.value)
     # pydantic reports which union member failed as an extra loc item, e.g.
     # ``inertia.list[float][0]``; those tags are noise to a user.
-    tags = _model_names()
-    loc = tuple(p for p in loc if not (isinstance(p, str) and ("[" in p or p.startswith("function-") or p in tags)))
+    loc = _strip_tags(loc)
     if err["type"] == "unknown_key":
         loc = (*loc, err["ctx"]["key"])
+    loc_inside = loc[len(prefix) :]
     value: object = ...
-    # Our own validators already quote the value; pydantic's built-in checks do not.
+    # Our own validators already quote the value; pydantic's built-in checks do not. Containers are
+    # never repr'd whole: an input can be arbitrarily large (a YAML alias bomb).
     if err["type"] not in ("missing", "unknown_key", "value_error") and "input" in err:
         inp = err["input"]
-        if not isinstance(inp, dict | list) or len(repr(inp)) < 80:
+        if not isinstance(inp, dict | list | tuple):
             value = inp
-    return ConfigError(format_path(loc), _message(err), value)
+    if err["type"] == "union_tag_invalid":
+        loc = (*loc, err["ctx"]["discriminator"].strip("'"))
+        value = err["ctx"]["tag"]
+    out = ConfigError(format_path(loc), _message(err), value)
+    out.loc = loc_inside
+    return out
 
 
 def validate(model: type[M], data: Any, *, prefix: tuple[str | int, ...] = ()) -> M:
@@ -116,12 +181,12 @@ def validate(model: type[M], data: Any, *, prefix: tuple[str | int, ...] = ()) -
     """
     if not isinstance(data, dict):
         raise ConfigError(format_path(prefix), "expected a mapping of keys to values", type(data).__name__)
+    # Only pydantic's own verdicts become ConfigErrors: a bug inside a validator (a TypeError, say)
+    # must surface as the bug it is, not as a user's mistake at the document root.
     try:
         return model.model_validate(data)
     except ValidationError as exc:
         raise _first_error(exc, prefix) from None
-    except (TypeError, ValueError, OverflowError) as exc:  # defensive: a validator bug must still be a ConfigError
-        raise ConfigError(format_path(prefix), str(exc)) from exc
 
 
 def load_yaml(path: str | Path) -> Any:

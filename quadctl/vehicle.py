@@ -22,7 +22,15 @@ from pydantic import Field, field_validator, model_validator
 from quadctl.errors import ConfigError
 from quadctl.validation import StrictModel, load_yaml, validate
 
-__all__ = ["VehicleSpec", "Vehicle", "load_vehicle", "preset_names", "mixer_matrix"]
+__all__ = [
+    "VehicleSpec",
+    "Vehicle",
+    "load_vehicle",
+    "build_vehicle",
+    "vehicle_from_spec",
+    "preset_names",
+    "mixer_matrix",
+]
 
 
 class RotorSpeedSpec(StrictModel):
@@ -266,6 +274,17 @@ def build_vehicle(data: Mapping[str, Any], *, path: str = "vehicle") -> Vehicle:
     """
     prefix: tuple[str | int, ...] = tuple(path.split(".")) if path else ()
     spec = validate(VehicleSpec, dict(data) if isinstance(data, Mapping) else data, prefix=prefix)
+    return vehicle_from_spec(spec, path=path)
+
+
+def vehicle_from_spec(spec: VehicleSpec, *, path: str = "vehicle") -> Vehicle:
+    """The :class:`Vehicle` of an already validated spec: mixer, limits, hover point and their checks.
+
+    Raises
+    ------
+    ConfigError
+        For a physically impossible vehicle (singular mixer, cannot hover), naming the field.
+    """
 
     def where(field: str) -> str:
         return f"{path}.{field}" if path else field
@@ -331,7 +350,10 @@ def preset_names() -> list[str]:
 
 
 def load_vehicle(
-    source: str | Path | Mapping[str, Any] | Vehicle, *, base_dir: Path | None = None, path: str = "vehicle"
+    source: str | Path | Mapping[str, Any] | VehicleSpec | Vehicle,
+    *,
+    base_dir: Path | None = None,
+    path: str = "vehicle",
 ) -> Vehicle:
     """Load a vehicle from a preset name, a YAML file path or a mapping.
 
@@ -352,6 +374,8 @@ def load_vehicle(
     """
     if isinstance(source, Vehicle):
         return source
+    if isinstance(source, VehicleSpec):
+        return vehicle_from_spec(source, path=path)
     if isinstance(source, Mapping):
         return build_vehicle(source, path=path)
     if isinstance(source, str) and source in preset_names():

@@ -307,7 +307,7 @@ def test_lqi_continuous_and_anti_windup(cf: quadctl.Quadrotor) -> None:
         )
         run = simulate(cf, c, x0, 8.0)
         assert run.ok and run.saturation_fraction > 0
-        assert (c.info()["integrator_held"] > 0) == aw
+        assert (run.controller_info["integrator_held"] > 0) == aw
         overshoot[aw] = run.step_metrics("x", 0.0).overshoot
     assert overshoot[True] < 0.8 * overshoot[False]
 

@@ -12,7 +12,7 @@ import pytest
 
 import quadctl
 from quadctl.analysis.margins import ss_margins
-from quadctl.config import load_study
+from quadctl.study import load_study
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = sorted((ROOT / "configs").glob("*.yaml"))
@@ -200,5 +200,5 @@ def test_yaw_step_across_pi_is_measured_continuously() -> None:
     ).report()
     s = rep.steps[0]
     assert s.status == "ok"
-    assert s.nonlinear["settling_time"] == pytest.approx(s.linear["settling_time"], rel=0.05)
-    assert abs(s.nonlinear["steady_state_error"]) < 1e-3
+    assert s.nonlinear.metrics.settling_time == pytest.approx(s.linear.metrics.settling_time, rel=0.05)
+    assert abs(s.nonlinear.metrics.steady_state_error) < 1e-3

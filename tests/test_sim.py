@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import quadctl
-from quadctl.controllers.base import ConstantThrusts, HoverFeedforward, StateFeedback
+from quadctl.controllers.base import ConstantThrusts, ControllerBase, HoverFeedforward, StateFeedback
 from quadctl.plant import state_to_quat_state
 from quadctl.rotations import euler_to_quat
 from quadctl.sim import Bounds, Disturbance, Mismatch, initial_state, kernel, simulate, simulate_batch
@@ -110,7 +110,7 @@ def test_roll_through_ninety_degrees(cf: quadctl.Quadrotor) -> None:
     assert np.any(res.tilt > np.pi / 2)
 
 
-class _Step:
+class _Step(ControllerBase):
     """Thrust step at t_step (open loop)."""
 
     def __init__(self, f0: np.ndarray, f1: np.ndarray, t_step: float, rate_hz: float | None = None) -> None:
@@ -138,7 +138,7 @@ def test_motor_lag_reaches_63_percent_in_one_time_constant() -> None:
 def test_saturation_holds_whatever_the_controller_asks(cf: quadctl.Quadrotor) -> None:
     v = cf.vehicle
 
-    class Wild:
+    class Wild(ControllerBase):
         rate_hz = 500.0
 
         def compute(self, t: float, x: np.ndarray) -> np.ndarray:

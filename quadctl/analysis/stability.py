@@ -15,12 +15,13 @@ from typing import Any
 
 import numpy as np
 
-from quadctl.analysis.closed_loop import ClosedLoop, closed_loop
+from quadctl.analysis.closed_loop import ClosedLoop
 from quadctl.analysis.margins import ChannelMargins, channel_margins
 from quadctl.analysis.modes import Mode, modes, verdict
-from quadctl.analysis.verification import StepResult, run_step
+from quadctl.analysis.setup import DesignedController, Requirements, Setup
+from quadctl.analysis.verification import StepResult, design_loop, verify_step
 
-__all__ = ["Requirement", "StabilityReport", "build_report", "json_safe"]
+__all__ = ["Requirement", "StabilityReport", "analyze", "json_safe"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,7 +50,7 @@ class StabilityReport:
     margins: tuple[ChannelMargins, ...]
     steps: tuple[StepResult, ...]
     requirements: tuple[Requirement, ...]
-    controller: dict[str, Any]
+    design: DesignedController
     study: dict[str, Any]
     version: str
 
@@ -69,6 +70,22 @@ class StabilityReport:
     @property
     def domain(self) -> str:
         return "continuous" if self.loop.dt is None else "discrete"
+
+    @property
+    def controller(self) -> dict[str, Any]:
+        """The designed controller as plain data (the JSON ``controller`` section)."""
+        d = self.design
+        info: dict[str, Any] = {
+            "type": d.kind,
+            "input": d.linear.input,
+            "rate_hz": None if d.linear.dt is None else 1.0 / d.linear.dt,
+            "gain": d.gain.tolist(),
+        }
+        if d.bandwidth_ratio is not None:
+            info["bandwidth_ratio"] = d.bandwidth_ratio
+        if d.note is not None:
+            info["note"] = d.note
+        return info
 
     def slowest_mode(self) -> Mode | None:
         finite = [m for m in self.modes if math.isfinite(m.time_constant) and m.time_constant > 0]
@@ -115,17 +132,7 @@ class StabilityReport:
                 }
                 for m in self.margins
             },
-            "steps": [
-                {
-                    "axis": s.axis,
-                    "size": s.size,
-                    "status": s.status,
-                    "message": s.message,
-                    "nonlinear": s.nonlinear,
-                    "linear": s.linear,
-                }
-                for s in self.steps
-            ],
+            "steps": [s.to_dict() for s in self.steps],
             "requirements": [
                 {
                     "name": r.name,
@@ -172,9 +179,12 @@ def json_safe(obj: Any, key: str = "") -> Any:
 
 
 def _requirements(
-    study: Any, mds: tuple[Mode, ...], margins: tuple[ChannelMargins, ...], steps: tuple[StepResult, ...], verdict_: str
+    req: Requirements,
+    mds: tuple[Mode, ...],
+    margins: tuple[ChannelMargins, ...],
+    steps: tuple[StepResult, ...],
+    verdict_: str,
 ) -> list[Requirement]:
-    req = study.spec.requirements
     out: list[Requirement] = []
 
     def worst_margin(attr: str) -> tuple[float | None, str]:
@@ -211,15 +221,15 @@ def _requirements(
         if limit is not None:
             value, why = worst_margin(attr)
             check_min(name, limit, value, why)
-    runs = [s for s in steps if s.nonlinear]
 
     def over_steps(key: str, absolute: bool = False) -> tuple[float | None, str]:
         if not steps:
             return None, "no steps configured"
-        vals = [s.nonlinear.get(key) for s in steps]
-        if any(v is None for v in vals) or len(runs) < len(steps):
+        vals = [_figure(s, key) for s in steps]
+        if any(v is None for v in vals):
             return None, "a step did not reach or settle at its set-point"
-        return max(abs(v) if absolute else v for v in vals), ""
+        nums = [float(v) for v in vals if v is not None]
+        return max(abs(v) if absolute else v for v in nums), ""
 
     for name, key, absolute in (
         ("max_settling_time_s", "settling_time", False),
@@ -238,38 +248,34 @@ def _requirements(
     return out
 
 
-def build_report(study: Any) -> StabilityReport:
-    """Analyse ``study`` (a :class:`~quadctl.config.Study`): linear loop, margins, steps, requirements."""
+def _figure(step: StepResult, key: str) -> float | None:
+    """One nonlinear figure of a step: a metric (rise, settling, ...) or a peak; None when the run has none."""
+    f = step.nonlinear
+    if f is None:
+        return None
+    if key in ("peak_tilt_deg", "peak_thrust", "saturation"):
+        return float(getattr(f, key))
+    value = getattr(f.metrics, key)
+    return None if value is None else float(value)
+
+
+def analyze(setup: Setup) -> StabilityReport:
+    """Analyse a resolved study: linear loop, modes, margins, nonlinear steps, requirements.
+
+    Parameters
+    ----------
+    setup : Setup
+        From :func:`quadctl.study.resolve` (the controller is already designed; nothing is redesigned).
+    """
     from quadctl import __version__
 
-    ctrl = study.build_controller()
-    lc = ctrl.linear_controller()
-    lin = study.linear_model
-    loop = closed_loop(
-        lin, lc, motor_time_constant=study.vehicle.motor_time_constant, delay_steps=study.spec.simulation.delay_steps
-    )
+    lin = setup.linear_model
+    loop = design_loop(setup)
     ev, V = loop.eigen()
     verdict_, margin = verdict(ev, loop.dt)
     mds = tuple(modes(ev, V, loop.state_names, loop.dt))
     margins = tuple(channel_margins(loop, i) for i in range(len(loop.channel_names)))
-    steps = tuple(run_step(study, loop, s.axis, s.value) for s in study.spec.steps)
-    info: dict[str, Any] = {
-        "type": study.spec.controller.type,
-        "input": lc.input,
-        "rate_hz": None if lc.dt is None else 1.0 / lc.dt,
-        "gain": ctrl.linear_gain().tolist(),
-    }
-    if hasattr(ctrl, "bandwidth_ratio"):
-        info["bandwidth_ratio"] = ctrl.bandwidth_ratio
-        info["note"] = (
-            "inner/outer bandwidth ratio = roll/pitch natural frequency over x/y natural frequency; "
-            "the cascade analysis is valid when it is well above 1 (time-scale separation)"
-        )
-    if study.spec.controller.type == "mpc":
-        info["note"] = (
-            "linear analysis of the unconstrained MPC gain; the constraints (rotor thrust, tilt, ...) "
-            "are covered by the nonlinear simulation"
-        )
+    steps = tuple(verify_step(setup, s, loop) for s in setup.steps)
     return StabilityReport(
         verdict=verdict_,
         stability_margin=margin,
@@ -281,8 +287,8 @@ def build_report(study: Any) -> StabilityReport:
         modes=mds,
         margins=margins,
         steps=steps,
-        requirements=tuple(_requirements(study, mds, margins, steps, verdict_)),
-        controller=info,
-        study=study.resolved(),
+        requirements=tuple(_requirements(setup.requirements, mds, margins, steps, verdict_)),
+        design=setup.design,
+        study=setup.study,
         version=__version__,
     )

@@ -7,39 +7,131 @@ import math
 from typing import Any
 
 import numpy as np
-import scipy.linalg
 
-from quadctl.analysis.closed_loop import ClosedLoop
-from quadctl.metrics import at_rotor_limit, step_metrics
-from quadctl.sim.result import AXES, SimResult
+from quadctl.analysis.closed_loop import ClosedLoop, closed_loop
+from quadctl.analysis.setup import Setup, Step
+from quadctl.metrics import StepMetrics, at_rotor_limit, step_metrics
+from quadctl.sim import simulate
+from quadctl.sim.result import SimResult
+from quadctl.states import signal
 
-__all__ = ["StepResult", "linear_step", "run_step"]
+__all__ = ["StepFigures", "StepResult", "linear_step", "verify_step", "design_loop"]
+
+
+@dataclasses.dataclass(frozen=True)
+class StepFigures:
+    """Figures of one response (nonlinear run or linear prediction).
+
+    Attributes
+    ----------
+    metrics : StepMetrics
+        Rise, settling, overshoot, peak, steady-state error of the stepped axis.
+    peak_tilt_deg : float
+        Largest tilt [deg] (the linear prediction uses the small-angle tilt).
+    peak_thrust : float
+        Largest rotor thrust [N].
+    saturation : float
+        Fraction of samples with a rotor at a thrust limit.
+    """
+
+    metrics: StepMetrics
+    peak_tilt_deg: float
+    peak_thrust: float
+    saturation: float
+
+    @staticmethod
+    def of(
+        t: np.ndarray,
+        y: np.ndarray,
+        size: float,
+        tilt: np.ndarray,
+        thrust: np.ndarray,
+        fmin: np.ndarray,
+        fmax: np.ndarray,
+    ) -> StepFigures:
+        """Figures of the response ``y(t)`` to a step of ``size``, with its tilt [rad] and thrusts [N]."""
+        return StepFigures(
+            metrics=step_metrics(t, y, size),
+            peak_tilt_deg=float(np.degrees(tilt.max())),
+            peak_thrust=float(thrust.max()),
+            saturation=float(at_rotor_limit(thrust, fmin, fmax).mean()),
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON view: the metrics (without the step itself) and the peaks."""
+        d = self.metrics.to_dict()
+        d.pop("step")
+        d.update(peak_tilt_deg=self.peak_tilt_deg, peak_thrust=self.peak_thrust, saturation=self.saturation)
+        return d
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class StepResult:
     """One set-point step: nonlinear run and linear prediction.
 
-    ``nonlinear`` and ``linear`` hold the step metrics plus ``peak_tilt_deg``,
-    ``peak_thrust`` [N] and ``saturation`` (time fraction).
+    Attributes
+    ----------
+    step : Step
+    status, message : str
+        How the nonlinear run ended.
+    nonlinear : StepFigures or None
+        None when the run ended before its second sample.
+    linear : StepFigures
+    sim : SimResult
+    nonlinear_y : ndarray, shape (k,)
+        The stepped axis of the run relative to hover [m or rad] (yaw unwrapped).
+    linear_t, linear_y : ndarray
+        The linear prediction of the same [s], [m or rad].
+    linear_thrust : ndarray, shape (k, n)
+        Rotor thrusts of the linear prediction [N].
     """
 
-    axis: str
-    size: float
+    step: Step
     status: str
     message: str
-    nonlinear: dict[str, Any]
-    linear: dict[str, Any]
+    nonlinear: StepFigures | None
+    linear: StepFigures
     sim: SimResult
+    nonlinear_y: np.ndarray
     linear_t: np.ndarray
     linear_y: np.ndarray
     linear_thrust: np.ndarray
 
+    @property
+    def axis(self) -> str:
+        return self.step.axis
+
+    @property
+    def size(self) -> float:
+        """[m or rad]."""
+        return self.step.value
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON view (the report's ``steps[i]``)."""
+        return {
+            "axis": self.axis,
+            "size": self.size,
+            "status": self.status,
+            "message": self.message,
+            "nonlinear": {} if self.nonlinear is None else self.nonlinear.to_dict(),
+            "linear": self.linear.to_dict(),
+        }
+
+
+def design_loop(setup: Setup) -> ClosedLoop:
+    """The linear closed loop of the setup's design (plant, motor lag, controller, computation delay)."""
+    return closed_loop(
+        setup.linear_model,
+        setup.design.linear,
+        motor_time_constant=setup.vehicle.motor_time_constant,
+        delay_steps=setup.options.delay_steps,
+    )
+
 
 def linear_step(
-    loop: ClosedLoop, axis: str, size: float, duration: float, dt_out: float
+    loop: ClosedLoop, index: int, size: float, duration: float, dt_out: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Linear response to a set-point step: the loop started at ``-size`` on ``axis`` (error coordinates).
+    """Linear response to a set-point step: the loop started at ``-size`` on state ``index`` (error coordinates).
 
     Every quadctl law acts on ``x - x_ref``, so a set-point step is an initial error.
 
@@ -50,8 +142,10 @@ def linear_step(
     X : ndarray, shape (k, N)
         Closed-loop states relative to the new set-point.
     """
+    import scipy.linalg
+
     X0 = np.zeros(loop.A.shape[0])
-    X0[AXES[axis]] = -size
+    X0[index] = -size
     step = dt_out if loop.dt is None else loop.dt
     k = math.floor(duration / step + 1e-9) + 1
     E = scipy.linalg.expm(loop.A * step) if loop.dt is None else loop.A
@@ -62,45 +156,46 @@ def linear_step(
     return np.arange(k) * step, X
 
 
-def _metrics(
-    t: np.ndarray, y: np.ndarray, size: float, tilt: np.ndarray, thrust: np.ndarray, fmin: np.ndarray, fmax: np.ndarray
-) -> dict[str, Any]:
-    m = step_metrics(t, y, size).to_dict()
-    m.pop("step")
-    saturation = float(at_rotor_limit(thrust, fmin, fmax).mean())
-    m.update(peak_tilt_deg=float(np.degrees(tilt.max())), peak_thrust=float(thrust.max()), saturation=saturation)
-    return m
+def verify_step(setup: Setup, step: Step, loop: ClosedLoop | None = None) -> StepResult:
+    """Fly one set-point step with the study's actuators and disturbances, next to the linear prediction.
 
-
-def run_step(study: Any, loop: ClosedLoop, axis: str, size: float) -> StepResult:
-    """Fly one set-point step of ``size`` on ``axis`` with the study's actuators and disturbances."""
-    eq = study.equilibrium
-    ctrl = study.build_controller()
+    Parameters
+    ----------
+    setup : Setup
+    step : Step
+    loop : ClosedLoop, optional
+        The design's linear loop (:func:`design_loop`), when the caller already has it.
+    """
+    loop = design_loop(setup) if loop is None else loop
+    eq = setup.equilibrium
+    idx = step.index
+    size = step.value
     pos = np.array(eq.position, dtype=float)
     yaw = eq.yaw
-    if axis == "yaw":
+    if step.axis == "yaw":
         yaw += size
     else:
-        pos[AXES[axis]] += size
-    ctrl.set_reference(position=pos, yaw=yaw)
-    sim = study.simulate(controller=ctrl, x0=eq.x.copy())
-    idx = AXES[axis]
-    v = study.vehicle
-    y = sim.signal(idx) - eq.x[idx]
-    nonlinear = _metrics(sim.t, y, size, sim.tilt, sim.thrust, sim.thrust_min, sim.thrust_max) if len(sim.t) > 1 else {}
-    lt, X = linear_step(loop, axis, size, study.spec.simulation.duration, 1.0 / study.spec.simulation.physics_rate_hz)
+        pos[idx] += size
+    ctrl = setup.design.with_reference(pos, yaw)
+    sim = simulate(setup.flown_plant, ctrl, eq.x.copy(), setup.duration, setup.options)
+    y = signal(sim.x, idx) - eq.x[idx]
+    nonlinear = (
+        StepFigures.of(sim.t, y, size, sim.tilt, sim.thrust, sim.thrust_min, sim.thrust_max) if len(sim.t) > 1 else None
+    )
+    lt, X = linear_step(loop, idx, size, setup.duration, 1.0 / setup.options.physics_rate_hz)
     ly = size + X[:, idx]
     lthrust = eq.thrusts + loop.applied(X) @ loop.T.T
     tilt_lin = np.hypot(X[:, 3], X[:, 4])  # small-angle tilt of the linear model
-    linear = _metrics(lt, ly, size, tilt_lin, lthrust, v.thrust_min, v.thrust_max)
+    v = setup.vehicle
+    linear = StepFigures.of(lt, ly, size, tilt_lin, lthrust, v.thrust_min, v.thrust_max)
     return StepResult(
-        axis=axis,
-        size=size,
+        step=step,
         status=sim.status,
         message=sim.message,
         nonlinear=nonlinear,
         linear=linear,
         sim=sim,
+        nonlinear_y=y,
         linear_t=lt,
         linear_y=ly,
         linear_thrust=lthrust,

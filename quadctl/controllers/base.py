@@ -12,21 +12,39 @@ also accept a batch of states ``(N, 12)``, which is what lets
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from collections.abc import Sequence
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from quadctl.controllers.compiled import LAW_FEEDBACK, CompiledLaw, integrator_mode
 from quadctl.errors import ConfigError
-from quadctl.plant import Equilibrium, Quadrotor
+from quadctl.plant import Equilibrium, InputKind, Quadrotor, input_kind
+from quadctl.states import YAW, wrap_angle
 
-__all__ = ["Controller", "ConstantThrusts", "HoverFeedforward", "LinearController", "StateFeedback"]
+__all__ = [
+    "Controller",
+    "ControllerBase",
+    "SetPointController",
+    "ConstantThrusts",
+    "HoverFeedforward",
+    "LinearController",
+    "StateFeedback",
+    "as_controller",
+]
 
 
 @runtime_checkable
 class Controller(Protocol):
-    """What the simulator needs from a controller."""
+    """What the simulator needs from a controller.
+
+    Attributes
+    ----------
+    rate_hz : float or None
+        Sample rate [Hz]; None = every physics step.
+    """
 
     rate_hz: float | None
 
@@ -38,8 +56,46 @@ class Controller(Protocol):
         """Forget internal state (integrators, warm starts) before a new run."""
         ...
 
+    def info(self) -> dict[str, Any]:
+        """What the controller did since :meth:`reset` (counts, last solve); {} when nothing to say."""
+        ...
 
-class ConstantThrusts:
+    def compiled_law(self) -> CompiledLaw | None:
+        """The law as data for the simulator's compiled loop, or None to be called from Python."""
+        ...
+
+
+@runtime_checkable
+class SetPointController(Controller, Protocol):
+    """A controller that can fly to another set-point without being redesigned (the study's steps)."""
+
+    def with_reference(self, position: Sequence[float] | None = None, yaw: float | None = None) -> Controller:
+        """A reset copy flying to ``position`` [m] / ``yaw`` [rad]; the design is shared."""
+        ...
+
+
+class ControllerBase:
+    """Defaults for the optional parts of :class:`Controller`: subclass it for a custom controller.
+
+    A subclass sets ``rate_hz`` and implements :meth:`compute`.
+    """
+
+    rate_hz: float | None = None
+
+    def compute(self, t: float, x: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        return None
+
+    def info(self) -> dict[str, Any]:
+        return {}
+
+    def compiled_law(self) -> CompiledLaw | None:
+        return None
+
+
+class ConstantThrusts(ControllerBase):
     """Open loop: the same rotor thrusts at every sample.
 
     Parameters
@@ -58,9 +114,6 @@ class ConstantThrusts:
             return np.broadcast_to(self.thrusts, (len(x), len(self.thrusts))).copy()
         return self.thrusts.copy()
 
-    def reset(self) -> None:
-        return None
-
 
 class HoverFeedforward(ConstantThrusts):
     """Open loop: the nominal hover thrusts of the vehicle it was designed for (no feedback)."""
@@ -69,7 +122,7 @@ class HoverFeedforward(ConstantThrusts):
         super().__init__(plant.vehicle.hover_thrusts, rate_hz)
 
 
-class StateFeedback:
+class StateFeedback(ControllerBase):
     """Saturated linear state feedback about an equilibrium.
 
     ``u = u_ref - K (x - x_ref)`` in the chosen input channel, mapped to rotor
@@ -94,11 +147,10 @@ class StateFeedback:
         K: np.ndarray,
         equilibrium: Equilibrium | None = None,
         *,
-        input: str = "wrench",
+        input: InputKind = "wrench",
         rate_hz: float | None = None,
     ) -> None:
-        if input not in ("wrench", "thrusts"):
-            raise ConfigError("controller.input", "must be 'wrench' or 'thrusts'", input)
+        input = input_kind(input, "controller.input")
         eq = plant.hover() if equilibrium is None else equilibrium
         K = np.asarray(K, dtype=float)
         m = 4 if input == "wrench" else plant.n_inputs
@@ -145,17 +197,38 @@ class StateFeedback:
         return LinearController.static(self.K, None if self.rate_hz is None else 1.0 / self.rate_hz, self.input)
 
     def error(self, x: np.ndarray) -> np.ndarray:
-        """``x - x_ref`` with the yaw error wrapped to (-pi, pi], shape like x."""
+        """``x - x_ref`` with the yaw error wrapped to [-pi, pi), shape like x."""
         e = x - self._x_ref
-        e[..., 5] = (e[..., 5] + np.pi) % (2 * np.pi) - np.pi
+        e[..., YAW] = wrap_angle(e[..., YAW])
         return e
 
     def compute(self, t: float, x: np.ndarray) -> np.ndarray:
         f = self._f_ref - self.error(np.asarray(x, dtype=float)) @ self._Kt_T
         return np.minimum(np.maximum(f, self._fmin), self._fmax)
 
-    def reset(self) -> None:
-        return None
+    def with_reference(self, position: Sequence[float] | None = None, yaw: float | None = None) -> StateFeedback:
+        """A copy flying to another set-point, reset, sharing the design (nothing is redesigned)."""
+        clone = copy.copy(self)
+        clone._x_ref = self._x_ref.copy()
+        clone._fresh()
+        clone.set_reference(position, yaw)
+        return clone
+
+    def _fresh(self) -> None:
+        """Give a shallow copy its own run-time state (integrators, solver); called by with_reference."""
+        self.reset()
+
+    def _feedback_law(self, Ki: np.ndarray | None, anti_windup: bool) -> CompiledLaw:
+        n = self._Kt_T.shape[1]
+        Kt = self._Kt_T.T
+        ki = np.zeros((n, 4)) if Ki is None else np.asarray(Ki, dtype=float)
+        head = [n, 0 if Ki is None else 4, integrator_mode(self.rate_hz), self.rate_hz or 0.0, float(anti_windup)]
+        params = np.concatenate([head, self._x_ref, self._f_ref, self._fmin, self._fmax, Kt.ravel(), ki.ravel()])
+        return CompiledLaw(LAW_FEEDBACK, params, counts_held=Ki is not None)
+
+    def compiled_law(self) -> CompiledLaw | None:
+        """``F = f_ref - Kt (x - x_ref)``, saturated (see :mod:`quadctl.controllers.compiled`)."""
+        return self._feedback_law(None, False)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -185,11 +258,11 @@ class LinearController:
     Cc: np.ndarray
     Dc: np.ndarray
     dt: float | None
-    input: str
+    input: InputKind
     state_names: tuple[str, ...] = ()
 
     @staticmethod
-    def static(K: np.ndarray, dt: float | None, input: str) -> LinearController:
+    def static(K: np.ndarray, dt: float | None, input: InputKind) -> LinearController:
         """Static gain ``du = -K dx``."""
         m = K.shape[0]
         return LinearController(np.zeros((0, 0)), np.zeros((0, 12)), np.zeros((m, 0)), -np.asarray(K), dt, input)
@@ -241,3 +314,25 @@ class Integrator:
         else:
             self._pending = de
             self._t_prev = t
+
+
+def as_controller(plant: Quadrotor, controller: Any) -> Controller:
+    """A :class:`Controller` from a controller or a bare gain matrix K (4 x 12 wrench, n x 12 thrusts).
+
+    Raises
+    ------
+    ConfigError
+        When ``controller`` is neither (naming what a controller must provide).
+    """
+    if isinstance(controller, Controller):
+        return controller
+    if isinstance(controller, np.ndarray | list | tuple):
+        K = np.asarray(controller, dtype=float)
+        if K.ndim == 2:
+            return StateFeedback(plant, K, input="wrench" if K.shape[0] == 4 else "thrusts")
+    raise ConfigError(
+        "controller",
+        "expected a Controller (rate_hz, compute, reset, info, compiled_law: subclass ControllerBase) or a "
+        "gain matrix K",
+        type(controller).__name__,
+    )

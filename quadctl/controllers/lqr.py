@@ -1,8 +1,12 @@
 """LQR and LQI about hover.
 
-Continuous designs use ``control.lqr`` on the linearised plant; with ``rate_hz``
-the design is discrete, ``control.dlqr`` on the zero-order-hold model, and the
-controller runs at that rate. LQI augments the plant with the integrals of the
+Continuous designs solve the continuous algebraic Riccati equation on the
+linearised plant; with ``rate_hz`` the design is discrete, the discrete Riccati
+equation on the zero-order-hold model, and the controller runs at that rate.
+Both come straight from ``scipy.linalg.solve_continuous_are`` /
+``solve_discrete_are`` (the same numbers as ``control.lqr`` / ``control.dlqr``,
+which call the same solvers; ``tests/test_controllers.py`` shows the equality),
+so a design does not pay python-control's import time. LQI augments the plant with the integrals of the
 x, y, z and yaw errors and freezes them while a rotor saturates (conditional
 integration anti-windup).
 """
@@ -14,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from quadctl.controllers.base import Integrator, LinearController, StateFeedback
+from quadctl.controllers.compiled import CompiledLaw
 from quadctl.controllers.spec import LQISpec, LQRSpec, cross_weight, input_weight, state_weight
 from quadctl.errors import ConfigError, DesignError
 from quadctl.linearize import LinearModel, linearize
@@ -28,38 +33,46 @@ INTEGRATED = (0, 1, 2, 5)
 def design_lqr(
     A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, N: np.ndarray | None = None, dt: float | None = None
 ) -> np.ndarray:
-    """Optimal gain K for ``u = -K x``: ``control.lqr`` (dt None) or ``control.dlqr``.
+    """Optimal gain K for ``u = -K x`` (continuous for ``dt`` None, else discrete).
+
+    ``K = R^-1 (B' P + N')`` (continuous) or ``K = (R + B' P B)^-1 (B' P A + N')`` (discrete), with P
+    the stabilising solution of the algebraic Riccati equation.
 
     Raises
     ------
     DesignError
         When the Riccati equation has no stabilising solution (e.g. (A, B) not
         stabilisable, or an unweighted mode on the imaginary axis), with the
-        cause chained.
+        cause chained; or when the closed loop is not asymptotically stable.
     """
-    import control
+    import scipy.linalg
 
+    Ncross = np.zeros(B.shape) if N is None else np.asarray(N, dtype=float)
     try:
         if dt is None:
-            K, _, _ = control.lqr(A, B, Q, R, N) if N is not None else control.lqr(A, B, Q, R)
+            P = scipy.linalg.solve_continuous_are(A, B, Q, R, s=Ncross)
+            K = np.linalg.solve(R, B.T @ P + Ncross.T)
         else:
-            K, _, _ = control.dlqr(A, B, Q, R, N) if N is not None else control.dlqr(A, B, Q, R)
-    except Exception as exc:  # python-control raises several types (ControlArgument, LinAlgError, ValueError)
+            P = scipy.linalg.solve_discrete_are(A, B, Q, R, s=Ncross)
+            K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A + Ncross.T)
+    except (np.linalg.LinAlgError, ValueError) as exc:  # scipy's ways of saying "no stabilising solution"
         raise DesignError(
+            "riccati",
             f"LQR design failed: {exc}. Check that every mode is weighted in Q (the hover plant is 12 "
-            "integrators, so a zero weight on a position or yaw leaves a mode on the imaginary axis)"
+            "integrators, so a zero weight on a position or yaw leaves a mode on the imaginary axis)",
         ) from exc
     K = np.asarray(K, dtype=float)
     if not np.all(np.isfinite(K)):
-        raise DesignError("LQR design returned a non-finite gain")
+        raise DesignError("riccati", "LQR design returned a non-finite gain")
     # An unweighted (undetectable) mode is left where it was: on the stability boundary for hover.
     ev = np.linalg.eigvals(A - B @ K)
     margin = float(ev.real.max()) if dt is None else float(np.abs(ev).max()) - 1.0
     if margin > -1e-9:
         raise DesignError(
+            "closed_loop",
             f"LQR closed loop is not asymptotically stable (max {'Re' if dt is None else '|z| - 1'} = {margin:.3g}): "
             "some mode is not weighted in Q (every hover state is an integrator, so each needs a weight, "
-            "directly or through the states it drives)"
+            "directly or through the states it drives)",
         )
     return K
 
@@ -139,6 +152,14 @@ class LQI(StateFeedback):
     def reset(self) -> None:
         self._int.reset()
         self._held = 0
+
+    def _fresh(self) -> None:
+        self._int = Integrator(self.rate_hz)
+        self.reset()
+
+    def compiled_law(self) -> CompiledLaw | None:
+        """The LQI law with its integrators and anti-windup (see :mod:`quadctl.controllers.compiled`)."""
+        return self._feedback_law(self._Ki_T.T, self.anti_windup)
 
     @property
     def integrator(self) -> np.ndarray | None:

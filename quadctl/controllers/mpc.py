@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from quadctl.controllers.base import LinearController, StateFeedback
+from quadctl.controllers.compiled import CompiledLaw
 from quadctl.controllers.lqr import design_lqr
 from quadctl.controllers.spec import MPCSpec, TerminalP, _square, cross_weight, input_weight, state_weight
 from quadctl.errors import ConfigError, DesignError, QuadctlError
@@ -196,7 +197,6 @@ class MPC(StateFeedback):
     def __init__(self, plant: Quadrotor, equilibrium: Equilibrium, spec: MPCSpec, *, path: str = "controller") -> None:
         import osqp
         import scipy.linalg
-        import scipy.sparse as sp
 
         v = plant.vehicle
         m = 4 if spec.input == "wrench" else plant.n_inputs
@@ -211,7 +211,7 @@ class MPC(StateFeedback):
             try:
                 P = scipy.linalg.solve_discrete_are(Ad, Bd, Q, R)
             except (np.linalg.LinAlgError, ValueError) as exc:
-                raise DesignError(f"DARE for the MPC terminal cost failed: {exc}") from exc
+                raise DesignError("mpc_terminal_cost", f"DARE for the MPC terminal cost failed: {exc}") from exc
         elif spec.terminal == "none":
             P = np.zeros((12, 12))
         elif isinstance(spec.terminal, TerminalP):
@@ -259,14 +259,27 @@ class MPC(StateFeedback):
         K_mpc = self.qp.unconstrained_gain()
         super().__init__(plant, K_mpc, equilibrium, input=spec.input, rate_hz=spec.rate_hz)
         self.spec, self.Q, self.R, self.P, self.model = spec, Q, R, P, lin
+        self._solved = int(osqp.SolverStatus.OSQP_SOLVED)
         self._fmin, self._fmax = fmin, fmax
         # LQR fallback with the same weights (its gain equals K_mpc when P is the DARE solution).
         self.K_lqr = design_lqr(Ad, Bd, Q, R, None, lin.dt)
         self._lqr_Kt_T = (to_thrusts @ self.K_lqr).T.copy()
-        self._osqp = osqp.OSQP()
         l, u = self.qp.bounds(np.zeros(12))
         if np.any(l > 1e-12) or np.any(u < -1e-12):
-            raise DesignError("the MPC constraints exclude the equilibrium itself (infeasible at x_e)")
+            raise DesignError(
+                "mpc_feasibility", "the MPC constraints exclude the equilibrium itself (infeasible at x_e)"
+            )
+        self._new_solver()
+        self.reset()
+
+    def _new_solver(self) -> None:
+        """Set OSQP up once for this QP (each step only updates it)."""
+        import osqp
+        import scipy.sparse as sp
+
+        spec = self.spec
+        l, u = self.qp.bounds(np.zeros(12))
+        self._osqp = osqp.OSQP()
         self._osqp.setup(
             sp.triu(sp.csc_matrix(self.qp.H), format="csc"),
             self.qp.h.copy(),
@@ -282,8 +295,14 @@ class MPC(StateFeedback):
             check_termination=spec.check_termination,
             **({} if spec.time_limit_s is None else {"time_limit": spec.time_limit_s}),
         )
-        self._solved = int(osqp.SolverStatus.OSQP_SOLVED)
+
+    def _fresh(self) -> None:
+        self._new_solver()
         self.reset()
+
+    def compiled_law(self) -> CompiledLaw | None:
+        """None: each MPC step is a QP solve, called from Python."""
+        return None
 
     def reset(self) -> None:
         self._plan: np.ndarray | None = None

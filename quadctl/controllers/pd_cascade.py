@@ -12,12 +12,15 @@ Inner loop: ``u2 = I (kp (angle_des - angle) - kd w)`` (+ ``w x I w`` with
 
 from __future__ import annotations
 
+import copy
 import math
-from typing import Any
+from collections.abc import Sequence
+from typing import Literal
 
 import numpy as np
 
-from quadctl.controllers.base import Integrator, LinearController
+from quadctl.controllers.base import ControllerBase, Integrator, LinearController
+from quadctl.controllers.compiled import LAW_CASCADE, CompiledLaw, integrator_mode
 from quadctl.controllers.spec import PDCascadeSpec
 from quadctl.errors import ConfigError
 from quadctl.plant import Equilibrium, Quadrotor
@@ -25,7 +28,7 @@ from quadctl.plant import Equilibrium, Quadrotor
 __all__ = ["PDCascade"]
 
 
-class PDCascade:
+class PDCascade(ControllerBase):
     """The cascade as a controller (single state or a batch of states).
 
     Parameters
@@ -37,7 +40,7 @@ class PDCascade:
     spec : PDCascadeSpec
     """
 
-    input = "wrench"
+    input: Literal["wrench"] = "wrench"
 
     def __init__(
         self, plant: Quadrotor, equilibrium: Equilibrium, spec: PDCascadeSpec, *, path: str = "controller"
@@ -61,16 +64,46 @@ class PDCascade:
         self._int_pos = Integrator(self.rate_hz)
         self._int_rate = Integrator(self.rate_hz)
 
-    def set_reference(self, position: Any = None, yaw: float | None = None) -> None:
+    def set_reference(self, position: Sequence[float] | None = None, yaw: float | None = None) -> None:
         """Move the position [m] and/or yaw [rad] set-point."""
         if position is not None:
             self._ref[0:3] = np.asarray(position, dtype=float)
         if yaw is not None:
             self._ref[3] = float(yaw)
 
+    def with_reference(self, position: Sequence[float] | None = None, yaw: float | None = None) -> PDCascade:
+        """A copy flying to another set-point, reset, sharing the design."""
+        clone = copy.copy(self)
+        clone._ref = self._ref.copy()
+        clone._int_pos = Integrator(self.rate_hz)
+        clone._int_rate = Integrator(self.rate_hz)
+        clone.set_reference(position, yaw)
+        return clone
+
     def reset(self) -> None:
         self._int_pos.reset()
         self._int_rate.reset()
+
+    def compiled_law(self) -> CompiledLaw | None:
+        """The cascade as data for the compiled loop (see :mod:`quadctl.controllers.compiled`)."""
+        n = self._Minv.shape[0]
+        head = [
+            n,
+            integrator_mode(self.rate_hz),
+            self.rate_hz or 0.0,
+            float(self.split),
+            float(self.spec.tilt_compensation),
+            float(self.spec.gyroscopic_compensation),
+            -1.0 if self._max_tilt is None else self._max_tilt,
+            -1.0 if self._max_acc is None else self._max_acc,
+            self._m,
+            self._g,
+        ]
+        gains = [self.kp_pos, self.kd_pos, self.ki_pos, self.kp_att, self.kd_att, self.rate_p, self.rate_i]
+        params = np.concatenate(
+            [head, self._ref, *gains, self._I.ravel(), self._Minv.ravel(), self._fmin, self._fmax]
+        ).astype(float)
+        return CompiledLaw(LAW_CASCADE, params)
 
     @property
     def bandwidth_ratio(self) -> float:

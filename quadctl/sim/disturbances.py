@@ -13,14 +13,14 @@ Wind is a world-frame force; a payload offset a body-frame torque.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Sequence
 from typing import Literal
 
 import numpy as np
+from pydantic import Field, ValidationInfo, field_validator
 
-from quadctl.errors import ConfigError
+from quadctl.validation import Record
 
 __all__ = ["Disturbance", "encode", "evaluate"]
 
@@ -28,57 +28,76 @@ KINDS = ("constant", "ramp", "sine", "pulse")
 #: Column layout of the encoded table, one row per disturbance.
 N_COLS = 10
 
+Vec3 = tuple[float, float, float]
 
-@dataclasses.dataclass(frozen=True)
-class Disturbance:
-    """One external force or torque.
+
+class Disturbance(Record):
+    """One external force or torque (also the ``simulation.disturbances[i]`` section of a study).
 
     Parameters
     ----------
     kind : {"constant", "ramp", "sine", "pulse"}
     target : {"force", "torque"}
-    frame : {"world", "body"}
     vector : 3 floats
         [N] or [N m].
-    start, end : float
-        [s]; ``end`` may be ``inf`` (not for ``ramp`` and ``pulse``).
+    frame : {"world", "body"}
+    start : float
+        [s], >= 0.
+    end : float or None
+        [s], > start; None = until the end of the run (not for ``ramp`` and ``pulse``).
     freq_hz, phase : float
         ``sine`` only [Hz, rad].
     """
 
-    kind: Literal["constant", "ramp", "sine", "pulse"]
-    target: Literal["force", "torque"]
-    vector: tuple[float, float, float]
-    frame: Literal["world", "body"] = "world"
-    start: float = 0.0
-    end: float = math.inf
-    freq_hz: float = 0.0
-    phase: float = 0.0
+    _path = "disturbance"
 
-    def __post_init__(self) -> None:
-        if self.kind not in KINDS:
-            raise ConfigError("disturbance.kind", f"must be one of {', '.join(KINDS)}", self.kind)
-        if self.target not in ("force", "torque"):
-            raise ConfigError("disturbance.target", "must be 'force' or 'torque'", self.target)
-        if self.frame not in ("world", "body"):
-            raise ConfigError("disturbance.frame", "must be 'world' or 'body'", self.frame)
-        vec = np.asarray(self.vector, dtype=float)
-        if vec.shape != (3,) or not np.all(np.isfinite(vec)):
-            raise ConfigError("disturbance.vector", "must be 3 finite numbers", self.vector)
-        if not (math.isfinite(self.start) and self.start >= 0):
-            raise ConfigError("disturbance.start", "must be >= 0 [s]", self.start)
-        if not self.end > self.start:
-            raise ConfigError("disturbance.end", f"must be > start = {self.start} s", self.end)
-        if self.kind in ("ramp", "pulse") and not math.isfinite(self.end):
-            raise ConfigError("disturbance.end", f"a {self.kind} needs a finite end time [s]", self.end)
-        if self.kind == "sine" and not (math.isfinite(self.freq_hz) and self.freq_hz > 0):
-            raise ConfigError("disturbance.freq_hz", "a sine needs freq_hz > 0", self.freq_hz)
+    kind: Literal["constant", "ramp", "sine", "pulse"]
+    target: Literal["force", "torque"] = "force"
+    vector: Vec3
+    frame: Literal["world", "body"] = "world"
+    start: float = Field(default=0.0, ge=0, description="[s]")
+    end: float | None = Field(default=None, gt=0, validate_default=True, description="[s]; omit for 'until the end'")
+    freq_hz: float = Field(default=0.0, ge=0, validate_default=True, description="[Hz], sine only")
+    phase: float = Field(default=0.0, description="[rad], sine only")
+
+    @field_validator("end")
+    @classmethod
+    def _after_start(cls, end: float | None, info: ValidationInfo) -> float | None:
+        start, kind = info.data.get("start"), info.data.get("kind")
+        if end is None:
+            if kind in ("ramp", "pulse"):
+                raise ValueError(f"a {kind} needs a finite end time [s]")
+            return None
+        if start is not None and not end > start:
+            raise ValueError(f"must be > start = {start:g} s, got {end:g}")
+        return end
+
+    @field_validator("freq_hz")
+    @classmethod
+    def _sine_frequency(cls, freq: float, info: ValidationInfo) -> float:
+        if info.data.get("kind") == "sine" and not freq > 0:
+            raise ValueError(f"a sine needs freq_hz > 0, got {freq:g}")
+        return freq
+
+    @property
+    def end_time(self) -> float:
+        """``end`` with None as infinity [s]."""
+        return math.inf if self.end is None else self.end
 
 
 def encode(disturbances: Sequence[Disturbance]) -> np.ndarray:
     """Table (d, 10): ``[kind, is_torque, is_body, vx, vy, vz, start, end, freq_hz, phase]``."""
     rows = [
-        [KINDS.index(d.kind), d.target == "torque", d.frame == "body", *d.vector, d.start, d.end, d.freq_hz, d.phase]
+        [
+            KINDS.index(d.kind),
+            d.target == "torque",
+            d.frame == "body",
+            *d.vector,
+            d.start,
+            d.end_time,
+            d.freq_hz,
+            d.phase,
+        ]
         for d in disturbances
     ]
     return np.asarray(rows, dtype=float).reshape(-1, N_COLS)

@@ -11,23 +11,18 @@ numba can compile them; ``tests/test_sim.py`` checks the two agree to 1e-12.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
-try:  # numba is a runtime dependency; the fallback keeps the code importable (slowly) without it.
-    from numba import njit
-except ImportError:  # pragma: no cover
-
-    def njit(*args, **kwargs):  # type: ignore[no-redef]
-        if args and callable(args[0]):
-            return args[0]
-        return lambda f: f
-
+from quadctl._numba import njit
+from quadctl.controllers.compiled import law_step
 
 __all__ = [
     "PARAM_LEN",
     "pack_params",
     "advance",
+    "fly",
     "profile",
     "derivative",
     "STATUS_OK",
@@ -47,7 +42,7 @@ def PARAM_LEN(n_rotors: int) -> int:
     return _HEAD + 4 * n_rotors
 
 
-def pack_params(vehicle) -> np.ndarray:
+def pack_params(vehicle: Any) -> np.ndarray:
     """Packed parameter vector (``PARAM_LEN(n)``,) of a :class:`~quadctl.vehicle.Vehicle`."""
     head = [
         vehicle.mass,
@@ -195,6 +190,98 @@ def _euler(s: np.ndarray, x: np.ndarray) -> None:
 
 
 @njit(cache=True)
+def _interval(j, S, W, cmd, t0, dt, nsteps, P, D, limits, status, event_t, X, rec_x, rec_q, rec_w, rec_f, rec_cmd, k0,
+              stride):  # fmt: skip
+    """Advance vehicle j by ``nsteps`` RK4 steps of ``dt`` from ``t0`` with the held thrust command ``cmd`` (n,)."""
+    n = W.shape[1]
+    k1 = np.empty(13)
+    k2 = np.empty(13)
+    k3 = np.empty(13)
+    k4 = np.empty(13)
+    tmp = np.empty(13)
+    F = np.empty(n)
+    wc = np.empty(n)
+    fap = np.empty(n)
+    p = P[j]
+    lim = limits[j]
+    kF, wmin, wmax, tau = p[2], p[3], p[4], p[5]
+    for i in range(n):
+        c = cmd[i]
+        fmin, fmax = kF * wmin * wmin, kF * wmax * wmax
+        c = min(max(c, fmin), fmax)
+        wc[i] = math.sqrt(c / kF)
+    s = S[j]
+    for k in range(nsteps):
+        t = t0 + k * dt
+        for i in range(n):
+            F[i] = kF * rotor_speed_at(W[j, i], wc[i], tau, 0.0) ** 2
+        derivative(s, F, t, p, D, k1)
+        for i in range(n):
+            F[i] = kF * rotor_speed_at(W[j, i], wc[i], tau, 0.5 * dt) ** 2
+        for q in range(13):
+            tmp[q] = s[q] + 0.5 * dt * k1[q]
+        derivative(tmp, F, t + 0.5 * dt, p, D, k2)
+        for q in range(13):
+            tmp[q] = s[q] + 0.5 * dt * k2[q]
+        derivative(tmp, F, t + 0.5 * dt, p, D, k3)
+        for i in range(n):
+            W[j, i] = rotor_speed_at(W[j, i], wc[i], tau, dt)
+            F[i] = kF * W[j, i] ** 2
+            fap[i] = F[i]
+        for q in range(13):
+            tmp[q] = s[q] + dt * k3[q]
+        # Last stage just inside the step: an edge exactly at t + dt belongs to the next step.
+        derivative(tmp, F, t + dt - 2.0 * _EDGE, p, D, k4)
+        for q in range(13):
+            s[q] = s[q] + dt / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+        nq = math.sqrt(s[3] * s[3] + s[4] * s[4] + s[5] * s[5] + s[6] * s[6])
+        for q in range(3, 7):
+            s[q] = s[q] / nq
+        # Status: non-finite or out of bounds is divergence; below the ground plane a crash.
+        finite = True
+        for q in range(13):
+            if not math.isfinite(s[q]):
+                finite = False
+        dpos = math.sqrt((s[0] - lim[5]) ** 2 + (s[1] - lim[6]) ** 2 + (s[2] - lim[7]) ** 2)
+        vel = math.sqrt(s[7] ** 2 + s[8] ** 2 + s[9] ** 2)
+        rate = math.sqrt(s[10] ** 2 + s[11] ** 2 + s[12] ** 2)
+        tnext = t0 + (k + 1) * dt
+        if not finite or dpos > lim[0] or vel > lim[1] or rate > lim[2]:
+            status[j] = STATUS_DIVERGED
+            event_t[j] = tnext
+        elif lim[4] != 0.0 and s[2] < lim[3]:
+            status[j] = STATUS_CRASHED
+            event_t[j] = tnext
+        g = k0 + k + 1
+        if g % stride == 0 or status[j] != 0:
+            r = g // stride if g % stride == 0 else g // stride + 1
+            if r < rec_x.shape[1]:
+                _euler(s, rec_x[j, r])
+                for q in range(4):
+                    rec_q[j, r, q] = s[3 + q]
+                for i in range(n):
+                    rec_w[j, r, i] = W[j, i]
+                    rec_f[j, r, i] = fap[i]
+                    rec_cmd[j, r, i] = cmd[i]
+        if status[j] != 0:
+            break
+    _euler(s, X[j])
+
+
+@njit(cache=True)
+def start_motors(j, W, cmd, P, rec_w, rec_f, rec_cmd):  # fmt: skip
+    """Motor speeds at the first sample: steady state at the first command (saturated), recorded at 0."""
+    p = P[j]
+    kF, wmin, wmax = p[2], p[3], p[4]
+    for i in range(W.shape[1]):
+        c = min(max(cmd[i], kF * wmin * wmin), kF * wmax * wmax)
+        W[j, i] = math.sqrt(c / kF)
+        rec_w[j, 0, i] = W[j, i]
+        rec_f[j, 0, i] = kF * W[j, i] ** 2
+        rec_cmd[j, 0, i] = cmd[i]
+
+
+@njit(cache=True)
 def advance(
     S, W, cmd, t0, dt, nsteps, P, D, limits, status, event_t, X, rec_x, rec_q, rec_w, rec_f, rec_cmd, k0, stride
 ):
@@ -210,80 +297,60 @@ def advance(
     event_t : (N,) time of the status change [s].   X : (N, 12) latest Euler state, written.
     rec_* : recordings (N, K, .) written at global steps k0+k+1 that are multiples of ``stride``.
     """
-    N = S.shape[0]
+    for j in range(S.shape[0]):
+        if status[j] == 0:
+            _interval(
+                j, S, W, cmd[j], t0, dt, nsteps, P, D, limits, status, event_t, X, rec_x, rec_q, rec_w, rec_f,
+                rec_cmd, k0, stride,
+            )  # fmt: skip
+
+
+@njit(cache=True)
+def fly(S, W, X, P, D, limits, status, event_t, rec_x, rec_q, rec_w, rec_f, rec_cmd, kind, params, cstate, queue,
+        delay, c0, c1, sub, dt, stride, noise):  # fmt: skip
+    """Fly N vehicles through controller samples ``c0 .. c1 - 1`` with a compiled law in the loop.
+
+    The same sequence as the Python path, sample for sample: measure (state plus ``noise[j, c - c0]``),
+    the law's command, motors started at the first command, the ``delay``-sample FIFO ``queue``
+    (N, delay, n), then ``sub`` physics steps. ``cstate`` (N, STATE_LEN) holds each run's law state.
+    """
     n = W.shape[1]
-    k1 = np.empty(13)
-    k2 = np.empty(13)
-    k3 = np.empty(13)
-    k4 = np.empty(13)
-    tmp = np.empty(13)
-    F = np.empty(n)
-    wc = np.empty(n)
-    fap = np.empty(n)
-    for j in range(N):
+    meas = np.empty(12)
+    cmd = np.empty(n)
+    applied = np.empty(n)
+    noisy = noise.shape[1] > 0
+    for j in range(S.shape[0]):
         if status[j] != 0:
             continue
-        p = P[j]
-        lim = limits[j]
-        kF, wmin, wmax, tau = p[2], p[3], p[4], p[5]
-        for i in range(n):
-            c = cmd[j, i]
-            fmin, fmax = kF * wmin * wmin, kF * wmax * wmax
-            c = min(max(c, fmin), fmax)
-            wc[i] = math.sqrt(c / kF)
-        s = S[j]
-        for k in range(nsteps):
-            t = t0 + k * dt
-            for i in range(n):
-                F[i] = kF * rotor_speed_at(W[j, i], wc[i], tau, 0.0) ** 2
-            derivative(s, F, t, p, D, k1)
-            for i in range(n):
-                F[i] = kF * rotor_speed_at(W[j, i], wc[i], tau, 0.5 * dt) ** 2
-            for q in range(13):
-                tmp[q] = s[q] + 0.5 * dt * k1[q]
-            derivative(tmp, F, t + 0.5 * dt, p, D, k2)
-            for q in range(13):
-                tmp[q] = s[q] + 0.5 * dt * k2[q]
-            derivative(tmp, F, t + 0.5 * dt, p, D, k3)
-            for i in range(n):
-                W[j, i] = rotor_speed_at(W[j, i], wc[i], tau, dt)
-                F[i] = kF * W[j, i] ** 2
-                fap[i] = F[i]
-            for q in range(13):
-                tmp[q] = s[q] + dt * k3[q]
-            # Last stage just inside the step: an edge exactly at t + dt belongs to the next step.
-            derivative(tmp, F, t + dt - 2.0 * _EDGE, p, D, k4)
-            for q in range(13):
-                s[q] = s[q] + dt / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
-            nq = math.sqrt(s[3] * s[3] + s[4] * s[4] + s[5] * s[5] + s[6] * s[6])
-            for q in range(3, 7):
-                s[q] = s[q] / nq
-            # Status: non-finite or out of bounds is divergence; below the ground plane a crash.
+        for c in range(c0, c1):
+            t = c * sub * dt
+            for q in range(12):
+                meas[q] = X[j, q] + noise[j, c - c0, q] if noisy else X[j, q]
+            law_step(kind, params, cstate[j], t, meas, cmd)
             finite = True
-            for q in range(13):
-                if not math.isfinite(s[q]):
+            for i in range(n):
+                if not math.isfinite(cmd[i]):
                     finite = False
-            dpos = math.sqrt((s[0] - lim[5]) ** 2 + (s[1] - lim[6]) ** 2 + (s[2] - lim[7]) ** 2)
-            vel = math.sqrt(s[7] ** 2 + s[8] ** 2 + s[9] ** 2)
-            rate = math.sqrt(s[10] ** 2 + s[11] ** 2 + s[12] ** 2)
-            tnext = t0 + (k + 1) * dt
-            if not finite or dpos > lim[0] or vel > lim[1] or rate > lim[2]:
-                status[j] = STATUS_DIVERGED
-                event_t[j] = tnext
-            elif lim[4] != 0.0 and s[2] < lim[3]:
-                status[j] = STATUS_CRASHED
-                event_t[j] = tnext
-            g = k0 + k + 1
-            if g % stride == 0 or status[j] != 0:
-                r = g // stride if g % stride == 0 else g // stride + 1
-                if r < rec_x.shape[1]:
-                    _euler(s, rec_x[j, r])
-                    for q in range(4):
-                        rec_q[j, r, q] = s[3 + q]
-                    for i in range(n):
-                        rec_w[j, r, i] = W[j, i]
-                        rec_f[j, r, i] = fap[i]
-                        rec_cmd[j, r, i] = cmd[j, i]
+                    cmd[i] = 0.0
+            if c == 0:
+                start_motors(j, W, cmd, P, rec_w, rec_f, rec_cmd)
+                for k in range(delay):
+                    queue[j, k] = cmd
+            if not finite:
+                status[j] = STATUS_CONTROLLER
+                event_t[j] = t
+                break
+            if delay > 0:
+                slot = c % delay
+                for i in range(n):
+                    applied[i] = queue[j, slot, i]
+                    queue[j, slot, i] = cmd[i]
+            else:
+                for i in range(n):
+                    applied[i] = cmd[i]
+            _interval(
+                j, S, W, applied, t, dt, sub, P, D, limits, status, event_t, X, rec_x, rec_q, rec_w, rec_f,
+                rec_cmd, c * sub, stride,
+            )  # fmt: skip
             if status[j] != 0:
                 break
-        _euler(s, X[j])

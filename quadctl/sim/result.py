@@ -9,13 +9,11 @@ from typing import Any
 import numpy as np
 
 from quadctl.metrics import StepMetrics, at_rotor_limit, step_metrics
-from quadctl.plant import STATE_NAMES
+from quadctl.states import STATE_NAMES, signal, state_index
 
-__all__ = ["SimResult", "BatchResult", "STATUSES", "AXES"]
+__all__ = ["SimResult", "BatchResult", "STATUSES"]
 
 STATUSES = ("ok", "diverged", "crashed", "controller_error")
-#: Step-response axes and the state index they read.
-AXES = {"x": 0, "y": 1, "z": 2, "roll": 3, "pitch": 4, "yaw": 5, "phi": 3, "theta": 4, "psi": 5}
 
 
 def _tilt(q: np.ndarray) -> np.ndarray:
@@ -52,6 +50,8 @@ class SimResult:
         The controller's ``info()`` after each of its samples (empty when it has none).
     info_t : ndarray
         Times of those samples [s].
+    controller_info : dict
+        What the controller reported at the end of the run (e.g. LQI's ``integrator_held``).
     """
 
     t: np.ndarray
@@ -67,6 +67,7 @@ class SimResult:
     message: str
     info: tuple[dict[str, Any], ...] = ()
     info_t: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    controller_info: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -91,15 +92,11 @@ class SimResult:
 
     def step_metrics(self, axis: str, reference: float) -> StepMetrics:
         """Step metrics of ``axis`` (x, y, z, yaw, roll, pitch or a state name) toward ``reference``."""
-        idx = AXES.get(axis, STATE_NAMES.index(axis) if axis in STATE_NAMES else None)
-        if idx is None:
-            raise ValueError(f"unknown axis {axis!r}; use one of {', '.join(AXES)}")
-        return step_metrics(self.t, self.signal(idx), reference)
+        return step_metrics(self.t, self.signal(state_index(axis)), reference)
 
     def signal(self, idx: int) -> np.ndarray:
         """State ``idx`` over time; the yaw is unwrapped so a step across +-pi stays continuous."""
-        y = self.x[:, idx]
-        return np.unwrap(y) if idx == 5 else y
+        return signal(self.x, idx)
 
     def to_npz(self, path: str | Path) -> None:
         """Write every array (and status, message) to a NumPy ``.npz`` file."""

@@ -1,0 +1,151 @@
+"""What an analysis needs, fully resolved: :class:`Setup`, and the :class:`Step` and :class:`Requirements` records.
+
+``Step`` and ``Requirements`` are also the ``steps[i]`` and ``requirements``
+sections of a study (one definition each). A :class:`Setup` is built by
+:func:`quadctl.study.resolve` from a validated study; nothing here knows
+about study files.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from quadctl.controllers.base import Controller, LinearController, SetPointController
+from quadctl.linearize import LinearModel
+from quadctl.plant import Equilibrium, Quadrotor
+from quadctl.sim.options import SimOptions
+from quadctl.states import StepAxis, state_index
+from quadctl.validation import Record
+from quadctl.vehicle import Vehicle
+
+__all__ = ["Step", "Requirements", "Setup", "DesignedController"]
+
+
+class Step(Record):
+    """A set-point step: ``axis`` x | y | z [m] or yaw [rad] (``size_deg`` for yaw in degrees)."""
+
+    _path = "steps"
+
+    axis: StepAxis
+    size: float | None = None
+    size_deg: float | None = None
+
+    @model_validator(mode="after")
+    def _size(self) -> Step:
+        if (self.size is None) == (self.size_deg is None):
+            raise ValueError("give exactly one of size or size_deg")
+        if self.size_deg is not None and self.axis != "yaw":
+            raise ValueError("size_deg is only for the yaw axis")
+        if self.value == 0 or not math.isfinite(self.value):
+            raise ValueError("step size must be non-zero and finite")
+        return self
+
+    @property
+    def value(self) -> float:
+        """Step size in SI units [m or rad]."""
+        return math.radians(self.size_deg) if self.size_deg is not None else float(self.size or 0.0)
+
+    @property
+    def index(self) -> int:
+        """Index of the stepped state in the 12-state."""
+        return state_index(self.axis)
+
+
+class Requirements(Record):
+    """Pass/fail limits. Each is optional; the report lists every one that is set."""
+
+    _path = "requirements"
+
+    min_damping: float | None = Field(default=None, ge=0, le=1)
+    min_phase_margin_deg: float | None = Field(default=None, ge=0, le=180)
+    min_gain_margin_db: float | None = Field(default=None, ge=0)
+    min_delay_margin_s: float | None = Field(default=None, ge=0)
+    min_disk_margin: float | None = Field(default=None, ge=0)
+    max_settling_time_s: float | None = Field(default=None, gt=0)
+    max_overshoot: float | None = Field(default=None, ge=0, description="[%]")
+    max_steady_state_error: float | None = Field(default=None, ge=0)
+    max_tilt_deg: float | None = Field(default=None, gt=0, le=180)
+    max_rotor_saturation: float | None = Field(default=None, ge=0, le=1, description="time fraction")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class DesignedController:
+    """A controller designed once, with what the analysis reads of it.
+
+    Attributes
+    ----------
+    kind : str
+        The study's ``controller.type`` (lqr, lqi, pd_cascade, mpc).
+    controller : SetPointController
+        The designed controller at the hover set-point (steps fly copies with a moved reference).
+    linear : LinearController
+        Its exact linearisation at hover.
+    gain : ndarray, shape (m, 12 + q)
+        The gain over ``[dx, integrator states]`` in its input channel.
+    bandwidth_ratio : float or None
+        Inner over outer natural frequency (cascades only).
+    note : str or None
+        What the linear analysis covers for this controller.
+    """
+
+    kind: str
+    controller: SetPointController
+    linear: LinearController
+    gain: np.ndarray
+    bandwidth_ratio: float | None = None
+    note: str | None = None
+
+    def with_reference(self, position: np.ndarray, yaw: float) -> Controller:
+        """A run-ready copy flying to ``position`` [m] and ``yaw`` [rad], without redesigning."""
+        return self.controller.with_reference(position=position, yaw=yaw)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Setup:
+    """Everything a study means, resolved and typed (built by :func:`quadctl.study.resolve`).
+
+    Attributes
+    ----------
+    name : str
+    vehicle : Vehicle
+        The design model's vehicle.
+    plant : Quadrotor
+        The design model.
+    equilibrium : Equilibrium
+        The hover point the design is made at.
+    linear_model : LinearModel
+        Continuous hover linearisation with rotor-thrust inputs.
+    flown_plant : Quadrotor
+        What the simulator flies (the design model with the study's mismatch).
+    design : DesignedController
+        The controller, designed once.
+    options : SimOptions
+        How every nonlinear run is flown.
+    duration : float
+        Length of each nonlinear run [s].
+    initial_state : ndarray, shape (12,)
+        Hover plus the study's initial offset (``quadctl simulate``).
+    steps : tuple of Step
+    requirements : Requirements
+    study : dict
+        The study as plain data with every default filled in (the report's ``study`` section).
+    """
+
+    name: str
+    vehicle: Vehicle
+    plant: Quadrotor
+    equilibrium: Equilibrium
+    linear_model: LinearModel
+    flown_plant: Quadrotor
+    design: DesignedController
+    options: SimOptions
+    duration: float
+    initial_state: np.ndarray
+    steps: tuple[Step, ...]
+    requirements: Requirements
+    study: dict[str, Any]

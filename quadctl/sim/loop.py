@@ -1,0 +1,248 @@
+"""The fixed-step simulation loop shared by :func:`~quadctl.simulate` and :func:`~quadctl.simulate_batch`.
+
+Per controller sample: measure (state plus seeded noise), command (the
+controller's compiled law inside :func:`quadctl.sim.kernel.fly`, or its Python
+``compute()``), start the motors at the first command, pass the command
+through the computation-delay FIFO, integrate the physics steps of the sample.
+Noise is drawn in chunks of samples from one generator per run,
+``default_rng([seed, run])``, so a run's noise does not depend on the batch it
+flies in or on the path (compiled or Python).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from quadctl.controllers.base import Controller
+from quadctl.controllers.compiled import STATE_LEN
+from quadctl.errors import ConfigError
+from quadctl.plant import Quadrotor, state_to_quat_state
+from quadctl.sim import kernel
+from quadctl.sim.adaptive import advance_adaptive
+from quadctl.sim.disturbances import encode
+from quadctl.sim.options import SimOptions, substeps
+
+__all__ = ["RawRun", "run"]
+
+#: Controller samples per noise chunk (bounds the noise buffer to CHUNK x 12 floats per run).
+CHUNK = 4096
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class RawRun:
+    """Recordings and end states of N runs, before they become SimResult / BatchResult.
+
+    Attributes
+    ----------
+    rec : dict of ndarray
+        ``x`` (N, K, 12), ``q`` (N, K, 4), ``w``, ``f``, ``cmd`` (N, K, n).
+    status : ndarray of int, shape (N,)
+    event_t : ndarray, shape (N,)
+        [s], NaN for runs that completed.
+    step_t : float
+        Recording interval [s].
+    fmin, fmax : ndarray, shape (N, n)
+        Rotor limits of each flown vehicle [N].
+    info : list of dict
+        ``controller.info()`` after each sample (Python path only).
+    info_t : ndarray
+        Times of those samples [s].
+    controller_info : list of dict
+        Per run: what the controller reports at the end (``info()``; the compiled path's counts).
+    """
+
+    rec: dict[str, np.ndarray]
+    status: np.ndarray
+    event_t: np.ndarray
+    step_t: float
+    fmin: np.ndarray
+    fmax: np.ndarray
+    info: list[dict[str, Any]]
+    info_t: np.ndarray
+    controller_info: list[dict[str, Any]]
+
+    @property
+    def n_samples(self) -> int:
+        return self.rec["x"].shape[1]
+
+    def valid_samples(self) -> np.ndarray:
+        """Recorded samples that are real, per run: up to the end event (divergence or crash is
+        recorded at the step it happened; a controller error stops the run before the sample that
+        asked for it)."""
+        K = self.n_samples
+        n = np.full(len(self.status), K)
+        for i in np.nonzero(self.status)[0]:
+            if self.status[i] == kernel.STATUS_CONTROLLER:
+                n[i] = math.floor(self.event_t[i] / self.step_t + 1e-9) + 1
+            else:
+                n[i] = math.ceil(self.event_t[i] / self.step_t - 1e-9) + 1
+        return np.clip(n, 1, K)
+
+
+def _noise_chunk(rngs: list[np.random.Generator], std: np.ndarray, count: int) -> np.ndarray:
+    if not rngs:
+        return np.zeros((0, 0, 12))
+    return np.stack([g.standard_normal((count, 12)) * std for g in rngs])
+
+
+def run(
+    plants: Sequence[Quadrotor],
+    controller: Controller,
+    X0: np.ndarray,
+    duration: float,
+    options: SimOptions,
+    *,
+    batched: bool,
+) -> RawRun:
+    """Fly ``len(plants)`` runs from the initial 12-states ``X0`` (N, 12) for ``duration`` [s]."""
+    N = X0.shape[0]
+    n = plants[0].n_inputs
+    if not (math.isfinite(duration) and duration > 0):
+        raise ConfigError("simulation.duration", "must be > 0 [s]", duration)
+    options.check()
+    sub = substeps(options.physics_rate_hz, controller.rate_hz)
+    dt = 1.0 / options.physics_rate_hz
+    n_ctrl = math.ceil(duration * options.physics_rate_hz / sub - 1e-9)
+    stride = substeps(options.physics_rate_hz, options.output_rate_hz, "simulation.output_rate_hz")
+    K = n_ctrl * sub // stride + 1
+    std = options.noise_vector
+    rngs = [np.random.default_rng([options.seed, i]) for i in range(N)] if options.noisy else []
+
+    P = np.stack([kernel.pack_params(p.vehicle) for p in plants])
+    D = encode(options.disturbances)
+    bounds = options.bounds
+    ground = bounds.ground_z
+    S = state_to_quat_state(X0)
+    Q0 = S[:, 3:7].copy()
+    if ground is not None and np.any(S[:, 2] < ground):
+        raise ConfigError("x0", f"starts below the ground plane z = {ground} m")
+    # One row per run: the position bound is measured from that run's own start.
+    head = [
+        bounds.position,
+        bounds.velocity,
+        bounds.rate,
+        -np.inf if ground is None else ground,
+        float(ground is not None),
+    ]
+    limits = np.column_stack([np.tile(head, (N, 1)), X0[:, 0:3]])
+    fmin = np.stack([p.vehicle.thrust_min for p in plants])
+    fmax = np.stack([p.vehicle.thrust_max for p in plants])
+    status = np.zeros(N, dtype=np.int64)
+    event_t = np.full(N, np.nan)
+    X = X0.copy()
+    W = np.zeros((N, n))
+    rec = {k: np.zeros((N, K, d)) for k, d in (("x", 12), ("q", 4), ("w", n), ("f", n), ("cmd", n))}
+    delay = options.delay_steps
+    queue = np.zeros((N, max(delay, 1), n))
+    controller.reset()
+    law = controller.compiled_law() if options.compiled and options.method == "rk4" else None
+    info: list[dict[str, Any]] = []
+    info_t: list[float] = []
+    controller_info: list[dict[str, Any]]
+    if law is not None:
+        cstate = np.zeros((N, STATE_LEN))
+        for c0 in range(0, n_ctrl, CHUNK):
+            c1 = min(n_ctrl, c0 + CHUNK)
+            noise = _noise_chunk(rngs, std, c1 - c0)
+            kernel.fly(
+                S, W, X, P, D, limits, status, event_t, rec["x"], rec["q"], rec["w"], rec["f"], rec["cmd"],
+                law.kind, law.params, cstate, queue, delay, c0, c1, sub, dt, stride, noise.reshape(N, -1, 12),
+            )  # fmt: skip
+        held = cstate[:, -1]
+        controller_info = [{"integrator_held": int(h)} if law.counts_held else {} for h in held]
+    else:
+        _python_loop(
+            controller, S, W, X, P, D, limits, status, event_t, rec, queue, delay, n_ctrl, sub, dt, stride,
+            rngs, std, options, batched, info, info_t,
+        )  # fmt: skip
+        controller_info = [controller.info()] * N
+    rec["x"][:, 0] = X0
+    rec["q"][:, 0] = Q0
+    return RawRun(
+        rec=rec,
+        status=status,
+        event_t=event_t,
+        step_t=stride * dt,
+        fmin=fmin,
+        fmax=fmax,
+        info=info,
+        info_t=np.asarray(info_t),
+        controller_info=controller_info,
+    )
+
+
+def _python_loop(
+    controller: Controller,
+    S: np.ndarray,
+    W: np.ndarray,
+    X: np.ndarray,
+    P: np.ndarray,
+    D: np.ndarray,
+    limits: np.ndarray,
+    status: np.ndarray,
+    event_t: np.ndarray,
+    rec: dict[str, np.ndarray],
+    queue: np.ndarray,
+    delay: int,
+    n_ctrl: int,
+    sub: int,
+    dt: float,
+    stride: int,
+    rngs: list[np.random.Generator],
+    std: np.ndarray,
+    options: SimOptions,
+    batched: bool,
+    info: list[dict[str, Any]],
+    info_t: list[float],
+) -> None:
+    N, n = W.shape
+    noise = np.zeros((0, 0, 12))
+    for c in range(n_ctrl):
+        if rngs and c % CHUNK == 0:
+            noise = _noise_chunk(rngs, std, min(CHUNK, n_ctrl - c))
+        t = c * sub * dt
+        meas = X + noise[:, c % CHUNK] if rngs else X
+        raw = controller.compute(t, meas if batched else meas[0])
+        cmd = np.asarray(raw, dtype=float)
+        if cmd.size != N * n:
+            raise ConfigError("controller", f"compute() must return {n} rotor thrusts per state", cmd.shape)
+        cmd = cmd.reshape(N, n)
+        step_info = controller.info()
+        if step_info:
+            info.append(step_info)
+            info_t.append(t)
+        if not np.isfinite(cmd).all():
+            # The rotors never see a non-finite command: that run ends here with its own status.
+            bad = ~np.isfinite(cmd).all(axis=1) & (status == 0)
+            event_t[bad] = t
+            status[bad] = kernel.STATUS_CONTROLLER
+            cmd = np.where(np.isfinite(cmd), cmd, 0.0)
+        if c == 0:
+            # Motors start in steady state at the first command (a vehicle already flying), so a
+            # lagged run does not begin with a spurious spin-up transient.
+            for j in range(N):
+                kernel.start_motors(j, W, cmd[j], P, rec["w"], rec["f"], rec["cmd"])
+            queue[:, :delay] = cmd[:, None, :]
+        if delay:
+            slot = c % delay
+            applied = queue[:, slot].copy()
+            queue[:, slot] = cmd
+        else:
+            applied = cmd
+        if options.method == "rk4":
+            kernel.advance(
+                S, W, applied, t, dt, sub, P, D, limits, status, event_t, X, rec["x"], rec["q"], rec["w"], rec["f"],
+                rec["cmd"], c * sub, stride,
+            )  # fmt: skip
+        else:
+            advance_adaptive(
+                S, W, applied, t, dt, sub, P, D, limits, status, event_t, X, rec, c * sub, stride, options.method,
+                options.rtol, options.atol,
+            )  # fmt: skip
+        if status.all():
+            break

@@ -1,0 +1,226 @@
+"""The study pipeline: YAML → :class:`~quadctl.config.StudySpec` (validated once) → :func:`resolve` →
+:class:`~quadctl.analysis.setup.Setup` → :func:`~quadctl.analysis.stability.analyze` → report.
+
+:func:`load_study` reads and validates a study and returns a :class:`Study`,
+which resolves itself once (vehicle, plant, equilibrium, linearisation, the
+controller designed once) and analyses or flies that setup. Relative file
+paths resolve against the study file's folder.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quadctl.analysis.setup import DesignedController, Setup
+from quadctl.config import StudySpec, apply_overrides, default_study_path
+from quadctl.controllers import build_controller
+from quadctl.controllers.base import SetPointController
+from quadctl.controllers.pd_cascade import PDCascade
+from quadctl.errors import ConfigError
+from quadctl.linearize import linearize
+from quadctl.plant import Equilibrium, Quadrotor
+from quadctl.validation import load_yaml, validate
+from quadctl.vehicle import Vehicle, load_vehicle
+
+__all__ = ["Study", "load_study", "resolve", "design"]
+
+_NOTES = {
+    "mpc": (
+        "linear analysis of the unconstrained MPC gain; the constraints (rotor thrust, tilt, ...) "
+        "are covered by the nonlinear simulation"
+    ),
+    "pd_cascade": (
+        "inner/outer bandwidth ratio = roll/pitch natural frequency over x/y natural frequency; "
+        "the cascade analysis is valid when it is well above 1 (time-scale separation)"
+    ),
+}
+
+
+def design(spec: StudySpec, plant: Quadrotor, equilibrium: Equilibrium) -> DesignedController:
+    """Design the study's controller on ``plant`` at ``equilibrium`` (once) and describe it for the analysis."""
+    ctrl = build_controller(spec.controller, plant, equilibrium)
+    if not isinstance(ctrl, SetPointController):  # pragma: no cover - every built-in controller is one
+        raise TypeError(f"{type(ctrl).__name__} cannot fly set-point steps")
+    kind = spec.controller.type
+    return DesignedController(
+        kind=kind,
+        controller=ctrl,
+        linear=ctrl.linear_controller(),
+        gain=ctrl.linear_gain(),
+        bandwidth_ratio=ctrl.bandwidth_ratio if isinstance(ctrl, PDCascade) else None,
+        note=_NOTES.get(kind),
+    )
+
+
+def resolve(spec: StudySpec, base_dir: Path | None = None) -> Setup:
+    """Everything the study means, as a typed record; the controller is designed here, once.
+
+    Parameters
+    ----------
+    spec : StudySpec
+        A validated study.
+    base_dir : Path, optional
+        Folder that a relative vehicle path is resolved against.
+
+    Raises
+    ------
+    ConfigError
+        For settings that only fail together (a delay without a controller rate, a flown vehicle that
+        cannot hover).
+    DesignError
+        For a design that cannot work.
+    """
+    sim = spec.simulation
+    if sim.delay_steps and spec.controller.rate_hz is None:
+        raise ConfigError(
+            "simulation.delay_steps",
+            "a computation delay needs a sampled controller (set controller.rate_hz)",
+            sim.delay_steps,
+        )
+    vehicle: Vehicle = load_vehicle(spec.vehicle, base_dir=base_dir, path="vehicle")
+    plant = Quadrotor(vehicle)
+    eq = plant.hover(spec.hover.position, spec.hover.yaw_rad)
+    flown = plant if sim.mismatch is None else Quadrotor(sim.mismatch.apply(vehicle))
+    study = spec.model_dump(mode="json", exclude_none=True)
+    study["vehicle"] = vehicle.to_dict()
+    return Setup(
+        name=spec.name,
+        vehicle=vehicle,
+        plant=plant,
+        equilibrium=eq,
+        linear_model=linearize(plant, eq, inputs="thrusts"),
+        flown_plant=flown,
+        design=design(spec, plant, eq),
+        options=sim.options(),
+        duration=sim.duration,
+        initial_state=eq.x + sim.initial_offset.vector(),
+        steps=tuple(spec.steps),
+        requirements=spec.requirements,
+        study=study,
+    )
+
+
+class Study:
+    """A validated study; resolves itself once and analyses or flies the result.
+
+    Attributes
+    ----------
+    spec : StudySpec
+    path : Path or None
+        The file it came from (relative paths resolve against its folder).
+    """
+
+    def __init__(self, spec: StudySpec, path: Path | None = None) -> None:
+        self.spec = spec
+        self.path = path
+
+    @property
+    def base_dir(self) -> Path | None:
+        return None if self.path is None else self.path.parent
+
+    @cached_property
+    def setup(self) -> Setup:
+        """The resolved study (:func:`resolve`), built on first use."""
+        return resolve(self.spec, self.base_dir)
+
+    @property
+    def vehicle(self) -> Vehicle:
+        return self.setup.vehicle
+
+    @property
+    def plant(self) -> Quadrotor:
+        return self.setup.plant
+
+    @property
+    def equilibrium(self) -> Equilibrium:
+        return self.setup.equilibrium
+
+    @property
+    def flown_plant(self) -> Quadrotor:
+        """The vehicle the simulator flies (the design model with the study's mismatch)."""
+        return self.setup.flown_plant
+
+    @property
+    def controller(self) -> SetPointController:
+        """The study's designed controller (shared; fly it through :meth:`simulate`)."""
+        return self.setup.design.controller
+
+    def build_controller(self) -> Any:
+        """A fresh, independent design of the study's controller."""
+        return build_controller(self.spec.controller, self.plant, self.equilibrium)
+
+    def initial_state(self) -> np.ndarray:
+        """Hover plus the configured initial offset, shape (12,)."""
+        return self.setup.initial_state.copy()
+
+    def simulate(self, controller: Any = None, x0: np.ndarray | None = None, duration: float | None = None) -> Any:
+        """Fly the study's controller (or ``controller``) on the flown vehicle from the initial offset."""
+        from quadctl.sim import simulate
+
+        s = self.setup
+        ctrl = (
+            s.design.with_reference(np.array(s.equilibrium.position), s.equilibrium.yaw)
+            if controller is None
+            else controller
+        )
+        return simulate(
+            s.flown_plant,
+            ctrl,
+            s.initial_state if x0 is None else x0,
+            s.duration if duration is None else duration,
+            s.options,
+        )
+
+    def report(self) -> Any:
+        """The full stability report (analysis, margins, nonlinear verification, requirements)."""
+        from quadctl.analysis.stability import analyze
+
+        return analyze(self.setup)
+
+    def resolved(self) -> dict[str, Any]:
+        """The study as plain data with every default filled in (the report's ``study`` section)."""
+        return self.setup.study
+
+
+def _check_top(data: Any, where: str) -> dict[str, Any]:
+    if not isinstance(data, Mapping):
+        raise ConfigError(
+            where, "a study must be a mapping with the keys vehicle, controller, ...", type(data).__name__
+        )
+    return dict(data)
+
+
+def load_study(source: str | Path | Mapping[str, Any] | None = None, *, overrides: Sequence[str] = ()) -> Study:
+    """Load and validate a study (one validation pass).
+
+    Parameters
+    ----------
+    source : path, mapping or None
+        A YAML file, the study's keys directly, or None for the bundled default.
+    overrides : sequence of str
+        ``key.path=value`` settings applied before validation (the CLI's ``--set``).
+
+    Raises
+    ------
+    ConfigError
+        Naming the first bad field.
+    """
+    path: Path | None = None
+    if source is None:
+        source = default_study_path()
+    if isinstance(source, Mapping):
+        data = _check_top(source, "<study>")
+    else:
+        path = Path(source)
+        data = _check_top(load_yaml(path), str(path))
+    data = apply_overrides(data, overrides)
+    if "vehicle" not in data:
+        raise ConfigError("vehicle", "required field is missing (a preset name, a YAML path or a mapping)")
+    if "controller" not in data:
+        raise ConfigError("controller", "required field is missing (a mapping with a 'type')")
+    return Study(validate(StudySpec, data), path)
