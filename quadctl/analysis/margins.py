@@ -132,10 +132,6 @@ class LoopResponse:
         if n == 0:
             return np.full(len(w), self.d, dtype=complex)
         s = 1j * w if self.dt is None else np.exp(1j * w * self.dt)
-        if len(s) <= 2:  # a root finder's single points: one dense solve each is cheaper
-            Hc = self.H.astype(complex)
-            eye = np.eye(n)
-            return np.array([np.linalg.solve(x * eye - Hc, self.b) @ self.c + self.d for x in s])
         if self.poles is not None and self.residues is not None:
             out = np.empty(len(s), dtype=complex)
             chunk = max(1, CHUNK_BYTES // (16 * n))
