@@ -15,10 +15,9 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import scipy.linalg
 
 from quadctl.controllers.base import LinearController
-from quadctl.linearize import LinearModel
+from quadctl.linearize import LinearModel, zoh
 
 __all__ = ["ClosedLoop", "closed_loop", "broken_loop"]
 
@@ -95,15 +94,6 @@ def _plant_with_lag(lin: LinearModel, tau: float) -> tuple[np.ndarray, np.ndarra
     return Ap, Bp, names + tuple(f"F{i + 1}_lag" for i in range(n))
 
 
-def _zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    n, m = B.shape
-    blk = np.zeros((n + m, n + m))
-    blk[:n, :n] = A * dt
-    blk[:n, n:] = B * dt
-    E = scipy.linalg.expm(blk)
-    return E[:n, :n], E[:n, n:]
-
-
 def _assemble(Ap, Bp, T, ctrl, delay, cut: int | None):
     """Matrices (A, B, C) of the loop; with ``cut = i`` channel i is opened (input w, output its command)."""
     npl, q, m = Ap.shape[0], ctrl.n_states, T.shape[1]
@@ -166,7 +156,7 @@ def closed_loop(
     T = np.linalg.pinv(lin.mixer) if ctrl.input == "wrench" else np.eye(n)
     Ap, Bp, names = _plant_with_lag(lin, motor_time_constant)
     if ctrl.dt is not None:
-        Ap, Bp = _zoh(Ap, Bp, ctrl.dt)
+        Ap, Bp = zoh(Ap, Bp, ctrl.dt)
     A, _, _ = _assemble(Ap, Bp, T, ctrl, delay_steps, None)
     channels = ("u1", "Mx", "My", "Mz") if ctrl.input == "wrench" else tuple(f"F{i + 1}" for i in range(n))
     names = names + ctrl.state_names + tuple(f"delay{j + 1}_{c}" for j in range(delay_steps) for c in channels)

@@ -7,14 +7,14 @@ does by default, loses all accuracy. ``A`` is reduced once to upper Hessenberg
 form ``A = Z H Z'``; every frequency of the grid is then one O(n^2) Hessenberg
 solve (compiled, O(n^2) memory), or, where A's eigenvectors are well
 conditioned, the partial-fraction sum over its poles (vectorised, in chunks
-that bound the memory to :data:`CHUNK_BYTES`). Crossovers are bracketed on the grid and refined with
-``brentq``; the reported gain and phase margins follow python-control's
+that bound the memory to :data:`CHUNK_BYTES`). Crossovers are bracketed on the grid and refined by
+:mod:`~quadctl.analysis.refine`; the reported gain and phase margins follow python-control's
 conventions (the gain margin closest to 0 dB either side, the phase margin
 smallest in magnitude), so a well-conditioned SISO loop gives the same numbers
 as ``control.stability_margins`` (tested). The delay margin is the smallest
 ``PM_k / w_gc,k`` over all gain crossovers. The balanced disk margin is
 ``1 / max_w |(1 - L) / (2 (1 + L))|`` (Seiler, Packard, Gahinet 2020, skew 0),
-the peak bracketed on the grid and refined with a bounded scalar maximiser.
+the peak bracketed on the grid and refined by a golden-section search.
 """
 
 from __future__ import annotations
@@ -23,10 +23,10 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy.optimize import brentq
 
 from quadctl._numba import njit
 from quadctl.analysis.closed_loop import ClosedLoop, broken_loop
+from quadctl.analysis.refine import bracketed_max, bracketed_root
 
 __all__ = [
     "ChannelMargins",
@@ -217,10 +217,10 @@ def _margins(L: LoopResponse, w: np.ndarray | None = None) -> Margins:
     resp = L(w)
     mag = np.abs(resp) - 1.0
     idx = np.nonzero(np.diff(np.sign(mag)) != 0)[0]
-    wc = np.array([brentq(lambda x: abs(H(x)) - 1.0, w[i], w[i + 1], xtol=1e-14, rtol=1e-13) for i in idx])
+    wc = np.array([bracketed_root(lambda x: abs(H(x)) - 1.0, w[i], w[i + 1]) for i in idx])
     im = resp.imag
     idx = np.nonzero((np.diff(np.sign(im)) != 0) & (resp.real[:-1] + resp.real[1:] < 0))[0]
-    w180 = np.array([brentq(lambda x: H(x).imag, w[i], w[i + 1], xtol=1e-14, rtol=1e-13) for i in idx])
+    w180 = np.array([bracketed_root(lambda x: H(x).imag, w[i], w[i + 1]) for i in idx])
     w180 = np.array([x for x in w180 if H(x).real <= 0])
     with np.errstate(divide="ignore"):
         GM = np.array([1.0 / abs(H(x)) for x in w180])
@@ -253,11 +253,9 @@ def disk_margin(L: LoopResponse, w: np.ndarray | None = None) -> float:
     """Balanced disk margin ``alpha = 1 / max_w |(1 - L) / (2 (1 + L))|`` of a negative-feedback loop.
 
     The peak of ``|S - T| / 2`` is found on the grid ``w`` and refined with a bounded scalar
-    maximiser between the neighbouring grid points (Seiler, Packard and Gahinet 2020, eq. 12 at skew 0).
+    golden-section search between the neighbouring grid points (Seiler, Packard and Gahinet 2020, eq. 12 at skew 0).
     Returns 0 where ``1 + L`` vanishes on the grid (the loop is on the stability boundary).
     """
-    from scipy.optimize import minimize_scalar
-
     w = np.logspace(-3, math.log10(1e4 if L.dt is None else 0.999 * math.pi / L.dt), 400) if w is None else w
 
     def half_st(x: np.ndarray) -> np.ndarray:
@@ -272,14 +270,9 @@ def disk_margin(L: LoopResponse, w: np.ndarray | None = None) -> float:
     lo, hi = w[max(k - 1, 0)], w[min(k + 1, len(w) - 1)]
     best = float(vals[k])
     if hi > lo:
-        res = minimize_scalar(
-            lambda x: -float(half_st(np.array([x]))[0]),
-            bounds=(lo, hi),
-            method="bounded",
-            options={"xatol": 1e-10 * hi},
-        )
-        if np.isfinite(res.fun):
-            best = max(best, -float(res.fun))
+        _, peak = bracketed_max(lambda x: float(half_st(np.array([x]))[0]), lo, hi, xtol=1e-10)
+        if math.isfinite(peak):
+            best = max(best, peak)
     return 1.0 / best if best > 0 else math.inf
 
 
