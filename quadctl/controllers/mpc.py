@@ -32,7 +32,7 @@ from quadctl.errors import ConfigError, DesignError, QuadctlError
 from quadctl.linearize import linearize
 from quadctl.plant import Equilibrium, Quadrotor
 
-__all__ = ["MPC", "CondensedQP", "build_qp", "prediction_matrices"]
+__all__ = ["MPC", "CondensedQP", "ClosedLoopQP", "build_qp", "closed_loop_form", "prediction_matrices"]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -187,6 +187,81 @@ def build_qp(
     )
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class ClosedLoopQP:
+    """The condensed QP in the closed-loop paradigm: ``U = T (S w) + F dx0`` with ``w`` what OSQP solves for.
+
+    The inputs are written ``u_k = -K x_k + c_k`` along the prediction (K a stabilising LQR gain),
+    so ``c = 0`` is the LQR law. With K the gain of the DARE terminal cost the unconstrained optimum
+    is exactly ``c = 0`` and the Hessian is block-diagonal (Rossiter, *Model-Based Predictive
+    Control*, 2003, ch. 4; Kouvaritakis and Cannon 2016): near hover, where no constraint is active,
+    the first move is the exact LQR move whatever the solver tolerance, because OSQP only has to
+    return (close to) zero. ``S`` is a diagonal Jacobi scaling (unit Hessian diagonal).
+
+    Attributes
+    ----------
+    qp : CondensedQP
+        The QP in ``w`` (same constraint rows as the input-space QP).
+    T : ndarray, shape (nz, nz)
+        Block lower-triangular map of ``c`` (and slacks) to ``U`` (and slacks).
+    F : ndarray, shape (nz, n)
+        Map of ``dx0`` to ``U`` (zero on the slacks).
+    S : ndarray, shape (nz,)
+        Variable scaling, ``c = S w``.
+    """
+
+    qp: CondensedQP
+    T: np.ndarray
+    F: np.ndarray
+    S: np.ndarray
+
+    def to_input_space(self, w: np.ndarray, dx0: np.ndarray) -> np.ndarray:
+        """The input-space solution ``z = [U, slacks]`` of a solution ``w``."""
+        return self.T @ (self.S * w) + self.F @ dx0
+
+
+def closed_loop_form(qp: CondensedQP, Ad: np.ndarray, Bd: np.ndarray, K: np.ndarray) -> ClosedLoopQP:
+    """Rewrite an input-space condensed QP in the variables ``c_k = u_k + K x_k`` (pure function).
+
+    Along the prediction ``x_{k+1} = (A - B K) x_k + B c_k``, so ``u_k = -K Acl^k dx0 - K sum_{j<k}
+    Acl^(k-1-j) B c_j + c_k``: ``U = T c + F dx0``. Cost and constraints follow by substitution:
+    ``H_c = T' H T``, ``G_c = T' (H F + G)``, ``A_c = A T``, ``L_c = L - A F``.
+    """
+    n, m = Bd.shape
+    N = qp.horizon
+    nz = qp.H.shape[0]
+    Acl = Ad - Bd @ K
+    powers = [np.eye(n)]
+    for _ in range(N):
+        powers.append(Acl @ powers[-1])
+    T = np.eye(nz)
+    F = np.zeros((nz, n))
+    for k in range(N):
+        F[k * m : (k + 1) * m] = -K @ powers[k]
+        for j in range(k):
+            T[k * m : (k + 1) * m, j * m : (j + 1) * m] = -K @ powers[k - 1 - j] @ Bd
+    Hc = T.T @ qp.H @ T
+    Hc = 0.5 * (Hc + Hc.T)
+    S = 1.0 / np.sqrt(np.maximum(np.diag(Hc), 1e-300))
+    Hs = Hc * np.outer(S, S)
+    Gs = S[:, None] * (T.T @ (qp.H @ F + qp.G))
+    hs = S * (T.T @ qp.h)
+    As = (qp.A @ T) * S[None, :]
+    transformed = CondensedQP(
+        H=0.5 * (Hs + Hs.T),
+        G=Gs,
+        h=hs,
+        A=As,
+        l0=qp.l0,
+        u0=qp.u0,
+        L=qp.L - qp.A @ F,
+        n_inputs=m,
+        horizon=N,
+        n_slack=qp.n_slack,
+    )
+    return ClosedLoopQP(qp=transformed, T=T, F=F, S=S)
+
+
 class MPC(StateFeedback):
     """Linear MPC at ``rate_hz`` on the ZOH hover model (single state only; no batch).
 
@@ -261,9 +336,11 @@ class MPC(StateFeedback):
         self.spec, self.Q, self.R, self.P, self.model = spec, Q, R, P, lin
         self._solved = int(osqp.SolverStatus.OSQP_SOLVED)
         self._fmin, self._fmax = fmin, fmax
-        # LQR fallback with the same weights (its gain equals K_mpc when P is the DARE solution).
+        # LQR fallback with the same weights (its gain equals K_mpc when P is the DARE solution); it is
+        # also the gain of the closed-loop paradigm OSQP solves in.
         self.K_lqr = design_lqr(Ad, Bd, Q, R, None, lin.dt)
         self._lqr_Kt_T = (to_thrusts @ self.K_lqr).T.copy()
+        self.cqp = closed_loop_form(self.qp, Ad, Bd, self.K_lqr)
         l, u = self.qp.bounds(np.zeros(12))
         if np.any(l > 1e-12) or np.any(u < -1e-12):
             raise DesignError(
@@ -278,12 +355,13 @@ class MPC(StateFeedback):
         import scipy.sparse as sp
 
         spec = self.spec
-        l, u = self.qp.bounds(np.zeros(12))
+        qp = self.cqp.qp
+        l, u = qp.bounds(np.zeros(12))
         self._osqp = osqp.OSQP()
         self._osqp.setup(
-            sp.triu(sp.csc_matrix(self.qp.H), format="csc"),
-            self.qp.h.copy(),
-            sp.csc_matrix(self.qp.A),
+            sp.triu(sp.csc_matrix(qp.H), format="csc"),
+            qp.h.copy(),
+            sp.csc_matrix(qp.A),
             l,
             u,
             verbose=False,
@@ -311,15 +389,28 @@ class MPC(StateFeedback):
         self.fallbacks = 0
         self.solves = 0
         nz = self.qp.H.shape[0]
-        self._osqp.warm_start(x=np.zeros(nz))
+        self._w = np.zeros(nz)
+        self._osqp.warm_start(x=self._w)
 
     def solve(self, dx0: np.ndarray) -> tuple[np.ndarray | None, Any]:
-        """One QP solve for the deviation ``dx0``; returns (z or None on failure, OSQP result)."""
-        l, u = self.qp.bounds(dx0)
-        self._osqp.update(q=self.qp.G @ dx0 + self.qp.h, l=l, u=u)
+        """One QP solve for the deviation ``dx0``.
+
+        Returns
+        -------
+        z : ndarray or None
+            The input-space solution ``[U, slacks]`` of :attr:`qp` (None when OSQP did not solve).
+        result : OSQP result
+            Its ``x`` is in the closed-loop variables of :attr:`cqp`.
+        """
+        qp = self.cqp.qp
+        l, u = qp.bounds(dx0)
+        self._osqp.update(q=qp.G @ dx0 + qp.h, l=l, u=u)
         res = self._osqp.solve(raise_error=False)
         ok = res.info.status_val == self._solved and res.x is not None and np.all(np.isfinite(res.x))
-        return (res.x if ok else None), res
+        if not ok:
+            return None, res
+        self._w = res.x
+        return self.cqp.to_input_space(res.x, dx0), res
 
     def compute(self, t: float, x: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=float)
@@ -335,9 +426,11 @@ class MPC(StateFeedback):
             self._plan, self._plan_age = U, 0
             du = U[0]
             fallback = "none"
-            # Warm start the next solve from the plan shifted by one sample.
-            nxt = z.copy()
-            nxt[: m * (N - 1)] = z[m : m * N]
+            # Warm start the next solve from the plan shifted by one sample (c = 0 appended: the
+            # closed-loop paradigm's natural tail).
+            nxt = self._w.copy()
+            nxt[: m * (N - 1)] = self._w[m : m * N]
+            nxt[m * (N - 1) : m * N] = 0.0
             self._osqp.warm_start(x=nxt)
             f = self._f_ref + du @ self._to_thrusts.T
         else:
