@@ -40,7 +40,7 @@ def _problem(mpc):
     return mpc.model.A, mpc.model.B, mpc.Q, mpc.R, mpc.P, mpc._to_thrusts, lo, hi
 
 
-def sparse_osqp(mpc, states: np.ndarray) -> np.ndarray:
+def sparse_osqp(mpc, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per-step times of OSQP on the sparse (non-condensed) formulation of the same MPC."""
     import osqp
 
@@ -83,7 +83,7 @@ def sparse_osqp(mpc, states: np.ndarray) -> np.ndarray:
         polishing=False,
         check_termination=5,
     )
-    times = []
+    times, moves = [], []
     for x in states:
         t0 = time.perf_counter()
         dx = mpc.error(x)
@@ -93,10 +93,11 @@ def sparse_osqp(mpc, states: np.ndarray) -> np.ndarray:
         du = res.x[N * n : N * n + m]
         np.clip(mpc._f_ref + Minv @ du, mpc._fmin, mpc._fmax)
         times.append(time.perf_counter() - t0)
-    return np.array(times)
+        moves.append(du.copy())
+    return np.array(times), np.array(moves)
 
 
-def cvxpy_times(mpc, states: np.ndarray) -> np.ndarray | None:
+def cvxpy_times(mpc, states: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     try:
         import cvxpy as cp
     except ImportError:
@@ -113,17 +114,18 @@ def cvxpy_times(mpc, states: np.ndarray) -> np.ndarray | None:
         cost += cp.quad_form(X[k], Q) + cp.quad_form(U[k], R)
         cons += [X[k + 1] == Ad @ X[k] + Bd @ U[k], Minv @ U[k] >= lo, Minv @ U[k] <= hi, cp.abs(X[k + 1, 3:5]) <= tilt]
     prob = cp.Problem(cp.Minimize(cost), cons)
-    times = []
+    times, moves = [], []
     for x in states:
         t0 = time.perf_counter()
         x0.value = mpc.error(x)
         prob.solve(solver=cp.OSQP, warm_start=True, eps_abs=1e-4, eps_rel=1e-4)
         np.clip(mpc._f_ref + Minv @ U.value[0], mpc._fmin, mpc._fmax)
         times.append(time.perf_counter() - t0)
-    return np.array(times)
+        moves.append(np.array(U.value[0]))
+    return np.array(times), np.array(moves)
 
 
-def control_optimal_times(mpc, states: np.ndarray) -> np.ndarray:
+def control_optimal_times(mpc, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     import control
     import control.optimal as opt
 
@@ -140,13 +142,79 @@ def control_optimal_times(mpc, states: np.ndarray) -> np.ndarray:
         (__import__("scipy").optimize.LinearConstraint, sel, -np.full(2, tilt), np.full(2, tilt)),
     ]
     timepts = np.arange(N + 1) * mpc.model.dt
-    times = []
+    times, moves = [], []
     for x in states:
         t0 = time.perf_counter()
         with contextlib.redirect_stdout(io.StringIO()):  # it prints a summary per solve
-            opt.solve_optimal_trajectory(sys, timepts, mpc.error(x), cost, cons, terminal_cost=term)
+            res = opt.solve_optimal_trajectory(sys, timepts, mpc.error(x), cost, cons, terminal_cost=term)
         times.append(time.perf_counter() - t0)
-    return np.array(times)
+        moves.append(np.asarray(res.inputs)[:, 0])
+    return np.array(times), np.array(moves)
+
+
+def ours(mpc, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """quadctl's MPC on the same states, warm-started from one to the next as in flight."""
+    mpc.reset()
+    times, moves = [], []
+    for x in states:
+        t0 = time.perf_counter()
+        mpc.compute(0.0, x)
+        times.append(time.perf_counter() - t0)
+        moves.append(mpc._plan[0].copy() if mpc.info()["fallback"] == "none" else np.full(4, np.nan))
+    return np.array(times), np.array(moves)
+
+
+def exact_moves(mpc, states: np.ndarray) -> np.ndarray:
+    """Reference first moves: the input-space QP solved by OSQP to 1e-12 with polishing (NaN where the
+    QP is infeasible: a hard tilt bound the state is already far beyond)."""
+    import osqp
+
+    qp = mpc.qp
+    out = []
+    for x in states:
+        dx = mpc.error(x)
+        prob = osqp.OSQP()
+        lo, hi = qp.bounds(dx)
+        prob.setup(
+            sp.triu(sp.csc_matrix(qp.H), format="csc"),
+            qp.G @ dx + qp.h,
+            sp.csc_matrix(qp.A),
+            lo,
+            hi,
+            verbose=False,
+            eps_abs=1e-12,
+            eps_rel=1e-12,
+            max_iter=1_000_000,
+            polishing=True,
+        )
+        with contextlib.redirect_stdout(io.StringIO()):
+            res = prob.solve()
+        out.append(res.x[:4] if res.info.status == "solved" else np.full(4, np.nan))
+    return np.array(out)
+
+
+def first_move_error(moves: np.ndarray, exact: np.ndarray, span: np.ndarray) -> float:
+    """Worst per-channel error of the first wrench move [%]: |du - du*| / max(|du*|, 1e-3 span).
+
+    ``span`` is each wrench channel's authority (the mixer over the rotor thrust range); a channel
+    below 0.1 % of its authority counts as zero, where a relative error means nothing.
+    """
+    ok = np.isfinite(exact).all(axis=1)
+    err = np.abs(moves[ok] - exact[ok]) / np.maximum(np.abs(exact[ok]), 1e-3 * span)
+    return float(np.nanmax(np.where(np.isfinite(err), err, np.inf)) * 100)
+
+
+def accuracy_states(eq) -> np.ndarray:
+    """Offsets from 1e-3 to 1 (m, rad) along position, attitude and mixed directions."""
+    dirs = np.array([[1, 0, 0, 0, 0, 0], [0, 0, 1, 0, 0, 0], [1, -1, 1, 0, 0, 0], [0, 0, 0, 1, 0, 0],
+                     [0, 0, 0, 1, -1, 1], [1, 1, 1, 1, 1, 1], [-1, 0.5, 0, 0, 0.3, 0]], dtype=float)  # fmt: skip
+    out = []
+    for off in (1e-3, 3e-3, 1e-2, 3e-2, 0.1, 0.3, 1.0):
+        for d in dirs:
+            x = eq.x.copy()
+            x[:6] += off * d
+            out.append(x)
+    return np.array(out)
 
 
 def main() -> None:
@@ -155,31 +223,57 @@ def main() -> None:
     spec = {"type": "mpc", "Q": Q12, "R": R4, "rate_hz": RATE, "horizon": N, "max_tilt_deg": TILT}
     mpc = build_controller(spec, plant, eq)
     run = simulate(plant, mpc, initial_state(eq, position=(-1.0, 0, 0)), 3.0)
-    ours = np.array([i["step_time"] for i in run.info])
     iters = np.array([i["iterations"] for i in run.info])
-    ctrl_states = run.x[:: int(1000 / RATE)][: len(ours)]
-    rows = [("quadctl MPC (condensed OSQP, warm start)", ours, f"{int(np.median(iters))} median iterations")]
-    rows.append(("OSQP sparse formulation, warm start", sparse_osqp(mpc, ctrl_states), ""))
-    cv = cvxpy_times(mpc, ctrl_states)
-    rows.append(("cvxpy with parameters (OSQP)", cv, "" if cv is not None else "not installed"))
-    rows.append(("control.optimal.solve_optimal_trajectory", control_optimal_times(mpc, ctrl_states[:3]), "3 steps"))
+    ctrl_states = run.x[:: int(1000 / RATE)][: len(run.info)]
+    acc_states = accuracy_states(eq)
+    v = plant.vehicle
+    span = np.abs(v.mixer) @ (v.thrust_max - v.thrust_min)
+    exact_run, exact_acc = exact_moves(mpc, ctrl_states), exact_moves(mpc, acc_states)
+    n_infeasible = int((~np.isfinite(exact_acc).all(axis=1)).sum())
+    run_fallbacks = sum(i["fallback"] != "none" for i in run.info)
+    solvers = [
+        ("quadctl MPC (condensed, closed-loop form, OSQP)", lambda st: ours(mpc, st)),
+        ("OSQP sparse formulation, warm start", lambda st: sparse_osqp(mpc, st)),
+        ("cvxpy with parameters (OSQP)", lambda st: cvxpy_times(mpc, st)),
+    ]
     table = Table(
-        title=f"MPC step time: Crazyflie, N = {N}, thrust + {TILT:g} deg tilt constraints, eps 1e-4 "
-        f"({len(ours)} steps of a 1 m step, same states for every solver)"
+        title=f"MPC step: Crazyflie, N = {N}, thrust + {TILT:g} deg tilt constraints, eps 1e-4; times on the "
+        f"{len(ctrl_states)} states of a 1 m step, first-move error on those and on {len(acc_states)} offsets "
+        f"1e-3 .. 1 (m, rad) ({n_infeasible} infeasible under the hard tilt bound, left out)"
     )
-    for col in ("solver", "median ms", "p95 ms", "max ms", "note"):
+    for col in ("solver", "median ms", "p95 ms", "max ms", "err 1 m step [%]", "err offsets [%]", "note"):
         table.add_column(col, justify="left" if col in ("solver", "note") else "right")
-    for name, t, note in rows:
-        if t is None:
-            table.add_row(name, "-", "-", "-", note)
-        else:
-            table.add_row(
-                name, f"{np.median(t) * 1e3:.3f}", f"{np.percentile(t, 95) * 1e3:.3f}", f"{t.max() * 1e3:.3f}", note
-            )
-    Console(width=150).print(table)
+    for name, solve in solvers:
+        res_run, res_acc = solve(ctrl_states), solve(acc_states)
+        if res_run is None or res_acc is None:
+            table.add_row(name, "-", "-", "-", "-", "-", "not installed")
+            continue
+        (t, mv), (_, mv_acc) = res_run, res_acc
+        note = f"{int(np.median(iters))} median iterations" if name.startswith("quadctl") else ""
+        table.add_row(
+            name,
+            f"{np.median(t) * 1e3:.3f}",
+            f"{np.percentile(t, 95) * 1e3:.3f}",
+            f"{t.max() * 1e3:.3f}",
+            f"{first_move_error(mv, exact_run, span):.3g}",
+            f"{first_move_error(mv_acc, exact_acc, span):.3g}",
+            note,
+        )
+    t, mv = control_optimal_times(mpc, ctrl_states[:3])
+    table.add_row(
+        "control.optimal.solve_optimal_trajectory",
+        f"{np.median(t) * 1e3:.3f}",
+        f"{np.percentile(t, 95) * 1e3:.3f}",
+        f"{t.max() * 1e3:.3f}",
+        f"{first_move_error(mv, exact_run[:3], span):.3g}",
+        "-",
+        "3 steps",
+    )
+    Console(width=170).print(table)
     print(
         f"quadctl run: status {run.status}, max tilt {math.degrees(run.max_tilt):.3f} deg, "
-        f"fallbacks {mpc.fallbacks}, target median <= 0.15 ms"
+        f"fallbacks {run_fallbacks}; target: first-move error <= 0.5 % on the offsets. Error = "
+        "|du - du*| / max(|du*|, 1e-3 x channel authority), worst channel and state."
     )
 
 

@@ -262,6 +262,49 @@ def closed_loop_form(qp: CondensedQP, Ad: np.ndarray, Bd: np.ndarray, K: np.ndar
     return ClosedLoopQP(qp=transformed, T=T, F=F, S=S)
 
 
+def polish_active_set(
+    Hinv: np.ndarray, q: np.ndarray, A: np.ndarray, l: np.ndarray, u: np.ndarray, z: np.ndarray, y: np.ndarray
+) -> np.ndarray:
+    """Refine an ADMM solution of ``min 1/2 z'Hz + q'z, l <= Az <= u`` to the exact solution of its active set.
+
+    The active set is guessed as OSQP's polish does (Stellato et al., *OSQP*, Math. Prog. Comp. 2020,
+    sec. 5.2): row i is lower-active when ``A_i z - l_i < -y_i``, upper-active when
+    ``u_i - A_i z < y_i``. The equality-constrained QP on those rows is solved through the Schur
+    complement of the fixed Hessian (``Hinv`` = H^-1, computed once per MPC):
+    ``(A_a H^-1 A_a') nu = -A_a H^-1 q - b``, ``z = -H^-1 (q + A_a' nu)``. The refined point is kept
+    only if it is feasible (to 1e-9 of each bound's scale) and its multipliers have the active sides'
+    signs; otherwise ``z`` is returned unchanged.
+    """
+    Az = A @ z
+    lower = (Az - l) < -y
+    upper = (u - Az) < y
+    rows = np.nonzero(lower | upper)[0]
+    Hq = Hinv @ q
+    if rows.size == 0:
+        cand, nu = -Hq, np.zeros(0)
+    else:
+        Aa = A[rows]
+        b = np.where(lower[rows], l[rows], u[rows])
+        AH = Aa @ Hinv
+        try:
+            nu = np.linalg.solve(AH @ Aa.T, -(Aa @ Hq) - b)
+        except np.linalg.LinAlgError:
+            return z
+        cand = -(Hq + AH.T @ nu)
+    if not np.all(np.isfinite(cand)):
+        return z
+    Ac = A @ cand
+    tol = 1e-9 * np.maximum(
+        1.0, np.maximum(np.abs(np.nan_to_num(l, posinf=0, neginf=0)), np.abs(np.nan_to_num(u, posinf=0, neginf=0)))
+    )
+    if np.any(Ac < l - tol) or np.any(Ac > u + tol):
+        return z
+    # Multipliers: negative on a lower bound, positive on an upper bound (OSQP's sign convention).
+    if np.any(nu[lower[rows]] > 1e-12) or np.any(nu[upper[rows]] < -1e-12):
+        return z
+    return cand
+
+
 class MPC(StateFeedback):
     """Linear MPC at ``rate_hz`` on the ZOH hover model (single state only; no batch).
 
@@ -341,6 +384,7 @@ class MPC(StateFeedback):
         self.K_lqr = design_lqr(Ad, Bd, Q, R, None, lin.dt)
         self._lqr_Kt_T = (to_thrusts @ self.K_lqr).T.copy()
         self.cqp = closed_loop_form(self.qp, Ad, Bd, self.K_lqr)
+        self._Hinv = np.linalg.inv(self.cqp.qp.H)
         l, u = self.qp.bounds(np.zeros(12))
         if np.any(l > 1e-12) or np.any(u < -1e-12):
             raise DesignError(
@@ -369,7 +413,9 @@ class MPC(StateFeedback):
             eps_rel=spec.eps_rel,
             max_iter=spec.max_iter,
             warm_starting=True,
-            polishing=spec.polishing,
+            # OSQP 1.x's own polish prints to stdout whatever ``verbose`` says, which would corrupt
+            # ``quadctl report --format json``; quadctl polishes the solution itself (polish_active_set).
+            polishing=False,
             check_termination=spec.check_termination,
             **({} if spec.time_limit_s is None else {"time_limit": spec.time_limit_s}),
         )
@@ -409,8 +455,9 @@ class MPC(StateFeedback):
         ok = res.info.status_val == self._solved and res.x is not None and np.all(np.isfinite(res.x))
         if not ok:
             return None, res
-        self._w = res.x
-        return self.cqp.to_input_space(res.x, dx0), res
+        w = polish_active_set(self._Hinv, qp.G @ dx0 + qp.h, qp.A, l, u, res.x, res.y) if self.spec.polishing else res.x
+        self._w = w
+        return self.cqp.to_input_space(w, dx0), res
 
     def compute(self, t: float, x: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=float)

@@ -227,7 +227,9 @@ class MPCSpec(_WeightsBase):
     # OSQP checks convergence every 25 iterations by default; near-converged warm starts need ~5.
     check_termination: int = Field(default=5, ge=1)
     time_limit_s: float | None = Field(default=None, gt=0, description="per-solve OSQP time limit [s]")
-    polishing: bool = False
+    # Polishing turns the ADMM iterate into the exact solution of the active set it found: with active
+    # constraints at eps 1e-4 it takes the first move's error from ~8 % to < 0.5 % (benchmarks/bench_mpc.py).
+    polishing: bool = True
 
 
 ControllerSpec = Annotated[LQRSpec | LQISpec | PDCascadeSpec | MPCSpec, Field(discriminator="type")]
