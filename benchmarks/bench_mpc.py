@@ -188,7 +188,7 @@ def exact_moves(mpc, states: np.ndarray) -> np.ndarray:
             polishing=True,
         )
         with contextlib.redirect_stdout(io.StringIO()):
-            res = prob.solve()
+            res = prob.solve(raise_error=False)
         out.append(res.x[:4] if res.info.status == "solved" else np.full(4, np.nan))
     return np.array(out)
 
