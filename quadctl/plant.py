@@ -244,7 +244,12 @@ class Quadrotor:
             ``q_dot = q * [0, w] / 2``.
         """
         s = np.asarray(s, dtype=float)
-        w = self.wrench(thrusts) if wrench is None else np.asarray(wrench, dtype=float)
+        if wrench is None:
+            if thrusts is None:
+                raise ConfigError("thrusts", "give rotor thrusts or a wrench")
+            w = self.wrench(thrusts)
+        else:
+            w = np.asarray(wrench, dtype=float)
         q = s[..., 3:7]
         qn = q / np.linalg.norm(q, axis=-1, keepdims=True)
         omega = s[..., 10:13]

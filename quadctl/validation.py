@@ -73,8 +73,9 @@ class Record(StrictModel):
             # its location inside the record so the document's error can name the full path.
             inner = _first_error(exc, ())
             prefix = tuple(self._path.split(".")) if self._path else ()
-            err = ConfigError(format_path(prefix + inner.loc), inner.message, inner.value)
-            err.loc = inner.loc
+            inside = inner.loc or ()
+            err = ConfigError(format_path(prefix + inside), inner.message, inner.value)
+            err.loc = inside
             raise err from None
 
 

@@ -94,7 +94,9 @@ def _plant_with_lag(lin: LinearModel, tau: float) -> tuple[np.ndarray, np.ndarra
     return Ap, Bp, names + tuple(f"F{i + 1}_lag" for i in range(n))
 
 
-def _assemble(Ap, Bp, T, ctrl, delay, cut: int | None):
+def _assemble(
+    Ap: np.ndarray, Bp: np.ndarray, T: np.ndarray, ctrl: LinearController, delay: int, cut: int | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Matrices (A, B, C) of the loop; with ``cut = i`` channel i is opened (input w, output its command)."""
     npl, q, m = Ap.shape[0], ctrl.n_states, T.shape[1]
     S = np.zeros((12, npl))
@@ -153,6 +155,8 @@ def closed_loop(
     if delay_steps and ctrl.dt is None:
         raise ValueError("a computation delay needs a sampled controller")
     n = lin.B.shape[1]
+    if lin.mixer is None:
+        raise ValueError("closed_loop needs the 3-D model's linearisation (with its mixer)")
     T = np.linalg.pinv(lin.mixer) if ctrl.input == "wrench" else np.eye(n)
     Ap, Bp, names = _plant_with_lag(lin, motor_time_constant)
     if ctrl.dt is not None:

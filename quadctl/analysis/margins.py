@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 
@@ -241,7 +242,7 @@ def _margins(L: LoopResponse, w: np.ndarray | None = None) -> Margins:
     return Margins(gm, pm, wpc, wgc, dm, PM, wc)
 
 
-def loop_transfer(loop: ClosedLoop, channel: int):
+def loop_transfer(loop: ClosedLoop, channel: int) -> Any:
     """Loop transfer ``L`` at plant input ``channel`` as a python-control system (negative feedback)."""
     import control
 

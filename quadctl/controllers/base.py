@@ -67,10 +67,20 @@ class Controller(Protocol):
 
 @runtime_checkable
 class SetPointController(Controller, Protocol):
-    """A controller that can fly to another set-point without being redesigned (the study's steps)."""
+    """A designed controller the analysis can read and fly to other set-points without redesigning it."""
 
-    def with_reference(self, position: Sequence[float] | None = None, yaw: float | None = None) -> Controller:
+    def with_reference(
+        self, position: Sequence[float] | np.ndarray | None = None, yaw: float | None = None
+    ) -> Controller:
         """A reset copy flying to ``position`` [m] / ``yaw`` [rad]; the design is shared."""
+        ...
+
+    def linear_controller(self) -> LinearController:
+        """The law's exact linearisation at hover (for the closed-loop analysis)."""
+        ...
+
+    def linear_gain(self) -> np.ndarray:
+        """The gain over ``[dx, integrator states]`` in the law's input channel."""
         ...
 
 
@@ -176,7 +186,7 @@ class StateFeedback(ControllerBase):
         """Current set-point state (12,)."""
         return self._x_ref.copy()
 
-    def set_reference(self, position: Sequence[float] | None = None, yaw: float | None = None) -> None:
+    def set_reference(self, position: Sequence[float] | np.ndarray | None = None, yaw: float | None = None) -> None:
         """Move the position [m] and/or yaw [rad] set-point (takes effect at the next sample)."""
         if position is not None:
             pos = np.asarray(position, dtype=float)
@@ -206,7 +216,9 @@ class StateFeedback(ControllerBase):
         f = self._f_ref - self.error(np.asarray(x, dtype=float)) @ self._Kt_T
         return np.minimum(np.maximum(f, self._fmin), self._fmax)
 
-    def with_reference(self, position: Sequence[float] | None = None, yaw: float | None = None) -> StateFeedback:
+    def with_reference(
+        self, position: Sequence[float] | np.ndarray | None = None, yaw: float | None = None
+    ) -> StateFeedback:
         """A copy flying to another set-point, reset, sharing the design (nothing is redesigned)."""
         clone = copy.copy(self)
         clone._x_ref = self._x_ref.copy()
@@ -309,6 +321,8 @@ class Integrator:
     def after(self, t: float, e: np.ndarray, active: np.ndarray | bool = True) -> None:
         """Record this sample's error ``e`` (masked by ``active``)."""
         de = e * (np.asarray(active)[..., None] if np.ndim(active) else float(active))
+        if self.value is None:
+            self.value = np.zeros_like(de)
         if self.rate_hz is not None:
             self.value = self.value + de / self.rate_hz
         else:

@@ -22,7 +22,7 @@ from quadctl.controllers.compiled import CompiledLaw
 from quadctl.controllers.spec import LQISpec, LQRSpec, cross_weight, input_weight, state_weight
 from quadctl.errors import ConfigError, DesignError
 from quadctl.linearize import LinearModel, linearize
-from quadctl.plant import Equilibrium, Quadrotor
+from quadctl.plant import Equilibrium, InputKind, Quadrotor
 
 __all__ = ["LQR", "LQI", "design_lqr", "INTEGRATED"]
 
@@ -77,7 +77,7 @@ def design_lqr(
     return K
 
 
-def _design_model(plant: Quadrotor, eq: Equilibrium, input: str, rate_hz: float | None) -> LinearModel:
+def _design_model(plant: Quadrotor, eq: Equilibrium, input: InputKind, rate_hz: float | None) -> LinearModel:
     lin = linearize(plant, eq, inputs=input)
     return lin if rate_hz is None else lin.discretize(rate_hz)
 
@@ -119,7 +119,7 @@ class LQI(StateFeedback):
         m = 4 if spec.input == "wrench" else plant.n_inputs
         Q = state_weight(spec, path)
         if spec.bryson is not None:
-            mi = np.asarray(spec.bryson.max_integral, dtype=float)  # type: ignore[arg-type]
+            mi = np.asarray(spec.bryson.max_integral, dtype=float)
             if mi.shape != (4,):
                 raise ConfigError(f"{path}.bryson.max_integral", "needs 4 numbers (x, y, z, yaw)", len(mi))
             qi = 1.0 / mi**2

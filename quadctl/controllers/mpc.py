@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -99,7 +100,7 @@ def build_qp(
     input_map: np.ndarray,
     input_lower: np.ndarray,
     input_upper: np.ndarray,
-    state_groups: list[tuple[np.ndarray, float]] = (),
+    state_groups: Sequence[tuple[np.ndarray, float]] = (),
     soft_weight: float | None = None,
 ) -> CondensedQP:
     """Condensed MPC QP (pure function).
@@ -128,6 +129,7 @@ def build_qp(
     Rbar = np.kron(np.eye(N), R)
     nu = N * m
     ns = len(state_groups) if soft_weight is not None else 0
+    weight = 0.0 if soft_weight is None else soft_weight
     H = np.zeros((nu + ns, nu + ns))
     H[:nu, :nu] = 2.0 * (Gam.T @ Qbar @ Gam + Rbar)
     H = 0.5 * (H + H.T)
@@ -135,8 +137,8 @@ def build_qp(
     G[:nu] = 2.0 * Gam.T @ Qbar @ Phi
     h = np.zeros(nu + ns)
     if ns:
-        H[nu:, nu:] = 2.0 * soft_weight * np.eye(ns)
-        h[nu:] = soft_weight
+        H[nu:, nu:] = 2.0 * weight * np.eye(ns)
+        h[nu:] = weight
     rows, lo, up, Lrows = [], [], [], []
     r = input_map.shape[0]
     for k in range(N):

@@ -64,14 +64,16 @@ class PDCascade(ControllerBase):
         self._int_pos = Integrator(self.rate_hz)
         self._int_rate = Integrator(self.rate_hz)
 
-    def set_reference(self, position: Sequence[float] | None = None, yaw: float | None = None) -> None:
+    def set_reference(self, position: Sequence[float] | np.ndarray | None = None, yaw: float | None = None) -> None:
         """Move the position [m] and/or yaw [rad] set-point."""
         if position is not None:
             self._ref[0:3] = np.asarray(position, dtype=float)
         if yaw is not None:
             self._ref[3] = float(yaw)
 
-    def with_reference(self, position: Sequence[float] | None = None, yaw: float | None = None) -> PDCascade:
+    def with_reference(
+        self, position: Sequence[float] | np.ndarray | None = None, yaw: float | None = None
+    ) -> PDCascade:
         """A copy flying to another set-point, reset, sharing the design."""
         clone = copy.copy(self)
         clone._ref = self._ref.copy()

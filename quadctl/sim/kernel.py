@@ -32,6 +32,7 @@ __all__ = [
 ]
 
 STATUS_OK, STATUS_DIVERGED, STATUS_CRASHED, STATUS_CONTROLLER = 0, 1, 2, 3
+Arr = np.ndarray
 _EDGE = 1e-9  # s
 # Parameter vector: m, g, kF, w_min, w_max, tau, I (9), I^-1 (9), then the 4 x n mixer row-major.
 _HEAD = 24
@@ -190,8 +191,10 @@ def _euler(s: np.ndarray, x: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def _interval(j, S, W, cmd, t0, dt, nsteps, P, D, limits, status, event_t, X, rec_x, rec_q, rec_w, rec_f, rec_cmd, k0,
-              stride):  # fmt: skip
+def _interval(
+    j: int, S: Arr, W: Arr, cmd: Arr, t0: float, dt: float, nsteps: int, P: Arr, D: Arr, limits: Arr, status: Arr,
+    event_t: Arr, X: Arr, rec_x: Arr, rec_q: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr, k0: int, stride: int,
+) -> None:  # fmt: skip
     """Advance vehicle j by ``nsteps`` RK4 steps of ``dt`` from ``t0`` with the held thrust command ``cmd`` (n,)."""
     n = W.shape[1]
     k1 = np.empty(13)
@@ -269,7 +272,7 @@ def _interval(j, S, W, cmd, t0, dt, nsteps, P, D, limits, status, event_t, X, re
 
 
 @njit(cache=True)
-def start_motors(j, W, cmd, P, rec_w, rec_f, rec_cmd):  # fmt: skip
+def start_motors(j: int, W: Arr, cmd: Arr, P: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr) -> None:
     """Motor speeds at the first sample: steady state at the first command (saturated), recorded at 0."""
     p = P[j]
     kF, wmin, wmax = p[2], p[3], p[4]
@@ -283,8 +286,9 @@ def start_motors(j, W, cmd, P, rec_w, rec_f, rec_cmd):  # fmt: skip
 
 @njit(cache=True)
 def advance(
-    S, W, cmd, t0, dt, nsteps, P, D, limits, status, event_t, X, rec_x, rec_q, rec_w, rec_f, rec_cmd, k0, stride
-):
+    S: Arr, W: Arr, cmd: Arr, t0: float, dt: float, nsteps: int, P: Arr, D: Arr, limits: Arr, status: Arr,
+    event_t: Arr, X: Arr, rec_x: Arr, rec_q: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr, k0: int, stride: int,
+) -> None:  # fmt: skip
     """Advance N vehicles by ``nsteps`` RK4 steps of ``dt`` from time ``t0`` with held thrust commands.
 
     Parameters
@@ -306,8 +310,11 @@ def advance(
 
 
 @njit(cache=True)
-def fly(S, W, X, P, D, limits, status, event_t, rec_x, rec_q, rec_w, rec_f, rec_cmd, kind, params, cstate, queue,
-        delay, c0, c1, sub, dt, stride, noise):  # fmt: skip
+def fly(
+    S: Arr, W: Arr, X: Arr, P: Arr, D: Arr, limits: Arr, status: Arr, event_t: Arr, rec_x: Arr, rec_q: Arr,
+    rec_w: Arr, rec_f: Arr, rec_cmd: Arr, kind: int, params: Arr, cstate: Arr, queue: Arr, delay: int, c0: int,
+    c1: int, sub: int, dt: float, stride: int, noise: Arr,
+) -> None:  # fmt: skip
     """Fly N vehicles through controller samples ``c0 .. c1 - 1`` with a compiled law in the loop.
 
     The same sequence as the Python path, sample for sample: measure (state plus ``noise[j, c - c0]``),

@@ -14,7 +14,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -111,7 +111,8 @@ def run(
     stride = substeps(options.physics_rate_hz, options.output_rate_hz, "simulation.output_rate_hz")
     K = n_ctrl * sub // stride + 1
     std = options.noise_vector
-    rngs = [np.random.default_rng([options.seed, i]) for i in range(N)] if options.noisy else []
+    # check() has made sure a noisy run has a seed.
+    rngs = [np.random.default_rng([cast(int, options.seed), i]) for i in range(N)] if options.noisy else []
 
     P = np.stack([kernel.pack_params(p.vehicle) for p in plants])
     D = encode(options.disturbances)
