@@ -165,31 +165,12 @@ def ours(mpc, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def exact_moves(mpc, states: np.ndarray) -> np.ndarray:
-    """Reference first moves: the input-space QP solved by OSQP to 1e-12 with polishing (NaN where the
+    """Reference first moves: the input-space QP solved from scratch by OSQP to 1e-12 (NaN where the
     QP is infeasible: a hard tilt bound the state is already far beyond)."""
-    import osqp
-
-    qp = mpc.qp
     out = []
     for x in states:
-        dx = mpc.error(x)
-        prob = osqp.OSQP()
-        lo, hi = qp.bounds(dx)
-        prob.setup(
-            sp.triu(sp.csc_matrix(qp.H), format="csc"),
-            qp.G @ dx + qp.h,
-            sp.csc_matrix(qp.A),
-            lo,
-            hi,
-            verbose=False,
-            eps_abs=1e-12,
-            eps_rel=1e-12,
-            max_iter=1_000_000,
-            polishing=True,
-        )
-        with contextlib.redirect_stdout(io.StringIO()):
-            res = prob.solve(raise_error=False)
-        out.append(res.x[:4] if res.info.status == "solved" else np.full(4, np.nan))
+        z = mpc.qp.reference_solution(mpc.error(x))
+        out.append(np.full(4, np.nan) if z is None else z[:4])
     return np.array(out)
 
 

@@ -202,3 +202,5 @@ def test_yaw_step_across_pi_is_measured_continuously() -> None:
     assert s.status == "ok"
     assert s.nonlinear.metrics.settling_time == pytest.approx(s.linear.metrics.settling_time, rel=0.05)
     assert abs(s.nonlinear.metrics.steady_state_error) < 1e-3
+    # The plotted signal (nonlinear_y) is the one measured: it ends at +30 deg, not at -330 deg.
+    assert s.nonlinear_y[-1] == pytest.approx(math.radians(30), abs=1e-3)

@@ -66,6 +66,29 @@ class CondensedQP:
         shift = self.L @ dx0
         return self.l0 + shift, self.u0 + shift
 
+    def reference_solution(self, dx0: np.ndarray, eps: float = 1e-12) -> np.ndarray | None:
+        """This QP solved by OSQP to ``eps`` from scratch (no warm start, no transformation): the
+        reference the MPC's accuracy is measured against. None when OSQP does not report it solved."""
+        import osqp
+        import scipy.sparse as sp
+
+        lo, hi = self.bounds(dx0)
+        prob = osqp.OSQP()
+        prob.setup(
+            sp.triu(sp.csc_matrix(self.H), format="csc"),
+            self.G @ dx0 + self.h,
+            sp.csc_matrix(self.A),
+            lo,
+            hi,
+            verbose=False,
+            eps_abs=eps,
+            eps_rel=eps,
+            max_iter=1_000_000,
+            polishing=False,
+        )
+        res = prob.solve(raise_error=False)
+        return np.asarray(res.x) if res.info.status == "solved" else None
+
     def unconstrained_gain(self) -> np.ndarray:
         """K with ``du_0 = -K dx0`` when no constraint is active (m x n)."""
         m, nu = self.n_inputs, self.n_inputs * self.horizon

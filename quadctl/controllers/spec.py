@@ -19,6 +19,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from quadctl.errors import ConfigError
+from quadctl.states import GROUPS, StateGroups
 from quadctl.validation import StrictModel
 
 __all__ = [
@@ -37,21 +38,6 @@ __all__ = [
 Vec3 = tuple[float, float, float]
 NonNeg3 = tuple[Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)]]
 Pos3 = tuple[Annotated[float, Field(gt=0)], Annotated[float, Field(gt=0)], Annotated[float, Field(gt=0)]]
-#: State index ranges of the named groups.
-GROUPS = {"position": slice(0, 3), "attitude": slice(3, 6), "velocity": slice(6, 9), "body_rates": slice(9, 12)}
-
-
-class StateGroups(StrictModel):
-    """Per-group values on the 12-state (weights, noise levels), each three numbers >= 0."""
-
-    position: NonNeg3 = (0.0, 0.0, 0.0)
-    attitude: NonNeg3 = (0.0, 0.0, 0.0)
-    velocity: NonNeg3 = (0.0, 0.0, 0.0)
-    body_rates: NonNeg3 = (0.0, 0.0, 0.0)
-
-    def vector(self) -> np.ndarray:
-        """The 12 values in state order, shape (12,)."""
-        return np.concatenate([self.position, self.attitude, self.velocity, self.body_rates])
 
 
 class BrysonMaxState(StrictModel):

@@ -6,13 +6,15 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from typing_extensions import TypedDict, Unpack
 
 from quadctl.controllers.base import Controller, as_controller
 from quadctl.errors import ConfigError
 from quadctl.plant import Equilibrium, Quadrotor
 from quadctl.sim import kernel
+from quadctl.sim.disturbances import Disturbance
 from quadctl.sim.loop import RawRun, run
-from quadctl.sim.options import Bounds, Mismatch, SimOptions
+from quadctl.sim.options import Bounds, Method, Mismatch, SimOptions
 from quadctl.sim.result import STATUSES, BatchResult, SimResult
 from quadctl.vehicle import Vehicle
 
@@ -69,8 +71,25 @@ def _messages(raw: RawRun, bounds: Bounds, duration: float) -> list[str]:
     return out
 
 
-def _options(options: SimOptions | None, shortcuts: dict[str, Any]) -> SimOptions:
-    given = {k: v for k, v in shortcuts.items() if v is not None}
+class Shortcuts(TypedDict, total=False):
+    """Keyword shortcuts of :func:`simulate` / :func:`simulate_batch`: single fields of :class:`SimOptions`."""
+
+    physics_rate_hz: float
+    method: Method
+    rtol: float
+    atol: float
+    output_rate_hz: float
+    disturbances: Sequence[Disturbance]
+    delay_steps: int
+    noise_std: float | Sequence[float]
+    seed: int
+    bounds: Bounds
+    compiled: bool
+
+
+def _options(options: SimOptions | None, shortcuts: Shortcuts) -> SimOptions:
+    """``options`` (or the defaults) with the shortcut fields replaced, validated as one record."""
+    given: dict[str, Any] = {k: v for k, v in shortcuts.items() if v is not None}
     if "disturbances" in given:
         given["disturbances"] = tuple(given["disturbances"])
     if "noise_std" in given and not np.isscalar(given["noise_std"]):
@@ -78,7 +97,7 @@ def _options(options: SimOptions | None, shortcuts: dict[str, Any]) -> SimOption
     base = SimOptions() if options is None else options
     if not given:
         return base
-    return SimOptions(**{**base.model_dump(exclude_unset=False, round_trip=True), **given})
+    return SimOptions(**{**dict(base), **given})
 
 
 def simulate(
@@ -89,17 +108,7 @@ def simulate(
     options: SimOptions | None = None,
     *,
     mismatch: Mismatch | None = None,
-    physics_rate_hz: float | None = None,
-    method: str | None = None,
-    rtol: float | None = None,
-    atol: float | None = None,
-    output_rate_hz: float | None = None,
-    disturbances: Sequence[Any] | None = None,
-    delay_steps: int | None = None,
-    noise_std: float | Sequence[float] | None = None,
-    seed: int | None = None,
-    bounds: Bounds | None = None,
-    compiled: bool | None = None,
+    **shortcuts: Unpack[Shortcuts],
 ) -> SimResult:
     """Fly ``controller`` on ``plant`` from ``x0`` for ``duration`` seconds.
 
@@ -114,8 +123,10 @@ def simulate(
     duration : float
         [s].
     options : SimOptions, optional
-        Every setting of the run; the keyword shortcuts (``physics_rate_hz`` ... ``compiled``)
-        override single fields of it.
+        Every setting of the run.
+    **shortcuts
+        Single fields of :class:`SimOptions` (``physics_rate_hz``, ``method``, ``delay_steps``,
+        ``noise_std``, ``seed``, ``bounds``, ``compiled``, ...) overriding ``options``.
     mismatch : Mismatch, optional
         Fly the plant's vehicle scaled by these factors.
 
@@ -123,22 +134,7 @@ def simulate(
     -------
     SimResult
     """
-    opts = _options(
-        options,
-        {
-            "physics_rate_hz": physics_rate_hz,
-            "method": method,
-            "rtol": rtol,
-            "atol": atol,
-            "output_rate_hz": output_rate_hz,
-            "disturbances": disturbances,
-            "delay_steps": delay_steps,
-            "noise_std": noise_std,
-            "seed": seed,
-            "bounds": bounds,
-            "compiled": compiled,
-        },
-    )
+    opts = _options(options, shortcuts)
     flown = plant if mismatch is None else Quadrotor(mismatch.apply(plant.vehicle))
     ctrl = as_controller(plant, controller)
     raw = run([flown], ctrl, _x0_array(x0, None), duration, opts, batched=False)
@@ -176,14 +172,7 @@ def simulate_batch(
     options: SimOptions | None = None,
     *,
     vehicles: Sequence[Vehicle] | None = None,
-    physics_rate_hz: float | None = None,
-    output_rate_hz: float | None = None,
-    disturbances: Sequence[Any] | None = None,
-    delay_steps: int | None = None,
-    noise_std: float | Sequence[float] | None = None,
-    seed: int | None = None,
-    bounds: Bounds | None = None,
-    compiled: bool | None = None,
+    **shortcuts: Unpack[Shortcuts],
 ) -> BatchResult:
     """Fly N runs in one pass (RK4): N initial conditions and/or N perturbed vehicles.
 
@@ -209,19 +198,7 @@ def simulate_batch(
     BatchResult
         ``x`` has shape (runs, samples, 12).
     """
-    opts = _options(
-        options,
-        {
-            "physics_rate_hz": physics_rate_hz,
-            "output_rate_hz": output_rate_hz,
-            "disturbances": disturbances,
-            "delay_steps": delay_steps,
-            "noise_std": noise_std,
-            "seed": seed,
-            "bounds": bounds,
-            "compiled": compiled,
-        },
-    )
+    opts = _options(options, shortcuts)
     if opts.method != "rk4":
         raise ConfigError("simulation.method", "batch runs integrate with rk4", opts.method)
     ctrl = as_controller(plant, controller_or_gain)
