@@ -1,7 +1,15 @@
-"""End-to-end wall time of ``quadctl report`` on the bundled default study, from a shell.
+"""Wall time of the analysis: ``quadctl report`` from a shell, in-process, and the imports it rests on.
 
-Each run is a fresh process (interpreter start, imports, design, analysis, three nonlinear
-steps, rendering), as a user or a CI job sees it. Target: <= 2 s on this 2-core machine.
+Rows, all in the same run on the same machine (timings here vary ~2x between days, so only
+figures from one run are compared):
+
+* ``quadctl report`` on the bundled default study, a fresh process per run (interpreter start,
+  imports, design, analysis, three nonlinear steps, rendering), as a user or a CI job sees it;
+* ``python -c "import control"``: the peer, python-control's import alone (target: the whole
+  report is faster than this);
+* ``python -c "import quadctl"`` (target <= 0.3 s of import inside the process, printed too);
+* ``quadctl.load_study().report()`` in-process, warm (target <= 0.10 s): what a tuner or a sweep
+  pays per design.
 
 Run: ``python benchmarks/bench_cli.py [--repeat N]``.
 """
@@ -19,32 +27,55 @@ from rich.console import Console
 from rich.table import Table
 
 
+def _times(cmd: list[str], repeat: int) -> list[float]:
+    out = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        out.append(time.perf_counter() - t0)
+        if proc.returncode != 0:
+            raise SystemExit(f"{' '.join(cmd)} failed ({proc.returncode}): {proc.stderr}")
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=7)
     args = ap.parse_args()
     exe = shutil.which("quadctl")
     base = [exe] if exe else [sys.executable, "-m", "quadctl.cli"]
-    table = Table(title="quadctl report, default study, fresh process per run (wall clock)")
-    for col in ("command", "best [s]", "median [s]", "worst [s]", "target"):
-        table.add_column(col)
     subprocess.run([*base, "report", "--format", "json"], capture_output=True, check=False)  # warm the caches
-    for fmt in ("text", "json", "markdown"):
-        times = []
-        for _ in range(args.repeat):
-            t0 = time.perf_counter()
-            proc = subprocess.run([*base, "report", "--format", fmt], capture_output=True, text=True, check=False)
-            times.append(time.perf_counter() - t0)
-            if proc.returncode != 0:
-                raise SystemExit(f"quadctl report failed ({proc.returncode}): {proc.stderr}")
-        table.add_row(
-            f"quadctl report --format {fmt}",
-            f"{min(times):.2f}",
-            f"{statistics.median(times):.2f}",
-            f"{max(times):.2f}",
-            "<= 2 s",
-        )
+    rows: list[tuple[str, list[float], str]] = []
+    for fmt in ("text", "json"):
+        rows.append((f"quadctl report --format {fmt}", _times([*base, "report", "--format", fmt], args.repeat), ""))
+    rows.append(('python -c "import control"', _times([sys.executable, "-c", "import control"], args.repeat), "peer"))
+    rows.append(('python -c "import quadctl"', _times([sys.executable, "-c", "import quadctl"], args.repeat), ""))
+    probe = "import time; t = time.perf_counter(); import quadctl; print(time.perf_counter() - t)"
+    inside = [
+        float(subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout)
+        for _ in range(args.repeat)
+    ]
+    rows.append(("import quadctl (inside the process)", inside, "<= 0.3 s"))
+
+    import quadctl
+
+    quadctl.load_study().report()  # compiled kernels loaded, caches warm
+    warm = []
+    for _ in range(max(args.repeat, 10)):
+        t0 = time.perf_counter()
+        quadctl.load_study().report()
+        warm.append(time.perf_counter() - t0)
+    rows.append(("quadctl.load_study().report() in-process, warm", warm, "<= 0.10 s"))
+
+    table = Table(title="Analysis wall time, default study (same run for every row)")
+    for col in ("what", "best [s]", "median [s]", "worst [s]", "target / note"):
+        table.add_column(col)
+    for name, t, note in rows:
+        table.add_row(name, f"{min(t):.3f}", f"{statistics.median(t):.3f}", f"{max(t):.3f}", note)
     Console(width=120).print(table)
+    report = statistics.median(rows[0][1])
+    control = statistics.median(rows[2][1])
+    print(f"quadctl report / import control (medians): {report / control:.2f}")
 
 
 if __name__ == "__main__":
