@@ -30,13 +30,15 @@ import numpy as np
 
 from quadctl._numba import njit
 
-__all__ = ["CompiledLaw", "LAW_FEEDBACK", "LAW_CASCADE", "law_step", "STATE_LEN", "integrator_mode"]
+__all__ = ["CompiledLaw", "LAW_FEEDBACK", "LAW_CASCADE", "LAW_WORK", "law_step", "STATE_LEN", "integrator_mode"]
 
 LAW_FEEDBACK, LAW_CASCADE = 1, 2
 #: Controller-state vector: two integrator blocks of 10 (values 4, pending errors 4, previous
 #: time, has-previous flag) at 0 and 10, then the count of samples anti-windup held, at 20.
 STATE_LEN = 21
 _HELD = 20
+#: Scratch floats a law needs besides ``n`` for its rotor thrusts (see :func:`law_step`).
+LAW_WORK = 32
 _TWO_PI = 2.0 * math.pi
 
 
@@ -100,7 +102,7 @@ def _after(st: np.ndarray, off: int, k: int, mode: int, rate: float, t: float, e
 
 
 @njit(cache=True)
-def _feedback(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.ndarray) -> None:
+def _feedback(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.ndarray, work: np.ndarray) -> None:
     n = int(p[0])
     n_int = int(p[1])
     mode = int(p[2])
@@ -110,15 +112,15 @@ def _feedback(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.nd
     o_lo, o_hi = o_f + n, o_f + 2 * n
     o_k = o_f + 3 * n
     o_ki = o_k + 12 * n
-    e = np.empty(12)
+    e = work[0:12]
     for q in range(12):
         e[q] = x[q] - p[o_x + q]
     e[5] = (e[5] + math.pi) % _TWO_PI - math.pi
-    ei = np.empty(4)
+    ei = work[12:16]
     ei[0], ei[1], ei[2], ei[3] = e[0], e[1], e[2], e[5]
     if n_int:
         _before(st, 0, 4, mode, t)
-    f = np.empty(n)
+    f = work[LAW_WORK : LAW_WORK + n]
     for i in range(n):
         acc = 0.0
         for q in range(12):
@@ -139,7 +141,7 @@ def _feedback(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.nd
 
 
 @njit(cache=True)
-def _cascade(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.ndarray) -> None:
+def _cascade(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.ndarray, work: np.ndarray) -> None:
     n = int(p[0])
     mode = int(p[1])
     rate = p[2]
@@ -153,11 +155,11 @@ def _cascade(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.nda
     I = p[35:44]
     o_m = 44
     o_lo, o_hi = o_m + 4 * n, o_m + 5 * n
-    e_pos = np.empty(3)
+    e_pos = work[0:3]
     for i in range(3):
         e_pos[i] = ref[i] - x[i]
     _before(st, 0, 3, mode, t)
-    a = np.empty(3)
+    a = work[3:6]
     for i in range(3):
         a[i] = kp_pos[i] * e_pos[i] - kd_pos[i] * x[6 + i] + ki_pos[i] * st[i]
     if max_acc > 0.0:
@@ -176,10 +178,10 @@ def _cascade(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.nda
     if tilt_comp:
         u1 = u1 / max(math.cos(x[3]) * math.cos(x[4]), 0.2)
     e_yaw = (ref[3] - psi + math.pi) % _TWO_PI - math.pi
-    e_ang = np.empty(3)
+    e_ang = work[6:9]
     e_ang[0], e_ang[1], e_ang[2] = phi_d - x[3], theta_d - x[4], e_yaw
-    alpha = np.empty(3)
-    e_rate = np.empty(3)
+    alpha = work[9:12]
+    e_rate = work[12:15]
     if split:
         for i in range(3):
             e_rate[i] = kp_att[i] * e_ang[i] - x[9 + i]
@@ -189,7 +191,7 @@ def _cascade(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.nda
     else:
         for i in range(3):
             alpha[i] = kp_att[i] * e_ang[i] - kd_att[i] * x[9 + i]
-    wr = np.empty(4)
+    wr = work[15:19]
     wr[0] = u1
     wx, wy, wz = x[9], x[10], x[11]
     hx = I[0] * wx + I[1] * wy + I[2] * wz
@@ -201,7 +203,7 @@ def _cascade(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.nda
         wr[1] += wy * hz - wz * hy
         wr[2] += wz * hx - wx * hz
         wr[3] += wx * hy - wy * hx
-    f = np.empty(n)
+    f = work[LAW_WORK : LAW_WORK + n]
     for i in range(n):
         acc = 0.0
         for k in range(4):
@@ -214,13 +216,16 @@ def _cascade(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.nda
 
 
 @njit(cache=True)
-def law_step(kind: int, p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.ndarray) -> None:
+def law_step(
+    kind: int, p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.ndarray, work: np.ndarray
+) -> None:
     """Rotor thrusts [N] into ``out`` (n,) for the measured 12-state ``x`` at time ``t`` [s].
 
     ``st`` (``STATE_LEN``,) is the law's internal state (integrators), updated in place;
-    ``st[20]`` counts samples whose integration anti-windup held.
+    ``st[20]`` counts samples whose integration anti-windup held. ``work`` is scratch space of
+    ``LAW_WORK + n`` floats, allocated once by the caller.
     """
     if kind == LAW_FEEDBACK:
-        _feedback(p, st, t, x, out)
+        _feedback(p, st, t, x, out, work)
     else:
-        _cascade(p, st, t, x, out)
+        _cascade(p, st, t, x, out, work)

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from quadctl._numba import njit
-from quadctl.controllers.compiled import law_step
+from quadctl.controllers.compiled import LAW_WORK, law_step
 
 __all__ = [
     "PARAM_LEN",
@@ -194,17 +194,22 @@ def _euler(s: np.ndarray, x: np.ndarray) -> None:
 def _interval(
     j: int, S: Arr, W: Arr, cmd: Arr, t0: float, dt: float, nsteps: int, P: Arr, D: Arr, limits: Arr, status: Arr,
     event_t: Arr, X: Arr, rec_x: Arr, rec_q: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr, k0: int, stride: int,
+    work: Arr,
 ) -> None:  # fmt: skip
-    """Advance vehicle j by ``nsteps`` RK4 steps of ``dt`` from ``t0`` with the held thrust command ``cmd`` (n,)."""
+    """Advance vehicle j by ``nsteps`` RK4 steps of ``dt`` from ``t0`` with the held thrust command ``cmd`` (n,).
+
+    ``work`` is scratch space of at least ``5 * 13 + 3 * n`` floats (allocated once by the caller: this
+    runs once per controller sample per vehicle).
+    """
     n = W.shape[1]
-    k1 = np.empty(13)
-    k2 = np.empty(13)
-    k3 = np.empty(13)
-    k4 = np.empty(13)
-    tmp = np.empty(13)
-    F = np.empty(n)
-    wc = np.empty(n)
-    fap = np.empty(n)
+    k1 = work[0:13]
+    k2 = work[13:26]
+    k3 = work[26:39]
+    k4 = work[39:52]
+    tmp = work[52:65]
+    F = work[65 : 65 + n]
+    wc = work[65 + n : 65 + 2 * n]
+    fap = work[65 + 2 * n : 65 + 3 * n]
     p = P[j]
     lim = limits[j]
     kF, wmin, wmax, tau = p[2], p[3], p[4], p[5]
@@ -301,11 +306,12 @@ def advance(
     event_t : (N,) time of the status change [s].   X : (N, 12) latest Euler state, written.
     rec_* : recordings (N, K, .) written at global steps k0+k+1 that are multiples of ``stride``.
     """
+    work = np.empty(65 + 3 * W.shape[1])
     for j in range(S.shape[0]):
         if status[j] == 0:
             _interval(
                 j, S, W, cmd[j], t0, dt, nsteps, P, D, limits, status, event_t, X, rec_x, rec_q, rec_w, rec_f,
-                rec_cmd, k0, stride,
+                rec_cmd, k0, stride, work,
             )  # fmt: skip
 
 
@@ -325,6 +331,8 @@ def fly(
     meas = np.empty(12)
     cmd = np.empty(n)
     applied = np.empty(n)
+    work = np.empty(65 + 3 * n)
+    law_work = np.empty(LAW_WORK + n)
     noisy = noise.shape[1] > 0
     for j in range(S.shape[0]):
         if status[j] != 0:
@@ -333,7 +341,7 @@ def fly(
             t = c * sub * dt
             for q in range(12):
                 meas[q] = X[j, q] + noise[j, c - c0, q] if noisy else X[j, q]
-            law_step(kind, params, cstate[j], t, meas, cmd)
+            law_step(kind, params, cstate[j], t, meas, cmd, law_work)
             finite = True
             for i in range(n):
                 if not math.isfinite(cmd[i]):
@@ -357,7 +365,7 @@ def fly(
                     applied[i] = cmd[i]
             _interval(
                 j, S, W, applied, t, dt, sub, P, D, limits, status, event_t, X, rec_x, rec_q, rec_w, rec_f,
-                rec_cmd, c * sub, stride,
+                rec_cmd, c * sub, stride, work,
             )  # fmt: skip
             if status[j] != 0:
                 break
