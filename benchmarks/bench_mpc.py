@@ -119,6 +119,10 @@ def cvxpy_times(mpc, states: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None
         t0 = time.perf_counter()
         x0.value = mpc.error(x)
         prob.solve(solver=cp.OSQP, warm_start=True, eps_abs=1e-4, eps_rel=1e-4)
+        if U.value is None:  # infeasible: no move
+            times.append(time.perf_counter() - t0)
+            moves.append(np.full(m, np.nan))
+            continue
         np.clip(mpc._f_ref + Minv @ U.value[0], mpc._fmin, mpc._fmax)
         times.append(time.perf_counter() - t0)
         moves.append(np.array(U.value[0]))
