@@ -11,37 +11,9 @@ import math
 
 import numpy as np
 
+from quadctl.states import CONFIGURATION_STATES, axis_of
+
 __all__ = ["Mode", "modes", "verdict", "axis_of"]
-
-_AXIS = {
-    "x": "x",
-    "vx": "x",
-    "y": "y",
-    "vy": "y",
-    "z": "z",
-    "vz": "z",
-    "phi": "roll",
-    "p": "roll",
-    "theta": "pitch",
-    "q": "pitch",
-    "psi": "yaw",
-    "r": "yaw",
-    "int_x": "x",
-    "int_y": "y",
-    "int_z": "z",
-    "int_psi": "yaw",
-    "int_p": "roll",
-    "int_q": "pitch",
-    "int_r": "yaw",
-}
-
-
-_CONFIG = {"x", "y", "z", "phi", "theta", "psi", "int_x", "int_y", "int_z", "int_psi", "int_p", "int_q", "int_r"}
-
-
-def axis_of(state: str) -> str:
-    """Physical axis a state belongs to (x, y, z, roll, pitch, yaw) or ``actuator`` (motor lag, delay)."""
-    return _AXIS.get(state, "actuator")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,7 +66,7 @@ def modes(eigenvalues: np.ndarray, vectors: np.ndarray, state_names: tuple[str, 
         # integrators): velocities are lambda times those and would only repeat them.
         weight: dict[str, float] = {}
         for name, comp in zip(state_names, vectors[:, k], strict=True):
-            if name in _CONFIG:
+            if name in CONFIGURATION_STATES:
                 a = axis_of(name)
                 weight[a] = weight.get(a, 0.0) + abs(comp) ** 2
         total = float(np.sum(np.abs(vectors[:, k]) ** 2))
