@@ -16,7 +16,7 @@ import math
 from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 import yaml
@@ -94,6 +94,9 @@ class SimulationSpec(StrictModel):
     disturbances: list[Disturbance] = Field(default_factory=list)
     bounds: Bounds = Bounds()
     initial_offset: OffsetSpec = OffsetSpec()
+    initial_rotor_thrusts: list[Annotated[float, Field(ge=0)]] | None = Field(
+        default=None, description="[N] per rotor at t = 0; omit for the flown vehicle's hover thrusts (trim)"
+    )
 
     def options(self) -> SimOptions:
         """The simulator's options record for this section."""
@@ -106,6 +109,7 @@ class SimulationSpec(StrictModel):
             noise_std=None if self.noise is None else tuple(self.noise.std.vector().tolist()),
             seed=None if self.noise is None else self.noise.seed,
             bounds=self.bounds,
+            initial_rotor_thrusts=None if self.initial_rotor_thrusts is None else tuple(self.initial_rotor_thrusts),
         )
 
 

@@ -1,9 +1,12 @@
 """Step-response metrics shared by the simulator and the linear predictions.
 
-Definitions follow python-control's ``step_info`` (10-90 % rise time, 2 %
-settling band, overshoot in percent of the step), measured from the initial
-value toward the commanded ``reference``, so a run that never reaches the
-target reports ``None`` instead of a misleading number.
+Rise time (10-90 %), settling time (2 % band) and overshoot follow
+python-control's ``step_info`` on the response relative to its initial value:
+they are measured against the response's *final value* (the last sample), as
+``step_info`` does, so a loop that settles off its set-point (no integral
+action under a payload) still has a settling time. How far that final value is
+from the commanded set-point is the ``steady_state_error``, reported next to
+them. A figure that does not exist is ``None`` with its reason.
 """
 
 from __future__ import annotations
@@ -23,32 +26,36 @@ class StepMetrics:
     Attributes
     ----------
     rise_time : float or None
-        10 % to 90 % of the step [s]; None if 90 % is never reached.
+        10 % to 90 % of the final value [s].
     settling_time : float or None
-        Time after which the signal stays within 2 % of the step around the
-        reference [s]; None if it does not settle within the record.
-    overshoot : float
-        Peak excursion beyond the reference, percent of the step (>= 0).
+        Time after which the signal stays within 2 % of its final value [s].
+    overshoot : float or None
+        Peak excursion beyond the final value, percent of the final value (>= 0).
     peak : float
         Largest deviation from the initial value, in the signal's unit.
     peak_time : float
         [s].
     steady_state_error : float
-        ``reference - final value``, in the signal's unit.
+        ``reference - final value``: the tracking error left at the end, in the signal's unit.
     step : float
-        ``reference - initial value``.
+        ``reference - initial value``: the commanded step.
+    reasons : dict of str
+        Why a figure is None (``rise_time``, ``settling_time``, ``overshoot``).
     """
 
     rise_time: float | None
     settling_time: float | None
-    overshoot: float
+    overshoot: float | None
     peak: float
     peak_time: float
     steady_state_error: float
     step: float
+    reasons: dict[str, str] = dataclasses.field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        d = {k: v for k, v in dataclasses.asdict(self).items() if k != "reasons"}
+        d.update({f"{k}_reason": v for k, v in self.reasons.items()})
+        return d
 
 
 def step_metrics(
@@ -59,7 +66,7 @@ def step_metrics(
     settling_band: float = 0.02,
     rise_limits: tuple[float, float] = (0.1, 0.9),
 ) -> StepMetrics:
-    """Metrics of a response ``y(t)`` moving from ``y[0]`` toward ``reference``.
+    """Metrics of a response ``y(t)`` that started at ``y[0]`` and was commanded to ``reference``.
 
     Parameters
     ----------
@@ -75,16 +82,28 @@ def step_metrics(
     step = float(reference - y[0])
     if step == 0.0 or not np.isfinite(step):
         raise ValueError("step_metrics needs a non-zero finite step (reference != initial value)")
-    s = np.sign(step)
-    lo = np.nonzero(s * (dy - rise_limits[0] * step) >= 0)[0]
-    hi = np.nonzero(s * (dy - rise_limits[1] * step) >= 0)[0]
-    rise = float(t[hi[0]] - t[lo[0]]) if hi.size and lo.size else None
-    outside = np.nonzero(np.abs(dy / step - 1.0) >= settling_band)[0]
-    settled = 0 if outside.size == 0 else outside[-1] + 1
-    settling = float(t[settled]) if settled < len(t) else None
-    y_os = float((s * dy).max())
-    overshoot = max(0.0, 100.0 * (y_os - abs(step)) / abs(step))
+    final = float(dy[-1])
     k = int(np.abs(dy).argmax())
+    reasons: dict[str, str] = {}
+    rise = settling = overshoot = None
+    if not np.isfinite(final) or final == 0.0 or np.sign(final) != np.sign(step):
+        why = "the response ended at or behind its start (no final value to measure against)"
+        reasons = {"rise_time": why, "settling_time": why, "overshoot": why}
+    else:
+        s = np.sign(final)
+        lo = np.nonzero(s * (dy - rise_limits[0] * final) >= 0)[0]
+        hi = np.nonzero(s * (dy - rise_limits[1] * final) >= 0)[0]
+        rise = float(t[hi[0]] - t[lo[0]])
+        outside = np.nonzero(np.abs(dy / final - 1.0) >= settling_band)[0]
+        settled = 0 if outside.size == 0 else outside[-1] + 1
+        if settled < len(t):
+            settling = float(t[settled])
+        else:
+            reasons["settling_time"] = (
+                f"did not settle: still outside the {100 * settling_band:g} % band of its final value at the end "
+                f"(t = {t[-1]:.4g} s)"
+            )
+        overshoot = max(0.0, 100.0 * (float((s * dy).max()) - abs(final)) / abs(final))
     return StepMetrics(
         rise_time=rise,
         settling_time=settling,
@@ -93,6 +112,7 @@ def step_metrics(
         peak_time=float(t[k]),
         steady_state_error=float(reference - y[-1]),
         step=step,
+        reasons=reasons,
     )
 
 

@@ -1,14 +1,31 @@
-"""Rendering a :class:`~quadctl.analysis.stability.StabilityReport`: rich text, Markdown, JSON."""
+"""Rendering a :class:`~quadctl.analysis.stability.StabilityReport`: rich text, Markdown, JSON.
+
+Text and Markdown read the report's records; JSON is ``to_dict()``. The text
+tables fit the terminal (its width, ``COLUMNS`` when piped, else 100): numbers
+are never cut; when a table is too wide, its lowest-priority columns are left
+out and the caption says which. Markdown and JSON are not width-bound.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
+import os
+import shutil
+import sys
+from collections.abc import Sequence
 from typing import Any
 
-from quadctl.analysis.stability import StabilityReport
+import numpy as np
 
-__all__ = ["to_json", "to_markdown", "print_text", "fmt"]
+from quadctl.analysis.stability import StabilityReport
+from quadctl.analysis.verification import StepResult
+
+__all__ = ["to_json", "to_markdown", "print_text", "fmt", "headline", "Column", "fit_columns", "text_width"]
+
+#: Width of text output when it goes to no terminal and ``COLUMNS`` is not set.
+DEFAULT_WIDTH = 100
 
 
 def fmt(v: Any, digits: int = 4) -> str:
@@ -17,11 +34,16 @@ def fmt(v: Any, digits: int = 4) -> str:
         return "—"
     if isinstance(v, bool):
         return "yes" if v else "no"
-    if isinstance(v, float):
+    if isinstance(v, float | np.floating):
         if not math.isfinite(v):
             return "∞" if v > 0 else ("-∞" if v < 0 else "—")
         return f"{v:.{digits}g}"
     return str(v)
+
+
+def signed(v: float | None, digits: int = 3) -> str:
+    """A margin in dB with its sign always shown (+25.9, -14.3)."""
+    return "—" if v is None else f"{v:+.{digits}g}"
 
 
 def to_json(report: StabilityReport) -> str:
@@ -33,141 +55,281 @@ def _ev(e: complex) -> str:
     return f"{e.real:.4g}{e.imag:+.4g}j" if abs(e.imag) > 0 else f"{e.real:.4g}"
 
 
-def _rows(report: StabilityReport) -> dict[str, list[list[str]]]:
-    modes = [
-        [_ev(m.eigenvalue), fmt(m.natural_frequency), fmt(m.damping, 3), fmt(m.time_constant), m.axis]
-        for m in report.modes
-    ]
-    margins = [
-        [
-            m.channel,
-            fmt(m.gain_margin_db, 3),
-            fmt(m.phase_margin_deg, 3),
-            fmt(m.delay_margin_s, 3),
-            fmt(m.disk_margin, 3),
-        ]
-        for m in report.margins
-    ]
-    steps = []
-    for s in report.steps:
-        for kind, fig in (("nonlinear", s.nonlinear), ("linear", s.linear)):
-            m = None if fig is None else fig.metrics
-            steps.append(
-                [
-                    f"{s.axis} {s.size:.3g}",
-                    kind,
-                    s.status if kind == "nonlinear" else "",
-                    fmt(None if m is None else m.rise_time, 3),
-                    fmt(None if m is None else m.settling_time, 3),
-                    fmt(None if m is None else m.overshoot, 3),
-                    fmt(None if m is None else m.steady_state_error, 3),
-                    fmt(None if fig is None else fig.peak_tilt_deg, 3),
-                    fmt(None if fig is None else fig.peak_thrust, 3),
-                    fmt(None if fig is None else fig.saturation, 3),
-                ]
-            )
-    reqs = [[r.name, fmt(r.value), fmt(r.limit), "PASS" if r.passed else "FAIL", r.reason] for r in report.requirements]
-    return {"modes": modes, "margins": margins, "steps": steps, "requirements": reqs}
-
-
-HEAD = {
-    "modes": ["eigenvalue", "ωn [rad/s]", "ζ", "τ [s]", "axis"],
-    "margins": ["channel", "GM [dB]", "PM [deg]", "delay [s]", "disk"],
-    "steps": [
-        "step",
-        "model",
-        "status",
-        "rise [s]",
-        "settle [s]",
-        "overshoot [%]",
-        "ss error",
-        "tilt [deg]",
-        "max thrust [N]",
-        "saturation",
-    ],
-    "requirements": ["requirement", "value", "limit", "result", "note"],
-}
-
-
-def _headline(report: StabilityReport) -> str:
-    dt = report.loop.dt
-    where = "continuous time" if dt is None else f"sampled at {1.0 / dt:g} Hz"
-    kind = "max Re(s)" if dt is None else "max |z|"
-    failed = [r.name for r in report.requirements if not r.passed]
-    result = "PASS" if report.passed else "FAIL"
-    text = f"{result}: closed loop {report.verdict.upper()} ({where}, {kind} = {fmt(report.stability_margin, 6)})"
-    if failed:
-        text += f"; failed: {', '.join(failed)}"
+def step_label(s: StepResult) -> str:
+    """The step in the study's own unit: ``x 0.5 m``, ``yaw 30 deg`` (``yaw 0.52 rad`` when given in rad)."""
+    if s.step.size_deg is not None:
+        text = f"{s.axis} {s.step.size_deg:g} deg"
+        if not math.isclose(s.flown_size, s.size):
+            text += f" (flown {math.degrees(s.flown_size):.3g} deg)"
+        return text
+    unit = "rad" if s.axis == "yaw" else "m"
+    text = f"{s.axis} {s.size:.3g} {unit}"
+    if not math.isclose(s.flown_size, s.size):
+        text += f" (flown {s.flown_size:.3g} {unit})"
     return text
 
 
-def print_text(report: StabilityReport, console: Any = None) -> None:
-    """Rich tables, verdict first."""
-    import sys
+@dataclasses.dataclass(frozen=True)
+class Column:
+    """A table column: header (with its unit), cells, priority (0 = always kept; higher = dropped first).
 
+    ``numeric`` cells are never wrapped or cut; text cells may wrap."""
+
+    header: str
+    cells: tuple[str, ...]
+    priority: int = 0
+    numeric: bool = True
+
+
+def fit_columns(columns: Sequence[Column], width: int) -> tuple[list[Column], list[Column]]:
+    """The columns that fit ``width`` characters without cutting a cell, and those left out.
+
+    A rich table with borders needs ``3`` characters per column plus ``1``; a column is as wide as
+    its header or its widest cell. Columns are dropped highest priority first.
+    """
+    kept = list(columns)
+    dropped: list[Column] = []
+
+    def need(cols: Sequence[Column]) -> int:
+        return 1 + sum(3 + _natural(c) for c in cols)
+
+    while need(kept) > width:
+        candidates = [c for c in kept if c.priority > 0]
+        if not candidates:
+            break
+        worst = max(candidates, key=lambda c: (c.priority, kept.index(c)))
+        kept.remove(worst)
+        dropped.append(worst)
+    return kept, dropped
+
+
+#: Text (non-numeric) columns may wrap; they claim at most this width when a table is fitted.
+_TEXT_WIDTH = 24
+
+
+def _natural(c: Column) -> int:
+    wide = max([len(c.header), *(len(x) for x in c.cells)])
+    return wide if c.numeric else min(wide, max(_TEXT_WIDTH, max((len(w) for w in c.header.split()), default=0)))
+
+
+def text_width() -> int:
+    """The terminal's width; ``COLUMNS`` when not a terminal (CI logs, pipes); else :data:`DEFAULT_WIDTH`."""
+    if sys.stdout.isatty():
+        return shutil.get_terminal_size((DEFAULT_WIDTH, 24)).columns
+    try:
+        return max(40, int(os.environ.get("COLUMNS", "")))
+    except ValueError:
+        return DEFAULT_WIDTH
+
+
+def _tables(report: StabilityReport) -> list[tuple[str, list[Column]]]:
+    """Every table of the report as titled columns (shared by text and Markdown)."""
+    out: list[tuple[str, list[Column]]] = []
+    req = report.requirements
+    out.append(
+        (
+            "Requirements",
+            [
+                Column("requirement", tuple(r.name for r in req)),
+                Column("value", tuple(_req_value(r.name, r.value) for r in req)),
+                Column("limit", tuple(fmt(r.limit) for r in req)),
+                Column("result", tuple("PASS" if r.passed else "FAIL" for r in req)),
+                Column("note", tuple(r.reason for r in req), priority=1, numeric=False),
+            ],
+        )
+    )
+    md = report.modes
+    out.append(
+        (
+            "Closed-loop modes",
+            [
+                Column("eigenvalue", tuple(_ev(m.eigenvalue) for m in md)),
+                Column("ωn [rad/s]", tuple(fmt(m.natural_frequency) for m in md)),
+                Column("ζ [-]", tuple(fmt(m.damping, 3) for m in md)),
+                Column("τ [s]", tuple(fmt(m.time_constant) for m in md)),
+                Column("mode", tuple(m.axis for m in md)),
+                Column(
+                    "participation",
+                    tuple(", ".join(f"{g} {f:.2f}" for g, f in m.participation) for m in md),
+                    priority=1,
+                    numeric=False,
+                ),
+            ],
+        )
+    )
+    mg = report.margins
+    out.append(
+        (
+            "Margins (loop broken at each plant input)",
+            [
+                Column("channel", tuple(m.channel for m in mg)),
+                Column("GM [dB]", tuple(signed(m.gain_margin_db) for m in mg)),
+                Column("GM− [dB]", tuple(signed(m.gain_margin_lower_db) for m in mg), priority=3),
+                Column("GM+ [dB]", tuple(signed(m.gain_margin_upper_db) for m in mg), priority=3),
+                Column("PM [deg]", tuple(fmt(m.phase_margin_deg, 3) for m in mg)),
+                Column("delay [s]", tuple(fmt(m.delay_margin_s, 3) for m in mg)),
+                Column("disk α [-]", tuple(fmt(m.disk_margin, 3) for m in mg)),
+                Column("disk GM [dB]", tuple(_interval(m.disk_gain_margin_db) for m in mg), priority=4),
+                Column("disk PM [deg]", tuple(fmt(m.disk_phase_margin_deg, 3) for m in mg), priority=4),
+            ],
+        )
+    )
+    labels, kinds, status, rise, settle, over, err, tilt, thrust, sat = ([] for _ in range(10))
+    for s in report.steps:
+        unit = "rad" if s.axis == "yaw" else "m"
+        for kind, fig in (("nonlinear", s.nonlinear), ("linear", s.linear)):
+            m = None if fig is None else fig.metrics
+            labels.append(step_label(s) if kind == "nonlinear" else "")
+            kinds.append(kind)
+            status.append(s.status if kind == "nonlinear" else ("" if fig is not None else "unstable"))
+            rise.append(fmt(None if m is None else m.rise_time, 3))
+            settle.append(fmt(None if m is None else m.settling_time, 3))
+            over.append(fmt(None if m is None else m.overshoot, 3))
+            err.append("—" if m is None else f"{m.steady_state_error:.2g} {unit}")
+            tilt.append(fmt(None if fig is None else fig.peak_tilt_deg, 3))
+            thrust.append(fmt(None if fig is None else fig.peak_thrust, 3))
+            sat.append(fmt(None if fig is None else fig.saturation, 3))
+    if report.steps:
+        out.append(
+            (
+                "Steps: nonlinear simulation vs linear prediction",
+                [
+                    Column("step", tuple(labels)),
+                    Column("model", tuple(kinds)),
+                    Column("status", tuple(status)),
+                    Column("rise [s]", tuple(rise)),
+                    Column("settle [s]", tuple(settle)),
+                    Column("OS [%]", tuple(over)),
+                    Column("ss error", tuple(err), priority=1),
+                    Column("tilt [deg]", tuple(tilt), priority=2),
+                    Column("max thrust [N]", tuple(thrust), priority=3),
+                    Column("saturation [-]", tuple(sat), priority=4),
+                ],
+            )
+        )
+    out.append(_gain_table(report))
+    return out
+
+
+def _interval(iv: tuple[float, float | None] | None) -> str:
+    if iv is None:
+        return "—"
+    hi = "∞" if iv[1] is None else f"{iv[1]:+.3g}"
+    return f"[{iv[0]:+.3g}, {hi}]"
+
+
+def _req_value(name: str, value: float | None) -> str:
+    if name == "min_gain_margin_db":
+        return signed(value)
+    if name == "failed_nonlinear_runs" and value is not None:
+        return f"{value:.0f}"
+    return fmt(value)
+
+
+_STATE_UNITS = {"x": "m", "y": "m", "z": "m", "phi": "rad", "theta": "rad", "psi": "rad"}
+_STATE_UNITS.update({"vx": "m/s", "vy": "m/s", "vz": "m/s", "p": "rad/s", "q": "rad/s", "r": "rad/s"})
+_STATE_UNITS.update({"int_x": "m s", "int_y": "m s", "int_z": "m s", "int_psi": "rad s"})
+_STATE_UNITS.update({"int_p": "rad", "int_q": "rad", "int_r": "rad"})
+
+
+def _gain_table(report: StabilityReport) -> tuple[str, list[Column]]:
+    """The gain K (du = -K [dx; xi]) transposed: one row per state, one column per input channel."""
+    d = report.design
+    K = d.gain
+    states = [*report.loop.state_names[:12], *d.linear.state_names]
+    chan = report.loop.channel_names
+    cols = [Column("state", tuple(f"{s} [{_STATE_UNITS.get(s, '-')}]" for s in states[: K.shape[1]]))]
+    for i, c in enumerate(chan):
+        # Entries below 1e-9 of the channel's largest are round-off of a zero (decoupled axes).
+        tiny = 1e-9 * float(np.abs(K[i]).max())
+        cols.append(Column(c, tuple("0" if abs(v) <= tiny else f"{v:.4g}" for v in K[i])))
+    title = f"Gain K ({d.linear.input} channels; du = -K [dx; integrators])"
+    return title, cols
+
+
+def headline(report: StabilityReport) -> str:
+    """One line: PASS/FAIL, the verdict, and what failed."""
+    dt = report.loop.dt
+    where = "continuous time" if dt is None else f"sampled at {1.0 / dt:g} Hz"
+    raw = (
+        f"max Re(s) = {fmt(report.spectral_abscissa, 4)}"
+        if dt is None
+        else f"max |z| = {fmt(report.spectral_radius, 6)}"
+    )
+    detail = f"({where}; decay rate {fmt(report.decay_rate_1_s, 4)} 1/s, {raw})"
+    failed = [r.name for r in report.requirements if not r.passed]
+    if report.passed:
+        return f"PASS: {report.verdict} {detail}; all {len(report.requirements)} requirements met"
+    if report.verdict == "stable":
+        return f"FAIL: stable {detail}, but {', '.join(failed)} failed"
+    text = f"FAIL: {report.verdict} {detail}"
+    if failed:
+        text += f"; also failed: {', '.join(failed)}"
+    return text
+
+
+def _intro(report: StabilityReport) -> list[str]:
+    st, d = report.study, report.design
+    lines = [
+        f"study {st['name']}: vehicle {st['vehicle']['name']}, controller {d.kind} ({d.linear.input} input), "
+        f"hover at ({', '.join(f'{v:g}' for v in st['hover']['position'])}) m",
+        f"open loop: {len(report.open_loop_eigenvalues)} eigenvalues at hover, controllable: "
+        f"{fmt(report.controllable)} (rank {report.controllability_rank})",
+    ]
+    if d.bandwidth_ratio is not None:
+        lines.append(
+            f"inner/outer bandwidth ratio {d.bandwidth_ratio:.3g} (roll/pitch over x/y natural frequency; "
+            "the cascade analysis assumes it well above 1)"
+        )
+    elif d.note is not None:
+        lines.append(d.note)
+    return lines
+
+
+def print_text(report: StabilityReport, console: Any = None) -> None:
+    """Rich tables, verdict first, fitted to the terminal width (see :func:`text_width`)."""
     from rich.console import Console
     from rich.markup import escape
     from rich.table import Table
 
-    # Piped output (CI logs) gets a wide fixed width instead of rich's 80 columns.
-    con = console or Console(width=None if sys.stdout.isatty() else 140)
+    con = console or Console(width=text_width())
     colour = "green" if report.passed else "red"
-    con.print(f"[bold {colour}]{_headline(report)}[/]", markup=True)
-    st, d = report.study, report.design
-    con.print(
-        f"study [bold]{escape(str(st['name']))}[/]: vehicle {escape(str(st['vehicle']['name']))}, controller {d.kind} "
-        f"({d.linear.input} input), hover at {escape(str(st['hover']['position']))} m"
-    )
-    con.print(
-        f"open loop: {len(report.open_loop_eigenvalues)} eigenvalues at hover, controllable: "
-        f"{fmt(report.controllable)} (rank {report.controllability_rank})"
-    )
-    if d.bandwidth_ratio is not None:
-        con.print(f"inner/outer bandwidth ratio: {d.bandwidth_ratio:.3g}")
-    if d.note is not None:
-        con.print(f"[dim]{escape(d.note)}[/]")
-    for key, title in (
-        ("modes", "Closed-loop modes"),
-        ("margins", "Margins (loop broken at each plant input)"),
-        ("steps", "Steps: nonlinear simulation vs linear prediction"),
-        ("requirements", "Requirements"),
-    ):
-        rows = _rows(report)[key]
-        if not rows:
-            continue
-        t = Table(title=title)
-        for h in HEAD[key]:
-            t.add_column(escape(h))
-        for r in rows:
-            t.add_row(*r)
+    con.print(f"[bold {colour}]{escape(headline(report))}[/]")
+    for line in _intro(report):
+        con.print(escape(line), highlight=False)
+    for title, columns in _tables(report):
+        kept, dropped = fit_columns(columns, con.width)
+        caption = _dropped(dropped)
+        t = Table(title=escape(title), caption=None if caption is None else escape(caption), caption_justify="left")
+        for c in kept:
+            t.add_column(escape(c.header), no_wrap=c.numeric, min_width=_natural(c) if c.numeric else None)
+        for row in zip(*(c.cells for c in kept), strict=True):
+            t.add_row(*(escape(x) for x in row))
         con.print(t)
 
 
+def _dropped(dropped: Sequence[Column]) -> str | None:
+    if not dropped:
+        return None
+    return "left out to fit the width: " + ", ".join(c.header for c in dropped) + " (see --format markdown/json)"
+
+
 def to_markdown(report: StabilityReport) -> str:
-    """A Markdown page that pastes into a pull request."""
+    """A Markdown page that pastes into a pull request (every column)."""
     st, d = report.study, report.design
     out = [
         f"## quadctl stability report: {st['name']}",
         "",
-        f"**{_headline(report)}**",
+        f"**{headline(report)}**",
         "",
         f"Vehicle `{st['vehicle']['name']}`, controller `{d.kind}` ({d.linear.input} input), quadctl {report.version}.",
         "",
     ]
-    if d.bandwidth_ratio is not None:
-        out += [f"Inner/outer bandwidth ratio: {d.bandwidth_ratio:.3g}", ""]
-    if d.note is not None:
-        out += [f"_{d.note}_", ""]
-    rows = _rows(report)
-    for key, title in (
-        ("requirements", "Requirements"),
-        ("modes", "Closed-loop modes"),
-        ("margins", "Margins"),
-        ("steps", "Steps (nonlinear vs linear)"),
-    ):
-        if not rows[key]:
-            continue
-        out += [f"### {title}", "", "| " + " | ".join(HEAD[key]) + " |", "|" + "---|" * len(HEAD[key])]
-        out += ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in rows[key]]
+    out += [*(f"{line}." for line in _intro(report)[2:]), ""] if len(_intro(report)) > 2 else []
+    for title, columns in _tables(report):
+        out += [f"### {title}", "", "| " + " | ".join(c.header for c in columns) + " |", "|" + "---|" * len(columns)]
+        out += [
+            "| " + " | ".join(x.replace("|", "\\|") for x in row) + " |" for row in zip(*(c.cells for c in columns))
+        ]
         out.append("")
     return "\n".join(out)

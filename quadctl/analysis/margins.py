@@ -31,6 +31,8 @@ from quadctl.analysis.refine import bracketed_max, bracketed_root
 
 __all__ = [
     "ChannelMargins",
+    "Crossing",
+    "disk_intervals",
     "channel_margins",
     "loop_transfer",
     "frequency_response",
@@ -43,15 +45,44 @@ __all__ = [
 
 @dataclasses.dataclass(frozen=True)
 class Margins:
-    """Classical margins of one SISO loop (negative-feedback convention)."""
+    """Classical margins of one SISO loop (negative-feedback convention).
 
-    gain_margin: float  # factor; inf when the phase never crosses -180 deg
-    phase_margin_deg: float  # inf when |L| never crosses 1
-    phase_crossover: float  # rad/s, nan when none
-    gain_crossover: float  # rad/s, nan when none
-    delay_margin: float  # s; inf when there is no gain crossover
+    Attributes
+    ----------
+    gain_margin : float
+        The binding gain-margin factor (closest to 1 either side; inf when the phase never crosses
+        -180 deg).
+    phase_margin_deg : float
+        Smallest in magnitude over the gain crossovers [deg] (inf when |L| never crosses 1).
+    phase_crossover, gain_crossover : float
+        Their frequencies [rad/s] (nan when none).
+    delay_margin : float
+        [s]; inf when there is no gain crossover.
+    all_phase_margins, all_gain_crossovers : ndarray
+        Every gain crossover [rad/s] and its phase margin [deg].
+    all_gain_margins, all_phase_crossovers : ndarray
+        Every phase crossover [rad/s] (where L is real and negative, the Nyquist frequency and 0
+        included) and its gain-margin factor ``-1 / L``.
+    """
+
+    gain_margin: float
+    phase_margin_deg: float
+    phase_crossover: float
+    gain_crossover: float
+    delay_margin: float
     all_phase_margins: np.ndarray
     all_gain_crossovers: np.ndarray
+    all_gain_margins: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    all_phase_crossovers: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+
+
+@dataclasses.dataclass(frozen=True)
+class Crossing:
+    """One phase crossing: at ``frequency_rad_s`` the loop gain may change by ``gain_margin_db`` before
+    the Nyquist plot passes through -1 there (negative: a gain reduction)."""
+
+    frequency_rad_s: float
+    gain_margin_db: float
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,6 +90,21 @@ class ChannelMargins:
     """Margins with the loop broken at one plant input channel (others closed).
 
     ``None`` where a margin does not exist; ``reasons`` says why.
+
+    Attributes
+    ----------
+    gain_margin_db : float or None
+        The binding gain margin: the one of the two sides smallest in magnitude, sign kept [dB].
+    gain_margin_lower_db : float or None
+        Gain reduction the loop tolerates (<= 0) [dB]; None when no reduction destabilises it.
+    gain_margin_upper_db : float or None
+        Gain increase the loop tolerates (>= 0) [dB]; None when no increase destabilises it.
+    crossings : tuple of Crossing
+        Every phase crossing, as MATLAB's ``allmargin`` lists them.
+    disk_gain_margin_db : tuple of (float, float or None) or None
+        The balanced disk's gain interval [dB] (upper end None when alpha >= 2: unbounded).
+    disk_phase_margin_deg : float or None
+        The balanced disk's phase margin, ``2 atan(alpha / 2)`` [deg].
     """
 
     channel: str
@@ -69,6 +115,30 @@ class ChannelMargins:
     gain_crossover_rad_s: float | None
     phase_crossover_rad_s: float | None
     reasons: dict[str, str]
+    gain_margin_lower_db: float | None = None
+    gain_margin_upper_db: float | None = None
+    crossings: tuple[Crossing, ...] = ()
+    disk_gain_margin_db: tuple[float, float | None] | None = None
+    disk_phase_margin_deg: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON view (the report's ``margins[channel]``)."""
+        return {
+            "gain_margin_db": self.gain_margin_db,
+            "gain_margin_lower_db": self.gain_margin_lower_db,
+            "gain_margin_upper_db": self.gain_margin_upper_db,
+            "crossings": [
+                {"frequency_rad_s": c.frequency_rad_s, "gain_margin_db": c.gain_margin_db} for c in self.crossings
+            ],
+            "phase_margin_deg": self.phase_margin_deg,
+            "delay_margin_s": self.delay_margin_s,
+            "disk_margin": self.disk_margin,
+            "disk_gain_margin_db": None if self.disk_gain_margin_db is None else list(self.disk_gain_margin_db),
+            "disk_phase_margin_deg": self.disk_phase_margin_deg,
+            "gain_crossover_rad_s": self.gain_crossover_rad_s,
+            "phase_crossover_rad_s": self.phase_crossover_rad_s,
+            **{f"{k}_reason": v for k, v in self.reasons.items()},
+        }
 
 
 #: Memory budget of one vectorised chunk of the frequency sweep [bytes].
@@ -184,7 +254,10 @@ def _hessenberg_response(H: np.ndarray, b: np.ndarray, c: np.ndarray, s: np.ndar
             acc = r[i]
             for k in range(i + 1, n):
                 acc -= M[i, k] * y[k]
-            y[i] = acc / M[i, i]
+            d = M[i, i]
+            if d == 0:  # a pole exactly on the evaluation point (an integrator at s = 0): L is infinite
+                d = 1e-300
+            y[i] = acc / d
             acc_out += c[i] * y[i]
         out[f] = acc_out
     return out
@@ -221,8 +294,11 @@ def _margins(L: LoopResponse, w: np.ndarray | None = None) -> Margins:
     wc = np.array([bracketed_root(lambda x: abs(H(x)) - 1.0, w[i], w[i + 1]) for i in idx])
     im = resp.imag
     idx = np.nonzero((np.diff(np.sign(im)) != 0) & (resp.real[:-1] + resp.real[1:] < 0))[0]
-    w180 = np.array([bracketed_root(lambda x: H(x).imag, w[i], w[i + 1]) for i in idx])
-    w180 = np.array([x for x in w180 if H(x).real <= 0])
+    cands = [bracketed_root(lambda x: H(x).imag, w[i], w[i + 1]) for i in idx]
+    # L is real at w = 0 and, for a sampled loop, at the Nyquist frequency pi/T (z = 1 and z = -1):
+    # a crossing can sit exactly there, where no sign change of Im L announces it.
+    cands += [x for x in _real_points(L) if x not in cands]
+    w180 = np.array(sorted(x for x in cands if H(x).real < 0 and abs(H(x)) < _FINITE))
     with np.errstate(divide="ignore"):
         GM = np.array([1.0 / abs(H(x)) for x in w180])
     PM = np.array([np.remainder(np.degrees(np.angle(H(x))), 360.0) - 180.0 for x in wc])
@@ -239,7 +315,16 @@ def _margins(L: LoopResponse, w: np.ndarray | None = None) -> Margins:
             dm = 0.0
     else:
         pm, wgc, dm = math.inf, math.nan, math.inf
-    return Margins(gm, pm, wpc, wgc, dm, PM, wc)
+    return Margins(gm, pm, wpc, wgc, dm, PM, wc, GM, w180)
+
+
+#: |L| beyond which the loop counts as infinite (a pole on the evaluation point: an integrator at 0).
+_FINITE = 1e12
+
+
+def _real_points(L: LoopResponse) -> list[float]:
+    """Frequencies where L is real by symmetry: 0, and pi/T for a sampled loop [rad/s]."""
+    return [0.0] if L.dt is None else [0.0, math.pi / L.dt]
 
 
 def loop_transfer(loop: ClosedLoop, channel: int) -> Any:
@@ -277,17 +362,58 @@ def disk_margin(L: LoopResponse, w: np.ndarray | None = None) -> float:
     return 1.0 / best if best > 0 else math.inf
 
 
-def channel_margins(loop: ClosedLoop, channel: int) -> ChannelMargins:
-    """Margins at ``channel`` (index into ``loop.channel_names``)."""
+def disk_intervals(alpha: float) -> tuple[tuple[float, float | None], float]:
+    """The balanced disk's gain interval [dB] and phase margin [deg] for disk margin ``alpha``.
+
+    ``gamma in [(2 - a) / (2 + a), (2 + a) / (2 - a)]`` and ``phi = 2 atan(a / 2)`` (Seiler, Packard and
+    Gahinet 2020, sec. 3, skew 0); for ``a >= 2`` the gain increase is unbounded.
+    """
+    lo = 20 * math.log10((2 - alpha) / (2 + alpha)) if alpha < 2 else -math.inf
+    hi = 20 * math.log10((2 + alpha) / (2 - alpha)) if alpha < 2 else None
+    return (lo, hi), math.degrees(2 * math.atan(alpha / 2))
+
+
+_UNSTABLE = "nominal loop not stable: a margin is the distance to instability of a stable loop"
+
+
+def channel_margins(loop: ClosedLoop, channel: int, *, stable: bool = True) -> ChannelMargins:
+    """Margins at ``channel`` (index into ``loop.channel_names``).
+
+    Parameters
+    ----------
+    stable : bool
+        Whether the nominal closed loop is stable; when it is not, every margin is None with the reason.
+    """
+    name = loop.channel_names[channel]
+    if not stable:
+        keys = (
+            "gain_margin_db",
+            "gain_margin_lower_db",
+            "gain_margin_upper_db",
+            "phase_margin_deg",
+            "delay_margin_s",
+            "disk_margin",
+            "disk_gain_margin_db",
+            "disk_phase_margin_deg",
+        )
+        return ChannelMargins(name, None, None, None, None, None, None, dict.fromkeys(keys, _UNSTABLE))
     A, B, C = broken_loop(loop, channel)
     L = LoopResponse.of(A, B, -C, np.zeros((1, 1)), loop.dt)
     mg = _margins(L)
     reasons: dict[str, str] = {}
-    gm_db = None
-    if math.isinf(mg.gain_margin):
+    dbs = [20 * math.log10(g) for g in mg.all_gain_margins if math.isfinite(g) and g > 0]
+    crossings = tuple(Crossing(float(w), d) for w, d in zip(mg.all_phase_crossovers, dbs, strict=True))
+    lower = max((d for d in dbs if d < 0), default=None)
+    upper = min((d for d in dbs if d >= 0), default=None)
+    if lower is None:
+        reasons["gain_margin_lower_db"] = "no gain reduction destabilises the loop (no crossing below 0 dB)"
+    if upper is None:
+        reasons["gain_margin_upper_db"] = "no gain increase destabilises the loop (no crossing above 0 dB)"
+    sides = [d for d in (lower, upper) if d is not None]
+    gm_db = min(sides, key=abs) if sides else None
+    binding = next((c for c in crossings if c.gain_margin_db == gm_db), None)
+    if gm_db is None:
         reasons["gain_margin_db"] = "infinite: the loop phase never crosses -180 deg"
-    else:
-        gm_db = 20 * math.log10(mg.gain_margin)
     pm = None if math.isinf(mg.phase_margin_deg) else mg.phase_margin_deg
     if pm is None:
         reasons["phase_margin_deg"] = "infinite: the loop gain never crosses 1"
@@ -298,15 +424,26 @@ def channel_margins(loop: ClosedLoop, channel: int) -> ChannelMargins:
         reasons["delay_margin_s"] = "negative phase margin: no delay is tolerated"
     dm_val = disk_margin(L)
     dm: float | None = dm_val if math.isfinite(dm_val) else None
+    disk_gm: tuple[float, float | None] | None = None
+    disk_pm: float | None = None
     if dm is None:
         reasons["disk_margin"] = "infinite: |S - T| vanishes at every frequency"
+    else:
+        disk_gm, disk_pm = disk_intervals(dm)
+        if disk_gm[1] is None:
+            reasons["disk_gain_margin_db"] = "upper end unbounded (disk margin >= 2)"
     return ChannelMargins(
-        channel=loop.channel_names[channel],
+        channel=name,
         gain_margin_db=gm_db,
         phase_margin_deg=pm,
         delay_margin_s=delay,
         disk_margin=dm,
         gain_crossover_rad_s=None if math.isnan(mg.gain_crossover) else mg.gain_crossover,
-        phase_crossover_rad_s=None if math.isnan(mg.phase_crossover) else mg.phase_crossover,
+        phase_crossover_rad_s=None if binding is None else binding.frequency_rad_s,
         reasons=reasons,
+        gain_margin_lower_db=lower,
+        gain_margin_upper_db=upper,
+        crossings=crossings,
+        disk_gain_margin_db=disk_gm,
+        disk_phase_margin_deg=disk_pm,
     )

@@ -1,7 +1,23 @@
-"""Modal analysis: natural frequency, damping, time constant and dominant axis of each eigenvalue.
+"""Modal analysis: natural frequency, damping, time constant, and what each mode is made of.
 
 For a sampled loop the eigenvalue z maps to ``s = ln(z) / dt`` before
 ``wn = |s|``, ``zeta = -Re(s) / |s|`` and ``tau = -1 / Re(s)``.
+
+What a mode is made of comes from its *participation factors*
+``p_ik = |v_ik w_ki|`` (right eigenvector times left eigenvector, normalised to
+sum 1 over the states; Perez-Arriaga, Verghese and Schweppe 1982). They do not
+depend on the units of the states, so metres, radians, newtons in a
+computation-delay register and integrator states compare fairly. States are
+grouped by physical axis (``quadctl.states.axis_of``: x, y, z, roll, pitch,
+yaw), motor-lag states as ``actuator`` and delay registers as ``delay``. A group of
+repeated eigenvalues (the x and y chains of a symmetric vehicle) shares one
+invariant subspace, whose basis the eigen-solver picks arbitrarily: those modes
+are labelled by the subspace (``x/y``) from their summed participation.
+
+Verdict (both domains alike): the decay rate ``-max Re s`` [1/s] (sampled:
+``-max ln|z| / dt``) is positive when the loop is stable; ``marginal`` when it
+is within ``MARGINAL_BAND`` of zero relative to the loop's fastest finite mode
+(``max(1 rad/s, max |s|)``).
 """
 
 from __future__ import annotations
@@ -11,9 +27,21 @@ import math
 
 import numpy as np
 
-from quadctl.states import CONFIGURATION_STATES, axis_of
+from quadctl.states import axis_of
 
-__all__ = ["Mode", "modes", "verdict", "axis_of"]
+__all__ = ["Mode", "modes", "verdict", "decay_rate", "marginal_band", "group_of", "MARGINAL_BAND"]
+
+#: Width of the marginal band, relative to the fastest finite mode's natural frequency.
+MARGINAL_BAND = 1e-7
+# Eigenvalues (in s) this close, relative to their size, count as repeated.
+_REPEATED = 1e-6
+
+
+def group_of(state: str) -> str:
+    """The participation group of a closed-loop state: a physical axis, ``actuator`` or ``delay``."""
+    if state.startswith("delay"):
+        return "delay"
+    return axis_of(state)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -31,7 +59,10 @@ class Mode:
     time_constant : float
         [s], ``inf`` for a mode on the stability boundary, negative when growing.
     axis : str
-        Axis that dominates the eigenvector.
+        What the mode is: the dominant participation group (x, y, z, roll, pitch, yaw, actuator,
+        delay), or the groups of an invariant subspace of repeated modes joined by ``/``.
+    participation : tuple of (str, float)
+        The two largest participation groups and their fractions (sum of the mode's factors = 1).
     """
 
     eigenvalue: complex
@@ -39,6 +70,7 @@ class Mode:
     damping: float
     time_constant: float
     axis: str
+    participation: tuple[tuple[str, float], ...] = ()
 
 
 def _s_of(ev: complex, dt: float | None) -> complex:
@@ -49,46 +81,97 @@ def _s_of(ev: complex, dt: float | None) -> complex:
     return complex(np.log(complex(ev))) / dt
 
 
+def _participation(vectors: np.ndarray) -> np.ndarray:
+    """Participation factors (n_states, n_modes), each column summing to 1."""
+    n = vectors.shape[0]
+    try:
+        left = np.linalg.inv(vectors)
+        P = np.abs(vectors * left.T)
+        if not np.all(np.isfinite(P)) or np.linalg.cond(vectors) > 1e12:
+            raise np.linalg.LinAlgError("nearly defective")
+    except np.linalg.LinAlgError:
+        # A defective loop (a Jordan chain) has no left eigenvectors to pair: fall back to the
+        # right eigenvectors' energy, which is unit-dependent but defined.
+        P = np.abs(vectors) ** 2
+    total = P.sum(axis=0)
+    return P / np.where(total > 0, total, 1.0) if n else P
+
+
 def modes(eigenvalues: np.ndarray, vectors: np.ndarray, state_names: tuple[str, ...], dt: float | None) -> list[Mode]:
-    """Modes of the eigenvalues (one per conjugate pair), each with its dominant axis."""
+    """Modes of the eigenvalues (one per conjugate pair), each labelled by its participation.
+
+    Parameters
+    ----------
+    eigenvalues : ndarray, shape (n,)
+    vectors : ndarray, shape (n, n)
+        Right eigenvectors (columns).
+    state_names : tuple of str
+        The loop's state names (plant, ``F*_lag``, ``int_*``, ``delay*``).
+    dt : float or None
+        Sample period [s] of a sampled loop.
+    """
+    P = _participation(vectors)
+    groups = [group_of(n) for n in state_names]
+    names = sorted(set(groups))
+    G = np.array([[g == name for g in groups] for name in names], dtype=float)  # (n_groups, n_states)
+    by_group = G @ P  # (n_groups, n_modes)
+    s_all = [_s_of(ev, dt) for ev in eigenvalues]
+    # Repeated eigenvalues: clusters of upper-half-plane modes with (nearly) the same s.
+    keep = [k for k, ev in enumerate(eigenvalues) if not ev.imag < -1e-12 * max(1.0, abs(ev))]
+    cluster = {k: [k] for k in keep}
+    for a in keep:
+        for b in keep:
+            sa, sb = s_all[a], s_all[b]
+            if a < b and math.isfinite(sa.real) and math.isfinite(sb.real):
+                if abs(sa - sb) <= _REPEATED * max(1.0, abs(sa)):
+                    cluster[a].append(b)
+                    cluster[b].append(a)
     out = []
-    for k, ev in enumerate(eigenvalues):
-        if ev.imag < -1e-12 * max(1.0, abs(ev)):
-            continue
-        s = _s_of(ev, dt)
+    for k in keep:
+        s = s_all[k]
         if math.isinf(s.real):
             wn, zeta, tau = math.inf, 1.0, 0.0
         else:
             wn = abs(s)
             zeta = -s.real / wn if wn > 0 else (1.0 if s.real < 0 else 0.0)
             tau = -1.0 / s.real if s.real != 0 else math.inf
-        # Dominant axis from the configuration part of the eigenvector (positions, angles,
-        # integrators): velocities are lambda times those and would only repeat them.
-        weight: dict[str, float] = {}
-        for name, comp in zip(state_names, vectors[:, k], strict=True):
-            if name in CONFIGURATION_STATES:
-                a = axis_of(name)
-                weight[a] = weight.get(a, 0.0) + abs(comp) ** 2
-        total = float(np.sum(np.abs(vectors[:, k]) ** 2))
-        axis = max(weight, key=lambda a: weight[a]) if weight else "actuator"
-        if not weight or weight[axis] < 1e-9 * total:
-            axis = "actuator"
-        out.append(Mode(complex(ev), float(wn), float(zeta), float(tau), axis))
+        members = sorted(set(cluster[k]))
+        share = by_group[:, members].sum(axis=1) / len(members)
+        order = np.argsort(-share, kind="stable")
+        top = [(names[i], float(share[i])) for i in order[:2] if share[i] > 0]
+        first = names[int(order[0])] if len(names) else "actuator"
+        if len(members) > 1 and first not in ("delay", "actuator"):
+            # One invariant subspace: as many physical groups as it has modes.
+            physical = [names[i] for i in order if names[i] not in ("delay", "actuator")]
+            label = "/".join(sorted(physical[: len(members)]))
+        else:
+            label = first
+        out.append(Mode(complex(eigenvalues[k]), float(wn), float(zeta), float(tau), label, tuple(top)))
     return out
 
 
-def verdict(eigenvalues: np.ndarray, dt: float | None, tol: float = 1e-7) -> tuple[str, float]:
-    """``("stable" | "marginal" | "unstable", margin)`` with margin = max Re(s) or max |z|.
-
-    Eigenvalues within ``tol`` (relative to the fastest) of the boundary are marginal.
-    """
+def decay_rate(eigenvalues: np.ndarray, dt: float | None) -> float:
+    """``-max Re s`` [1/s] (sampled: ``-max ln|z| / dt``); positive when every mode decays."""
     if dt is None:
-        margin = float(eigenvalues.real.max())
-        scale = max(1.0, float(np.abs(eigenvalues).max()))
-        if margin < -tol * scale:
-            return "stable", margin
-        return ("marginal" if margin <= tol * scale else "unstable"), margin
-    margin = float(np.abs(eigenvalues).max())
-    if margin < 1.0 - tol:
-        return "stable", margin
-    return ("marginal" if margin <= 1.0 + tol else "unstable"), margin
+        return float(-eigenvalues.real.max())
+    r = float(np.abs(eigenvalues).max())
+    return math.inf if r == 0 else -math.log(r) / dt
+
+
+def marginal_band(eigenvalues: np.ndarray, dt: float | None, band: float = MARGINAL_BAND) -> float:
+    """Half-width of the marginal band [1/s]: ``band * max(1 rad/s, fastest finite |s|)``."""
+    s = np.array([_s_of(ev, dt) for ev in eigenvalues])
+    finite = np.abs(s[np.isfinite(s.real)])
+    return band * max(1.0, float(finite.max()) if finite.size else 1.0)
+
+
+def verdict(eigenvalues: np.ndarray, dt: float | None, band: float = MARGINAL_BAND) -> tuple[str, float]:
+    """``("stable" | "marginal" | "unstable", decay rate [1/s])``, the same rule in both domains.
+
+    Marginal: ``|decay rate| <= marginal_band(...)`` [1/s].
+    """
+    rate = decay_rate(eigenvalues, dt)
+    width = marginal_band(eigenvalues, dt, band)
+    if rate > width:
+        return "stable", rate
+    return ("marginal" if rate >= -width else "unstable"), rate

@@ -17,7 +17,7 @@ import numpy as np
 
 from quadctl.analysis.closed_loop import ClosedLoop
 from quadctl.analysis.margins import ChannelMargins, channel_margins
-from quadctl.analysis.modes import Mode, modes, verdict
+from quadctl.analysis.modes import Mode, marginal_band, modes, verdict
 from quadctl.analysis.setup import DesignedController, Requirements, Setup
 from quadctl.analysis.verification import StepResult, design_loop, verify_step
 
@@ -40,7 +40,7 @@ class StabilityReport:
     """Everything the report shows; :meth:`to_dict` is the JSON contract."""
 
     verdict: str
-    stability_margin: float
+    decay_rate_1_s: float
     open_loop_eigenvalues: np.ndarray
     controllable: bool
     controllability_rank: int
@@ -68,6 +68,16 @@ class StabilityReport:
         return 0 if self.passed else 1
 
     @property
+    def spectral_radius(self) -> float | None:
+        """max |z| of a sampled loop (None for a continuous one)."""
+        return None if self.loop.dt is None else float(np.abs(self.eigenvalues).max())
+
+    @property
+    def spectral_abscissa(self) -> float | None:
+        """max Re s [1/s] of a continuous loop (None for a sampled one)."""
+        return float(self.eigenvalues.real.max()) if self.loop.dt is None else None
+
+    @property
     def domain(self) -> str:
         return "continuous" if self.loop.dt is None else "discrete"
 
@@ -86,6 +96,11 @@ class StabilityReport:
         if d.note is not None:
             info["note"] = d.note
         return info
+
+    @property
+    def marginal_band(self) -> float:
+        """Half-width of the marginal band of the decay rate [1/s] (see :mod:`quadctl.analysis.modes`)."""
+        return marginal_band(self.eigenvalues, self.loop.dt)
 
     def slowest_mode(self) -> Mode | None:
         finite = [m for m in self.modes if math.isfinite(m.time_constant) and m.time_constant > 0]
@@ -106,8 +121,10 @@ class StabilityReport:
                 "domain": self.domain,
                 "rate_hz": None if dt is None else 1.0 / dt,
                 "eigenvalues": _pairs(self.eigenvalues),
-                "stability_margin": self.stability_margin,
-                "stability_margin_kind": "max Re(s)" if dt is None else "max |z|",
+                "decay_rate_1_s": self.decay_rate_1_s,
+                "spectral_radius": self.spectral_radius,
+                "spectral_abscissa": self.spectral_abscissa,
+                "marginal_band_1_s": self.marginal_band,
                 "states": list(self.loop.state_names),
                 "modes": [
                     {
@@ -116,22 +133,12 @@ class StabilityReport:
                         "damping": m.damping,
                         "time_constant": m.time_constant,
                         "axis": m.axis,
+                        "participation": [{"group": g, "fraction": f} for g, f in m.participation],
                     }
                     for m in self.modes
                 ],
             },
-            "margins": {
-                m.channel: {
-                    "gain_margin_db": m.gain_margin_db,
-                    "phase_margin_deg": m.phase_margin_deg,
-                    "delay_margin_s": m.delay_margin_s,
-                    "disk_margin": m.disk_margin,
-                    "gain_crossover_rad_s": m.gain_crossover_rad_s,
-                    "phase_crossover_rad_s": m.phase_crossover_rad_s,
-                    **{f"{k}_reason": v for k, v in m.reasons.items()},
-                }
-                for m in self.margins
-            },
+            "margins": {m.channel: m.to_dict() for m in self.margins},
             "steps": [s.to_dict() for s in self.steps],
             "requirements": [
                 {
@@ -188,19 +195,25 @@ def _requirements(
     out: list[Requirement] = []
 
     def worst_margin(attr: str) -> tuple[float | None, str]:
-        # A negative gain margin in dB is a gain-reduction margin; its size is the distance to instability.
-        vals = [
-            abs(v) if attr == "gain_margin_db" and v is not None else v for v in (getattr(m, attr) for m in margins)
-        ]
+        if verdict_ != "stable":
+            return None, f"closed loop {verdict_}: no margins"
+        vals = [getattr(m, attr) for m in margins]
         finite = [v for v in vals if v is not None]
         if not finite:
             return math.inf, "infinite on every channel"
+        if attr == "gain_margin_db":
+            # Both sides count: the binding margin is the smallest |dB| over every channel and side.
+            worst = min(finite, key=abs)
+            ch = next(m.channel for m in margins if m.gain_margin_db == worst)
+            side = "gain reduction" if worst < 0 else "gain increase"
+            return worst, f"{ch}, {side}"
         return min(finite), ""
 
     def check_min(name: str, limit: float | None, value: float | None, reason: str = "") -> None:
         if limit is None:
             return
-        passed = value is not None and value >= limit
+        size = None if value is None else (abs(value) if name == "min_gain_margin_db" else value)
+        passed = size is not None and size >= limit
         out.append(Requirement(name, limit, value, passed, reason))
 
     def check_max(name: str, limit: float | None, value: float | None, reason: str = "") -> None:
@@ -244,7 +257,7 @@ def _requirements(
             check_max(name, limit, value, why)
     if steps:
         bad = [f"{s.axis} {s.status}" for s in steps if s.status != "ok"]
-        out.append(Requirement("nonlinear_runs_ok", 0.0, float(len(bad)), not bad, "; ".join(bad)))
+        out.append(Requirement("failed_nonlinear_runs", 0.0, float(len(bad)), not bad, "; ".join(bad)))
     return out
 
 
@@ -255,6 +268,8 @@ def _figure(step: StepResult, key: str) -> float | None:
         return None
     if key in ("peak_tilt_deg", "peak_thrust", "saturation"):
         return float(getattr(f, key))
+    if key == "steady_state_error":
+        return float(f.metrics.steady_state_error)
     value = getattr(f.metrics, key)
     return None if value is None else float(value)
 
@@ -272,13 +287,13 @@ def analyze(setup: Setup) -> StabilityReport:
     lin = setup.linear_model
     loop = design_loop(setup)
     ev, V = loop.eigen()
-    verdict_, margin = verdict(ev, loop.dt)
+    verdict_, rate = verdict(ev, loop.dt)
     mds = tuple(modes(ev, V, loop.state_names, loop.dt))
-    margins = tuple(channel_margins(loop, i) for i in range(len(loop.channel_names)))
-    steps = tuple(verify_step(setup, s, loop) for s in setup.steps)
+    margins = tuple(channel_margins(loop, i, stable=verdict_ == "stable") for i in range(len(loop.channel_names)))
+    steps = tuple(verify_step(setup, s, loop, stable=verdict_ == "stable") for s in setup.steps)
     return StabilityReport(
         verdict=verdict_,
-        stability_margin=margin,
+        decay_rate_1_s=rate,
         open_loop_eigenvalues=lin.eigenvalues(),
         controllable=lin.controllable,
         controllability_rank=lin.controllability_rank,

@@ -13,7 +13,7 @@ from quadctl.analysis.setup import Setup, Step
 from quadctl.metrics import StepMetrics, at_rotor_limit, step_metrics
 from quadctl.sim import simulate
 from quadctl.sim.result import SimResult
-from quadctl.states import signal
+from quadctl.states import signal, wrap_angle
 
 __all__ = ["StepFigures", "StepResult", "linear_step", "verify_step", "design_loop"]
 
@@ -72,11 +72,16 @@ class StepResult:
     Attributes
     ----------
     step : Step
+    flown_size : float
+        The step as the controller flies it [m or rad]: a yaw step is an angle on the circle, flown
+        the short way (``wrap(size)``: a 4 rad step is -2.28 rad), and its metrics are measured so.
     status, message : str
         How the nonlinear run ended.
     nonlinear : StepFigures or None
         None when the run ended before its second sample.
-    linear : StepFigures
+    linear : StepFigures or None
+        None when the linear loop is not stable (its prediction grows without bound): see ``linear_reason``.
+    linear_reason : str
     sim : SimResult
     nonlinear_y : ndarray, shape (k,)
         The stepped axis of the run relative to hover [m or rad] (yaw unwrapped).
@@ -87,10 +92,12 @@ class StepResult:
     """
 
     step: Step
+    flown_size: float
     status: str
     message: str
     nonlinear: StepFigures | None
-    linear: StepFigures
+    linear: StepFigures | None
+    linear_reason: str
     sim: SimResult
     nonlinear_y: np.ndarray
     linear_t: np.ndarray
@@ -108,14 +115,18 @@ class StepResult:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON view (the report's ``steps[i]``)."""
-        return {
+        out: dict[str, Any] = {
             "axis": self.axis,
             "size": self.size,
+            "flown_size": self.flown_size,
             "status": self.status,
             "message": self.message,
             "nonlinear": {} if self.nonlinear is None else self.nonlinear.to_dict(),
-            "linear": self.linear.to_dict(),
+            "linear": {} if self.linear is None else self.linear.to_dict(),
         }
+        if self.linear is None:
+            out["linear_reason"] = self.linear_reason
+        return out
 
 
 def design_loop(setup: Setup) -> ClosedLoop:
@@ -156,7 +167,7 @@ def linear_step(
     return np.arange(k) * step, X
 
 
-def verify_step(setup: Setup, step: Step, loop: ClosedLoop | None = None) -> StepResult:
+def verify_step(setup: Setup, step: Step, loop: ClosedLoop | None = None, *, stable: bool = True) -> StepResult:
     """Fly one set-point step with the study's actuators and disturbances, next to the linear prediction.
 
     Parameters
@@ -165,15 +176,18 @@ def verify_step(setup: Setup, step: Step, loop: ClosedLoop | None = None) -> Ste
     step : Step
     loop : ClosedLoop, optional
         The design's linear loop (:func:`design_loop`), when the caller already has it.
+    stable : bool
+        Whether that loop is stable; an unstable loop's linear prediction gets no metrics.
     """
     loop = design_loop(setup) if loop is None else loop
     eq = setup.equilibrium
     idx = step.index
-    size = step.value
+    # The laws act on the wrapped yaw error: a yaw step is flown (and measured) the short way.
+    size = float(wrap_angle(step.value)) if step.axis == "yaw" else step.value
     pos = np.array(eq.position, dtype=float)
     yaw = eq.yaw
     if step.axis == "yaw":
-        yaw += size
+        yaw += step.value
     else:
         pos[idx] += size
     ctrl = setup.design.with_reference(pos, yaw)
@@ -187,9 +201,11 @@ def verify_step(setup: Setup, step: Step, loop: ClosedLoop | None = None) -> Ste
     lthrust = eq.thrusts + loop.applied(X) @ loop.T.T
     tilt_lin = np.hypot(X[:, 3], X[:, 4])  # small-angle tilt of the linear model
     v = setup.vehicle
-    linear = StepFigures.of(lt, ly, size, tilt_lin, lthrust, v.thrust_min, v.thrust_max)
+    linear = StepFigures.of(lt, ly, size, tilt_lin, lthrust, v.thrust_min, v.thrust_max) if stable else None
     return StepResult(
         step=step,
+        flown_size=size,
+        linear_reason="" if stable else "linear prediction unstable: it grows without bound",
         status=sim.status,
         message=sim.message,
         nonlinear=nonlinear,

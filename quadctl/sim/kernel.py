@@ -277,12 +277,13 @@ def _interval(
 
 
 @njit(cache=True)
-def start_motors(j: int, W: Arr, cmd: Arr, P: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr) -> None:
-    """Motor speeds at the first sample: steady state at the first command (saturated), recorded at 0."""
+def start_motors(j: int, W: Arr, trim: Arr, cmd: Arr, P: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr) -> None:
+    """Motor speeds at t = 0: steady state at the trim thrusts ``trim`` (n,) (saturated); recorded at 0
+    with the first command."""
     p = P[j]
     kF, wmin, wmax = p[2], p[3], p[4]
     for i in range(W.shape[1]):
-        c = min(max(cmd[i], kF * wmin * wmin), kF * wmax * wmax)
+        c = min(max(trim[i], kF * wmin * wmin), kF * wmax * wmax)
         W[j, i] = math.sqrt(c / kF)
         rec_w[j, 0, i] = W[j, i]
         rec_f[j, 0, i] = kF * W[j, i] ** 2
@@ -319,13 +320,14 @@ def advance(
 def fly(
     S: Arr, W: Arr, X: Arr, P: Arr, D: Arr, limits: Arr, status: Arr, event_t: Arr, rec_x: Arr, rec_q: Arr,
     rec_w: Arr, rec_f: Arr, rec_cmd: Arr, kind: int, params: Arr, cstate: Arr, queue: Arr, delay: int, c0: int,
-    c1: int, sub: int, dt: float, stride: int, noise: Arr,
+    c1: int, sub: int, dt: float, stride: int, noise: Arr, trim: Arr,
 ) -> None:  # fmt: skip
     """Fly N vehicles through controller samples ``c0 .. c1 - 1`` with a compiled law in the loop.
 
     The same sequence as the Python path, sample for sample: measure (state plus ``noise[j, c - c0]``),
-    the law's command, motors started at the first command, the ``delay``-sample FIFO ``queue``
-    (N, delay, n), then ``sub`` physics steps. ``cstate`` (N, STATE_LEN) holds each run's law state.
+    the law's command, the ``delay``-sample FIFO ``queue`` (N, delay, n), then ``sub`` physics steps.
+    Motors and the FIFO start at the trim thrusts ``trim`` (N, n). ``cstate`` (N, STATE_LEN) holds each
+    run's law state.
     """
     n = W.shape[1]
     meas = np.empty(12)
@@ -348,9 +350,9 @@ def fly(
                     finite = False
                     cmd[i] = 0.0
             if c == 0:
-                start_motors(j, W, cmd, P, rec_w, rec_f, rec_cmd)
+                start_motors(j, W, trim[j], cmd, P, rec_w, rec_f, rec_cmd)
                 for k in range(delay):
-                    queue[j, k] = cmd
+                    queue[j, k] = trim[j]
             if not finite:
                 status[j] = STATUS_CONTROLLER
                 event_t[j] = t

@@ -2,8 +2,15 @@
 
 Per controller sample: measure (state plus seeded noise), command (the
 controller's compiled law inside :func:`quadctl.sim.kernel.fly`, or its Python
-``compute()``), start the motors at the first command, pass the command
-through the computation-delay FIFO, integrate the physics steps of the sample.
+``compute()``), pass the command through the computation-delay FIFO, integrate
+the physics steps of the sample.
+
+Start-up convention: at t = 0 the motors spin in steady state at the *trim*
+thrusts and the delay FIFO holds the trim command, where the trim is the flown
+vehicle's hover thrusts (what held it at hover before the run) or
+``SimOptions.initial_rotor_thrusts``. The linear prediction starts its lag and
+delay states at hover too, so a set-point step from hover starts the nonlinear
+and the linear run from the same state.
 Noise is drawn in chunks of samples from one generator per run,
 ``default_rng([seed, run])``, so a run's noise does not depend on the batch it
 flies in or on the path (compiled or Python).
@@ -84,6 +91,18 @@ class RawRun:
         return np.clip(n, 1, K)
 
 
+def _trim(plants: Sequence[Quadrotor], options: SimOptions) -> np.ndarray:
+    """Thrusts the motors and the delay FIFO start from, (N, n) [N]: each flown vehicle's hover thrusts
+    (what holds it at hover before the run starts), or ``options.initial_rotor_thrusts``."""
+    n = plants[0].n_inputs
+    if options.initial_rotor_thrusts is not None:
+        given = np.asarray(options.initial_rotor_thrusts, dtype=float)
+        if given.shape != (n,):
+            raise ConfigError("simulation.initial_rotor_thrusts", f"needs {n} thrusts (one per rotor) [N]", len(given))
+        return np.tile(given, (len(plants), 1))
+    return np.stack([p.vehicle.hover_thrusts for p in plants])
+
+
 def _noise_chunk(rngs: list[np.random.Generator], std: np.ndarray, count: int) -> np.ndarray:
     if not rngs:
         return np.zeros((0, 0, 12))
@@ -140,6 +159,7 @@ def run(
     rec = {k: np.zeros((N, K, d)) for k, d in (("x", 12), ("q", 4), ("w", n), ("f", n), ("cmd", n))}
     delay = options.delay_steps
     queue = np.zeros((N, max(delay, 1), n))
+    trim = _trim(plants, options)
     controller.reset()
     law = controller.compiled_law() if options.compiled and options.method == "rk4" else None
     info: list[dict[str, Any]] = []
@@ -153,13 +173,14 @@ def run(
             kernel.fly(
                 S, W, X, P, D, limits, status, event_t, rec["x"], rec["q"], rec["w"], rec["f"], rec["cmd"],
                 law.kind, law.params, cstate, queue, delay, c0, c1, sub, dt, stride, noise.reshape(N, -1, 12),
+                trim,
             )  # fmt: skip
         held = cstate[:, -1]
         controller_info = [{"integrator_held": int(h)} if law.counts_held else {} for h in held]
     else:
         _python_loop(
             controller, S, W, X, P, D, limits, status, event_t, rec, queue, delay, n_ctrl, sub, dt, stride,
-            rngs, std, options, batched, info, info_t,
+            rngs, std, options, batched, info, info_t, trim,
         )  # fmt: skip
         controller_info = [controller.info()] * N
     rec["x"][:, 0] = X0
@@ -200,6 +221,7 @@ def _python_loop(
     batched: bool,
     info: list[dict[str, Any]],
     info_t: list[float],
+    trim: np.ndarray,
 ) -> None:
     N, n = W.shape
     noise = np.zeros((0, 0, 12))
@@ -224,11 +246,9 @@ def _python_loop(
             status[bad] = kernel.STATUS_CONTROLLER
             cmd = np.where(np.isfinite(cmd), cmd, 0.0)
         if c == 0:
-            # Motors start in steady state at the first command (a vehicle already flying), so a
-            # lagged run does not begin with a spurious spin-up transient.
             for j in range(N):
-                kernel.start_motors(j, W, cmd[j], P, rec["w"], rec["f"], rec["cmd"])
-            queue[:, :delay] = cmd[:, None, :]
+                kernel.start_motors(j, W, trim[j], cmd[j], P, rec["w"], rec["f"], rec["cmd"])
+            queue[:, :delay] = trim[:, None, :]
         if delay:
             slot = c % delay
             applied = queue[:, slot].copy()

@@ -106,6 +106,9 @@ class SimOptions(Record):
         Required with noise. Run ``i`` of a batch draws from ``numpy.random.default_rng([seed, i])``;
         a single run is run 0.
     bounds : Bounds
+    initial_rotor_thrusts : tuple of float or None
+        Motor and delay-FIFO state at t = 0 [N per rotor]; None = the flown vehicle's hover thrusts
+        (the trim that held it at hover before the run).
     compiled : bool
         Run a controller that offers a compiled law (LQR, LQI, PD cascade) inside the compiled
         loop; False calls its Python ``compute()`` at every sample (same trajectory, slower).
@@ -123,6 +126,9 @@ class SimOptions(Record):
     noise_std: NonNegative | tuple[NonNegative, ...] | None = None
     seed: int | None = Field(default=None, ge=0)
     bounds: Bounds = Bounds()
+    initial_rotor_thrusts: tuple[NonNegative, ...] | None = Field(
+        default=None, description="[N] per rotor at t = 0; omit for the flown vehicle's hover thrusts"
+    )
     compiled: bool = True
 
     @field_validator("noise_std")
