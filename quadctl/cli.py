@@ -9,16 +9,19 @@ from __future__ import annotations
 import json
 import sys
 from enum import Enum
+from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
-from quadctl.errors import QuadctlError
+from quadctl.errors import ConfigError, QuadctlError
 
 app = typer.Typer(
-    add_completion=False,
+    add_completion=True,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
+    # Plain help text: rich markup would swallow the units in brackets ([m], [rad]).
+    rich_markup_mode=None,
     help="Control-design workbench for quadrotor hover stabilisation.",
 )
 
@@ -42,9 +45,55 @@ def _fail(exc: BaseException) -> None:
     raise typer.Exit(2)
 
 
+def _version(value: bool) -> None:
+    if value:
+        from quadctl import __version__
+
+        typer.echo(f"quadctl {__version__}")
+        raise typer.Exit(0)
+
+
 @app.callback()
-def _main(debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks for errors.")] = False) -> None:
+def _main(
+    debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks for errors.")] = False,
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit.")
+    ] = False,
+) -> None:
     _STATE["debug"] = debug
+
+
+def output_folder(path: str, option: str) -> Path:
+    """A folder to write figures into, checked before any work: it may exist (as a folder) or be creatable.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``option`` when the path is a file or cannot be created.
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ConfigError(option, "is an existing file, not a folder", path)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(option, f"cannot create the folder ({exc.strerror})", path) from None
+    return p
+
+
+def output_file(path: str, option: str, suffixes: tuple[str, ...]) -> Path:
+    """A file to write, checked before any work: known suffix, and a folder that exists and is writable."""
+    import os
+
+    p = Path(path)
+    if p.suffix.lower() not in suffixes:
+        raise ConfigError(option, f"unsupported format '{p.suffix or '(none)'}'; use {', '.join(suffixes)}", path)
+    folder = p.parent if str(p.parent) else Path(".")
+    if not folder.is_dir():
+        raise ConfigError(option, f"folder {folder} does not exist", path)
+    if not os.access(folder, os.W_OK) or (p.exists() and (p.is_dir() or not os.access(p, os.W_OK))):
+        raise ConfigError(option, "cannot be written", path)
+    return p
 
 
 def _matrix_table(title: str, M: Any, rows: tuple[str, ...], cols: tuple[str, ...]) -> Any:
@@ -137,11 +186,12 @@ def report(
 ) -> None:
     """Stability report: modes, margins, nonlinear steps, requirements. Exit 0 = stable and all passed."""
     try:
+        folder = output_folder(plots, "--plots") if plots else None
         rep = _study(study, sets).report()
-        if plots:
+        if folder is not None:
             from quadctl.plots import write_plots
 
-            written = write_plots(rep, plots)
+            written = write_plots(rep, folder)
     except QuadctlError as exc:
         _fail(exc)
         return
@@ -168,6 +218,12 @@ def simulate(
 ) -> None:
     """Fly the study's controller from its initial offset; exit 1 unless the run ends ok."""
     try:
+        if csv:
+            output_file(csv, "--csv", (".csv",))
+        if npz:
+            output_file(npz, "--npz", (".npz",))
+        if plot:
+            output_file(plot, "--plot", (".png", ".svg", ".pdf"))
         st = _study(study, sets)
         res = st.simulate()
     except QuadctlError as exc:
@@ -214,17 +270,19 @@ def step(
         typer.echo(json.dumps(s, indent=2))
     else:
         from rich.console import Console
+        from rich.markup import escape
         from rich.table import Table
 
         from quadctl.report import fmt as f
+        from quadctl.report import step_label, text_width
 
-        t = Table(title=f"step {axis.value} = {size:g}: {s['status']} ({s['message']})")
+        t = Table(title=escape(f"step {step_label(rep.steps[0])}: {s['status']} ({s['message']})"))
         t.add_column("metric")
         t.add_column("nonlinear", justify="right")
         t.add_column("linear", justify="right")
         for k in s["linear"]:
             t.add_row(k, f(s["nonlinear"].get(k)), f(s["linear"].get(k)))
-        Console().print(t)
+        Console(width=text_width()).print(t)
     raise typer.Exit(0 if s["status"] == "ok" else 1)
 
 
@@ -235,34 +293,39 @@ def compare(
     sets: SetOpt = None,
 ) -> None:
     """Controllers or gains side by side: verdict, slowest mode, damping, margins, step metrics."""
+    from quadctl.report import step_label
+
     rows = []
     try:
         for path in studies:
             rep = _study(path, sets).report()
-            d = rep.to_dict()
             slow = rep.slowest_mode()
-            ms = d["margins"].values()
 
-            def worst(key: str, values: Any = ms) -> float | None:
-                vals = [abs(m[key]) if key == "gain_margin_db" else m[key] for m in values if m[key] is not None]
-                return min(vals) if vals else None
+            def worst(attr: str, margins: Any = rep.margins) -> float | None:
+                vals = [getattr(m, attr) for m in margins if getattr(m, attr) is not None]
+                if not vals:
+                    return None
+                # The gain margin binds on either side: smallest |dB|, sign kept.
+                return min(vals, key=abs) if attr == "gain_margin_db" else min(vals)
 
-            first = d["steps"][0]["nonlinear"] if d["steps"] else {}
+            first = rep.steps[0] if rep.steps else None
+            fig = None if first is None else first.nonlinear
             rows.append(
                 {
                     "study": path,
-                    "controller": d["controller"]["type"],
-                    "verdict": d["verdict"],
-                    "passed": d["passed"],
+                    "controller": rep.design.kind,
+                    "verdict": rep.verdict,
+                    "passed": rep.passed,
+                    "decay_rate_1_s": rep.decay_rate_1_s,
                     "slowest_mode_s": None if slow is None else slow.time_constant,
                     "min_damping": min((m.damping for m in rep.modes), default=None),
                     "min_phase_margin_deg": worst("phase_margin_deg"),
                     "min_gain_margin_db": worst("gain_margin_db"),
                     "min_delay_margin_s": worst("delay_margin_s"),
                     "min_disk_margin": worst("disk_margin"),
-                    "first_step": f"{d['steps'][0]['axis']} {d['steps'][0]['size']:g}" if d["steps"] else None,
-                    "settling_time_s": first.get("settling_time"),
-                    "overshoot_pct": first.get("overshoot"),
+                    "first_step": None if first is None else step_label(first),
+                    "settling_time_s": None if fig is None else fig.metrics.settling_time,
+                    "overshoot_pct": None if fig is None else fig.metrics.overshoot,
                 }
             )
     except QuadctlError as exc:
@@ -275,16 +338,28 @@ def compare(
         typer.echo(json.dumps(rows, indent=2))
     else:
         from rich.console import Console
+        from rich.markup import escape
         from rich.table import Table
 
+        from quadctl.report import Column, fit_columns, signed, text_width
         from quadctl.report import fmt as f
 
-        t = Table(title="quadctl compare")
-        for k in rows[0]:
-            t.add_column(k)
+        # One row per quantity, one column per study: as many studies as the width allows side by side.
+        names = [k for k in rows[0] if k != "study"]
+        cols = [Column("", tuple(names))]
         for r in rows:
-            t.add_row(*(f(v, 3) for v in r.values()))
-        Console(width=200).print(t)
+            cells = tuple(signed(r[k]) if k == "min_gain_margin_db" else f(r[k], 3) for k in names)
+            cols.append(Column(Path(r["study"]).stem, cells, priority=1))
+        con = Console(width=text_width())
+        kept, dropped = fit_columns(cols, con.width)
+        t = Table(title="quadctl compare")
+        for c in kept:
+            t.add_column(escape(c.header), no_wrap=True)
+        for row in zip(*(c.cells for c in kept), strict=True):
+            t.add_row(*(escape(x) for x in row))
+        con.print(t)
+        if dropped:
+            typer.echo(f"not shown (too wide): {', '.join(c.header for c in dropped)}; use --format json", err=True)
     raise typer.Exit(0 if all(r["passed"] for r in rows) else 1)
 
 

@@ -29,71 +29,141 @@ def _save(fig: Any, path: Path) -> Path:
     return path
 
 
+_ROTOR_STYLES = ("-", "--", "-.", ":")
+
+
 def _thrusts(ax: Any, t: np.ndarray, thrust: np.ndarray, fmin: np.ndarray, fmax: np.ndarray) -> None:
+    # Colour and line style both vary, so the four traces stay apart where they overlap (hover).
     for i in range(thrust.shape[1]):
-        ax.plot(t, thrust[:, i], label=f"F{i + 1}")
+        ax.plot(t, thrust[:, i], _ROTOR_STYLES[i % 4], color=f"C{i}", lw=1.2, label=f"F{i + 1}")
     ax.axhline(fmax[0], color="r", ls="--", lw=0.8, label="limits")
     ax.axhline(fmin[0], color="r", ls="--", lw=0.8)
     ax.set_ylabel("rotor thrust [N]")
 
 
+def _disturbance_windows(axes: Any, report_study: dict[str, Any], t_end: float) -> None:
+    """Shade each configured disturbance's active window on every axis."""
+    for d in report_study.get("simulation", {}).get("disturbances", []):
+        start = float(d.get("start", 0.0))
+        end = float(d["end"]) if d.get("end") is not None else t_end
+        for ax in axes:
+            ax.axvspan(start, min(end, t_end), color="0.85", alpha=0.5, lw=0)
+        axes[0].text(start, 1.0, f" {d['kind']} {d.get('target', 'force')}", transform=axes[0].get_xaxis_transform(),
+                     fontsize=7, va="top", color="0.3")  # fmt: skip
+
+
+def _s_plane_grid(ax: Any, radius: float, zetas: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8)) -> None:
+    """Constant-damping rays and constant-wn circles (labelled) in the left half plane."""
+    for z in zetas:
+        ang = math.acos(z)
+        x, y = -radius * math.cos(ang), radius * math.sin(ang)
+        ax.plot([0, x], [0, y], ":", color="0.6", lw=0.8)
+        ax.plot([0, x], [0, -y], ":", color="0.6", lw=0.8)
+        ax.annotate(f"ζ={z}", (x, y), fontsize=7, color="0.4")
+    th = np.linspace(math.pi / 2, 3 * math.pi / 2, 100)
+    for frac in (0.25, 0.5, 0.75, 1.0):
+        r = frac * radius
+        ax.plot(r * np.cos(th), r * np.sin(th), ":", color="0.75", lw=0.7)
+        ax.annotate(f"ωn={r:.3g}", (-r, 0), fontsize=7, color="0.4", ha="right", va="bottom")
+    ax.axvline(0, color="k", lw=0.8)
+
+
+def _kind_of(mode_axis: str) -> str:
+    return mode_axis if mode_axis in ("delay", "actuator") else "plant"
+
+
 def pole_map(report: StabilityReport, path: Path) -> Path:
-    """s- or z-plane pole map with constant-damping lines."""
+    """Closed-loop poles: the s-plane (a sampled loop's poles as ln z / T), zoomed to the dominant modes,
+    with labelled damping rays and wn circles; for a sampled loop the z-plane next to it. Delay and motor
+    poles are marked apart from the plant's."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(6.5, 6))
-    ev = report.eigenvalues
     dt = report.loop.dt
-    zetas = (0.2, 0.4, 0.6, 0.8)
-    if dt is None:
-        r = max(1.0, float(np.abs(ev).max()) * 1.1)
-        for z in zetas:
-            ang = math.acos(z)
-            ax.plot([0, -r * math.cos(ang)], [0, r * math.sin(ang)], ":", color="0.6", lw=0.8)
-            ax.plot([0, -r * math.cos(ang)], [0, -r * math.sin(ang)], ":", color="0.6", lw=0.8)
-            ax.annotate(f"ζ={z}", (-r * math.cos(ang), r * math.sin(ang)), fontsize=7, color="0.4")
-        ax.axvline(0, color="k", lw=0.8)
-        ax.set_xlabel("Re(s) [1/s]")
-        ax.set_ylabel("Im(s) [rad/s]")
-        ax.set_title(f"Closed-loop poles (s-plane): {report.verdict}")
-    else:
+    ev = report.eigenvalues
+    fig, axes = plt.subplots(1, 1 if dt is None else 2, figsize=(6.5 if dt is None else 12, 6))
+    ax_s = axes if dt is None else axes[0]
+    # One marker per pole, styled by what the mode is (participation label of its mode).
+    labels = {complex(m.eigenvalue): m.axis for m in report.modes}
+    kinds = [_kind_of(labels.get(complex(e), labels.get(complex(e.conjugate()), ""))) for e in ev]
+    s = np.array([complex(np.log(e)) / dt if dt is not None and e != 0 else complex(e) for e in ev])
+    if dt is not None:
+        s = np.where(ev == 0, -np.inf, s)
+    style = {
+        "plant": ("x", "C3", "plant"),
+        "delay": ("s", "C0", "computation delay"),
+        "actuator": ("^", "C2", "motor lag"),
+    }
+    plant = [k == "plant" for k in kinds]
+    finite = np.isfinite(s.real)
+    dominant = s[np.array(plant) & finite]
+    radius = 1.3 * float(np.abs(dominant).max()) if dominant.size else 1.0
+    _s_plane_grid(ax_s, radius)
+    for kind, (marker, colour, name) in style.items():
+        sel = np.array([k == kind for k in kinds]) & finite
+        if sel.any():
+            ax_s.plot(s[sel].real, s[sel].imag, marker, color=colour, ms=8, mfc="none" if kind != "plant" else None,
+                      label=name)  # fmt: skip
+    ax_s.set_xlim(-1.05 * radius, 0.15 * radius)
+    ax_s.set_ylim(-1.05 * radius, 1.05 * radius)
+    ax_s.set_xlabel("Re(s) [1/s]")
+    ax_s.set_ylabel("Im(s) [rad/s]")
+    title = "s-plane" if dt is None else "s-plane equivalent (ln z / T)"
+    ax_s.set_title(f"Poles, {title}: {report.verdict}", fontsize=10)
+    ax_s.grid(True, alpha=0.3)
+    ax_s.legend(loc="lower left", fontsize=8)
+    if dt is not None:
+        ax_z = axes[1]
         th = np.linspace(0, 2 * math.pi, 400)
-        ax.plot(np.cos(th), np.sin(th), "k", lw=0.8, label="|z| = 1")
+        ax_z.plot(np.cos(th), np.sin(th), "k", lw=0.8, label="|z| = 1")
         wmax = math.pi / dt
-        for z in zetas:
+        for z in (0.2, 0.4, 0.6, 0.8):
             w = np.linspace(0, wmax, 200)
-            s = -z * w + 1j * w * math.sqrt(1 - z * z)
-            zz = np.exp(s * dt)
-            ax.plot(zz.real, zz.imag, ":", color="0.6", lw=0.8)
-            ax.plot(zz.real, -zz.imag, ":", color="0.6", lw=0.8)
-        ax.set_aspect("equal")
-        ax.set_xlabel("Re(z)")
-        ax.set_ylabel("Im(z)")
-        ax.set_title(f"Closed-loop poles (z-plane, {1 / dt:g} Hz): {report.verdict}; dotted: ζ = 0.2 … 0.8")
-    ax.plot(ev.real, ev.imag, "x", color="C3", ms=8, label="closed loop")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best")
+            zz = np.exp((-z * w + 1j * w * math.sqrt(1 - z * z)) * dt)
+            ax_z.plot(zz.real, zz.imag, ":", color="0.6", lw=0.8)
+            ax_z.plot(zz.real, -zz.imag, ":", color="0.6", lw=0.8)
+        for kind, (marker, colour, name) in style.items():
+            sel = np.array([k == kind for k in kinds])
+            if sel.any():
+                ax_z.plot(ev[sel].real, ev[sel].imag, marker, color=colour, ms=8,
+                          mfc="none" if kind != "plant" else None, label=name)  # fmt: skip
+        ax_z.set_aspect("equal")
+        ax_z.set_xlabel("Re(z)")
+        ax_z.set_ylabel("Im(z)")
+        ax_z.set_title(f"z-plane at {1 / dt:g} Hz (dotted: ζ = 0.2 … 0.8)")
+        ax_z.grid(True, alpha=0.3)
+        ax_z.legend(loc="lower left", fontsize=8)
     return _save(fig, path)
 
 
 def step_plots(report: StabilityReport, folder: Path) -> list[Path]:
-    """Per step: response (nonlinear vs linear) and rotor thrusts with their limits."""
+    """Per step: response (nonlinear vs linear), tilt, and rotor thrusts with their limits; disturbance
+    windows shaded."""
     plt = _plt()
     paths = []
     for k, s in enumerate(report.steps):
         unit = "rad" if s.axis == "yaw" else "m"
-        fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
+        fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
         a1.plot(s.sim.t, s.nonlinear_y, label=f"nonlinear ({s.status})")
-        a1.plot(s.linear_t, s.linear_y, "--", label="linear prediction")
-        a1.axhline(s.size, color="k", lw=0.6, ls=":", label="set-point")
+        if s.linear is not None:
+            a1.plot(s.linear_t, s.linear_y, "--", label="linear prediction")
+        else:
+            a1.plot([], [], " ", label=s.linear_reason)
+        a1.axhline(s.flown_size, color="k", lw=0.6, ls=":", label="set-point")
         a1.set_ylabel(f"{s.axis} - {s.axis}0 [{unit}]")
-        a1.set_title(f"Step {s.axis} = {s.size:.3g} {unit}")
-        a1.legend()
-        a1.grid(True, alpha=0.3)
-        _thrusts(a2, s.sim.t, s.sim.thrust, s.sim.thrust_min, s.sim.thrust_max)
-        a2.set_xlabel("t [s]")
-        a2.set_title("Applied rotor thrusts (nonlinear run)")
-        a2.legend(ncol=5, fontsize=8)
-        a2.grid(True, alpha=0.3)
+        a1.set_title(f"Step {s.axis} = {s.flown_size:.3g} {unit}")
+        a1.legend(fontsize=8)
+        a2.plot(s.sim.t, np.degrees(s.sim.tilt), color="C4", label="tilt (nonlinear)")
+        limit = report.study.get("requirements", {}).get("max_tilt_deg")
+        if limit is not None:
+            a2.axhline(limit, color="r", ls="--", lw=0.8, label="max_tilt_deg")
+        a2.set_ylabel("tilt [deg]")
+        a2.legend(fontsize=8)
+        _thrusts(a3, s.sim.t, s.sim.thrust, s.sim.thrust_min, s.sim.thrust_max)
+        a3.set_xlabel("t [s]")
+        a3.set_title("Applied rotor thrusts (nonlinear run)")
+        a3.legend(ncol=5, fontsize=8)
+        for a in (a1, a2, a3):
+            a.grid(True, alpha=0.3)
+        _disturbance_windows((a1, a2, a3), report.study, float(s.sim.t[-1]))
         paths.append(_save(fig, folder / f"step_{k + 1}_{s.axis}.png"))
     return paths
 

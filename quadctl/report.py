@@ -329,7 +329,8 @@ def to_markdown(report: StabilityReport) -> str:
     for title, columns in _tables(report):
         out += [f"### {title}", "", "| " + " | ".join(c.header for c in columns) + " |", "|" + "---|" * len(columns)]
         out += [
-            "| " + " | ".join(x.replace("|", "\\|") for x in row) + " |" for row in zip(*(c.cells for c in columns))
+            "| " + " | ".join(x.replace("|", "\\|") for x in row) + " |"
+            for row in zip(*(c.cells for c in columns), strict=True)
         ]
         out.append("")
     return "\n".join(out)

@@ -41,9 +41,29 @@ def test_report_json_contract() -> None:
     }
     assert d["stable"] is True and d["verdict"] == "stable"
     assert set(d["open_loop"]) >= {"eigenvalues", "controllable"}
-    assert set(d["closed_loop"]) >= {"domain", "rate_hz", "eigenvalues", "stability_margin", "modes"}
+    assert set(d["closed_loop"]) >= {
+        "domain",
+        "rate_hz",
+        "eigenvalues",
+        "decay_rate_1_s",
+        "spectral_radius",
+        "spectral_abscissa",
+        "marginal_band_1_s",
+        "modes",
+    }
+    assert {"participation"} <= set(d["closed_loop"]["modes"][0])
     for ch in d["margins"].values():
-        assert set(ch) >= {"gain_margin_db", "phase_margin_deg", "delay_margin_s", "disk_margin"}
+        assert set(ch) >= {
+            "gain_margin_db",
+            "gain_margin_lower_db",
+            "gain_margin_upper_db",
+            "crossings",
+            "phase_margin_deg",
+            "delay_margin_s",
+            "disk_margin",
+            "disk_gain_margin_db",
+            "disk_phase_margin_deg",
+        }
     for s in d["steps"]:
         assert set(s) >= {"axis", "size", "status", "nonlinear", "linear"}
     for r in d["requirements"]:
@@ -54,7 +74,7 @@ def test_report_json_contract() -> None:
 def test_report_text_and_markdown() -> None:
     res = cli("report")
     assert res.exit_code == 0
-    assert res.stdout.startswith("PASS: closed loop STABLE")
+    assert res.stdout.startswith("PASS: stable (sampled at 500 Hz")
     md = cli("report", "--format", "markdown")
     assert md.exit_code == 0 and "### Requirements" in md.stdout and "| min_damping |" in md.stdout
 

@@ -267,7 +267,7 @@ def test_json_contract_is_unchanged_by_the_pipeline() -> None:
     from quadctl.report import to_json
 
     d = json.loads(to_json(load_study().report()))
-    assert set(d["steps"][0]) == {"axis", "size", "status", "message", "nonlinear", "linear"}
+    assert set(d["steps"][0]) == {"axis", "size", "flown_size", "status", "message", "nonlinear", "linear"}
     assert set(d["steps"][0]["nonlinear"]) == {
         "rise_time",
         "settling_time",
