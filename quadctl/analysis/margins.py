@@ -206,9 +206,11 @@ class LoopResponse:
         if self.poles is not None and self.residues is not None:
             out = np.empty(len(s), dtype=complex)
             chunk = max(1, CHUNK_BYTES // (16 * n))
-            for k in range(0, len(s), chunk):
-                sk = s[k : k + chunk, None]
-                out[k : k + chunk] = (self.residues / (sk - self.poles)).sum(axis=1) + self.d
+            # A pole exactly on an evaluation point (an integrator at w = 0) gives inf/nan there: infinite L.
+            with np.errstate(divide="ignore", invalid="ignore"):
+                for k in range(0, len(s), chunk):
+                    sk = s[k : k + chunk, None]
+                    out[k : k + chunk] = (self.residues / (sk - self.poles)).sum(axis=1) + self.d
             return out
         return self._solve(s)
 
