@@ -344,7 +344,8 @@ def disk_margin(L: LoopResponse, w: np.ndarray | None = None) -> float:
     golden-section search between the neighbouring grid points (Seiler, Packard and Gahinet 2020, eq. 12 at skew 0).
     Returns 0 where ``1 + L`` vanishes on the grid (the loop is on the stability boundary).
     """
-    w = np.logspace(-3, math.log10(1e4 if L.dt is None else 0.999 * math.pi / L.dt), 400) if w is None else w
+    # Up to the Nyquist frequency itself: a sampled loop's |S - T| often peaks there.
+    w = np.logspace(-3, math.log10(1e4 if L.dt is None else math.pi / L.dt), 400) if w is None else w
 
     def half_st(x: np.ndarray) -> np.ndarray:
         Lw = L(x)

@@ -1,0 +1,225 @@
+"""What a reviewer checks before signing a report: margins proven by eigenvalues, every crossing, honest
+start-up, step_info metrics, yaw on the circle, readable and width-fitted output."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+import quadctl
+from quadctl.analysis.closed_loop import broken_loop
+from quadctl.analysis.margins import LoopResponse, disk_intervals
+from quadctl.cli import app
+from quadctl.study import load_study
+
+ROOT = Path(__file__).resolve().parents[1]
+runner = CliRunner()
+PROVEN = [None, ROOT / "configs" / "crazyflie_mpc.yaml", ROOT / "configs" / "crazyflie_lqi.yaml"]
+
+
+def _unstable(A: np.ndarray, dt: float | None) -> bool:
+    ev = np.linalg.eigvals(A)
+    return bool(ev.real.max() >= 0) if dt is None else bool(np.abs(ev).max() >= 1)
+
+
+@pytest.fixture(scope="module", params=PROVEN, ids=["default", "mpc", "lqi"])
+def proven(request: pytest.FixtureRequest) -> quadctl.StabilityReport:
+    return load_study(request.param).report()
+
+
+def test_every_gain_margin_is_proven_by_the_eigenvalues(proven: quadctl.StabilityReport) -> None:
+    """Scaling one channel's loop gain by the margin x (1 -/+ 1e-6) must straddle instability."""
+    loop = proven.loop
+    assert proven.verdict == "stable"
+    for i, m in enumerate(proven.margins):
+        A, B, C = broken_loop(loop, i)
+        # Closing the broken loop with unit gain gives back the nominal closed loop.
+        np.testing.assert_allclose(
+            np.sort_complex(np.linalg.eigvals(A + B @ C)), np.sort_complex(proven.eigenvalues), atol=1e-8
+        )
+        assert m.crossings, m.channel
+        for c in m.crossings:
+            g = 10 ** (c.gain_margin_db / 20)
+            below, above = (
+                _unstable(A + g * (1 - 1e-6) * B @ C, loop.dt),
+                _unstable(A + g * (1 + 1e-6) * B @ C, loop.dt),
+            )
+            assert below != above, (m.channel, c)
+        # The two sides and the binding one.
+        assert m.gain_margin_lower_db is None or m.gain_margin_lower_db <= 0
+        assert m.gain_margin_upper_db is None or m.gain_margin_upper_db >= 0
+        sides = [d for d in (m.gain_margin_lower_db, m.gain_margin_upper_db) if d is not None]
+        assert m.gain_margin_db == min(sides, key=abs)
+        # Between the two sides the loop stays stable: x0.999 of each side.
+        for d in sides:
+            k = 10 ** (0.999 * d / 20)
+            assert not _unstable(A + k * B @ C, loop.dt)
+
+
+def test_the_crossings_the_issue_measured() -> None:
+    # Numbers measured when the issue was filed (issue: a report a control engineer can sign, items 1-2).
+    mpc = {m.channel: m for m in load_study(ROOT / "configs" / "crazyflie_mpc.yaml").report().margins}
+    assert mpc["u1"].gain_margin_upper_db == pytest.approx(24.0, abs=0.05)  # at the Nyquist frequency
+    assert mpc["u1"].crossings[-1].frequency_rad_s == pytest.approx(math.pi * 100)
+    assert mpc["Mz"].gain_margin_upper_db == pytest.approx(9.5, abs=0.05)
+    assert mpc["Mx"].gain_margin_db == pytest.approx(6.8, abs=0.05)  # binding, not the -23.6 dB side
+    assert mpc["Mx"].gain_margin_lower_db == pytest.approx(-23.6, abs=0.05)
+    lqi = {m.channel: m for m in load_study(ROOT / "configs" / "crazyflie_lqi.yaml").report().margins}
+    for ch, up in (("u1", 36.9), ("Mx", 14.6), ("My", 14.6), ("Mz", 19.9)):
+        assert lqi[ch].gain_margin_upper_db == pytest.approx(up, abs=0.05)
+    default = {m.channel: m for m in load_study().report().margins}
+    assert default["Mx"].gain_margin_lower_db == pytest.approx(-14.3, abs=0.05)
+    assert default["Mx"].gain_margin_upper_db == pytest.approx(25.9, abs=0.05)
+    # The requirement checks both sides: the MPC study cannot pass a 10 dB gain margin.
+    res = runner.invoke(
+        app,
+        ["report", str(ROOT / "configs" / "crazyflie_mpc.yaml"), "--format", "json", "--set",
+         "requirements.min_gain_margin_db=10"],
+    )  # fmt: skip
+    assert res.exit_code == 1
+    req = next(r for r in json.loads(res.stdout)["requirements"] if r["name"] == "min_gain_margin_db")
+    assert req["passed"] is False and req["value"] == pytest.approx(6.81, abs=0.01)
+
+
+def test_disk_margin_is_the_supremum_and_its_intervals_follow(proven: quadctl.StabilityReport) -> None:
+    loop = proven.loop
+    for i, m in enumerate(proven.margins):
+        A, B, C = broken_loop(loop, i)
+        L = LoopResponse.of(A, B, -C, np.zeros((1, 1)), loop.dt)
+        hi = 1e4 if loop.dt is None else math.pi / loop.dt
+        w = np.logspace(-3, math.log10(hi), 200_001)
+        Lw = L(w)
+        # Seiler, Packard and Gahinet 2020, eq. 12 (skew 0), on a 200k-point grid: a lower bound of the sup.
+        peak = np.max(np.abs((1 - Lw) / (2 * (1 + Lw))))
+        alpha = 1 / peak
+        assert m.disk_margin <= alpha * (1 + 1e-12)
+        assert m.disk_margin == pytest.approx(alpha, rel=1e-5)
+        lo, up = m.disk_gain_margin_db
+        a = m.disk_margin
+        assert lo == pytest.approx(20 * math.log10((2 - a) / (2 + a)))
+        assert up is None or up == pytest.approx(-lo)
+        assert m.disk_phase_margin_deg == pytest.approx(math.degrees(2 * math.atan(a / 2)))
+    (lo, up), pm = disk_intervals(2.5)
+    assert up is None and pm == pytest.approx(math.degrees(2 * math.atan(1.25)))
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "configs" / "failing").glob("*.yaml")), ids=lambda p: p.stem)
+def test_an_unstable_loop_has_no_margins_and_no_linear_metrics(path: Path) -> None:
+    rep = load_study(path).report()
+    assert rep.verdict != "stable"
+    d = rep.to_dict()
+    for m in d["margins"].values():
+        assert m["gain_margin_db"] is None and m["disk_margin"] is None and m["phase_margin_deg"] is None
+        assert "not stable" in m["gain_margin_db_reason"]
+    for s in d["steps"]:
+        assert s["linear"] == {} and "unstable" in s["linear_reason"]
+    text = json.dumps(d)
+    assert "e+07" not in text and "e+06" not in text
+
+
+def test_px4_step_from_trim_settles_with_the_linear_prediction() -> None:
+    rep = load_study(ROOT / "configs" / "px4_pd_split.yaml").report()
+    s = next(s for s in rep.steps if s.axis == "x")
+    v = rep.study["vehicle"]
+    hover = quadctl.load_vehicle(v).hover_thrusts
+    # The motors start at the trim (hover) thrust, then lag toward the first command (tau = 50 ms).
+    assert s.sim.thrust[0, 0] == pytest.approx(hover[0], rel=1e-12)
+    assert s.sim.thrust[1, 0] == pytest.approx(2.442, abs=2e-3)
+    assert s.nonlinear.metrics.settling_time == pytest.approx(s.linear.metrics.settling_time, rel=0.01)
+
+
+def test_step_metrics_follow_control_step_info() -> None:
+    control = pytest.importorskip("control")
+    rep = load_study(ROOT / "configs" / "crazyflie_lqr_robust.yaml").report()  # mass +10 %, no integrator
+    for s in rep.steps:
+        y, t = s.nonlinear_y, s.sim.t
+        info = control.step_info(y - y[0], t)
+        m = s.nonlinear.metrics
+        assert m.rise_time == pytest.approx(info["RiseTime"], abs=1e-12)
+        assert m.settling_time == pytest.approx(info["SettlingTime"], abs=1e-12)
+        assert m.overshoot == pytest.approx(info["Overshoot"], abs=1e-9)
+        assert m.steady_state_error == pytest.approx(s.flown_size - y[-1])
+    z = next(s for s in rep.steps if s.axis == "z")
+    assert z.nonlinear.metrics.overshoot < 2 and z.nonlinear.metrics.settling_time < 1.0
+
+
+def test_a_yaw_step_larger_than_pi_is_flown_and_measured_the_short_way() -> None:
+    rep = load_study(
+        ROOT / "configs" / "crazyflie_pd_cascade.yaml", overrides=["steps=[{axis: yaw, size: 4}]"]
+    ).report()
+    s = rep.steps[0]
+    assert s.flown_size == pytest.approx(4 - 2 * math.pi)
+    assert s.status == "ok"
+    m = s.nonlinear.metrics
+    assert abs(m.steady_state_error) < 1e-3 and m.rise_time is not None and m.settling_time is not None
+    assert m.settling_time == pytest.approx(s.linear.metrics.settling_time, rel=0.05)
+    assert s.nonlinear_y[-1] == pytest.approx(4 - 2 * math.pi, abs=1e-3)
+
+
+def test_decay_rate_is_one_definition_in_both_domains() -> None:
+    cont = load_study(ROOT / "configs" / "crazyflie_pd_cascade.yaml").report()
+    assert cont.decay_rate_1_s == pytest.approx(-cont.eigenvalues.real.max())
+    assert cont.spectral_abscissa == pytest.approx(-cont.decay_rate_1_s) and cont.spectral_radius is None
+    disc = load_study().report()
+    assert disc.decay_rate_1_s == pytest.approx(-math.log(np.abs(disc.eigenvalues).max()) * 500)
+    assert disc.spectral_radius == pytest.approx(0.99437, abs=1e-5) and disc.spectral_abscissa is None
+    assert disc.decay_rate_1_s > 0 and cont.decay_rate_1_s > 0
+    bad = load_study(ROOT / "configs" / "failing" / "slow_discrete_lqr.yaml").report()
+    assert bad.decay_rate_1_s < 0
+    d = disc.to_dict()["closed_loop"]
+    assert d["marginal_band_1_s"] > 0 and "stability_margin" not in d
+
+
+def test_mode_labels_come_from_participation() -> None:
+    rep = load_study().report()
+    slow = [m for m in rep.modes if abs(m.natural_frequency - 3.631) < 0.01]
+    assert len(slow) == 2 and all(m.axis == "x/y" for m in slow)
+    fast = [m for m in rep.modes if m.natural_frequency > 1000]
+    assert fast and all(m.axis == "delay" for m in fast)
+    for m in rep.modes:
+        assert 0.99 <= sum(f for _, f in m.participation) + 1e-9 or len(m.participation) == 2
+        assert m.participation[0][1] >= m.participation[-1][1]
+    mpc = load_study(ROOT / "configs" / "crazyflie_mpc.yaml").report()
+    pairs = {}
+    for m in mpc.modes:
+        pairs.setdefault(round(m.natural_frequency, 6), []).append(m.axis)
+    assert all(labels.count("pitch") < 2 for labels in pairs.values())
+
+
+def test_text_report_fits_100_columns_and_shows_the_gain() -> None:
+    res = runner.invoke(app, ["report"], env={"COLUMNS": "100"})
+    assert res.exit_code == 0
+    lines = res.stdout.splitlines()
+    assert max(len(line) for line in lines) <= 100
+    assert "…" not in res.stdout
+    assert "Gain K" in res.stdout and "phi [rad]" in res.stdout
+    assert "ωn [rad/s]" in res.stdout and "GM [dB]" in res.stdout and "x 0.5 m" in res.stdout
+    assert "yaw 30 deg" in res.stdout and "failed_nonlinear_runs" in res.stdout
+    narrow = runner.invoke(app, ["report"], env={"COLUMNS": "80"})
+    assert max(len(line) for line in narrow.stdout.splitlines()) <= 80 and "…" not in narrow.stdout
+    md = runner.invoke(app, ["report", "--format", "markdown"])
+    assert "| GM− [dB] |" in md.stdout and "### Gain K" in md.stdout
+
+
+def test_headline_says_what_failed() -> None:
+    res = runner.invoke(app, ["report", "--set", "requirements.max_tilt_deg=5"], env={"COLUMNS": "200"})
+    assert res.exit_code == 1
+    first = res.stdout.splitlines()[0]
+    assert first.startswith("FAIL: stable (") and first.endswith("but max_tilt_deg failed")
+    pd = runner.invoke(app, ["report", str(ROOT / "configs" / "crazyflie_pd_cascade.yaml")], env={"COLUMNS": "200"})
+    assert pd.stdout.count("bandwidth ratio") == 1
+
+
+def test_cli_help_version_and_output_paths(tmp_path: Path) -> None:
+    assert runner.invoke(app, ["--version"]).stdout.strip() == f"quadctl {quadctl.__version__}"
+    helptext = runner.invoke(app, ["step", "--help"]).stdout
+    assert "[m]" in helptext and "[rad]" in helptext
+    existing = tmp_path / "file.png"
+    existing.write_text("x")
+    res = runner.invoke(app, ["report", "--plots", str(existing)])
+    assert res.exit_code == 2 and res.stderr.count("\n") == 1 and "--plots" in res.stderr
