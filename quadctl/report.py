@@ -257,6 +257,13 @@ def headline(report: StabilityReport) -> str:
         else f"max |z| = {fmt(report.spectral_radius, 6)}"
     )
     detail = f"({where}; decay rate {fmt(report.decay_rate_1_s, 4)} 1/s, {raw})"
+    fl = report.flown
+    if fl is not None and fl.verdict != "stable" and fl.verdict == report.verdict:
+        detail = (
+            f"when flown at the physics rate {fl.rate_hz:g} Hz (max |z| = {fmt(fl.spectral_radius, 4)}), though "
+            f"stable in continuous time (decay rate {fmt(report.decay_rate_1_s, 4)} 1/s): give controller.rate_hz "
+            "or a slower design"
+        )
     failed = [r.name for r in report.requirements if not r.passed]
     if report.passed:
         return f"PASS: {report.verdict} {detail}; all {len(report.requirements)} requirements met"

@@ -174,6 +174,7 @@ class Study:
             s.initial_state if x0 is None else x0,
             s.duration if duration is None else duration,
             s.options,
+            reference=s.equilibrium.position,
         )
 
     def report(self) -> Any:

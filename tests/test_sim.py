@@ -166,7 +166,8 @@ def test_saturation_holds_whatever_the_controller_asks(cf: quadctl.Quadrotor) ->
             return np.array([1e3, -1e3, 0.5 * v.thrust_max[0], 0.07])
 
     res = simulate(cf, Big(), cf.hover((0, 0, 5)), 0.05)
-    assert res.ok
+    # Always beyond the limits: the run flies to the end but does not count as ok (bounds.max_saturation).
+    assert res.status == "saturated" and "saturated" in res.message
     np.testing.assert_allclose(res.thrust[-1], [v.thrust_max[0], v.thrust_min[0], 0.5 * v.thrust_max[0], 0.07])
     assert res.saturation_fraction == 1.0
 

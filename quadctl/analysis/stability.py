@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from quadctl.analysis.closed_loop import ClosedLoop
+from quadctl.analysis.closed_loop import ClosedLoop, closed_loop
 from quadctl.analysis.margins import ChannelMargins, channel_margins
 from quadctl.analysis.modes import Mode, marginal_band, modes, verdict
 from quadctl.analysis.setup import DesignedController, Requirements, Setup
@@ -33,6 +33,29 @@ class Requirement:
     value: float | None
     passed: bool
     reason: str = ""
+
+
+@dataclasses.dataclass(frozen=True)
+class FlownLoop:
+    """A continuous-time design as the simulator flies it: sampled at the physics rate with a ZOH.
+
+    Attributes
+    ----------
+    rate_hz : float
+        The physics rate the controller is applied at [Hz].
+    verdict : str
+    decay_rate_1_s : float
+    spectral_radius : float
+        max |z| at that rate.
+    """
+
+    rate_hz: float
+    verdict: str
+    decay_rate_1_s: float
+    spectral_radius: float
+
+
+_SEVERITY = {"stable": 0, "marginal": 1, "unstable": 2}
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -53,6 +76,7 @@ class StabilityReport:
     design: DesignedController
     study: dict[str, Any]
     version: str
+    flown: FlownLoop | None = None
 
     @property
     def stable(self) -> bool:
@@ -139,6 +163,7 @@ class StabilityReport:
                 ],
             },
             "margins": {m.channel: m.to_dict() for m in self.margins},
+            "flown_loop": None if self.flown is None else dataclasses.asdict(self.flown),
             "steps": [s.to_dict() for s in self.steps],
             "requirements": [
                 {
@@ -288,6 +313,19 @@ def analyze(setup: Setup) -> StabilityReport:
     loop = design_loop(setup)
     ev, V = loop.eigen()
     verdict_, rate = verdict(ev, loop.dt)
+    flown = None
+    if loop.dt is None:
+        # The simulator applies a continuous design at the physics rate (zero-order hold): judge it
+        # there too, and let the worse verdict stand (a 7e4 rad/s pole cannot be flown at 1 kHz).
+        T = 1.0 / setup.options.physics_rate_hz
+        sampled = closed_loop(
+            lin, setup.design.linear.sampled(T), motor_time_constant=setup.vehicle.motor_time_constant
+        )
+        ev_f = np.linalg.eigvals(sampled.A)
+        v_f, rate_f = verdict(ev_f, T)
+        flown = FlownLoop(setup.options.physics_rate_hz, v_f, rate_f, float(np.abs(ev_f).max()))
+        if _SEVERITY[v_f] > _SEVERITY[verdict_]:
+            verdict_ = v_f
     mds = tuple(modes(ev, V, loop.state_names, loop.dt))
     margins = tuple(channel_margins(loop, i, stable=verdict_ == "stable") for i in range(len(loop.channel_names)))
     steps = tuple(verify_step(setup, s, loop, stable=verdict_ == "stable") for s in setup.steps)
@@ -306,4 +344,5 @@ def analyze(setup: Setup) -> StabilityReport:
         design=setup.design,
         study=setup.study,
         version=__version__,
+        flown=flown,
     )

@@ -191,7 +191,7 @@ def verify_step(setup: Setup, step: Step, loop: ClosedLoop | None = None, *, sta
     else:
         pos[idx] += size
     ctrl = setup.design.with_reference(pos, yaw)
-    sim = simulate(setup.flown_plant, ctrl, eq.x.copy(), setup.duration, setup.options)
+    sim = simulate(setup.flown_plant, ctrl, eq.x.copy(), setup.duration, setup.options, reference=pos)
     y = signal(sim.x, idx) - eq.x[idx]
     nonlinear = (
         StepFigures.of(sim.t, y, size, sim.tilt, sim.thrust, sim.thrust_min, sim.thrust_max) if len(sim.t) > 1 else None

@@ -283,6 +283,15 @@ class LinearController:
     def n_states(self) -> int:
         return self.Ac.shape[0]
 
+    def sampled(self, dt: float) -> LinearController:
+        """This continuous law as the simulator runs it at a period ``dt`` [s]: the static part held,
+        the integrators stepped by forward Euler (``xi[k+1] = xi[k] + dt (Ac xi[k] + Bc dx[k])``, as
+        :class:`Integrator` does without a rate)."""
+        if self.dt is not None:
+            raise ValueError("already a sampled law")
+        q = self.n_states
+        return dataclasses.replace(self, Ac=np.eye(q) + dt * self.Ac, Bc=dt * self.Bc, dt=dt)
+
     @property
     def gain(self) -> np.ndarray:
         """``K = [-Dc, -Cc]`` over ``[dx, xi]`` (m x (12 + q))."""

@@ -29,9 +29,10 @@ __all__ = [
     "STATUS_DIVERGED",
     "STATUS_CRASHED",
     "STATUS_CONTROLLER",
+    "STATUS_SATURATED",
 ]
 
-STATUS_OK, STATUS_DIVERGED, STATUS_CRASHED, STATUS_CONTROLLER = 0, 1, 2, 3
+STATUS_OK, STATUS_DIVERGED, STATUS_CRASHED, STATUS_CONTROLLER, STATUS_SATURATED = 0, 1, 2, 3, 4
 Arr = np.ndarray
 _EDGE = 1e-9  # s
 # Parameter vector: m, g, kF, w_min, w_max, tau, I (9), I^-1 (9), then the 4 x n mixer row-major.
@@ -302,7 +303,7 @@ def advance(
     S : (N, 13) state, updated in place.          W : (N, n) rotor speeds [rad/s], in place.
     cmd : (N, n) commanded thrusts [N] (clipped to the rotor limits here).
     P : (N, PARAM_LEN) parameters.                 D : (d, 10) disturbance table.
-    limits : (N, 8) per run: [pos_bound, vel_bound, rate_bound, ground_z, ground_on, x0, y0, z0].
+    limits : (N, 8) per run: [pos_bound, vel_bound, rate_bound, ground_z, ground_on, x_ref, y_ref, z_ref].
     status : (N,) int, 0 ok / 1 diverged / 2 crashed; runs already ended are skipped.
     event_t : (N,) time of the status change [s].   X : (N, 12) latest Euler state, written.
     rec_* : recordings (N, K, .) written at global steps k0+k+1 that are multiples of ``stride``.
@@ -320,13 +321,14 @@ def advance(
 def fly(
     S: Arr, W: Arr, X: Arr, P: Arr, D: Arr, limits: Arr, status: Arr, event_t: Arr, rec_x: Arr, rec_q: Arr,
     rec_w: Arr, rec_f: Arr, rec_cmd: Arr, kind: int, params: Arr, cstate: Arr, queue: Arr, delay: int, c0: int,
-    c1: int, sub: int, dt: float, stride: int, noise: Arr, trim: Arr,
+    c1: int, sub: int, dt: float, stride: int, noise: Arr, trim: Arr, total: int,
 ) -> None:  # fmt: skip
     """Fly N vehicles through controller samples ``c0 .. c1 - 1`` with a compiled law in the loop.
 
     The same sequence as the Python path, sample for sample: measure (state plus ``noise[j, c - c0]``),
     the law's command, the ``delay``-sample FIFO ``queue`` (N, delay, n), then ``sub`` physics steps.
-    Motors and the FIFO start at the trim thrusts ``trim`` (N, n). ``cstate`` (N, STATE_LEN) holds each
+    Motors and the FIFO start at the trim thrusts ``trim`` (N, n); the run ends after ``total``
+    physics steps (the last sample's interval may be shorter). ``cstate`` (N, STATE_LEN) holds each
     run's law state.
     """
     n = W.shape[1]
@@ -366,8 +368,8 @@ def fly(
                 for i in range(n):
                     applied[i] = cmd[i]
             _interval(
-                j, S, W, applied, t, dt, sub, P, D, limits, status, event_t, X, rec_x, rec_q, rec_w, rec_f,
-                rec_cmd, c * sub, stride, work,
+                j, S, W, applied, t, dt, min(sub, total - c * sub), P, D, limits, status, event_t, X, rec_x, rec_q,
+                rec_w, rec_f, rec_cmd, c * sub, stride, work,
             )  # fmt: skip
             if status[j] != 0:
                 break

@@ -28,6 +28,7 @@ import numpy as np
 from quadctl.controllers.base import Controller
 from quadctl.controllers.compiled import STATE_LEN
 from quadctl.errors import ConfigError
+from quadctl.metrics import at_rotor_limit
 from quadctl.plant import Quadrotor, state_to_quat_state
 from quadctl.sim import kernel
 from quadctl.sim.adaptive import advance_adaptive
@@ -72,6 +73,13 @@ class RawRun:
     info: list[dict[str, Any]]
     info_t: np.ndarray
     controller_info: list[dict[str, Any]]
+    duration: float = 0.0
+    detail: str = ""
+    saturation: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+
+    def __post_init__(self) -> None:
+        if self.saturation.size == 0:
+            object.__setattr__(self, "saturation", np.zeros(len(self.status)))
 
     @property
     def n_samples(self) -> int:
@@ -80,10 +88,12 @@ class RawRun:
     def valid_samples(self) -> np.ndarray:
         """Recorded samples that are real, per run: up to the end event (divergence or crash is
         recorded at the step it happened; a controller error stops the run before the sample that
-        asked for it)."""
+        asked for it; a saturated run flew to the end)."""
         K = self.n_samples
         n = np.full(len(self.status), K)
         for i in np.nonzero(self.status)[0]:
+            if self.status[i] == kernel.STATUS_SATURATED:
+                continue
             if self.status[i] == kernel.STATUS_CONTROLLER:
                 n[i] = math.floor(self.event_t[i] / self.step_t + 1e-9) + 1
             else:
@@ -117,8 +127,14 @@ def run(
     options: SimOptions,
     *,
     batched: bool,
+    reference: Sequence[float] | np.ndarray | None = None,
 ) -> RawRun:
-    """Fly ``len(plants)`` runs from the initial 12-states ``X0`` (N, 12) for ``duration`` [s]."""
+    """Fly ``len(plants)`` runs from the initial 12-states ``X0`` (N, 12) for ``duration`` [s].
+
+    ``reference`` (3,) or (N, 3) is the position each run flies to [m] (default: its start); the
+    position bound is measured from it (see :class:`~quadctl.sim.options.Bounds`). The run lasts
+    ``ceil(duration * physics_rate_hz)`` physics steps; the last controller sample may be cut short.
+    """
     N = X0.shape[0]
     n = plants[0].n_inputs
     if not (math.isfinite(duration) and duration > 0):
@@ -126,9 +142,10 @@ def run(
     options.check()
     sub = substeps(options.physics_rate_hz, controller.rate_hz)
     dt = 1.0 / options.physics_rate_hz
-    n_ctrl = math.ceil(duration * options.physics_rate_hz / sub - 1e-9)
+    total = math.ceil(duration * options.physics_rate_hz - 1e-9)
+    n_ctrl = math.ceil(total / sub)
     stride = substeps(options.physics_rate_hz, options.output_rate_hz, "simulation.output_rate_hz")
-    K = n_ctrl * sub // stride + 1
+    K = total // stride + 1
     std = options.noise_vector
     # check() has made sure a noisy run has a seed.
     rngs = [np.random.default_rng([cast(int, options.seed), i]) for i in range(N)] if options.noisy else []
@@ -141,7 +158,8 @@ def run(
     Q0 = S[:, 3:7].copy()
     if ground is not None and np.any(S[:, 2] < ground):
         raise ConfigError("x0", f"starts below the ground plane z = {ground} m")
-    # One row per run: the position bound is measured from that run's own start.
+    # One row per run: the position error may grow by bounds.position beyond its start.
+    ref = X0[:, 0:3].copy() if reference is None else np.broadcast_to(np.asarray(reference, dtype=float), (N, 3))
     head = [
         bounds.position,
         bounds.velocity,
@@ -149,7 +167,8 @@ def run(
         -np.inf if ground is None else ground,
         float(ground is not None),
     ]
-    limits = np.column_stack([np.tile(head, (N, 1)), X0[:, 0:3]])
+    limits = np.column_stack([np.tile(head, (N, 1)), ref])
+    limits[:, 0] += np.linalg.norm(X0[:, 0:3] - ref, axis=1)
     fmin = np.stack([p.vehicle.thrust_min for p in plants])
     fmax = np.stack([p.vehicle.thrust_max for p in plants])
     status = np.zeros(N, dtype=np.int64)
@@ -164,6 +183,7 @@ def run(
     law = controller.compiled_law() if options.compiled and options.method == "rk4" else None
     info: list[dict[str, Any]] = []
     info_t: list[float] = []
+    shape_error: list[str] = []
     controller_info: list[dict[str, Any]]
     if law is not None:
         cstate = np.zeros((N, STATE_LEN))
@@ -173,19 +193,19 @@ def run(
             kernel.fly(
                 S, W, X, P, D, limits, status, event_t, rec["x"], rec["q"], rec["w"], rec["f"], rec["cmd"],
                 law.kind, law.params, cstate, queue, delay, c0, c1, sub, dt, stride, noise.reshape(N, -1, 12),
-                trim,
+                trim, total,
             )  # fmt: skip
         held = cstate[:, -1]
         controller_info = [{"integrator_held": int(h)} if law.counts_held else {} for h in held]
     else:
         _python_loop(
             controller, S, W, X, P, D, limits, status, event_t, rec, queue, delay, n_ctrl, sub, dt, stride,
-            rngs, std, options, batched, info, info_t, trim,
+            rngs, std, options, batched, info, info_t, trim, total, shape_error,
         )  # fmt: skip
         controller_info = [controller.info()] * N
     rec["x"][:, 0] = X0
     rec["q"][:, 0] = Q0
-    return RawRun(
+    raw = RawRun(
         rec=rec,
         status=status,
         event_t=event_t,
@@ -195,7 +215,26 @@ def run(
         info=info,
         info_t=np.asarray(info_t),
         controller_info=controller_info,
+        duration=total * dt,
+        detail=shape_error[0] if shape_error else "",
     )
+    _mark_saturated(raw, bounds.max_saturation)
+    return raw
+
+
+def _mark_saturated(raw: RawRun, limit: float) -> None:
+    """End ``saturated`` every completed run whose rotors sat at a thrust limit in more than ``limit`` of
+    its samples (commanded beyond the limits or applied at them)."""
+    rec = raw.rec
+    for i in np.nonzero(raw.status == kernel.STATUS_OK)[0]:
+        f, cmd = rec["f"][i], rec["cmd"][i]
+        lo, hi = raw.fmin[i], raw.fmax[i]
+        tol = 1e-9 * hi
+        beyond = np.any((cmd > hi + tol) | (cmd < lo - tol), axis=1)
+        fraction = float((at_rotor_limit(f, lo, hi) | beyond).mean())
+        if fraction > limit:
+            raw.status[i] = kernel.STATUS_SATURATED
+            raw.saturation[i] = fraction
 
 
 def _python_loop(
@@ -222,6 +261,8 @@ def _python_loop(
     info: list[dict[str, Any]],
     info_t: list[float],
     trim: np.ndarray,
+    total: int,
+    shape_error: list[str],
 ) -> None:
     N, n = W.shape
     noise = np.zeros((0, 0, 12))
@@ -232,8 +273,16 @@ def _python_loop(
         meas = X + noise[:, c % CHUNK] if rngs else X
         raw = controller.compute(t, meas if batched else meas[0])
         cmd = np.asarray(raw, dtype=float)
-        if cmd.size != N * n:
-            raise ConfigError("controller", f"compute() must return {n} rotor thrusts per state", cmd.shape)
+        if cmd.shape != ((N, n) if batched else (n,)):
+            # A malformed command never reaches the rotors: every run still flying ends here.
+            live = status == 0
+            event_t[live] = t
+            status[live] = kernel.STATUS_CONTROLLER
+            shape_error.append(f"compute() returned shape {cmd.shape}, expected {(N, n) if batched else (n,)}")
+            if c == 0:
+                for j in range(N):
+                    kernel.start_motors(j, W, trim[j], trim[j], P, rec["w"], rec["f"], rec["cmd"])
+            break
         cmd = cmd.reshape(N, n)
         step_info = controller.info()
         if step_info:
@@ -255,14 +304,15 @@ def _python_loop(
             queue[:, slot] = cmd
         else:
             applied = cmd
+        steps = min(sub, total - c * sub)
         if options.method == "rk4":
             kernel.advance(
-                S, W, applied, t, dt, sub, P, D, limits, status, event_t, X, rec["x"], rec["q"], rec["w"], rec["f"],
+                S, W, applied, t, dt, steps, P, D, limits, status, event_t, X, rec["x"], rec["q"], rec["w"], rec["f"],
                 rec["cmd"], c * sub, stride,
             )  # fmt: skip
         else:
             advance_adaptive(
-                S, W, applied, t, dt, sub, P, D, limits, status, event_t, X, rec, c * sub, stride, options.method,
+                S, W, applied, t, dt, steps, P, D, limits, status, event_t, X, rec, c * sub, stride, options.method,
                 options.rtol, options.atol,
             )  # fmt: skip
         if status.all():

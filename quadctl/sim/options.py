@@ -67,13 +67,18 @@ class Bounds(Record):
     Attributes
     ----------
     position : float
-        Max distance from the initial position [m].
+        How far the position error may grow beyond its start [m]: a run diverges when
+        ``|p - p_ref| > |p0 - p_ref| + position``, with ``p_ref`` the run's reference (the set-point;
+        the start position when none is given). A vehicle flying home from far away is not diverging.
     velocity : float
         Max speed [m/s].
     rate : float
         Max body-rate norm [rad/s].
     ground_z : float or None
         Ground height [m]; ``None`` = no ground.
+    max_saturation : float
+        A run that spends more than this fraction of its samples with a rotor at a thrust limit ends
+        ``saturated``, not ``ok`` (the controller is fighting its actuators, not flying).
     """
 
     _path = "simulation.bounds"
@@ -82,6 +87,7 @@ class Bounds(Record):
     velocity: float = Field(default=100.0, gt=0, description="[m/s]")
     rate: float = Field(default=200.0, gt=0, description="[rad/s]")
     ground_z: float | None = Field(default=None, description="[m]; omit for no ground")
+    max_saturation: float = Field(default=0.5, gt=0, le=1, description="time fraction with a rotor at a limit")
 
 
 class SimOptions(Record):

@@ -13,7 +13,7 @@ from quadctl.states import STATE_NAMES, signal, state_index
 
 __all__ = ["SimResult", "BatchResult", "STATUSES"]
 
-STATUSES = ("ok", "diverged", "crashed", "controller_error")
+STATUSES = ("ok", "diverged", "crashed", "controller_error", "saturated")
 
 
 def _tilt(q: np.ndarray) -> np.ndarray:

@@ -51,23 +51,26 @@ def _x0_array(x0: Any, n_runs: int | None) -> np.ndarray:
     return X
 
 
-def _messages(raw: RawRun, bounds: Bounds, duration: float) -> list[str]:
+def _messages(raw: RawRun, bounds: Bounds) -> list[str]:
     out = []
-    for st, te in zip(raw.status, raw.event_t, strict=True):
+    for st, te, sat in zip(raw.status, raw.event_t, raw.saturation, strict=True):
         if st == kernel.STATUS_OK:
-            out.append(f"completed {duration:g} s")
+            out.append(f"completed {raw.duration:g} s")
         elif st == kernel.STATUS_DIVERGED:
             out.append(
-                f"diverged at t = {te:.4g} s: state non-finite or beyond bounds (|dp| > {bounds.position:g} m, "
-                f"|v| > {bounds.velocity:g} m/s or |w| > {bounds.rate:g} rad/s)"
+                f"diverged at t = {te:.4g} s: state non-finite or beyond bounds (position error grew by more than "
+                f"{bounds.position:g} m, |v| > {bounds.velocity:g} m/s or |w| > {bounds.rate:g} rad/s)"
             )
         elif st == kernel.STATUS_CRASHED:
             out.append(f"crashed at t = {te:.4g} s: below the ground plane z = {bounds.ground_z:g} m")
-        else:
+        elif st == kernel.STATUS_SATURATED:
             out.append(
-                f"controller returned non-finite thrusts at t = {te:.4g} s; run stopped, rotors kept "
-                "the last valid command"
+                f"saturated: a rotor sat at a thrust limit in {100 * sat:.0f} % of the samples of {raw.duration:g} s "
+                f"(bounds.max_saturation = {100 * bounds.max_saturation:g} %)"
             )
+        else:
+            what = raw.detail or "controller returned non-finite thrusts"
+            out.append(f"{what} at t = {te:.4g} s; run stopped, rotors kept the last valid command")
     return out
 
 
@@ -108,6 +111,7 @@ def simulate(
     options: SimOptions | None = None,
     *,
     mismatch: Mismatch | None = None,
+    reference: Sequence[float] | np.ndarray | None = None,
     **shortcuts: Unpack[Shortcuts],
 ) -> SimResult:
     """Fly ``controller`` on ``plant`` from ``x0`` for ``duration`` seconds.
@@ -129,6 +133,9 @@ def simulate(
         ``noise_std``, ``seed``, ``bounds``, ``compiled``, ...) overriding ``options``.
     mismatch : Mismatch, optional
         Fly the plant's vehicle scaled by these factors.
+    reference : 3 floats, optional
+        The position the run flies to [m]; the position bound is measured from it (default: the
+        start position).
 
     Returns
     -------
@@ -137,15 +144,16 @@ def simulate(
     opts = _options(options, shortcuts)
     flown = plant if mismatch is None else Quadrotor(mismatch.apply(plant.vehicle))
     ctrl = as_controller(plant, controller)
-    raw = run([flown], ctrl, _x0_array(x0, None), duration, opts, batched=False)
+    raw = run([flown], ctrl, _x0_array(x0, None), duration, opts, batched=False, reference=reference)
     status, event_t = raw.status, raw.event_t
     k = int(raw.valid_samples()[0])
     t = np.arange(k) * raw.step_t
-    if status[0] not in (kernel.STATUS_OK, kernel.STATUS_CONTROLLER):
+    if status[0] in (kernel.STATUS_DIVERGED, kernel.STATUS_CRASHED):
         t[-1] = event_t[0]  # the last sample is the state at the moment the run ended
     rec = raw.rec
     thrust = rec["f"][0, :k]
-    n_info = len(raw.info) if status[0] == 0 else int(np.searchsorted(raw.info_t, event_t[0], side="right"))
+    ended = status[0] in (kernel.STATUS_DIVERGED, kernel.STATUS_CRASHED, kernel.STATUS_CONTROLLER)
+    n_info = int(np.searchsorted(raw.info_t, event_t[0], side="right")) if ended else len(raw.info)
     return SimResult(
         t=t,
         x=rec["x"][0, :k],
@@ -157,7 +165,7 @@ def simulate(
         thrust_min=raw.fmin[0],
         thrust_max=raw.fmax[0],
         status=STATUSES[status[0]],
-        message=_messages(raw, opts.bounds, duration)[0],
+        message=_messages(raw, opts.bounds)[0],
         info=tuple(raw.info[:n_info]),
         info_t=raw.info_t[:n_info],
         controller_info=raw.controller_info[0],
@@ -172,6 +180,7 @@ def simulate_batch(
     options: SimOptions | None = None,
     *,
     vehicles: Sequence[Vehicle] | None = None,
+    reference: Sequence[float] | np.ndarray | None = None,
     **shortcuts: Unpack[Shortcuts],
 ) -> BatchResult:
     """Fly N runs in one pass (RK4): N initial conditions and/or N perturbed vehicles.
@@ -213,8 +222,10 @@ def simulate_batch(
             raise ConfigError("vehicles", "every vehicle must have the nominal rotor count", plant.n_inputs)
     else:
         plants = [plant] * len(np.atleast_2d(X0))
+    if not plants:
+        raise ConfigError("x0s", "a batch needs at least one run", 0)
     X0 = _x0_array(np.atleast_2d(X0), len(plants))
-    raw = run(plants, ctrl, X0, duration, opts, batched=True)
+    raw = run(plants, ctrl, X0, duration, opts, batched=True, reference=reference)
     rec, status = raw.rec, raw.status
     n_valid = raw.valid_samples()
     for i in np.nonzero(status)[0]:
@@ -232,6 +243,6 @@ def simulate_batch(
         thrust_max=raw.fmax,
         mixer=np.stack([p.vehicle.mixer for p in plants]),
         status=tuple(STATUSES[s] for s in status),
-        message=tuple(_messages(raw, opts.bounds, duration)),
+        message=tuple(_messages(raw, opts.bounds)),
         n_valid=n_valid,
     )
