@@ -13,10 +13,41 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
+from typer.core import TyperGroup
 
 from quadctl.errors import ConfigError, QuadctlError
 
+
+class _OneLineErrors(TyperGroup):
+    """Usage errors (unknown option, bad choice, missing argument) as one line on stderr, exit 2."""
+
+    def main(  # type: ignore[override]
+        self, args: Any = None, prog_name: str | None = None, standalone_mode: bool = True, **kwargs: Any
+    ) -> Any:
+        try:
+            rv = super().main(args, prog_name, standalone_mode=False, **kwargs)
+        except typer.Abort:
+            typer.echo("error: aborted", err=True)
+            raise SystemExit(130) from None
+        except Exception as exc:
+            # click's UsageError (vendored by recent typer, so matched by name, not imported).
+            if not any(c.__name__ == "UsageError" for c in type(exc).__mro__):
+                raise
+            ctx = getattr(exc, "ctx", None)
+            if type(exc).__name__ == "NoArgsIsHelpError" and ctx is not None:  # bare `quadctl`: the help
+                typer.echo(ctx.get_help())
+                raise SystemExit(2) from None
+            message = " ".join(exc.format_message().split())  # type: ignore[attr-defined]
+            where = f"{ctx.command_path}: " if ctx is not None else ""
+            typer.echo(f"error: {where}{message} (see --help)", err=True)
+            raise SystemExit(2) from None
+        if not standalone_mode:
+            return rv
+        raise SystemExit(rv if isinstance(rv, int) else 0)
+
+
 app = typer.Typer(
+    cls=_OneLineErrors,
     add_completion=True,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
