@@ -19,7 +19,6 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
-import yaml
 from pydantic import Field, model_validator
 
 from quadctl.analysis.setup import Requirements, Step
@@ -28,7 +27,7 @@ from quadctl.errors import ConfigError
 from quadctl.sim.disturbances import Disturbance
 from quadctl.sim.options import Bounds, Method, Mismatch, SimOptions
 from quadctl.states import StateGroups
-from quadctl.validation import StrictModel
+from quadctl.validation import StrictModel, parse_yaml
 from quadctl.vehicle import VehicleSpec
 
 __all__ = [
@@ -65,7 +64,7 @@ class NoiseSpec(StrictModel):
     """White sensor noise on the state the controller sees; ``std`` per group [m, rad, m/s, rad/s]."""
 
     std: StateGroups
-    seed: int = Field(default=0, ge=0)
+    seed: int = Field(ge=0, description="required: the noise is drawn from default_rng([seed, run])")
 
 
 class OffsetSpec(StrictModel):
@@ -141,9 +140,9 @@ def default_study_path() -> Path:
 
 def _parse_value(text: str) -> Any:
     try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError("--set", f"cannot parse value {text!r} ({exc.__class__.__name__})") from exc
+        return parse_yaml(text, "--set")
+    except ConfigError as exc:
+        raise ConfigError("--set", f"cannot parse value {text!r} ({exc.message})") from None
 
 
 def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:

@@ -308,9 +308,9 @@ class Quadrotor:
         """
         pos = np.asarray(position, dtype=float)
         if pos.shape != (3,) or not np.all(np.isfinite(pos)):
-            raise ConfigError("hover.position", "must be 3 finite numbers [m]", list(np.ravel(pos)))
+            raise ConfigError("hover.position", "must be 3 finite numbers [m]", [float(v) for v in np.ravel(pos)])
         if not np.isfinite(yaw):
-            raise ConfigError("hover.yaw", "must be a finite angle [rad]", yaw)
+            raise ConfigError("hover.yaw", "must be a finite angle [rad]", float(yaw))
         x = np.zeros(12)
         x[0:3] = pos
         x[5] = yaw

@@ -25,7 +25,7 @@ from quadctl.errors import ConfigError
 from quadctl.linearize import linearize
 from quadctl.plant import Equilibrium, Quadrotor
 from quadctl.validation import load_yaml, validate
-from quadctl.vehicle import Vehicle, load_vehicle
+from quadctl.vehicle import Vehicle, load_vehicle, vehicle_mapping
 
 __all__ = ["Study", "load_study", "resolve", "design"]
 
@@ -219,6 +219,9 @@ def load_study(source: str | Path | Mapping[str, Any] | None = None, *, override
     else:
         path = Path(source)
         data = _check_top(load_yaml(path), str(path))
+    if isinstance(data.get("vehicle"), str) and any(o.strip().startswith("vehicle.") for o in overrides):
+        # An override of one vehicle field applies to the preset or file the study names.
+        data["vehicle"] = vehicle_mapping(data["vehicle"], None if path is None else path.parent)
     data = apply_overrides(data, overrides)
     if "vehicle" not in data:
         raise ConfigError("vehicle", "required field is missing (a preset name, a YAML path or a mapping)")

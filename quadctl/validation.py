@@ -17,7 +17,7 @@ from pydantic_core import PydanticCustomError
 
 from quadctl.errors import ConfigError, format_path
 
-__all__ = ["StrictModel", "Record", "validate", "load_yaml"]
+__all__ = ["StrictModel", "Record", "validate", "load_yaml", "parse_yaml", "MAX_YAML_NODES"]
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -43,6 +43,9 @@ class StrictModel(BaseModel):
                         "unknown key '{key}'; {hint}allowed: {allowed}",
                         {"key": key, "hint": hint, "allowed": ", ".join(sorted(allowed))},
                     )
+                # Booleans are not numbers (pydantic's lax mode would read `rate_hz: true` as 1 Hz).
+                if _has_bool(data[key]) and "bool" not in str(cls.model_fields[key].annotation):
+                    raise PydanticCustomError("bool_not_number", "{key}: a boolean is not a number here", {"key": key})
         return data
 
 
@@ -79,6 +82,14 @@ class Record(StrictModel):
             raise err from None
 
 
+def _has_bool(value: Any) -> bool:
+    if isinstance(value, bool):
+        return True
+    if isinstance(value, list | tuple):
+        return any(_has_bool(v) for v in value)
+    return False
+
+
 _BOUND_WORDS = {
     "greater_than": ("gt", ">"),
     "greater_than_equal": ("ge", ">="),
@@ -98,6 +109,8 @@ def _message(err: Any) -> str:
         return "must be a number"
     if kind == "missing":
         return "required field is missing"
+    if kind == "bool_not_number":
+        return "a boolean (true/false) is not a number here"
     if kind == "union_tag_invalid":
         tags = [t.strip().strip("'") for t in str(ctx.get("expected_tags", "")).split(",")]
         close = difflib.get_close_matches(str(ctx.get("tag", "")), tags, n=1)
@@ -139,8 +152,9 @@ def _strip_tags(loc: tuple[str | int, ...]) -> tuple[str | int, ...]:
 
 def _first_error(exc: ValidationError, prefix: tuple[str | int, ...]) -> ConfigError:
     errors = exc.errors(include_url=False)
-    # A union reports one error per member; the deepest location is the member the input was meant for.
-    err = max(errors, key=lambda e: len(e["loc"]))
+    # A union reports one error per member; the deepest location is the member the input was meant for,
+    # and among equals our own diagnoses (unknown key, ...) beat "input should be a list".
+    err = max(errors, key=lambda e: (len(e["loc"]), not str(e["type"]).endswith("_type")))
     loc = prefix + tuple(err["loc"])
     nested = (err.get("ctx") or {}).get("error")
     if err["type"] == "value_error" and isinstance(nested, ConfigError) and nested.loc is not None:
@@ -150,7 +164,7 @@ def _first_error(exc: ValidationError, prefix: tuple[str | int, ...]) -> ConfigE
     # pydantic reports which union member failed as an extra loc item, e.g.
     # ``inertia.list[float][0]``; those tags are noise to a user.
     loc = _strip_tags(loc)
-    if err["type"] == "unknown_key":
+    if err["type"] in ("unknown_key", "bool_not_number"):
         loc = (*loc, err["ctx"]["key"])
     loc_inside = loc[len(prefix) :]
     value: object = ...
@@ -190,6 +204,94 @@ def validate(model: type[M], data: Any, *, prefix: tuple[str | int, ...] = ()) -
         raise _first_error(exc, prefix) from None
 
 
+#: Most nodes a YAML document may expand to (aliases counted at every use): a study is a few hundred.
+MAX_YAML_NODES = 100_000
+
+
+def parse_yaml(text: str, source: str) -> Any:
+    """Parse YAML text with the safe loader, refusing what ``yaml.safe_load`` lets through.
+
+    * a document whose aliases expand to more than :data:`MAX_YAML_NODES` nodes (a "billion
+      laughs" bomb) or that refers to itself, counted on the composed node graph before anything
+      is constructed;
+    * a key repeated in one mapping (``safe_load`` keeps the last silently), named with its path.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``source`` (or the duplicate key's path) and what is wrong.
+    """
+    loader = yaml.SafeLoader(text)
+    try:
+        try:
+            node = loader.get_single_node()
+        except yaml.YAMLError as exc:
+            first = str(exc).strip().splitlines()
+            raise ConfigError(source, "invalid YAML: " + " ".join(s.strip() for s in first[:3])) from None
+        if node is None:
+            return None
+        _check_nodes(node, source)
+        try:
+            return loader.construct_document(node)
+        except yaml.YAMLError as exc:
+            first = str(exc).strip().splitlines()
+            raise ConfigError(source, "invalid YAML: " + " ".join(s.strip() for s in first[:3])) from None
+    finally:
+        loader.dispose()
+
+
+def _check_nodes(root: yaml.Node, source: str) -> None:
+    """Expanded size (aliases at every use), cycles and duplicate keys of a composed document."""
+    size: dict[int, int] = {}
+    # Iterative post-order walk: deep nesting must not exhaust Python's recursion limit.
+    stack: list[tuple[yaml.Node, tuple[str | int, ...], bool]] = [(root, (), False)]
+    on_path: set[int] = set()
+    while stack:
+        node, path, done = stack.pop()
+        key = id(node)
+        if done:
+            on_path.discard(key)
+            children = _children(node)
+            total = 1 + sum(size[id(c)] for _, c in children)
+            if total > MAX_YAML_NODES:
+                raise ConfigError(
+                    source,
+                    f"the document expands to more than {MAX_YAML_NODES} nodes (through YAML aliases); refused",
+                )
+            size[key] = total
+            continue
+        if key in size:
+            continue
+        if key in on_path:
+            raise ConfigError(format_path(path) if path else source, "a YAML alias refers to itself; refused")
+        on_path.add(key)
+        stack.append((node, path, True))
+        if isinstance(node, yaml.MappingNode):
+            seen: dict[str, int] = {}
+            for k, _ in node.value:
+                if isinstance(k, yaml.ScalarNode) and k.value != "<<":
+                    if k.value in seen:
+                        raise ConfigError(
+                            format_path((*path, k.value)),
+                            f"duplicate key in one mapping (lines {seen[k.value]} and {k.start_mark.line + 1})",
+                        )
+                    seen[k.value] = k.start_mark.line + 1
+        for label, child in _children(node):
+            stack.append((child, (*path, label), False))
+
+
+def _children(node: yaml.Node) -> list[tuple[str | int, yaml.Node]]:
+    if isinstance(node, yaml.MappingNode):
+        out: list[tuple[str | int, yaml.Node]] = []
+        for k, v in node.value:
+            out.append((str(k.value) if isinstance(k, yaml.ScalarNode) else "?", k))
+            out.append((str(k.value) if isinstance(k, yaml.ScalarNode) else "?", v))
+        return out
+    if isinstance(node, yaml.SequenceNode):
+        return list(enumerate(node.value))
+    return []
+
+
 def load_yaml(path: str | Path) -> Any:
     """Read a YAML file with the safe loader.
 
@@ -205,11 +307,7 @@ def load_yaml(path: str | Path) -> Any:
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(str(p), f"cannot read file ({exc})") from exc
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        first = str(exc).strip().splitlines()
-        raise ConfigError(str(p), "invalid YAML: " + " ".join(s.strip() for s in first[:3])) from exc
+    data = parse_yaml(text, str(p))
     if data is None:
         raise ConfigError(str(p), "file is empty")
     return data

@@ -20,7 +20,7 @@ import numpy as np
 from pydantic import Field, field_validator, model_validator
 
 from quadctl.errors import ConfigError
-from quadctl.validation import StrictModel, load_yaml, validate
+from quadctl.validation import StrictModel, load_yaml, parse_yaml, validate
 
 __all__ = [
     "VehicleSpec",
@@ -94,6 +94,8 @@ class VehicleSpec(StrictModel):
     @field_validator("inertia")
     @classmethod
     def _inertia_pd(cls, v: list[float] | list[list[float]]) -> list[float] | list[list[float]]:
+        if isinstance(v, list) and v and isinstance(v[0], list) and any(len(row) != 3 for row in v):
+            raise ValueError("must be 3 principal values or a 3x3 matrix (three rows of three numbers)")
         arr = np.asarray(v, dtype=float)
         if arr.shape == (3,):
             if np.any(arr <= 0):
@@ -305,6 +307,14 @@ def vehicle_from_spec(spec: VehicleSpec, *, path: str = "vehicle") -> Vehicle:
         )
     mixer_inv = np.linalg.pinv(mixer)
     hover = mixer_inv @ np.array([spec.mass * spec.gravity, 0.0, 0.0, 0.0])
+    if np.any(hover < 0):
+        # Not a speed limit but the geometry: no rotor can pull downward.
+        raise ConfigError(
+            where("rotors.positions"),
+            "the mixer cannot produce pure thrust with non-negative rotor thrusts (hover would need "
+            f"{hover.min():.4g} N on rotor {int(np.argmin(hover)) + 1}): put the centre of mass inside the rotors' "
+            "footprint and balance the yaw signs",
+        )
     t_min = np.full(len(signs), spec.k_thrust * spec.rotor_speed.min**2)
     t_max = np.full(len(signs), spec.k_thrust * spec.rotor_speed.max**2)
     if np.any(hover > t_max):
@@ -349,6 +359,23 @@ def preset_names() -> list[str]:
     return sorted(f.name[:-5] for f in files if f.name.endswith(".yaml"))
 
 
+def vehicle_mapping(source: str, base_dir: Path | None = None, path: str = "vehicle") -> dict[str, Any]:
+    """The raw mapping of a preset name or a vehicle YAML file (relative paths against ``base_dir``)."""
+    if source in preset_names():
+        text = resources.files("quadctl").joinpath("presets").joinpath(f"{source}.yaml").read_text(encoding="utf-8")
+        data = parse_yaml(text, f"preset {source}")
+    else:
+        p = Path(source)
+        if base_dir is not None and not p.is_absolute():
+            p = base_dir / p
+        if not (p.suffix.lower() in (".yaml", ".yml") or p.exists()):
+            raise ConfigError(path, f"unknown vehicle preset; presets: {', '.join(preset_names())}", source)
+        data = load_yaml(p)
+    if not isinstance(data, dict):
+        raise ConfigError(path, "a vehicle file must hold a mapping of keys", type(data).__name__)
+    return data
+
+
 def load_vehicle(
     source: str | Path | Mapping[str, Any] | VehicleSpec | Vehicle,
     *,
@@ -379,10 +406,7 @@ def load_vehicle(
     if isinstance(source, Mapping):
         return build_vehicle(source, path=path)
     if isinstance(source, str) and source in preset_names():
-        text = resources.files("quadctl").joinpath("presets").joinpath(f"{source}.yaml").read_text(encoding="utf-8")
-        import yaml
-
-        return build_vehicle(yaml.safe_load(text), path=path)
+        return build_vehicle(vehicle_mapping(source), path=path)
     if isinstance(source, str | Path):
         p = Path(source)
         if base_dir is not None and not p.is_absolute():

@@ -51,14 +51,28 @@ class Mismatch(Record):
     motor_time_constant: float | None = Field(default=None, ge=0, le=10, description="[s]")
 
     def apply(self, vehicle: Vehicle) -> Vehicle:
-        """The perturbed vehicle (raises ConfigError naming the factor when it cannot hover)."""
-        return vehicle.perturbed(
-            mass_scale=self.mass_scale,
-            inertia_scale=self.inertia_scale,
-            k_thrust_scale=self.k_thrust_scale,
-            k_moment_scale=self.k_moment_scale,
-            motor_time_constant=self.motor_time_constant,
-        )
+        """The perturbed vehicle.
+
+        Raises
+        ------
+        ConfigError
+            Naming the factor (``simulation.mismatch.mass_scale`` ...) when the flown vehicle cannot hover.
+        """
+        try:
+            return vehicle.perturbed(
+                mass_scale=self.mass_scale,
+                inertia_scale=self.inertia_scale,
+                k_thrust_scale=self.k_thrust_scale,
+                k_moment_scale=self.k_moment_scale,
+                motor_time_constant=self.motor_time_constant,
+            )
+        except ConfigError as exc:
+            factor = "mass_scale" if self.mass_scale != 1.0 else "k_thrust_scale"
+            value = getattr(self, factor)
+            what = f"{value:g}x mass" if factor == "mass_scale" else f"{value:g}x rotor thrust constant"
+            raise ConfigError(
+                f"{self._path}.{factor}", f"the flown vehicle cannot hover at {what} ({exc.message})", value
+            ) from None
 
 
 class Bounds(Record):
