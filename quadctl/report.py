@@ -207,6 +207,26 @@ def _tables(report: StabilityReport) -> list[tuple[str, list[Column]]]:
                 ],
             )
         )
+    runs = [s for s in report.steps if s.mpc is not None]
+    if runs:
+        out.append(
+            (
+                "MPC solves per nonlinear run",
+                [
+                    Column("step", tuple(step_label(s) for s in runs)),
+                    Column("solves", tuple(str(s.mpc["solves"]) for s in runs if s.mpc)),
+                    Column("fallbacks", tuple(str(s.mpc["fallbacks"]) for s in runs if s.mpc)),
+                    Column("shifted plan", tuple(str(s.mpc["fallbacks_shifted_plan"]) for s in runs if s.mpc)),
+                    Column("LQR", tuple(str(s.mpc["fallbacks_lqr"]) for s in runs if s.mpc)),
+                    Column("infeasible", tuple(str(s.mpc["infeasible"]) for s in runs if s.mpc)),
+                    Column(
+                        "worst solve [ms]",
+                        tuple(fmt(1e3 * s.sim.controller_info.get("max_solve_time", 0.0), 3) for s in runs),
+                        priority=1,
+                    ),
+                ],
+            )
+        )
     out.append(_gain_table(report))
     return out
 

@@ -21,6 +21,7 @@ from quadctl.config import StudySpec, apply_overrides, default_study_path
 from quadctl.controllers import build_controller
 from quadctl.controllers.base import SetPointController
 from quadctl.controllers.pd_cascade import PDCascade
+from quadctl.controllers.spec import MPCSpec
 from quadctl.errors import ConfigError
 from quadctl.linearize import linearize
 from quadctl.plant import Equilibrium, Quadrotor
@@ -47,13 +48,19 @@ def design(spec: StudySpec, plant: Quadrotor, equilibrium: Equilibrium) -> Desig
     if not isinstance(ctrl, SetPointController):  # pragma: no cover - every built-in controller is one
         raise TypeError(f"{type(ctrl).__name__} cannot fly set-point steps")
     kind = spec.controller.type
+    note = _NOTES.get(kind)
+    if isinstance(spec.controller, MPCSpec) and spec.controller.time_limit_s is not None:
+        note = (
+            f"{note}; controller.time_limit_s = {spec.controller.time_limit_s:g} s makes the MPC's results "
+            "depend on this machine's speed (runs are not byte-identical across machines)"
+        )
     return DesignedController(
         kind=kind,
         controller=ctrl,
         linear=ctrl.linear_controller(),
         gain=ctrl.linear_gain(),
         bandwidth_ratio=ctrl.bandwidth_ratio if isinstance(ctrl, PDCascade) else None,
-        note=_NOTES.get(kind),
+        note=note,
     )
 
 

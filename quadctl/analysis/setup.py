@@ -71,6 +71,9 @@ class Requirements(Record):
     max_steady_state_error: float | None = Field(default=None, ge=0)
     max_tilt_deg: float | None = Field(default=None, gt=0, le=180)
     max_rotor_saturation: float | None = Field(default=None, ge=0, le=1, description="time fraction")
+    max_mpc_fallback_fraction: float | None = Field(
+        default=0.01, ge=0, le=1, description="MPC only: fallback solves over all solves, worst step"
+    )
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -280,6 +280,11 @@ def _requirements(
         if limit is not None:
             value, why = over_steps(key, absolute)
             check_max(name, limit, value, why)
+    mpc = [s.mpc for s in steps if s.mpc is not None]
+    if mpc and req.max_mpc_fallback_fraction is not None:
+        worst = max(mpc, key=lambda c: c["fallback_fraction"])
+        why = f"{worst['fallbacks']} of {worst['solves']} solves fell back ({worst['infeasible']} infeasible)"
+        check_max("max_mpc_fallback_fraction", req.max_mpc_fallback_fraction, worst["fallback_fraction"], why)
     if steps:
         bad = [f"{s.axis} {s.status}" for s in steps if s.status != "ok"]
         out.append(Requirement("failed_nonlinear_runs", 0.0, float(len(bad)), not bad, "; ".join(bad)))

@@ -15,7 +15,7 @@ from quadctl.sim import simulate
 from quadctl.sim.result import SimResult
 from quadctl.states import signal, wrap_angle
 
-__all__ = ["StepFigures", "StepResult", "linear_step", "verify_step", "design_loop"]
+__all__ = ["StepFigures", "StepResult", "linear_step", "verify_step", "design_loop", "mpc_counts"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,6 +109,11 @@ class StepResult:
         return self.step.axis
 
     @property
+    def mpc(self) -> dict[str, Any] | None:
+        """For an MPC run: solves, fallbacks (by kind), infeasible solves and the fallback fraction."""
+        return mpc_counts(self.sim.controller_info)
+
+    @property
     def size(self) -> float:
         """[m or rad]."""
         return self.step.value
@@ -126,7 +131,27 @@ class StepResult:
         }
         if self.linear is None:
             out["linear_reason"] = self.linear_reason
+        counts = self.mpc
+        if counts is not None:
+            out["mpc"] = counts
+            # Wall-clock figures depend on the machine: kept apart from everything byte-identical.
+            out["timing"] = {"max_solve_time_s": self.sim.controller_info.get("max_solve_time")}
         return out
+
+
+def mpc_counts(info: dict[str, Any]) -> dict[str, Any] | None:
+    """The deterministic counts of an MPC run's ``info()`` (None for other controllers)."""
+    if "solves" not in info:
+        return None
+    solves = int(info["solves"])
+    return {
+        "solves": solves,
+        "fallbacks": int(info["fallbacks"]),
+        "fallbacks_shifted_plan": int(info["fallbacks_shifted_plan"]),
+        "fallbacks_lqr": int(info["fallbacks_lqr"]),
+        "infeasible": int(info["infeasible"]),
+        "fallback_fraction": int(info["fallbacks"]) / solves if solves else 0.0,
+    }
 
 
 def design_loop(setup: Setup) -> ClosedLoop:

@@ -459,6 +459,9 @@ class MPC(StateFeedback):
         self._last: dict[str, Any] = {}
         self.fallbacks = 0
         self.solves = 0
+        self._by_kind = {"shifted_plan": 0, "lqr": 0}
+        self._infeasible = 0
+        self._max_solve_time = 0.0
         nz = self.qp.H.shape[0]
         self._w = np.zeros(nz)
         self._osqp.warm_start(x=self._w)
@@ -508,6 +511,8 @@ class MPC(StateFeedback):
         else:
             self.fallbacks += 1
             self._plan_age += 1
+            if "infeasible" in str(res.info.status):
+                self._infeasible += 1
             if self._plan is not None and self._plan_age < N:
                 fallback = "shifted_plan"
                 f = self._f_ref + self._plan[self._plan_age] @ self._to_thrusts.T
@@ -515,6 +520,9 @@ class MPC(StateFeedback):
                 fallback = "lqr"
                 f = self._f_ref - dx0 @ self._lqr_Kt_T
         out = np.minimum(np.maximum(f, self._fmin), self._fmax)
+        if fallback != "none":
+            self._by_kind[fallback] += 1
+        self._max_solve_time = max(self._max_solve_time, float(res.info.solve_time))
         self._last = {
             "status": res.info.status,
             "iterations": int(res.info.iter),
@@ -526,8 +534,18 @@ class MPC(StateFeedback):
         return out
 
     def info(self) -> dict[str, Any]:
-        """Last step: OSQP status, iterations, solve time [s], step time [s], fallback used, fallbacks so far."""
-        return dict(self._last)
+        """The last step (OSQP status, iterations, solve time [s], step time [s], fallback used) and the
+        counts since :meth:`reset`: solves, fallbacks (and by kind), primal/dual infeasible solves, the
+        worst solve time [s]."""
+        return {
+            **self._last,
+            "solves": self.solves,
+            "fallbacks": self.fallbacks,
+            "fallbacks_shifted_plan": self._by_kind["shifted_plan"],
+            "fallbacks_lqr": self._by_kind["lqr"],
+            "infeasible": self._infeasible,
+            "max_solve_time": self._max_solve_time,
+        }
 
     def linear_controller(self) -> LinearController:
         return LinearController.static(self.K, 1.0 / self.spec.rate_hz, self.input)
