@@ -128,7 +128,7 @@ def test_motor_lag_reaches_63_percent_in_one_time_constant() -> None:
     v = plant.vehicle
     tau = v.motor_time_constant
     f0, f1 = v.hover_thrusts, v.hover_thrusts * 1.3
-    res = simulate(plant, _Step(f0, f1, 0.1), plant.hover(), 0.2, physics_rate_hz=2000)
+    res = simulate(plant, _Step(f0, f1, 0.1), plant.hover(), 0.2, physics_rate_hz=2000, output_rate_hz=2000)
     w0, w1 = np.sqrt(f0[0] / v.k_thrust), np.sqrt(f1[0] / v.k_thrust)
     k = round((0.1 + tau) * 2000)
     frac = (res.rotor_speed[k, 0] - w0) / (w1 - w0)

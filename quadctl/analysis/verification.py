@@ -12,6 +12,7 @@ from quadctl.analysis.closed_loop import ClosedLoop, closed_loop
 from quadctl.analysis.setup import Setup, Step
 from quadctl.metrics import StepMetrics, at_rotor_limit, step_metrics
 from quadctl.sim import simulate
+from quadctl.sim.loop import record_stride
 from quadctl.sim.result import SimResult
 from quadctl.states import signal, wrap_angle
 
@@ -221,7 +222,9 @@ def verify_step(setup: Setup, step: Step, loop: ClosedLoop | None = None, *, sta
     nonlinear = (
         StepFigures.of(sim.t, y, size, sim.tilt, sim.thrust, sim.thrust_min, sim.thrust_max) if len(sim.t) > 1 else None
     )
-    lt, X = linear_step(loop, idx, size, setup.duration, 1.0 / setup.options.physics_rate_hz)
+    opts = setup.options
+    dt_out = record_stride(opts.physics_rate_hz, opts.output_rate_hz) / opts.physics_rate_hz
+    lt, X = linear_step(loop, idx, size, setup.duration, dt_out)
     ly = size + X[:, idx]
     lthrust = eq.thrusts + loop.applied(X) @ loop.T.T
     tilt_lin = np.hypot(X[:, 3], X[:, 4])  # small-angle tilt of the linear model

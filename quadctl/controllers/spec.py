@@ -16,7 +16,7 @@ import math
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from quadctl.errors import ConfigError
 from quadctl.states import GROUPS, StateGroups
@@ -67,6 +67,8 @@ class BrysonSpec(StrictModel):
 
 
 Matrix = list[list[float]]
+#: Longest MPC horizon the schema admits [samples] (see MPCSpec.horizon).
+MAX_HORIZON = 100
 
 
 class _WeightsBase(StrictModel):
@@ -198,9 +200,20 @@ class TerminalP(StrictModel):
 class MPCSpec(_WeightsBase):
     """Linear MPC on OSQP (condensed QP, warm-started)."""
 
+    @field_validator("horizon")
+    @classmethod
+    def _horizon_bounded(cls, n: int) -> int:
+        if n > MAX_HORIZON:
+            raise ValueError(
+                f"must be <= {MAX_HORIZON}: each sample solves a dense QP of 4 x horizon inputs; measured on a "
+                "2-core machine about 55 ms per solve at 100 and 340 ms at 200 (a 5 s run at 100 Hz is 500 "
+                f"solves), got {n}"
+            )
+        return n
+
     type: Literal["mpc"]
     rate_hz: float = Field(gt=0)
-    horizon: int = Field(ge=1, le=500)
+    horizon: int = Field(ge=1, description="[samples], at most 100")
     terminal: Literal["dare", "none"] | TerminalP = "dare"
     max_tilt_deg: float | None = Field(default=None, gt=0, lt=90)
     max_velocity: float | None = Field(default=None, gt=0, description="[m/s] per axis")

@@ -39,6 +39,46 @@ __all__ = ["RawRun", "run"]
 
 #: Controller samples per noise chunk (bounds the noise buffer to CHUNK x 12 floats per run).
 CHUNK = 4096
+#: Default recording rate ceiling [Hz]: a run at a higher physics rate records every k-th step.
+MAX_RECORD_RATE_HZ = 1000.0
+#: Memory the recordings of one call may take [bytes] (2 GiB); beyond it the run is refused up front.
+MAX_RECORD_BYTES = 2 * 2**30
+#: Physics steps one call may integrate (runs x steps): about two minutes on a 2-core machine.
+MAX_TOTAL_STEPS = 200_000_000
+
+
+def record_stride(physics_rate_hz: float, output_rate_hz: float | None) -> int:
+    """Physics steps per recorded sample: ``output_rate_hz`` when given (it must divide the physics
+    rate), else the smallest stride that records at most :data:`MAX_RECORD_RATE_HZ`."""
+    if output_rate_hz is not None:
+        return substeps(physics_rate_hz, output_rate_hz, "simulation.output_rate_hz")
+    return max(1, math.ceil(physics_rate_hz / MAX_RECORD_RATE_HZ - 1e-9))
+
+
+def check_budget(n_runs: int, total_steps: int, samples: int, n_rotors: int, physics_rate_hz: float) -> None:
+    """Refuse, before anything is allocated, a call that would exceed the time or memory budget.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``simulation.duration`` with the estimate and what to change.
+    """
+    steps = n_runs * total_steps
+    if steps > MAX_TOTAL_STEPS:
+        raise ConfigError(
+            "simulation.duration",
+            f"{n_runs} run(s) x {total_steps:,} physics steps = {steps:.3g} steps exceed the budget of "
+            f"{MAX_TOTAL_STEPS:.0e} (about 2 minutes here); shorten the run or lower "
+            f"simulation.physics_rate_hz (now {physics_rate_hz:g} Hz)",
+        )
+    need = n_runs * samples * (16 + 3 * n_rotors) * 8
+    if need > MAX_RECORD_BYTES:
+        raise ConfigError(
+            "simulation.duration",
+            f"recording {n_runs} run(s) x {samples:,} samples needs {need / 2**30:.1f} GiB, over the "
+            f"{MAX_RECORD_BYTES / 2**30:.0f} GiB budget; lower simulation.output_rate_hz, the duration, or "
+            "fly the runs in smaller batches",
+        )
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -144,8 +184,9 @@ def run(
     dt = 1.0 / options.physics_rate_hz
     total = math.ceil(duration * options.physics_rate_hz - 1e-9)
     n_ctrl = math.ceil(total / sub)
-    stride = substeps(options.physics_rate_hz, options.output_rate_hz, "simulation.output_rate_hz")
+    stride = record_stride(options.physics_rate_hz, options.output_rate_hz)
     K = total // stride + 1
+    check_budget(N, total, K, n, options.physics_rate_hz)
     std = options.noise_vector
     # check() has made sure a noisy run has a seed.
     rngs = [np.random.default_rng([cast(int, options.seed), i]) for i in range(N)] if options.noisy else []

@@ -116,7 +116,8 @@ class SimOptions(Record):
     rtol, atol : float
         Tolerances of the adaptive integrators.
     output_rate_hz : float or None
-        Recording rate [Hz]; None = every physics step.
+        Recording rate [Hz] (must divide the physics rate); None = every physics step up to 1 kHz,
+        every k-th step above (at most 1 kHz).
     disturbances : tuple of Disturbance
     delay_steps : int
         Computation delay [controller samples].
