@@ -189,7 +189,8 @@ def run(
     check_budget(N, total, K, n, options.physics_rate_hz)
     std = options.noise_vector
     # check() has made sure a noisy run has a seed.
-    rngs = [np.random.default_rng([cast(int, options.seed), i]) for i in range(N)] if options.noisy else []
+    seed, first = cast(int, options.seed), options.run_index
+    rngs = [np.random.default_rng([seed, first + i]) for i in range(N)] if options.noisy else []
 
     P = np.stack([kernel.pack_params(p.vehicle) for p in plants])
     D = encode(options.disturbances)

@@ -125,7 +125,9 @@ class SimOptions(Record):
         Standard deviation of white noise on the measured state [m, rad, m/s, rad/s].
     seed : int or None
         Required with noise. Run ``i`` of a batch draws from ``numpy.random.default_rng([seed, i])``;
-        a single run is run 0.
+        a single run draws from ``[seed, run_index]``, so it can repeat any run of a batch exactly.
+    run_index : int
+        The noise stream of a single run (0 by default).
     bounds : Bounds
     initial_rotor_thrusts : tuple of float or None
         Motor and delay-FIFO state at t = 0 [N per rotor]; None = the flown vehicle's hover thrusts
@@ -146,6 +148,7 @@ class SimOptions(Record):
     delay_steps: int = Field(default=0, ge=0, le=100, description="computation delay [controller samples]")
     noise_std: NonNegative | tuple[NonNegative, ...] | None = None
     seed: int | None = Field(default=None, ge=0)
+    run_index: int = Field(default=0, ge=0, description="noise stream of a single run (batch run i uses i)")
     bounds: Bounds = Bounds()
     initial_rotor_thrusts: tuple[NonNegative, ...] | None = Field(
         default=None, description="[N] per rotor at t = 0; omit for the flown vehicle's hover thrusts"

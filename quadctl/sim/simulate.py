@@ -86,6 +86,7 @@ class Shortcuts(TypedDict, total=False):
     delay_steps: int
     noise_std: float | Sequence[float]
     seed: int
+    run_index: int
     bounds: Bounds
     compiled: bool
 
