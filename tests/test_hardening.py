@@ -24,6 +24,7 @@ from quadctl.cli import app
 from quadctl.config import default_study_path, study_json_schema
 from quadctl.controllers.base import ControllerBase, StateFeedback
 from quadctl.sim import Bounds, SimOptions, initial_state, simulate, simulate_batch
+from tests.conftest import asymmetric_vehicle
 
 ROOT = Path(__file__).resolve().parents[1]
 runner = CliRunner()
@@ -191,19 +192,14 @@ def test_usage_errors_are_one_line() -> None:
 
 
 def test_geometry_and_presets_are_diagnosed_where_they_are_wrong() -> None:
-    ahead = {
-        "name": "ahead",
-        "mass": 0.03,
-        "inertia": [1.4e-5, 1.4e-5, 2.9e-5],
-        "k_thrust": 2.3e-8,
-        "k_moment": 7.8e-10,
-        "rotor_speed": {"min": 0, "max": 2500},
-        "rotors": {
+    # Every rotor ahead of the centre of mass: no non-negative thrusts balance the pitch moment.
+    ahead = asymmetric_vehicle(
+        rotors={
             "layout": "custom",
             "positions": [[0.05, 0.03, 0], [0.07, -0.03, 0], [0.09, 0.03, 0], [0.03, -0.04, 0]],
             "yaw_signs": [1, -1, 1, -1],
-        },
-    }
+        }
+    )
     with pytest.raises(quadctl.ConfigError) as info:
         quadctl.load_vehicle(ahead)
     assert info.value.path == "vehicle.rotors.positions" and "non-negative" in info.value.message
