@@ -36,6 +36,8 @@ __all__ = [
     "HoverSpec",
     "default_study_path",
     "apply_overrides",
+    "parse_path",
+    "set_path",
     "study_json_schema",
 ]
 
@@ -145,31 +147,59 @@ def _parse_value(text: str) -> Any:
         raise ConfigError("--set", f"cannot parse value {text!r} ({exc.message})") from None
 
 
+def parse_path(key: str, where: str = "--set") -> list[str | int]:
+    """A study path ``a.b[2].c`` (or ``a.b.2.c``) as its parts: keys (str) and list indices (int).
+
+    Raises
+    ------
+    ConfigError
+        For an empty path or a malformed index, naming ``where``.
+    """
+    parts: list[str | int] = []
+    for piece in key.strip().split("."):
+        if not piece:
+            raise ConfigError(where, "empty part in the path", key)
+        name, *rest = piece.split("[")
+        if name:
+            parts.append(int(name) if name.isdigit() else name)
+        for r in rest:
+            if not r.endswith("]") or not r[:-1].isdigit():
+                raise ConfigError(where, "a list index is written [n] with n >= 0", key)
+            parts.append(int(r[:-1]))
+    if not parts:
+        raise ConfigError(where, "empty key", key)
+    return parts
+
+
+def set_path(data: dict[str, Any], key: str, value: Any, where: str = "--set") -> None:
+    """Set ``value`` at the study path ``key`` inside ``data`` (in place); missing mappings are created."""
+    parts = parse_path(key, where)
+    node: Any = data
+    for i, part in enumerate(parts):
+        last = i == len(parts) - 1
+        if isinstance(node, list):
+            if not isinstance(part, int) or part >= len(node):
+                raise ConfigError(f"{where} {key}", f"'{part}' is not an index of a list of {len(node)}")
+        elif isinstance(node, dict):
+            if isinstance(part, int):
+                raise ConfigError(f"{where} {key}", f"[{part}] indexes a list, but this is a mapping")
+        else:
+            raise ConfigError(f"{where} {key}", f"cannot descend into a {type(node).__name__} at '{part}'")
+        if last:
+            node[part] = value
+        else:
+            nxt = parts[i + 1]
+            if isinstance(node, dict) and not isinstance(node.get(part), dict | list):
+                node[part] = [] if isinstance(nxt, int) else {}
+            node = node[part]
+
+
 def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
-    """Apply ``key.path=value`` overrides (value parsed as YAML; integer parts index lists)."""
+    """Apply ``key.path=value`` overrides (value parsed as YAML; ``[n]`` or a number part indexes a list)."""
     out = copy.deepcopy(data)
     for item in overrides:
         if "=" not in item:
             raise ConfigError("--set", "expected key.path=value", item)
         key, raw = item.split("=", 1)
-        parts = [p for p in key.strip().split(".") if p]
-        if not parts:
-            raise ConfigError("--set", "empty key", item)
-        node: Any = out
-        for i, part in enumerate(parts):
-            last = i == len(parts) - 1
-            if isinstance(node, list):
-                if not part.isdigit() or int(part) >= len(node):
-                    raise ConfigError(f"--set {key}", f"'{part}' is not an index of a list of {len(node)}")
-                idx: Any = int(part)
-            elif isinstance(node, dict):
-                idx = part
-            else:
-                raise ConfigError(f"--set {key}", f"cannot descend into a {type(node).__name__} at '{part}'")
-            if last:
-                node[idx] = _parse_value(raw)
-            else:
-                if isinstance(node, dict) and not isinstance(node.get(idx), dict | list):
-                    node[idx] = {}
-                node = node[idx]
+        set_path(out, key, _parse_value(raw))
     return out
