@@ -16,7 +16,16 @@ from quadctl.sim.loop import record_stride
 from quadctl.sim.result import SimResult
 from quadctl.states import signal, wrap_angle
 
-__all__ = ["StepFigures", "StepResult", "linear_step", "verify_step", "design_loop", "mpc_counts"]
+__all__ = [
+    "StepFigures",
+    "StepResult",
+    "linear_step",
+    "verify_step",
+    "design_loop",
+    "mpc_counts",
+    "nonlinear_figures",
+    "step_reference",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -193,6 +202,28 @@ def linear_step(
     return np.arange(k) * step, X
 
 
+def step_reference(setup: Setup, step: Step) -> tuple[np.ndarray, float, float]:
+    """Where a step flies: ``(position [m], yaw [rad], flown size [m or rad])``; a yaw step is flown the
+    short way (the laws act on the wrapped yaw error)."""
+    eq = setup.equilibrium
+    pos = np.array(eq.position, dtype=float)
+    yaw = eq.yaw
+    size = float(wrap_angle(step.value)) if step.axis == "yaw" else step.value
+    if step.axis == "yaw":
+        yaw += step.value
+    else:
+        pos[step.index] += size
+    return pos, yaw, size
+
+
+def nonlinear_figures(sim: SimResult, index: int, start: float, size: float) -> tuple[np.ndarray, StepFigures | None]:
+    """The stepped signal of a run relative to ``start`` and its figures (None before a second sample)."""
+    y = signal(sim.x, index) - start
+    if len(sim.t) < 2:
+        return y, None
+    return y, StepFigures.of(sim.t, y, size, sim.tilt, sim.thrust, sim.thrust_min, sim.thrust_max)
+
+
 def verify_step(setup: Setup, step: Step, loop: ClosedLoop | None = None, *, stable: bool = True) -> StepResult:
     """Fly one set-point step with the study's actuators and disturbances, next to the linear prediction.
 
@@ -208,20 +239,10 @@ def verify_step(setup: Setup, step: Step, loop: ClosedLoop | None = None, *, sta
     loop = design_loop(setup) if loop is None else loop
     eq = setup.equilibrium
     idx = step.index
-    # The laws act on the wrapped yaw error: a yaw step is flown (and measured) the short way.
-    size = float(wrap_angle(step.value)) if step.axis == "yaw" else step.value
-    pos = np.array(eq.position, dtype=float)
-    yaw = eq.yaw
-    if step.axis == "yaw":
-        yaw += step.value
-    else:
-        pos[idx] += size
+    pos, yaw, size = step_reference(setup, step)
     ctrl = setup.design.with_reference(pos, yaw)
     sim = simulate(setup.flown_plant, ctrl, eq.x.copy(), setup.duration, setup.options, reference=pos)
-    y = signal(sim.x, idx) - eq.x[idx]
-    nonlinear = (
-        StepFigures.of(sim.t, y, size, sim.tilt, sim.thrust, sim.thrust_min, sim.thrust_max) if len(sim.t) > 1 else None
-    )
+    y, nonlinear = nonlinear_figures(sim, idx, float(eq.x[idx]), size)
     opts = setup.options
     dt_out = record_stride(opts.physics_rate_hz, opts.output_rate_hz) / opts.physics_rate_hz
     lt, X = linear_step(loop, idx, size, setup.duration, dt_out)
