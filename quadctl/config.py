@@ -23,6 +23,7 @@ from pydantic import Field, model_validator
 
 from quadctl.analysis.setup import Requirements, Step
 from quadctl.controllers.spec import ControllerSpec
+from quadctl.distributions import SweepSpec
 from quadctl.errors import ConfigError
 from quadctl.sim.disturbances import Disturbance
 from quadctl.sim.options import Bounds, Method, Mismatch, SimOptions
@@ -125,6 +126,7 @@ class StudySpec(StrictModel):
     simulation: SimulationSpec = SimulationSpec()
     steps: list[Step] = Field(default_factory=list)
     requirements: Requirements = Requirements()
+    sweep: SweepSpec | None = None
 
 
 def study_json_schema() -> dict[str, Any]:

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
+from collections.abc import Sequence
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -19,9 +20,9 @@ from quadctl.analysis.closed_loop import ClosedLoop, closed_loop
 from quadctl.analysis.margins import ChannelMargins, channel_margins
 from quadctl.analysis.modes import Mode, marginal_band, modes, verdict
 from quadctl.analysis.setup import DesignedController, Requirements, Setup
-from quadctl.analysis.verification import StepResult, design_loop, verify_step
+from quadctl.analysis.verification import StepFigures, StepResult, design_loop, verify_step
 
-__all__ = ["Requirement", "StabilityReport", "analyze", "json_safe"]
+__all__ = ["Requirement", "StabilityReport", "analyze", "json_safe", "check_requirements", "StepOutcome", "FlownLoop"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -210,13 +211,30 @@ def json_safe(obj: Any, key: str = "") -> Any:
     return obj
 
 
-def _requirements(
+class StepOutcome(Protocol):
+    """What the requirements read of a flown step (a StepResult, or a sweep sample's run)."""
+
+    @property
+    def axis(self) -> str: ...
+
+    @property
+    def status(self) -> str: ...
+
+    @property
+    def nonlinear(self) -> StepFigures | None: ...
+
+    @property
+    def mpc(self) -> dict[str, Any] | None: ...
+
+
+def check_requirements(
     req: Requirements,
-    mds: tuple[Mode, ...],
-    margins: tuple[ChannelMargins, ...],
-    steps: tuple[StepResult, ...],
+    mds: Sequence[Mode],
+    margins: Sequence[ChannelMargins],
+    steps: Sequence[StepOutcome],
     verdict_: str,
 ) -> list[Requirement]:
+    """Every requirement that is set, checked against a loop's modes and margins and its flown steps."""
     out: list[Requirement] = []
 
     def worst_margin(attr: str) -> tuple[float | None, str]:
@@ -291,7 +309,7 @@ def _requirements(
     return out
 
 
-def _figure(step: StepResult, key: str) -> float | None:
+def _figure(step: StepOutcome, key: str) -> float | None:
     """One nonlinear figure of a step: a metric (rise, settling, ...) or a peak; None when the run has none."""
     f = step.nonlinear
     if f is None:
@@ -345,7 +363,7 @@ def analyze(setup: Setup) -> StabilityReport:
         modes=mds,
         margins=margins,
         steps=steps,
-        requirements=tuple(_requirements(setup.requirements, mds, margins, steps, verdict_)),
+        requirements=tuple(check_requirements(setup.requirements, mds, margins, steps, verdict_)),
         design=setup.design,
         study=setup.study,
         version=__version__,

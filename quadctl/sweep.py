@@ -1,0 +1,581 @@
+"""Monte Carlo sweeps: the study's design flown on many perturbed worlds, with statistics.
+
+Each sample ``i`` is the study with the ``sweep.vary`` fields set to the values
+drawn for ``(seed, i)`` (:mod:`quadctl.distributions`). What the study means
+follows: when only ``simulation.*`` fields vary, the controller is designed once
+on the nominal model and flown on each sample's world (mismatch, delay, wind,
+noise, initial offset); when a design field varies (``vehicle.*``,
+``controller.*``, ``hover.*``) each sample is redesigned and analysed as a study
+of its own.
+
+Per sample: every configured step (from hover plus the sample's
+``simulation.initial_offset``), or, for a study without steps, one recovery
+from that offset; the linear analysis of the perturbed loop (the flown vehicle
+linearised at its own hover with the nominal controller): decay rate, damping,
+margins; and the study's requirements. A sample succeeds when every run ends
+``ok`` and every requirement holds.
+
+Samples are evaluated in chunks (runs batched in the compiled loop), in-process,
+on a local process pool or on a Dask cluster; a chunk reduces its runs to
+figures at once (no trajectory is kept), and a sample depends on (seed, index)
+alone, so the JSON (outside ``executor`` and ``timing``) is byte-identical
+whatever the executor, chunk size and worker count.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import dataclasses
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Iterator, Sequence
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, Literal, cast
+
+import numpy as np
+
+from quadctl.analysis.closed_loop import closed_loop
+from quadctl.analysis.margins import ChannelMargins, channel_margins
+from quadctl.analysis.modes import modes, verdict
+from quadctl.analysis.setup import Setup, Step
+from quadctl.analysis.stability import check_requirements, json_safe
+from quadctl.analysis.verification import StepFigures, mpc_counts, nonlinear_figures, step_reference
+from quadctl.config import SimulationSpec, StudySpec, set_path
+from quadctl.distributions import SweepSpec
+from quadctl.errors import ConfigError, QuadctlError
+from quadctl.linearize import linearize
+from quadctl.metrics import at_rotor_limit
+from quadctl.plant import Quadrotor
+from quadctl.sim import simulate_batch
+from quadctl.study import Study, load_study
+from quadctl.validation import validate
+
+__all__ = ["SampleResult", "SweepResult", "sweep", "evaluate_chunk", "wilson", "Executor", "METRICS"]
+
+Executor = Literal["local", "process", "dask"]
+#: Per-run figures summarised by the sweep (the step's, or a recovery's).
+METRICS = ("settling_time", "overshoot", "final_error", "peak_tilt_deg", "peak_thrust", "saturation")
+_DESIGN_PREFIXES = ("vehicle", "controller", "hover")
+# Wilson score interval at 95 % (Wilson 1927): z = Phi^-1(0.975).
+_Z95 = 1.959963984540054
+
+
+def wilson(successes: int, n: int, z: float = _Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion, ``(low, high)``."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+@dataclasses.dataclass(frozen=True)
+class RunOutcome:
+    """One flown run of a sample, as the requirements read it."""
+
+    axis: str
+    status: str
+    nonlinear: StepFigures | None
+    mpc: dict[str, Any] | None
+
+
+@dataclasses.dataclass(frozen=True)
+class SampleResult:
+    """One sample: its values, how its runs ended, its figures and its loop's margins.
+
+    Attributes
+    ----------
+    index : int
+    values : dict
+        The varied fields and their values.
+    success : bool
+        Every run ended ok and every requirement held.
+    status : str
+        ``ok``, the first run status that was not, or ``invalid`` (the values make no vehicle).
+    reason : str
+        Why it failed ("" on success).
+    runs : tuple of dict
+        Per run (step, or recovery): ``METRICS`` values (None where undefined).
+    linear : dict
+        ``verdict, decay_rate_1_s, min_damping, phase_margin_deg, gain_margin_db, delay_margin_s,
+        disk_margin`` of the perturbed loop (worst channel).
+    """
+
+    index: int
+    values: dict[str, Any]
+    success: bool
+    status: str
+    reason: str
+    runs: tuple[dict[str, float | None], ...]
+    linear: dict[str, Any]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SweepResult:
+    """A finished sweep: the summary (``to_dict``) and every sample (``to_csv``)."""
+
+    study: str
+    run_labels: tuple[str, ...]
+    samples: tuple[SampleResult, ...]
+    min_success_rate: float | None
+    executor: dict[str, Any]
+    timing: dict[str, float]
+
+    @property
+    def n_samples(self) -> int:
+        return len(self.samples)
+
+    @property
+    def successes(self) -> int:
+        return sum(s.success for s in self.samples)
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / self.n_samples if self.samples else 0.0
+
+    @property
+    def success_rate_ci(self) -> tuple[float, float]:
+        return wilson(self.successes, self.n_samples)
+
+    @property
+    def passed(self) -> bool:
+        """The success rate's lower 95 % bound meets ``sweep.min_success_rate`` (or none is set)."""
+        return self.min_success_rate is None or self.success_rate_ci[0] >= self.min_success_rate
+
+    @property
+    def exit_code(self) -> int:
+        return 0 if self.passed else 1
+
+    def percentiles(self) -> dict[str, dict[str, dict[str, float | None]]]:
+        """Per run label and metric: p5, p50, p95 and max over the samples where it is defined."""
+        out: dict[str, dict[str, dict[str, float | None]]] = {}
+        for k, label in enumerate(self.run_labels):
+            out[label] = {}
+            for m in METRICS:
+                vals = np.array(
+                    [s.runs[k][m] for s in self.samples if k < len(s.runs) and s.runs[k][m] is not None], dtype=float
+                )
+                if m == "final_error":
+                    vals = np.abs(vals)
+                if vals.size == 0:
+                    out[label][m] = {"p5": None, "p50": None, "p95": None, "max": None, "n": 0}
+                    continue
+                p5, p50, p95 = np.percentile(vals, [5, 50, 95])
+                out[label][m] = {"p5": p5, "p50": p50, "p95": p95, "max": float(vals.max()), "n": int(vals.size)}
+        return out
+
+    def worst_margins(self) -> dict[str, Any]:
+        """The worst linear figure over the samples, with the sample it came from."""
+        out: dict[str, Any] = {}
+        for key in ("decay_rate_1_s", "min_damping", "phase_margin_deg", "gain_margin_db", "delay_margin_s",
+                    "disk_margin"):  # fmt: skip
+            cand = [(float(s.linear[key]), s.index) for s in self.samples if s.linear.get(key) is not None]
+            if not cand:
+                out[key] = {"value": None, "index": None}
+                continue
+            value, index = min(cand, key=lambda c: abs(c[0]) if key == "gain_margin_db" else c[0])
+            out[key] = {"value": value, "index": index}
+        unstable = [s.index for s in self.samples if s.linear.get("verdict") not in (None, "stable")]
+        out["unstable_samples"] = len(unstable)
+        return out
+
+    def failures(self, limit: int = 1000) -> list[dict[str, Any]]:
+        return [
+            {"index": s.index, "values": s.values, "status": s.status, "reason": s.reason}
+            for s in self.samples
+            if not s.success
+        ][:limit]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON summary: identical across executors outside ``executor`` and ``timing``."""
+        lo, hi = self.success_rate_ci
+        n_fail = self.n_samples - self.successes
+        return json_safe(
+            {
+                "study": self.study,
+                "n_samples": self.n_samples,
+                "successes": self.successes,
+                "success_rate": self.success_rate,
+                "success_rate_ci": [lo, hi],
+                "min_success_rate": self.min_success_rate,
+                "passed": self.passed,
+                "percentiles": self.percentiles(),
+                "worst_margins": self.worst_margins(),
+                "failures": self.failures(),
+                "failures_listed": min(n_fail, 1000),
+                "failures_total": n_fail,
+                "executor": self.executor,
+                "timing": self.timing,
+            }
+        )
+
+    def to_csv(self, path: str | Path) -> None:
+        """One row per sample: index, values, success, status, reason, per-run metrics, linear figures."""
+        keys = list(self.samples[0].values) if self.samples else []
+        lin = ["verdict", "decay_rate_1_s", "min_damping", "phase_margin_deg", "gain_margin_db", "delay_margin_s",
+               "disk_margin"]  # fmt: skip
+        runs = [f"{label}:{m}" for label in self.run_labels for m in METRICS]
+        with open(path, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(["index", *keys, "success", "status", "reason", *runs, *lin])
+            for s in self.samples:
+                cells = [
+                    s.runs[k][m] if k < len(s.runs) else None for k in range(len(self.run_labels)) for m in METRICS
+                ]
+                w.writerow(
+                    [s.index, *(s.values[k] for k in keys), s.success, s.status, s.reason, *cells,
+                     *(s.linear.get(k) for k in lin)]
+                )  # fmt: skip
+
+
+# -- evaluation ----------------------------------------------------------------------------------------------
+
+
+def _label(step: Step | None) -> str:
+    if step is None:
+        return "recovery"
+    if step.size_deg is not None:
+        return f"{step.axis} {step.size_deg:g} deg"
+    return f"{step.axis} {step.value:g} {'rad' if step.axis == 'yaw' else 'm'}"
+
+
+def _figures_dict(fig: StepFigures | None) -> dict[str, float | None]:
+    if fig is None:
+        return dict.fromkeys(METRICS)
+    m = fig.metrics
+    return {
+        "settling_time": m.settling_time,
+        "overshoot": m.overshoot,
+        "final_error": m.steady_state_error,
+        "peak_tilt_deg": fig.peak_tilt_deg,
+        "peak_thrust": fig.peak_thrust,
+        "saturation": fig.saturation,
+    }
+
+
+def _worst(margins: Sequence[ChannelMargins], attr: str) -> float | None:
+    vals = [getattr(m, attr) for m in margins if getattr(m, attr) is not None]
+    if not vals:
+        return None
+    return min(vals, key=abs) if attr == "gain_margin_db" else min(vals)
+
+
+def _linear_summary(v: str, rate: float, mds: Sequence[Any], margins: Sequence[ChannelMargins]) -> dict[str, Any]:
+    return {
+        "verdict": v,
+        "decay_rate_1_s": rate,
+        "min_damping": min((m.damping for m in mds), default=None),
+        "phase_margin_deg": _worst(margins, "phase_margin_deg"),
+        "gain_margin_db": _worst(margins, "gain_margin_db"),
+        "delay_margin_s": _worst(margins, "delay_margin_s"),
+        "disk_margin": _worst(margins, "disk_margin"),
+    }
+
+
+@lru_cache(maxsize=4)
+def _nominal(payload: str) -> tuple[Study, SweepSpec]:
+    """The nominal study of a payload, resolved once per process (a worker evaluates many chunks)."""
+    data = json.loads(payload)
+    study = load_study(data["study"])
+    study.setup  # noqa: B018 - design once, here
+    return study, validate(SweepSpec, data["sweep"], prefix=("sweep",))
+
+
+def evaluate_chunk(payload: str, indices: Sequence[int]) -> list[SampleResult]:
+    """Evaluate the samples ``indices`` of a sweep (``payload``: see :func:`sweep`). Top-level and pure
+    in its arguments, so a process pool or a Dask worker can run it."""
+    study, spec = _nominal(payload)
+    base = study.spec.model_dump(mode="json", exclude_none=True)
+    base["vehicle"] = study.vehicle.to_dict()
+    redesign = any(p.split(".")[0].split("[")[0] in _DESIGN_PREFIXES for p in spec.vary)
+    if redesign:
+        return [_redesigned(study, base, spec, i) for i in indices]
+    return _world_only(study, base, spec, list(indices))
+
+
+def _redesigned(study: Study, base: dict[str, Any], spec: SweepSpec, index: int) -> SampleResult:
+    values = spec.values(index)
+    data = copy.deepcopy(base)
+    try:
+        for path, v in values.items():
+            set_path(data, path, v, where=f"sweep.vary.{path}")
+        rep = Study(validate(StudySpec, data), study.path).report()
+    except QuadctlError as exc:
+        return SampleResult(index, values, False, "invalid", str(exc), (), {})
+    runs = tuple(_figures_dict(s.nonlinear) for s in rep.steps)
+    failed = [r.name for r in rep.requirements if not r.passed]
+    bad = next((s for s in rep.steps if s.status != "ok"), None)
+    status = "ok" if bad is None else bad.status
+    reason = "" if not failed and bad is None else ("; ".join(failed) or (bad.message if bad else ""))
+    linear = _linear_summary(rep.verdict, rep.decay_rate_1_s, rep.modes, rep.margins)
+    return SampleResult(index, values, not failed and bad is None, status, reason, runs, linear)
+
+
+def _world_only(study: Study, base: dict[str, Any], spec: SweepSpec, indices: list[int]) -> list[SampleResult]:
+    setup: Setup = study.setup
+    eq = setup.equilibrium
+    worlds: dict[int, tuple[SimulationSpec, Quadrotor] | str] = {}
+    for i in indices:
+        sim_data = copy.deepcopy(base["simulation"])
+        doc = {"simulation": sim_data}
+        try:
+            for path, v in spec.values(i).items():
+                set_path(doc, path, v, where=f"sweep.vary.{path}")
+            sim_spec = validate(SimulationSpec, doc["simulation"], prefix=("simulation",))
+            flown = setup.plant if sim_spec.mismatch is None else Quadrotor(sim_spec.mismatch.apply(setup.vehicle))
+            worlds[i] = (sim_spec, flown)
+        except QuadctlError as exc:
+            worlds[i] = str(exc)
+    steps: list[Step | None] = list(setup.steps) or [None]
+    # Flown runs, batched per group of samples that share their simulation options.
+    figures: dict[tuple[int, int], dict[str, float | None]] = {}
+    fig_objs: dict[tuple[int, int], StepFigures | None] = {}
+    run_status: dict[tuple[int, int], tuple[str, str, dict[str, Any] | None]] = {}
+    groups: dict[str, list[int]] = {}
+    for i, w in worlds.items():
+        if not isinstance(w, str):
+            groups.setdefault(w[0].options().model_dump_json(), []).append(i)
+    for members in groups.values():
+        world = [cast(tuple[SimulationSpec, Quadrotor], worlds[i]) for i in members]
+        options = world[0][0].options()
+        vehicles = [w[1].vehicle for w in world]
+        offsets = np.stack([w[0].initial_offset.vector() for w in world])
+        for k, step in enumerate(steps):
+            if step is None:
+                pos, yaw = np.array(eq.position, dtype=float), eq.yaw
+                idx, size = 0, 0.0
+            else:
+                pos, yaw, size = step_reference(setup, step)
+                idx = step.index
+            ctrl = setup.design.with_reference(pos, yaw)
+            batch = simulate_batch(
+                setup.plant, ctrl, eq.x + offsets, setup.duration, options, vehicles=vehicles, reference=pos
+            )
+            for j, i in enumerate(members):
+                run = batch.run(j)
+                if step is None:
+                    figs = dict.fromkeys(METRICS)
+                    figs.update(
+                        final_error=float(np.linalg.norm(run.x[-1, 0:3] - pos)),
+                        peak_tilt_deg=float(np.degrees(run.max_tilt)),
+                        peak_thrust=float(run.thrust.max()),
+                        saturation=float(at_rotor_limit(run.thrust, run.thrust_min, run.thrust_max).mean()),
+                    )
+                    figures[(i, k)] = figs
+                    fig_objs[(i, k)] = None
+                else:
+                    _, fig_objs[(i, k)] = nonlinear_figures(run, idx, float(eq.x[idx]), size)
+                    figures[(i, k)] = _figures_dict(fig_objs[(i, k)])
+                run_status[(i, k)] = (run.status, run.message, mpc_counts(run.controller_info))
+    out = []
+    for i in indices:
+        w = worlds[i]
+        values = spec.values(i)
+        if isinstance(w, str):
+            out.append(SampleResult(i, values, False, "invalid", w, (), {}))
+            continue
+        sim_spec, flown = w
+        loop = closed_loop(
+            linearize(flown, flown.hover(eq.position, eq.yaw), inputs="thrusts"),
+            setup.design.linear,
+            motor_time_constant=flown.vehicle.motor_time_constant,
+            delay_steps=sim_spec.delay_steps,
+        )
+        ev, V = loop.eigen()
+        v, rate = verdict(ev, loop.dt)
+        mds = modes(ev, V, loop.state_names, loop.dt)
+        margins = [channel_margins(loop, c, stable=v == "stable") for c in range(len(loop.channel_names))]
+        outcomes = []
+        runs = []
+        for k, step in enumerate(steps):
+            st, _msg, counts = run_status[(i, k)]
+            outcomes.append(RunOutcome("recovery" if step is None else step.axis, st, fig_objs[(i, k)], counts))
+            runs.append(figures[(i, k)])
+        reqs = check_requirements(setup.requirements, mds, margins, outcomes if setup.steps else [], v)
+        failed = [r.name for r in reqs if not r.passed]
+        bad = next((k for k, o in enumerate(outcomes) if o.status != "ok"), None)
+        if v != "stable" and "closed loop" not in " ".join(failed):
+            failed.append(f"closed loop {v}")
+        status = "ok" if bad is None else outcomes[bad].status
+        reason = "; ".join(failed) if failed else ("" if bad is None else run_status[(i, bad)][1])
+        success = not failed and bad is None
+        out.append(
+            SampleResult(i, values, success, status, reason, tuple(runs), _linear_summary(v, rate, mds, margins))
+        )
+    return out
+
+
+# -- executors -----------------------------------------------------------------------------------------------
+
+
+def _chunks(n: int, size: int) -> list[list[int]]:
+    return [list(range(a, min(n, a + size))) for a in range(0, n, size)]
+
+
+def _run_local(payload: str, chunks: list[list[int]], tick: Callable[[int], None]) -> Iterator[list[SampleResult]]:
+    for c in chunks:
+        res = evaluate_chunk(payload, c)
+        tick(len(c))
+        yield res
+
+
+def _run_process(
+    payload: str, chunks: list[list[int]], workers: int, tick: Callable[[int], None]
+) -> Iterator[list[SampleResult]]:
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = [pool.submit(evaluate_chunk, payload, c) for c in chunks]
+        for f, c in zip(futures, chunks, strict=True):
+            res = f.result()
+            tick(len(c))
+            yield res
+
+
+def _run_dask(
+    payload: str, chunks: list[list[int]], scheduler: str | None, workers: int, tick: Callable[[int], None]
+) -> Iterator[list[SampleResult]]:
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError as exc:
+        raise ConfigError("--executor", "dask needs the distributed extra: pip install 'quadctl[distributed]'") from exc
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        client = Client(cluster)
+    else:
+        try:
+            client = Client(scheduler, timeout=10)
+        except OSError as exc:
+            raise ConfigError("--scheduler", f"cannot reach the Dask scheduler ({exc})", scheduler) from None
+    try:
+        futures = [client.submit(evaluate_chunk, payload, c, pure=False) for c in chunks]
+        for f, c in zip(futures, chunks, strict=True):
+            res = f.result()
+            tick(len(c))
+            yield res
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def sweep(
+    study: Study,
+    *,
+    samples: int | None = None,
+    seed: int | None = None,
+    executor: Executor = "local",
+    scheduler: str | None = None,
+    workers: int | None = None,
+    chunk_size: int | None = None,
+    only: Sequence[int] | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> SweepResult:
+    """Run the study's ``sweep:`` section (``samples`` / ``seed`` override it).
+
+    Parameters
+    ----------
+    study : Study
+        With a ``sweep`` section.
+    executor : {"local", "process", "dask"}
+        In-process batches, a local process pool, or a Dask cluster (``scheduler`` address, or a
+        ``LocalCluster`` of ``workers`` processes when None).
+    chunk_size : int, optional
+        Samples per chunk (default: 256 in-process, else spread over the workers).
+    only : sequence of int, optional
+        Evaluate just these sample indices (each exactly as in the full sweep).
+    progress : callable, optional
+        ``progress(done, total)`` after each chunk.
+
+    Raises
+    ------
+    ConfigError
+        For a missing or bad sweep section, naming the field.
+    """
+    if study.spec.sweep is None:
+        raise ConfigError("sweep", "the study has no sweep section (sweep: {samples, seed, vary})")
+    spec = study.spec.sweep
+    if samples is not None:
+        if not 1 <= samples <= 1_000_000:
+            raise ConfigError("--samples", "must be in [1, 1000000]", samples)
+        spec = spec.model_copy(update={"samples": samples})
+    if seed is not None:
+        if seed < 0:
+            raise ConfigError("--seed", "must be >= 0", seed)
+        spec = spec.model_copy(update={"seed": seed})
+    if not spec.vary:
+        raise ConfigError("sweep.vary", "needs at least one field to vary (path: {normal|uniform|choice|grid: ...})")
+    if executor not in ("local", "process", "dask"):
+        raise ConfigError("--executor", "must be local, process or dask", executor)
+    data = study.spec.model_dump(mode="json", exclude_none=True)
+    data["vehicle"] = study.vehicle.to_dict()
+    data.pop("sweep", None)
+    payload = json.dumps({"study": data, "sweep": spec.model_dump(mode="json")}, sort_keys=True)
+    # The first sample's values are checked up front: a path that names no field is a user error.
+    _check_paths(study, spec)
+    indices = list(range(spec.samples)) if only is None else sorted(set(only))
+    if only is not None and any(not 0 <= i < spec.samples for i in indices):
+        raise ConfigError("--only", f"sample indices are 0 .. {spec.samples - 1}", list(only))
+    n_workers = max(1, workers or (os.cpu_count() or 1))
+    size = chunk_size or (256 if executor == "local" else max(1, min(256, math.ceil(len(indices) / (4 * n_workers)))))
+    if size < 1:
+        raise ConfigError("--chunk-size", "must be >= 1", size)
+    chunks = [indices[a : a + size] for a in range(0, len(indices), size)]
+    done = [0]
+
+    def tick(n: int) -> None:
+        done[0] += n
+        if progress is not None:
+            progress(done[0], len(indices))
+
+    t0 = time.perf_counter()
+    if executor == "local":
+        parts = _run_local(payload, chunks, tick)
+    elif executor == "process":
+        parts = _run_process(payload, chunks, n_workers, tick)
+    else:
+        parts = _run_dask(payload, chunks, scheduler, n_workers, tick)
+    results = [r for part in parts for r in part]
+    wall = time.perf_counter() - t0
+    steps = study.setup.steps
+    labels = tuple(_label(s) for s in steps) if steps else ("recovery",)
+    info: dict[str, Any] = {"kind": executor, "workers": 1 if executor == "local" else n_workers, "chunk_size": size}
+    if executor == "dask":
+        info["scheduler"] = scheduler or "LocalCluster"
+    return SweepResult(
+        study=study.spec.name,
+        run_labels=labels,
+        samples=tuple(sorted(results, key=lambda s: s.index)),
+        min_success_rate=spec.min_success_rate,
+        executor=info,
+        timing={"wall_s": wall, "samples_per_s": len(results) / wall if wall > 0 else math.inf},
+    )
+
+
+def _check_paths(study: Study, spec: SweepSpec) -> None:
+    """Every ``sweep.vary`` path names a study field that takes the drawn value (checked on sample 0)."""
+    base = study.spec.model_dump(mode="json", exclude_none=True)
+    base["vehicle"] = study.vehicle.to_dict()
+    base.pop("sweep", None)
+    values = spec.values(0)
+    for path, v in values.items():
+        data = copy.deepcopy(base)
+        set_path(data, path, v, where=f"sweep.vary.{path}")
+        try:
+            validate(StudySpec, data)
+        except ConfigError as exc:
+            if "unknown key" in exc.message or "required field" in exc.message:
+                raise ConfigError(f"sweep.vary.{path}", f"names no study field ({exc})") from None
+            raise ConfigError(f"sweep.vary.{path}", f"the drawn value {v!r} is not valid there ({exc})") from None
+
+
+def overrides_for(result: SampleResult) -> list[str]:
+    """``--set`` overrides that reproduce a sample as a single study (``quadctl report``)."""
+    return [f"{k}={json.dumps(v)}" for k, v in result.values.items()]
