@@ -403,6 +403,107 @@ def compare(
     raise typer.Exit(0 if all(r["passed"] for r in rows) else 1)
 
 
+class ExecutorOpt(str, Enum):
+    local = "local"
+    process = "process"
+    dask = "dask"
+
+
+def _progress(enabled: bool) -> Any:
+    """A rich progress bar callback (None when output is JSON or not a terminal)."""
+    if not enabled or not sys.stderr.isatty():
+        return None, None
+    from rich.progress import Progress
+
+    bar = Progress(transient=True)
+    task = bar.add_task("samples", total=None)
+    bar.start()
+
+    def update(done: int, total: int) -> None:
+        bar.update(task, completed=done, total=total)
+
+    return update, bar
+
+
+@app.command()
+def sweep(
+    study: Annotated[str, typer.Argument(help="Study YAML with a sweep section.")],
+    samples: Annotated[
+        int | None, typer.Option("--samples", help="Number of samples (overrides sweep.samples).")
+    ] = None,
+    seed: Annotated[int | None, typer.Option("--seed", help="Seed (overrides sweep.seed).")] = None,
+    executor: Annotated[ExecutorOpt, typer.Option("--executor", help="Where samples run.")] = ExecutorOpt.local,
+    scheduler: Annotated[str | None, typer.Option("--scheduler", help="Dask scheduler address (tcp://...).")] = None,
+    workers: Annotated[int | None, typer.Option("--workers", help="Processes (process/dask LocalCluster).")] = None,
+    chunk_size: Annotated[int | None, typer.Option("--chunk-size", help="Samples per chunk.")] = None,
+    only: Annotated[int | None, typer.Option("--only", help="Evaluate one sample index alone.")] = None,
+    fmt: Annotated[ReportFmt, typer.Option("--format", help="Output format.")] = ReportFmt.text,
+    csv_path: Annotated[str | None, typer.Option("--csv", help="Write every sample as CSV.")] = None,
+    plots: Annotated[str | None, typer.Option("--plots", help="Folder for the sweep's histograms.")] = None,
+    sets: SetOpt = None,
+) -> None:
+    """Monte Carlo sweep: success rate (95 % Wilson interval), percentiles, worst margins, failures.
+
+    Exit 0 when the success rate's lower bound meets sweep.min_success_rate (or none is set), else 1.
+    """
+    from quadctl.sweep import overrides_for
+    from quadctl.sweep import sweep as run_sweep
+
+    try:
+        if csv_path:
+            output_file(csv_path, "--csv", (".csv",))
+        folder = output_folder(plots, "--plots") if plots else None
+        st = _study(study, sets)
+        update, bar = _progress(fmt is ReportFmt.text and only is None)
+        try:
+            res = run_sweep(
+                st,
+                samples=samples,
+                seed=seed,
+                executor=executor.value,
+                scheduler=scheduler,
+                workers=workers,
+                chunk_size=chunk_size,
+                only=None if only is None else [only],
+                progress=update,
+            )
+        finally:
+            if bar is not None:
+                bar.stop()
+    except QuadctlError as exc:
+        _fail(exc)
+        return
+    if csv_path:
+        res.to_csv(csv_path)
+    if folder is not None:
+        from quadctl.plots import sweep_plots
+
+        sweep_plots(res, folder)
+    d = res.to_dict()
+    if only is not None:
+        s = res.samples[0]
+        sets_text = " ".join(f"--set '{o}'" for o in overrides_for(s))
+        if fmt is ReportFmt.json:
+            typer.echo(json.dumps({"index": s.index, "values": s.values, "success": s.success, "status": s.status,
+                                   "reason": s.reason, "runs": s.runs, "linear": s.linear}, indent=2))  # fmt: skip
+        else:
+            typer.echo(f"sample {s.index}: {'success' if s.success else 'FAIL'} ({s.status}) {s.reason}".rstrip())
+            typer.echo(f"values: {json.dumps(s.values)}")
+            typer.echo(f"its steps as a single study: quadctl report {study} {sets_text}")
+            typer.echo(f"its recovery: quadctl simulate {study} {sets_text}")
+        raise typer.Exit(0 if s.success else 1)
+    if fmt is ReportFmt.json:
+        typer.echo(json.dumps(d, indent=2, allow_nan=False))
+    else:
+        from quadctl.report import print_sweep, sweep_markdown
+
+        if fmt is ReportFmt.markdown:
+            typer.echo(sweep_markdown(res))
+        else:
+            print_sweep(res)
+    raise typer.Exit(res.exit_code)
+
+
 @app.command()
 def schema() -> None:
     """Print the JSON Schema of study files (for editor completion and checking)."""

@@ -239,3 +239,25 @@ def plot_simulation(result: Any, path: str | Path) -> Path:
         a.legend(fontsize=8, ncol=5)
         a.grid(True, alpha=0.3)
     return _save(fig, Path(path))
+
+
+def sweep_plots(res: Any, folder: Path) -> list[Path]:
+    """Histograms of each run's settling time and peak tilt over the samples, success vs failure."""
+    plt = _plt()
+    paths = []
+    for k, label in enumerate(res.run_labels):
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+        for ax, metric, unit in ((axes[0], "settling_time", "s"), (axes[1], "peak_tilt_deg", "deg")):
+            for ok, colour, name in ((True, "C0", "success"), (False, "C3", "failure")):
+                vals = [s.runs[k][metric] for s in res.samples if s.success == ok and k < len(s.runs)]
+                vals = [v for v in vals if v is not None]
+                if vals:
+                    ax.hist(vals, bins=30, color=colour, alpha=0.6, label=f"{name} ({len(vals)})")
+            ax.set_xlabel(f"{metric} [{unit}]")
+            ax.set_ylabel("samples")
+            ax.legend(fontsize=8)
+            ax.grid(True, alpha=0.3)
+        fig.suptitle(f"{res.study}: {label}, {res.n_samples} samples")
+        safe = "".join(ch if ch.isalnum() else "_" for ch in label)
+        paths.append(_save(fig, Path(folder) / f"sweep_{k + 1}_{safe}.png"))
+    return paths

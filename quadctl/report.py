@@ -361,3 +361,92 @@ def to_markdown(report: StabilityReport) -> str:
         ]
         out.append("")
     return "\n".join(out)
+
+
+def _sweep_tables(res: Any) -> list[tuple[str, list[Column]]]:
+    d = res.to_dict()
+    rows: list[tuple[str, str, dict[str, Any]]] = []
+    for label, metrics in d["percentiles"].items():
+        for m, q in metrics.items():
+            rows.append((label, m, q))
+    units = {"settling_time": "s", "overshoot": "%", "final_error": "m/rad", "peak_tilt_deg": "deg",
+             "peak_thrust": "N", "saturation": "-"}  # fmt: skip
+    pct = [
+        Column("run", tuple(r[0] for r in rows)),
+        Column("metric", tuple(f"{r[1]} [{units[r[1]]}]" for r in rows)),
+        Column("p5", tuple(fmt(r[2]["p5"], 3) for r in rows)),
+        Column("p50", tuple(fmt(r[2]["p50"], 3) for r in rows)),
+        Column("p95", tuple(fmt(r[2]["p95"], 3) for r in rows)),
+        Column("max", tuple(fmt(r[2]["max"], 3) for r in rows)),
+        Column("n", tuple(str(r[2]["n"]) for r in rows), priority=1),
+    ]
+    wm = [(k, v) for k, v in d["worst_margins"].items() if isinstance(v, dict)]
+    worst = [
+        Column("linear figure (worst sample)", tuple(k for k, _ in wm)),
+        Column("value", tuple(signed(v["value"]) if k == "gain_margin_db" else fmt(v["value"], 4) for k, v in wm)),
+        Column("sample", tuple(fmt(v["index"]) for _, v in wm)),
+    ]
+    fails = d["failures"][:20]
+    failures = [
+        Column("sample", tuple(str(f["index"]) for f in fails)),
+        Column("status", tuple(f["status"] for f in fails)),
+        Column(
+            "values", tuple(", ".join(f"{k}={_short(v)}" for k, v in f["values"].items()) for f in fails), numeric=False
+        ),
+        Column("reason", tuple(f["reason"] for f in fails), priority=1, numeric=False),
+    ]
+    out = [("Percentiles over the samples", pct), ("Worst linear figures", worst)]
+    if fails:
+        out.append((f"Failures (first {len(fails)} of {d['failures_total']}; --only N reruns one)", failures))
+    return out
+
+
+def _short(v: Any) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else json.dumps(v)
+
+
+def sweep_headline(res: Any) -> str:
+    lo, hi = res.success_rate_ci
+    verdict = "PASS" if res.passed else "FAIL"
+    need = "" if res.min_success_rate is None else f", required >= {res.min_success_rate:g} (lower bound)"
+    return (
+        f"{verdict}: {res.successes} of {res.n_samples} samples succeeded ({100 * res.success_rate:.1f} %, 95 % "
+        f"interval {100 * lo:.1f} .. {100 * hi:.1f} %{need})"
+    )
+
+
+def print_sweep(res: Any, console: Any = None) -> None:
+    """The sweep summary as fitted text tables."""
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
+    con = console or Console(width=text_width())
+    con.print(f"[bold {'green' if res.passed else 'red'}]{escape(sweep_headline(res))}[/]")
+    t = res.timing
+    con.print(
+        escape(f"executor {res.executor['kind']} ({res.executor['workers']} worker(s), chunks of "
+               f"{res.executor['chunk_size']}); {t['wall_s']:.2f} s, {t['samples_per_s']:.1f} samples/s"),
+        highlight=False,
+    )  # fmt: skip
+    for title, columns in _sweep_tables(res):
+        kept, dropped = fit_columns(columns, con.width)
+        caption = _dropped(dropped)
+        table = Table(title=escape(title), caption=None if caption is None else escape(caption), caption_justify="left")
+        for c in kept:
+            table.add_column(escape(c.header), no_wrap=c.numeric, min_width=_natural(c) if c.numeric else None)
+        for row in zip(*(c.cells for c in kept), strict=True):
+            table.add_row(*(escape(x) for x in row))
+        con.print(table)
+
+
+def sweep_markdown(res: Any) -> str:
+    out = [f"## quadctl sweep: {res.study}", "", f"**{sweep_headline(res)}**", ""]
+    for title, columns in _sweep_tables(res):
+        out += [f"### {title}", "", "| " + " | ".join(c.header for c in columns) + " |", "|" + "---|" * len(columns)]
+        out += [
+            "| " + " | ".join(x.replace("|", "\\|") for x in row) + " |"
+            for row in zip(*(c.cells for c in columns), strict=True)
+        ]
+        out.append("")
+    return "\n".join(out)

@@ -8,9 +8,10 @@ noise, initial offset); when a design field varies (``vehicle.*``,
 ``controller.*``, ``hover.*``) each sample is redesigned and analysed as a study
 of its own.
 
-Per sample: every configured step (from hover plus the sample's
-``simulation.initial_offset``), or, for a study without steps, one recovery
-from that offset; the linear analysis of the perturbed loop (the flown vehicle
+Per sample: a *recovery* from hover plus the sample's
+``simulation.initial_offset`` back to hover (what ``quadctl simulate`` flies),
+and every configured step from hover (what ``quadctl report`` flies); the
+linear analysis of the perturbed loop (the flown vehicle
 linearised at its own hover with the nominal controller): decay rate, damping,
 margins; and the study's requirements. A sample succeeds when every run ends
 ``ok`` and every requirement holds.
@@ -259,6 +260,18 @@ def _figures_dict(fig: StepFigures | None) -> dict[str, float | None]:
     }
 
 
+def _recovery_dict(run: Any, target: np.ndarray) -> dict[str, float | None]:
+    """Figures of a recovery run: final distance to the target, peaks and saturation."""
+    figs: dict[str, float | None] = dict.fromkeys(METRICS)
+    figs.update(
+        final_error=float(np.linalg.norm(run.x[-1, 0:3] - target)),
+        peak_tilt_deg=float(np.degrees(run.max_tilt)),
+        peak_thrust=float(run.thrust.max()),
+        saturation=float(at_rotor_limit(run.thrust, run.thrust_min, run.thrust_max).mean()),
+    )
+    return figs
+
+
 def _worst(margins: Sequence[ChannelMargins], attr: str) -> float | None:
     vals = [getattr(m, attr) for m in margins if getattr(m, attr) is not None]
     if not vals:
@@ -305,16 +318,22 @@ def _redesigned(study: Study, base: dict[str, Any], spec: SweepSpec, index: int)
     try:
         for path, v in values.items():
             set_path(data, path, v, where=f"sweep.vary.{path}")
-        rep = Study(validate(StudySpec, data), study.path).report()
+        sample = Study(validate(StudySpec, data), study.path)
+        rep = sample.report()
     except QuadctlError as exc:
         return SampleResult(index, values, False, "invalid", str(exc), (), {})
-    runs = tuple(_figures_dict(s.nonlinear) for s in rep.steps)
+    recovery = sample.simulate()
+    runs = (
+        _recovery_dict(recovery, np.array(rep.study["hover"]["position"])),
+        *tuple(_figures_dict(s.nonlinear) for s in rep.steps),
+    )
     failed = [r.name for r in rep.requirements if not r.passed]
-    bad = next((s for s in rep.steps if s.status != "ok"), None)
-    status = "ok" if bad is None else bad.status
-    reason = "" if not failed and bad is None else ("; ".join(failed) or (bad.message if bad else ""))
+    bad_step = next((s for s in rep.steps if s.status != "ok"), None)
+    status = recovery.status if recovery.status != "ok" else ("ok" if bad_step is None else bad_step.status)
+    bad_message = recovery.message if recovery.status != "ok" else (bad_step.message if bad_step else "")
+    reason = "; ".join(failed) if failed else ("" if status == "ok" else bad_message)
     linear = _linear_summary(rep.verdict, rep.decay_rate_1_s, rep.modes, rep.margins)
-    return SampleResult(index, values, not failed and bad is None, status, reason, runs, linear)
+    return SampleResult(index, values, not failed and status == "ok", status, reason, runs, linear)
 
 
 def _world_only(study: Study, base: dict[str, Any], spec: SweepSpec, indices: list[int]) -> list[SampleResult]:
@@ -332,7 +351,7 @@ def _world_only(study: Study, base: dict[str, Any], spec: SweepSpec, indices: li
             worlds[i] = (sim_spec, flown)
         except QuadctlError as exc:
             worlds[i] = str(exc)
-    steps: list[Step | None] = list(setup.steps) or [None]
+    steps: list[Step | None] = [None, *setup.steps]
     # Flown runs, batched per group of samples that share their simulation options.
     figures: dict[tuple[int, int], dict[str, float | None]] = {}
     fig_objs: dict[tuple[int, int], StepFigures | None] = {}
@@ -347,6 +366,7 @@ def _world_only(study: Study, base: dict[str, Any], spec: SweepSpec, indices: li
         vehicles = [w[1].vehicle for w in world]
         offsets = np.stack([w[0].initial_offset.vector() for w in world])
         for k, step in enumerate(steps):
+            starts = eq.x + offsets if step is None else np.tile(eq.x, (len(world), 1))
             if step is None:
                 pos, yaw = np.array(eq.position, dtype=float), eq.yaw
                 idx, size = 0, 0.0
@@ -354,20 +374,11 @@ def _world_only(study: Study, base: dict[str, Any], spec: SweepSpec, indices: li
                 pos, yaw, size = step_reference(setup, step)
                 idx = step.index
             ctrl = setup.design.with_reference(pos, yaw)
-            batch = simulate_batch(
-                setup.plant, ctrl, eq.x + offsets, setup.duration, options, vehicles=vehicles, reference=pos
-            )
+            batch = simulate_batch(setup.plant, ctrl, starts, setup.duration, options, vehicles=vehicles, reference=pos)
             for j, i in enumerate(members):
                 run = batch.run(j)
                 if step is None:
-                    figs = dict.fromkeys(METRICS)
-                    figs.update(
-                        final_error=float(np.linalg.norm(run.x[-1, 0:3] - pos)),
-                        peak_tilt_deg=float(np.degrees(run.max_tilt)),
-                        peak_thrust=float(run.thrust.max()),
-                        saturation=float(at_rotor_limit(run.thrust, run.thrust_min, run.thrust_max).mean()),
-                    )
-                    figures[(i, k)] = figs
+                    figures[(i, k)] = _recovery_dict(run, pos)
                     fig_objs[(i, k)] = None
                 else:
                     _, fig_objs[(i, k)] = nonlinear_figures(run, idx, float(eq.x[idx]), size)
@@ -397,7 +408,7 @@ def _world_only(study: Study, base: dict[str, Any], spec: SweepSpec, indices: li
             st, _msg, counts = run_status[(i, k)]
             outcomes.append(RunOutcome("recovery" if step is None else step.axis, st, fig_objs[(i, k)], counts))
             runs.append(figures[(i, k)])
-        reqs = check_requirements(setup.requirements, mds, margins, outcomes if setup.steps else [], v)
+        reqs = check_requirements(setup.requirements, mds, margins, outcomes[1:], v)
         failed = [r.name for r in reqs if not r.passed]
         bad = next((k for k, o in enumerate(outcomes) if o.status != "ok"), None)
         if v != "stable" and "closed loop" not in " ".join(failed):
@@ -544,8 +555,7 @@ def sweep(
         parts = _run_dask(payload, chunks, scheduler, n_workers, tick)
     results = [r for part in parts for r in part]
     wall = time.perf_counter() - t0
-    steps = study.setup.steps
-    labels = tuple(_label(s) for s in steps) if steps else ("recovery",)
+    labels = ("recovery", *(_label(s) for s in study.setup.steps))
     info: dict[str, Any] = {"kind": executor, "workers": 1 if executor == "local" else n_workers, "chunk_size": size}
     if executor == "dask":
         info["scheduler"] = scheduler or "LocalCluster"
