@@ -261,3 +261,38 @@ def sweep_plots(res: Any, folder: Path) -> list[Path]:
         safe = "".join(ch if ch.isalnum() else "_" for ch in label)
         paths.append(_save(fig, Path(folder) / f"sweep_{k + 1}_{safe}.png"))
     return paths
+
+
+def roa_plot(res: Any, path: Path) -> Path:
+    """The simulated region (recovered / failed by status), its boundary, the Lyapunov estimate and the
+    nominal operating point."""
+    plt = _plt()
+    from quadctl.roa import VARIABLES
+
+    fig, ax = plt.subplots(figsize=(8, 6.5))
+    gx, gy = np.meshgrid(res.x.values, res.y.values)
+    styles = {"ok": ("o", "C2", "recovered"), "not_recovered": ("x", "C1", "not recovered"),
+              "saturated": ("s", "C3", "saturated"), "diverged": ("^", "C3", "diverged"),
+              "crashed": ("v", "k", "crashed"), "controller_error": ("*", "C4", "controller error")}  # fmt: skip
+    for key, (marker, colour, name) in styles.items():
+        sel = res.status == key
+        if sel.any():
+            ax.plot(gx[sel], gy[sel], marker, color=colour, ms=4, ls="none", label=name, mfc="none")
+    bx = [b[0] for b in res.boundary if b[1] is not None]
+    by = [b[1] for b in res.boundary if b[1] is not None]
+    if bx:
+        ax.plot(bx, by, "-", color="C3", lw=1.5, label="boundary (first failure)")
+    # The Lyapunov level set in this plane: z = u e1 + v e2, z' P z = c.
+    e = res.plane
+    M = e @ res.P @ e.T
+    uu, vv = np.meshgrid(np.linspace(res.x.low, res.x.high, 200), np.linspace(res.y.low, res.y.high, 200))
+    V = M[0, 0] * uu**2 + 2 * M[0, 1] * uu * vv + M[1, 1] * vv**2
+    ax.contour(uu, vv, V, levels=[res.lyapunov_level], colors=["C0"], linewidths=1.5)
+    ax.plot([], [], "-", color="C0", label="linear estimate (Lyapunov, no saturation)")
+    ax.plot(*res.nominal, "k+", ms=12, mew=2, label="nominal initial offset")
+    ax.set_xlabel(VARIABLES[res.x.name][2])
+    ax.set_ylabel(VARIABLES[res.y.name][2])
+    ax.set_title(f"Region of attraction: {res.study} ({100 * res.recovered.mean():.0f} % of cells recover)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="upper right")
+    return _save(fig, path)
