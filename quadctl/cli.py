@@ -12,6 +12,7 @@ from enum import Enum
 from pathlib import Path
 from typing import Annotated, Any
 
+import numpy as np
 import typer
 from typer.core import TyperGroup
 
@@ -502,6 +503,108 @@ def sweep(
         else:
             print_sweep(res)
     raise typer.Exit(res.exit_code)
+
+
+@app.command()
+def roa(
+    study: Annotated[str, typer.Argument(help="Study YAML.")],
+    x: Annotated[str, typer.Option("--x", help="Grid axis name:low:high:n, e.g. tilt_deg:0:80:41.")],
+    y: Annotated[str, typer.Option("--y", help="Grid axis name:low:high:n, e.g. rate_deg_s:0:720:37.")],
+    fmt: Annotated[Fmt, typer.Option("--format", help="Output format.")] = Fmt.text,
+    plots: Annotated[str | None, typer.Option("--plots", help="Folder for roa.png.")] = None,
+    sets: SetOpt = None,
+) -> None:
+    """Region of attraction: which initial offsets recover, the boundary, and the Lyapunov estimate."""
+    from quadctl.roa import parse_axis, region_of_attraction
+
+    try:
+        ax, ay = parse_axis(x, "--x"), parse_axis(y, "--y")
+        folder = output_folder(plots, "--plots") if plots else None
+        res = region_of_attraction(_study(study, sets), ax, ay)
+    except QuadctlError as exc:
+        _fail(exc)
+        return
+    if folder is not None:
+        from quadctl.plots import roa_plot
+
+        roa_plot(res, folder / "roa.png")
+    if fmt is Fmt.json:
+        typer.echo(json.dumps(res.to_dict(), indent=2))
+    else:
+        import collections
+
+        counts = collections.Counter(str(v) for v in res.status.ravel())
+        typer.echo(
+            f"{res.study}: {100 * res.recovered.mean():.1f} % of {res.recovered.size} cells recover "
+            f"({', '.join(f'{k} {v}' for k, v in sorted(counts.items()))})"
+        )
+        typer.echo(f"linear (Lyapunov) estimate: {int(res.lyapunov_inside.sum())} cells, all recovered: "
+                   f"{bool(np.all(res.recovered[res.lyapunov_inside]))}")  # fmt: skip
+        typer.echo(f"boundary ({ay.name} of the first failure per {ax.name}):")
+        for bx, by in res.boundary:
+            typer.echo(f"  {ax.name} = {bx:g}: {'none fails' if by is None else f'{by:g}'}")
+    raise typer.Exit(0)
+
+
+class ObjectiveOpt(str, Enum):
+    settling_time = "settling_time"
+    control_effort = "control_effort"
+    overshoot = "overshoot"
+    peak_tilt = "peak_tilt"
+
+
+@app.command()
+def tune(
+    study: Annotated[str, typer.Argument(help="Study YAML.")],
+    fields: Annotated[list[str], typer.Option("--tune", help="FIELD or FIELD:LOW:HIGH (repeatable).")],
+    objective: Annotated[ObjectiveOpt, typer.Option("--objective", help="What to minimise.")] = (
+        ObjectiveOpt.settling_time
+    ),
+    over_sweep: Annotated[bool, typer.Option("--over-sweep", help="Requirements across the sweep.")] = False,
+    budget: Annotated[int, typer.Option("--budget", help="Most evaluations.")] = 200,
+    out: Annotated[str | None, typer.Option("--out", help="Write the tuned study YAML.")] = None,
+    sets: SetOpt = None,
+) -> None:
+    """Tune weights or gains so the requirements hold and the objective is smallest; exit 0 if it passes."""
+    from quadctl.tune import current_value, parse_tune_field
+    from quadctl.tune import tune as run_tune
+
+    try:
+        if out:
+            output_file(out, "--out", (".yaml", ".yml"))
+        st = _study(study, sets)
+        parsed = [parse_tune_field(f, st) for f in fields]
+        res = run_tune(st, parsed, objective=objective.value, over_sweep=over_sweep, budget=budget)
+    except QuadctlError as exc:
+        _fail(exc)
+        return
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
+    from quadctl.report import fmt as f
+    from quadctl.report import headline, text_width
+
+    con = Console(width=text_width())
+    t = Table(title=escape(f"quadctl tune: {res.evaluations} evaluations in {res.wall_s:.1f} s"))
+    for col in ("", "before", "after"):
+        t.add_column(col)
+    for fld in res.fields:
+        t.add_row(escape(fld.path), f(float(current_value(st, fld.path))), f(res.values[fld.path]))
+    t.add_row("cost", f(res.cost_before), f(res.cost_after))
+    for r0, r1 in zip(res.before.requirements, res.after.requirements, strict=False):
+        t.add_row(
+            r0.name,
+            f"{f(r0.value)} {'PASS' if r0.passed else 'FAIL'}",
+            f"{f(r1.value)} {'PASS' if r1.passed else 'FAIL'}",
+        )
+    con.print(t)
+    con.print(escape("before: " + headline(res.before)))
+    con.print(escape("after:  " + headline(res.after)))
+    if out:
+        res.write(out)
+        typer.echo(f"wrote {out}", err=True)
+    raise typer.Exit(res.after.exit_code)
 
 
 @app.command()

@@ -122,9 +122,11 @@ class Study:
         The file it came from (relative paths resolve against its folder).
     """
 
-    def __init__(self, spec: StudySpec, path: Path | None = None) -> None:
+    def __init__(self, spec: StudySpec, path: Path | None = None, data: dict[str, Any] | None = None) -> None:
         self.spec = spec
         self.path = path
+        #: The study as read (overrides applied), before validation: what a tuned copy is written from.
+        self.data = data if data is not None else spec.model_dump(mode="json", exclude_none=True)
 
     @property
     def base_dir(self) -> Path | None:
@@ -234,4 +236,4 @@ def load_study(source: str | Path | Mapping[str, Any] | None = None, *, override
         raise ConfigError("vehicle", "required field is missing (a preset name, a YAML path or a mapping)")
     if "controller" not in data:
         raise ConfigError("controller", "required field is missing (a mapping with a 'type')")
-    return Study(validate(StudySpec, data), path)
+    return Study(validate(StudySpec, data), path, data)
