@@ -1,0 +1,177 @@
+"""Monte Carlo sweeps, region of attraction and tuning (issue: robustness and tuning)."""
+
+from __future__ import annotations
+
+import itertools
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+import quadctl
+from quadctl.cli import app
+from quadctl.roa import parse_axis, region_of_attraction
+from quadctl.sweep import sweep, wilson
+from quadctl.tune import parse_tune_field, tune
+
+ROOT = Path(__file__).resolve().parents[1]
+runner = CliRunner()
+MASS = "simulation.mismatch.mass_scale"
+
+
+def _study(vary: str, samples: int = 24, extra: tuple[str, ...] = ()) -> quadctl.Study:
+    # The default study (LQR, no integral action) with a z-offset requirement: a heavier or lighter
+    # vehicle hovers off its set-point in proportion to its mass error.
+    return quadctl.load_study(
+        overrides=[
+            "steps=[{axis: z, size: 0.5}]",
+            "requirements.max_steady_state_error=0.02",
+            f"sweep={{samples: {samples}, seed: 7, vary: {{{vary}}}}}",
+            *extra,
+        ]
+    )
+
+
+def test_zero_spread_reproduces_the_nominal_report_exactly() -> None:
+    study = _study(f"{MASS}: {{normal: {{mean: 1.0, std: 0.0}}}}", samples=3)
+    rep = study.report()
+    res = sweep(study)
+    nominal = rep.steps[0]
+    for s in res.samples:
+        assert s.success
+        run = s.runs[1]  # runs[0] is the recovery from the initial offset
+        m = nominal.nonlinear.metrics
+        assert run["settling_time"] == m.settling_time
+        refs = {
+            "overshoot": m.overshoot,
+            "final_error": m.steady_state_error,
+            "peak_tilt_deg": nominal.nonlinear.peak_tilt_deg,
+            "peak_thrust": nominal.nonlinear.peak_thrust,
+            "saturation": nominal.nonlinear.saturation,
+        }
+        for key, ref in refs.items():
+            assert abs(run[key] - ref) <= 1e-12, key
+        assert s.linear["phase_margin_deg"] == pytest.approx(min(c.phase_margin_deg for c in rep.margins), rel=1e-12)
+
+
+def test_success_rate_falls_as_the_mass_spread_grows() -> None:
+    rates = []
+    for std in (0.0, 0.1, 0.2, 0.4):
+        res = sweep(_study(f"{MASS}: {{normal: {{mean: 1.0, std: {std}}}}}", samples=40))
+        rates.append(res.success_rate)
+    assert rates[0] == 1.0
+    assert all(a >= b for a, b in itertools.pairwise(rates)), rates
+    assert rates[-1] < rates[1], rates
+    # With integral action the same spread passes: LQI removes the offset a mass error leaves.
+    lqi = quadctl.load_study(
+        ROOT / "configs" / "crazyflie_lqi.yaml",
+        overrides=[
+            "requirements.max_steady_state_error=0.02",
+            "sweep={samples: 20, seed: 7, vary: {" + MASS + ": {normal: {mean: 1.0, std: 0.2}}}}",
+        ],
+    )  # fmt: skip
+    assert sweep(lqi).success_rate > rates[2]
+
+
+def test_wilson_interval_matches_its_closed_form() -> None:
+    # Wilson (1927): 8 of 10 at 95 % is [0.4902, 0.9433] (as in Agresti and Coull 1998, table 1 style).
+    lo, hi = wilson(8, 10)
+    assert lo == pytest.approx(0.4902, abs=1e-4) and hi == pytest.approx(0.9433, abs=1e-4)
+    assert wilson(0, 10)[0] == 0.0 and wilson(10, 10)[1] == pytest.approx(1.0)
+
+
+def test_same_seed_gives_identical_json_on_every_executor() -> None:
+    pytest.importorskip("distributed")
+    study = _study(f"{MASS}: {{normal: {{mean: 1.0, std: 0.15}}}}, simulation.delay_steps: {{choice: [0, 1, 2]}}",
+                   samples=16)  # fmt: skip
+
+    def body(**kw: object) -> dict:
+        d = sweep(study, **kw).to_dict()
+        d.pop("executor")
+        d.pop("timing")
+        return d
+
+    local = body()
+    assert body(chunk_size=3) == local
+    assert body(executor="process", workers=2, chunk_size=5) == local
+    assert body(executor="dask", workers=2, chunk_size=4) == local  # a LocalCluster, started and closed here
+    assert json.dumps(local, sort_keys=True) == json.dumps(body(chunk_size=16), sort_keys=True)
+
+
+def test_one_sample_reruns_alone_exactly() -> None:
+    study = _study(f"{MASS}: {{uniform: {{low: 0.7, high: 1.3}}}}", samples=12)
+    full = sweep(study)
+    one = sweep(study, only=[7])
+    assert one.samples[0] == full.samples[7]
+    section = "sweep={samples: 5, vary: {" + MASS + ": {uniform: {low: 0.9, high: 1.1}}}}"
+    res = runner.invoke(
+        app, ["sweep", str(ROOT / "configs" / "crazyflie_lqr_robust.yaml"), "--only", "3", "--set", section]
+    )
+    assert res.exit_code in (0, 1) and "quadctl report" in res.stdout and "--set" in res.stdout
+
+
+def test_region_of_attraction_of_the_crazyflie_lqr() -> None:
+    study = quadctl.load_study()  # the bundled Crazyflie LQR study
+    res = region_of_attraction(study, parse_axis("tilt_deg:0:175:8", "--x"), parse_axis("rate_deg_s:0:3000:6", "--y"))
+    assert res.recovered[0, :2].all()  # small tilt, no rate: recovers
+    assert not res.recovered[0, -1]  # upside down: does not
+    assert "saturated" in set(res.status.ravel())
+    # The linear estimate is inside the simulated recover region (and far more conservative).
+    assert res.lyapunov_inside.any() or res.lyapunov_level > 0
+    assert np.all(res.recovered[res.lyapunov_inside])
+    d = res.to_dict()
+    assert {"x", "y", "recovered", "status"} <= set(d["cells"][0]) and len(d["boundary"]) == 8
+
+
+def test_tune_turns_a_failing_study_into_a_passing_one(tmp_path: Path) -> None:
+    path = ROOT / "configs" / "tuning" / "slow_lqr.yaml"
+    study = quadctl.load_study(path)
+    before = study.report()
+    assert not before.passed and any(r.name == "max_settling_time_s" and not r.passed for r in before.requirements)
+    fields = [parse_tune_field(f, study) for f in ("controller.bryson.max_state.position[0]",
+                                                    "controller.bryson.max_state.position[2]")]  # fmt: skip
+    res = tune(study, fields, budget=60)
+    assert res.after.passed and res.evaluations <= 61
+    out = res.write(tmp_path / "tuned.yaml")
+    again = quadctl.load_study(out).report()
+    assert again.passed
+    assert [s.nonlinear.metrics.settling_time for s in again.steps] == [
+        s.nonlinear.metrics.settling_time for s in res.after.steps
+    ]
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (["--set", "sweep={vary: {simulation.mismatch.mass_scale: {gaussian: {mean: 1}}}}"], "unknown key 'gaussian'"),
+        (["--set", "sweep={vary: {simulation.mismatch.mass_scale: {normal: {mean: 1, std: -0.1}}}}"], "std"),
+        (["--set", "sweep={vary: {simulation.mismatch.mass_scale: {uniform: {low: 2, high: 1}}}}"], "low must be"),
+        (["--set", "sweep={vary: {simulation.mismatch.nothing: {uniform: {low: 1, high: 2}}}}"],
+         "sweep.vary.simulation.mismatch.nothing"),
+        (["--set", "sweep={samples: 0, vary: {simulation.delay_steps: {choice: [0]}}}"], "sweep.samples"),
+        (["--set", "sweep={samples: 1000000000, vary: {simulation.delay_steps: {choice: [0]}}}"], "sweep.samples"),
+        (["--set", "sweep={vary: {simulation.delay_steps: {choice: []}}}"], "choice"),
+        (["--set", "sweep={vary: {simulation.delay_steps: {grid: {low: 0, high: 2, n: 0}}}}"], "n"),
+    ],
+)  # fmt: skip
+def test_bad_sweep_input_is_one_line(args: list[str], words: str) -> None:
+    res = runner.invoke(app, ["sweep", str(ROOT / "configs" / "crazyflie_lqr_robust.yaml"), *args])
+    assert res.exit_code == 2, (res.output, res.exception)
+    err = res.stderr.strip()
+    assert err.count("\n") == 0 and words in err, err
+
+
+def test_bad_roa_and_tune_input_is_one_line() -> None:
+    study = str(ROOT / "configs" / "tuning" / "slow_lqr.yaml")
+    for args, words in (
+        (["roa", study, "--x", "tilt_deg:0:80:0", "--y", "rate_deg_s:0:1:2"], "empty"),
+        (["roa", study, "--x", "spin:0:80:3", "--y", "rate_deg_s:0:1:2"], "unknown variable"),
+        (["tune", study, "--tune", "controller.bryson.nothing[0]"], "--tune"),
+        (["tune", study, "--tune", "controller.rate_hz:5:1"], "LOW < HIGH"),
+        (["sweep", study], "sweep"),
+    ):
+        res = runner.invoke(app, args)
+        assert res.exit_code == 2, (args, res.output)
+        assert res.stderr.strip().count("\n") == 0 and words in res.stderr, res.stderr
