@@ -535,7 +535,8 @@ def sweep(
     if only is not None and any(not 0 <= i < spec.samples for i in indices):
         raise ConfigError("--only", f"sample indices are 0 .. {spec.samples - 1}", list(only))
     n_workers = max(1, workers or (os.cpu_count() or 1))
-    size = chunk_size or (256 if executor == "local" else max(1, min(256, math.ceil(len(indices) / (4 * n_workers)))))
+    # Chunks bound the memory: a chunk records its runs whole (at most 1 kHz) before reducing them.
+    size = chunk_size or (64 if executor == "local" else max(1, min(64, math.ceil(len(indices) / (4 * n_workers)))))
     if size < 1:
         raise ConfigError("--chunk-size", "must be >= 1", size)
     chunks = [indices[a : a + size] for a in range(0, len(indices), size)]

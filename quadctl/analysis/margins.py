@@ -359,7 +359,8 @@ def disk_margin(L: LoopResponse, w: np.ndarray | None = None) -> float:
     lo, hi = w[max(k - 1, 0)], w[min(k + 1, len(w) - 1)]
     best = float(vals[k])
     if hi > lo:
-        _, peak = bracketed_max(lambda x: float(half_st(np.array([x]))[0]), lo, hi, xtol=1e-10)
+        # Near its peak |S - T| is quadratic in w: locating w to 1e-7 puts the sup within ~1e-14.
+        _, peak = bracketed_max(lambda x: float(half_st(np.array([x]))[0]), lo, hi, xtol=1e-7)
         if math.isfinite(peak):
             best = max(best, peak)
     return 1.0 / best if best > 0 else math.inf
