@@ -6,7 +6,7 @@ controller:
   type: lqi
   rate_hz: 500
   Q: {position: [10, 10, 10], attitude: [1, 1, 1], velocity: [1, 1, 1], body_rates: [0.1, 0.1, 0.1]}
-  R: [10, 1.0e4, 1.0e4, 1.0e4]
+  R: [10, 1.0e+4, 1.0e+4, 1.0e+4]
   Qi: [5, 5, 20, 1]
 simulation:
   duration: 8.0

@@ -7,10 +7,10 @@ controller:
   rate_hz: 100
   horizon: 20
   Q: [10, 10, 10, 1, 1, 1, 1, 1, 1, 0.1, 0.1, 0.1]
-  R: [10, 1.0e4, 1.0e4, 1.0e4]
+  R: [10, 1.0e+4, 1.0e+4, 1.0e+4]
   terminal: dare
   max_tilt_deg: 15
-  soft: {weight: 1.0e4}
+  soft: {weight: 1.0e+4}
 simulation: {duration: 5.0}
 steps:
   - {axis: x, size: 1.0}

@@ -1,0 +1,66 @@
+"""Every shipped study gives the verdict and exit code that configs/README.md states for it."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from quadctl.cli import app
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = ROOT / "configs"
+runner = CliRunner()
+_ROW = re.compile(
+    r"^\| `(?P<path>[^`]+)` \| (?P<what>.+?) \| (?P<verdict>stable|marginal|unstable) \| (?P<exit>[012]) \|$"
+)
+
+
+def _table() -> dict[str, tuple[str, int]]:
+    rows = {}
+    for line in (CONFIGS / "README.md").read_text(encoding="utf-8").splitlines():
+        m = _ROW.match(line.strip())
+        if m:
+            rows[m["path"]] = (m["verdict"], int(m["exit"]))
+    return rows
+
+
+TABLE = _table()
+STUDIES = sorted(p.relative_to(CONFIGS).as_posix() for p in CONFIGS.rglob("*.yaml") if p.parent.name != "vehicles")
+
+
+def test_the_table_lists_every_shipped_study() -> None:
+    assert set(TABLE) == set(STUDIES)
+
+
+@pytest.mark.parametrize("study", STUDIES)
+def test_shipped_study_verdict_and_exit_code(study: str) -> None:
+    verdict, code = TABLE[study]
+    res = runner.invoke(app, ["report", str(CONFIGS / study), "--format", "json"])
+    assert res.exit_code == code, res.output[-500:]
+    assert json.loads(res.stdout)["verdict"] == verdict
+
+
+def _strings(node: Any, path: str = "") -> list[tuple[str, str]]:
+    if isinstance(node, dict):
+        return [x for k, v in node.items() for x in _strings(v, f"{path}.{k}" if path else str(k))]
+    if isinstance(node, list):
+        return [x for i, v in enumerate(node) for x in _strings(v, f"{path}[{i}]")]
+    return [(path, node)] if isinstance(node, str) else []
+
+
+@pytest.mark.parametrize("study", [*STUDIES, "vehicles/hexa.yaml"])
+def test_numbers_read_as_numbers_under_yaml_1_1(study: str) -> None:
+    # PyYAML is a YAML 1.1 loader: there `1.0e4` (no sign in the exponent) is a string.
+    data = yaml.safe_load((CONFIGS / study).read_text(encoding="utf-8"))
+    for path, text in _strings(data):
+        try:
+            float(text)
+        except ValueError:
+            continue
+        pytest.fail(f"{study}: {path} = {text!r} reads as a string under YAML 1.1")
