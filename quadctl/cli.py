@@ -190,6 +190,7 @@ class ReportFmt(str, Enum):
     text = "text"
     json = "json"
     markdown = "markdown"
+    html = "html"
 
 
 class Axis(str, Enum):
@@ -214,10 +215,14 @@ def report(
     study: StudyArg = None,
     fmt: Annotated[ReportFmt, typer.Option("--format", help="Output format.")] = ReportFmt.text,
     plots: Annotated[str | None, typer.Option("--plots", help="Folder to write PNG figures into.")] = None,
+    output: Annotated[str | None, typer.Option("-o", "--output", help="Write the report to this file.")] = None,
     sets: SetOpt = None,
 ) -> None:
     """Stability report: modes, margins, nonlinear steps, requirements. Exit 0 = stable and all passed."""
     try:
+        if output:
+            suffix = {"html": (".html", ".htm"), "json": (".json",), "markdown": (".md",), "text": (".txt",)}
+            output_file(output, "--output", suffix[fmt.value])
         folder = output_folder(plots, "--plots") if plots else None
         rep = _study(study, sets).report()
         if folder is not None:
@@ -229,12 +234,30 @@ def report(
         return
     from quadctl import report as render
 
-    if fmt is ReportFmt.json:
-        typer.echo(render.to_json(rep))
-    elif fmt is ReportFmt.markdown:
-        typer.echo(render.to_markdown(rep))
-    else:
+    if fmt is ReportFmt.text and not output:
         render.print_text(rep)
+    else:
+        if fmt is ReportFmt.json:
+            text = render.to_json(rep)
+        elif fmt is ReportFmt.markdown:
+            text = render.to_markdown(rep)
+        elif fmt is ReportFmt.html:
+            from quadctl.report_html import to_html
+
+            text = to_html(rep)
+        else:
+            import io
+
+            from rich.console import Console
+
+            buf = io.StringIO()
+            render.print_text(rep, Console(file=buf, width=render.text_width()))
+            text = buf.getvalue()
+        if output:
+            Path(output).write_text(text if text.endswith("\n") else text + "\n", encoding="utf-8")
+            typer.echo(f"wrote {output}", err=True)
+        else:
+            typer.echo(text)
     if plots:
         typer.echo(f"wrote {len(written)} figures to {plots}", err=True)
     raise typer.Exit(rep.exit_code)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -72,7 +73,7 @@ def _kind_of(mode_axis: str) -> str:
     return mode_axis if mode_axis in ("delay", "actuator") else "plant"
 
 
-def pole_map(report: StabilityReport, path: Path) -> Path:
+def pole_figure(report: StabilityReport) -> Any:
     """Closed-loop poles: the s-plane (a sampled loop's poles as ln z / T), zoomed to the dominant modes,
     with labelled damping rays and wn circles; for a sampled loop the z-plane next to it. Delay and motor
     poles are marked apart from the plant's."""
@@ -131,14 +132,18 @@ def pole_map(report: StabilityReport, path: Path) -> Path:
         ax_z.set_title(f"z-plane at {1 / dt:g} Hz (dotted: ζ = 0.2 … 0.8)")
         ax_z.grid(True, alpha=0.3)
         ax_z.legend(loc="lower left", fontsize=8)
-    return _save(fig, path)
+    return fig
 
 
-def step_plots(report: StabilityReport, folder: Path) -> list[Path]:
-    """Per step: response (nonlinear vs linear), tilt, and rotor thrusts with their limits; disturbance
-    windows shaded."""
+def pole_map(report: StabilityReport, path: Path) -> Path:
+    """:func:`pole_figure` as a PNG."""
+    return _save(pole_figure(report), path)
+
+
+def step_figures(report: StabilityReport) -> Iterator[tuple[str, Any]]:
+    """Per step ``(name, figure)``: response (nonlinear vs linear), tilt, and rotor thrusts with their
+    limits; disturbance windows shaded."""
     plt = _plt()
-    paths = []
     for k, s in enumerate(report.steps):
         unit = "rad" if s.axis == "yaw" else "m"
         fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
@@ -164,18 +169,16 @@ def step_plots(report: StabilityReport, folder: Path) -> list[Path]:
         for a in (a1, a2, a3):
             a.grid(True, alpha=0.3)
         _disturbance_windows((a1, a2, a3), report.study, float(s.sim.t[-1]))
-        paths.append(_save(fig, folder / f"step_{k + 1}_{s.axis}.png"))
-    return paths
+        yield f"step_{k + 1}_{s.axis}", fig
 
 
-def bode_plots(report: StabilityReport, folder: Path) -> list[Path]:
+def bode_figures(report: StabilityReport) -> Iterator[tuple[str, Any]]:
     """Bode plot of each broken loop with its gain and phase margins marked."""
     import control
 
     from quadctl.analysis.margins import loop_transfer
 
     plt = _plt()
-    paths = []
     dt = report.loop.dt
     hi = 1e4 if dt is None else 0.999 * math.pi / dt
     w = np.logspace(-2, math.log10(hi), 800)
@@ -211,15 +214,45 @@ def bode_plots(report: StabilityReport, folder: Path) -> list[Path]:
         a2.legend(fontsize=8)
         a1.grid(True, which="both", alpha=0.3)
         a2.grid(True, which="both", alpha=0.3)
-        paths.append(_save(fig, folder / f"bode_{m.channel}.png"))
-    return paths
+        yield f"bode_{m.channel}", fig
+
+
+def report_figures(report: StabilityReport) -> Iterator[tuple[str, Any]]:
+    """Every figure of the report, ``(name, matplotlib figure)``: poles, steps, Bode plots."""
+    yield "poles", pole_figure(report)
+    yield from step_figures(report)
+    yield from bode_figures(report)
+
+
+def step_plots(report: StabilityReport, folder: Path) -> list[Path]:
+    return [_save(fig, folder / f"{name}.png") for name, fig in step_figures(report)]
+
+
+def bode_plots(report: StabilityReport, folder: Path) -> list[Path]:
+    return [_save(fig, folder / f"{name}.png") for name, fig in bode_figures(report)]
+
+
+def svg(fig: Any) -> str:
+    """A figure as inline SVG text (closed afterwards)."""
+    import io
+
+    import matplotlib
+
+    fig.tight_layout()
+    buf = io.StringIO()
+    # Text as text (smaller, faster) and no date or random ids: the same report gives the same page.
+    with matplotlib.rc_context({"svg.fonttype": "none", "svg.hashsalt": "quadctl"}):
+        fig.savefig(buf, format="svg", metadata={"Date": None})
+    _plt().close(fig)
+    text = buf.getvalue()
+    return text[text.index("<svg") :]
 
 
 def write_plots(report: StabilityReport, folder: str | Path) -> list[Path]:
     """Write the pole map, step responses with rotor thrusts, and one Bode plot per channel."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    return [pole_map(report, folder / "poles.png"), *step_plots(report, folder), *bode_plots(report, folder)]
+    return [_save(fig, folder / f"{name}.png") for name, fig in report_figures(report)]
 
 
 def plot_simulation(result: Any, path: str | Path) -> Path:

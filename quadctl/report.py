@@ -122,7 +122,7 @@ def text_width() -> int:
         return DEFAULT_WIDTH
 
 
-def _tables(report: StabilityReport) -> list[tuple[str, list[Column]]]:
+def report_tables(report: StabilityReport) -> list[tuple[str, list[Column]]]:
     """Every table of the report as titled columns (shared by text and Markdown)."""
     out: list[tuple[str, list[Column]]] = []
     req = report.requirements
@@ -295,7 +295,7 @@ def headline(report: StabilityReport) -> str:
     return text
 
 
-def _intro(report: StabilityReport) -> list[str]:
+def intro_lines(report: StabilityReport) -> list[str]:
     st, d = report.study, report.design
     lines = [
         f"study {st['name']}: vehicle {st['vehicle']['name']}, controller {d.kind} ({d.linear.input} input), "
@@ -322,9 +322,9 @@ def print_text(report: StabilityReport, console: Any = None) -> None:
     con = console or Console(width=text_width())
     colour = "green" if report.passed else "red"
     con.print(f"[bold {colour}]{escape(headline(report))}[/]")
-    for line in _intro(report):
+    for line in intro_lines(report):
         con.print(escape(line), highlight=False)
-    for title, columns in _tables(report):
+    for title, columns in report_tables(report):
         kept, dropped = fit_columns(columns, con.width)
         caption = _dropped(dropped)
         t = Table(title=escape(title), caption=None if caption is None else escape(caption), caption_justify="left")
@@ -352,8 +352,8 @@ def to_markdown(report: StabilityReport) -> str:
         f"Vehicle `{st['vehicle']['name']}`, controller `{d.kind}` ({d.linear.input} input), quadctl {report.version}.",
         "",
     ]
-    out += [*(f"{line}." for line in _intro(report)[2:]), ""] if len(_intro(report)) > 2 else []
-    for title, columns in _tables(report):
+    out += [*(f"{line}." for line in intro_lines(report)[2:]), ""] if len(intro_lines(report)) > 2 else []
+    for title, columns in report_tables(report):
         out += [f"### {title}", "", "| " + " | ".join(c.header for c in columns) + " |", "|" + "---|" * len(columns)]
         out += [
             "| " + " | ".join(x.replace("|", "\\|") for x in row) + " |"
