@@ -61,6 +61,8 @@ Executor = Literal["local", "process", "dask"]
 #: Per-run figures summarised by the sweep (the step's, or a recovery's).
 METRICS = ("settling_time", "overshoot", "final_error", "peak_tilt_deg", "peak_thrust", "saturation")
 _DESIGN_PREFIXES = ("vehicle", "controller", "hover")
+# Frequencies bracketing each sample's crossings (refined to round-off after): 0.8 % steps over 7 decades.
+SWEEP_GRID = 800
 # Wilson score interval at 95 % (Wilson 1927): z = Phi^-1(0.975).
 _Z95 = 1.959963984540054
 
@@ -401,7 +403,10 @@ def _world_only(study: Study, base: dict[str, Any], spec: SweepSpec, indices: li
         ev, V = loop.eigen()
         v, rate = verdict(ev, loop.dt)
         mds = modes(ev, V, loop.state_names, loop.dt)
-        margins = [channel_margins(loop, c, stable=v == "stable") for c in range(len(loop.channel_names))]
+        margins = [
+            channel_margins(loop, c, stable=v == "stable", grid_points=SWEEP_GRID)
+            for c in range(len(loop.channel_names))
+        ]
         outcomes = []
         runs = []
         for k, step in enumerate(steps):

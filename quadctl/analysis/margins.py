@@ -380,13 +380,16 @@ def disk_intervals(alpha: float) -> tuple[tuple[float, float | None], float]:
 _UNSTABLE = "nominal loop not stable: a margin is the distance to instability of a stable loop"
 
 
-def channel_margins(loop: ClosedLoop, channel: int, *, stable: bool = True) -> ChannelMargins:
+def channel_margins(loop: ClosedLoop, channel: int, *, stable: bool = True, grid_points: int = 2000) -> ChannelMargins:
     """Margins at ``channel`` (index into ``loop.channel_names``).
 
     Parameters
     ----------
     stable : bool
         Whether the nominal closed loop is stable; when it is not, every margin is None with the reason.
+    grid_points : int
+        Log-spaced frequencies that bracket the crossings (each is then refined to round-off); a sweep
+        uses fewer.
     """
     name = loop.channel_names[channel]
     if not stable:
@@ -403,7 +406,7 @@ def channel_margins(loop: ClosedLoop, channel: int, *, stable: bool = True) -> C
         return ChannelMargins(name, None, None, None, None, None, None, dict.fromkeys(keys, _UNSTABLE))
     A, B, C = broken_loop(loop, channel)
     L = LoopResponse.of(A, B, -C, np.zeros((1, 1)), loop.dt)
-    mg = _margins(L)
+    mg = _margins(L, _grid(loop.dt, grid_points))
     reasons: dict[str, str] = {}
     dbs = [20 * math.log10(g) for g in mg.all_gain_margins if math.isfinite(g) and g > 0]
     crossings = tuple(Crossing(float(w), d) for w, d in zip(mg.all_phase_crossovers, dbs, strict=True))
