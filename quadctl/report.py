@@ -317,14 +317,21 @@ def print_text(report: StabilityReport, console: Any = None) -> None:
     """Rich tables, verdict first, fitted to the terminal width (see :func:`text_width`)."""
     from rich.console import Console
     from rich.markup import escape
-    from rich.table import Table
 
     con = console or Console(width=text_width())
     colour = "green" if report.passed else "red"
     con.print(f"[bold {colour}]{escape(headline(report))}[/]")
     for line in intro_lines(report):
         con.print(escape(line), highlight=False)
-    for title, columns in report_tables(report):
+    print_tables(con, report_tables(report))
+
+
+def print_tables(con: Any, tables: Sequence[tuple[str, list[Column]]]) -> None:
+    """Titled tables on a rich console, each fitted to its width (low-priority columns left out)."""
+    from rich.markup import escape
+    from rich.table import Table
+
+    for title, columns in tables:
         kept, dropped = fit_columns(columns, con.width)
         caption = _dropped(dropped)
         t = Table(title=escape(title), caption=None if caption is None else escape(caption), caption_justify="left")
@@ -333,6 +340,19 @@ def print_text(report: StabilityReport, console: Any = None) -> None:
         for row in zip(*(c.cells for c in kept), strict=True):
             t.add_row(*(escape(x) for x in row))
         con.print(t)
+
+
+def markdown_tables(tables: Sequence[tuple[str, list[Column]]]) -> list[str]:
+    """Titled tables as Markdown lines (every column)."""
+    out: list[str] = []
+    for title, columns in tables:
+        out += [f"### {title}", "", "| " + " | ".join(c.header for c in columns) + " |", "|" + "---|" * len(columns)]
+        out += [
+            "| " + " | ".join(x.replace("|", "\\|") for x in row) + " |"
+            for row in zip(*(c.cells for c in columns), strict=True)
+        ]
+        out.append("")
+    return out
 
 
 def _dropped(dropped: Sequence[Column]) -> str | None:
@@ -353,14 +373,7 @@ def to_markdown(report: StabilityReport) -> str:
         "",
     ]
     out += [*(f"{line}." for line in intro_lines(report)[2:]), ""] if len(intro_lines(report)) > 2 else []
-    for title, columns in report_tables(report):
-        out += [f"### {title}", "", "| " + " | ".join(c.header for c in columns) + " |", "|" + "---|" * len(columns)]
-        out += [
-            "| " + " | ".join(x.replace("|", "\\|") for x in row) + " |"
-            for row in zip(*(c.cells for c in columns), strict=True)
-        ]
-        out.append("")
-    return "\n".join(out)
+    return "\n".join(out + markdown_tables(report_tables(report)))
 
 
 def _sweep_tables(res: Any) -> list[tuple[str, list[Column]]]:
@@ -419,7 +432,6 @@ def print_sweep(res: Any, console: Any = None) -> None:
     """The sweep summary as fitted text tables."""
     from rich.console import Console
     from rich.markup import escape
-    from rich.table import Table
 
     con = console or Console(width=text_width())
     con.print(f"[bold {'green' if res.passed else 'red'}]{escape(sweep_headline(res))}[/]")
@@ -429,24 +441,9 @@ def print_sweep(res: Any, console: Any = None) -> None:
                f"{res.executor['chunk_size']}); {t['wall_s']:.2f} s, {t['samples_per_s']:.1f} samples/s"),
         highlight=False,
     )  # fmt: skip
-    for title, columns in _sweep_tables(res):
-        kept, dropped = fit_columns(columns, con.width)
-        caption = _dropped(dropped)
-        table = Table(title=escape(title), caption=None if caption is None else escape(caption), caption_justify="left")
-        for c in kept:
-            table.add_column(escape(c.header), no_wrap=c.numeric, min_width=_natural(c) if c.numeric else None)
-        for row in zip(*(c.cells for c in kept), strict=True):
-            table.add_row(*(escape(x) for x in row))
-        con.print(table)
+    print_tables(con, _sweep_tables(res))
 
 
 def sweep_markdown(res: Any) -> str:
     out = [f"## quadctl sweep: {res.study}", "", f"**{sweep_headline(res)}**", ""]
-    for title, columns in _sweep_tables(res):
-        out += [f"### {title}", "", "| " + " | ".join(c.header for c in columns) + " |", "|" + "---|" * len(columns)]
-        out += [
-            "| " + " | ".join(x.replace("|", "\\|") for x in row) + " |"
-            for row in zip(*(c.cells for c in columns), strict=True)
-        ]
-        out.append("")
-    return "\n".join(out)
+    return "\n".join(out + markdown_tables(_sweep_tables(res)))
