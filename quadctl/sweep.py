@@ -377,7 +377,10 @@ def _world_only(study: Study, base: dict[str, Any], spec: SweepSpec, indices: li
                 pos, yaw, size = step_reference(setup, step)
                 idx = step.index
             ctrl = setup.design.with_reference(pos, yaw)
-            batch = simulate_batch(setup.plant, ctrl, starts, setup.duration, options, vehicles=vehicles, reference=pos)
+            batch = simulate_batch(
+                setup.plant, ctrl, starts, setup.duration, options, vehicles=vehicles, reference=pos,
+                run_indices=members,
+            )  # fmt: skip
             for j, i in enumerate(members):
                 run = batch.run(j)
                 if step is None:

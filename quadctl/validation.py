@@ -44,7 +44,8 @@ class StrictModel(BaseModel):
                         {"key": key, "hint": hint, "allowed": ", ".join(sorted(allowed))},
                     )
                 # Booleans are not numbers (pydantic's lax mode would read `rate_hz: true` as 1 Hz).
-                if _has_bool(data[key]) and "bool" not in str(cls.model_fields[key].annotation):
+                annotation = str(cls.model_fields[key].annotation)
+                if _has_bool(data[key]) and "bool" not in annotation and "Any" not in annotation:
                     raise PydanticCustomError("bool_not_number", "{key}: a boolean is not a number here", {"key": key})
         return data
 

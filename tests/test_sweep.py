@@ -175,3 +175,17 @@ def test_bad_roa_and_tune_input_is_one_line() -> None:
         res = runner.invoke(app, args)
         assert res.exit_code == 2, (args, res.output)
         assert res.stderr.strip().count("\n") == 0 and words in res.stderr, res.stderr
+
+
+def test_a_noisy_sweep_does_not_depend_on_its_chunks() -> None:
+    # crazyflie_lqr_robust.yaml flies with seeded sensor noise: each sample draws from its own stream.
+    study = quadctl.load_study(
+        ROOT / "configs" / "crazyflie_lqr_robust.yaml",
+        overrides=["sweep={samples: 6, seed: 3, vary: {" + MASS + ": {uniform: {low: 1.0, high: 1.2}}}}"],
+    )
+    a, b = sweep(study, chunk_size=6).to_dict(), sweep(study, chunk_size=2).to_dict()
+    for d in (a, b):
+        d.pop("executor")
+        d.pop("timing")
+    assert a == b
+    assert sweep(study, only=[4]).samples[0] == sweep(study).samples[4]

@@ -168,11 +168,13 @@ def run(
     *,
     batched: bool,
     reference: Sequence[float] | np.ndarray | None = None,
+    run_indices: Sequence[int] | None = None,
 ) -> RawRun:
     """Fly ``len(plants)`` runs from the initial 12-states ``X0`` (N, 12) for ``duration`` [s].
 
     ``reference`` (3,) or (N, 3) is the position each run flies to [m] (default: its start); the
-    position bound is measured from it (see :class:`~quadctl.sim.options.Bounds`). The run lasts
+    position bound is measured from it (see :class:`~quadctl.sim.options.Bounds`). ``run_indices``
+    gives each run its noise stream ``[seed, index]`` (default: ``run_index + i``). The run lasts
     ``ceil(duration * physics_rate_hz)`` physics steps; the last controller sample may be cut short.
     """
     N = X0.shape[0]
@@ -190,7 +192,10 @@ def run(
     std = options.noise_vector
     # check() has made sure a noisy run has a seed.
     seed, first = cast(int, options.seed), options.run_index
-    rngs = [np.random.default_rng([seed, first + i]) for i in range(N)] if options.noisy else []
+    streams = [first + i for i in range(N)] if run_indices is None else list(run_indices)
+    if len(streams) != N:
+        raise ConfigError("run_indices", f"needs one noise stream per run ({N})", len(streams))
+    rngs = [np.random.default_rng([seed, k]) for k in streams] if options.noisy else []
 
     P = np.stack([kernel.pack_params(p.vehicle) for p in plants])
     D = encode(options.disturbances)

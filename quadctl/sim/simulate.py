@@ -182,6 +182,7 @@ def simulate_batch(
     *,
     vehicles: Sequence[Vehicle] | None = None,
     reference: Sequence[float] | np.ndarray | None = None,
+    run_indices: Sequence[int] | None = None,
     **shortcuts: Unpack[Shortcuts],
 ) -> BatchResult:
     """Fly N runs in one pass (RK4): N initial conditions and/or N perturbed vehicles.
@@ -202,6 +203,11 @@ def simulate_batch(
         As for :func:`simulate` (``method`` must be ``rk4``).
     vehicles : sequence of Vehicle, optional
         One flown vehicle per run (same rotor count as ``plant``).
+    reference : 3 floats, optional
+        The position every run flies to [m] (for the position bound).
+    run_indices : sequence of int, optional
+        Each run's noise stream ``[seed, index]`` (default ``run_index + i``): a sweep passes its sample
+        indices, so a sample's noise does not depend on the batch it flies in.
 
     Returns
     -------
@@ -226,7 +232,7 @@ def simulate_batch(
     if not plants:
         raise ConfigError("x0s", "a batch needs at least one run", 0)
     X0 = _x0_array(np.atleast_2d(X0), len(plants))
-    raw = run(plants, ctrl, X0, duration, opts, batched=True, reference=reference)
+    raw = run(plants, ctrl, X0, duration, opts, batched=True, reference=reference, run_indices=run_indices)
     rec, status = raw.rec, raw.status
     n_valid = raw.valid_samples()
     for i in np.nonzero(status)[0]:
