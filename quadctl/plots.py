@@ -173,20 +173,20 @@ def step_figures(report: StabilityReport) -> Iterator[tuple[str, Any]]:
 
 
 def bode_figures(report: StabilityReport) -> Iterator[tuple[str, Any]]:
-    """Bode plot of each broken loop with its gain and phase margins marked."""
-    import control
-
-    from quadctl.analysis.margins import loop_transfer
+    """Bode plot of each broken loop with its gain and phase margins marked (the same loop evaluation as
+    the margins: :class:`~quadctl.analysis.margins.LoopResponse`)."""
+    from quadctl.analysis.closed_loop import broken_loop
+    from quadctl.analysis.margins import LoopResponse
 
     plt = _plt()
     dt = report.loop.dt
     hi = 1e4 if dt is None else 0.999 * math.pi / dt
     w = np.logspace(-2, math.log10(hi), 800)
     for i, m in enumerate(report.margins):
-        L = loop_transfer(report.loop, i)
-        resp = control.frequency_response(L, w)
-        mag = np.abs(resp.complex).ravel()
-        ph = np.degrees(np.unwrap(np.angle(resp.complex).ravel()))
+        A, B, C = broken_loop(report.loop, i)
+        resp = LoopResponse.of(A, B, -C, np.zeros((1, 1)), dt)(w)
+        mag = np.abs(resp)
+        ph = np.degrees(np.unwrap(np.angle(resp)))
         # Shift by whole turns so the phase at the gain crossover reads in (-360, 0]: PM = 180 + phase there.
         ref = np.interp(m.gain_crossover_rad_s, w, ph) if m.gain_crossover_rad_s else ph[0]
         ph = ph - 360.0 * math.ceil(ref / 360.0)
@@ -238,7 +238,9 @@ def svg(fig: Any) -> str:
 
     import matplotlib
 
-    fig.tight_layout()
+    # Fixed margins instead of tight_layout, which costs as much as drawing the figure (~0.3 s each);
+    # the page shows every figure at one width, so one set of margins serves them all.
+    fig.subplots_adjust(left=0.1, right=0.97, top=0.93, bottom=0.08, hspace=0.35, wspace=0.28)
     buf = io.StringIO()
     # Text as text (smaller, faster) and no date or random ids: the same report gives the same page.
     with matplotlib.rc_context({"svg.fonttype": "none", "svg.hashsalt": "quadctl"}):
