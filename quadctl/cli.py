@@ -14,9 +14,20 @@ from typing import Annotated, Any
 
 import numpy as np
 import typer
+import typer.core
 from typer.core import TyperGroup
 
 from quadctl.errors import ConfigError, QuadctlError
+
+
+def _usage_error() -> type[Exception]:
+    """click's UsageError: the copy typer vendors (typer >= 0.20), else click's own."""
+    vendored = getattr(typer.core, "_click", None)
+    if vendored is not None:
+        return vendored.exceptions.UsageError
+    import click
+
+    return click.exceptions.UsageError
 
 
 class _OneLineErrors(TyperGroup):
@@ -30,10 +41,7 @@ class _OneLineErrors(TyperGroup):
         except typer.Abort:
             typer.echo("error: aborted", err=True)
             raise SystemExit(130) from None
-        except Exception as exc:
-            # click's UsageError (vendored by recent typer, so matched by name, not imported).
-            if not any(c.__name__ == "UsageError" for c in type(exc).__mro__):
-                raise
+        except _usage_error() as exc:
             ctx = getattr(exc, "ctx", None)
             if type(exc).__name__ == "NoArgsIsHelpError" and ctx is not None:  # bare `quadctl`: the help
                 typer.echo(ctx.get_help())
