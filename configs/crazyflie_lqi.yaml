@@ -11,6 +11,7 @@ controller:
 simulation:
   duration: 8.0
   mismatch: {mass_scale: 1.2}
+  initial_offset: {position: [0.0, 0.0, -0.3]}  # `quadctl simulate`: the integrator climbs back
 steps:
   - {axis: z, size: 0.3}
   - {axis: x, size: 0.3}

@@ -17,6 +17,7 @@ simulation:
   duration: 5.0
   delay_steps: 1
   mismatch: {mass_scale: 1.1}
+  initial_offset: {position: [0.3, 0.0, 0.0], attitude_deg: [10, 0, 0]}  # what `quadctl simulate` recovers from
   noise:
     std: {position: [0.002, 0.002, 0.002], attitude: [0.002, 0.002, 0.002], velocity: [0.01, 0.01, 0.01],
           body_rates: [0.02, 0.02, 0.02]}

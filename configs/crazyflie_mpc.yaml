@@ -11,7 +11,10 @@ controller:
   terminal: dare
   max_tilt_deg: 15
   soft: {weight: 1.0e+4}
-simulation: {duration: 5.0}
+simulation:
+  duration: 5.0
+  # `quadctl simulate` flies back from here: 0.5 m off and 20 deg rolled, against the 15 deg limit.
+  initial_offset: {position: [0.5, 0.0, 0.0], attitude_deg: [20, 0, 0]}
 steps:
   - {axis: x, size: 1.0}
   - {axis: z, size: 0.5}

@@ -8,7 +8,9 @@ controller:
   attitude: {wn: [15.0, 15.0, 8.0], zeta: [0.8, 0.8, 0.8]}    # rad/s, -
   max_tilt_deg: 30
   tilt_compensation: true
-simulation: {duration: 5.0}
+simulation:
+  duration: 5.0
+  initial_offset: {position: [0.3, 0.3, -0.2], attitude_deg: [0, 0, 30]}  # what `quadctl simulate` recovers from
 steps:
   - {axis: x, size: 0.5}
   - {axis: y, size: -0.5}

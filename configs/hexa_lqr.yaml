@@ -8,7 +8,9 @@ controller:
   input: thrusts
   Q: {position: [5, 5, 5], attitude: [2, 2, 2], velocity: [1, 1, 1], body_rates: [0.2, 0.2, 0.2]}
   R: [2, 2, 2, 2, 2, 2]
-simulation: {duration: 5.0}
+simulation:
+  duration: 5.0
+  initial_offset: {position: [0.3, -0.2, 0.1], attitude_deg: [10, 5, 0]}  # what `quadctl simulate` recovers from
 steps:
   - {axis: x, size: 0.5}
 requirements:

@@ -7,7 +7,9 @@ controller:
   bryson:
     max_state: {position: [0.3, 0.3, 0.3], attitude_deg: [20, 20, 30], velocity: [1, 1, 1], body_rates: [3, 3, 3]}
     max_input: [2.5, 0.05, 0.05, 0.01]
-simulation: {duration: 5.0}
+simulation:
+  duration: 5.0
+  initial_offset: {position: [0.5, 0.0, 0.0], attitude_deg: [0, 15, 0]}  # what `quadctl simulate` recovers from
 steps:
   - {axis: x, size: 1.0}
   - {axis: yaw, size: 0.5}

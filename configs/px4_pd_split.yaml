@@ -8,7 +8,9 @@ controller:
   position: {wn: [1.2, 1.2, 2.0], zeta: [0.9, 0.9, 0.9], ki: [0.0, 0.0, 0.3]}
   attitude: {mode: split, kp: [4.0, 4.0, 2.0], rate_p: [14.0, 14.0, 8.0], rate_i: [2.0, 2.0, 0.5]}
   max_tilt_deg: 35
-simulation: {duration: 10.0}
+simulation:
+  duration: 10.0
+  initial_offset: {position: [1.0, 0.0, 0.0], rates: [1.0, 0.0, 0.0]}  # what `quadctl simulate` recovers from
 steps:
   - {axis: x, size: 2.0}
   - {axis: z, size: 1.0}
