@@ -1,0 +1,17 @@
+# Teaching case: the default LQR weights designed at 50 Hz, with three samples (60 ms) of computation
+# delay. Each sample of delay eats a sample period of delay margin; two are survivable here, three are not:
+# the sampled loop is unstable and the flown step ends saturated (notebook 04 sweeps this).
+name: teaching-large-delay
+vehicle: crazyflie
+hover: {position: [0, 0, 1]}
+controller:
+  type: lqr
+  rate_hz: 50
+  bryson:
+    max_state: {position: [0.2, 0.2, 0.2], attitude_deg: [15, 15, 15], velocity: [1.0, 1.0, 1.0], body_rates: [3.0, 3.0, 3.0]}
+    max_input: [0.15, 5.0e-4, 5.0e-4, 5.0e-4]
+simulation:
+  duration: 3.0
+  delay_steps: 3
+steps:
+  - {axis: x, size: 0.2}

@@ -1,0 +1,12 @@
+# Teaching case: the PD cascade with no attitude damping (kd = 0 on roll and pitch). The attitude loops
+# become undamped oscillators: the closed loop is on (or just beyond) the stability boundary.
+name: teaching-no-attitude-damping
+vehicle: crazyflie
+hover: {position: [0, 0, 1]}
+controller:
+  type: pd_cascade
+  position: {kp: [4, 4, 9], kd: [4, 4, 6]}
+  attitude: {kp: [200, 200, 60], kd: [0, 0, 15]}
+simulation: {duration: 3.0}
+steps:
+  - {axis: x, size: 0.2}
