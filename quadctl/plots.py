@@ -147,7 +147,9 @@ def step_figures(report: StabilityReport) -> Iterator[tuple[str, Any]]:
     for k, s in enumerate(report.steps):
         unit = "rad" if s.axis == "yaw" else "m"
         fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
-        a1.plot(s.sim.t, s.nonlinear_y, label=f"nonlinear ({s.status})")
+        # At most ~1000 points per trace: a 1 kHz record is denser than the figure can show.
+        stride = max(1, len(s.sim.t) // 1000)
+        a1.plot(s.sim.t[::stride], s.nonlinear_y[::stride], label=f"nonlinear ({s.status})")
         if s.linear is not None:
             a1.plot(s.linear_t, s.linear_y, "--", label="linear prediction")
         else:
@@ -156,13 +158,13 @@ def step_figures(report: StabilityReport) -> Iterator[tuple[str, Any]]:
         a1.set_ylabel(f"{s.axis} - {s.axis}0 [{unit}]")
         a1.set_title(f"Step {s.axis} = {s.flown_size:.3g} {unit}")
         a1.legend(fontsize=8)
-        a2.plot(s.sim.t, np.degrees(s.sim.tilt), color="C4", label="tilt (nonlinear)")
+        a2.plot(s.sim.t[::stride], np.degrees(s.sim.tilt[::stride]), color="C4", label="tilt (nonlinear)")
         limit = report.study.get("requirements", {}).get("max_tilt_deg")
         if limit is not None:
             a2.axhline(limit, color="r", ls="--", lw=0.8, label="max_tilt_deg")
         a2.set_ylabel("tilt [deg]")
         a2.legend(fontsize=8)
-        _thrusts(a3, s.sim.t, s.sim.thrust, s.sim.thrust_min, s.sim.thrust_max)
+        _thrusts(a3, s.sim.t[::stride], s.sim.thrust[::stride], s.sim.thrust_min, s.sim.thrust_max)
         a3.set_xlabel("t [s]")
         a3.set_title("Applied rotor thrusts (nonlinear run)")
         a3.legend(ncol=5, fontsize=8)
@@ -181,7 +183,7 @@ def bode_figures(report: StabilityReport) -> Iterator[tuple[str, Any]]:
     plt = _plt()
     dt = report.loop.dt
     hi = 1e4 if dt is None else 0.999 * math.pi / dt
-    w = np.logspace(-2, math.log10(hi), 800)
+    w = np.logspace(-2, math.log10(hi), 500)
     for i, m in enumerate(report.margins):
         A, B, C = broken_loop(report.loop, i)
         resp = LoopResponse.of(A, B, -C, np.zeros((1, 1)), dt)(w)
