@@ -77,6 +77,7 @@ def pole_figure(report: StabilityReport) -> Any:
     """Closed-loop poles: the s-plane (a sampled loop's poles as ln z / T), zoomed to the dominant modes,
     with labelled damping rays and wn circles; for a sampled loop the z-plane next to it. Delay and motor
     poles are marked apart from the plant's."""
+
     plt = _plt()
     dt = report.loop.dt
     ev = report.eigenvalues
@@ -177,6 +178,8 @@ def step_figures(report: StabilityReport) -> Iterator[tuple[str, Any]]:
 def bode_figures(report: StabilityReport) -> Iterator[tuple[str, Any]]:
     """Bode plot of each broken loop with its gain and phase margins marked (the same loop evaluation as
     the margins: :class:`~quadctl.analysis.margins.LoopResponse`)."""
+    from matplotlib.ticker import LogLocator, NullFormatter
+
     from quadctl.analysis.closed_loop import broken_loop
     from quadctl.analysis.margins import LoopResponse
 
@@ -214,8 +217,11 @@ def bode_figures(report: StabilityReport) -> Iterator[tuple[str, Any]]:
         a2.set_ylabel("phase [deg]")
         a1.legend(fontsize=8)
         a2.legend(fontsize=8)
-        a1.grid(True, which="both", alpha=0.3)
-        a2.grid(True, which="both", alpha=0.3)
+        for a in (a1, a2):
+            # Minor ticks at 2 and 5 per decade only: a full 2..9 set is most of the figure's drawing time.
+            a.xaxis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))
+            a.xaxis.set_minor_formatter(NullFormatter())
+            a.grid(True, which="both", alpha=0.3)
         yield f"bode_{m.channel}", fig
 
 
