@@ -178,7 +178,7 @@ def step_figures(report: StabilityReport) -> Iterator[tuple[str, Any]]:
 def bode_figures(report: StabilityReport) -> Iterator[tuple[str, Any]]:
     """Bode plot of each broken loop with its gain and phase margins marked (the same loop evaluation as
     the margins: :class:`~quadctl.analysis.margins.LoopResponse`)."""
-    from matplotlib.ticker import LogLocator, NullFormatter
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
     from quadctl.analysis.closed_loop import broken_loop
     from quadctl.analysis.margins import LoopResponse
@@ -221,6 +221,8 @@ def bode_figures(report: StabilityReport) -> Iterator[tuple[str, Any]]:
             # Minor ticks at 2 and 5 per decade only: a full 2..9 set is most of the figure's drawing time.
             a.xaxis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))
             a.xaxis.set_minor_formatter(NullFormatter())
+            # Plain decimals (0.01 ... 1000) rather than 10^k: no mathtext layout, the slowest text there is.
+            a.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
             a.grid(True, which="both", alpha=0.3)
         yield f"bode_{m.channel}", fig
 
