@@ -5,6 +5,8 @@ figures from one run are compared):
 
 * ``quadctl report`` on the bundled default study, a fresh process per run (interpreter start,
   imports, design, analysis, three nonlinear steps, rendering), as a user or a CI job sees it;
+* ``quadctl report --format html -o FILE``: the same plus every figure as inline SVG (target
+  <= 3 s end to end);
 * ``python -c "import control"``: the peer, python-control's import alone (target: the whole
   report is faster than this);
 * ``python -c "import quadctl"`` (target <= 0.3 s of import inside the process, printed too);
@@ -21,7 +23,9 @@ import shutil
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 from rich.console import Console
 from rich.table import Table
@@ -48,6 +52,10 @@ def main() -> None:
     rows: list[tuple[str, list[float], str]] = []
     for fmt in ("text", "json"):
         rows.append((f"quadctl report --format {fmt}", _times([*base, "report", "--format", fmt], args.repeat), ""))
+    with tempfile.TemporaryDirectory() as tmp:
+        page = str(Path(tmp) / "report.html")
+        html = _times([*base, "report", "--format", "html", "-o", page], args.repeat)
+    rows.append(("quadctl report --format html -o FILE", html, "<= 3 s"))
     rows.append(('python -c "import control"', _times([sys.executable, "-c", "import control"], args.repeat), "peer"))
     rows.append(('python -c "import quadctl"', _times([sys.executable, "-c", "import quadctl"], args.repeat), ""))
     probe = "import time; t = time.perf_counter(); import quadctl; print(time.perf_counter() - t)"
@@ -74,7 +82,7 @@ def main() -> None:
         table.add_row(name, f"{min(t):.3f}", f"{statistics.median(t):.3f}", f"{max(t):.3f}", note)
     Console(width=120).print(table)
     report = statistics.median(rows[0][1])
-    control = statistics.median(rows[2][1])
+    control = statistics.median(rows[3][1])
     print(f"quadctl report / import control (medians): {report / control:.2f}")
 
 
