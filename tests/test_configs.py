@@ -31,7 +31,12 @@ def _table() -> dict[str, tuple[str, int]]:
 
 
 TABLE = _table()
-STUDIES = sorted(p.relative_to(CONFIGS).as_posix() for p in CONFIGS.rglob("*.yaml") if p.parent.name != "vehicles")
+# The Crazyflie LQR study is the bundled default (`quadctl report` with no study); the table lists it
+# by its path inside the package, relative to configs/.
+BUNDLED = "../quadctl/studies/default.yaml"
+STUDIES = sorted(
+    [BUNDLED, *(p.relative_to(CONFIGS).as_posix() for p in CONFIGS.rglob("*.yaml") if p.parent.name != "vehicles")]
+)
 
 
 def test_the_table_lists_every_shipped_study() -> None:

@@ -6,6 +6,6 @@ controller:
   type: pd_cascade
   position: {kp: [4, 4, 9], kd: [4, 4, 6]}
   attitude: {kp: [200, 200, 60], kd: [0, 0, 15]}
-simulation: {duration: 3.0, bounds: {position: 3.0, velocity: 10.0, rate: 60.0}}
+simulation: {duration: 3.0, initial_offset: {position: [0.2, 0.0, 0.0]}, bounds: {position: 3.0, velocity: 10.0, rate: 60.0}}
 steps:
   - {axis: x, size: 0.2}

@@ -8,6 +8,6 @@ controller:
   rate_hz: 25
   Q: [100, 100, 100, 10, 10, 10, 10, 10, 10, 1, 1, 1]
   R: [1, 100, 100, 100]
-simulation: {duration: 3.0, delay_steps: 1, bounds: {position: 3.0, velocity: 10.0, rate: 60.0}}
+simulation: {duration: 3.0, delay_steps: 1, initial_offset: {position: [0.2, 0.0, 0.0]}, bounds: {position: 3.0, velocity: 10.0, rate: 60.0}}
 steps:
   - {axis: x, size: 0.2}

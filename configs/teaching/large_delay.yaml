@@ -13,5 +13,6 @@ controller:
 simulation:
   duration: 3.0
   delay_steps: 3
+  initial_offset: {position: [0.2, 0.0, 0.0]}   # m: quadctl simulate shows the divergence
 steps:
   - {axis: x, size: 0.2}

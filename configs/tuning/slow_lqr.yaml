@@ -15,7 +15,7 @@ controller:
       velocity: [1.0, 1.0, 1.0]
       body_rates: [3.0, 3.0, 3.0]
     max_input: [0.15, 5.0e-4, 5.0e-4, 5.0e-4]
-simulation: {duration: 5.0, delay_steps: 1}
+simulation: {duration: 5.0, delay_steps: 1, initial_offset: {position: [0.5, 0.0, 0.0]}}
 steps:
   - {axis: x, size: 0.5}
   - {axis: z, size: 0.5}
