@@ -77,7 +77,6 @@ def pole_figure(report: StabilityReport) -> Any:
     """Closed-loop poles: the s-plane (a sampled loop's poles as ln z / T), zoomed to the dominant modes,
     with labelled damping rays and wn circles; for a sampled loop the z-plane next to it. Delay and motor
     poles are marked apart from the plant's."""
-
     plt = _plt()
     dt = report.loop.dt
     ev = report.eigenvalues
