@@ -8,7 +8,7 @@ Rows: in-process executor; process pool (2 workers); Dask LocalCluster (2 worker
 ``distributed`` is installed); peak RSS of an in-process sweep of ``--rss-samples`` samples (a fresh
 process); ``tune`` with a 200-evaluation budget on the default study.
 
-Run: ``python benchmarks/bench_sweep.py [--samples N] [--rss-samples N]``.
+Run: ``python benchmarks/bench_sweep.py [--samples N] [--rss-samples N] [--rss-duration S]``.
 """
 
 from __future__ import annotations
@@ -29,11 +29,11 @@ SECTION = (
     "sweep={samples: %d, seed: 1, vary: {simulation.mismatch.mass_scale: {normal: {mean: 1.0, std: 0.1}}, "
     "'simulation.initial_offset.attitude_deg[0]': {uniform: {low: -10, high: 10}}}}"
 )
-OVERRIDES = ["simulation.duration=5.0", "steps=[{axis: z, size: 0.5}]"]
+OVERRIDES = ["steps=[{axis: z, size: 0.5}]"]
 
 
-def study(samples: int) -> quadctl.Study:
-    return quadctl.load_study(overrides=[*OVERRIDES, SECTION % samples])
+def study(samples: int, duration: float = 5.0) -> quadctl.Study:
+    return quadctl.load_study(overrides=[*OVERRIDES, f"simulation.duration={duration}", SECTION % samples])
 
 
 def steps_per_sample(st: quadctl.Study) -> int:
@@ -42,10 +42,10 @@ def steps_per_sample(st: quadctl.Study) -> int:
     return 2 * round(s.duration * s.options.physics_rate_hz)
 
 
-def rss_probe(samples: int) -> float:
+def rss_probe(samples: int, duration: float) -> float:
     code = (
         "import resource, sys; sys.path.insert(0, 'benchmarks'); import bench_sweep as b; "
-        f"from quadctl.sweep import sweep; sweep(b.study({samples})); "
+        f"from quadctl.sweep import sweep; sweep(b.study({samples}, {duration})); "
         "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -56,6 +56,8 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--samples", type=int, default=2000)
     ap.add_argument("--rss-samples", type=int, default=20000)
+    # Peak RSS is bounded by streaming chunks, not by run length: shorter runs make 100k samples affordable.
+    ap.add_argument("--rss-duration", type=float, default=5.0, help="run length of the RSS probe [s]")
     args = ap.parse_args()
     st = study(args.samples)
     sweep(study(4))  # compiled kernels loaded
@@ -79,8 +81,9 @@ def main() -> None:
         )  # fmt: skip
     base = float(rows[0][1])
     rows = [(*r[:4], f"{r[4]}; {base / float(r[1]):.2f}x in-process" if r[1] != "-" else r[4]) for r in rows]
-    rss = rss_probe(args.rss_samples)
-    rows.append((f"peak RSS, in-process sweep of {args.rss_samples} samples", "-", "-", "-", f"{rss:.0f} MB"))
+    rss = rss_probe(args.rss_samples, args.rss_duration)
+    what = f"peak RSS, in-process sweep of {args.rss_samples} samples x {args.rss_duration:g} s runs"
+    rows.append((what, "-", "-", "-", f"{rss:.0f} MB"))
     default = quadctl.load_study()
     fields = [parse_tune_field(f, default) for f in ("controller.bryson.max_state.position[0]",
                                                       "controller.bryson.max_state.position[2]")]  # fmt: skip
