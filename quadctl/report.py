@@ -174,6 +174,26 @@ def report_tables(report: StabilityReport) -> list[tuple[str, list[Column]]]:
             ],
         )
     )
+    if report.cascade:
+        rows = [(c, m) for c in report.cascade for m in c.margins]
+        out.append(
+            (
+                "Margins inside the cascade (each loop broken at its output, outer loops open)",
+                [
+                    Column(
+                        "loop", tuple(c.name if i == 0 else "" for c in report.cascade for i in range(len(c.margins)))
+                    ),
+                    Column("axis", tuple(m.channel for _, m in rows)),
+                    Column("GM− [dB]", tuple(signed(m.gain_margin_lower_db) for _, m in rows), priority=3),
+                    Column("GM+ [dB]", tuple(signed(m.gain_margin_upper_db) for _, m in rows)),
+                    Column("PM [deg]", tuple(fmt(m.phase_margin_deg, 3) for _, m in rows)),
+                    Column("ωc [rad/s]", tuple(fmt(m.gain_crossover_rad_s, 3) for _, m in rows)),
+                    Column("delay [s]", tuple(fmt(m.delay_margin_s, 3) for _, m in rows), priority=2),
+                    Column("disk α [-]", tuple(fmt(m.disk_margin, 3) for _, m in rows), priority=2),
+                    Column("closed", tuple(c.verdict for c, _ in rows), priority=4),
+                ],
+            )
+        )
     labels, kinds, status, rise, settle, over, err, tilt, thrust, sat = ([] for _ in range(10))
     for s in report.steps:
         unit = "rad" if s.axis == "yaw" else "m"

@@ -71,6 +71,7 @@ _PHYSICAL_AXIS = {
     "int_psi": "yaw",
     "int_r": "yaw",
 }
+_SUFFIX_AXIS = {"x": "x", "y": "y", "z": "z", "p": "roll", "q": "pitch", "r": "yaw"}
 #: Configuration-like states (positions, angles, integrals): velocities are lambda times these.
 CONFIGURATION_STATES = frozenset(
     {"x", "y", "z", "phi", "theta", "psi", "int_x", "int_y", "int_z", "int_psi", "int_p", "int_q", "int_r"}
@@ -94,7 +95,10 @@ def state_index(axis: str) -> int:
 
 def axis_of(state: str) -> str:
     """Physical axis of a named state (x, y, z, roll, pitch, yaw), or ``"actuator"``."""
-    return _PHYSICAL_AXIS.get(state, "actuator")
+    if state in _PHYSICAL_AXIS:
+        return _PHYSICAL_AXIS[state]
+    # A controller's own states are named for the axis they act on (``vel_int_x``, ``rate_int_p``).
+    return _SUFFIX_AXIS.get(state.rsplit("_", 1)[-1], "actuator") if "_" in state else "actuator"
 
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray:

@@ -21,6 +21,7 @@ from quadctl.config import StudySpec, apply_overrides, default_study_path
 from quadctl.controllers import build_controller
 from quadctl.controllers.base import SetPointController
 from quadctl.controllers.pd_cascade import PDCascade
+from quadctl.controllers.px4 import PX4Cascade
 from quadctl.controllers.spec import MPCSpec
 from quadctl.errors import ConfigError
 from quadctl.linearize import linearize
@@ -42,13 +43,17 @@ _NOTES = {
 }
 
 
-def design(spec: StudySpec, plant: Quadrotor, equilibrium: Equilibrium) -> DesignedController:
+def design(
+    spec: StudySpec, plant: Quadrotor, equilibrium: Equilibrium, base_dir: Path | None = None
+) -> DesignedController:
     """Design the study's controller on ``plant`` at ``equilibrium`` (once) and describe it for the analysis."""
-    ctrl = build_controller(spec.controller, plant, equilibrium)
+    ctrl = build_controller(spec.controller, plant, equilibrium, base_dir=base_dir)
     if not isinstance(ctrl, SetPointController):  # pragma: no cover - every built-in controller is one
         raise TypeError(f"{type(ctrl).__name__} cannot fly set-point steps")
     kind = spec.controller.type
     note = _NOTES.get(kind)
+    if isinstance(ctrl, PX4Cascade):
+        note = ctrl.analysis_note
     if isinstance(spec.controller, MPCSpec) and spec.controller.time_limit_s is not None:
         note = (
             f"{note}; controller.time_limit_s = {spec.controller.time_limit_s:g} s makes the MPC's results "
@@ -83,7 +88,7 @@ def resolve(spec: StudySpec, base_dir: Path | None = None) -> Setup:
         For a design that cannot work.
     """
     sim = spec.simulation
-    if sim.delay_steps and spec.controller.rate_hz is None:
+    if sim.delay_steps and spec.controller.rate_hz is None and spec.controller.type != "px4":
         raise ConfigError(
             "simulation.delay_steps",
             "a computation delay needs a sampled controller (set controller.rate_hz)",
@@ -102,7 +107,7 @@ def resolve(spec: StudySpec, base_dir: Path | None = None) -> Setup:
         equilibrium=eq,
         linear_model=linearize(plant, eq, inputs="thrusts"),
         flown_plant=flown,
-        design=design(spec, plant, eq),
+        design=design(spec, plant, eq, base_dir),
         options=sim.options(),
         duration=sim.duration,
         initial_state=eq.x + sim.initial_offset.vector(),
@@ -161,7 +166,7 @@ class Study:
 
     def build_controller(self) -> Any:
         """A fresh, independent design of the study's controller."""
-        return build_controller(self.spec.controller, self.plant, self.equilibrium)
+        return build_controller(self.spec.controller, self.plant, self.equilibrium, base_dir=self.base_dir)
 
     def initial_state(self) -> np.ndarray:
         """Hover plus the configured initial offset, shape (12,)."""

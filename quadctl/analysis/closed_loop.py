@@ -19,7 +19,7 @@ import numpy as np
 from quadctl.controllers.base import LinearController
 from quadctl.linearize import LinearModel, zoh
 
-__all__ = ["ClosedLoop", "closed_loop", "broken_loop"]
+__all__ = ["ClosedLoop", "closed_loop", "broken_loop", "plant_with_lag"]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -77,20 +77,31 @@ class ClosedLoop:
         return X[..., -m:]
 
 
-def _plant_with_lag(lin: LinearModel, tau: float) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
-    A, B = lin.A, lin.B
-    n = B.shape[1]
-    names = tuple(lin.state_names)
+def plant_with_lag(
+    A: np.ndarray, B: np.ndarray, names: tuple[str, ...], tau: float
+) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+    """A continuous thrust-input plant ``(A, B)`` with one first-order motor lag per rotor appended.
+
+    Parameters
+    ----------
+    A : ndarray, shape (k, k)
+    B : ndarray, shape (k, n)
+    names : tuple of str
+        The k state names (``F{i}_lag`` are appended).
+    tau : float
+        Motor time constant [s]; 0 adds nothing.
+    """
+    n, k = B.shape[1], A.shape[0]
     if tau <= 0:
         return A, B, names
     # Linearised first-order motor: the applied thrust lags the command with time constant tau
     # (F = kF w^2 with w' = (w_c - w) / tau gives dF' = (dF_c - dF) / tau about hover).
-    Ap = np.zeros((12 + n, 12 + n))
-    Ap[:12, :12] = A
-    Ap[:12, 12:] = B
-    Ap[12:, 12:] = -np.eye(n) / tau
-    Bp = np.zeros((12 + n, n))
-    Bp[12:] = np.eye(n) / tau
+    Ap = np.zeros((k + n, k + n))
+    Ap[:k, :k] = A
+    Ap[:k, k:] = B
+    Ap[k:, k:] = -np.eye(n) / tau
+    Bp = np.zeros((k + n, n))
+    Bp[k:] = np.eye(n) / tau
     return Ap, Bp, names + tuple(f"F{i + 1}_lag" for i in range(n))
 
 
@@ -158,7 +169,7 @@ def closed_loop(
     if lin.mixer is None:
         raise ValueError("closed_loop needs the 3-D model's linearisation (with its mixer)")
     T = np.linalg.pinv(lin.mixer) if ctrl.input == "wrench" else np.eye(n)
-    Ap, Bp, names = _plant_with_lag(lin, motor_time_constant)
+    Ap, Bp, names = plant_with_lag(lin.A, lin.B, tuple(lin.state_names), motor_time_constant)
     if ctrl.dt is not None:
         Ap, Bp = zoh(Ap, Bp, ctrl.dt)
     A, _, _ = _assemble(Ap, Bp, T, ctrl, delay_steps, None)

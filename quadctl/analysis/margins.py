@@ -34,6 +34,7 @@ __all__ = [
     "Crossing",
     "disk_intervals",
     "channel_margins",
+    "loop_margins",
     "loop_transfer",
     "frequency_response",
     "ss_margins",
@@ -391,8 +392,31 @@ def channel_margins(loop: ClosedLoop, channel: int, *, stable: bool = True, grid
         Log-spaced frequencies that bracket the crossings (each is then refined to round-off); a sweep
         uses fewer.
     """
-    name = loop.channel_names[channel]
     if not stable:
+        return loop_margins(loop.channel_names[channel], None, stable=False)
+    A, B, C = broken_loop(loop, channel)
+    return loop_margins(loop.channel_names[channel], (A, B, C, loop.dt), grid_points=grid_points)
+
+
+def loop_margins(
+    name: str,
+    broken: tuple[np.ndarray, np.ndarray, np.ndarray, float | None] | None,
+    *,
+    stable: bool = True,
+    grid_points: int = 2000,
+) -> ChannelMargins:
+    """Margins of a loop broken anywhere: ``broken = (A, B, C, dt)`` from the injection ``w`` to the
+    signal ``y`` computed at the break (the loop transfer is ``L = -C (sI - A)^-1 B``, or in z).
+
+    Parameters
+    ----------
+    name : str
+        What the break is called in the report.
+    stable : bool
+        Whether the closed loop is stable; when it is not (or ``broken`` is None), every margin is None
+        with the reason.
+    """
+    if not stable or broken is None:
         keys = (
             "gain_margin_db",
             "gain_margin_lower_db",
@@ -404,9 +428,9 @@ def channel_margins(loop: ClosedLoop, channel: int, *, stable: bool = True, grid
             "disk_phase_margin_deg",
         )
         return ChannelMargins(name, None, None, None, None, None, None, dict.fromkeys(keys, _UNSTABLE))
-    A, B, C = broken_loop(loop, channel)
-    L = LoopResponse.of(A, B, -C, np.zeros((1, 1)), loop.dt)
-    mg = _margins(L, _grid(loop.dt, grid_points))
+    A, B, C, dt = broken
+    L = LoopResponse.of(A, B, -C, np.zeros((1, 1)), dt)
+    mg = _margins(L, _grid(dt, grid_points))
     reasons: dict[str, str] = {}
     dbs = [20 * math.log10(g) for g in mg.all_gain_margins if math.isfinite(g) and g > 0]
     crossings = tuple(Crossing(float(w), d) for w, d in zip(mg.all_phase_crossovers, dbs, strict=True))

@@ -16,6 +16,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from quadctl.analysis.cascade import CascadeLaw, CascadeLoop, cascade_loops
 from quadctl.analysis.closed_loop import ClosedLoop, closed_loop
 from quadctl.analysis.margins import ChannelMargins, channel_margins
 from quadctl.analysis.modes import Mode, marginal_band, modes, verdict
@@ -78,6 +79,7 @@ class StabilityReport:
     study: dict[str, Any]
     version: str
     flown: FlownLoop | None = None
+    cascade: tuple[CascadeLoop, ...] = ()
 
     @property
     def stable(self) -> bool:
@@ -164,6 +166,7 @@ class StabilityReport:
                 ],
             },
             "margins": {m.channel: m.to_dict() for m in self.margins},
+            "cascade_margins": {c.name: c.to_dict() for c in self.cascade},
             "flown_loop": None if self.flown is None else dataclasses.asdict(self.flown),
             "steps": [s.to_dict() for s in self.steps],
             "requirements": [
@@ -352,6 +355,12 @@ def analyze(setup: Setup) -> StabilityReport:
     mds = tuple(modes(ev, V, loop.state_names, loop.dt))
     margins = tuple(channel_margins(loop, i, stable=verdict_ == "stable") for i in range(len(loop.channel_names)))
     steps = tuple(verify_step(setup, s, loop, stable=verdict_ == "stable") for s in setup.steps)
+    law = setup.design.controller
+    cascade: tuple[CascadeLoop, ...] = ()
+    if isinstance(law, CascadeLaw):
+        cascade = cascade_loops(
+            law, lin, motor_time_constant=setup.vehicle.motor_time_constant, delay_steps=setup.options.delay_steps
+        )
     return StabilityReport(
         verdict=verdict_,
         decay_rate_1_s=rate,
@@ -368,4 +377,5 @@ def analyze(setup: Setup) -> StabilityReport:
         study=setup.study,
         version=__version__,
         flown=flown,
+        cascade=cascade,
     )

@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import difflib
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 from quadctl.controllers.base import ConstantThrusts, Controller, HoverFeedforward, LinearController, StateFeedback
-from quadctl.controllers.spec import LQISpec, LQRSpec, MPCSpec, PDCascadeSpec
+from quadctl.controllers.spec import LQISpec, LQRSpec, MPCSpec, PDCascadeSpec, PX4Spec
 from quadctl.errors import ConfigError
 from quadctl.plant import Equilibrium, Quadrotor
 from quadctl.validation import StrictModel, validate
@@ -27,7 +28,13 @@ __all__ = [
     "SPECS",
 ]
 
-SPECS: dict[str, type[StrictModel]] = {"lqr": LQRSpec, "lqi": LQISpec, "pd_cascade": PDCascadeSpec, "mpc": MPCSpec}
+SPECS: dict[str, type[StrictModel]] = {
+    "lqr": LQRSpec,
+    "lqi": LQISpec,
+    "pd_cascade": PDCascadeSpec,
+    "mpc": MPCSpec,
+    "px4": PX4Spec,
+}
 
 
 def parse_controller_spec(data: Any, path: str = "controller") -> StrictModel:
@@ -45,9 +52,16 @@ def parse_controller_spec(data: Any, path: str = "controller") -> StrictModel:
 
 
 def build_controller(
-    spec: Any, plant: Quadrotor, equilibrium: Equilibrium | None = None, *, path: str = "controller"
+    spec: Any,
+    plant: Quadrotor,
+    equilibrium: Equilibrium | None = None,
+    *,
+    path: str = "controller",
+    base_dir: Path | None = None,
 ) -> Any:
     """Design the controller described by ``spec`` (a mapping or a parsed spec) for ``plant`` at ``equilibrium``.
+
+    ``base_dir`` is the folder a relative file named by the spec (a PX4 parameter file) resolves against.
 
     Raises
     ------
@@ -59,8 +73,11 @@ def build_controller(
     from quadctl.controllers.lqr import LQI, LQR
     from quadctl.controllers.mpc import MPC
     from quadctl.controllers.pd_cascade import PDCascade
+    from quadctl.controllers.px4 import PX4Cascade
 
     s = parse_controller_spec(spec, path)
     eq = plant.hover() if equilibrium is None else equilibrium
+    if isinstance(s, PX4Spec):
+        return PX4Cascade(plant, eq, s, path=path, base_dir=base_dir)
     cls = {LQRSpec: LQR, LQISpec: LQI, PDCascadeSpec: PDCascade, MPCSpec: MPC}[type(s)]
     return cls(plant, eq, s, path=path)

@@ -29,6 +29,7 @@ __all__ = [
     "LQISpec",
     "PDCascadeSpec",
     "MPCSpec",
+    "PX4Spec",
     "ControllerSpec",
     "state_weight",
     "input_weight",
@@ -231,7 +232,16 @@ class MPCSpec(_WeightsBase):
     polishing: bool = True
 
 
-ControllerSpec = Annotated[LQRSpec | LQISpec | PDCascadeSpec | MPCSpec, Field(discriminator="type")]
+class PX4Spec(StrictModel):
+    """``controller: {type: px4, params: FILE | {NAME: VALUE}}``; ``rate_hz`` runs every loop at one rate."""
+
+    type: Literal["px4"]
+    params: str | dict[str, float | int | str] = Field(description="a PX4 parameter file or a NAME: VALUE mapping")
+    rate_hz: float | None = Field(default=None, gt=0, description="one rate for every loop [Hz]; omit for PX4's")
+    input: Literal["thrusts"] = "thrusts"
+
+
+ControllerSpec = Annotated[LQRSpec | LQISpec | PDCascadeSpec | MPCSpec | PX4Spec, Field(discriminator="type")]
 
 
 def _square(path: str, value: list[float] | Matrix, n: int, *, psd: bool, pd: bool) -> np.ndarray:

@@ -1,0 +1,18 @@
+name: px4-default-tune
+description: >
+  PX4's default multicopter tune (rate, attitude, velocity and position loops at PX4's own rates)
+  on the px4-quadx preset (PX4's SIH vehicle): is the stock tune stable, and with what margins?
+vehicle: px4-quadx
+controller:
+  type: px4
+  params: px4_default.params
+simulation:
+  physics_rate_hz: 2000      # the rate loop runs at 400 Hz (IMU_GYRO_RATEMAX): the physics rate must be a multiple
+  duration: 8.0
+steps:
+  - {axis: x, size: 1.0}
+  - {axis: z, size: 1.0}
+  - {axis: yaw, size_deg: 30}
+requirements:
+  min_phase_margin_deg: 30
+  min_gain_margin_db: 6

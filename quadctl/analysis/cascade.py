@@ -1,0 +1,206 @@
+"""Margins inside a cascade: each loop broken at the signal it hands to the next loop in.
+
+The plant-input margins (:mod:`~quadctl.analysis.margins`) say how much the rotors may be off; a
+cascade's user also wants each loop's own margins, as they tune loop by loop: the rate loop with
+the attitude loop open, the attitude loop with the position loop open (rate loop closed), and the
+velocity loop with everything closed. At hover the body-rate dynamics do not depend on the
+attitude or position, and the attitude dynamics not on the position, so a loop with its outer
+loops open is analysed on the plant states it moves (checked: the plant must decouple there).
+
+A controller takes part by being a :class:`CascadeLaw`: it lists its break points and gives the
+linearised law with the loop opened at one of them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from quadctl.analysis.closed_loop import plant_with_lag
+from quadctl.analysis.margins import ChannelMargins, loop_margins
+from quadctl.analysis.modes import verdict
+from quadctl.errors import DesignError
+from quadctl.linearize import LinearModel, zoh
+
+__all__ = ["CascadeBreak", "CascadeLaw", "CascadeLoop", "cascade_loops", "loop_matrices"]
+
+_RATES = (9, 10, 11)
+_ATTITUDE = (3, 4, 5, 9, 10, 11)
+_ALL = tuple(range(12))
+
+
+@dataclasses.dataclass(frozen=True)
+class CascadeBreak:
+    """One loop of a cascade and where it is broken.
+
+    Attributes
+    ----------
+    name : str
+        ``rate loop``, ``attitude loop``, ``velocity loop``.
+    loops : str
+        Which loops are closed (the law's ``loops`` argument: ``rate``, ``attitude``, ``all``).
+    signal : str
+        The law's signal the loop is broken at.
+    axes : tuple of str
+        Names of the signal's components (one margin each).
+    states : tuple of int
+        Plant states the loop moves (the rest are left out; they must not feed back).
+    """
+
+    name: str
+    loops: str
+    signal: str
+    axes: tuple[str, ...]
+    states: tuple[int, ...]
+
+
+#: The breaks of a rate -> attitude -> velocity/position cascade.
+STANDARD_BREAKS = (
+    CascadeBreak("rate loop", "rate", "torque", ("roll", "pitch", "yaw"), _RATES),
+    CascadeBreak("attitude loop", "attitude", "rate_sp", ("roll", "pitch", "yaw"), _ATTITUDE),
+    CascadeBreak("velocity loop", "all", "acc_sp", ("x", "y", "z"), _ALL),
+)
+
+
+@runtime_checkable
+class CascadeLaw(Protocol):
+    """A sampled controller whose law can be linearised with a loop opened inside it."""
+
+    rate_hz: float | None
+
+    def linear_maps(self, loops: Any = "all", inject: tuple[str, int] | None = None) -> tuple[np.ndarray, ...]:
+        """``(Ac, Bc, Cc, Dc, Bw, Dw, Cy, Dy)``: the law's linearisation with ``inject = (signal, axis)``
+        replaced by an input ``w`` and tapped as an output ``y``."""
+        ...
+
+    def live_states(self, loops: Any = "all", inject: tuple[str, int] | None = None) -> np.ndarray:
+        """Indices of the controller states that matter for that configuration."""
+        ...
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class CascadeLoop:
+    """One loop of the cascade: its closed-loop eigenvalues (outer loops open) and its margins per axis.
+
+    Attributes
+    ----------
+    name : str
+    closed : str
+        Which loops are closed around it.
+    eigenvalues : ndarray
+        z-plane eigenvalues of this loop with its outer loops open.
+    verdict : str
+    margins : tuple of ChannelMargins
+        One per axis, broken at the loop's output signal.
+    """
+
+    name: str
+    closed: str
+    eigenvalues: np.ndarray
+    verdict: str
+    margins: tuple[ChannelMargins, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON view (the report's ``cascade_margins[name]``)."""
+        return {
+            "closed": self.closed,
+            "verdict": self.verdict,
+            "eigenvalues": [[float(e.real), float(e.imag)] for e in self.eigenvalues],
+            "margins": {m.channel: m.to_dict() for m in self.margins},
+        }
+
+
+def _plant(lin: LinearModel, states: Sequence[int], tau: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    idx = np.asarray(states)
+    rest = np.setdiff1d(np.arange(12), idx)
+    coupling = lin.A[np.ix_(idx, rest)]
+    if coupling.size and np.max(np.abs(coupling)) > 1e-9 * max(1.0, float(np.max(np.abs(lin.A)))):
+        raise DesignError("cascade", "the plant does not decouple at this hover point; inner loops cannot be opened")
+    names = tuple(lin.state_names[i] for i in idx)
+    Ap, Bp, _ = plant_with_lag(lin.A[np.ix_(idx, idx)], lin.B[idx], names, tau)
+    return zoh(Ap, Bp, dt)
+
+
+def loop_matrices(
+    law: CascadeLaw,
+    lin: LinearModel,
+    br: CascadeBreak,
+    axis: int | None,
+    *,
+    motor_time_constant: float = 0.0,
+    delay_steps: int = 0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """``(A, B, C, dt)`` of the loop ``br`` with the plant, closed at every other point; broken at
+    component ``axis`` of its signal (``axis=None``: closed, ``B`` and ``C`` empty).
+
+    State order: plant states of the loop (+ motor lag), live controller states, delay registers.
+    """
+    if law.rate_hz is None:
+        raise DesignError("cascade", "a cascade's inner loops are analysed for sampled laws only")
+    dt = 1.0 / law.rate_hz
+    inject = None if axis is None else (br.signal, axis)
+    Ac, Bc, Cc, Dc, Bw, Dw, Cy, Dy = law.linear_maps(br.loops, inject)
+    k = law.live_states(br.loops, inject)
+    idx = np.asarray(br.states)
+    Ap, Bp = _plant(lin, br.states, motor_time_constant, dt)
+    npl, q, n = Ap.shape[0], len(k), Bp.shape[1]
+    S = np.zeros((len(idx), npl))
+    S[:, : len(idx)] = np.eye(len(idx))
+    nd = delay_steps * n
+    N = npl + q + nd
+    cmd = np.zeros((n, N))  # rotor-thrust command row block over the loop state
+    cmd[:, :npl] = Dc[:, idx] @ S
+    cmd[:, npl : npl + q] = Cc[:, k]
+    arriving = cmd if delay_steps == 0 else np.eye(N)[N - n :]
+    A = np.zeros((N, N))
+    A[:npl] = Bp @ arriving
+    A[:npl, :npl] += Ap
+    A[npl : npl + q, :npl] = Bc[np.ix_(k, idx)] @ S
+    A[npl : npl + q, npl : npl + q] = Ac[np.ix_(k, k)]
+    for j in range(delay_steps):
+        rows = slice(npl + q + j * n, npl + q + (j + 1) * n)
+        if j == 0:
+            A[rows] = cmd
+        else:
+            A[rows, npl + q + (j - 1) * n : npl + q + j * n] = np.eye(n)
+    B = np.zeros((N, 0 if axis is None else 1))
+    C = np.zeros((0 if axis is None else 1, N))
+    if axis is not None:
+        w_cmd = Dw[:, 0]
+        if delay_steps == 0:
+            B[:npl, 0] = Bp @ w_cmd
+        else:
+            B[npl + q : npl + q + n, 0] = w_cmd
+        B[npl : npl + q, 0] = Bw[k, 0]
+        C[0, :npl] = Dy[0, idx] @ S
+        C[0, npl : npl + q] = Cy[0, k]
+    return A, B, C, dt
+
+
+def cascade_loops(
+    law: CascadeLaw,
+    lin: LinearModel,
+    *,
+    motor_time_constant: float = 0.0,
+    delay_steps: int = 0,
+    breaks: Sequence[CascadeBreak] = STANDARD_BREAKS,
+) -> tuple[CascadeLoop, ...]:
+    """Each loop of the cascade with its outer loops open: eigenvalues, verdict, margins per axis."""
+    out = []
+    for br in breaks:
+        A, _, _, dt = loop_matrices(
+            law, lin, br, None, motor_time_constant=motor_time_constant, delay_steps=delay_steps
+        )
+        ev = np.linalg.eigvals(A)
+        ev = ev[np.lexsort((ev.imag, ev.real))]
+        v, _ = verdict(ev, dt)
+        margins = []
+        for i, axis in enumerate(br.axes):
+            broken = loop_matrices(law, lin, br, i, motor_time_constant=motor_time_constant, delay_steps=delay_steps)
+            margins.append(loop_margins(axis, broken, stable=v == "stable"))
+        closed = {"rate": "rate loop only", "attitude": "rate and attitude loops", "all": "every loop"}[br.loops]
+        out.append(CascadeLoop(br.name, closed, ev, v, tuple(margins)))
+    return tuple(out)

@@ -1,0 +1,793 @@
+"""PX4's multicopter cascade, as PX4 runs it, from a PX4 parameter set.
+
+Each stage follows PX4's own source (PX4-Autopilot; the file is named at each stage):
+
+* position P -> velocity PID in acceleration units, D on the filtered velocity derivative
+  (``src/modules/mc_pos_control/PositionControl/PositionControl.cpp``, ``_positionControl``,
+  ``_velocityControl``; derivative low-pass ``MPC_VELD_LP`` in ``MulticopterPositionControl.cpp``);
+* acceleration -> thrust vector with the hover thrust ``MPC_THR_HOVER`` and the tilt limit
+  ``MPC_TILTMAX_AIR`` (``_accelerationControl``; ``ControlMath::thrustToAttitude``), vertical thrust
+  first with a horizontal margin, tracking anti-windup on x/y (``_velocityControl``);
+* attitude P on the quaternion error with the reduced (tilt-first) attitude and the yaw weight
+  ``MC_YAW_WEIGHT`` (``src/modules/mc_att_control/AttitudeControl/AttitudeControl.cpp``, ``update``
+  and ``setProportionalGain``), rate limits ``MC_*RATE_MAX``;
+* body-rate PID ``K (P e + I int(e) - D d(omega)/dt) + FF rate_sp`` with the I-term factor and the
+  integrator limits (``src/lib/rate_control/rate_control.cpp``; ``K`` multiplies P, I, D only:
+  ``MulticopterRateControl::parameters_updated``); gyro low-pass ``IMU_GYRO_CUTOFF`` and D-term
+  low-pass ``IMU_DGYRO_CUTOFF`` as PX4's second-order ``LowPassFilter2p``
+  (``src/lib/mathlib/math/filter/LowPassFilter2p.hpp``, ``vehicle_angular_velocity``), yaw torque
+  low-pass ``MC_YAW_TQ_CUTOFF`` (first-order ``AlphaFilter``);
+* normalised torque and thrust -> rotors through the allocator's pseudo-inverse of the effectiveness
+  matrix ``moment = CT (p x a) - CT KM a``, ``thrust = CT a`` (``ActuatorEffectivenessRotors.cpp``),
+  normalised as ``ControlAllocationPseudoInverse::updateControlAllocationMatrixScale`` does, then the
+  thrust curve ``rel_thrust = THR_MDL_FAC s^2 + (1 - THR_MDL_FAC) s`` inverted (mixer module).
+
+Frames: PX4 works in NED / FRD; this module works in quadctl's world (z up) and body (FLU) frames.
+The two differ by a half turn about x, under which every stage above is covariant (per-axis gains
+with PX4's symmetric signs), so the law is the same; only the allocator is built in FRD from the
+``CA_ROTOR*`` parameters, with torque ``(tx, -ty, -tz)`` and thrust ``(0, 0, -T)`` passed to it.
+
+What is not modelled (so the report can say so): PX4's velocity notch/low-pass (``MPC_VEL_*``),
+sequential desaturation and air-mode in the allocator (rotor commands are clipped to [0, 1] and the
+rate integrators hold while any is clipped, for PX4's per-axis saturation flags), the hover-thrust
+estimator (runs start from trim, as after it has converged), and uORB latency between the modules.
+The ESC is taken as linear in rotor speed from the vehicle's minimum to maximum speed, so the
+physical rotor thrust is ``k_thrust w^2``.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from quadctl.controllers.base import ControllerBase, LinearController
+from quadctl.controllers.px4_params import MAX_ROTORS, PX4Params, read_params
+from quadctl.controllers.spec import PX4Spec
+from quadctl.errors import ConfigError, DesignError
+from quadctl.plant import Equilibrium, Quadrotor
+from quadctl.rotations import euler_to_rotmat, quat_multiply, rotmat_to_quat
+from quadctl.vehicle import Vehicle
+
+__all__ = ["PX4Spec", "PX4Tune", "PX4Cascade", "Loops", "LOOP_SIGNALS", "allocation_matrix"]
+
+Loops = Literal["rate", "attitude", "all"]
+#: Where a loop can be broken inside the cascade: the signal each loop hands to the next one in.
+LOOP_SIGNALS = {"torque": "rate loop output", "rate_sp": "attitude loop output", "acc_sp": "velocity loop output"}
+
+
+def _biquad(sample_hz: float, cutoff_hz: float) -> tuple[float, float, float, float, float] | None:
+    """PX4's ``LowPassFilter2p`` coefficients (b0, b1, b2, a1, a2), or None when PX4 disables it."""
+    if cutoff_hz <= 0 or cutoff_hz >= sample_hz / 2:
+        return None
+    ohm = math.tan(math.pi / (sample_hz / cutoff_hz))
+    c = 1.0 + 2.0 * math.cos(math.pi / 4) * ohm + ohm * ohm
+    b0 = ohm * ohm / c
+    return b0, 2 * b0, b0, 2.0 * (ohm * ohm - 1.0) / c, (1.0 - 2.0 * math.cos(math.pi / 4) * ohm + ohm * ohm) / c
+
+
+def _alpha(sample_hz: float, cutoff_hz: float) -> float | None:
+    """PX4's ``AlphaFilter`` gain ``dt / (dt + 1 / (2 pi fc))``, or None when off."""
+    if cutoff_hz <= 0:
+        return None
+    dt = 1.0 / sample_hz
+    return dt / (dt + 1.0 / (2 * math.pi * cutoff_hz))
+
+
+def allocation_matrix(positions_frd: np.ndarray, ct: np.ndarray, km: np.ndarray) -> np.ndarray:
+    """PX4's normalised pseudo-inverse mix, shape (n, 6): actuators = mix @ [torque (FRD), thrust (FRD)].
+
+    ``positions_frd`` (n, 3) [m]; rotor axes are (0, 0, -1) (upward thrust in FRD).
+    """
+    axis = np.array([0.0, 0.0, -1.0])
+    n = len(ct)
+    E = np.zeros((6, n))
+    for i in range(n):
+        E[0:3, i] = ct[i] * np.cross(positions_frd[i], axis) - ct[i] * km[i] * axis
+        E[3:6, i] = ct[i] * axis
+    mix = np.linalg.pinv(E)
+    scale = np.ones(6)
+    nz_roll = int(np.sum(np.abs(mix[:, 0]) > 1e-3))
+    nz_pitch = int(np.sum(np.abs(mix[:, 1]) > 1e-3))
+    roll = math.sqrt(float(mix[:, 0] @ mix[:, 0]) / (nz_roll / 2)) if nz_roll else 1.0
+    pitch = math.sqrt(float(mix[:, 1] @ mix[:, 1]) / (nz_pitch / 2)) if nz_pitch else 1.0
+    scale[0] = scale[1] = max(roll, pitch)
+    scale[2] = float(mix[:, 2].max())
+    scale[5] = 1.0
+    for ax in (2, 1, 0):  # thrust z first, as PX4 iterates axis_idx = 2 .. 0
+        col = np.abs(mix[:, 3 + ax])
+        nz = int(np.sum(col > np.finfo(np.float32).eps))
+        scale[3 + ax] = float(col.sum()) / nz if nz else scale[5]
+    out = mix.copy()
+    if scale[0] > 1e-7:
+        out[:, 0] /= scale[0]
+        out[:, 1] /= scale[1]
+    if scale[2] > 1e-7:
+        out[:, 2] /= scale[2]
+    if scale[3] > 1e-7:
+        out[:, 3:6] /= scale[3:6]
+    out[np.abs(out) < 1e-3] = 0.0
+    return out
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class PX4Tune:
+    """A PX4 parameter set resolved into the numbers the cascade uses (SI units, quadctl axes x, y, z).
+
+    Attributes
+    ----------
+    pos_p, vel_p, vel_i, vel_d : ndarray, shape (3,)
+        Position P [1/s]; velocity PID in acceleration units.
+    att_p : ndarray, shape (3,)
+        Attitude P [1/s] (roll, pitch, yaw; the yaw weight's rescaling already undone, as PX4 does).
+    yaw_weight : float
+    rate_p, rate_i, rate_d, rate_ff, int_lim : ndarray, shape (3,)
+        ``K``-scaled rate PID gains (normalised torque), feed-forward, integrator limits.
+    rate_max : ndarray, shape (3,)
+        [rad/s].
+    thr_hover, thr_min, thr_max, thr_xy_margin, tilt_max : float
+        Normalised thrusts; tilt [rad].
+    vel_max_xy, vel_up, vel_down : float
+        [m/s].
+    rates_hz : tuple of float
+        Rate, attitude and position loop rates [Hz].
+    gyro_cutoff, dgyro_cutoff, yaw_tq_cutoff, veld_cutoff : float
+        [Hz]; 0 = off.
+    thr_mdl_fac : float
+    mix : ndarray, shape (n, 6)
+        Allocator mix, rows in the vehicle's rotor order.
+    rotor_order : tuple of int
+        Vehicle rotor index of each PX4 rotor (``CA_ROTOR{i}``).
+    notes : tuple of str
+        What the analysis should say about this tune.
+    """
+
+    pos_p: np.ndarray
+    vel_p: np.ndarray
+    vel_i: np.ndarray
+    vel_d: np.ndarray
+    att_p: np.ndarray
+    yaw_weight: float
+    rate_p: np.ndarray
+    rate_i: np.ndarray
+    rate_d: np.ndarray
+    rate_ff: np.ndarray
+    int_lim: np.ndarray
+    rate_max: np.ndarray
+    thr_hover: float
+    thr_min: float
+    thr_max: float
+    thr_xy_margin: float
+    tilt_max: float
+    vel_max_xy: float
+    vel_up: float
+    vel_down: float
+    rates_hz: tuple[float, float, float]
+    gyro_cutoff: float
+    dgyro_cutoff: float
+    yaw_tq_cutoff: float
+    veld_cutoff: float
+    thr_mdl_fac: float
+    mix: np.ndarray
+    rotor_order: tuple[int, ...]
+    notes: tuple[str, ...]
+
+    @staticmethod
+    def from_params(p: PX4Params, vehicle: Vehicle, rate_hz: float | None = None) -> PX4Tune:
+        """Resolve ``p`` for ``vehicle`` (rotor count and geometry checked against it).
+
+        Raises
+        ------
+        ConfigError
+            A value out of PX4's range, loop rates that do not divide, or a rotor geometry that
+            disagrees with the vehicle, naming the parameter.
+        """
+
+        def get(name: str, lo: float | None = None, hi: float | None = None, *, open_lo: bool = False) -> float:
+            v = p.get(name)
+            bad_lo = lo is not None and (v <= lo if open_lo else v < lo)
+            if bad_lo or (hi is not None and v > hi):
+                lo_s = "" if lo is None else f"{'>' if open_lo else '>='} {lo:g}"
+                hi_s = "" if hi is None else f"<= {hi:g}"
+                raise ConfigError(p.where(name), f"must be {' and '.join(s for s in (lo_s, hi_s) if s)}", v)
+            return v
+
+        def axes(fmt: str, names: Sequence[str], lo: float | None = 0.0, *, open_lo: bool = False) -> np.ndarray:
+            return np.array([get(fmt.format(n), lo, open_lo=open_lo) for n in names])
+
+        rpy = ("ROLL", "PITCH", "YAW")
+        k = axes("MC_{}RATE_K", rpy, 0.0, open_lo=True)
+        yaw_w = get("MC_YAW_WEIGHT", 0.0, 1.0)
+        att_p = np.array(
+            [get("MC_ROLL_P", 0.0, open_lo=True), get("MC_PITCH_P", 0.0, open_lo=True), get("MC_YAW_P", 0.0)]
+        )
+        notes: list[str] = []
+        if rate_hz is not None:
+            rates = (rate_hz, rate_hz, rate_hz)
+        else:
+            gyro = get("IMU_GYRO_RATEMAX", 0.0, open_lo=True)
+            att = get("IMU_INTEG_RATE", 0.0, open_lo=True)
+            pos = 1e6 / get("EKF2_PREDICT_US", 0.0, open_lo=True)
+            for name, r in (("IMU_INTEG_RATE", att), ("EKF2_PREDICT_US", pos)):
+                ratio = gyro / r
+                if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-9:
+                    raise ConfigError(
+                        p.where(name),
+                        f"its loop rate ({r:g} Hz) must divide the rate-loop rate IMU_GYRO_RATEMAX ({gyro:g} Hz) "
+                        "(or set controller.rate_hz to run every loop at one rate)",
+                        p.get(name),
+                    )
+            rates = (gyro, att, pos)
+        tilt = get("MPC_TILTMAX_AIR", 0.0, 90.0, open_lo=True)
+        thr_min, thr_max = get("MPC_THR_MIN", 0.0, 1.0), get("MPC_THR_MAX", 0.0, 1.0, open_lo=True)
+        if thr_min >= thr_max:
+            raise ConfigError(p.where("MPC_THR_MIN"), f"must be below MPC_THR_MAX ({thr_max:g})", thr_min)
+        hover = get("MPC_THR_HOVER", 0.0, 1.0, open_lo=True)
+        mix, order, geo_notes = _allocator(p, vehicle)
+        notes += geo_notes
+        return PX4Tune(
+            pos_p=np.array([get("MPC_XY_P", 0.0, open_lo=True)] * 2 + [get("MPC_Z_P", 0.0, open_lo=True)]),
+            vel_p=np.array(
+                [get("MPC_XY_VEL_P_ACC", 0.0, open_lo=True)] * 2 + [get("MPC_Z_VEL_P_ACC", 0.0, open_lo=True)]
+            ),
+            vel_i=np.array([get("MPC_XY_VEL_I_ACC", 0.0)] * 2 + [get("MPC_Z_VEL_I_ACC", 0.0)]),
+            vel_d=np.array([get("MPC_XY_VEL_D_ACC", 0.0)] * 2 + [get("MPC_Z_VEL_D_ACC", 0.0)]),
+            att_p=att_p,
+            yaw_weight=yaw_w,
+            rate_p=k * axes("MC_{}RATE_P", rpy),
+            rate_i=k * axes("MC_{}RATE_I", rpy),
+            rate_d=k * axes("MC_{}RATE_D", rpy),
+            rate_ff=axes("MC_{}RATE_FF", rpy),
+            int_lim=np.array([get("MC_RR_INT_LIM", 0.0), get("MC_PR_INT_LIM", 0.0), get("MC_YR_INT_LIM", 0.0)]),
+            rate_max=np.radians(axes("MC_{}RATE_MAX", rpy, 0.0, open_lo=True)),
+            thr_hover=hover,
+            thr_min=thr_min,
+            thr_max=thr_max,
+            thr_xy_margin=get("MPC_THR_XY_MARG", 0.0, 1.0),
+            tilt_max=math.radians(tilt),
+            vel_max_xy=get("MPC_XY_VEL_MAX", 0.0, open_lo=True),
+            vel_up=get("MPC_Z_VEL_MAX_UP", 0.0, open_lo=True),
+            vel_down=get("MPC_Z_VEL_MAX_DN", 0.0, open_lo=True),
+            rates_hz=rates,
+            gyro_cutoff=get("IMU_GYRO_CUTOFF", 0.0),
+            dgyro_cutoff=get("IMU_DGYRO_CUTOFF", 0.0),
+            yaw_tq_cutoff=get("MC_YAW_TQ_CUTOFF", 0.0),
+            veld_cutoff=get("MPC_VELD_LP", 0.0),
+            thr_mdl_fac=get("THR_MDL_FAC", 0.0, 1.0),
+            mix=mix,
+            rotor_order=order,
+            notes=tuple(notes),
+        )
+
+
+def _allocator(p: PX4Params, vehicle: Vehicle) -> tuple[np.ndarray, tuple[int, ...], list[str]]:
+    """The allocator mix in the vehicle's rotor order, the PX4-to-vehicle rotor map, and notes."""
+    n_v = vehicle.n_rotors
+    pos_v = vehicle.rotor_positions
+    gamma = vehicle.gamma
+    notes: list[str] = []
+    if not p.given("CA_ROTOR_COUNT"):
+        # No geometry given: the allocator as PX4 would be configured for this vehicle.
+        pos = np.column_stack([pos_v[:, 0], -pos_v[:, 1], -pos_v[:, 2]])
+        ct = np.full(n_v, 6.5)
+        km = -vehicle.yaw_signs * gamma  # FRD yaw torque +CT KM; quadctl's sign s is about body z up
+        notes.append("allocator geometry taken from the vehicle (no CA_ROTOR_COUNT in the parameters)")
+        return allocation_matrix(pos, ct, km), tuple(range(n_v)), notes
+    count = p.get("CA_ROTOR_COUNT")
+    if count != int(count) or not 1 <= count <= MAX_ROTORS:
+        raise ConfigError(p.where("CA_ROTOR_COUNT"), f"must be a whole number from 1 to {MAX_ROTORS}", count)
+    n = int(count)
+    if n != n_v:
+        raise ConfigError(p.where("CA_ROTOR_COUNT"), f"{n} rotors, but the vehicle '{vehicle.name}' has {n_v}", n)
+    pos = np.zeros((n, 3))
+    ct, km = np.zeros(n), np.zeros(n)
+    for i in range(n):
+        for j, key in enumerate(("PX", "PY")):
+            name = f"CA_ROTOR{i}_{key}"
+            if not p.given(name):
+                raise ConfigError(p.where(name), "required for each rotor when CA_ROTOR_COUNT is set")
+            pos[i, j] = p.get(name)
+        pos[i, 2] = p.get(f"CA_ROTOR{i}_PZ")
+        axis = np.array([p.get(f"CA_ROTOR{i}_AX"), p.get(f"CA_ROTOR{i}_AY"), p.get(f"CA_ROTOR{i}_AZ")])
+        if np.linalg.norm(axis) < 1e-9 or np.linalg.norm(axis / np.linalg.norm(axis) - [0, 0, -1]) > 1e-6:
+            raise ConfigError(
+                p.where(f"CA_ROTOR{i}_AZ"), "only upward rotor axes (0, 0, -1) are modelled", axis.tolist()
+            )
+        ct[i] = p.get(f"CA_ROTOR{i}_CT")
+        if ct[i] <= 0:
+            raise ConfigError(p.where(f"CA_ROTOR{i}_CT"), "must be > 0", ct[i])
+        km[i] = p.get(f"CA_ROTOR{i}_KM")
+    # Match each PX4 rotor to the vehicle rotor at the same place (FRD y = -FLU y).
+    flu = np.column_stack([pos[:, 0], -pos[:, 1]])
+    tol = 0.05 * max(float(np.max(np.hypot(pos_v[:, 0], pos_v[:, 1]))), 1e-3)
+    order: list[int] = []
+    for i in range(n):
+        d = np.hypot(pos_v[:, 0] - flu[i, 0], pos_v[:, 1] - flu[i, 1])
+        j = int(np.argmin(d))
+        if d[j] > tol or j in order:
+            raise ConfigError(
+                p.where(f"CA_ROTOR{i}_PX"),
+                f"rotor at ({pos[i, 0]:g}, {pos[i, 1]:g}) m FRD matches no rotor of the vehicle '{vehicle.name}' "
+                f"(within {tol:.3g} m)",
+            )
+        if km[i] != 0 and vehicle.yaw_signs[j] != -np.sign(km[i]):
+            raise ConfigError(
+                p.where(f"CA_ROTOR{i}_KM"),
+                f"spins the other way from vehicle rotor {j + 1} (yaw sign {vehicle.yaw_signs[j]:+g})",
+                km[i],
+            )
+        order.append(j)
+    if gamma > 0 and np.any(np.abs(np.abs(km) - gamma) > 0.05 * gamma):
+        notes.append(
+            f"CA_ROTOR*_KM ({', '.join(f'{abs(k):g}' for k in km)}) differ from the vehicle's k_moment/k_thrust "
+            f"({gamma:.4g} m): PX4 allocates yaw with its KM, the vehicle answers with its own (modelled)"
+        )
+    mix_px4 = allocation_matrix(pos, ct, km)
+    mix = np.zeros_like(mix_px4)
+    mix[order] = mix_px4
+    return mix, tuple(order), notes
+
+
+@dataclasses.dataclass(frozen=True)
+class _Layout:
+    """Slices of the controller-state vector."""
+
+    vint: slice
+    vprev: slice
+    vdf: slice
+    g1: slice
+    g2: slice
+    wprev: slice
+    d1: slice
+    d2: slice
+    rint: slice
+    ytq: slice
+    hold_thr: slice
+    hold_rsp: slice
+    size: int
+
+    @staticmethod
+    def build() -> _Layout:
+        sizes = dict(vint=3, vprev=3, vdf=3, g1=3, g2=3, wprev=3, d1=3, d2=3, rint=3, ytq=1, hold_thr=3, hold_rsp=3)
+        out, at = {}, 0
+        for name, size in sizes.items():
+            out[name] = slice(at, at + size)
+            at += size
+        return _Layout(**out, size=at)
+
+
+_L = _Layout.build()
+_STATE_NAMES = (
+    *(f"vel_int_{a}" for a in "xyz"),
+    *(f"vel_prev_{a}" for a in "xyz"),
+    *(f"vel_dot_lp_{a}" for a in "xyz"),
+    *(f"gyro_lp1_{a}" for a in "pqr"),
+    *(f"gyro_lp2_{a}" for a in "pqr"),
+    *(f"rate_prev_{a}" for a in "pqr"),
+    *(f"dgyro_lp1_{a}" for a in "pqr"),
+    *(f"dgyro_lp2_{a}" for a in "pqr"),
+    *(f"rate_int_{a}" for a in "pqr"),
+    "torque_lp_r",
+    *(f"hold_thrust_{a}" for a in "xyz"),
+    *(f"hold_rate_sp_{a}" for a in "pqr"),
+)
+
+
+def _shortest_arc(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """Quaternion rotating unit ``src`` onto unit ``dst`` (matrix ``Quaternion(src, dst)``), shape (..., 4)."""
+    cr = np.cross(src, dst)
+    w = np.sum(src * dst, axis=-1) + 1.0
+    q = np.concatenate([w[..., None], cr], axis=-1)
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def _canonical(q: np.ndarray) -> np.ndarray:
+    return np.where(q[..., :1] < 0, -q, q)
+
+
+def _conj(q: np.ndarray) -> np.ndarray:
+    return q * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+class PX4Cascade(ControllerBase):
+    """PX4's cascade as a controller (single state or a batch), from a PX4 parameter set.
+
+    Parameters
+    ----------
+    plant : Quadrotor
+        The vehicle it flies (mass and rotor limits are read; PX4 itself knows neither).
+    equilibrium : Equilibrium
+        Hover point: initial position and yaw set-point; the integrators start at its trim.
+    spec : PX4Spec
+    base_dir : Path, optional
+        Folder a relative parameter-file path resolves against.
+    """
+
+    input: Literal["thrusts"] = "thrusts"
+
+    def __init__(
+        self,
+        plant: Quadrotor,
+        equilibrium: Equilibrium,
+        spec: PX4Spec,
+        *,
+        path: str = "controller",
+        base_dir: Path | None = None,
+    ) -> None:
+        self.plant, self.spec, self.equilibrium = plant, spec, equilibrium
+        self.params = read_params(spec.params, base_dir)
+        tune = PX4Tune.from_params(self.params, plant.vehicle, spec.rate_hz)
+        self.tune = tune
+        v = plant.vehicle
+        gyro_hz, att_hz, pos_hz = tune.rates_hz
+        self.rate_hz = gyro_hz
+        self._dt = 1.0 / gyro_hz
+        self._n_att = round(gyro_hz / att_hz)
+        self._n_pos = round(gyro_hz / pos_hz)
+        self._g = v.gravity
+        self._gyro = _biquad(gyro_hz, tune.gyro_cutoff)
+        self._dgyro = _biquad(gyro_hz, tune.dgyro_cutoff)
+        self._ytq = _alpha(gyro_hz, tune.yaw_tq_cutoff)
+        self._veld = _alpha(pos_hz, tune.veld_cutoff)
+        self._veld_lin = _alpha(gyro_hz, tune.veld_cutoff)
+        self._k = v.k_thrust
+        self._wmin, self._wmax = v.rotor_speed_min, v.rotor_speed_max
+        self._fmin, self._fmax = v.thrust_min, v.thrust_max
+        self._ref = np.array([*equilibrium.position, equilibrium.yaw], dtype=float)
+        # Trim: the rotor commands that give the hover thrusts, and the integrator values that hold them.
+        f_h = equilibrium.thrusts.astype(float)
+        w_h = np.sqrt(f_h / self._k)
+        sig_h = (w_h - self._wmin) / (self._wmax - self._wmin)
+        fac = tune.thr_mdl_fac
+        self._u_hover = fac * sig_h**2 + (1 - fac) * sig_h
+        # dF/du at trim (F = k w^2, w linear in the ESC signal s, u = fac s^2 + (1 - fac) s).
+        self._slope = 2 * self._k * w_h * (self._wmax - self._wmin) / (2 * fac * sig_h + 1 - fac)
+        c, *_ = np.linalg.lstsq(tune.mix, self._u_hover, rcond=None)
+        notes = list(tune.notes)
+        if np.max(np.abs(tune.mix @ c - self._u_hover)) > 1e-9:
+            raise DesignError("px4", "the allocator cannot reach the vehicle's hover thrusts (CA_ROTOR* geometry)")
+        tau_flu = np.array([c[0], -c[1], -c[2]])
+        thrust_n = -c[5]
+        self._trim = np.zeros(_L.size)
+        self._trim[_L.rint] = tau_flu
+        self._trim[_L.vint.start + 2] = self._g * (thrust_n / tune.thr_hover - 1.0)
+        self._trim[_L.hold_thr.start + 2] = thrust_n
+        if abs(thrust_n - tune.thr_hover) > 0.05:
+            notes.append(
+                f"MPC_THR_HOVER {tune.thr_hover:g}, but this vehicle hovers at normalised thrust {thrust_n:.3f}: "
+                "runs start from trim (vertical velocity integrator at the offset), as after PX4's hover-thrust "
+                "estimator has converged"
+            )
+        if tune.vel_i[2] == 0 and abs(self._trim[_L.vint.start + 2]) > 0:
+            notes.append("MPC_Z_VEL_I_ACC = 0: the hover offset is held by the trimmed integrator, which never moves")
+        self.notes = tuple(notes)
+        self.reset()
+
+    # -- run-time ------------------------------------------------------------------------------
+
+    def reset(self) -> None:
+        self._z: np.ndarray | None = None
+        self._k_sample = 0
+
+    def set_reference(self, position: Sequence[float] | np.ndarray | None = None, yaw: float | None = None) -> None:
+        """Move the position [m] and/or yaw [rad] set-point."""
+        if position is not None:
+            self._ref[0:3] = np.asarray(position, dtype=float)
+        if yaw is not None:
+            self._ref[3] = float(yaw)
+
+    def with_reference(
+        self, position: Sequence[float] | np.ndarray | None = None, yaw: float | None = None
+    ) -> PX4Cascade:
+        """A reset copy flying to another set-point, sharing the tune."""
+        clone = copy.copy(self)
+        clone._ref = self._ref.copy()
+        clone.reset()
+        clone.set_reference(position, yaw)
+        return clone
+
+    def info(self) -> dict[str, object]:
+        return {}
+
+    def compute(self, t: float, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        if self._z is None or self._z.shape[:-1] != x.shape[:-1]:
+            z = np.broadcast_to(self._trim, (*x.shape[:-1], _L.size)).copy()
+            z[..., _L.vprev] = x[..., 6:9]
+            z[..., _L.wprev] = x[..., 9:12]
+            if self._gyro is not None:  # LowPassFilter2p::reset to the first sample
+                b0, b1, b2, _, _ = self._gyro
+                z[..., _L.g1] = z[..., _L.g2] = x[..., 9:12] / (b0 + b1 + b2)
+            self._z = z
+            self._k_sample = 0
+        k = self._k_sample
+        z_next, f, _ = self._step(
+            self._z, x, lin=False, run_pos=k % self._n_pos == 0, run_att=k % self._n_att == 0, loops="all"
+        )
+        self._z = z_next
+        self._k_sample = k + 1
+        return f
+
+    # -- the law ---------------------------------------------------------------------------------
+
+    def _step(
+        self,
+        z: np.ndarray,
+        x: np.ndarray,
+        *,
+        lin: bool,
+        run_pos: bool,
+        run_att: bool,
+        loops: Loops,
+        inject: tuple[str, int] | None = None,
+        w: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """One rate-loop sample: ``(next state, rotor thrusts [N], tapped signal)``.
+
+        ``lin`` evaluates the law's exact linearisation at trim instead (``z`` and ``x`` are then
+        deviations and the thrusts are thrust deviations); ``loops`` opens the outer loops (``rate``:
+        rate set-point zero, ``attitude``: attitude set-point level); ``inject = (signal, axis)``
+        breaks the loop at that signal: the tap returns its computed value and ``w`` replaces it.
+        """
+        T = self.tune
+        g = self._g
+        zn = z.copy()
+        tap: np.ndarray | None = None
+
+        def cut(name: str, value: np.ndarray) -> np.ndarray:
+            nonlocal tap
+            if inject is None or inject[0] != name:
+                return value
+            i = inject[1]
+            tap = value[..., i].copy()
+            value = value.copy()
+            value[..., i] = 0.0 if w is None else w
+            return value
+
+        # ---- position and velocity loops (PositionControl.cpp) ----
+        if loops == "all" and (run_pos or lin):
+            dt_p = self._dt if lin else self._dt * self._n_pos
+            alpha = self._veld_lin if lin else self._veld
+            e_pos = (0.0 if lin else self._ref[0:3]) - x[..., 0:3]
+            vel_sp = T.pos_p * e_pos
+            if not lin:
+                h = np.hypot(vel_sp[..., 0], vel_sp[..., 1])
+                s = np.minimum(1.0, T.vel_max_xy / np.maximum(h, 1e-300))
+                vel_sp = np.concatenate(
+                    [vel_sp[..., 0:2] * s[..., None], np.clip(vel_sp[..., 2:3], -T.vel_down, T.vel_up)], axis=-1
+                )
+            v = x[..., 6:9]
+            raw = (v - z[..., _L.vprev]) / dt_p
+            vdf = z[..., _L.vdf] + alpha * (raw - z[..., _L.vdf]) if alpha is not None else raw
+            zn[..., _L.vprev] = v
+            zn[..., _L.vdf] = vdf
+            e_v = vel_sp - v
+            acc = cut("acc_sp", T.vel_p * e_v + z[..., _L.vint] - T.vel_d * vdf)
+            if lin:
+                thr = np.concatenate([acc[..., 0:2] / g, (T.thr_hover / g) * acc[..., 2:3]], axis=-1)
+            else:
+                thr, e_v = self._thrust_vector(acc, e_v)
+            zn[..., _L.vint] = z[..., _L.vint] + T.vel_i * e_v * dt_p
+            if not lin:
+                zn[..., _L.vint.start + 2] = np.clip(zn[..., _L.vint.start + 2], -g, g)
+            zn[..., _L.hold_thr] = thr
+        elif loops == "all":
+            thr = z[..., _L.hold_thr]
+        else:  # outer loops open: level attitude, hover thrust
+            thr = np.zeros((*x.shape[:-1], 3)) if lin else np.broadcast_to(self._trim[_L.hold_thr], (*x.shape[:-1], 3))
+
+        # ---- attitude loop (AttitudeControl.cpp) ----
+        if loops in ("all", "attitude") and (run_att or lin):
+            if lin:
+                psi0 = self.equilibrium.yaw
+                c0, s0 = math.cos(psi0), math.sin(psi0)
+                # thr[..., :2] holds the desired horizontal acceleration over g, in the world frame.
+                phi_d = thr[..., 0] * s0 - thr[..., 1] * c0
+                theta_d = thr[..., 0] * c0 + thr[..., 1] * s0
+                e_att = np.stack([phi_d - x[..., 3], theta_d - x[..., 4], -x[..., 5]], axis=-1)
+                rate_sp = T.att_p * e_att
+            else:
+                rate_sp = self._attitude(x, thr)
+            rate_sp = cut("rate_sp", rate_sp)
+            zn[..., _L.hold_rsp] = rate_sp
+        elif loops in ("all", "attitude"):
+            rate_sp = z[..., _L.hold_rsp]
+        else:
+            rate_sp = cut("rate_sp", np.zeros((*x.shape[:-1], 3)))
+
+        # ---- rate loop (rate_control.cpp, vehicle_angular_velocity) ----
+        w_raw = x[..., 9:12]
+        w_f = w_raw
+        if self._gyro is not None:
+            b0, b1, b2, a1, a2 = self._gyro
+            d0 = w_raw - z[..., _L.g1] * a1 - z[..., _L.g2] * a2
+            w_f = d0 * b0 + z[..., _L.g1] * b1 + z[..., _L.g2] * b2
+            zn[..., _L.g2] = z[..., _L.g1]
+            zn[..., _L.g1] = d0
+        acc_raw = (w_raw - z[..., _L.wprev]) / self._dt
+        zn[..., _L.wprev] = w_raw
+        acc_f = acc_raw
+        if self._dgyro is not None:
+            b0, b1, b2, a1, a2 = self._dgyro
+            d0 = acc_raw - z[..., _L.d1] * a1 - z[..., _L.d2] * a2
+            acc_f = d0 * b0 + z[..., _L.d1] * b1 + z[..., _L.d2] * b2
+            zn[..., _L.d2] = z[..., _L.d1]
+            zn[..., _L.d1] = d0
+        e_r = rate_sp - w_f
+        tau = T.rate_p * e_r + z[..., _L.rint] - T.rate_d * acc_f + T.rate_ff * rate_sp
+        if self._ytq is not None:
+            y = z[..., _L.ytq.start] + self._ytq * (tau[..., 2] - z[..., _L.ytq.start])
+            zn[..., _L.ytq.start] = y
+            tau = np.concatenate([tau[..., 0:2], y[..., None]], axis=-1)
+        tau = cut("torque", tau)
+
+        # ---- allocation (ControlAllocationPseudoInverse, thrust curve) ----
+        tn = thr[..., 2] if lin or loops != "all" else np.linalg.norm(thr, axis=-1)
+        ctrl = np.stack([tau[..., 0], -tau[..., 1], -tau[..., 2], np.zeros_like(tn), np.zeros_like(tn), -tn], axis=-1)
+        u = ctrl @ T.mix.T
+        if lin:
+            f = u * self._slope
+            zn[..., _L.rint] = z[..., _L.rint] + T.rate_i * e_r * self._dt
+            return zn, f, tap
+        u_c = np.clip(u, 0.0, 1.0)
+        fac = T.thr_mdl_fac
+        sig = u_c if fac < 1e-9 else (-(1 - fac) + np.sqrt((1 - fac) ** 2 + 4 * fac * u_c)) / (2 * fac)
+        wr = self._wmin + sig * (self._wmax - self._wmin)
+        f = np.clip(self._k * wr * wr, self._fmin, self._fmax)
+        free = ~np.any(u_c != u, axis=-1)  # hold the rate integrators while the allocator clips
+        i_factor = np.maximum(0.0, 1.0 - (e_r / math.radians(400.0)) ** 2)
+        r_int = np.clip(z[..., _L.rint] + i_factor * T.rate_i * e_r * self._dt, -T.int_lim, T.int_lim)
+        zn[..., _L.rint] = np.where(free[..., None], r_int, z[..., _L.rint])
+        return zn, f, tap
+
+    def _thrust_vector(self, acc: np.ndarray, e_v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``_accelerationControl`` and the thrust saturation of ``_velocityControl`` (world z up)."""
+        T, g = self.tune, self._g
+        b3 = np.concatenate([acc[..., 0:2], np.full((*acc.shape[:-1], 1), g)], axis=-1)
+        b3 = b3 / np.linalg.norm(b3, axis=-1, keepdims=True)
+        # ControlMath::limitTilt: rotate towards vertical so the tilt is at most tilt_max.
+        cos_t = b3[..., 2]
+        over = cos_t < math.cos(T.tilt_max)
+        if np.any(over):
+            h = np.linalg.norm(b3[..., 0:2], axis=-1, keepdims=True)
+            lim = np.concatenate(
+                [b3[..., 0:2] / np.maximum(h, 1e-300) * math.sin(T.tilt_max), np.full_like(h, math.cos(T.tilt_max))],
+                axis=-1,
+            )
+            b3 = np.where(over[..., None], lim, b3)
+        collective = T.thr_hover * (1.0 + acc[..., 2] / g) / b3[..., 2]
+        collective = np.maximum(collective, T.thr_min)
+        thr = b3 * collective[..., None]
+        e_v = e_v.copy()
+        low = (thr[..., 2] <= T.thr_min) & (e_v[..., 2] <= 0)
+        high = (thr[..., 2] >= T.thr_max) & (e_v[..., 2] >= 0)
+        e_v[..., 2] = np.where(low | high, 0.0, e_v[..., 2])
+        xy = np.linalg.norm(thr[..., 0:2], axis=-1)
+        z_max = np.sqrt(T.thr_max**2 - np.minimum(xy, T.thr_xy_margin) ** 2)
+        tz = np.minimum(thr[..., 2], z_max)
+        xy_max = np.sqrt(np.maximum(T.thr_max**2 - tz**2, 0.0))
+        s = np.where(xy > xy_max, xy_max / np.maximum(xy, 1e-300), 1.0)
+        thr = np.concatenate([thr[..., 0:2] * s[..., None], tz[..., None]], axis=-1)
+        acc_lim = thr[..., 0:2] * (g / T.thr_hover)
+        e_v[..., 0:2] = e_v[..., 0:2] - (2.0 / T.vel_p[0]) * (acc[..., 0:2] - acc_lim)
+        return thr, e_v
+
+    def _attitude(self, x: np.ndarray, thr: np.ndarray) -> np.ndarray:
+        """``AttitudeControl::update``: rate set-point [rad/s] from the thrust vector and the yaw set-point."""
+        T = self.tune
+        R = euler_to_rotmat(x[..., 3], x[..., 4], x[..., 5])
+        q = rotmat_to_quat(R)
+        b3 = thr / np.maximum(np.linalg.norm(thr, axis=-1, keepdims=True), 1e-300)
+        psi = self._ref[3]
+        y_c = np.broadcast_to(np.array([-math.sin(psi), math.cos(psi), 0.0]), b3.shape)
+        b1 = np.cross(y_c, b3)
+        b1 = b1 / np.linalg.norm(b1, axis=-1, keepdims=True)
+        b2 = np.cross(b3, b1)
+        qd = rotmat_to_quat(np.stack([b1, b2, b3], axis=-1))
+        e_z, e_zd = R[..., :, 2], b3
+        qd_red = quat_multiply(_shortest_arc(e_z, e_zd), q)
+        flip = (np.abs(qd_red[..., 1]) > 1 - 1e-5) | (np.abs(qd_red[..., 2]) > 1 - 1e-5)
+        qd_red = np.where(flip[..., None], qd, qd_red)
+        q_mix = _canonical(quat_multiply(_conj(qd_red), qd))
+        c0 = np.clip(q_mix[..., 0], -1.0, 1.0)
+        c3 = np.clip(q_mix[..., 3], -1.0, 1.0)
+        zero = np.zeros_like(c0)
+        yaw_q = np.stack([np.cos(T.yaw_weight * np.arccos(c0)), zero, zero, np.sin(T.yaw_weight * np.arcsin(c3))], -1)
+        qd_w = quat_multiply(qd_red, yaw_q)
+        qe = _canonical(quat_multiply(_conj(q), qd_w))
+        eq = 2.0 * qe[..., 1:4]
+        gain = T.att_p.copy()
+        if T.yaw_weight > 1e-4:
+            gain[2] = gain[2] / T.yaw_weight
+        return np.clip(eq * gain, -T.rate_max, T.rate_max)
+
+    # -- linearisation -------------------------------------------------------------------------
+
+    def linear_maps(
+        self, loops: Loops = "all", inject: tuple[str, int] | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The law's linearisation at trim, every loop at the rate-loop rate.
+
+        Returns ``(Ac, Bc, Cc, Dc, Bw, Dw, Cy, Dy)`` over the full controller state: ``z+ = Ac z + Bc dx
+        + Bw w``, ``dF = Cc z + Dc dx + Dw w``, tap ``y = Cy z + Dy dx`` (the injection ``w`` and tap
+        ``y`` are zero-width when ``inject`` is None). The law is affine in ``(z, dx, w)`` in this mode,
+        so probing it with unit vectors gives the exact matrices.
+        """
+        nz = _L.size
+        n_in = nz + 12 + 1
+        Z = np.zeros((n_in, nz))
+        X = np.zeros((n_in, 12))
+        W = np.zeros(n_in)
+        Z[:nz] = np.eye(nz)
+        X[nz : nz + 12] = np.eye(12)
+        W[-1] = 1.0
+        zn, f, tap = self._step(Z, X, lin=True, run_pos=True, run_att=True, loops=loops, inject=inject, w=W)
+        Ac, Bc, Bw = zn[:nz].T, zn[nz : nz + 12].T, zn[-1:].T
+        Cc, Dc, Dw = f[:nz].T, f[nz : nz + 12].T, f[-1:].T
+        if tap is None:
+            Cy, Dy = np.zeros((0, nz)), np.zeros((0, 12))
+        else:
+            Cy, Dy = tap[None, :nz], tap[None, nz : nz + 12]
+        return Ac, Bc, Cc, Dc, Bw, Dw, Cy, Dy
+
+    def live_states(self, loops: Loops = "all", inject: tuple[str, int] | None = None) -> np.ndarray:
+        """Indices of the controller states that matter: those that move and reach the output or the tap.
+
+        States that never change (a trim held by an integrator with zero gain) and states that feed
+        nothing (a filter whose output is multiplied by a zero gain, a hold register overwritten before
+        it is read) are dropped, repeatedly, so the analysis sees no spurious modes at 1 or 0.
+        """
+        Ac, Bc, Cc, _, Bw, _, Cy, _ = self.linear_maps(loops, inject)
+        keep = np.ones(Ac.shape[0], dtype=bool)
+        changed = True
+        while changed:
+            changed = False
+            for i in np.nonzero(keep)[0]:
+                others = keep.copy()
+                others[i] = False
+                constant = (
+                    np.all(Ac[i, keep] == np.eye(Ac.shape[0])[i, keep]) and not np.any(Bc[i]) and not np.any(Bw[i])
+                )
+                feeds = np.any(Cc[:, i]) or np.any(Cy[:, i]) or np.any(Ac[others, i])
+                moved = np.any(Ac[i, others]) or np.any(Bc[i]) or np.any(Bw[i]) or Ac[i, i] != 0
+                if constant or not feeds or not moved:
+                    keep[i] = False
+                    changed = True
+        return np.nonzero(keep)[0]
+
+    def linear_controller(self) -> LinearController:
+        """Exact linearisation at hover, every loop at the rate-loop rate (see :attr:`analysis_note`)."""
+        Ac, Bc, Cc, Dc, *_ = self.linear_maps()
+        k = self.live_states()
+        names = tuple(_STATE_NAMES[i] for i in k)
+        return LinearController(Ac[np.ix_(k, k)], Bc[k], Cc[:, k], Dc, self._dt, "thrusts", names)
+
+    def linear_gain(self) -> np.ndarray:
+        """``[-Dc, -Cc]`` of :meth:`linear_controller` (rotor-thrust channel)."""
+        return self.linear_controller().gain
+
+    @property
+    def analysis_note(self) -> str:
+        """What the linear analysis covers for this tune."""
+        gyro, att, pos = self.tune.rates_hz
+        if gyro == att == pos:
+            rates = f"every loop at {gyro:g} Hz (controller.rate_hz)"
+        else:
+            rates = (
+                f"PX4 runs the rate loop at {gyro:g} Hz, attitude at {att:g} Hz and position at {pos:g} Hz; the "
+                f"linear analysis runs every loop at {gyro:g} Hz (an approximation: the nonlinear runs are "
+                "multi-rate, as PX4)"
+            )
+        parts = [
+            f"PX4 cascade from {self.params.source}: {rates}",
+            "margins at the rotor inputs and inside the cascade (rate, attitude, velocity loops)",
+            "not modelled: velocity notch/low-pass, allocator desaturation and air-mode (commands clipped), "
+            "uORB latency",
+            *self.notes,
+        ]
+        return "; ".join(parts)
