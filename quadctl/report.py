@@ -21,6 +21,7 @@ import numpy as np
 
 from quadctl.analysis.stability import StabilityReport
 from quadctl.analysis.verification import StepResult
+from quadctl.states import STATE_NAMES, UNITS
 
 __all__ = ["to_json", "to_markdown", "print_text", "fmt", "headline", "Column", "fit_columns", "text_width"]
 
@@ -266,8 +267,7 @@ def _req_value(name: str, value: float | None) -> str:
     return fmt(value)
 
 
-_STATE_UNITS = {"x": "m", "y": "m", "z": "m", "phi": "rad", "theta": "rad", "psi": "rad"}
-_STATE_UNITS.update({"vx": "m/s", "vy": "m/s", "vz": "m/s", "p": "rad/s", "q": "rad/s", "r": "rad/s"})
+_STATE_UNITS = dict(zip(STATE_NAMES, UNITS, strict=True))
 _STATE_UNITS.update({"int_x": "m s", "int_y": "m s", "int_z": "m s", "int_psi": "rad s"})
 _STATE_UNITS.update({"int_p": "rad", "int_q": "rad", "int_r": "rad"})
 

@@ -18,6 +18,7 @@ from quadctl.validation import StrictModel
 
 __all__ = [
     "STATE_NAMES",
+    "UNITS",
     "WRENCH_NAMES",
     "GROUPS",
     "YAW",
@@ -32,6 +33,8 @@ __all__ = [
 ]
 
 STATE_NAMES: tuple[str, ...] = ("x", "y", "z", "phi", "theta", "psi", "vx", "vy", "vz", "p", "q", "r")
+#: SI unit of each of the 12 states.
+UNITS: tuple[str, ...] = ("m", "m", "m", "rad", "rad", "rad", "m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
 WRENCH_NAMES: tuple[str, ...] = ("u1", "Mx", "My", "Mz")
 #: State index ranges of the named groups.
 GROUPS: dict[str, slice] = {

@@ -23,6 +23,7 @@ from quadctl.controllers.base import SetPointController
 from quadctl.controllers.pd_cascade import PDCascade
 from quadctl.controllers.px4 import PX4Cascade
 from quadctl.controllers.spec import MPCSpec
+from quadctl.controllers.static import StaticLaw
 from quadctl.errors import ConfigError
 from quadctl.linearize import linearize
 from quadctl.plant import Equilibrium, Quadrotor
@@ -54,6 +55,14 @@ def design(
     note = _NOTES.get(kind)
     if isinstance(ctrl, PX4Cascade):
         note = ctrl.analysis_note
+    if isinstance(ctrl, StaticLaw):
+        g = ctrl.gains
+        note = "; ".join(
+            [
+                f"frozen {g.controller} design of study '{g.study}' (quadctl {g.quadctl_version}), not redesigned",
+                *ctrl.notes,
+            ]
+        )
     if isinstance(spec.controller, MPCSpec) and spec.controller.time_limit_s is not None:
         note = (
             f"{note}; controller.time_limit_s = {spec.controller.time_limit_s:g} s makes the MPC's results "
@@ -88,18 +97,19 @@ def resolve(spec: StudySpec, base_dir: Path | None = None) -> Setup:
         For a design that cannot work.
     """
     sim = spec.simulation
-    if sim.delay_steps and spec.controller.rate_hz is None and spec.controller.type != "px4":
-        raise ConfigError(
-            "simulation.delay_steps",
-            "a computation delay needs a sampled controller (set controller.rate_hz)",
-            sim.delay_steps,
-        )
     vehicle: Vehicle = load_vehicle(spec.vehicle, base_dir=base_dir, path="vehicle")
     plant = Quadrotor(vehicle)
     eq = plant.hover(spec.hover.position, spec.hover.yaw_rad)
     flown = plant if sim.mismatch is None else Quadrotor(sim.mismatch.apply(vehicle))
     study = spec.model_dump(mode="json", exclude_none=True)
     study["vehicle"] = vehicle.to_dict()
+    designed = design(spec, plant, eq, base_dir)
+    if sim.delay_steps and designed.linear.dt is None:
+        raise ConfigError(
+            "simulation.delay_steps",
+            "a computation delay needs a sampled controller (set controller.rate_hz)",
+            sim.delay_steps,
+        )
     return Setup(
         name=spec.name,
         vehicle=vehicle,
@@ -107,7 +117,7 @@ def resolve(spec: StudySpec, base_dir: Path | None = None) -> Setup:
         equilibrium=eq,
         linear_model=linearize(plant, eq, inputs="thrusts"),
         flown_plant=flown,
-        design=design(spec, plant, eq, base_dir),
+        design=designed,
         options=sim.options(),
         duration=sim.duration,
         initial_state=eq.x + sim.initial_offset.vector(),

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from quadctl.controllers.base import ConstantThrusts, Controller, HoverFeedforward, LinearController, StateFeedback
-from quadctl.controllers.spec import LQISpec, LQRSpec, MPCSpec, PDCascadeSpec, PX4Spec
+from quadctl.controllers.spec import LQISpec, LQRSpec, MPCSpec, PDCascadeSpec, PX4Spec, StaticSpec
 from quadctl.errors import ConfigError
 from quadctl.plant import Equilibrium, Quadrotor
 from quadctl.validation import StrictModel, validate
@@ -34,6 +34,7 @@ SPECS: dict[str, type[StrictModel]] = {
     "pd_cascade": PDCascadeSpec,
     "mpc": MPCSpec,
     "px4": PX4Spec,
+    "static": StaticSpec,
 }
 
 
@@ -79,5 +80,9 @@ def build_controller(
     eq = plant.hover() if equilibrium is None else equilibrium
     if isinstance(s, PX4Spec):
         return PX4Cascade(plant, eq, s, path=path, base_dir=base_dir)
+    if isinstance(s, StaticSpec):
+        from quadctl.controllers.static import StaticLaw, read_gain_file
+
+        return StaticLaw(plant, read_gain_file(s.gain_file, base_dir, f"{path}.gain_file"), path=f"{path}.gain_file")
     cls = {LQRSpec: LQR, LQISpec: LQI, PDCascadeSpec: PDCascade, MPCSpec: MPC}[type(s)]
     return cls(plant, eq, s, path=path)

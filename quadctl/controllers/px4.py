@@ -54,7 +54,16 @@ from quadctl.plant import Equilibrium, Quadrotor
 from quadctl.rotations import euler_to_rotmat, quat_multiply, rotmat_to_quat
 from quadctl.vehicle import Vehicle
 
-__all__ = ["PX4Spec", "PX4Tune", "PX4Cascade", "Loops", "LOOP_SIGNALS", "allocation_matrix"]
+__all__ = [
+    "PX4Spec",
+    "PX4Tune",
+    "PX4Cascade",
+    "Loops",
+    "LOOP_SIGNALS",
+    "allocation_matrix",
+    "thrust_curve_at",
+    "vehicle_allocator",
+]
 
 Loops = Literal["rate", "attitude", "all"]
 #: Where a loop can be broken inside the cascade: the signal each loop hands to the next one in.
@@ -113,6 +122,20 @@ def allocation_matrix(positions_frd: np.ndarray, ct: np.ndarray, km: np.ndarray)
         out[:, 3:6] /= scale[3:6]
     out[np.abs(out) < 1e-3] = 0.0
     return out
+
+
+def thrust_curve_at(vehicle: Vehicle, thrusts: np.ndarray, fac: float) -> tuple[np.ndarray, np.ndarray]:
+    """PX4's normalised rotor command ``u`` giving ``thrusts`` [N], and ``dF/du`` there [N].
+
+    The ESC is linear in rotor speed from the vehicle's minimum to maximum speed (signal ``s`` in
+    [0, 1]), the rotor gives ``k_thrust w^2``, and PX4 maps its command through the thrust curve
+    ``u = fac s^2 + (1 - fac) s`` (``THR_MDL_FAC``).
+    """
+    w = np.sqrt(np.asarray(thrusts, dtype=float) / vehicle.k_thrust)
+    span = vehicle.rotor_speed_max - vehicle.rotor_speed_min
+    s = (w - vehicle.rotor_speed_min) / span
+    u = fac * s**2 + (1 - fac) * s
+    return u, 2 * vehicle.k_thrust * w * span / (2 * fac * s + 1 - fac)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -265,6 +288,14 @@ class PX4Tune:
         )
 
 
+def vehicle_allocator(vehicle: Vehicle, ct: float = 6.5) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``CA_ROTOR*`` geometry for ``vehicle``: positions (FRD, [m]), CT, KM (FRD yaw torque is ``+CT KM``)."""
+    pos_v = vehicle.rotor_positions
+    pos = np.column_stack([pos_v[:, 0], -pos_v[:, 1], -pos_v[:, 2]])
+    # quadctl's yaw sign s is about body z up; FRD z points down.
+    return pos, np.full(vehicle.n_rotors, ct), -vehicle.yaw_signs * vehicle.gamma
+
+
 def _allocator(p: PX4Params, vehicle: Vehicle) -> tuple[np.ndarray, tuple[int, ...], list[str]]:
     """The allocator mix in the vehicle's rotor order, the PX4-to-vehicle rotor map, and notes."""
     n_v = vehicle.n_rotors
@@ -272,12 +303,8 @@ def _allocator(p: PX4Params, vehicle: Vehicle) -> tuple[np.ndarray, tuple[int, .
     gamma = vehicle.gamma
     notes: list[str] = []
     if not p.given("CA_ROTOR_COUNT"):
-        # No geometry given: the allocator as PX4 would be configured for this vehicle.
-        pos = np.column_stack([pos_v[:, 0], -pos_v[:, 1], -pos_v[:, 2]])
-        ct = np.full(n_v, 6.5)
-        km = -vehicle.yaw_signs * gamma  # FRD yaw torque +CT KM; quadctl's sign s is about body z up
         notes.append("allocator geometry taken from the vehicle (no CA_ROTOR_COUNT in the parameters)")
-        return allocation_matrix(pos, ct, km), tuple(range(n_v)), notes
+        return allocation_matrix(*vehicle_allocator(vehicle)), tuple(range(n_v)), notes
     count = p.get("CA_ROTOR_COUNT")
     if count != int(count) or not 1 <= count <= MAX_ROTORS:
         raise ConfigError(p.where("CA_ROTOR_COUNT"), f"must be a whole number from 1 to {MAX_ROTORS}", count)
@@ -440,13 +467,7 @@ class PX4Cascade(ControllerBase):
         self._fmin, self._fmax = v.thrust_min, v.thrust_max
         self._ref = np.array([*equilibrium.position, equilibrium.yaw], dtype=float)
         # Trim: the rotor commands that give the hover thrusts, and the integrator values that hold them.
-        f_h = equilibrium.thrusts.astype(float)
-        w_h = np.sqrt(f_h / self._k)
-        sig_h = (w_h - self._wmin) / (self._wmax - self._wmin)
-        fac = tune.thr_mdl_fac
-        self._u_hover = fac * sig_h**2 + (1 - fac) * sig_h
-        # dF/du at trim (F = k w^2, w linear in the ESC signal s, u = fac s^2 + (1 - fac) s).
-        self._slope = 2 * self._k * w_h * (self._wmax - self._wmin) / (2 * fac * sig_h + 1 - fac)
+        self._u_hover, self._slope = thrust_curve_at(v, equilibrium.thrusts, tune.thr_mdl_fac)
         c, *_ = np.linalg.lstsq(tune.mix, self._u_hover, rcond=None)
         notes = list(tune.notes)
         if np.max(np.abs(tune.mix @ c - self._u_hover)) > 1e-9:

@@ -30,6 +30,7 @@ __all__ = [
     "PDCascadeSpec",
     "MPCSpec",
     "PX4Spec",
+    "StaticSpec",
     "ControllerSpec",
     "state_weight",
     "input_weight",
@@ -241,7 +242,22 @@ class PX4Spec(StrictModel):
     input: Literal["thrusts"] = "thrusts"
 
 
-ControllerSpec = Annotated[LQRSpec | LQISpec | PDCascadeSpec | MPCSpec | PX4Spec, Field(discriminator="type")]
+class StaticSpec(StrictModel):
+    """``controller: {type: static, gain_file: FILE}``: a frozen design (``quadctl export --to yaml|json``),
+    flown and analysed as written; its rate is the file's."""
+
+    type: Literal["static"]
+    gain_file: str = Field(description="a file written by quadctl export --to yaml or --to json")
+
+    @property
+    def rate_hz(self) -> float | None:
+        """Not known before the file is read (a computation delay is checked against the file's rate)."""
+        return None
+
+
+ControllerSpec = Annotated[
+    LQRSpec | LQISpec | PDCascadeSpec | MPCSpec | PX4Spec | StaticSpec, Field(discriminator="type")
+]
 
 
 def _square(path: str, value: list[float] | Matrix, n: int, *, psd: bool, pd: bool) -> np.ndarray:
