@@ -229,7 +229,7 @@ def nearest_cascade(study: Study) -> tuple[dict[str, Any], list[str], bool]:
     keep[2, [X, THETA, VX, Q]] = True
     keep[3, [PSI, R]] = True
     dropped = float(np.max(np.abs(K[~keep]) / np.max(np.abs(K), axis=1, keepdims=True).repeat(12, 1)[~keep]))
-    spec = {
+    spec: dict[str, Any] = {
         "type": "pd_cascade",
         **({} if s.design.linear.dt is None else {"rate_hz": 1.0 / s.design.linear.dt}),
         "position": {
@@ -243,15 +243,16 @@ def nearest_cascade(study: Study) -> tuple[dict[str, Any], list[str], bool]:
         },
         "tilt_compensation": True,
     }
+    same = dropped < 1e-9 and s.design.linear.n_states == 0
     notes = [
-        f"a {s.design.kind} full-state gain is not a cascade: exported the nearest split cascade, from the gains of "
-        f"its hover chains (largest cross-chain gain dropped: {dropped:.2g} of its row's largest)"
+        f"a {s.design.kind} full-state gain is not a cascade in general: exported the nearest split cascade, from "
+        f"the gains of its hover chains (largest cross-chain gain dropped: {dropped:.2g} of its row's largest"
+        + ("; this one is block-diagonal, so the cascade is the same law)" if same else ")")
     ]
     if s.design.linear.n_states:
-        notes.append(
-            f"the {s.design.kind}'s own states ({', '.join(s.design.linear.state_names)}) are not carried over"
-        )
-    return spec, notes
+        names = ", ".join(s.design.linear.state_names)
+        notes.append(f"the {s.design.kind}'s own states ({names}) are not carried over")
+    return spec, notes, same
 
 
 def export_px4(study: Study) -> PX4Export:
