@@ -232,7 +232,9 @@ def report(
             suffix = {"html": (".html", ".htm"), "json": (".json",), "markdown": (".md",), "text": (".txt",)}
             output_file(output, "--output", suffix[fmt.value])
         folder = output_folder(plots, "--plots") if plots else None
-        rep = _study(study, sets).report()
+        st = _study(study, sets)
+        _warn_params(st)
+        rep = st.report()
         if folder is not None:
             from quadctl.plots import write_plots
 
@@ -636,6 +638,140 @@ def tune(
         res.write(out)
         typer.echo(f"wrote {out}", err=True)
     raise typer.Exit(res.after.exit_code)
+
+
+class ExportTo(str, Enum):
+    px4 = "px4"
+    c_header = "c-header"
+    yaml = "yaml"
+    json = "json"
+
+
+_EXPORT_SUFFIX = {"px4": (".params", ".txt"), "c-header": (".h",), "yaml": (".yaml", ".yml"), "json": (".json",)}
+
+
+def _warn_params(study: Any) -> None:
+    """Unknown PX4 parameter names: one warning line on stderr (they are not an error)."""
+    params = getattr(study.setup.design.controller, "params", None)
+    warning = None if params is None else params.warning()
+    if warning:
+        typer.echo(f"warning: {warning}", err=True)
+
+
+def _print_comparison(ex: Any) -> None:
+    """The study's plant-input margins next to its nearest cascade's (stderr)."""
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
+    from quadctl.report import fmt, signed
+
+    t = Table(title="Margins: the study's law vs the nearest PX4 cascade (loop broken at each plant input)")
+    for c in (
+        "channel",
+        "GM− / GM+ [dB] (study)",
+        "PM [deg] (study)",
+        "GM− / GM+ [dB] (cascade)",
+        "PM [deg] (cascade)",
+    ):
+        t.add_column(escape(c), justify="right")
+    for a, b in zip(ex.original.margins, ex.nearest.margins, strict=True):
+        t.add_row(
+            a.channel,
+            f"{signed(a.gain_margin_lower_db)} / {signed(a.gain_margin_upper_db)}",
+            fmt(a.phase_margin_deg, 3),
+            f"{signed(b.gain_margin_lower_db)} / {signed(b.gain_margin_upper_db)}",
+            fmt(b.phase_margin_deg, 3),
+        )
+    t.caption = f"verdict: study {ex.original.verdict}, nearest cascade {ex.nearest.verdict}"
+    Console(stderr=True).print(t)
+
+
+@app.command()
+def export(
+    study: StudyArg = None,
+    to: Annotated[ExportTo, typer.Option("--to", help="What to write.")] = ExportTo.yaml,
+    output: Annotated[str | None, typer.Option("-o", "--output", help="File to write (default: stdout).")] = None,
+    sets: SetOpt = None,
+) -> None:
+    """Hand a design to a flight stack: PX4 parameters, a C header, or the gains as YAML/JSON (type: static)."""
+    from quadctl import __version__
+
+    try:
+        if output:
+            output_file(output, "--output", _EXPORT_SUFFIX[to.value])
+        st = _study(study, sets)
+        if to is ExportTo.px4:
+            from quadctl.bridge.px4 import export_px4
+
+            ex = export_px4(st)
+            text = ex.text(st.spec.name, __version__)
+        else:
+            from quadctl.bridge import export as ex_mod
+
+            data = ex_mod.gain_data(st)
+            text = {"yaml": ex_mod.to_yaml, "json": ex_mod.to_json}.get(to.value, ex_mod.c_header)(data)
+    except QuadctlError as exc:
+        _fail(exc)
+        return
+    if to is ExportTo.px4:
+        for note in ex.notes:
+            typer.echo(f"note: {note}", err=True)
+        typer.echo(
+            "PX4's cascade reproduces the study's linear loop exactly"
+            if ex.exact
+            else "PX4's cascade does NOT reproduce the study's linear loop exactly (notes above)",
+            err=True,
+        )
+        if ex.original is not None and ex.nearest is not None:
+            _print_comparison(ex)
+    if output:
+        Path(output).write_text(text, encoding="utf-8")
+        typer.echo(f"wrote {output}", err=True)
+    else:
+        typer.echo(text, nl=False)
+
+
+px4_app = typer.Typer(
+    cls=_OneLineErrors, no_args_is_help=True, rich_markup_mode=None, help="Analyse a PX4 tune: import its parameters."
+)
+app.add_typer(px4_app, name="px4")
+
+
+@px4_app.command("import")
+def px4_import(
+    params: Annotated[str, typer.Argument(help="PX4 parameter file (QGroundControl .params, or NAME VALUE lines).")],
+    vehicle: Annotated[
+        str | None, typer.Option("--vehicle", help="Preset or vehicle YAML (default: derived from SIH_* parameters).")
+    ] = None,
+    output: Annotated[str | None, typer.Option("-o", "--output", help="Study YAML to write (default: stdout).")] = None,
+    rate_hz: Annotated[float | None, typer.Option("--rate-hz", help="Run every loop at this one rate [Hz].")] = None,
+) -> None:
+    """A study that analyses a PX4 tune on a vehicle: run `quadctl report` on it."""
+    import yaml
+
+    from quadctl.bridge.px4 import import_study
+
+    try:
+        if output:
+            output_file(output, "--output", (".yaml", ".yml"))
+        if rate_hz is not None and not (rate_hz > 0 and rate_hz < float("inf")):
+            raise ConfigError("--rate-hz", "must be > 0 and finite", rate_hz)
+        data, p = import_study(params, vehicle, rate_hz=rate_hz, out=output)
+    except QuadctlError as exc:
+        _fail(exc)
+        return
+    warning = p.warning()
+    if warning:
+        typer.echo(f"warning: {warning}", err=True)
+    text = "# Imported by quadctl px4 import; analyse with: quadctl report <this file>\n" + yaml.safe_dump(
+        data, sort_keys=False
+    )
+    if output:
+        Path(output).write_text(text, encoding="utf-8")
+        typer.echo(f"wrote {output}", err=True)
+    else:
+        typer.echo(text, nl=False)
 
 
 @app.command()
