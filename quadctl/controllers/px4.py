@@ -155,6 +155,8 @@ class PX4Tune:
         [rad/s].
     thr_hover, thr_min, thr_max, thr_xy_margin, tilt_max : float
         Normalised thrusts; tilt [rad].
+    use_hte : bool
+        Whether PX4's hover-thrust estimator runs (it then replaces ``MPC_THR_HOVER`` in flight).
     vel_max_xy, vel_up, vel_down : float
         [m/s].
     rates_hz : tuple of float
@@ -183,6 +185,7 @@ class PX4Tune:
     int_lim: np.ndarray
     rate_max: np.ndarray
     thr_hover: float
+    use_hte: bool
     thr_min: float
     thr_max: float
     thr_xy_margin: float
@@ -269,6 +272,7 @@ class PX4Tune:
             int_lim=np.array([get("MC_RR_INT_LIM", 0.0), get("MC_PR_INT_LIM", 0.0), get("MC_YR_INT_LIM", 0.0)]),
             rate_max=np.radians(axes("MC_{}RATE_MAX", rpy, 0.0, open_lo=True)),
             thr_hover=hover,
+            use_hte=bool(get("MPC_USE_HTE", 0.0, 1.0)),
             thr_min=thr_min,
             thr_max=thr_max,
             thr_xy_margin=get("MPC_THR_XY_MARG", 0.0, 1.0),
@@ -474,15 +478,24 @@ class PX4Cascade(ControllerBase):
             raise DesignError("px4", "the allocator cannot reach the vehicle's hover thrusts (CA_ROTOR* geometry)")
         tau_flu = np.array([c[0], -c[1], -c[2]])
         thrust_n = -c[5]
+        # PX4's hover-thrust estimator (MPC_USE_HTE) replaces MPC_THR_HOVER by the hover thrust it measures:
+        # with it, runs start as after it has converged; without it, the velocity integrator holds the offset.
+        self._thr_hover = thrust_n if tune.use_hte else tune.thr_hover
         self._trim = np.zeros(_L.size)
         self._trim[_L.rint] = tau_flu
-        self._trim[_L.vint.start + 2] = self._g * (thrust_n / tune.thr_hover - 1.0)
+        self._trim[_L.vint.start + 2] = self._g * (thrust_n / self._thr_hover - 1.0)
         self._trim[_L.hold_thr.start + 2] = thrust_n
+        # x/y tracking anti-windup compares a_sp with thr_xy g / T_hover: with T_hover off trim it acts in
+        # the linear range too (a factor 1 - T_trim / T_hover on the x/y integrator input).
+        self._arw_lin = (2.0 / tune.vel_p[0]) * (1.0 - thrust_n / self._thr_hover)
         if abs(thrust_n - tune.thr_hover) > 0.05:
+            how = (
+                "PX4's hover-thrust estimator (MPC_USE_HTE) is taken as converged there"
+                if tune.use_hte
+                else "MPC_USE_HTE = 0: the vertical velocity integrator starts at the offset (trim)"
+            )
             notes.append(
-                f"MPC_THR_HOVER {tune.thr_hover:g}, but this vehicle hovers at normalised thrust {thrust_n:.3f}: "
-                "runs start from trim (vertical velocity integrator at the offset), as after PX4's hover-thrust "
-                "estimator has converged"
+                f"MPC_THR_HOVER {tune.thr_hover:g}, but this vehicle hovers at normalised thrust {thrust_n:.3f}: {how}"
             )
         if tune.vel_i[2] == 0 and abs(self._trim[_L.vint.start + 2]) > 0:
             notes.append("MPC_Z_VEL_I_ACC = 0: the hover offset is held by the trimmed integrator, which never moves")
@@ -590,7 +603,8 @@ class PX4Cascade(ControllerBase):
             e_v = vel_sp - v
             acc = cut("acc_sp", T.vel_p * e_v + z[..., _L.vint] - T.vel_d * vdf)
             if lin:
-                thr = np.concatenate([acc[..., 0:2] / g, (T.thr_hover / g) * acc[..., 2:3]], axis=-1)
+                thr = np.concatenate([acc[..., 0:2] / g, (self._thr_hover / g) * acc[..., 2:3]], axis=-1)
+                e_v = np.concatenate([e_v[..., 0:2] - self._arw_lin * acc[..., 0:2], e_v[..., 2:3]], axis=-1)
             else:
                 thr, e_v = self._thrust_vector(acc, e_v)
             zn[..., _L.vint] = z[..., _L.vint] + T.vel_i * e_v * dt_p
@@ -681,7 +695,7 @@ class PX4Cascade(ControllerBase):
                 axis=-1,
             )
             b3 = np.where(over[..., None], lim, b3)
-        collective = T.thr_hover * (1.0 + acc[..., 2] / g) / b3[..., 2]
+        collective = self._thr_hover * (1.0 + acc[..., 2] / g) / b3[..., 2]
         collective = np.maximum(collective, T.thr_min)
         thr = b3 * collective[..., None]
         e_v = e_v.copy()
@@ -694,7 +708,7 @@ class PX4Cascade(ControllerBase):
         xy_max = np.sqrt(np.maximum(T.thr_max**2 - tz**2, 0.0))
         s = np.where(xy > xy_max, xy_max / np.maximum(xy, 1e-300), 1.0)
         thr = np.concatenate([thr[..., 0:2] * s[..., None], tz[..., None]], axis=-1)
-        acc_lim = thr[..., 0:2] * (g / T.thr_hover)
+        acc_lim = thr[..., 0:2] * (g / self._thr_hover)
         e_v[..., 0:2] = e_v[..., 0:2] - (2.0 / T.vel_p[0]) * (acc[..., 0:2] - acc_lim)
         return thr, e_v
 

@@ -75,6 +75,7 @@ DEFAULTS: dict[str, tuple[float, str, str]] = {
     "MPC_Z_VEL_I_ACC": (2.0, "m/s^2 per m", _POS),
     "MPC_Z_VEL_D_ACC": (0.0, "m/s^2 per m/s^2", _POS),
     "MPC_THR_HOVER": (0.5, "normalised collective thrust at hover", _POS),
+    "MPC_USE_HTE": (1.0, "hover-thrust estimator on (1) or off (0)", _POS),
     "MPC_THR_MIN": (0.12, "normalised", _POS),
     "MPC_THR_MAX": (1.0, "normalised", _POS),
     "MPC_THR_XY_MARG": (0.3, "normalised horizontal thrust kept when vertical saturates", _POS),

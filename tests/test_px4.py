@@ -1,0 +1,315 @@
+"""The PX4 bridge: PX4's cascade from a parameter set, its loops' margins, export and import round trips."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.linalg
+import yaml
+from typer.testing import CliRunner
+
+import quadctl
+from quadctl.analysis.cascade import cascade_loops
+from quadctl.analysis.verification import design_loop
+from quadctl.bridge.px4 import export_px4
+from quadctl.cli import app
+from quadctl.controllers.px4 import PX4Cascade, allocation_matrix
+from quadctl.controllers.px4_params import parse_params
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_PARAMS = ROOT / "configs" / "px4" / "px4_default.params"
+DEFAULT_STUDY = ROOT / "configs" / "px4" / "px4_default.yaml"
+runner = CliRunner()
+
+
+def _params() -> dict[str, float]:
+    return dict(parse_params(DEFAULT_PARAMS.read_text()).values)
+
+
+@pytest.fixture(scope="module")
+def default_report() -> quadctl.StabilityReport:
+    return quadctl.load_study(DEFAULT_STUDY).report()
+
+
+def _same_eigenvalues(a: np.ndarray, b: np.ndarray, tol: float) -> float:
+    """Largest distance between two eigenvalue multisets of equal size (greedy nearest matching)."""
+    assert len(a) == len(b)
+    rest = list(b)
+    worst = 0.0
+    for e in a:
+        j = int(np.argmin([abs(e - r) for r in rest]))
+        worst = max(worst, abs(e - rest.pop(j)))
+    assert worst < tol, worst
+    return worst
+
+
+def test_parameter_file_formats_agree() -> None:
+    qgc = "# comment\n1\t1\tMC_ROLL_P\t6.5\t9\n1\t1\tFOO_BAR\t1\t6\n"
+    plain = "MC_ROLL_P 6.5\nFOO_BAR 1\n"
+    required = {n: 1.0 for n in ("MC_ROLLRATE_P", "MC_PITCHRATE_P", "MC_YAWRATE_P", "MC_PITCH_P", "MC_YAW_P")}
+    required.update({n: 1.0 for n in ("MPC_XY_P", "MPC_Z_P", "MPC_XY_VEL_P_ACC", "MPC_Z_VEL_P_ACC")})
+    required["MPC_THR_HOVER"] = 0.5
+    extra = "".join(f"{k} {v}\n" for k, v in required.items())
+    a, b = parse_params(qgc + extra), parse_params(plain + extra)
+    assert a.values == b.values and a.values["MC_ROLL_P"] == 6.5
+    assert a.unknown == b.unknown == ("FOO_BAR",)
+    assert "FOO_BAR" in (a.warning() or "")
+    c = parse_params({"MC_ROLL_P": 6.5, **required})
+    assert c.values == a.values
+
+
+def test_quad_x_allocation_is_pxs_normalised_mix() -> None:
+    # PX4's quad X: rotors at (+-0.2, +-0.2) m FRD. Normalised as updateControlAllocationMatrixScale does,
+    # roll and pitch columns are +-1/sqrt(2) (sqrt(|col|^2 / (4 / 2)) scaling of pinv's +-1/(4 CT 0.2)),
+    # yaw +-1 (the column's max) and thrust -1 (the mean |entry|): collective 1 = every motor at full.
+    pos = np.array([[0.2, 0.2, 0], [-0.2, -0.2, 0], [0.2, -0.2, 0], [-0.2, 0.2, 0]])
+    km = np.array([0.05, 0.05, -0.05, -0.05])
+    mix = allocation_matrix(pos, np.full(4, 6.5), km)
+    r = 1 / math.sqrt(2)
+    expected = np.array([[-r, r, 1, 0, 0, -1], [r, -r, 1, 0, 0, -1], [r, r, -1, 0, 0, -1], [-r, -r, -1, 0, 0, -1]])
+    assert np.allclose(mix, expected, atol=1e-12)
+
+
+def test_default_tune_on_the_px4_quad_is_stable_with_recognisable_margins(default_report) -> None:
+    rep = default_report
+    assert rep.verdict == "stable" and rep.passed
+    loops = {c.name: c for c in rep.cascade}
+    assert set(loops) == {"rate loop", "attitude loop", "velocity loop"}
+    roll = {c: loops[c].margins[0] for c in loops}
+    # Measured on this code (README): the stock tune's roll rate loop crosses at 18.5 rad/s with 56 deg of
+    # phase margin and +22 dB of gain margin on the 50 ms-lag SIH vehicle; attitude 7.2 rad/s, 65 deg.
+    assert 50 < roll["rate loop"].phase_margin_deg < 62
+    assert 15 < roll["rate loop"].gain_crossover_rad_s < 22
+    assert 20 < roll["rate loop"].gain_margin_upper_db < 25
+    assert 60 < roll["attitude loop"].phase_margin_deg < 70
+    assert roll["attitude loop"].gain_crossover_rad_s < roll["rate loop"].gain_crossover_rad_s
+    assert roll["velocity loop"].gain_crossover_rad_s < roll["attitude loop"].gain_crossover_rad_s
+    for c in rep.cascade:
+        assert c.verdict == "stable"
+    assert all(s.status == "ok" for s in rep.steps)
+    note = rep.design.note or ""
+    assert "400 Hz" in note and "200 Hz" in note and "100 Hz" in note and "approximation" in note
+
+
+def test_linearisation_matches_finite_differences_of_the_flown_law() -> None:
+    st = quadctl.load_study(DEFAULT_STUDY, overrides=["controller.rate_hz=400"])
+    law = st.setup.design.controller
+    assert isinstance(law, PX4Cascade)
+    Ac, Bc, Cc, Dc, *_ = law.linear_maps()
+    k = law.live_states()
+    z0 = law._trim.copy()
+    x0 = st.setup.equilibrium.x.copy()
+
+    def flown(z: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        zn, f, _ = law._step(z, x, lin=False, run_pos=True, run_att=True, loops="all")
+        return zn, f
+
+    h = 1e-6
+    for j in range(12):
+        dx = np.zeros(12)
+        dx[j] = h
+        (zp, fp), (zm, fm) = flown(z0, x0 + dx), flown(z0, x0 - dx)
+        assert np.allclose((fp - fm) / (2 * h), Dc[:, j], rtol=1e-5, atol=1e-6), j
+        assert np.allclose(((zp - zm) / (2 * h))[k], Bc[k, j], rtol=1e-5, atol=1e-6), j
+    for i in k:
+        dz = np.zeros(len(z0))
+        dz[i] = h
+        (zp, fp), (zm, fm) = flown(z0 + dz, x0), flown(z0 - dz, x0)
+        assert np.allclose((fp - fm) / (2 * h), Cc[:, i], rtol=1e-5, atol=1e-6), i
+        assert np.allclose(((zp - zm) / (2 * h))[k], Ac[k, i], rtol=1e-5, atol=1e-6), i
+
+
+def _biquad(fs: float, fc: float) -> tuple[float, float, float, float, float]:
+    # LowPassFilter2p (PX4 mathlib): ohm = tan(pi fc / fs), c = 1 + 2 cos(pi/4) ohm + ohm^2.
+    ohm = math.tan(math.pi * fc / fs)
+    c = 1 + math.sqrt(2) * ohm + ohm**2
+    b0 = ohm**2 / c
+    return b0, 2 * b0, b0, 2 * (ohm**2 - 1) / c, (1 - math.sqrt(2) * ohm + ohm**2) / c
+
+
+def test_rate_loop_alone_matches_a_hand_built_roll_model(default_report) -> None:
+    """PX4's roll-rate PID on the SIH quad, written here from the parameter definitions alone."""
+    p = _params()
+    fs = p["IMU_GYRO_RATEMAX"]
+    dt = 1 / fs
+    kp = p["MC_ROLLRATE_K"] * p["MC_ROLLRATE_P"]
+    ki = p["MC_ROLLRATE_K"] * p["MC_ROLLRATE_I"]
+    kd = p["MC_ROLLRATE_K"] * p["MC_ROLLRATE_D"]
+    g = _biquad(fs, p["IMU_GYRO_CUTOFF"])
+    d = _biquad(fs, p["IMU_DGYRO_CUTOFF"])
+    # Vehicle px4-quadx: Ixx 0.025 kg m^2, 5 N per rotor, 50 ms motor lag, rotors at y = +-0.2 m.
+    ixx, tmax, tau, y = 0.025, 5.0, 0.05, 0.2
+    f_hover = 1.0 * 9.81 / 4
+    # THR_MDL_FAC = 0: PX4's command is the ESC signal s; thrust Tmax s^2, so dF/du = 2 Tmax s at hover.
+    u_h = math.sqrt(f_hover / tmax)
+    slope = 2 * tmax * u_h
+    # Normalised roll torque 1 -> rotor commands +-1/sqrt(2) (quad X mix) -> Mx = 4 * y * slope / sqrt(2).
+    gain = 4 * y * slope / math.sqrt(2)
+    # Plant: p' = Mx / Ixx, Mx' = (Mx_cmd - Mx) / tau, zero-order hold at dt.
+    Ac = np.array([[0, 1 / ixx], [0, -1 / tau]])
+    Bc = np.array([[0], [1 / tau]])
+    E = scipy.linalg.expm(np.block([[Ac, Bc], [np.zeros((1, 3))]]) * dt)
+    Ad, Bd = E[:2, :2], E[:2, 2:]
+
+    def step(X: np.ndarray, w: float | None) -> tuple[np.ndarray, float]:
+        pr, mx, g1, g2, pp, d1, d2, integ = X
+        d0 = pr - g1 * g[3] - g2 * g[4]
+        pf = g[0] * d0 + g[1] * g1 + g[2] * g2
+        acc = (pr - pp) / dt
+        e0 = acc - d1 * d[3] - d2 * d[4]
+        accf = d[0] * e0 + d[1] * d1 + d[2] * d2
+        err = 0.0 - pf
+        torque = kp * err + integ - kd * accf
+        applied = torque if w is None else w
+        plant = Ad @ np.array([pr, mx]) + Bd[:, 0] * gain * applied
+        return np.array([plant[0], plant[1], d0, g1, pr, e0, d1, integ + ki * err * dt]), torque
+
+    n = 8
+    A = np.column_stack([step(np.eye(n)[i], None)[0] for i in range(n)])
+    ev_hand = np.linalg.eigvals(A)
+    rate = default_report.cascade[0]
+    assert rate.name == "rate loop"
+    for e in ev_hand:
+        assert np.min(np.abs(rate.eigenvalues - e)) < 1e-9, e
+    # Broken at the torque command: L = -(torque computed) / (torque applied).
+    Ab = np.column_stack([step(np.eye(n)[i], 0.0)[0] for i in range(n)])
+    Bb = step(np.zeros(n), 1.0)[0][:, None]
+    Cb = np.array([[step(np.eye(n)[i], 0.0)[1] for i in range(n)]])
+    from scipy.optimize import brentq
+
+    def loop(w: float) -> complex:  # L(e^{j w dt}) = -C (zI - A)^-1 B
+        zz = np.exp(1j * w * dt)
+        return complex(-(Cb @ np.linalg.solve(zz * np.eye(n) - Ab, Bb))[0, 0])
+
+    grid = np.logspace(-1, math.log10(math.pi / dt), 4000)
+    mag = np.array([abs(loop(w)) for w in grid]) - 1
+    i = int(np.nonzero(np.sign(mag[:-1]) != np.sign(mag[1:]))[0][0])
+    wgc = brentq(lambda w: abs(loop(w)) - 1, grid[i], grid[i + 1], xtol=1e-14)
+    pm = 180 + math.degrees(np.angle(loop(wgc)))
+    ours = rate.margins[0]
+    assert ours.phase_margin_deg == pytest.approx(pm, abs=1e-6)
+    assert ours.gain_crossover_rad_s == pytest.approx(wgc, rel=1e-5)
+
+
+def _split_study() -> quadctl.Study:
+    # The shipped split cascade without the position integral (PX4 integrates the velocity error instead).
+    return quadctl.load_study(ROOT / "configs" / "px4_pd_split.yaml", overrides=["controller.position.ki=[0,0,0]"])
+
+
+def test_split_cascade_round_trip_through_px4_parameters(tmp_path: Path) -> None:
+    st = _split_study()
+    out = tmp_path / "tune.params"
+    res = runner.invoke(
+        app, ["export", str(st.path), "--to", "px4", "-o", str(out), "--set", "controller.position.ki=[0,0,0]"]
+    )
+    assert res.exit_code == 0, res.output
+    assert "reproduces the study's linear loop exactly" in res.output
+    study = tmp_path / "imported.yaml"
+    res = runner.invoke(
+        app, ["px4", "import", str(out), "--vehicle", "px4-quadx", "-o", str(study), "--rate-hz", "250"]
+    )
+    assert res.exit_code == 0, res.output
+    data = yaml.safe_load(study.read_text())
+    data["hover"] = {"position": [0, 0, 5]}
+    back = quadctl.load_study({**data, "controller": {**data["controller"], "params": str(out)}})
+    ev_a = design_loop(st.setup).eigen()[0]
+    ev_b = design_loop(back.setup).eigen()[0]
+    _same_eigenvalues(ev_a, ev_b, 1e-9)
+
+
+def test_full_state_law_exports_its_nearest_cascade_with_both_margins() -> None:
+    ex = export_px4(quadctl.load_study(ROOT / "configs" / "px4_lqr.yaml"))
+    assert ex.cascade is not None and ex.original is not None and ex.nearest is not None
+    # A hover LQR with diagonal weights at yaw 0 decouples into the four chains: the cascade is the same law.
+    assert ex.exact
+    for a, b in zip(ex.original.margins, ex.nearest.margins, strict=True):
+        assert a.phase_margin_deg == pytest.approx(b.phase_margin_deg, abs=1e-8)
+    lqi = export_px4(quadctl.load_study(ROOT / "configs" / "px4_lqi.yaml"))
+    assert not lqi.exact and any("not carried over" in n for n in lqi.notes)
+    assert lqi.nearest is not None and lqi.nearest.verdict == "stable"
+
+
+def test_import_without_a_vehicle_needs_sih_parameters(tmp_path: Path) -> None:
+    res = runner.invoke(app, ["px4", "import", str(DEFAULT_PARAMS)])
+    assert res.exit_code == 2
+    assert res.output.count("\n") == 1 and "SIH_MASS" in res.output
+    p = tmp_path / "sih.params"
+    sih = "SIH_MASS 1.0\nSIH_IXX 0.025\nSIH_IYY 0.025\nSIH_IZZ 0.030\nSIH_T_MAX 5.0\nSIH_Q_MAX 0.1\nSIH_T_TAU 0.05\n"
+    p.write_text(DEFAULT_PARAMS.read_text() + sih)
+    res = runner.invoke(app, ["px4", "import", str(p), "-o", str(tmp_path / "s.yaml")])
+    assert res.exit_code == 0, res.output
+    derived = quadctl.load_study(tmp_path / "s.yaml")
+    preset = quadctl.load_vehicle("px4-quadx")
+    v = derived.vehicle
+    assert v.mass == preset.mass and np.allclose(v.inertia, preset.inertia)
+    # Same rotors, in PX4's order: the allocator maps them one to one.
+    assert np.allclose(np.sort(v.mixer, axis=1), np.sort(preset.mixer, axis=1))
+    assert derived.report().verdict == "stable"
+
+
+def _study_with(tmp_path: Path, text: str) -> Path:
+    (tmp_path / "t.params").write_text(text)
+    study = {"vehicle": "px4-quadx", "controller": {"type": "px4", "params": "t.params", "rate_hz": 250}}
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(study))
+    return path
+
+
+@pytest.mark.parametrize(
+    ("edit", "named"),
+    [
+        (lambda t: t.replace("1\t1\tMC_ROLL_P\t6.5\t9\n", ""), "MC_ROLL_P"),
+        (lambda t: t.replace("MPC_XY_P\t0.95", "MPC_XY_P\tfast"), "MPC_XY_P"),
+        (lambda t: t.replace("CA_ROTOR_COUNT\t4", "CA_ROTOR_COUNT\t6"), "CA_ROTOR_COUNT"),
+        (lambda t: t.replace("MPC_THR_HOVER\t0.5", "MPC_THR_HOVER\t1.5"), "MPC_THR_HOVER"),
+        (lambda t: t.replace("CA_ROTOR0_PX\t0.2", "CA_ROTOR0_PX\t0.5"), "CA_ROTOR0_PX"),
+        (lambda t: t.replace("CA_ROTOR0_KM\t0.05", "CA_ROTOR0_KM\t-0.05"), "CA_ROTOR0_KM"),
+        (lambda t: t + "1 1 MC_ROLL_P\n", "MC_ROLL_P"),
+    ],
+)
+def test_bad_parameter_files_exit_2_naming_the_parameter(tmp_path: Path, edit, named: str) -> None:
+    path = _study_with(tmp_path, edit(DEFAULT_PARAMS.read_text()))
+    res = runner.invoke(app, ["report", str(path), "--format", "json"])
+    assert res.exit_code == 2, res.output
+    assert res.output.count("\n") == 1 and named in res.output, res.output
+
+
+def test_unknown_parameters_are_a_warning_listing_them(tmp_path: Path) -> None:
+    path = _study_with(tmp_path, DEFAULT_PARAMS.read_text() + "1\t1\tBAT1_N_CELLS\t4\t6\n1\t1\tCOM_RC_IN_MODE\t1\t6\n")
+    res = runner.invoke(app, ["report", str(path), "--format", "json"])
+    assert res.exit_code in (0, 1), res.output
+    assert "warning:" in res.stderr and "BAT1_N_CELLS" in res.stderr and "COM_RC_IN_MODE" in res.stderr
+
+
+def test_multi_rate_outer_loops_hold_between_their_samples() -> None:
+    st = quadctl.load_study(DEFAULT_STUDY)
+    law = st.setup.design.with_reference(np.array([1.0, 0.0, 1.0]), 0.0)
+    assert isinstance(law, PX4Cascade)
+    x = st.setup.equilibrium.x.copy()
+    held_thrust, held_rate = [], []
+    for _ in range(8):
+        law.compute(0.0, x)
+        assert law._z is not None
+        held_thrust.append(law._z[law_layout().hold_thr].copy())
+        held_rate.append(law._z[law_layout().hold_rsp].copy())
+        x[6] += 0.01  # the velocity moves every sample
+        x[3] += 0.001
+    # Position loop at 100 Hz (every 4th of the 400 Hz samples), attitude at 200 Hz (every 2nd).
+    assert np.array_equal(held_thrust[1], held_thrust[0]) and not np.array_equal(held_thrust[4], held_thrust[3])
+    assert np.array_equal(held_rate[1], held_rate[0]) and not np.array_equal(held_rate[2], held_rate[1])
+
+
+def law_layout():  # the controller-state layout (a module constant of the law)
+    from quadctl.controllers import px4
+
+    return px4._L
+
+
+def test_cascade_loops_need_a_sampled_law() -> None:
+    st = quadctl.load_study(DEFAULT_STUDY)
+    law = st.setup.design.controller
+    loops = cascade_loops(law, st.setup.linear_model, motor_time_constant=0.05)
+    assert [c.name for c in loops] == ["rate loop", "attitude loop", "velocity loop"]
