@@ -1,0 +1,144 @@
+"""Exports: frozen gains read back as ``type: static``, and the C header compiled and run against quadctl."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+import quadctl
+from quadctl.bridge.export import c_header, gain_data
+from quadctl.cli import app
+
+ROOT = Path(__file__).resolve().parents[1]
+runner = CliRunner()
+CC = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
+needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler (cc, gcc or clang) on this machine")
+
+
+def _export(tmp_path: Path, study: str | None, to: str, suffix: str, *sets: str) -> Path:
+    out = tmp_path / f"gains{suffix}"
+    args = ["export", *([study] if study else []), "--to", to, "-o", str(out)]
+    for s in sets:
+        args += ["--set", s]
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0, res.output
+    return out
+
+
+@pytest.mark.parametrize(("to", "suffix"), [("yaml", ".yaml"), ("json", ".json")])
+@pytest.mark.parametrize("study", [None, str(ROOT / "configs" / "crazyflie_lqi.yaml")])
+def test_frozen_gains_reload_as_the_same_design(tmp_path: Path, to: str, suffix: str, study: str | None) -> None:
+    gains = _export(tmp_path, study, to, suffix)
+    if to == "json":
+        json.loads(gains.read_text())
+    original = quadctl.load_study(study)
+    frozen = quadctl.load_study({**original.data, "controller": {"type": "static", "gain_file": str(gains)}})
+    a, b = original.report(), frozen.report()
+    assert np.array_equal(a.eigenvalues, b.eigenvalues)
+    assert a.verdict == b.verdict and a.passed == b.passed
+    for ma, mb in zip(a.margins, b.margins, strict=True):
+        assert ma.phase_margin_deg == pytest.approx(mb.phase_margin_deg, abs=1e-12)
+    # The nonlinear flights: the same law, sample for sample.
+    for sa, sb in zip(a.steps, b.steps, strict=True):
+        fa, fb = sa.nonlinear, sb.nonlinear
+        assert fa is not None and fb is not None
+        assert fa.metrics.settling_time == pytest.approx(fb.metrics.settling_time, abs=1e-12)
+        assert fa.metrics.overshoot == pytest.approx(fb.metrics.overshoot, abs=1e-9)
+    assert "frozen" in (b.design.note or "")
+
+
+def test_static_study_names_a_missing_gain_file(tmp_path: Path) -> None:
+    study = {"vehicle": "crazyflie", "controller": {"type": "static", "gain_file": "nope.yaml"}}
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump(study))
+    res = runner.invoke(app, ["report", str(tmp_path / "s.yaml")])
+    assert res.exit_code == 2 and "controller.gain_file" in res.output and res.output.count("\n") == 1
+
+
+def test_continuous_design_with_integrators_has_no_c_header() -> None:
+    res = runner.invoke(
+        app,
+        [
+            "export",
+            str(ROOT / "configs" / "crazyflie_lqi.yaml"),
+            "--to",
+            "c-header",
+            "--set",
+            "controller.rate_hz=null",
+        ],
+    )
+    assert res.exit_code == 2 and "controller.rate_hz" in res.output
+
+
+_MAIN = r"""
+#include <stdio.h>
+#include "gains.h"
+int main(void)
+{
+    quadctl_state_t s;
+    float x[12], f[QUADCTL_N_ROTORS], pos[3];
+    float yaw;
+    quadctl_reset(&s);
+    if (scanf("%f %f %f %f", &pos[0], &pos[1], &pos[2], &yaw) != 4) return 1;
+    while (1) {
+        for (int i = 0; i < 12; i++) if (scanf("%f", &x[i]) != 1) return 0;
+        quadctl_step(&s, x, pos, yaw, f);
+        for (int k = 0; k < QUADCTL_N_ROTORS; k++) printf("%.9g ", f[k]);
+        printf("\n");
+    }
+}
+"""
+
+
+@needs_cc
+@pytest.mark.parametrize("study", [None, str(ROOT / "configs" / "crazyflie_lqi.yaml")])
+def test_c_header_compiles_and_computes_quadctls_thrusts(tmp_path: Path, study: str | None) -> None:
+    st = quadctl.load_study(study)
+    header = tmp_path / "gains.h"
+    header.write_text(c_header(gain_data(st)))
+    assert CC is not None
+    syntax = subprocess.run(
+        [CC, "-std=c99", "-Wall", "-Werror", "-fsyntax-only", "-x", "c", str(header)], capture_output=True, text=True
+    )
+    assert syntax.returncode == 0, syntax.stderr
+    (tmp_path / "main.c").write_text(_MAIN)
+    exe = tmp_path / "main"
+    build = subprocess.run(
+        [CC, "-std=c99", "-Wall", "-Werror", "-O2", "-o", str(exe), str(tmp_path / "main.c"), "-lm"],
+        capture_output=True,
+        text=True,
+    )
+    assert build.returncode == 0, build.stderr
+    rng = np.random.default_rng(7)
+    eq = st.setup.equilibrium
+    # 100 states near hover (inside the rotor limits, so the comparison is of the law, not of a clip).
+    dx = rng.normal(0.0, 1.0, (100, 12)) * np.array([0.02] * 3 + [0.02] * 3 + [0.05] * 3 + [0.1] * 3)
+    X = (eq.x + dx).astype(np.float32).astype(float)
+    ref = np.array([*eq.position, eq.yaw], dtype=np.float32).astype(float)
+    text = " ".join(f"{v:.9g}" for v in ref) + "\n" + "\n".join(" ".join(f"{v:.9g}" for v in row) for row in X)
+    run = subprocess.run([str(exe)], input=text, capture_output=True, text=True, check=True)
+    c_out = np.array([[float(v) for v in line.split()] for line in run.stdout.strip().splitlines()])
+    law = st.setup.design.with_reference(np.array(eq.position), eq.yaw)
+    rate = law.rate_hz or 1000.0
+    py_out = np.array([law.compute(k / rate, x) for k, x in enumerate(X)])
+    assert c_out.shape == py_out.shape == (100, st.vehicle.n_rotors)
+    assert np.all(py_out > st.vehicle.thrust_min) and np.all(py_out < st.vehicle.thrust_max)
+    rel = np.abs(c_out - py_out) / np.abs(py_out)
+    print(f"max relative difference C vs quadctl: {rel.max():.2e}")
+    assert rel.max() < 1e-6, rel.max()
+
+
+def test_px4_export_refuses_a_px4_tune() -> None:
+    res = runner.invoke(app, ["export", str(ROOT / "configs" / "px4" / "px4_default.yaml"), "--to", "px4"])
+    assert res.exit_code == 2 and "controller.type" in res.output
+
+
+def test_export_checks_the_output_suffix(tmp_path: Path) -> None:
+    res = runner.invoke(app, ["export", "--to", "c-header", "-o", str(tmp_path / "gains.txt")])
+    assert res.exit_code == 2 and "--output" in res.output
