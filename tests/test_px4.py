@@ -313,3 +313,23 @@ def test_cascade_loops_need_a_sampled_law() -> None:
     law = st.setup.design.controller
     loops = cascade_loops(law, st.setup.linear_model, motor_time_constant=0.05)
     assert [c.name for c in loops] == ["rate loop", "attitude loop", "velocity loop"]
+
+
+def test_readme_commands_from_quadctl_to_your_vehicle(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import re
+    import shlex
+
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text.split("## From quadctl to your vehicle", 1)[1].split("\n## ", 1)[0]
+    block = re.findall(r"```bash\n(.*?)```", section, re.S)[0]
+    commands = [line.split("#", 1)[0].strip() for line in block.splitlines() if line.strip()]
+    assert len(commands) == 3
+    monkeypatch.chdir(tmp_path)
+    for cmd in commands:
+        args = shlex.split(cmd.replace("configs/", f"{ROOT}/configs/"))
+        assert args[0] == "quadctl"
+        res = runner.invoke(app, args[1:])
+        assert res.exit_code == 0, (cmd, res.output)
+    assert quadctl.load_study(tmp_path / "my_px4.yaml").report().verdict == "stable"
+    assert "MC_ROLLRATE_P" in (tmp_path / "tune.params").read_text()
+    assert "static const float QUADCTL_K" in (tmp_path / "gains.h").read_text()
