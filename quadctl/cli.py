@@ -480,8 +480,8 @@ def sweep(
 
     Exit 0 when the success rate's lower bound meets sweep.min_success_rate (or none is set), else 1.
     """
-    from quadctl.sweep import overrides_for
-    from quadctl.sweep import sweep as run_sweep
+    from quadctl.montecarlo import overrides_for
+    from quadctl.montecarlo import sweep as run_sweep
 
     try:
         if csv_path:
@@ -599,8 +599,8 @@ def tune(
     sets: SetOpt = None,
 ) -> None:
     """Tune weights or gains so the requirements hold and the objective is smallest; exit 0 if it passes."""
-    from quadctl.tune import current_value, parse_tune_field
-    from quadctl.tune import tune as run_tune
+    from quadctl.tuning import current_value, parse_tune_field
+    from quadctl.tuning import tune as run_tune
 
     try:
         if out:

@@ -30,7 +30,7 @@ from quadctl.plant import Equilibrium, Quadrotor
 from quadctl.validation import load_yaml, validate
 from quadctl.vehicle import Vehicle, load_vehicle, vehicle_mapping
 
-__all__ = ["Study", "load_study", "resolve", "design"]
+__all__ = ["Study", "load_study", "resolve", "design", "absolute_paths"]
 
 _NOTES = {
     "mpc": (
@@ -210,6 +210,30 @@ class Study:
     def resolved(self) -> dict[str, Any]:
         """The study as plain data with every default filled in (the report's ``study`` section)."""
         return self.setup.study
+
+
+def absolute_paths(data: dict[str, Any], base_dir: Path | None) -> dict[str, Any]:
+    """A copy of study ``data`` whose file references (a vehicle YAML, a PX4 parameter file, a gain
+    file) are absolute, so it means the same from any folder (sweep workers, tuning candidates)."""
+    if base_dir is None:
+        return data
+    out = dict(data)
+
+    def fix(value: Any) -> Any:
+        if isinstance(value, str) and not Path(value).is_absolute() and (base_dir / value).exists():
+            return str((base_dir / value).resolve())
+        return value
+
+    if isinstance(out.get("vehicle"), str) and Path(out["vehicle"]).suffix in (".yaml", ".yml"):
+        out["vehicle"] = fix(out["vehicle"])
+    ctrl = out.get("controller")
+    if isinstance(ctrl, Mapping):
+        ctrl = dict(ctrl)
+        for key in ("params", "gain_file"):
+            if key in ctrl:
+                ctrl[key] = fix(ctrl[key])
+        out["controller"] = ctrl
+    return out
 
 
 def _check_top(data: Any, where: str) -> dict[str, Any]:

@@ -333,3 +333,21 @@ def test_readme_commands_from_quadctl_to_your_vehicle(tmp_path: Path, monkeypatc
     assert quadctl.load_study(tmp_path / "my_px4.yaml").report().verdict == "stable"
     assert "MC_ROLLRATE_P" in (tmp_path / "tune.params").read_text()
     assert "static const float QUADCTL_K" in (tmp_path / "gains.h").read_text()
+
+
+def test_inline_parameters_and_sih_check_against_the_vehicle() -> None:
+    params = {**_params(), "SIH_MASS": 1.5}
+    st = quadctl.load_study({"vehicle": "px4-quadx", "controller": {"type": "px4", "params": params, "rate_hz": 400}})
+    note = st.setup.design.note or ""
+    assert "SIH_MASS 1.5 vs 1 kg" in note and "every loop at 400 Hz" in note
+
+
+def test_a_px4_tune_sweeps_like_any_study() -> None:
+    st = quadctl.load_study(
+        DEFAULT_STUDY,
+        overrides=[
+            "sweep={samples: 3, seed: 1, vary: {simulation.mismatch.mass_scale: {uniform: {low: 0.9, high: 1.1}}}}"
+        ],
+    )
+    res = quadctl.sweep(st)
+    assert res.n_samples == 3 and res.success_rate == 1.0

@@ -12,9 +12,9 @@ from typer.testing import CliRunner
 
 import quadctl
 from quadctl.cli import app
+from quadctl.montecarlo import sweep, wilson
 from quadctl.roa import parse_axis, region_of_attraction
-from quadctl.sweep import sweep, wilson
-from quadctl.tune import parse_tune_field, tune
+from quadctl.tuning import parse_tune_field, tune
 
 ROOT = Path(__file__).resolve().parents[1]
 runner = CliRunner()

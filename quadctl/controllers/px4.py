@@ -300,6 +300,24 @@ def vehicle_allocator(vehicle: Vehicle, ct: float = 6.5) -> tuple[np.ndarray, np
     return pos, np.full(vehicle.n_rotors, ct), -vehicle.yaw_signs * vehicle.gamma
 
 
+def _sih_differences(p: PX4Params, vehicle: Vehicle) -> list[str]:
+    """Where a tune's SIH vehicle parameters (if any) disagree with the vehicle flown (more than 1 %)."""
+    pairs = [
+        ("SIH_MASS", vehicle.mass, "kg"),
+        ("SIH_IXX", vehicle.inertia[0, 0], "kg m^2"),
+        ("SIH_IYY", vehicle.inertia[1, 1], "kg m^2"),
+        ("SIH_IZZ", vehicle.inertia[2, 2], "kg m^2"),
+        ("SIH_T_MAX", float(np.max(vehicle.thrust_max)), "N"),
+        ("SIH_T_TAU", vehicle.motor_time_constant, "s"),
+    ]
+    off = [
+        f"{name} {p.get(name):g} vs {value:.4g} {unit}"
+        for name, value, unit in pairs
+        if p.given(name) and not math.isclose(p.get(name), value, rel_tol=0.01, abs_tol=1e-12)
+    ]
+    return [f"the parameters' SIH vehicle differs from the vehicle flown ({'; '.join(off)})"] if off else []
+
+
 def _allocator(p: PX4Params, vehicle: Vehicle) -> tuple[np.ndarray, tuple[int, ...], list[str]]:
     """The allocator mix in the vehicle's rotor order, the PX4-to-vehicle rotor map, and notes."""
     n_v = vehicle.n_rotors
@@ -497,6 +515,7 @@ class PX4Cascade(ControllerBase):
             notes.append(
                 f"MPC_THR_HOVER {tune.thr_hover:g}, but this vehicle hovers at normalised thrust {thrust_n:.3f}: {how}"
             )
+        notes += _sih_differences(self.params, v)
         if tune.vel_i[2] == 0 and abs(self._trim[_L.vint.start + 2]) > 0:
             notes.append("MPC_Z_VEL_I_ACC = 0: the hover offset is held by the trimmed integrator, which never moves")
         self.notes = tuple(notes)

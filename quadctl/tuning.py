@@ -27,7 +27,7 @@ import numpy as np
 from quadctl.analysis.stability import StabilityReport
 from quadctl.config import parse_path, set_path
 from quadctl.errors import ConfigError, QuadctlError
-from quadctl.study import Study, load_study
+from quadctl.study import Study, absolute_paths, load_study
 
 __all__ = ["TuneField", "TuneResult", "tune", "parse_tune_field", "current_value", "Objective", "OBJECTIVES", "PENALTY"]
 
@@ -180,12 +180,7 @@ def tune(
         raise ConfigError("--budget", "must be in [1, 100000] evaluations", budget)
     if over_sweep and study.spec.sweep is None:
         raise ConfigError("--over-sweep", "the study has no sweep section")
-    base = _resolved(study)
-    base_dir = study.base_dir
-    if isinstance(base.get("vehicle"), str) and base_dir is not None:
-        vpath = Path(base["vehicle"])
-        if vpath.suffix in (".yaml", ".yml") and not vpath.is_absolute():
-            base["vehicle"] = str((base_dir / vpath).resolve())
+    base = absolute_paths(_resolved(study), study.base_dir)
     lo = np.array([math.log(f.low) if f.log else f.low for f in fields])
     hi = np.array([math.log(f.high) if f.log else f.high for f in fields])
     evaluations = [0]
@@ -211,7 +206,7 @@ def tune(
             return cache[key]
         cost = _objective(rep, objective) + _penalty(rep)
         if over_sweep:
-            from quadctl.sweep import sweep
+            from quadctl.montecarlo import sweep
 
             cost += PENALTY * (1.0 - sweep(cand).success_rate)
         cache[key] = (cost, (data, rep))

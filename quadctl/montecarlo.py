@@ -52,7 +52,7 @@ from quadctl.linearize import linearize
 from quadctl.metrics import at_rotor_limit
 from quadctl.plant import Quadrotor
 from quadctl.sim import simulate_batch
-from quadctl.study import Study, load_study
+from quadctl.study import Study, absolute_paths, load_study
 from quadctl.validation import validate
 
 __all__ = ["SampleResult", "SweepResult", "sweep", "evaluate_chunk", "wilson", "Executor", "METRICS"]
@@ -551,7 +551,7 @@ def sweep(
         raise ConfigError("sweep.vary", "needs at least one field to vary (path: {normal|uniform|choice|grid: ...})")
     if executor not in ("local", "process", "dask"):
         raise ConfigError("--executor", "must be local, process or dask", executor)
-    data = study.spec.model_dump(mode="json", exclude_none=True)
+    data = absolute_paths(study.spec.model_dump(mode="json", exclude_none=True), study.base_dir)
     data["vehicle"] = study.vehicle.to_dict()
     data.pop("sweep", None)
     payload = json.dumps({"study": data, "sweep": spec.model_dump(mode="json")}, sort_keys=True)
