@@ -176,54 +176,65 @@ def step_figures(report: StabilityReport) -> Iterator[tuple[str, Any]]:
 
 def bode_figures(report: StabilityReport) -> Iterator[tuple[str, Any]]:
     """Bode plot of each broken loop with its gain and phase margins marked (the same loop evaluation as
-    the margins: :class:`~quadctl.analysis.margins.LoopResponse`)."""
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
-
+    the margins: :class:`~quadctl.analysis.margins.LoopResponse`): every plant input, then each loop of a
+    cascade per axis (PX4 tunes)."""
     from quadctl.analysis.closed_loop import broken_loop
-    from quadctl.analysis.margins import LoopResponse
 
-    plt = _plt()
-    dt = report.loop.dt
-    hi = 1e4 if dt is None else 0.999 * math.pi / dt
-    w = np.logspace(-2, math.log10(hi), 500)
     for i, m in enumerate(report.margins):
         A, B, C = broken_loop(report.loop, i)
-        resp = LoopResponse.of(A, B, -C, np.zeros((1, 1)), dt)(w)
-        mag = np.abs(resp)
-        ph = np.degrees(np.unwrap(np.angle(resp)))
-        # Shift by whole turns so the phase at the gain crossover reads in (-360, 0]: PM = 180 + phase there.
-        ref = np.interp(m.gain_crossover_rad_s, w, ph) if m.gain_crossover_rad_s else ph[0]
-        ph = ph - 360.0 * math.ceil(ref / 360.0)
-        fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
-        a1.semilogx(w, 20 * np.log10(np.maximum(mag, 1e-300)), label="|L|")
-        a1.axhline(0, color="k", lw=0.6)
-        a1.set_ylabel("magnitude [dB]")
-        gm = "∞ dB" if m.gain_margin_db is None else f"{m.gain_margin_db:.2f} dB"
-        if m.gain_margin_db is not None and m.gain_margin_db < 0:
-            gm += " (gain reduction)"
-        pm = "∞" if m.phase_margin_deg is None else f"{m.phase_margin_deg:.1f}"
-        a1.set_title(f"Loop broken at {m.channel}: GM {gm}, PM {pm} deg")
-        a2.semilogx(w, ph, label="∠L")
-        for k in range(math.floor((ph.min() + 180) / 360), math.ceil((ph.max() + 180) / 360) + 1):
-            a2.axhline(-180 + 360 * k, color="k", lw=0.6, ls=":")
-        if m.gain_crossover_rad_s:
-            a1.axvline(m.gain_crossover_rad_s, color="C2", ls="--", lw=0.8, label="gain crossover")
-            a2.axvline(m.gain_crossover_rad_s, color="C2", ls="--", lw=0.8, label="PM at gain crossover")
-        if m.phase_crossover_rad_s:
-            a1.axvline(m.phase_crossover_rad_s, color="C3", ls="--", lw=0.8, label="phase crossover (GM)")
-            a2.axvline(m.phase_crossover_rad_s, color="C3", ls="--", lw=0.8, label="phase crossover")
-        a2.set_xlabel("frequency [rad/s]")
-        a2.set_ylabel("phase [deg]")
-        a1.legend(fontsize=8)
-        a2.legend(fontsize=8)
-        for a in (a1, a2):
-            # Minor ticks at 2 and 5 per decade only: a full 2..9 set is most of the figure's drawing time.
-            a.xaxis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))
-            a.xaxis.set_minor_formatter(NullFormatter())
-            # Plain decimals (0.01 ... 1000) rather than 10^k: no mathtext layout, the slowest text there is.
-            a.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-            a.grid(True, which="both", alpha=0.3)
-        yield f"bode_{m.channel}", fig
+        yield f"bode_{m.channel}", _bode((A, B, C, report.loop.dt), m, f"Loop broken at {m.channel}")
+    for c in report.cascade:
+        for m, broken in zip(c.margins, c.broken, strict=True):
+            name = c.name.replace(" loop", "")
+            yield f"bode_{name}_{m.channel}", _bode(broken, m, f"{c.name.capitalize()}, {m.channel}")
+
+
+def _bode(broken: tuple[np.ndarray, np.ndarray, np.ndarray, float | None], m: Any, title: str) -> Any:
+    """One Bode figure of ``L = -C (sI - A)^-1 B`` (or in z) with the margins ``m`` marked."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    from quadctl.analysis.margins import LoopResponse
+
+    A, B, C, dt = broken
+    plt = _plt()
+    hi = 1e4 if dt is None else 0.999 * math.pi / dt
+    w = np.logspace(-2, math.log10(hi), 500)
+    resp = LoopResponse.of(A, B, -C, np.zeros((1, 1)), dt)(w)
+    mag = np.abs(resp)
+    ph = np.degrees(np.unwrap(np.angle(resp)))
+    # Shift by whole turns so the phase at the gain crossover reads in (-360, 0]: PM = 180 + phase there.
+    ref = np.interp(m.gain_crossover_rad_s, w, ph) if m.gain_crossover_rad_s else ph[0]
+    ph = ph - 360.0 * math.ceil(ref / 360.0)
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
+    a1.semilogx(w, 20 * np.log10(np.maximum(mag, 1e-300)), label="|L|")
+    a1.axhline(0, color="k", lw=0.6)
+    a1.set_ylabel("magnitude [dB]")
+    gm = "∞ dB" if m.gain_margin_db is None else f"{m.gain_margin_db:.2f} dB"
+    if m.gain_margin_db is not None and m.gain_margin_db < 0:
+        gm += " (gain reduction)"
+    pm = "∞" if m.phase_margin_deg is None else f"{m.phase_margin_deg:.1f}"
+    a1.set_title(f"{title}: GM {gm}, PM {pm} deg")
+    a2.semilogx(w, ph, label="∠L")
+    for k in range(math.floor((ph.min() + 180) / 360), math.ceil((ph.max() + 180) / 360) + 1):
+        a2.axhline(-180 + 360 * k, color="k", lw=0.6, ls=":")
+    if m.gain_crossover_rad_s:
+        a1.axvline(m.gain_crossover_rad_s, color="C2", ls="--", lw=0.8, label="gain crossover")
+        a2.axvline(m.gain_crossover_rad_s, color="C2", ls="--", lw=0.8, label="PM at gain crossover")
+    if m.phase_crossover_rad_s:
+        a1.axvline(m.phase_crossover_rad_s, color="C3", ls="--", lw=0.8, label="phase crossover (GM)")
+        a2.axvline(m.phase_crossover_rad_s, color="C3", ls="--", lw=0.8, label="phase crossover")
+    a2.set_xlabel("frequency [rad/s]")
+    a2.set_ylabel("phase [deg]")
+    a1.legend(fontsize=8)
+    a2.legend(fontsize=8)
+    for a in (a1, a2):
+        # Minor ticks at 2 and 5 per decade only: a full 2..9 set is most of the figure's drawing time.
+        a.xaxis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))
+        a.xaxis.set_minor_formatter(NullFormatter())
+        # Plain decimals (0.01 ... 1000) rather than 10^k: no mathtext layout, the slowest text there is.
+        a.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        a.grid(True, which="both", alpha=0.3)
+    return fig
 
 
 def report_figures(report: StabilityReport) -> Iterator[tuple[str, Any]]:

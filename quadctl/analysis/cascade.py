@@ -95,6 +95,8 @@ class CascadeLoop:
     verdict : str
     margins : tuple of ChannelMargins
         One per axis, broken at the loop's output signal.
+    broken : tuple of (A, B, C, dt)
+        The broken loop of each axis (for Bode plots): ``L = -C (zI - A)^-1 B``.
     """
 
     name: str
@@ -102,6 +104,7 @@ class CascadeLoop:
     eigenvalues: np.ndarray
     verdict: str
     margins: tuple[ChannelMargins, ...]
+    broken: tuple[tuple[np.ndarray, np.ndarray, np.ndarray, float], ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         """JSON view (the report's ``cascade_margins[name]``)."""
@@ -197,10 +200,11 @@ def cascade_loops(
         ev = np.linalg.eigvals(A)
         ev = ev[np.lexsort((ev.imag, ev.real))]
         v, _ = verdict(ev, dt)
-        margins = []
+        margins, broken = [], []
         for i, axis in enumerate(br.axes):
-            broken = loop_matrices(law, lin, br, i, motor_time_constant=motor_time_constant, delay_steps=delay_steps)
-            margins.append(loop_margins(axis, broken, stable=v == "stable"))
+            b = loop_matrices(law, lin, br, i, motor_time_constant=motor_time_constant, delay_steps=delay_steps)
+            margins.append(loop_margins(axis, b, stable=v == "stable"))
+            broken.append(b)
         closed = {"rate": "rate loop only", "attitude": "rate and attitude loops", "all": "every loop"}[br.loops]
-        out.append(CascadeLoop(br.name, closed, ev, v, tuple(margins)))
+        out.append(CascadeLoop(br.name, closed, ev, v, tuple(margins), tuple(broken)))
     return tuple(out)
