@@ -351,3 +351,22 @@ def test_a_px4_tune_sweeps_like_any_study() -> None:
     )
     res = quadctl.sweep(st)
     assert res.n_samples == 3 and res.success_rate == 1.0
+
+
+def test_each_cascade_loop_has_a_bode_plot(default_report) -> None:
+    import itertools
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    from quadctl.plots import bode_figures
+
+    figs = list(itertools.islice(bode_figures(default_report), 5))
+    names = [n for n, _ in figs]
+    assert names == ["bode_F1", "bode_F2", "bode_F3", "bode_F4", "bode_rate_roll"]
+    title = figs[-1][1].axes[0].get_title()
+    assert title.startswith("Rate loop, roll") and "PM 56.4 deg" in title
+    for _, f in figs:
+        plt.close(f)
