@@ -94,8 +94,24 @@ def test_default_tune_on_the_px4_quad_is_stable_with_recognisable_margins(defaul
     assert "400 Hz" in note and "200 Hz" in note and "100 Hz" in note and "approximation" in note
 
 
-def test_linearisation_matches_finite_differences_of_the_flown_law() -> None:
-    st = quadctl.load_study(DEFAULT_STUDY, overrides=["controller.rate_hz=400"])
+@pytest.mark.parametrize(
+    "extra",
+    [
+        [],
+        ["hover.yaw_deg=40"],  # the tilt set-point rotated by the hover yaw
+        # Without the hover-thrust estimator the x/y tracking anti-windup acts in the linear range.
+        ["controller.params.MPC_USE_HTE=0"],
+    ],
+)
+def test_linearisation_matches_finite_differences_of_the_flown_law(extra: list[str]) -> None:
+    params = {**_params()}
+    if extra and extra[0].startswith("controller.params."):
+        name, value = extra[0].removeprefix("controller.params.").split("=")
+        params[name] = float(value)
+        extra = []
+    data = yaml.safe_load(DEFAULT_STUDY.read_text())
+    data["controller"] = {"type": "px4", "params": params, "rate_hz": 400}
+    st = quadctl.load_study(data, overrides=extra)
     law = st.setup.design.controller
     assert isinstance(law, PX4Cascade)
     Ac, Bc, Cc, Dc, *_ = law.linear_maps()
