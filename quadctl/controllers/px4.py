@@ -516,6 +516,14 @@ class PX4Cascade(ControllerBase):
                 f"MPC_THR_HOVER {tune.thr_hover:g}, but this vehicle hovers at normalised thrust {thrust_n:.3f}: {how}"
             )
         notes += _sih_differences(self.params, v)
+        if np.any(np.abs(tau_flu) > tune.int_lim + 1e-12):
+            notes.append(
+                f"the hover needs rate-integrator torques {np.round(tau_flu, 4).tolist()} beyond MC_*R_INT_LIM "
+                f"{tune.int_lim.tolist()}: PX4 cannot hold this trim (centre-of-mass offset)"
+            )
+        warning = self.params.warning()
+        if warning:
+            notes.append(warning)
         if tune.vel_i[2] == 0 and abs(self._trim[_L.vint.start + 2]) > 0:
             notes.append("MPC_Z_VEL_I_ACC = 0: the hover offset is held by the trimmed integrator, which never moves")
         self.notes = tuple(notes)
