@@ -264,6 +264,13 @@ def test_import_without_a_vehicle_needs_sih_parameters(tmp_path: Path) -> None:
     # Same rotors, in PX4's order: the allocator maps them one to one.
     assert np.allclose(np.sort(v.mixer, axis=1), np.sort(preset.mixer, axis=1))
     assert derived.report().verdict == "stable"
+    # Without SIH_T_MAX / SIH_Q_MAX: the thrust from the hover thrust, the moment ratio from the allocator's KM.
+    p.write_text(DEFAULT_PARAMS.read_text() + "SIH_MASS 1.0\nSIH_IXX 0.025\nSIH_IYY 0.025\nSIH_IZZ 0.030\n")
+    res = runner.invoke(app, ["px4", "import", str(p), "-o", str(tmp_path / "s2.yaml")])
+    assert res.exit_code == 0, res.output
+    v2 = quadctl.load_study(tmp_path / "s2.yaml").vehicle
+    # MPC_THR_HOVER 0.5 with THR_MDL_FAC 0 (thrust ~ signal^2): 4 T_max 0.25 = m g.
+    assert v2.thrust_max[0] == pytest.approx(9.81 / (4 * 0.25)) and v2.gamma == pytest.approx(0.05)
 
 
 def _study_with(tmp_path: Path, text: str) -> Path:
