@@ -127,14 +127,19 @@ def c_header(data: dict[str, Any], guard: str = "QUADCTL_GAINS_H") -> str:
     for ch, mg in margins.items():
 
         def f(v: Any, spec: str) -> str:
-            return "none" if v is None else format(v, spec)
+            return "none (no limit)" if v is None else format(v, spec)
 
         mlines.append(
-            f" *   {ch}: GM {f(mg['gain_margin_lower_db'], '+.1f')} / {f(mg['gain_margin_upper_db'], '+.1f')} dB, "
+            f" *   {ch}: GM- {f(mg['gain_margin_lower_db'], '+.1f')}, GM+ {f(mg['gain_margin_upper_db'], '+.1f')} dB, "
             f"PM {f(mg['phase_margin_deg'], '.1f')} deg, delay {f(mg['delay_margin_s'], '.3g')} s, "
             f"disk {f(mg['disk_margin'], '.3g')}"
         )
     units = ", ".join(f"{s} [{u}]" for s, u in zip(STATE_NAMES, UNITS, strict=True))
+    exported = {
+        "mpc": "the MPC's unconstrained linear law: its constraints, QP solver and fallbacks are not in this header",
+        "px4": "the PX4 cascade linearised at hover at its rate-loop rate, not PX4's nonlinear code",
+        "pd_cascade": "the cascade linearised at hover (the small-angle law; its limits are not in this header)",
+    }.get(data["controller"], "the designed linear law, exactly")
     channel = "wrench [u1 N, Mx, My, Mz N m]" if data["input"] == "wrench" else f"rotor thrusts [N] x {n}"
     law = "du = -K (x - x_ref) + C xi" if q else "du = -K (x - x_ref)"
     lines = [
@@ -142,6 +147,7 @@ def c_header(data: dict[str, Any], guard: str = "QUADCTL_GAINS_H") -> str:
         f" * Controller exported by quadctl {data['quadctl_version']} from study '{_c_comment(data['study'])}'.",
         f" * Design: {data['controller']}, {channel}, "
         + (f"sampled at {rate:g} Hz (call quadctl_step once per sample)." if rate else "continuous-time gains."),
+        f" * Exported: {exported}.",
         f" * Report: {_c_comment(str(data.get('verdict')))}. Margins, loop broken at each plant input:",
         *mlines,
         " *",
