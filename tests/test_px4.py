@@ -315,20 +315,14 @@ def test_multi_rate_outer_loops_hold_between_their_samples() -> None:
     held_thrust, held_rate = [], []
     for _ in range(8):
         law.compute(0.0, x)
-        assert law._z is not None
-        held_thrust.append(law._z[law_layout().hold_thr].copy())
-        held_rate.append(law._z[law_layout().hold_rsp].copy())
+        state = law.controller_state()
+        held_thrust.append(state["hold_thr"])
+        held_rate.append(state["hold_rsp"])
         x[6] += 0.01  # the velocity moves every sample
         x[3] += 0.001
     # Position loop at 100 Hz (every 4th of the 400 Hz samples), attitude at 200 Hz (every 2nd).
     assert np.array_equal(held_thrust[1], held_thrust[0]) and not np.array_equal(held_thrust[4], held_thrust[3])
     assert np.array_equal(held_rate[1], held_rate[0]) and not np.array_equal(held_rate[2], held_rate[1])
-
-
-def law_layout():  # the controller-state layout (a module constant of the law)
-    from quadctl.controllers import px4
-
-    return px4._L
 
 
 def test_cascade_loops_need_a_sampled_law() -> None:

@@ -59,15 +59,12 @@ __all__ = [
     "PX4Tune",
     "PX4Cascade",
     "Loops",
-    "LOOP_SIGNALS",
     "allocation_matrix",
     "thrust_curve_at",
     "vehicle_allocator",
 ]
 
 Loops = Literal["rate", "attitude", "all"]
-#: Where a loop can be broken inside the cascade: the signal each loop hands to the next one in.
-LOOP_SIGNALS = {"torque": "rate loop output", "rate_sp": "attitude loop output", "acc_sp": "velocity loop output"}
 
 
 def _biquad(sample_hz: float, cutoff_hz: float) -> tuple[float, float, float, float, float] | None:
@@ -554,6 +551,14 @@ class PX4Cascade(ControllerBase):
 
     def info(self) -> dict[str, object]:
         return {}
+
+    def controller_state(self) -> dict[str, np.ndarray]:
+        """The run-time state by name (copies; empty before the first sample): the velocity and rate
+        integrators, the filters' registers, and the outer loops' held outputs (``hold_thr``: the
+        normalised thrust vector, ``hold_rsp``: the rate set-point [rad/s]) between their samples."""
+        if self._z is None:
+            return {}
+        return {f.name: self._z[..., getattr(_L, f.name)].copy() for f in dataclasses.fields(_L) if f.name != "size"}
 
     def compute(self, t: float, x: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=float)
