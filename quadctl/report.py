@@ -297,6 +297,12 @@ def headline(report: StabilityReport) -> str:
         else f"max |z| = {fmt(report.spectral_radius, 6)}"
     )
     detail = f"({where}; decay rate {fmt(report.decay_rate_1_s, 4)} 1/s, {raw})"
+    mr = report.multirate
+    if mr is not None and mr.verdict != "stable" and mr.verdict == report.verdict:
+        detail = (
+            f"with the outer loops at their own rates (exact multi-rate loop, max |z| = "
+            f"{fmt(mr.spectral_radius, 6)} per {1e3 * mr.period_s:g} ms)"
+        )
     fl = report.flown
     if fl is not None and fl.verdict != "stable" and fl.verdict == report.verdict:
         detail = (
@@ -330,6 +336,13 @@ def intro_lines(report: StabilityReport) -> list[str]:
         )
     elif d.note is not None:
         lines.append(d.note)
+    mr = report.multirate
+    if mr is not None:
+        lines.append(
+            f"multi-rate loop, exact over its {1e3 * mr.period_s:g} ms period ({mr.samples} rate-loop samples): "
+            f"{mr.verdict}, decay rate {fmt(mr.decay_rate_1_s, 4)} 1/s, max |z| = {fmt(mr.spectral_radius, 6)} per "
+            f"period (single-rate model: {fmt(mr.single_rate_radius, 6)}); the verdict is the worse of the two"
+        )
     return lines
 
 

@@ -387,3 +387,64 @@ def test_each_cascade_loop_has_a_bode_plot(default_report) -> None:
     assert title.startswith("Rate loop, roll") and "PM 56.4 deg" in title
     for _, f in figs:
         plt.close(f)
+
+
+def test_multi_rate_linear_loop_predicts_the_multi_rate_flight() -> None:
+    """The exact periodic (400/200/100 Hz) linear loop against the nonlinear multi-rate flight from a 1 mm offset."""
+    from quadctl.analysis.cascade import _ALL, _assemble, _plant
+    from quadctl.sim import simulate
+
+    st = quadctl.load_study(DEFAULT_STUDY, overrides=["simulation.output_rate_hz=400"])
+    s = st.setup
+    law = s.design.controller
+    assert isinstance(law, PX4Cascade) and law.phases == 4
+    rep = st.report()
+    assert rep.multirate is not None and rep.multirate.verdict == "stable" and rep.multirate.samples == 4
+    dt = 1.0 / law.rate_hz
+    keep = law.live_states("all", None, "period")
+    Ap, Bp = _plant(s.linear_model, _ALL, s.vehicle.motor_time_constant, dt)
+    A = [_assemble(law.linear_maps("all", None, k), keep, np.asarray(_ALL), Ap, Bp, 0, False)[0] for k in range(4)]
+    dx = np.zeros(12)
+    dx[0] = 1e-3
+    x0 = s.equilibrium.x + dx
+    n = 400  # 1 s of rate-loop samples
+    res = simulate(s.flown_plant, s.design.with_reference(np.array(s.equilibrium.position), 0.0), x0, n * dt, s.options)
+    single = _assemble(law.linear_maps(), law.live_states(), np.asarray(_ALL), Ap, Bp, 0, False)[0]
+    X = np.zeros(A[0].shape[0])
+    X[:12] = dx
+    Y = np.zeros(single.shape[0])
+    Y[:12] = dx
+    pred, pred_single = [], []
+    for k in range(n + 1):
+        pred.append(X[:12].copy())
+        pred_single.append(Y[:12].copy())
+        X = A[k % 4] @ X
+        Y = single @ Y
+    flown = res.x[: n + 1] - s.equilibrium.x
+    assert np.allclose(res.t[: n + 1], np.arange(n + 1) * dt)
+    cols = [0, 4, 6]  # x, theta, vx
+    scale = np.max(np.abs(np.array(pred)[:, cols]), axis=0)
+    err = np.max(np.abs(flown[:, cols] - np.array(pred)[:, cols]), axis=0) / scale
+    err_single = np.max(np.abs(flown[:, cols] - np.array(pred_single)[:, cols]), axis=0) / scale
+    # A 1 mm offset keeps the nonlinear terms at ~1e-6 of the motion: measured 2e-9 .. 1e-8 for the
+    # periodic model, against 2e-3 .. 1.5e-2 for the single-rate model the report's modes and margins use.
+    assert np.all(err < 1e-6), err
+    assert np.all(err_single > 100 * err), (err_single, err)
+
+
+def test_the_multi_rate_check_fails_a_loop_the_single_rate_model_passes(tmp_path: Path) -> None:
+    # A stiff vertical velocity loop (MPC_Z_VEL_P_ACC 12 m/s^2 per m/s) run, as PX4 would, at the estimator's
+    # 8 Hz (EKF2_PREDICT_US 125 ms) on a vehicle with 50 ms motor lag: unstable. The single-rate model
+    # (every loop at 400 Hz) calls it stable; the exact periodic loop does not, and the verdict follows it.
+    from quadctl.analysis.modes import verdict
+
+    params = {**_params(), "EKF2_PREDICT_US": 125000, "MPC_Z_VEL_P_ACC": 12.0}
+    rep = quadctl.load_study({"vehicle": "px4-quadx", "controller": {"type": "px4", "params": params}}).report()
+    single, _ = verdict(rep.eigenvalues, rep.loop.dt)
+    assert single == "stable"
+    assert rep.multirate is not None and rep.multirate.verdict == "unstable" and rep.multirate.samples == 50
+    assert rep.verdict == "unstable" and rep.exit_code == 1
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump({"vehicle": "px4-quadx", "controller": {"type": "px4", "params": params}}))
+    res = runner.invoke(app, ["report", str(path)])
+    assert res.exit_code == 1 and "FAIL: unstable with the outer loops at their own rates" in res.output

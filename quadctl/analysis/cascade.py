@@ -25,7 +25,15 @@ from quadctl.analysis.modes import verdict
 from quadctl.errors import DesignError
 from quadctl.linearize import LinearModel, zoh
 
-__all__ = ["CascadeBreak", "CascadeLaw", "CascadeLoop", "cascade_loops", "loop_matrices"]
+__all__ = [
+    "CascadeBreak",
+    "CascadeLaw",
+    "CascadeLoop",
+    "MultiRateLoop",
+    "cascade_loops",
+    "loop_matrices",
+    "multirate_loop",
+]
 
 _RATES = (9, 10, 11)
 _ATTITUDE = (3, 4, 5, 9, 10, 11)
@@ -71,12 +79,22 @@ class CascadeLaw(Protocol):
 
     rate_hz: float | None
 
-    def linear_maps(self, loops: Any = "all", inject: tuple[str, int] | None = None) -> tuple[np.ndarray, ...]:
+    def linear_maps(
+        self, loops: Any = "all", inject: tuple[str, int] | None = None, phase: int | None = None
+    ) -> tuple[np.ndarray, ...]:
         """``(Ac, Bc, Cc, Dc, Bw, Dw, Cy, Dy)``: the law's linearisation with ``inject = (signal, axis)``
-        replaced by an input ``w`` and tapped as an output ``y``."""
+        replaced by an input ``w`` and tapped as an output ``y``; at sample ``phase`` of a multi-rate
+        schedule, or single-rate (None)."""
         ...
 
-    def live_states(self, loops: Any = "all", inject: tuple[str, int] | None = None) -> np.ndarray:
+    @property
+    def phases(self) -> int:
+        """Rate-loop samples per period of a multi-rate schedule (1: one rate)."""
+        ...
+
+    def live_states(
+        self, loops: Any = "all", inject: tuple[str, int] | None = None, phase: int | str | None = None
+    ) -> np.ndarray:
         """Indices of the controller states that matter for that configuration."""
         ...
 
@@ -145,10 +163,24 @@ def loop_matrices(
         raise DesignError("cascade", "a cascade's inner loops are analysed for sampled laws only")
     dt = 1.0 / law.rate_hz
     inject = None if axis is None else (br.signal, axis)
-    Ac, Bc, Cc, Dc, Bw, Dw, Cy, Dy = law.linear_maps(br.loops, inject)
-    k = law.live_states(br.loops, inject)
-    idx = np.asarray(br.states)
+    maps = law.linear_maps(br.loops, inject)
+    keep = law.live_states(br.loops, inject)
     Ap, Bp = _plant(lin, br.states, motor_time_constant, dt)
+    A, B, C = _assemble(maps, keep, np.asarray(br.states), Ap, Bp, delay_steps, axis is not None)
+    return A, B, C, dt
+
+
+def _assemble(
+    maps: tuple[np.ndarray, ...],
+    k: np.ndarray,
+    idx: np.ndarray,
+    Ap: np.ndarray,
+    Bp: np.ndarray,
+    delay_steps: int,
+    broken: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One sample of plant (states ``idx`` of the 12, + lag) x law (states ``k``) x delay, as ``(A, B, C)``."""
+    Ac, Bc, Cc, Dc, Bw, Dw, Cy, Dy = maps
     npl, q, n = Ap.shape[0], len(k), Bp.shape[1]
     S = np.zeros((len(idx), npl))
     S[:, : len(idx)] = np.eye(len(idx))
@@ -169,9 +201,9 @@ def loop_matrices(
             A[rows] = cmd
         else:
             A[rows, npl + q + (j - 1) * n : npl + q + j * n] = np.eye(n)
-    B = np.zeros((N, 0 if axis is None else 1))
-    C = np.zeros((0 if axis is None else 1, N))
-    if axis is not None:
+    B = np.zeros((N, 1 if broken else 0))
+    C = np.zeros((1 if broken else 0, N))
+    if broken:
         w_cmd = Dw[:, 0]
         if delay_steps == 0:
             B[:npl, 0] = Bp @ w_cmd
@@ -180,7 +212,73 @@ def loop_matrices(
         B[npl : npl + q, 0] = Bw[k, 0]
         C[0, :npl] = Dy[0, idx] @ S
         C[0, npl : npl + q] = Cy[0, k]
-    return A, B, C, dt
+    return A, B, C
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class MultiRateLoop:
+    """The multi-rate loop exactly: the product of its per-sample maps over one period of the schedule.
+
+    A periodic sampled loop is stable iff its monodromy matrix (the map over one period) has every
+    eigenvalue inside the unit circle.
+
+    Attributes
+    ----------
+    period_s : float
+        One period of the schedule [s] (e.g. 10 ms for 400/200/100 Hz).
+    samples : int
+        Rate-loop samples per period.
+    eigenvalues : ndarray
+        Of the monodromy matrix (z over one period).
+    verdict : str
+    decay_rate_1_s : float
+    spectral_radius : float
+    single_rate_radius : float
+        The single-rate model's spectral radius raised to ``samples`` (comparable per period).
+    """
+
+    period_s: float
+    samples: int
+    eigenvalues: np.ndarray
+    verdict: str
+    decay_rate_1_s: float
+    spectral_radius: float
+    single_rate_radius: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON view (the report's ``multirate_loop``)."""
+        return {
+            "period_s": self.period_s,
+            "samples": self.samples,
+            "verdict": self.verdict,
+            "decay_rate_1_s": self.decay_rate_1_s,
+            "spectral_radius": self.spectral_radius,
+            "single_rate_radius_per_period": self.single_rate_radius,
+        }
+
+
+def multirate_loop(
+    law: CascadeLaw,
+    lin: LinearModel,
+    single_rate_radius: float,
+    *,
+    motor_time_constant: float = 0.0,
+    delay_steps: int = 0,
+) -> MultiRateLoop | None:
+    """The loop with the outer loops at their own rates (None when every loop runs at one rate)."""
+    P = law.phases
+    if P <= 1 or law.rate_hz is None:
+        return None
+    dt = 1.0 / law.rate_hz
+    keep = law.live_states("all", None, "period")
+    Ap, Bp = _plant(lin, _ALL, motor_time_constant, dt)
+    M = np.eye(Ap.shape[0] + len(keep) + delay_steps * Bp.shape[1])
+    for k in range(P):
+        A, _, _ = _assemble(law.linear_maps("all", None, k), keep, np.asarray(_ALL), Ap, Bp, delay_steps, False)
+        M = A @ M
+    ev = np.linalg.eigvals(M)
+    v, rate = verdict(ev, P * dt)
+    return MultiRateLoop(P * dt, P, ev, v, rate, float(np.abs(ev).max()), single_rate_radius**P)
 
 
 def cascade_loops(

@@ -16,7 +16,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from quadctl.analysis.cascade import CascadeLaw, CascadeLoop, cascade_loops
+from quadctl.analysis.cascade import CascadeLaw, CascadeLoop, MultiRateLoop, cascade_loops, multirate_loop
 from quadctl.analysis.closed_loop import ClosedLoop, closed_loop
 from quadctl.analysis.margins import ChannelMargins, channel_margins
 from quadctl.analysis.modes import Mode, marginal_band, modes, verdict
@@ -80,6 +80,7 @@ class StabilityReport:
     version: str
     flown: FlownLoop | None = None
     cascade: tuple[CascadeLoop, ...] = ()
+    multirate: MultiRateLoop | None = None
 
     @property
     def stable(self) -> bool:
@@ -167,6 +168,7 @@ class StabilityReport:
             },
             "margins": {m.channel: m.to_dict() for m in self.margins},
             "cascade_margins": {c.name: c.to_dict() for c in self.cascade},
+            "multirate_loop": None if self.multirate is None else self.multirate.to_dict(),
             "flown_loop": None if self.flown is None else dataclasses.asdict(self.flown),
             "steps": [s.to_dict() for s in self.steps],
             "requirements": [
@@ -352,10 +354,22 @@ def analyze(setup: Setup) -> StabilityReport:
         flown = FlownLoop(setup.options.physics_rate_hz, v_f, rate_f, float(np.abs(ev_f).max()))
         if _SEVERITY[v_f] > _SEVERITY[verdict_]:
             verdict_ = v_f
+    law = setup.design.controller
+    multirate: MultiRateLoop | None = None
+    if isinstance(law, CascadeLaw):
+        # The outer loops at their own rates, exactly: the periodic loop's verdict stands if it is worse.
+        multirate = multirate_loop(
+            law,
+            lin,
+            float(np.abs(ev).max()),
+            motor_time_constant=setup.vehicle.motor_time_constant,
+            delay_steps=setup.options.delay_steps,
+        )
+        if multirate is not None and _SEVERITY[multirate.verdict] > _SEVERITY[verdict_]:
+            verdict_ = multirate.verdict
     mds = tuple(modes(ev, V, loop.state_names, loop.dt))
     margins = tuple(channel_margins(loop, i, stable=verdict_ == "stable") for i in range(len(loop.channel_names)))
     steps = tuple(verify_step(setup, s, loop, stable=verdict_ == "stable") for s in setup.steps)
-    law = setup.design.controller
     cascade: tuple[CascadeLoop, ...] = ()
     if isinstance(law, CascadeLaw):
         cascade = cascade_loops(
@@ -378,4 +392,5 @@ def analyze(setup: Setup) -> StabilityReport:
         version=__version__,
         flown=flown,
         cascade=cascade,
+        multirate=multirate,
     )

@@ -592,8 +592,13 @@ class PX4Cascade(ControllerBase):
         loops: Loops,
         inject: tuple[str, int] | None = None,
         w: np.ndarray | None = None,
+        multirate: bool = True,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """One rate-loop sample: ``(next state, rotor thrusts [N], tapped signal)``.
+
+        ``run_pos`` / ``run_att``: whether the position / attitude loop runs at this sample (else its last
+        output is held). ``multirate=False`` (linear mode only) gives the single-rate model: the outer
+        loops' integrators and derivatives stepped at the rate-loop period.
 
         ``lin`` evaluates the law's exact linearisation at trim instead (``z`` and ``x`` are then
         deviations and the thrusts are thrust deviations); ``loops`` opens the outer loops (``rate``:
@@ -616,9 +621,10 @@ class PX4Cascade(ControllerBase):
             return value
 
         # ---- position and velocity loops (PositionControl.cpp) ----
-        if loops == "all" and (run_pos or lin):
-            dt_p = self._dt if lin else self._dt * self._n_pos
-            alpha = self._veld_lin if lin else self._veld
+        single = lin and not multirate
+        if loops == "all" and run_pos:
+            dt_p = self._dt if single else self._dt * self._n_pos
+            alpha = self._veld_lin if single else self._veld
             e_pos = (0.0 if lin else self._ref[0:3]) - x[..., 0:3]
             vel_sp = T.pos_p * e_pos
             if not lin:
@@ -649,7 +655,7 @@ class PX4Cascade(ControllerBase):
             thr = np.zeros((*x.shape[:-1], 3)) if lin else np.broadcast_to(self._trim[_L.hold_thr], (*x.shape[:-1], 3))
 
         # ---- attitude loop (AttitudeControl.cpp) ----
-        if loops in ("all", "attitude") and (run_att or lin):
+        if loops in ("all", "attitude") and run_att:
             if lin:
                 psi0 = self.equilibrium.yaw
                 c0, s0 = math.cos(psi0), math.sin(psi0)
@@ -775,10 +781,16 @@ class PX4Cascade(ControllerBase):
 
     # -- linearisation -------------------------------------------------------------------------
 
+    @property
+    def phases(self) -> int:
+        """Rate-loop samples in one period of the multi-rate schedule (1 when every loop runs at one rate)."""
+        return math.lcm(self._n_pos, self._n_att)
+
     def linear_maps(
-        self, loops: Loops = "all", inject: tuple[str, int] | None = None
+        self, loops: Loops = "all", inject: tuple[str, int] | None = None, phase: int | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The law's linearisation at trim, every loop at the rate-loop rate.
+        """The law's linearisation at trim: every loop at the rate-loop rate (``phase`` None), or the
+        multi-rate law's map at rate-loop sample ``phase`` of its period (outer loops run or hold, as PX4).
 
         Returns ``(Ac, Bc, Cc, Dc, Bw, Dw, Cy, Dy)`` over the full controller state: ``z+ = Ac z + Bc dx
         + Bw w``, ``dF = Cc z + Dc dx + Dw w``, tap ``y = Cy z + Dy dx`` (the injection ``w`` and tap
@@ -793,7 +805,21 @@ class PX4Cascade(ControllerBase):
         Z[:nz] = np.eye(nz)
         X[nz : nz + 12] = np.eye(12)
         W[-1] = 1.0
-        zn, f, tap = self._step(Z, X, lin=True, run_pos=True, run_att=True, loops=loops, inject=inject, w=W)
+        if phase is None:
+            run_pos = run_att = True
+        else:
+            run_pos, run_att = phase % self._n_pos == 0, phase % self._n_att == 0
+        zn, f, tap = self._step(
+            Z,
+            X,
+            lin=True,
+            run_pos=run_pos,
+            run_att=run_att,
+            loops=loops,
+            inject=inject,
+            w=W,
+            multirate=phase is not None,
+        )
         Ac, Bc, Bw = zn[:nz].T, zn[nz : nz + 12].T, zn[-1:].T
         Cc, Dc, Dw = f[:nz].T, f[nz : nz + 12].T, f[-1:].T
         if tap is None:
@@ -802,26 +828,35 @@ class PX4Cascade(ControllerBase):
             Cy, Dy = tap[None, :nz], tap[None, nz : nz + 12]
         return Ac, Bc, Cc, Dc, Bw, Dw, Cy, Dy
 
-    def live_states(self, loops: Loops = "all", inject: tuple[str, int] | None = None) -> np.ndarray:
+    def live_states(
+        self, loops: Loops = "all", inject: tuple[str, int] | None = None, phase: int | str | None = None
+    ) -> np.ndarray:
         """Indices of the controller states that matter: those that move and reach the output or the tap.
 
         States that never change (a trim held by an integrator with zero gain) and states that feed
         nothing (a filter whose output is multiplied by a zero gain, a hold register overwritten before
-        it is read) are dropped, repeatedly, so the analysis sees no spurious modes at 1 or 0.
+        it is read) are dropped, repeatedly, so the analysis sees no spurious modes at 1 or 0. With
+        ``phase="period"`` the test runs over every sample of the multi-rate period at once: a hold
+        register that is constant at some samples and written at others is kept.
         """
-        Ac, Bc, Cc, _, Bw, _, Cy, _ = self.linear_maps(loops, inject)
-        keep = np.ones(Ac.shape[0], dtype=bool)
+        if isinstance(phase, str) and phase != "period":
+            raise ValueError(f"phase must be a sample index, None or 'period', got {phase!r}")
+        phases: list[int | None] = list(range(self.phases)) if isinstance(phase, str) else [phase]
+        maps = [self.linear_maps(loops, inject, k) for k in phases]
+        nz = maps[0][0].shape[0]
+        eye = np.eye(nz)
+        keep = np.ones(nz, dtype=bool)
         changed = True
         while changed:
             changed = False
             for i in np.nonzero(keep)[0]:
                 others = keep.copy()
                 others[i] = False
-                constant = (
-                    np.all(Ac[i, keep] == np.eye(Ac.shape[0])[i, keep]) and not np.any(Bc[i]) and not np.any(Bw[i])
-                )
-                feeds = np.any(Cc[:, i]) or np.any(Cy[:, i]) or np.any(Ac[others, i])
-                moved = np.any(Ac[i, others]) or np.any(Bc[i]) or np.any(Bw[i]) or Ac[i, i] != 0
+                constant, feeds, moved = True, False, False
+                for Ac, Bc, Cc, _, Bw, _, Cy, _ in maps:
+                    constant &= bool(np.all(Ac[i, keep] == eye[i, keep]) and not np.any(Bc[i]) and not np.any(Bw[i]))
+                    feeds |= bool(np.any(Cc[:, i]) or np.any(Cy[:, i]) or np.any(Ac[others, i]))
+                    moved |= bool(np.any(Ac[i, others]) or np.any(Bc[i]) or np.any(Bw[i]) or Ac[i, i] != 0)
                 if constant or not feeds or not moved:
                     keep[i] = False
                     changed = True
@@ -846,9 +881,9 @@ class PX4Cascade(ControllerBase):
             rates = f"every loop at {gyro:g} Hz (controller.rate_hz)"
         else:
             rates = (
-                f"PX4 runs the rate loop at {gyro:g} Hz, attitude at {att:g} Hz and position at {pos:g} Hz; the "
-                f"linear analysis runs every loop at {gyro:g} Hz (an approximation: the nonlinear runs are "
-                "multi-rate, as PX4)"
+                f"PX4 runs the rate loop at {gyro:g} Hz, attitude at {att:g} Hz and position at {pos:g} Hz: the "
+                "nonlinear runs and the verdict's multi-rate check are multi-rate, as PX4; the modes, margins "
+                f"and linear steps use every loop at {gyro:g} Hz (an approximation)"
             )
         parts = [
             f"PX4 cascade from {self.params.source}: {rates}",
