@@ -134,9 +134,13 @@ def test_c_header_compiles_and_computes_quadctls_thrusts(tmp_path: Path, study: 
     assert rel.max() < 1e-6, rel.max()
 
 
-def test_px4_export_refuses_a_px4_tune() -> None:
-    res = runner.invoke(app, ["export", str(ROOT / "configs" / "px4" / "px4_default.yaml"), "--to", "px4"])
-    assert res.exit_code == 2 and "controller.type" in res.output
+def test_px4_export_of_a_px4_tune_writes_its_parameters(tmp_path: Path) -> None:
+    out = _export(tmp_path, str(ROOT / "configs" / "px4" / "px4_default.yaml"), "px4", ".params")
+    from quadctl.controllers.px4_params import parse_params
+
+    again = parse_params(out.read_text())
+    original = parse_params((ROOT / "configs" / "px4" / "px4_default.params").read_text())
+    assert again.values == original.values
 
 
 def test_export_checks_the_output_suffix(tmp_path: Path) -> None:

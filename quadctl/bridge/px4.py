@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from quadctl.analysis.stability import StabilityReport
-from quadctl.controllers.px4 import allocation_matrix, thrust_curve_at, vehicle_allocator
+from quadctl.controllers.px4 import PX4Cascade, allocation_matrix, thrust_curve_at, vehicle_allocator
 from quadctl.controllers.px4_params import PX4Params, format_qgc, read_params
 from quadctl.controllers.spec import PDCascadeSpec
 from quadctl.errors import ConfigError
@@ -262,8 +262,10 @@ def export_px4(study: Study) -> PX4Export:
     if isinstance(spec, PDCascadeSpec):
         params, inexact, notes = cascade_params(spec, s.vehicle, s.equilibrium.thrusts)
         return PX4Export(params, not inexact, tuple(inexact + notes))
-    if spec.type == "px4":
-        raise ConfigError("controller.type", "already a PX4 tune: its parameter file is the export")
+    law = s.design.controller
+    if isinstance(law, PX4Cascade):
+        # Already a PX4 tune (a file, or an inline mapping a `quadctl tune` run has changed): write it out.
+        return PX4Export(dict(law.params.values), True, (f"the study's own PX4 parameters ({law.params.source})",))
     cascade, notes, same = nearest_cascade(study)
     near = load_study({**study.data, "controller": cascade})
     near.path = study.path
