@@ -448,3 +448,31 @@ def test_the_multi_rate_check_fails_a_loop_the_single_rate_model_passes(tmp_path
     path.write_text(yaml.safe_dump({"vehicle": "px4-quadx", "controller": {"type": "px4", "params": params}}))
     res = runner.invoke(app, ["report", str(path)])
     assert res.exit_code == 1 and "FAIL: unstable with the outer loops at their own rates" in res.output
+
+
+def test_tune_px4_gains_inline_and_export_the_result(tmp_path: Path) -> None:
+    # PX4's stock x/y gains settle a 1 m x step in 4.6 s on this vehicle; ask for 3 s and let tune find the
+    # velocity gain (measured: MPC_XY_VEL_P_ACC 1.8 -> 2.9, settling 2.1 s), then leave as a parameter file.
+    study = {
+        "name": "px4-inline",
+        "vehicle": "px4-quadx",
+        "controller": {"type": "px4", "params": _params()},
+        "simulation": {"physics_rate_hz": 2000, "duration": 6.0},
+        "steps": [{"axis": "x", "size": 1.0}],
+        "requirements": {"max_settling_time_s": 3.0},
+    }
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(study, sort_keys=False))
+    assert quadctl.load_study(path).report().exit_code == 1
+    tuned = tmp_path / "tuned.yaml"
+    args = ["tune", str(path), "--tune", "controller.params.MPC_XY_VEL_P_ACC:1.2:5", "--budget", "10"]
+    args += ["--out", str(tuned)]
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0, res.output
+    after = quadctl.load_study(tuned)
+    assert after.report().passed
+    out = tmp_path / "tuned.params"
+    res = runner.invoke(app, ["export", str(tuned), "--to", "px4", "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    written = parse_params(out.read_text()).values
+    assert written["MPC_XY_VEL_P_ACC"] == pytest.approx(after.spec.controller.params["MPC_XY_VEL_P_ACC"], rel=1e-8)
