@@ -243,7 +243,7 @@ def parse_params(data: Mapping[str, Any] | str, source: str = "<mapping>") -> PX
 def read_params(source: str | Path | Mapping[str, Any], base_dir: Path | None = None) -> PX4Params:
     """A parameter set from a file path (relative to ``base_dir``) or a mapping."""
     if isinstance(source, Mapping):
-        return parse_params(source)
+        return parse_params(source, "controller.params")
     path = Path(source)
     if not path.is_absolute() and base_dir is not None:
         path = base_dir / path
