@@ -146,3 +146,19 @@ def test_px4_export_of_a_px4_tune_writes_its_parameters(tmp_path: Path) -> None:
 def test_export_checks_the_output_suffix(tmp_path: Path) -> None:
     res = runner.invoke(app, ["export", "--to", "c-header", "-o", str(tmp_path / "gains.txt")])
     assert res.exit_code == 2 and "--output" in res.output
+
+
+def test_a_frozen_law_keeps_its_own_inverse_mixer(tmp_path: Path) -> None:
+    # The flight code allocates with the mixer it was exported with: on a vehicle whose mixer differs, the
+    # law is analysed in rotor thrusts through the file's inverse mixer (here 1 % off), not redesigned.
+    st = quadctl.load_study(ROOT / "configs" / "crazyflie_lqr_robust.yaml")
+    data = gain_data(st)
+    data["mixer_inverse"] = (1.01 * np.asarray(data["mixer_inverse"])).tolist()
+    path = tmp_path / "g.yaml"
+    path.write_text(yaml.safe_dump(data))
+    frozen = quadctl.load_study({**st.data, "controller": {"type": "static", "gain_file": str(path)}})
+    law = frozen.setup.design.linear
+    assert law.input == "thrusts"
+    assert np.allclose(-law.Dc, 1.01 * st.vehicle.mixer_inv @ st.setup.design.linear.gain[:, :12])
+    assert "mixer differs" in (frozen.setup.design.note or "")
+    assert frozen.report().verdict == "stable"

@@ -155,7 +155,8 @@ class StaticLaw(StateFeedback):
             self._Cc = Minv @ Cc if channel != gains.input else Cc
             self._names = tuple(gains.integrators.names)
         else:
-            self._Ac, self._Bc, self._Cc, self._names = np.zeros((0, 0)), np.zeros((0, 12)), np.zeros((m, 0)), ()
+            self._Ac, self._Bc, self._names = np.zeros((0, 0)), np.zeros((0, 12)), ()
+            self._Cc = np.zeros((self.K.shape[0], 0))  # in the channel analysed (thrusts if converted)
         self.n_integrators = q
         self.anti_windup = gains.anti_windup
         self.notes = tuple(notes)
