@@ -476,3 +476,12 @@ def test_tune_px4_gains_inline_and_export_the_result(tmp_path: Path) -> None:
     assert res.exit_code == 0, res.output
     written = parse_params(out.read_text()).values
     assert written["MPC_XY_VEL_P_ACC"] == pytest.approx(after.spec.controller.params["MPC_XY_VEL_P_ACC"], rel=1e-8)
+
+
+def test_px4_import_of_a_bad_file_exits_2_naming_the_parameter(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.params"
+    bad.write_text(DEFAULT_PARAMS.read_text().replace("1\t1\tMPC_Z_P\t1\t9\n", ""))
+    res = runner.invoke(app, ["px4", "import", str(bad), "--vehicle", "px4-quadx"])
+    assert res.exit_code == 2 and res.output.count("\n") == 1 and "MPC_Z_P" in res.output, res.output
+    res = runner.invoke(app, ["px4", "import", str(DEFAULT_PARAMS), "--vehicle", "crazyflie", "--rate-hz", "-5"])
+    assert res.exit_code == 2 and "--rate-hz" in res.output
