@@ -19,7 +19,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from quadctl.analysis.closed_loop import plant_with_lag
+from quadctl.analysis.closed_loop import assemble_loop, plant_with_lag
 from quadctl.analysis.margins import ChannelMargins, loop_margins
 from quadctl.analysis.modes import verdict
 from quadctl.errors import DesignError
@@ -179,40 +179,15 @@ def _assemble(
     delay_steps: int,
     broken: bool,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One sample of plant (states ``idx`` of the 12, + lag) x law (states ``k``) x delay, as ``(A, B, C)``."""
+    """One sample of plant (states ``idx`` of the 12, + lag) x law (its states ``k``) x delay, as ``(A, B, C)``:
+    the law's maps restricted to those states, assembled by :func:`~quadctl.analysis.closed_loop.assemble_loop`
+    (rotor-thrust channel, broken inside the law when ``broken``)."""
     Ac, Bc, Cc, Dc, Bw, Dw, Cy, Dy = maps
-    npl, q, n = Ap.shape[0], len(k), Bp.shape[1]
-    S = np.zeros((len(idx), npl))
-    S[:, : len(idx)] = np.eye(len(idx))
-    nd = delay_steps * n
-    N = npl + q + nd
-    cmd = np.zeros((n, N))  # rotor-thrust command row block over the loop state
-    cmd[:, :npl] = Dc[:, idx] @ S
-    cmd[:, npl : npl + q] = Cc[:, k]
-    arriving = cmd if delay_steps == 0 else np.eye(N)[N - n :]
-    A = np.zeros((N, N))
-    A[:npl] = Bp @ arriving
-    A[:npl, :npl] += Ap
-    A[npl : npl + q, :npl] = Bc[np.ix_(k, idx)] @ S
-    A[npl : npl + q, npl : npl + q] = Ac[np.ix_(k, k)]
-    for j in range(delay_steps):
-        rows = slice(npl + q + j * n, npl + q + (j + 1) * n)
-        if j == 0:
-            A[rows] = cmd
-        else:
-            A[rows, npl + q + (j - 1) * n : npl + q + j * n] = np.eye(n)
-    B = np.zeros((N, 1 if broken else 0))
-    C = np.zeros((1 if broken else 0, N))
-    if broken:
-        w_cmd = Dw[:, 0]
-        if delay_steps == 0:
-            B[:npl, 0] = Bp @ w_cmd
-        else:
-            B[npl + q : npl + q + n, 0] = w_cmd
-        B[npl : npl + q, 0] = Bw[k, 0]
-        C[0, :npl] = Dy[0, idx] @ S
-        C[0, npl : npl + q] = Cy[0, k]
-    return A, B, C
+    inject = (Bw[k], Dw, Cy[:, k], Dy[:, idx]) if broken else None
+    n = Bp.shape[1]
+    return assemble_loop(
+        Ap, Bp, np.eye(n), Ac[np.ix_(k, k)], Bc[np.ix_(k, idx)], Cc[:, k], Dc[:, idx], delay_steps, inject=inject
+    )
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

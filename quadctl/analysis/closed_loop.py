@@ -19,7 +19,7 @@ import numpy as np
 from quadctl.controllers.base import LinearController
 from quadctl.linearize import LinearModel, zoh
 
-__all__ = ["ClosedLoop", "closed_loop", "broken_loop", "plant_with_lag"]
+__all__ = ["ClosedLoop", "closed_loop", "broken_loop", "plant_with_lag", "assemble_loop"]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -105,25 +105,45 @@ def plant_with_lag(
     return Ap, Bp, names + tuple(f"F{i + 1}_lag" for i in range(n))
 
 
-def _assemble(
-    Ap: np.ndarray, Bp: np.ndarray, T: np.ndarray, ctrl: LinearController, delay: int, cut: int | None
+def assemble_loop(
+    Ap: np.ndarray,
+    Bp: np.ndarray,
+    T: np.ndarray,
+    Ac: np.ndarray,
+    Bc: np.ndarray,
+    Cc: np.ndarray,
+    Dc: np.ndarray,
+    delay: int,
+    *,
+    cut: int | None = None,
+    inject: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Matrices (A, B, C) of the loop; with ``cut = i`` channel i is opened (input w, output its command)."""
-    npl, q, m = Ap.shape[0], ctrl.n_states, T.shape[1]
-    S = np.zeros((12, npl))
-    S[:, :12] = np.eye(12)
+    """Matrices ``(A, B, C)`` of plant (+ lag) x controller x ``delay``-sample command registers.
+
+    The controller ``xi+ = Ac xi + Bc xs``, ``u = Cc xi + Dc xs`` reads the first ``s = Dc.shape[1]`` plant
+    states ``xs``; its channel ``u`` (m) reaches the rotors through ``T`` (n x m). The loop may be opened
+    at plant input channel ``cut`` (input ``w`` there, output the command arriving there), or inside the
+    controller with ``inject = (Bw, Dw, Cy, Dy)``: ``w`` enters ``xi+`` through ``Bw`` and ``u`` through ``Dw``,
+    and the output is the signal ``y = Cy xi + Dy xs`` computed at the break. Otherwise ``B`` and ``C`` are
+    empty. State order: plant, controller, delay registers.
+    """
+    npl, q, m = Ap.shape[0], Ac.shape[0], T.shape[1]
+    s = Dc.shape[1]
+    S = np.zeros((s, npl))
+    S[:, :s] = np.eye(s)
     P = np.eye(m)
     if cut is not None:
         P[cut, cut] = 0.0
     nd = delay * m
     N = npl + q + nd
+    width = 0 if cut is None and inject is None else 1
     A = np.zeros((N, N))
-    B = np.zeros((N, 1))
-    C = np.zeros((1, N))
-    # Controller command du = Cc xi + Dc S xp, as a row block over the loop state.
+    B = np.zeros((N, width))
+    C = np.zeros((width, N))
+    # Controller command u = Cc xi + Dc S xp, as a row block over the loop state.
     cmd = np.zeros((m, N))
-    cmd[:, :npl] = ctrl.Dc @ S
-    cmd[:, npl : npl + q] = ctrl.Cc
+    cmd[:, :npl] = Dc @ S
+    cmd[:, npl : npl + q] = Cc
     if delay == 0:
         arriving = cmd
     else:
@@ -131,8 +151,8 @@ def _assemble(
         arriving[:, N - m :] = np.eye(m)
     A[:npl] = Bp @ T @ P @ arriving
     A[:npl, :npl] += Ap
-    A[npl : npl + q, :npl] = ctrl.Bc @ S
-    A[npl : npl + q, npl : npl + q] = ctrl.Ac
+    A[npl : npl + q, :npl] = Bc @ S
+    A[npl : npl + q, npl : npl + q] = Ac
     for j in range(delay):
         rows = slice(npl + q + j * m, npl + q + (j + 1) * m)
         if j == 0:
@@ -142,7 +162,23 @@ def _assemble(
     if cut is not None:
         B[:npl, 0] = Bp @ T[:, cut]
         C[0] = arriving[cut]
+    elif inject is not None:
+        Bw, Dw, Cy, Dy = inject
+        if delay == 0:
+            B[:npl, 0] = Bp @ T @ Dw[:, 0]
+        else:
+            B[npl + q : npl + q + m, 0] = Dw[:, 0]
+        B[npl : npl + q, 0] = Bw[:, 0]
+        C[0, :npl] = Dy[0] @ S
+        C[0, npl : npl + q] = Cy[0]
     return A, B, C
+
+
+def _assemble(
+    Ap: np.ndarray, Bp: np.ndarray, T: np.ndarray, ctrl: LinearController, delay: int, cut: int | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The loop of a :class:`LinearController` (see :func:`assemble_loop`)."""
+    return assemble_loop(Ap, Bp, T, ctrl.Ac, ctrl.Bc, ctrl.Cc, ctrl.Dc, delay, cut=cut)
 
 
 def closed_loop(
