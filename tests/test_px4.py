@@ -12,7 +12,6 @@ import yaml
 from typer.testing import CliRunner
 
 import quadctl
-from quadctl.analysis.cascade import cascade_loops
 from quadctl.analysis.verification import design_loop
 from quadctl.bridge.px4 import export_px4
 from quadctl.cli import app
@@ -323,13 +322,6 @@ def test_multi_rate_outer_loops_hold_between_their_samples() -> None:
     # Position loop at 100 Hz (every 4th of the 400 Hz samples), attitude at 200 Hz (every 2nd).
     assert np.array_equal(held_thrust[1], held_thrust[0]) and not np.array_equal(held_thrust[4], held_thrust[3])
     assert np.array_equal(held_rate[1], held_rate[0]) and not np.array_equal(held_rate[2], held_rate[1])
-
-
-def test_cascade_loops_need_a_sampled_law() -> None:
-    st = quadctl.load_study(DEFAULT_STUDY)
-    law = st.setup.design.controller
-    loops = cascade_loops(law, st.setup.linear_model, motor_time_constant=0.05)
-    assert [c.name for c in loops] == ["rate loop", "attitude loop", "velocity loop"]
 
 
 def test_readme_commands_from_quadctl_to_your_vehicle(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

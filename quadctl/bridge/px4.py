@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from quadctl.analysis.stability import StabilityReport
-from quadctl.controllers.px4 import PX4Cascade, allocation_matrix, thrust_curve_at, vehicle_allocator
+from quadctl.controllers.px4 import PX4Cascade, allocation_matrix, thrust_curve_at, thrust_signal, vehicle_allocator
 from quadctl.controllers.px4_params import PX4Params, format_qgc, read_params
 from quadctl.controllers.spec import PDCascadeSpec
 from quadctl.errors import ConfigError
@@ -307,8 +307,7 @@ def vehicle_from_params(p: PX4Params) -> dict[str, Any]:
     if p.given("SIH_T_MAX"):
         t_max = p.get("SIH_T_MAX")
     else:
-        fac, hover = p.get("THR_MDL_FAC"), p.get("MPC_THR_HOVER")
-        s = hover if fac < 1e-9 else (-(1 - fac) + math.sqrt((1 - fac) ** 2 + 4 * fac * hover)) / (2 * fac)
+        s = float(thrust_signal(p.get("MPC_THR_HOVER"), p.get("THR_MDL_FAC")))
         t_max = mass * 9.81 / (n * s * s)
         derived.append(f"maximum thrust {t_max:.4g} N from MPC_THR_HOVER")
     if p.given("SIH_Q_MAX"):

@@ -15,7 +15,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 from collections.abc import Sequence
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 
@@ -27,6 +27,7 @@ from quadctl.states import YAW, wrap_angle
 __all__ = [
     "Controller",
     "ControllerBase",
+    "PositionYawSetPoint",
     "SetPointController",
     "ConstantThrusts",
     "HoverFeedforward",
@@ -103,6 +104,41 @@ class ControllerBase:
 
     def compiled_law(self) -> CompiledLaw | None:
         return None
+
+
+_S = TypeVar("_S", bound="PositionYawSetPoint")
+
+
+class PositionYawSetPoint:
+    """The set-point of a cascade: position [m] and yaw [rad], ``_ref = [x, y, z, psi]``.
+
+    ``with_reference`` gives a shallow copy with its own set-point and its own run-time state
+    (:meth:`_fresh`), sharing the design.
+    """
+
+    _ref: np.ndarray
+
+    def _init_reference(self, equilibrium: Equilibrium) -> None:
+        self._ref = np.array([*equilibrium.position, equilibrium.yaw], dtype=float)
+
+    def set_reference(self, position: Sequence[float] | np.ndarray | None = None, yaw: float | None = None) -> None:
+        """Move the position [m] and/or yaw [rad] set-point."""
+        if position is not None:
+            self._ref[0:3] = np.asarray(position, dtype=float)
+        if yaw is not None:
+            self._ref[3] = float(yaw)
+
+    def with_reference(self: _S, position: Sequence[float] | np.ndarray | None = None, yaw: float | None = None) -> _S:
+        """A copy flying to another set-point, reset, sharing the design."""
+        clone = copy.copy(self)
+        clone._ref = self._ref.copy()
+        clone._fresh()
+        clone.set_reference(position, yaw)
+        return clone
+
+    def _fresh(self) -> None:
+        """Give a shallow copy its own run-time state (called by :meth:`with_reference`)."""
+        raise NotImplementedError
 
 
 class ConstantThrusts(ControllerBase):

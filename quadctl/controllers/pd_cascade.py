@@ -12,14 +12,12 @@ Inner loop: ``u2 = I (kp (angle_des - angle) - kd w)`` (+ ``w x I w`` with
 
 from __future__ import annotations
 
-import copy
 import math
-from collections.abc import Sequence
 from typing import Literal
 
 import numpy as np
 
-from quadctl.controllers.base import ControllerBase, Integrator, LinearController
+from quadctl.controllers.base import ControllerBase, Integrator, LinearController, PositionYawSetPoint
 from quadctl.controllers.compiled import LAW_CASCADE, CompiledLaw, integrator_mode
 from quadctl.controllers.spec import PDCascadeSpec
 from quadctl.errors import ConfigError
@@ -28,7 +26,7 @@ from quadctl.plant import Equilibrium, Quadrotor
 __all__ = ["PDCascade"]
 
 
-class PDCascade(ControllerBase):
+class PDCascade(PositionYawSetPoint, ControllerBase):
     """The cascade as a controller (single state or a batch of states).
 
     Parameters
@@ -60,27 +58,14 @@ class PDCascade(ControllerBase):
         self._Minv, self._fmin, self._fmax = v.mixer_inv, v.thrust_min, v.thrust_max
         self._max_tilt = None if spec.max_tilt_deg is None else math.radians(spec.max_tilt_deg)
         self._max_acc = spec.max_acceleration
-        self._ref = np.array([*equilibrium.position, equilibrium.yaw], dtype=float)
+        self._init_reference(equilibrium)
         self._int_pos = Integrator(self.rate_hz)
         self._int_rate = Integrator(self.rate_hz)
 
-    def set_reference(self, position: Sequence[float] | np.ndarray | None = None, yaw: float | None = None) -> None:
-        """Move the position [m] and/or yaw [rad] set-point."""
-        if position is not None:
-            self._ref[0:3] = np.asarray(position, dtype=float)
-        if yaw is not None:
-            self._ref[3] = float(yaw)
-
-    def with_reference(
-        self, position: Sequence[float] | np.ndarray | None = None, yaw: float | None = None
-    ) -> PDCascade:
-        """A copy flying to another set-point, reset, sharing the design."""
-        clone = copy.copy(self)
-        clone._ref = self._ref.copy()
-        clone._int_pos = Integrator(self.rate_hz)
-        clone._int_rate = Integrator(self.rate_hz)
-        clone.set_reference(position, yaw)
-        return clone
+    def _fresh(self) -> None:
+        # The copy's integrators are new objects: resetting shared ones would reset the original's too.
+        self._int_pos = Integrator(self.rate_hz)
+        self._int_rate = Integrator(self.rate_hz)
 
     def reset(self) -> None:
         self._int_pos.reset()

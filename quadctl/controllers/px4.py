@@ -37,16 +37,15 @@ physical rotor thrust is ``k_thrust w^2``.
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
-from quadctl.controllers.base import ControllerBase, LinearController
+from quadctl.controllers.base import ControllerBase, LinearController, PositionYawSetPoint
 from quadctl.controllers.px4_params import MAX_ROTORS, PX4Params, read_params
 from quadctl.controllers.spec import PX4Spec
 from quadctl.errors import ConfigError, DesignError
@@ -61,6 +60,7 @@ __all__ = [
     "Loops",
     "allocation_matrix",
     "thrust_curve_at",
+    "thrust_signal",
     "vehicle_allocator",
 ]
 
@@ -75,6 +75,32 @@ def _biquad(sample_hz: float, cutoff_hz: float) -> tuple[float, float, float, fl
     c = 1.0 + 2.0 * math.cos(math.pi / 4) * ohm + ohm * ohm
     b0 = ohm * ohm / c
     return b0, 2 * b0, b0, 2.0 * (ohm * ohm - 1.0) / c, (1.0 - 2.0 * math.cos(math.pi / 4) * ohm + ohm * ohm) / c
+
+
+def _lowpass2(
+    coeffs: tuple[float, float, float, float, float] | None,
+    sample: np.ndarray,
+    z: np.ndarray,
+    zn: np.ndarray,
+    r1: slice,
+    r2: slice,
+) -> np.ndarray:
+    """One ``LowPassFilter2p::apply`` (direct form II) on ``sample``, delay elements ``z[r1], z[r2]`` written
+    to ``zn``; the sample itself when PX4 disables the filter (``coeffs`` None)."""
+    if coeffs is None:
+        return sample
+    b0, b1, b2, a1, a2 = coeffs
+    d0 = sample - z[..., r1] * a1 - z[..., r2] * a2
+    zn[..., r2] = z[..., r1]
+    zn[..., r1] = d0
+    return d0 * b0 + z[..., r1] * b1 + z[..., r2] * b2
+
+
+def thrust_signal(u: Any, fac: float) -> Any:
+    """PX4's thrust-curve inverse: the signal ``s`` in [0, 1] with ``fac s^2 + (1 - fac) s = u`` (``THR_MDL_FAC``)."""
+    if fac < 1e-9:
+        return u
+    return (-(1 - fac) + np.sqrt((1 - fac) ** 2 + 4 * fac * u)) / (2 * fac)
 
 
 def _alpha(sample_hz: float, cutoff_hz: float) -> float | None:
@@ -440,7 +466,7 @@ def _conj(q: np.ndarray) -> np.ndarray:
     return q * np.array([1.0, -1.0, -1.0, -1.0])
 
 
-class PX4Cascade(ControllerBase):
+class PX4Cascade(PositionYawSetPoint, ControllerBase):
     """PX4's cascade as a controller (single state or a batch), from a PX4 parameter set.
 
     Parameters
@@ -484,7 +510,7 @@ class PX4Cascade(ControllerBase):
         self._k = v.k_thrust
         self._wmin, self._wmax = v.rotor_speed_min, v.rotor_speed_max
         self._fmin, self._fmax = v.thrust_min, v.thrust_max
-        self._ref = np.array([*equilibrium.position, equilibrium.yaw], dtype=float)
+        self._init_reference(equilibrium)
         # Trim: the rotor commands that give the hover thrusts, and the integrator values that hold them.
         self._u_hover, self._slope = thrust_curve_at(v, equilibrium.thrusts, tune.thr_mdl_fac)
         c, *_ = np.linalg.lstsq(tune.mix, self._u_hover, rcond=None)
@@ -532,22 +558,8 @@ class PX4Cascade(ControllerBase):
         self._z: np.ndarray | None = None
         self._k_sample = 0
 
-    def set_reference(self, position: Sequence[float] | np.ndarray | None = None, yaw: float | None = None) -> None:
-        """Move the position [m] and/or yaw [rad] set-point."""
-        if position is not None:
-            self._ref[0:3] = np.asarray(position, dtype=float)
-        if yaw is not None:
-            self._ref[3] = float(yaw)
-
-    def with_reference(
-        self, position: Sequence[float] | np.ndarray | None = None, yaw: float | None = None
-    ) -> PX4Cascade:
-        """A reset copy flying to another set-point, sharing the tune."""
-        clone = copy.copy(self)
-        clone._ref = self._ref.copy()
-        clone.reset()
-        clone.set_reference(position, yaw)
-        return clone
+    def _fresh(self) -> None:
+        self.reset()
 
     def info(self) -> dict[str, object]:
         return {}
@@ -675,22 +687,10 @@ class PX4Cascade(ControllerBase):
 
         # ---- rate loop (rate_control.cpp, vehicle_angular_velocity) ----
         w_raw = x[..., 9:12]
-        w_f = w_raw
-        if self._gyro is not None:
-            b0, b1, b2, a1, a2 = self._gyro
-            d0 = w_raw - z[..., _L.g1] * a1 - z[..., _L.g2] * a2
-            w_f = d0 * b0 + z[..., _L.g1] * b1 + z[..., _L.g2] * b2
-            zn[..., _L.g2] = z[..., _L.g1]
-            zn[..., _L.g1] = d0
+        w_f = _lowpass2(self._gyro, w_raw, z, zn, _L.g1, _L.g2)
         acc_raw = (w_raw - z[..., _L.wprev]) / self._dt
         zn[..., _L.wprev] = w_raw
-        acc_f = acc_raw
-        if self._dgyro is not None:
-            b0, b1, b2, a1, a2 = self._dgyro
-            d0 = acc_raw - z[..., _L.d1] * a1 - z[..., _L.d2] * a2
-            acc_f = d0 * b0 + z[..., _L.d1] * b1 + z[..., _L.d2] * b2
-            zn[..., _L.d2] = z[..., _L.d1]
-            zn[..., _L.d1] = d0
+        acc_f = _lowpass2(self._dgyro, acc_raw, z, zn, _L.d1, _L.d2)
         e_r = rate_sp - w_f
         tau = T.rate_p * e_r + z[..., _L.rint] - T.rate_d * acc_f + T.rate_ff * rate_sp
         if self._ytq is not None:
@@ -708,8 +708,7 @@ class PX4Cascade(ControllerBase):
             zn[..., _L.rint] = z[..., _L.rint] + T.rate_i * e_r * self._dt
             return zn, f, tap
         u_c = np.clip(u, 0.0, 1.0)
-        fac = T.thr_mdl_fac
-        sig = u_c if fac < 1e-9 else (-(1 - fac) + np.sqrt((1 - fac) ** 2 + 4 * fac * u_c)) / (2 * fac)
+        sig = thrust_signal(u_c, T.thr_mdl_fac)
         wr = self._wmin + sig * (self._wmax - self._wmin)
         f = np.clip(self._k * wr * wr, self._fmin, self._fmax)
         free = ~np.any(u_c != u, axis=-1)  # hold the rate integrators while the allocator clips

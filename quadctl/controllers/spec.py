@@ -249,11 +249,6 @@ class StaticSpec(StrictModel):
     type: Literal["static"]
     gain_file: str = Field(description="a file written by quadctl export --to yaml or --to json")
 
-    @property
-    def rate_hz(self) -> float | None:
-        """Not known before the file is read (a computation delay is checked against the file's rate)."""
-        return None
-
 
 ControllerSpec = Annotated[
     LQRSpec | LQISpec | PDCascadeSpec | MPCSpec | PX4Spec | StaticSpec, Field(discriminator="type")
