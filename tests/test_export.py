@@ -101,7 +101,12 @@ int main(void)
 def test_c_header_compiles_and_computes_quadctls_thrusts(tmp_path: Path, study: str | None) -> None:
     st = quadctl.load_study(study)
     header = tmp_path / "gains.h"
-    header.write_text(c_header(gain_data(st)))
+    text_h = c_header(gain_data(st))
+    header.write_text(text_h)
+    # The comment block names the study, the version, the verdict and each channel's margins.
+    assert f"from study '{st.spec.name}'" in text_h and f"quadctl {quadctl.__version__}" in text_h
+    assert "Report: PASS: stable" in text_h and all(f" *   {c}: GM-" in text_h for c in ("u1", "Mx", "My", "Mz"))
+    assert "static const float QUADCTL_K[4][12]" in text_h and "QUADCTL_MIXER_INV[4][4]" in text_h
     assert CC is not None
     syntax = subprocess.run(
         [CC, "-std=c99", "-Wall", "-Werror", "-fsyntax-only", "-x", "c", str(header)], capture_output=True, text=True
