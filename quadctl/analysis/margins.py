@@ -220,7 +220,7 @@ class LoopResponse:
         return _hessenberg_response(self.H, self.b, self.c, np.ascontiguousarray(s, dtype=complex)) + self.d
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _hessenberg_response(H: np.ndarray, b: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
     """``c (s_k I - H)^-1 b`` for upper Hessenberg H: Gaussian elimination with adjacent-row pivoting,
     O(n^2) per point, in O(n^2) memory whatever the number of points."""

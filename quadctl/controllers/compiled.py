@@ -66,7 +66,7 @@ class CompiledLaw:
     counts_held: bool = False
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _clip_into(f: np.ndarray, lo: np.ndarray, hi: np.ndarray, out: np.ndarray) -> bool:
     """out = clip(f, lo, hi); True when nothing was clipped."""
     active = True
@@ -78,7 +78,7 @@ def _clip_into(f: np.ndarray, lo: np.ndarray, hi: np.ndarray, out: np.ndarray) -
     return active
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _before(st: np.ndarray, off: int, k: int, mode: int, t: float) -> None:
     """Integrator ``before`` on the block at ``off``: the continuous form adds the pending error."""
     if mode == 2 and st[off + 9] != 0.0:
@@ -86,7 +86,7 @@ def _before(st: np.ndarray, off: int, k: int, mode: int, t: float) -> None:
             st[off + i] = st[off + i] + (t - st[off + 8]) * st[off + 4 + i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _after(st: np.ndarray, off: int, k: int, mode: int, rate: float, t: float, e: np.ndarray, active: bool) -> None:
     """Integrator ``after``: record this sample's error (masked by ``active``)."""
     a = 1.0 if active else 0.0
@@ -101,7 +101,7 @@ def _after(st: np.ndarray, off: int, k: int, mode: int, rate: float, t: float, e
         st[off + 9] = 1.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _feedback(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.ndarray, work: np.ndarray) -> None:
     n = int(p[0])
     n_int = int(p[1])
@@ -140,7 +140,7 @@ def _feedback(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.nd
         _after(st, 0, 4, mode, rate, t, ei, not clipped)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _cascade(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.ndarray, work: np.ndarray) -> None:
     n = int(p[0])
     mode = int(p[1])
@@ -215,7 +215,7 @@ def _cascade(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.nda
         _after(st, 10, 3, mode, rate, t, e_rate, active)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def law_step(
     kind: int, p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.ndarray, work: np.ndarray
 ) -> None:

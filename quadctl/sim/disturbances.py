@@ -107,4 +107,4 @@ def evaluate(table: np.ndarray, t: float) -> np.ndarray:
     """Profile value of each row at time ``t``, shape (d,): the factor its vector is scaled by."""
     from quadctl.sim.kernel import profile
 
-    return np.array([profile(row, float(t)) for row in table])
+    return np.array([profile(table, k, float(t)) for k in range(len(table))])

@@ -57,10 +57,12 @@ def pack_params(vehicle: Any) -> np.ndarray:
     return np.concatenate([head, vehicle.inertia.ravel(), vehicle.inertia_inv.ravel(), vehicle.mixer.ravel()])
 
 
-@njit(cache=True)
-def profile(row: np.ndarray, t: float) -> float:
-    """Scale factor of one encoded disturbance row at time t (see :mod:`quadctl.sim.disturbances`)."""
-    kind, start, end = int(row[0]), row[6], row[7]
+@njit(cache=True, error_model="numpy")
+def profile(D: np.ndarray, k: int, t: float) -> float:
+    """Scale factor of row ``k`` of the encoded disturbance table ``D`` at time t (see
+    :mod:`quadctl.sim.disturbances`)."""
+    # Indexed, not sliced: a row view costs a reference count on every call, even of an empty table.
+    kind, start, end = int(D[k, 0]), D[k, 6], D[k, 7]
     # Switching times are matched to 1 ns so an edge that falls on a step boundary is seen by the
     # whole step, whatever the rounding of t0 + k dt.
     if t < start - _EDGE:
@@ -72,11 +74,11 @@ def profile(row: np.ndarray, t: float) -> float:
     if kind == 0:
         return 1.0
     if kind == 2:
-        return math.sin(2.0 * math.pi * row[8] * (t - start) + row[9])
+        return math.sin(2.0 * math.pi * D[k, 8] * (t - start) + D[k, 9])
     return 0.5 * (1.0 - math.cos(2.0 * math.pi * (t - start) / (end - start)))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def derivative(s: np.ndarray, F: np.ndarray, t: float, p: np.ndarray, D: np.ndarray, out: np.ndarray) -> None:
     """13-state derivative into ``out`` for applied rotor thrusts F [N] at time t [s]."""
     n = F.shape[0]
@@ -109,7 +111,7 @@ def derivative(s: np.ndarray, F: np.ndarray, t: float, p: np.ndarray, D: np.ndar
     ty = 0.0
     tz = 0.0
     for k in range(D.shape[0]):
-        sc = profile(D[k], t)
+        sc = profile(D, k, t)
         if sc == 0.0:
             continue
         vx, vy, vz = D[k, 3] * sc, D[k, 4] * sc, D[k, 5] * sc
@@ -145,20 +147,18 @@ def derivative(s: np.ndarray, F: np.ndarray, t: float, p: np.ndarray, D: np.ndar
     out[8] = r12 * u0 / m + fy / m
     out[9] = r22 * u0 / m - g + fz / m
     # I w and the gyroscopic moment w x I w.
-    I = p[6:15]
-    Ii = p[15:24]
-    hx = I[0] * wx + I[1] * wy + I[2] * wz
-    hy = I[3] * wx + I[4] * wy + I[5] * wz
-    hz = I[6] * wx + I[7] * wy + I[8] * wz
+    hx = p[6] * wx + p[7] * wy + p[8] * wz
+    hy = p[9] * wx + p[10] * wy + p[11] * wz
+    hz = p[12] * wx + p[13] * wy + p[14] * wz
     mx = u1 - (wy * hz - wz * hy) + tx
     my = u2 - (wz * hx - wx * hz) + ty
     mz = u3 - (wx * hy - wy * hx) + tz
-    out[10] = Ii[0] * mx + Ii[1] * my + Ii[2] * mz
-    out[11] = Ii[3] * mx + Ii[4] * my + Ii[5] * mz
-    out[12] = Ii[6] * mx + Ii[7] * my + Ii[8] * mz
+    out[10] = p[15] * mx + p[16] * my + p[17] * mz
+    out[11] = p[18] * mx + p[19] * my + p[20] * mz
+    out[12] = p[21] * mx + p[22] * my + p[23] * mz
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rotor_speed_at(w0: float, wc: float, tau: float, dt: float) -> float:
     """Speed after dt [s] of a first-order motor from w0 toward the held command wc (exact)."""
     if tau <= 0.0:
@@ -166,7 +166,7 @@ def rotor_speed_at(w0: float, wc: float, tau: float, dt: float) -> float:
     return wc + (w0 - wc) * math.exp(-dt / tau)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _euler(s: np.ndarray, x: np.ndarray) -> None:
     """12-state (Z-X-Y angles) of a 13-state into x."""
     qw, qx, qy, qz = s[3], s[4], s[5], s[6]
@@ -191,7 +191,7 @@ def _euler(s: np.ndarray, x: np.ndarray) -> None:
         x[6 + k] = s[7 + k]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _interval(
     j: int, S: Arr, W: Arr, cmd: Arr, t0: float, dt: float, nsteps: int, P: Arr, D: Arr, limits: Arr, status: Arr,
     event_t: Arr, X: Arr, rec_x: Arr, rec_q: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr, k0: int, stride: int,
@@ -277,7 +277,7 @@ def _interval(
     _euler(s, X[j])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def start_motors(j: int, W: Arr, trim: Arr, cmd: Arr, P: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr) -> None:
     """Motor speeds at t = 0: steady state at the trim thrusts ``trim`` (n,) (saturated); recorded at 0
     with the first command."""
@@ -291,7 +291,7 @@ def start_motors(j: int, W: Arr, trim: Arr, cmd: Arr, P: Arr, rec_w: Arr, rec_f:
         rec_cmd[j, 0, i] = cmd[i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def advance(
     S: Arr, W: Arr, cmd: Arr, t0: float, dt: float, nsteps: int, P: Arr, D: Arr, limits: Arr, status: Arr,
     event_t: Arr, X: Arr, rec_x: Arr, rec_q: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr, k0: int, stride: int,
@@ -317,7 +317,7 @@ def advance(
             )  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def fly(
     S: Arr, W: Arr, X: Arr, P: Arr, D: Arr, limits: Arr, status: Arr, event_t: Arr, rec_x: Arr, rec_q: Arr,
     rec_w: Arr, rec_f: Arr, rec_cmd: Arr, kind: int, params: Arr, cstate: Arr, queue: Arr, delay: int, c0: int,
