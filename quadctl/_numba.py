@@ -1,11 +1,28 @@
-"""numba's ``njit``, or a no-op stand-in so the package still imports (slowly) where numba is missing."""
+"""numba's ``njit`` and the two ways the hot loops use it, or no-op stand-ins so the package still
+imports (slowly) where numba is missing.
+
+``compiled``
+    ``njit(cache=True, error_model="numpy")``: a float division by zero gives inf/nan instead of
+    raising. The Python error model keeps a raise path at every division, which made the 13-state
+    derivative 3.5x slower (76 vs 21 ns a call here) although it never raised; the simulator turns a
+    non-finite state or command into a run status anyway.
+``leaf``
+    ``compiled`` without numba's reference counting (``_nrt=False``), for functions that allocate
+    nothing and only read and write the arrays they are given. A reference-counted function
+    increments and decrements an atomic count on every array argument it passes on: one such layer
+    between the simulation loop and the law cost 55 ns a call here. A leaf can neither allocate an
+    array nor return one it was not given (numba refuses to compile it), so the flag cannot hide a
+    leak.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import Any, TypeVar, cast
 
-__all__ = ["njit"]
+__all__ = ["njit", "compiled", "leaf"]
+
+F = TypeVar("F", bound=Callable[..., Any])
 
 try:
     from numba import njit
@@ -19,3 +36,15 @@ except ImportError:  # pragma: no cover - numba is a runtime dependency
             return f
 
         return wrap
+
+
+def compiled(fn: F) -> F:
+    """Compile ``fn`` for the hot loops (cached, numpy error model)."""
+    return cast(F, njit(cache=True, error_model="numpy")(fn))
+
+
+def leaf(fn: F) -> F:
+    """Compile a non-allocating ``fn`` without reference counting (module docstring)."""
+    # ``_nrt`` is numba's target option for reference counting (numba.core.options.TargetOptions).
+    no_refcount: dict[str, Any] = {"_nrt": False}
+    return cast(F, njit(cache=True, error_model="numpy", **no_refcount)(fn))

@@ -58,7 +58,9 @@ def test_disturbance_profiles_agree_with_compiled() -> None:
         ]
     )
     for t in np.linspace(0, 1, 37):
-        np.testing.assert_allclose(evaluate(table, t), [kernel.profile(table, k, t) for k in range(len(table))], atol=1e-15)
+        np.testing.assert_allclose(
+            evaluate(table, t), [kernel.profile(table, k, t) for k in range(len(table))], atol=1e-15
+        )
     assert evaluate(table, 0.3)[1] == pytest.approx(0.5)  # ramp halfway
     assert evaluate(table, 0.5)[3] == pytest.approx(1.0)  # gust peak at mid-window
 

@@ -28,7 +28,7 @@ import math
 
 import numpy as np
 
-from quadctl._numba import njit
+from quadctl._numba import leaf
 
 __all__ = ["CompiledLaw", "LAW_FEEDBACK", "LAW_CASCADE", "LAW_WORK", "law_step", "STATE_LEN", "integrator_mode"]
 
@@ -66,19 +66,23 @@ class CompiledLaw:
     counts_held: bool = False
 
 
-@njit(cache=True, error_model="numpy")
-def _clip_into(f: np.ndarray, lo: np.ndarray, hi: np.ndarray, out: np.ndarray) -> bool:
-    """out = clip(f, lo, hi); True when nothing was clipped."""
+# The laws index their parameter and scratch vectors at offsets and never take a view (``p[a:b]``):
+# each view costs an atomic reference count, which made a 12-state feedback six times slower.
+
+
+@leaf
+def _clip_into(f: np.ndarray, o_f: int, p: np.ndarray, o_lo: int, o_hi: int, out: np.ndarray) -> bool:
+    """``out = clip(f[o_f:], p[o_lo:], p[o_hi:])`` over ``len(out)`` entries; True when nothing was clipped."""
     active = True
-    for i in range(f.shape[0]):
-        v = min(max(f[i], lo[i]), hi[i])
-        if v != f[i]:
+    for i in range(out.shape[0]):
+        v = min(max(f[o_f + i], p[o_lo + i]), p[o_hi + i])
+        if v != f[o_f + i]:
             active = False
         out[i] = v
     return active
 
 
-@njit(cache=True, error_model="numpy")
+@leaf
 def _before(st: np.ndarray, off: int, k: int, mode: int, t: float) -> None:
     """Integrator ``before`` on the block at ``off``: the continuous form adds the pending error."""
     if mode == 2 and st[off + 9] != 0.0:
@@ -86,12 +90,14 @@ def _before(st: np.ndarray, off: int, k: int, mode: int, t: float) -> None:
             st[off + i] = st[off + i] + (t - st[off + 8]) * st[off + 4 + i]
 
 
-@njit(cache=True, error_model="numpy")
-def _after(st: np.ndarray, off: int, k: int, mode: int, rate: float, t: float, e: np.ndarray, active: bool) -> None:
-    """Integrator ``after``: record this sample's error (masked by ``active``)."""
+@leaf
+def _after(
+    st: np.ndarray, off: int, k: int, mode: int, rate: float, t: float, e: np.ndarray, o_e: int, active: bool
+) -> None:
+    """Integrator ``after``: record this sample's error ``e[o_e : o_e + k]`` (masked by ``active``)."""
     a = 1.0 if active else 0.0
     for i in range(k):
-        de = e[i] * a
+        de = e[o_e + i] * a
         if mode == 1:
             st[off + i] = st[off + i] + de / rate
         else:
@@ -101,7 +107,7 @@ def _after(st: np.ndarray, off: int, k: int, mode: int, rate: float, t: float, e
         st[off + 9] = 1.0
 
 
-@njit(cache=True, error_model="numpy")
+@leaf
 def _feedback(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.ndarray, work: np.ndarray) -> None:
     n = int(p[0])
     n_int = int(p[1])
@@ -112,35 +118,33 @@ def _feedback(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.nd
     o_lo, o_hi = o_f + n, o_f + 2 * n
     o_k = o_f + 3 * n
     o_ki = o_k + 12 * n
-    e = work[0:12]
+    # work: the error e (12) at 0, the integrated errors (x, y, z, yaw) at 12, the thrusts at LAW_WORK.
     for q in range(12):
-        e[q] = x[q] - p[o_x + q]
-    e[5] = (e[5] + math.pi) % _TWO_PI - math.pi
-    ei = work[12:16]
-    ei[0], ei[1], ei[2], ei[3] = e[0], e[1], e[2], e[5]
+        work[q] = x[q] - p[o_x + q]
+    work[5] = (work[5] + math.pi) % _TWO_PI - math.pi
+    work[12], work[13], work[14], work[15] = work[0], work[1], work[2], work[5]
     if n_int:
         _before(st, 0, 4, mode, t)
-    f = work[LAW_WORK : LAW_WORK + n]
     for i in range(n):
         acc = 0.0
         for q in range(12):
-            acc += e[q] * p[o_k + i * 12 + q]
+            acc += work[q] * p[o_k + i * 12 + q]
         v = p[o_f + i] - acc
         if n_int:
             acc = 0.0
             for q in range(4):
                 acc += st[q] * p[o_ki + i * 4 + q]
             v = v - acc
-        f[i] = v
-    active = _clip_into(f, p[o_lo : o_lo + n], p[o_hi : o_hi + n], out)
+        work[LAW_WORK + i] = v
+    active = _clip_into(work, LAW_WORK, p, o_lo, o_hi, out)
     if n_int:
         clipped = aw and not active
         if clipped:
             st[_HELD] += 1.0
-        _after(st, 0, 4, mode, rate, t, ei, not clipped)
+        _after(st, 0, 4, mode, rate, t, work, 12, not clipped)
 
 
-@njit(cache=True, error_model="numpy")
+@leaf
 def _cascade(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.ndarray, work: np.ndarray) -> None:
     n = int(p[0])
     mode = int(p[1])
@@ -149,73 +153,66 @@ def _cascade(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.nda
     tilt_comp = p[4] != 0.0
     gyro = p[5] != 0.0
     max_tilt, max_acc, m, g = p[6], p[7], p[8], p[9]
-    ref = p[10:14]
-    kp_pos, kd_pos, ki_pos = p[14:17], p[17:20], p[20:23]
-    kp_att, kd_att, rate_p, rate_i = p[23:26], p[26:29], p[29:32], p[32:35]
-    I = p[35:44]
+    # Parameter offsets: ref (4), then kp_pos, kd_pos, ki_pos, kp_att, kd_att, rate_p, rate_i (3 each), I (9).
+    o_ref, o_kp, o_kd, o_ki, o_kpa, o_kda, o_rp, o_ri, o_I = 10, 14, 17, 20, 23, 26, 29, 32, 35
     o_m = 44
     o_lo, o_hi = o_m + 4 * n, o_m + 5 * n
-    e_pos = work[0:3]
+    # work: e_pos at 0, a at 3, e_ang at 6, alpha at 9, e_rate at 12, the wrench at 15, thrusts at LAW_WORK.
     for i in range(3):
-        e_pos[i] = ref[i] - x[i]
+        work[i] = p[o_ref + i] - x[i]
     _before(st, 0, 3, mode, t)
-    a = work[3:6]
     for i in range(3):
-        a[i] = kp_pos[i] * e_pos[i] - kd_pos[i] * x[6 + i] + ki_pos[i] * st[i]
+        work[3 + i] = p[o_kp + i] * work[i] - p[o_kd + i] * x[6 + i] + p[o_ki + i] * st[i]
     if max_acc > 0.0:
-        h = math.hypot(a[0], a[1])
+        h = math.hypot(work[3], work[4])
         scale = min(1.0, max_acc / max(h, 1e-300))
-        a[0] = a[0] * scale
-        a[1] = a[1] * scale
+        work[3] = work[3] * scale
+        work[4] = work[4] * scale
     psi = x[5]
     c, s = math.cos(psi), math.sin(psi)
-    phi_d = (a[0] * s - a[1] * c) / g
-    theta_d = (a[0] * c + a[1] * s) / g
+    phi_d = (work[3] * s - work[4] * c) / g
+    theta_d = (work[3] * c + work[4] * s) / g
     if max_tilt > 0.0:
         phi_d = min(max(phi_d, -max_tilt), max_tilt)
         theta_d = min(max(theta_d, -max_tilt), max_tilt)
-    u1 = m * (g + a[2])
+    u1 = m * (g + work[5])
     if tilt_comp:
         u1 = u1 / max(math.cos(x[3]) * math.cos(x[4]), 0.2)
-    e_yaw = (ref[3] - psi + math.pi) % _TWO_PI - math.pi
-    e_ang = work[6:9]
-    e_ang[0], e_ang[1], e_ang[2] = phi_d - x[3], theta_d - x[4], e_yaw
-    alpha = work[9:12]
-    e_rate = work[12:15]
+    e_yaw = (p[o_ref + 3] - psi + math.pi) % _TWO_PI - math.pi
+    work[6], work[7], work[8] = phi_d - x[3], theta_d - x[4], e_yaw
     if split:
         for i in range(3):
-            e_rate[i] = kp_att[i] * e_ang[i] - x[9 + i]
+            work[12 + i] = p[o_kpa + i] * work[6 + i] - x[9 + i]
         _before(st, 10, 3, mode, t)
         for i in range(3):
-            alpha[i] = rate_p[i] * e_rate[i] + rate_i[i] * st[10 + i]
+            work[9 + i] = p[o_rp + i] * work[12 + i] + p[o_ri + i] * st[10 + i]
     else:
         for i in range(3):
-            alpha[i] = kp_att[i] * e_ang[i] - kd_att[i] * x[9 + i]
-    wr = work[15:19]
-    wr[0] = u1
+            work[9 + i] = p[o_kpa + i] * work[6 + i] - p[o_kda + i] * x[9 + i]
+    work[15] = u1
     wx, wy, wz = x[9], x[10], x[11]
-    hx = I[0] * wx + I[1] * wy + I[2] * wz
-    hy = I[3] * wx + I[4] * wy + I[5] * wz
-    hz = I[6] * wx + I[7] * wy + I[8] * wz
+    hx = p[o_I] * wx + p[o_I + 1] * wy + p[o_I + 2] * wz
+    hy = p[o_I + 3] * wx + p[o_I + 4] * wy + p[o_I + 5] * wz
+    hz = p[o_I + 6] * wx + p[o_I + 7] * wy + p[o_I + 8] * wz
     for i in range(3):
-        wr[1 + i] = I[3 * i] * alpha[0] + I[3 * i + 1] * alpha[1] + I[3 * i + 2] * alpha[2]
+        r = 3 * i
+        work[16 + i] = p[o_I + r] * work[9] + p[o_I + r + 1] * work[10] + p[o_I + r + 2] * work[11]
     if gyro:
-        wr[1] += wy * hz - wz * hy
-        wr[2] += wz * hx - wx * hz
-        wr[3] += wx * hy - wy * hx
-    f = work[LAW_WORK : LAW_WORK + n]
+        work[16] += wy * hz - wz * hy
+        work[17] += wz * hx - wx * hz
+        work[18] += wx * hy - wy * hx
     for i in range(n):
         acc = 0.0
         for k in range(4):
-            acc += wr[k] * p[o_m + i * 4 + k]
-        f[i] = acc
-    active = _clip_into(f, p[o_lo : o_lo + n], p[o_hi : o_hi + n], out)
-    _after(st, 0, 3, mode, rate, t, e_pos, active)
+            acc += work[15 + k] * p[o_m + i * 4 + k]
+        work[LAW_WORK + i] = acc
+    active = _clip_into(work, LAW_WORK, p, o_lo, o_hi, out)
+    _after(st, 0, 3, mode, rate, t, work, 0, active)
     if split:
-        _after(st, 10, 3, mode, rate, t, e_rate, active)
+        _after(st, 10, 3, mode, rate, t, work, 12, active)
 
 
-@njit(cache=True, error_model="numpy")
+@leaf
 def law_step(
     kind: int, p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.ndarray, work: np.ndarray
 ) -> None:

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from quadctl._numba import njit
+from quadctl._numba import compiled, leaf
 from quadctl.controllers.compiled import LAW_WORK, law_step
 
 __all__ = [
@@ -57,7 +57,7 @@ def pack_params(vehicle: Any) -> np.ndarray:
     return np.concatenate([head, vehicle.inertia.ravel(), vehicle.inertia_inv.ravel(), vehicle.mixer.ravel()])
 
 
-@njit(cache=True, error_model="numpy")
+@leaf
 def profile(D: np.ndarray, k: int, t: float) -> float:
     """Scale factor of row ``k`` of the encoded disturbance table ``D`` at time t (see
     :mod:`quadctl.sim.disturbances`)."""
@@ -78,7 +78,7 @@ def profile(D: np.ndarray, k: int, t: float) -> float:
     return 0.5 * (1.0 - math.cos(2.0 * math.pi * (t - start) / (end - start)))
 
 
-@njit(cache=True, error_model="numpy")
+@leaf
 def derivative(s: np.ndarray, F: np.ndarray, t: float, p: np.ndarray, D: np.ndarray, out: np.ndarray) -> None:
     """13-state derivative into ``out`` for applied rotor thrusts F [N] at time t [s]."""
     n = F.shape[0]
@@ -158,7 +158,7 @@ def derivative(s: np.ndarray, F: np.ndarray, t: float, p: np.ndarray, D: np.ndar
     out[12] = p[21] * mx + p[22] * my + p[23] * mz
 
 
-@njit(cache=True, error_model="numpy")
+@leaf
 def rotor_speed_at(w0: float, wc: float, tau: float, dt: float) -> float:
     """Speed after dt [s] of a first-order motor from w0 toward the held command wc (exact)."""
     if tau <= 0.0:
@@ -166,7 +166,7 @@ def rotor_speed_at(w0: float, wc: float, tau: float, dt: float) -> float:
     return wc + (w0 - wc) * math.exp(-dt / tau)
 
 
-@njit(cache=True, error_model="numpy")
+@leaf
 def _euler(s: np.ndarray, x: np.ndarray) -> None:
     """12-state (Z-X-Y angles) of a 13-state into x."""
     qw, qx, qy, qz = s[3], s[4], s[5], s[6]
@@ -191,42 +191,44 @@ def _euler(s: np.ndarray, x: np.ndarray) -> None:
         x[6 + k] = s[7 + k]
 
 
-@njit(cache=True, error_model="numpy")
-def _interval(
-    j: int, S: Arr, W: Arr, cmd: Arr, t0: float, dt: float, nsteps: int, P: Arr, D: Arr, limits: Arr, status: Arr,
-    event_t: Arr, X: Arr, rec_x: Arr, rec_q: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr, k0: int, stride: int,
-    work: Arr,
-) -> None:  # fmt: skip
-    """Advance vehicle j by ``nsteps`` RK4 steps of ``dt`` from ``t0`` with the held thrust command ``cmd`` (n,).
+@compiled
+def scratch(n: int) -> tuple[Arr, Arr, Arr, Arr, Arr, Arr, Arr, Arr, Arr]:
+    """Scratch arrays of one vehicle's interval: the four RK4 stages and the stage state (13,), the
+    thrusts, held speed commands and applied thrusts (n,), and an Euler 12-state."""
+    return (
+        np.empty(13), np.empty(13), np.empty(13), np.empty(13), np.empty(13), np.empty(n), np.empty(n),
+        np.empty(n), np.empty(12),
+    )  # fmt: skip
 
-    ``work`` is scratch space of at least ``5 * 13 + 3 * n`` floats (allocated once by the caller: this
-    runs once per controller sample per vehicle).
+
+@leaf
+def _interval(
+    j: int, s: Arr, w: Arr, cmd: Arr, t0: float, dt: float, nsteps: int, p: Arr, D: Arr, lim: Arr, status: Arr,
+    event_t: Arr, rec_x: Arr, rec_q: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr, k0: int, stride: int,
+    k1: Arr, k2: Arr, k3: Arr, k4: Arr, tmp: Arr, F: Arr, wc: Arr, fap: Arr, xe: Arr,
+) -> None:  # fmt: skip
+    """Advance vehicle j (state ``s`` (13,), rotor speeds ``w`` (n,), parameters ``p``, bounds ``lim``, all
+    its own rows, updated in place) by ``nsteps`` RK4 steps of ``dt`` from ``t0`` with the held thrust
+    command ``cmd`` (n,); its status, event time and recordings are row ``j`` of those arrays.
+
+    The rows come in as arrays of their own and the scratch (``k1`` .. ``xe``, from :func:`scratch`) is
+    allocated once by the caller: a row view (``S[j]``) costs an atomic reference count each time it is
+    taken, which at one interval per controller sample was a third of the run time.
     """
-    n = W.shape[1]
-    k1 = work[0:13]
-    k2 = work[13:26]
-    k3 = work[26:39]
-    k4 = work[39:52]
-    tmp = work[52:65]
-    F = work[65 : 65 + n]
-    wc = work[65 + n : 65 + 2 * n]
-    fap = work[65 + 2 * n : 65 + 3 * n]
-    p = P[j]
-    lim = limits[j]
+    n = w.shape[0]
     kF, wmin, wmax, tau = p[2], p[3], p[4], p[5]
     for i in range(n):
         c = cmd[i]
         fmin, fmax = kF * wmin * wmin, kF * wmax * wmax
         c = min(max(c, fmin), fmax)
         wc[i] = math.sqrt(c / kF)
-    s = S[j]
     for k in range(nsteps):
         t = t0 + k * dt
         for i in range(n):
-            F[i] = kF * rotor_speed_at(W[j, i], wc[i], tau, 0.0) ** 2
+            F[i] = kF * rotor_speed_at(w[i], wc[i], tau, 0.0) ** 2
         derivative(s, F, t, p, D, k1)
         for i in range(n):
-            F[i] = kF * rotor_speed_at(W[j, i], wc[i], tau, 0.5 * dt) ** 2
+            F[i] = kF * rotor_speed_at(w[i], wc[i], tau, 0.5 * dt) ** 2
         for q in range(13):
             tmp[q] = s[q] + 0.5 * dt * k1[q]
         derivative(tmp, F, t + 0.5 * dt, p, D, k2)
@@ -234,8 +236,8 @@ def _interval(
             tmp[q] = s[q] + 0.5 * dt * k2[q]
         derivative(tmp, F, t + 0.5 * dt, p, D, k3)
         for i in range(n):
-            W[j, i] = rotor_speed_at(W[j, i], wc[i], tau, dt)
-            F[i] = kF * W[j, i] ** 2
+            w[i] = rotor_speed_at(w[i], wc[i], tau, dt)
+            F[i] = kF * w[i] ** 2
             fap[i] = F[i]
         for q in range(13):
             tmp[q] = s[q] + dt * k3[q]
@@ -265,33 +267,33 @@ def _interval(
         if g % stride == 0 or status[j] != 0:
             r = g // stride if g % stride == 0 else g // stride + 1
             if r < rec_x.shape[1]:
-                _euler(s, rec_x[j, r])
+                _euler(s, xe)
+                for q in range(12):
+                    rec_x[j, r, q] = xe[q]
                 for q in range(4):
                     rec_q[j, r, q] = s[3 + q]
                 for i in range(n):
-                    rec_w[j, r, i] = W[j, i]
+                    rec_w[j, r, i] = w[i]
                     rec_f[j, r, i] = fap[i]
                     rec_cmd[j, r, i] = cmd[i]
         if status[j] != 0:
             break
-    _euler(s, X[j])
 
 
-@njit(cache=True, error_model="numpy")
-def start_motors(j: int, W: Arr, trim: Arr, cmd: Arr, P: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr) -> None:
-    """Motor speeds at t = 0: steady state at the trim thrusts ``trim`` (n,) (saturated); recorded at 0
-    with the first command."""
-    p = P[j]
+@leaf
+def start_motors(j: int, w: Arr, trim: Arr, cmd: Arr, p: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr) -> None:
+    """Motor speeds ``w`` (n,) of vehicle j (parameters ``p``) at t = 0: steady state at the trim thrusts
+    ``trim`` (n,) (saturated); recorded at 0 with the first command ``cmd`` (n,)."""
     kF, wmin, wmax = p[2], p[3], p[4]
-    for i in range(W.shape[1]):
+    for i in range(w.shape[0]):
         c = min(max(trim[i], kF * wmin * wmin), kF * wmax * wmax)
-        W[j, i] = math.sqrt(c / kF)
-        rec_w[j, 0, i] = W[j, i]
-        rec_f[j, 0, i] = kF * W[j, i] ** 2
+        w[i] = math.sqrt(c / kF)
+        rec_w[j, 0, i] = w[i]
+        rec_f[j, 0, i] = kF * w[i] ** 2
         rec_cmd[j, 0, i] = cmd[i]
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def advance(
     S: Arr, W: Arr, cmd: Arr, t0: float, dt: float, nsteps: int, P: Arr, D: Arr, limits: Arr, status: Arr,
     event_t: Arr, X: Arr, rec_x: Arr, rec_q: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr, k0: int, stride: int,
@@ -308,16 +310,49 @@ def advance(
     event_t : (N,) time of the status change [s].   X : (N, 12) latest Euler state, written.
     rec_* : recordings (N, K, .) written at global steps k0+k+1 that are multiples of ``stride``.
     """
-    work = np.empty(65 + 3 * W.shape[1])
+    n = W.shape[1]
+    k1, k2, k3, k4, tmp, F, wc, fap, xe = scratch(n)
+    s, w, u = np.empty(13), np.empty(n), np.empty(n)
+    p, lim = np.empty(P.shape[1]), np.empty(limits.shape[1])
     for j in range(S.shape[0]):
-        if status[j] == 0:
-            _interval(
-                j, S, W, cmd[j], t0, dt, nsteps, P, D, limits, status, event_t, X, rec_x, rec_q, rec_w, rec_f,
-                rec_cmd, k0, stride, work,
-            )  # fmt: skip
+        if status[j] != 0:
+            continue
+        _load(j, S, W, P, limits, s, w, p, lim)
+        for i in range(n):
+            u[i] = cmd[j, i]
+        _interval(
+            j, s, w, u, t0, dt, nsteps, p, D, lim, status, event_t, rec_x, rec_q, rec_w, rec_f, rec_cmd, k0,
+            stride, k1, k2, k3, k4, tmp, F, wc, fap, xe,
+        )  # fmt: skip
+        _store(j, s, w, S, W, X, xe)
 
 
-@njit(cache=True, error_model="numpy")
+@leaf
+def _load(j: int, S: Arr, W: Arr, P: Arr, limits: Arr, s: Arr, w: Arr, p: Arr, lim: Arr) -> None:
+    """Copy vehicle j's rows into the arrays its intervals work on."""
+    for q in range(13):
+        s[q] = S[j, q]
+    for i in range(w.shape[0]):
+        w[i] = W[j, i]
+    for q in range(p.shape[0]):
+        p[q] = P[j, q]
+    for q in range(lim.shape[0]):
+        lim[q] = limits[j, q]
+
+
+@leaf
+def _store(j: int, s: Arr, w: Arr, S: Arr, W: Arr, X: Arr, xe: Arr) -> None:
+    """Write vehicle j's state and rotor speeds back, with its Euler 12-state into ``X``."""
+    for q in range(13):
+        S[j, q] = s[q]
+    for i in range(w.shape[0]):
+        W[j, i] = w[i]
+    _euler(s, xe)
+    for q in range(12):
+        X[j, q] = xe[q]
+
+
+@compiled
 def fly(
     S: Arr, W: Arr, X: Arr, P: Arr, D: Arr, limits: Arr, status: Arr, event_t: Arr, rec_x: Arr, rec_q: Arr,
     rec_w: Arr, rec_f: Arr, rec_cmd: Arr, kind: int, params: Arr, cstate: Arr, queue: Arr, delay: int, c0: int,
@@ -335,26 +370,37 @@ def fly(
     meas = np.empty(12)
     cmd = np.empty(n)
     applied = np.empty(n)
-    work = np.empty(65 + 3 * n)
+    tr = np.empty(n)
     law_work = np.empty(LAW_WORK + n)
+    k1, k2, k3, k4, tmp, F, wc, fap, xe = scratch(n)
+    s, w = np.empty(13), np.empty(n)
+    p, lim, cst = np.empty(P.shape[1]), np.empty(limits.shape[1]), np.empty(cstate.shape[1])
     noisy = noise.shape[1] > 0
     for j in range(S.shape[0]):
         if status[j] != 0:
             continue
+        _load(j, S, W, P, limits, s, w, p, lim)
+        for q in range(cst.shape[0]):
+            cst[q] = cstate[j, q]
+        for q in range(12):
+            xe[q] = X[j, q]
         for c in range(c0, c1):
             t = c * sub * dt
             for q in range(12):
-                meas[q] = X[j, q] + noise[j, c - c0, q] if noisy else X[j, q]
-            law_step(kind, params, cstate[j], t, meas, cmd, law_work)
+                meas[q] = xe[q] + noise[j, c - c0, q] if noisy else xe[q]
+            law_step(kind, params, cst, t, meas, cmd, law_work)
             finite = True
             for i in range(n):
                 if not math.isfinite(cmd[i]):
                     finite = False
                     cmd[i] = 0.0
             if c == 0:
-                start_motors(j, W, trim[j], cmd, P, rec_w, rec_f, rec_cmd)
+                for i in range(n):
+                    tr[i] = trim[j, i]
+                start_motors(j, w, tr, cmd, p, rec_w, rec_f, rec_cmd)
                 for k in range(delay):
-                    queue[j, k] = trim[j]
+                    for i in range(n):
+                        queue[j, k, i] = tr[i]
             if not finite:
                 status[j] = STATUS_CONTROLLER
                 event_t[j] = t
@@ -368,8 +414,13 @@ def fly(
                 for i in range(n):
                     applied[i] = cmd[i]
             _interval(
-                j, S, W, applied, t, dt, min(sub, total - c * sub), P, D, limits, status, event_t, X, rec_x, rec_q,
-                rec_w, rec_f, rec_cmd, c * sub, stride, work,
+                j, s, w, applied, t, dt, min(sub, total - c * sub), p, D, lim, status, event_t, rec_x, rec_q,
+                rec_w, rec_f, rec_cmd, c * sub, stride, k1, k2, k3, k4, tmp, F, wc, fap, xe,
             )  # fmt: skip
+            # The measured state of the next sample: the Euler angles of where this interval ended.
+            _euler(s, xe)
             if status[j] != 0:
                 break
+        _store(j, s, w, S, W, X, xe)
+        for q in range(cst.shape[0]):
+            cstate[j, q] = cst[q]

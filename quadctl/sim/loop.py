@@ -328,7 +328,7 @@ def _python_loop(
             shape_error.append(f"compute() returned shape {cmd.shape}, expected {(N, n) if batched else (n,)}")
             if c == 0:
                 for j in range(N):
-                    kernel.start_motors(j, W, trim[j], trim[j], P, rec["w"], rec["f"], rec["cmd"])
+                    kernel.start_motors(j, W[j], trim[j], trim[j], P[j], rec["w"], rec["f"], rec["cmd"])
             break
         cmd = cmd.reshape(N, n)
         step_info = controller.info()
@@ -343,7 +343,7 @@ def _python_loop(
             cmd = np.where(np.isfinite(cmd), cmd, 0.0)
         if c == 0:
             for j in range(N):
-                kernel.start_motors(j, W, trim[j], cmd[j], P, rec["w"], rec["f"], rec["cmd"])
+                kernel.start_motors(j, W[j], trim[j], cmd[j], P[j], rec["w"], rec["f"], rec["cmd"])
             queue[:, :delay] = trim[:, None, :]
         if delay:
             slot = c % delay
