@@ -5,13 +5,14 @@ The loop transfer ``L`` at a channel is evaluated from its state-space form,
 with many cancelling modes to polynomials, as ``control.stability_margins``
 does by default, loses all accuracy. ``A`` is reduced once to upper Hessenberg
 form ``A = Z H Z'``; every frequency of the grid is then one O(n^2) Hessenberg
-solve (compiled, O(n^2) memory), or, where A's eigenvectors are well
-conditioned, the partial-fraction sum over its poles (vectorised, in chunks
-that bound the memory to :data:`CHUNK_BYTES`). Crossovers are bracketed on the grid and refined by
-:mod:`~quadctl.analysis.refine`; the reported gain and phase margins follow python-control's
-conventions (the gain margin closest to 0 dB either side, the phase margin
-smallest in magnitude), so a well-conditioned SISO loop gives the same numbers
-as ``control.stability_margins`` (tested). The delay margin is the smallest
+solve, or, where the modal form reproduces it (:func:`_modal_form`), a
+partial-fraction sum over A's poles, O(n); both compiled, in O(n^2) memory
+whatever the number of frequencies. Crossovers are bracketed on the grid and
+refined by :mod:`~quadctl.analysis.refine` inside the same compiled code; the
+reported gain and phase margins follow python-control's conventions (the gain
+margin closest to 0 dB either side, the phase margin smallest in magnitude), so
+a well-conditioned SISO loop gives the same numbers as
+``control.stability_margins`` (tested). The delay margin is the smallest
 ``PM_k / w_gc,k`` over all gain crossovers. The balanced disk margin is
 ``1 / max_w |(1 - L) / (2 (1 + L))|`` (Seiler, Packard, Gahinet 2020, skew 0),
 the peak bracketed on the grid and refined by a golden-section search.
@@ -19,15 +20,16 @@ the peak bracketed on the grid and refined by a golden-section search.
 
 from __future__ import annotations
 
+import cmath
 import dataclasses
 import math
 from typing import Any
 
 import numpy as np
 
-from quadctl._numba import njit
+from quadctl._numba import compiled, leaf
 from quadctl.analysis.closed_loop import ClosedLoop, broken_loop
-from quadctl.analysis.refine import bracketed_max, bracketed_root
+from quadctl.analysis.refine import MAX_ITER, STATE, peak_start, peak_update, root_start, root_update
 
 __all__ = [
     "ChannelMargins",
@@ -142,10 +144,63 @@ class ChannelMargins:
         }
 
 
-#: Memory budget of one vectorised chunk of the frequency sweep [bytes].
-CHUNK_BYTES = 32 * 2**20
-# Eigenvector condition number up to which the partial-fraction form is trusted (error ~ cond * eps).
-_MAX_EIGVEC_COND = 1e6
+# Eigenvalue condition number beyond which a pole is kept in the triangular block of the modal form.
+_MAX_EIGVAL_COND = 1e4
+# How closely the modal form must reproduce the Hessenberg solve, relative to |L| + 1, to be used.
+_FAST_RTOL = 1e-11
+# |L| up to which that agreement is required (see LoopResponse.of).
+_BAND = 1e2
+
+
+def _modal_form(
+    A: np.ndarray, b: np.ndarray, c: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """``c (sI - A)^-1 b`` as partial fractions over A's well-conditioned poles plus a small triangular
+    block for the rest: ``(poles, residues, T, b_T, c_T)``, or None where that split is not clean.
+
+    A loop broken at one rotor of a quadrotor keeps a multiple integrator (the degrees of freedom the
+    three closed rotors cannot hold): a Jordan block at z = 1 (or s = 0), whose eigenvectors are
+    parallel, so plain partial fractions lose everything near it. The complex Schur form is reordered
+    (LAPACK ``ztrsen``) to put the ill-conditioned eigenvalues first, the coupling is removed with a
+    triangular Sylvester solve (``ztrsyl``; well conditioned because the two sets are apart), and
+    the rest is diagonalised. Evaluation is then O(n) per frequency instead of the Hessenberg
+    solve's O(n^2).
+    """
+    import scipy.linalg
+    from scipy.linalg import lapack
+
+    n = A.shape[0]
+    lam, V = np.linalg.eig(A)
+    # Condition of each eigenvalue: |x_i| |y_i| / |y_i' x_i| = the norm of row i of V^-1 (|x_i| = 1).
+    try:
+        Vi = np.linalg.inv(V)
+    except np.linalg.LinAlgError:
+        return None
+    kappa = np.linalg.norm(Vi, axis=1)
+    if np.all(kappa <= _MAX_EIGVAL_COND):
+        empty = np.zeros(0, dtype=complex)
+        return lam, (c @ V) * (Vi @ b), np.zeros((0, 0), dtype=complex), empty, empty
+    bad = lam[kappa > _MAX_EIGVAL_COND]
+    T, Q = scipy.linalg.schur(A.astype(complex), output="complex")
+    diag = np.diag(T)
+    select = (np.abs(diag[:, None] - bad[None, :]).min(axis=1) <= 1e-6 * (1.0 + np.abs(diag))).astype(np.int32)
+    k = int(select.sum())
+    if k != len(bad) or k == n:
+        return None
+    T, Q, _, m, _, _, info = lapack.ztrsen(select, T, Q, job="N")
+    if info != 0 or m != k:
+        return None
+    T11, T12, T22 = T[:k, :k], T[:k, k:], T[k:, k:]
+    # T11 X - X T22 = -T12 makes [[I, X], [0, I]] block-diagonalise T.
+    X, scale, info = lapack.ztrsyl(T11, T22, -T12, isgn=-1)
+    if info != 0 or not np.all(np.isfinite(X)):
+        return None
+    X = X / scale
+    bb, cc = Q.conj().T @ b, c @ Q
+    b1, b2 = bb[:k] - X @ bb[k:], bb[k:]
+    c1, c2 = cc[:k], cc[:k] @ X + cc[k:]
+    lam2, V2 = np.linalg.eig(T22)
+    return lam2, (c2 @ V2) * np.linalg.solve(V2, b2), np.ascontiguousarray(T11), b1, c1
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -161,6 +216,12 @@ class LoopResponse:
     d : float
     dt : float or None
         Sample period [s] of a sampled loop (then ``s = e^{jw dt}``).
+    poles, residues : ndarray or None
+        The well-conditioned eigenvalues of A and their residues, where the modal form is used
+        instead of the Hessenberg solve (:func:`_modal_form`).
+    block : tuple of ndarray or None
+        ``(T, b_T, c_T)``: the rest of the modal form, ``c_T (sI - T)^-1 b_T`` with T upper triangular
+        (the eigenvalues of Jordan blocks; empty when there are none).
     """
 
     H: np.ndarray
@@ -170,100 +231,206 @@ class LoopResponse:
     dt: float | None
     poles: np.ndarray | None = None
     residues: np.ndarray | None = None
+    block: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     @staticmethod
     def of(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, dt: float | None) -> LoopResponse:
-        """Reduce ``(A, B, C, D)`` (first input, first output) to Hessenberg form once."""
+        """Reduce ``(A, B, C, D)`` (first input, first output) to Hessenberg form once, and to the modal
+        form where that reproduces it (:func:`_modal_form`)."""
         import scipy.linalg
 
         A = np.asarray(A, dtype=float)
         b = np.asarray(B, dtype=float)[:, 0]
         c = np.asarray(C, dtype=float)[0]
         H, Z = scipy.linalg.hessenberg(A, calc_q=True)
-        poles = residues = None
-        if A.shape[0]:
-            # Well-conditioned eigenvectors give the grid in partial fractions, O(n) per frequency; a
-            # defective or nearly defective A (delay chains: repeated z = 0) keeps the Hessenberg solve.
-            lam, V = np.linalg.eig(A)
-            if np.linalg.cond(V) < _MAX_EIGVEC_COND:
-                poles, residues = lam, (c @ V) * np.linalg.solve(V, b.astype(complex))
-        return LoopResponse(
-            H=H,
-            b=Z.T @ b,
-            c=c @ Z,
-            d=float(np.asarray(D, dtype=float).ravel()[0]),
-            dt=dt,
-            poles=poles,
-            residues=residues,
+        exact = LoopResponse(H=H, b=Z.T @ b, c=c @ Z, d=float(np.asarray(D, dtype=float).ravel()[0]), dt=dt)
+        if A.shape[0] == 0:
+            return exact
+        # A near-singular eigenvector matrix can overflow; the check below then refuses the form.
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            modal = _modal_form(A, b, c)
+        if modal is None:
+            return exact
+        fast = dataclasses.replace(exact, poles=modal[0], residues=modal[1], block=modal[2:])
+        # The modal form is used only where it reproduces the Hessenberg solve to _FAST_RTOL across the
+        # band |L| <= _BAND. Beyond it neither is accurate next to a multiple integrator: at 1e-4 rad/s
+        # the shipped study's loops reach |L| = 1e9 to 1e19 and the two differ by 3e-5 to 100 % (at
+        # |L| = 2e9 a 50-digit solve puts the modal form the closer). No margin is decided there: a
+        # gain crossover has |L| = 1, a phase crossing beyond the band is a gain margin below -40 dB,
+        # and |S - T| / 2 is 1/2 to 1e-2. Out there the modal form must only stay out of the band.
+        w = _grid(dt, 24)
+        ref = exact(w)
+        got = fast(w)
+        inside = np.abs(ref) <= _BAND
+        agree = np.abs(got[inside] - ref[inside]) <= _FAST_RTOL * (np.abs(ref[inside]) + 1.0)
+        if np.all(agree) and np.all(np.abs(got[~inside]) > _BAND / 10):
+            return fast
+        return exact
+
+    @property
+    def data(self) -> tuple[Any, ...]:
+        """The transfer as the compiled evaluators take it: ``(H, b, c, d, poles, residues, modal form?,
+        dt or 0 for a continuous loop, T, b_T, c_T)``."""
+        none = np.zeros(0, dtype=complex)
+        modal = self.poles is not None and self.residues is not None
+        T, bT, cT = self.block if self.block is not None else (np.zeros((0, 0), dtype=complex), none, none)
+        return (
+            np.ascontiguousarray(self.H),
+            np.ascontiguousarray(self.b),
+            np.ascontiguousarray(self.c),
+            self.d,
+            none if self.poles is None else np.ascontiguousarray(self.poles, dtype=complex),
+            none if self.residues is None else np.ascontiguousarray(self.residues, dtype=complex),
+            modal,
+            0.0 if self.dt is None else float(self.dt),
+            np.ascontiguousarray(T, dtype=complex),
+            np.ascontiguousarray(bT, dtype=complex),
+            np.ascontiguousarray(cT, dtype=complex),
         )
 
     def __call__(self, w: np.ndarray) -> np.ndarray:
         """Response at the frequencies ``w`` [rad/s], shape (len(w),) complex."""
-        w = np.atleast_1d(np.asarray(w, dtype=float))
-        n = self.H.shape[0]
-        if n == 0:
+        w = np.ascontiguousarray(np.atleast_1d(np.asarray(w, dtype=float)))
+        if self.H.shape[0] == 0:
             return np.full(len(w), self.d, dtype=complex)
-        s = 1j * w if self.dt is None else np.exp(1j * w * self.dt)
-        if self.poles is not None and self.residues is not None:
-            out = np.empty(len(s), dtype=complex)
-            chunk = max(1, CHUNK_BYTES // (16 * n))
-            # A pole exactly on an evaluation point (an integrator at w = 0) gives inf/nan there: infinite L.
-            with np.errstate(divide="ignore", invalid="ignore"):
-                for k in range(0, len(s), chunk):
-                    sk = s[k : k + chunk, None]
-                    out[k : k + chunk] = (self.residues / (sk - self.poles)).sum(axis=1) + self.d
-            return out
-        return self._solve(s)
-
-    def _solve(self, s: np.ndarray) -> np.ndarray:
-        """``c (sI - H)^-1 b + d`` at each point of ``s`` (complex)."""
-        return _hessenberg_response(self.H, self.b, self.c, np.ascontiguousarray(s, dtype=complex)) + self.d
+        return _response_many(self.data, w)
 
 
-@njit(cache=True, error_model="numpy")
-def _hessenberg_response(H: np.ndarray, b: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """``c (s_k I - H)^-1 b`` for upper Hessenberg H: Gaussian elimination with adjacent-row pivoting,
-    O(n^2) per point, in O(n^2) memory whatever the number of points."""
+@leaf
+def _hessenberg_solve(
+    H: np.ndarray, b: np.ndarray, c: np.ndarray, s: complex, M: np.ndarray, r: np.ndarray, y: np.ndarray
+) -> complex:
+    """``c (s I - H)^-1 b`` for upper Hessenberg H: Gaussian elimination with adjacent-row pivoting,
+    O(n^2), in the scratch ``M`` (n, n), ``r`` and ``y`` (n,) (complex)."""
     n = H.shape[0]
-    out = np.empty(s.shape[0], dtype=np.complex128)
-    M = np.empty((n, n), dtype=np.complex128)
-    r = np.empty(n, dtype=np.complex128)
-    y = np.empty(n, dtype=np.complex128)
-    for f in range(s.shape[0]):
-        for i in range(n):
-            r[i] = b[i]
-            for k in range(n):
-                M[i, k] = -H[i, k]
-            M[i, i] += s[f]
-        for j in range(n - 1):
-            # Hessenberg: only row j + 1 has an entry below the diagonal in column j.
-            if abs(M[j + 1, j]) > abs(M[j, j]):
-                for k in range(j, n):
-                    tmp = M[j, k]
-                    M[j, k] = M[j + 1, k]
-                    M[j + 1, k] = tmp
-                tmp = r[j]
-                r[j] = r[j + 1]
-                r[j + 1] = tmp
-            piv = M[j, j]
-            if piv == 0:
-                piv = 1e-300
-            lk = M[j + 1, j] / piv
+    for i in range(n):
+        r[i] = b[i]
+        for k in range(n):
+            M[i, k] = -H[i, k]
+        M[i, i] += s
+    for j in range(n - 1):
+        # Hessenberg: only row j + 1 has an entry below the diagonal in column j.
+        if abs(M[j + 1, j]) > abs(M[j, j]):
             for k in range(j, n):
-                M[j + 1, k] -= lk * M[j, k]
-            r[j + 1] -= lk * r[j]
-        acc_out = 0.0 + 0.0j
-        for i in range(n - 1, -1, -1):
-            acc = r[i]
-            for k in range(i + 1, n):
-                acc -= M[i, k] * y[k]
-            d = M[i, i]
-            if d == 0:  # a pole exactly on the evaluation point (an integrator at s = 0): L is infinite
-                d = 1e-300
-            y[i] = acc / d
-            acc_out += c[i] * y[i]
-        out[f] = acc_out
+                tmp = M[j, k]
+                M[j, k] = M[j + 1, k]
+                M[j + 1, k] = tmp
+            tmp = r[j]
+            r[j] = r[j + 1]
+            r[j + 1] = tmp
+        piv = M[j, j]
+        if piv == 0:
+            piv = 1e-300
+        lk = M[j + 1, j] / piv
+        for k in range(j, n):
+            M[j + 1, k] -= lk * M[j, k]
+        r[j + 1] -= lk * r[j]
+    acc_out = 0.0 + 0.0j
+    for i in range(n - 1, -1, -1):
+        acc = r[i]
+        for k in range(i + 1, n):
+            acc -= M[i, k] * y[k]
+        d = M[i, i]
+        if d == 0:  # a pole exactly on the evaluation point (an integrator at s = 0): L is infinite
+            d = 1e-300
+        y[i] = acc / d
+        acc_out += c[i] * y[i]
+    return acc_out
+
+
+@leaf
+def _response_at(x: float, args: Any) -> complex:
+    """L at the frequency x [rad/s]; ``args`` is ``(LoopResponse.data, (M, r, y))`` (scratch)."""
+    (H, b, c, d, poles, residues, modal, dt, T, bT, cT), (M, r, y) = args
+    s = complex(0.0, x) if dt == 0.0 else cmath.exp(complex(0.0, x * dt))
+    if not modal:
+        return _hessenberg_solve(H, b, c, s, M, r, y) + d
+    # A pole exactly on the evaluation point (an integrator at w = 0) makes L infinite. (numba raises on
+    # a complex division by zero whatever the error model, hence the explicit test.)
+    acc = 0.0 + 0.0j
+    for k in range(poles.shape[0]):
+        gap = s - poles[k]
+        if gap == 0:
+            return complex(math.inf, 0.0)
+        acc += residues[k] / gap
+    # The triangular block: back substitution of (sI - T) y = b_T.
+    for i in range(T.shape[0] - 1, -1, -1):
+        v = bT[i]
+        for k in range(i + 1, T.shape[0]):
+            v += T[i, k] * y[k]
+        gap = s - T[i, i]
+        if gap == 0:
+            return complex(math.inf, 0.0)
+        y[i] = v / gap
+        acc += cT[i] * y[i]
+    return acc + d
+
+
+@compiled
+def _scratch(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return np.empty((n, n), dtype=np.complex128), np.empty(n, dtype=np.complex128), np.empty(n, dtype=np.complex128)
+
+
+@compiled
+def _response_many(data: Any, w: np.ndarray) -> np.ndarray:
+    """L at each frequency of ``w`` [rad/s] (``data``: :attr:`LoopResponse.data`), in O(n^2) memory."""
+    args = (data, _scratch(data[0].shape[0]))
+    out = np.empty(w.shape[0], dtype=np.complex128)
+    for k in range(w.shape[0]):
+        out[k] = _response_at(w[k], args)
     return out
+
+
+#: What :func:`_objective` evaluates: |L| - 1 (zero at a gain crossover), Im L (zero at a phase
+#: crossing), |S - T| / 2 (whose peak is the inverse balanced disk margin).
+_GAIN, _IMAG, _HALF_ST = 0, 1, 2
+
+
+@leaf
+def _objective(kind: int, x: float, args: Any) -> float:
+    """The refined quantity ``kind`` at the frequency x [rad/s]."""
+    Lw = _response_at(x, args)
+    if kind == _GAIN:
+        return abs(Lw) - 1.0
+    if kind == _IMAG:
+        return Lw.imag
+    if Lw == -1.0:
+        return math.inf
+    return abs((1.0 - Lw) / (2.0 * (1.0 + Lw)))
+
+
+@compiled
+def _roots(data: Any, kind: int, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Refine the sign change of the objective ``kind`` in each bracket ``[lo[i], hi[i]]`` [rad/s] to
+    ``1e-14 + 1e-13 |w|``; the roots and L there."""
+    args = (data, _scratch(data[0].shape[0]))
+    st = np.empty(STATE)
+    x = np.empty(lo.shape[0])
+    L = np.empty(lo.shape[0], dtype=np.complex128)
+    for i in range(lo.shape[0]):
+        a, b = lo[i], hi[i]
+        done = root_start(st, a, _objective(kind, a, args), b, _objective(kind, b, args), 1e-14, 1e-13)
+        it = 0
+        while not done and it < MAX_ITER:
+            done = root_update(st, _objective(kind, st[5], args))
+            it += 1
+        x[i] = st[5]
+        L[i] = _response_at(x[i], args)
+    return x, L
+
+
+@compiled
+def _peak(data: Any, lo: float, hi: float) -> float:
+    """The maximum of ``|S - T| / 2`` on ``[lo, hi]`` [rad/s] (golden section)."""
+    args = (data, _scratch(data[0].shape[0]))
+    st = np.empty(STATE)
+    # Near its peak |S - T| is quadratic in w: locating w to 1e-7 puts the sup within ~1e-14.
+    peak_start(st, lo, hi, 1e-7)
+    done = peak_update(st, _objective(_HALF_ST, st[2], args), _objective(_HALF_ST, st[3], args))
+    while not done:
+        fx = _objective(_HALF_ST, st[6], args)
+        done = peak_update(st, fx, fx)
+    return max(st[4], st[5])
 
 
 def frequency_response(
@@ -287,24 +454,30 @@ def _grid(dt: float | None, n: int = 2000) -> np.ndarray:
 
 def _margins(L: LoopResponse, w: np.ndarray | None = None) -> Margins:
     w = _grid(L.dt) if w is None else w
-
-    def H(x: float) -> complex:
-        return complex(L(np.array([x]))[0])
-
     resp = L(w)
     mag = np.abs(resp) - 1.0
     idx = np.nonzero(np.diff(np.sign(mag)) != 0)[0]
-    wc = np.array([bracketed_root(lambda x: abs(H(x)) - 1.0, w[i], w[i + 1]) for i in idx])
-    im = resp.imag
-    idx = np.nonzero((np.diff(np.sign(im)) != 0) & (resp.real[:-1] + resp.real[1:] < 0))[0]
-    cands = [bracketed_root(lambda x: H(x).imag, w[i], w[i + 1]) for i in idx]
+    if L.H.shape[0] == 0:  # a constant: L is d everywhere, nothing to refine
+        wc, at_wc = w[idx], resp[idx]
+        cands, at_c = np.zeros(0), np.zeros(0, dtype=complex)
+    else:
+        wc, at_wc = _roots(L.data, _GAIN, w[idx], w[idx + 1])
+        im = resp.imag
+        idx = np.nonzero((np.diff(np.sign(im)) != 0) & (resp.real[:-1] + resp.real[1:] < 0))[0]
+        cands, at_c = _roots(L.data, _IMAG, w[idx], w[idx + 1])
     # L is real at w = 0 and, for a sampled loop, at the Nyquist frequency pi/T (z = 1 and z = -1):
     # a crossing can sit exactly there, where no sign change of Im L announces it.
-    cands += [x for x in _real_points(L) if x not in cands]
-    w180 = np.array(sorted(x for x in cands if H(x).real < 0 and abs(H(x)) < _FINITE))
+    extra = np.array([x for x in _real_points(L) if x not in cands])
+    points = np.concatenate([cands, extra])
+    at = np.concatenate([at_c, L(extra) if len(extra) else np.zeros(0, dtype=complex)])
+    # |L| beyond 1e12 is a pole on the point (infinite L); below 1e-12 it is a zero of L, whose sign of
+    # Re L is round-off (a "crossing" at the Nyquist frequency with a gain margin of 330 dB).
+    keep = (at.real < 0) & (np.abs(at) < _FINITE) & (np.abs(at) > 1.0 / _FINITE)
+    order = np.argsort(points[keep], kind="stable")
+    w180, at180 = points[keep][order], at[keep][order]
     with np.errstate(divide="ignore"):
-        GM = np.array([1.0 / abs(H(x)) for x in w180])
-    PM = np.array([np.remainder(np.degrees(np.angle(H(x))), 360.0) - 180.0 for x in wc])
+        GM = 1.0 / np.abs(at180)
+    PM = np.remainder(np.degrees(np.angle(at_wc)), 360.0) - 180.0
     if len(GM) and not np.all(np.isinf(GM)):
         k = int(np.argmin(np.abs(np.log(GM))))
         gm, wpc = float(GM[k]), float(w180[k])
@@ -321,7 +494,8 @@ def _margins(L: LoopResponse, w: np.ndarray | None = None) -> Margins:
     return Margins(gm, pm, wpc, wgc, dm, PM, wc, GM, w180)
 
 
-#: |L| beyond which the loop counts as infinite (a pole on the evaluation point: an integrator at 0).
+#: |L| beyond which the loop counts as infinite (a pole on the evaluation point: an integrator at 0);
+#: below 1 / _FINITE it counts as zero.
 _FINITE = 1e12
 
 
@@ -348,20 +522,16 @@ def disk_margin(L: LoopResponse, w: np.ndarray | None = None) -> float:
     # Up to the Nyquist frequency itself: a sampled loop's |S - T| often peaks there.
     w = np.logspace(-3, math.log10(1e4 if L.dt is None else math.pi / L.dt), 400) if w is None else w
 
-    def half_st(x: np.ndarray) -> np.ndarray:
-        Lw = L(x)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.abs((1 - Lw) / (2 * (1 + Lw)))
-
-    vals = half_st(w)
+    Lw = L(w)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vals = np.abs((1 - Lw) / (2 * (1 + Lw)))
     if not np.all(np.isfinite(vals)):
         return 0.0
     k = int(np.argmax(vals))
     lo, hi = w[max(k - 1, 0)], w[min(k + 1, len(w) - 1)]
     best = float(vals[k])
-    if hi > lo:
-        # Near its peak |S - T| is quadratic in w: locating w to 1e-7 puts the sup within ~1e-14.
-        _, peak = bracketed_max(lambda x: float(half_st(np.array([x]))[0]), lo, hi, xtol=1e-7)
+    if hi > lo and L.H.shape[0]:
+        peak = _peak(L.data, lo, hi)
         if math.isfinite(peak):
             best = max(best, peak)
     return 1.0 / best if best > 0 else math.inf
