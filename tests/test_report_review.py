@@ -61,6 +61,33 @@ def test_every_gain_margin_is_proven_by_the_eigenvalues(proven: quadctl.Stabilit
             assert not _unstable(A + k * B @ C, loop.dt)
 
 
+def test_the_closed_loop_modal_form_is_the_hessenberg_solve(proven: quadctl.StabilityReport) -> None:
+    """Each channel is evaluated in the closed loop's partial fractions; against the O(n^2) Hessenberg
+    solve on a dense grid, and in the margins it gives."""
+    import dataclasses
+
+    from quadctl.analysis.margins import _grid, _margins, disk_margin
+
+    loop = proven.loop
+    for i in range(len(proven.margins)):
+        A, B, C = broken_loop(loop, i)
+        fast = LoopResponse.of(A, B, -C, np.zeros((1, 1)), loop.dt)
+        assert fast.poles is not None, "the shipped studies' channels take the fast form"
+        exact = dataclasses.replace(fast, poles=None, residues=None)
+        w = _grid(loop.dt, 20_000)
+        ref, got = exact(w), fast(w)
+        band = np.abs(ref) <= 100
+        assert np.max(np.abs(got[band] - ref[band]) / (np.abs(ref[band]) + 1)) < 1e-11
+        a, b = _margins(fast, _grid(loop.dt, 2000)), _margins(exact, _grid(loop.dt, 2000))
+        np.testing.assert_allclose(a.all_gain_crossovers, b.all_gain_crossovers, rtol=1e-12)
+        np.testing.assert_allclose(a.all_phase_margins, b.all_phase_margins, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(a.all_gain_margins, b.all_gain_margins, rtol=1e-10)
+        assert disk_margin(fast) == pytest.approx(disk_margin(exact), rel=1e-12)
+    # A loop with a feedthrough term keeps the Hessenberg solve.
+    A, B, C = broken_loop(loop, 0)
+    assert LoopResponse.of(A, B, -C, np.full((1, 1), 0.1), loop.dt).poles is None
+
+
 def test_the_crossings_the_issue_measured() -> None:
     # Numbers measured when the issue was filed (issue: a report a control engineer can sign, items 1-2).
     mpc = {m.channel: m for m in load_study(ROOT / "configs" / "crazyflie_mpc.yaml").report().margins}

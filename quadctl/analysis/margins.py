@@ -5,8 +5,8 @@ The loop transfer ``L`` at a channel is evaluated from its state-space form,
 with many cancelling modes to polynomials, as ``control.stability_margins``
 does by default, loses all accuracy. ``A`` is reduced once to upper Hessenberg
 form ``A = Z H Z'``; every frequency of the grid is then one O(n^2) Hessenberg
-solve, or, where the modal form reproduces it (:func:`_modal_form`), a
-partial-fraction sum over A's poles, O(n); both compiled, in O(n^2) memory
+solve, or, where it reproduces that, the closed loop's partial fractions,
+O(n) (:func:`_closed_loop_modes`); both compiled, in O(n^2) memory
 whatever the number of frequencies. Crossovers are bracketed on the grid and
 refined by :mod:`~quadctl.analysis.refine` inside the same compiled code; the
 reported gain and phase margins follow python-control's conventions (the gain
@@ -144,63 +144,29 @@ class ChannelMargins:
         }
 
 
-# Eigenvalue condition number beyond which a pole is kept in the triangular block of the modal form.
-_MAX_EIGVAL_COND = 1e4
 # How closely the modal form must reproduce the Hessenberg solve, relative to |L| + 1, to be used.
 _FAST_RTOL = 1e-11
 # |L| up to which that agreement is required (see LoopResponse.of).
 _BAND = 1e2
 
 
-def _modal_form(
-    A: np.ndarray, b: np.ndarray, c: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
-    """``c (sI - A)^-1 b`` as partial fractions over A's well-conditioned poles plus a small triangular
-    block for the rest: ``(poles, residues, T, b_T, c_T)``, or None where that split is not clean.
+def _closed_loop_modes(A: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Poles and residues of the *closed* loop ``T = c (sI - A + b c)^-1 b = L / (1 + L)``, from which
+    ``L = T / (1 - T)``; None when its eigenvectors cannot be inverted.
 
-    A loop broken at one rotor of a quadrotor keeps a multiple integrator (the degrees of freedom the
-    three closed rotors cannot hold): a Jordan block at z = 1 (or s = 0), whose eigenvectors are
-    parallel, so plain partial fractions lose everything near it. The complex Schur form is reordered
-    (LAPACK ``ztrsen``) to put the ill-conditioned eigenvalues first, the coupling is removed with a
-    triangular Sylvester solve (``ztrsyl``; well conditioned because the two sets are apart), and
-    the rest is diagonalised. Evaluation is then O(n) per frequency instead of the Hessenberg
-    solve's O(n^2).
+    The loop broken at one rotor keeps the double integrators the three closed rotors cannot hold, a
+    Jordan block whose parallel eigenvectors make partial fractions of L itself useless near it. The
+    closed loop has no such block (a stabilised design has distinct, well-separated poles), so its
+    partial fractions are O(n) per frequency where the Hessenberg solve is O(n^2). Near a pole of L,
+    ``1 - T`` is small and L carries a relative error of about eps |L| cond(V): harmless where the
+    margins live, and :meth:`LoopResponse.of` checks it there.
     """
-    import scipy.linalg
-    from scipy.linalg import lapack
-
-    n = A.shape[0]
-    lam, V = np.linalg.eig(A)
-    # Condition of each eigenvalue: |x_i| |y_i| / |y_i' x_i| = the norm of row i of V^-1 (|x_i| = 1).
+    lam, V = np.linalg.eig(A - np.outer(b, c))
     try:
         Vi = np.linalg.inv(V)
     except np.linalg.LinAlgError:
         return None
-    kappa = np.linalg.norm(Vi, axis=1)
-    if np.all(kappa <= _MAX_EIGVAL_COND):
-        empty = np.zeros(0, dtype=complex)
-        return lam, (c @ V) * (Vi @ b), np.zeros((0, 0), dtype=complex), empty, empty
-    bad = lam[kappa > _MAX_EIGVAL_COND]
-    T, Q = scipy.linalg.schur(A.astype(complex), output="complex")
-    diag = np.diag(T)
-    select = (np.abs(diag[:, None] - bad[None, :]).min(axis=1) <= 1e-6 * (1.0 + np.abs(diag))).astype(np.int32)
-    k = int(select.sum())
-    if k != len(bad) or k == n:
-        return None
-    T, Q, _, m, _, _, info = lapack.ztrsen(select, T, Q, job="N")
-    if info != 0 or m != k:
-        return None
-    T11, T12, T22 = T[:k, :k], T[:k, k:], T[k:, k:]
-    # T11 X - X T22 = -T12 makes [[I, X], [0, I]] block-diagonalise T.
-    X, scale, info = lapack.ztrsyl(T11, T22, -T12, isgn=-1)
-    if info != 0 or not np.all(np.isfinite(X)):
-        return None
-    X = X / scale
-    bb, cc = Q.conj().T @ b, c @ Q
-    b1, b2 = bb[:k] - X @ bb[k:], bb[k:]
-    c1, c2 = cc[:k], cc[:k] @ X + cc[k:]
-    lam2, V2 = np.linalg.eig(T22)
-    return lam2, (c2 @ V2) * np.linalg.solve(V2, b2), np.ascontiguousarray(T11), b1, c1
+    return lam, (c @ V) * (Vi @ b)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -217,11 +183,8 @@ class LoopResponse:
     dt : float or None
         Sample period [s] of a sampled loop (then ``s = e^{jw dt}``).
     poles, residues : ndarray or None
-        The well-conditioned eigenvalues of A and their residues, where the modal form is used
-        instead of the Hessenberg solve (:func:`_modal_form`).
-    block : tuple of ndarray or None
-        ``(T, b_T, c_T)``: the rest of the modal form, ``c_T (sI - T)^-1 b_T`` with T upper triangular
-        (the eigenvalues of Jordan blocks; empty when there are none).
+        The closed loop's poles and residues, where its modal form is used instead of the Hessenberg
+        solve (:func:`_closed_loop_modes`).
     """
 
     H: np.ndarray
@@ -231,12 +194,11 @@ class LoopResponse:
     dt: float | None
     poles: np.ndarray | None = None
     residues: np.ndarray | None = None
-    block: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     @staticmethod
     def of(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, dt: float | None) -> LoopResponse:
-        """Reduce ``(A, B, C, D)`` (first input, first output) to Hessenberg form once, and to the modal
-        form where that reproduces it (:func:`_modal_form`)."""
+        """Reduce ``(A, B, C, D)`` (first input, first output) to Hessenberg form once, and to the closed
+        loop's modal form where that reproduces it (:func:`_closed_loop_modes`)."""
         import scipy.linalg
 
         A = np.asarray(A, dtype=float)
@@ -244,20 +206,20 @@ class LoopResponse:
         c = np.asarray(C, dtype=float)[0]
         H, Z = scipy.linalg.hessenberg(A, calc_q=True)
         exact = LoopResponse(H=H, b=Z.T @ b, c=c @ Z, d=float(np.asarray(D, dtype=float).ravel()[0]), dt=dt)
-        if A.shape[0] == 0:
+        if A.shape[0] == 0 or exact.d != 0.0:
             return exact
         # A near-singular eigenvector matrix can overflow; the check below then refuses the form.
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            modal = _modal_form(A, b, c)
+            modal = _closed_loop_modes(A, b, c)
         if modal is None:
             return exact
-        fast = dataclasses.replace(exact, poles=modal[0], residues=modal[1], block=modal[2:])
+        fast = dataclasses.replace(exact, poles=modal[0], residues=modal[1])
         # The modal form is used only where it reproduces the Hessenberg solve to _FAST_RTOL across the
         # band |L| <= _BAND. Beyond it neither is accurate next to a multiple integrator: at 1e-4 rad/s
-        # the shipped study's loops reach |L| = 1e9 to 1e19 and the two differ by 3e-5 to 100 % (at
-        # |L| = 2e9 a 50-digit solve puts the modal form the closer). No margin is decided there: a
-        # gain crossover has |L| = 1, a phase crossing beyond the band is a gain margin below -40 dB,
-        # and |S - T| / 2 is 1/2 to 1e-2. Out there the modal form must only stay out of the band.
+        # the shipped study's loops reach |L| = 1e9 to 1e19, where the Hessenberg solve itself is off
+        # by 3e-5 or more (a 50-digit solve). No margin is decided there: a gain crossover has |L| = 1,
+        # a phase crossing beyond the band is a gain margin below -40 dB, and |S - T| / 2 is 1/2 to
+        # 1e-2. Out there the modal form must only stay out of the band.
         w = _grid(dt, 24)
         ref = exact(w)
         got = fast(w)
@@ -270,10 +232,9 @@ class LoopResponse:
     @property
     def data(self) -> tuple[Any, ...]:
         """The transfer as the compiled evaluators take it: ``(H, b, c, d, poles, residues, modal form?,
-        dt or 0 for a continuous loop, T, b_T, c_T)``."""
+        dt or 0 for a continuous loop)``."""
         none = np.zeros(0, dtype=complex)
         modal = self.poles is not None and self.residues is not None
-        T, bT, cT = self.block if self.block is not None else (np.zeros((0, 0), dtype=complex), none, none)
         return (
             np.ascontiguousarray(self.H),
             np.ascontiguousarray(self.b),
@@ -283,9 +244,6 @@ class LoopResponse:
             none if self.residues is None else np.ascontiguousarray(self.residues, dtype=complex),
             modal,
             0.0 if self.dt is None else float(self.dt),
-            np.ascontiguousarray(T, dtype=complex),
-            np.ascontiguousarray(bT, dtype=complex),
-            np.ascontiguousarray(cT, dtype=complex),
         )
 
     def __call__(self, w: np.ndarray) -> np.ndarray:
@@ -341,29 +299,21 @@ def _hessenberg_solve(
 @leaf
 def _response_at(x: float, args: Any) -> complex:
     """L at the frequency x [rad/s]; ``args`` is ``(LoopResponse.data, (M, r, y))`` (scratch)."""
-    (H, b, c, d, poles, residues, modal, dt, T, bT, cT), (M, r, y) = args
+    (H, b, c, d, poles, residues, modal, dt), (M, r, y) = args
     s = complex(0.0, x) if dt == 0.0 else cmath.exp(complex(0.0, x * dt))
     if not modal:
         return _hessenberg_solve(H, b, c, s, M, r, y) + d
-    # A pole exactly on the evaluation point (an integrator at w = 0) makes L infinite. (numba raises on
-    # a complex division by zero whatever the error model, hence the explicit test.)
-    acc = 0.0 + 0.0j
+    # The closed loop T = L / (1 + L) in partial fractions, then L = T / (1 - T). (numba raises on a
+    # complex division by zero whatever the error model, hence the explicit tests.)
+    T = 0.0 + 0.0j
     for k in range(poles.shape[0]):
         gap = s - poles[k]
-        if gap == 0:
-            return complex(math.inf, 0.0)
-        acc += residues[k] / gap
-    # The triangular block: back substitution of (sI - T) y = b_T.
-    for i in range(T.shape[0] - 1, -1, -1):
-        v = bT[i]
-        for k in range(i + 1, T.shape[0]):
-            v += T[i, k] * y[k]
-        gap = s - T[i, i]
-        if gap == 0:
-            return complex(math.inf, 0.0)
-        y[i] = v / gap
-        acc += cT[i] * y[i]
-    return acc + d
+        if gap == 0:  # a closed-loop pole on the point: 1 + L = 0
+            return complex(-1.0, 0.0)
+        T += residues[k] / gap
+    if T == 1.0:  # an open-loop pole on the point (an integrator at w = 0): L is infinite
+        return complex(math.inf, 0.0)
+    return T / (1.0 - T) + d
 
 
 @compiled
