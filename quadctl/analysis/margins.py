@@ -36,6 +36,7 @@ __all__ = [
     "Crossing",
     "disk_intervals",
     "channel_margins",
+    "closed_eigen",
     "loop_margins",
     "loop_transfer",
     "frequency_response",
@@ -150,7 +151,9 @@ _FAST_RTOL = 1e-11
 _BAND = 1e2
 
 
-def _closed_loop_modes(A: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+def _closed_loop_modes(
+    A: np.ndarray, b: np.ndarray, c: np.ndarray, closed: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+) -> tuple[np.ndarray, np.ndarray] | None:
     """Poles and residues of the *closed* loop ``T = c (sI - A + b c)^-1 b = L / (1 + L)``, from which
     ``L = T / (1 - T)``; None when its eigenvectors cannot be inverted.
 
@@ -159,13 +162,18 @@ def _closed_loop_modes(A: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.
     closed loop has no such block (a stabilised design has distinct, well-separated poles), so its
     partial fractions are O(n) per frequency where the Hessenberg solve is O(n^2). Near a pole of L,
     ``1 - T`` is small and L carries a relative error of about eps |L| cond(V): harmless where the
-    margins live, and :meth:`LoopResponse.of` checks it there.
+    margins live, and :meth:`LoopResponse.of` checks it there. ``closed`` is the closed loop's
+    ``(eigenvalues, eigenvectors, inverse eigenvectors)`` when the caller has them (every channel of a
+    loop shares them).
     """
-    lam, V = np.linalg.eig(A - np.outer(b, c))
-    try:
-        Vi = np.linalg.inv(V)
-    except np.linalg.LinAlgError:
-        return None
+    if closed is None:
+        lam, V = np.linalg.eig(A - np.outer(b, c))
+        try:
+            Vi = np.linalg.inv(V)
+        except np.linalg.LinAlgError:
+            return None
+    else:
+        lam, V, Vi = closed
     return lam, (c @ V) * (Vi @ b)
 
 
@@ -196,9 +204,17 @@ class LoopResponse:
     residues: np.ndarray | None = None
 
     @staticmethod
-    def of(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, dt: float | None) -> LoopResponse:
+    def of(
+        A: np.ndarray,
+        B: np.ndarray,
+        C: np.ndarray,
+        D: np.ndarray,
+        dt: float | None,
+        closed: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    ) -> LoopResponse:
         """Reduce ``(A, B, C, D)`` (first input, first output) to Hessenberg form once, and to the closed
-        loop's modal form where that reproduces it (:func:`_closed_loop_modes`)."""
+        loop's modal form where that reproduces it (:func:`_closed_loop_modes`, which ``closed`` is
+        passed to)."""
         import scipy.linalg
 
         A = np.asarray(A, dtype=float)
@@ -210,7 +226,7 @@ class LoopResponse:
             return exact
         # A near-singular eigenvector matrix can overflow; the check below then refuses the form.
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            modal = _closed_loop_modes(A, b, c)
+            modal = _closed_loop_modes(A, b, c, closed)
         if modal is None:
             return exact
         fast = dataclasses.replace(exact, poles=modal[0], residues=modal[1])
@@ -402,9 +418,9 @@ def _grid(dt: float | None, n: int = 2000) -> np.ndarray:
     return np.logspace(-4, math.log10(hi), n)
 
 
-def _margins(L: LoopResponse, w: np.ndarray | None = None) -> Margins:
+def _margins(L: LoopResponse, w: np.ndarray | None = None, resp: np.ndarray | None = None) -> Margins:
     w = _grid(L.dt) if w is None else w
-    resp = L(w)
+    resp = L(w) if resp is None else resp
     mag = np.abs(resp) - 1.0
     idx = np.nonzero(np.diff(np.sign(mag)) != 0)[0]
     if L.H.shape[0] == 0:  # a constant: L is d everywhere, nothing to refine
@@ -462,17 +478,18 @@ def loop_transfer(loop: ClosedLoop, channel: int) -> Any:
     return control.ss(A, B, -C, np.zeros((1, 1)), dt=0 if loop.dt is None else loop.dt)
 
 
-def disk_margin(L: LoopResponse, w: np.ndarray | None = None) -> float:
+def disk_margin(L: LoopResponse, w: np.ndarray | None = None, resp: np.ndarray | None = None) -> float:
     """Balanced disk margin ``alpha = 1 / max_w |(1 - L) / (2 (1 + L))|`` of a negative-feedback loop.
 
-    The peak of ``|S - T| / 2`` is found on the grid ``w`` and refined with a bounded scalar
-    golden-section search between the neighbouring grid points (Seiler, Packard and Gahinet 2020, eq. 12 at skew 0).
-    Returns 0 where ``1 + L`` vanishes on the grid (the loop is on the stability boundary).
+    The peak of ``|S - T| / 2`` is found on the grid ``w`` (where ``resp`` is L, when given) and
+    refined with a bounded scalar golden-section search between the neighbouring grid points (Seiler,
+    Packard and Gahinet 2020, eq. 12 at skew 0). Returns 0 where ``1 + L`` vanishes on the grid (the
+    loop is on the stability boundary).
     """
     # Up to the Nyquist frequency itself: a sampled loop's |S - T| often peaks there.
     w = np.logspace(-3, math.log10(1e4 if L.dt is None else math.pi / L.dt), 400) if w is None else w
 
-    Lw = L(w)
+    Lw = L(w) if resp is None else resp
     with np.errstate(divide="ignore", invalid="ignore"):
         vals = np.abs((1 - Lw) / (2 * (1 + Lw)))
     if not np.all(np.isfinite(vals)):
@@ -501,7 +518,14 @@ def disk_intervals(alpha: float) -> tuple[tuple[float, float | None], float]:
 _UNSTABLE = "nominal loop not stable: a margin is the distance to instability of a stable loop"
 
 
-def channel_margins(loop: ClosedLoop, channel: int, *, stable: bool = True, grid_points: int = 2000) -> ChannelMargins:
+def channel_margins(
+    loop: ClosedLoop,
+    channel: int,
+    *,
+    stable: bool = True,
+    grid_points: int = 2000,
+    eigen: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+) -> ChannelMargins:
     """Margins at ``channel`` (index into ``loop.channel_names``).
 
     Parameters
@@ -511,11 +535,23 @@ def channel_margins(loop: ClosedLoop, channel: int, *, stable: bool = True, grid
     grid_points : int
         Log-spaced frequencies that bracket the crossings (each is then refined to round-off); a sweep
         uses fewer.
+    eigen : tuple of ndarray, optional
+        The closed loop's eigenvalues, eigenvectors and their inverse (:func:`closed_eigen`), shared by
+        its channels; computed here when not given.
     """
     if not stable:
         return loop_margins(loop.channel_names[channel], None, stable=False)
     A, B, C = broken_loop(loop, channel)
-    return loop_margins(loop.channel_names[channel], (A, B, C, loop.dt), grid_points=grid_points)
+    return loop_margins(loop.channel_names[channel], (A, B, C, loop.dt), grid_points=grid_points, closed=eigen)
+
+
+def closed_eigen(ev: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """``(ev, V, V^-1)`` of a closed loop from :meth:`ClosedLoop.eigen`, for :func:`channel_margins`;
+    None when V cannot be inverted (each channel then falls back to its own)."""
+    try:
+        return ev, V, np.linalg.inv(V)
+    except np.linalg.LinAlgError:
+        return None
 
 
 def loop_margins(
@@ -524,9 +560,11 @@ def loop_margins(
     *,
     stable: bool = True,
     grid_points: int = 2000,
+    closed: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> ChannelMargins:
     """Margins of a loop broken anywhere: ``broken = (A, B, C, dt)`` from the injection ``w`` to the
     signal ``y`` computed at the break (the loop transfer is ``L = -C (sI - A)^-1 B``, or in z).
+    ``closed``: the eigen-decomposition of ``A + B C`` (see :func:`channel_margins`).
 
     Parameters
     ----------
@@ -549,8 +587,13 @@ def loop_margins(
         )
         return ChannelMargins(name, None, None, None, None, None, None, dict.fromkeys(keys, _UNSTABLE))
     A, B, C, dt = broken
-    L = LoopResponse.of(A, B, -C, np.zeros((1, 1)), dt)
-    mg = _margins(L, _grid(dt, grid_points))
+    L = LoopResponse.of(A, B, -C, np.zeros((1, 1)), dt, closed)
+    # One evaluation serves both searches: the margins' grid, and for the disk margin the same grid up to
+    # the Nyquist frequency itself (a sampled loop's |S - T| often peaks there).
+    w = _grid(dt, grid_points)
+    w_disk = w if dt is None else np.append(w, math.pi / dt)
+    resp = L(w_disk)
+    mg = _margins(L, w, resp[: len(w)])
     reasons: dict[str, str] = {}
     dbs = [20 * math.log10(g) for g in mg.all_gain_margins if math.isfinite(g) and g > 0]
     crossings = tuple(Crossing(float(w), d) for w, d in zip(mg.all_phase_crossovers, dbs, strict=True))
@@ -573,7 +616,7 @@ def loop_margins(
         reasons["delay_margin_s"] = "no gain crossover: any delay is tolerated"
     elif pm is not None and pm < 0:
         reasons["delay_margin_s"] = "negative phase margin: no delay is tolerated"
-    dm_val = disk_margin(L)
+    dm_val = disk_margin(L, w_disk, resp)
     dm: float | None = dm_val if math.isfinite(dm_val) else None
     disk_gm: tuple[float, float | None] | None = None
     disk_pm: float | None = None
