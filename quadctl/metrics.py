@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["StepMetrics", "at_rotor_limit", "step_metrics"]
+__all__ = ["StepMetrics", "at_rotor_limit", "saturated_fraction", "step_metrics"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -121,14 +121,34 @@ def at_rotor_limit(thrust: np.ndarray, fmin: np.ndarray, fmax: np.ndarray) -> np
 
     Parameters
     ----------
-    thrust : ndarray, shape (k, n)
+    thrust : ndarray, shape (..., k, n)
         [N].
-    fmin, fmax : ndarray, shape (n,)
+    fmin, fmax : ndarray, shape (n,), or (..., 1, n) for a batch of runs
         [N].
 
     Returns
     -------
-    ndarray of bool, shape (k,)
+    ndarray of bool, shape (..., k)
     """
     tol = 1e-9 * fmax
-    return np.any((thrust >= fmax - tol) | (thrust <= fmin + tol), axis=1)
+    return np.any((thrust >= fmax - tol) | (thrust <= fmin + tol), axis=-1)
+
+
+def saturated_fraction(thrust: np.ndarray, command: np.ndarray, fmin: np.ndarray, fmax: np.ndarray) -> np.ndarray:
+    """Fraction of samples where at least one rotor is at a thrust limit (:func:`at_rotor_limit`) or
+    was asked beyond it (by more than 1e-9 of the upper limit).
+
+    Parameters
+    ----------
+    thrust, command : ndarray, shape (..., k, n)
+        Applied and commanded rotor thrusts [N].
+    fmin, fmax : ndarray, shape (n,), or (..., 1, n) for a batch of runs
+        [N].
+
+    Returns
+    -------
+    ndarray, shape (...)
+    """
+    tol = 1e-9 * fmax
+    beyond = np.any((command > fmax + tol) | (command < fmin - tol), axis=-1)
+    return np.asarray((at_rotor_limit(thrust, fmin, fmax) | beyond).mean(axis=-1))

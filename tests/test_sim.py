@@ -360,3 +360,24 @@ def test_batch_equals_sequential_with_integrators(cf: quadctl.Quadrotor, kind: s
     for i in range(4):
         seq = simulate(quadctl.Quadrotor(vehicles[i]), ctrl, X0[i], 2.0)
         np.testing.assert_allclose(batch.x[i], seq.x, rtol=0, atol=1e-12)
+
+
+def test_saturation_counted_in_flight_equals_the_recordings(cf: quadctl.Quadrotor) -> None:
+    """The RK4 paths count saturated samples while recording; the count is the recordings' own fraction."""
+    from quadctl.metrics import saturated_fraction
+    from quadctl.sim.loop import run
+    from quadctl.sim.options import SimOptions
+
+    eq = cf.hover((0, 0, 5))
+    ctrl = StateFeedback(cf, lqr_gain(cf, eq), eq, rate_hz=500.0)
+    # Offsets that drive the rotors into their limits for part of the run (none at hover).
+    X0 = np.stack([initial_state(eq, position=(p, 0, 0), attitude=(0.5 * p, 0, 0)) for p in (0.0, 0.3, 1.0, 2.0)])
+    for compiled in (True, False):
+        opts = SimOptions(bounds=Bounds(max_saturation=1e-9), compiled=compiled)
+        raw = run([cf] * 4, ctrl, X0, 1.0, opts, batched=True)
+        expect = saturated_fraction(raw.rec["f"], raw.rec["cmd"], raw.fmin[:, None, :], raw.fmax[:, None, :])
+        hit = raw.status == kernel.STATUS_SATURATED
+        assert hit.any() and not hit.all(), raw.status
+        assert np.all((expect > 0) & (expect < 1) | ~hit)
+        np.testing.assert_array_equal(raw.saturation[hit], expect[hit])
+        assert np.all(expect[~hit] == 0)

@@ -204,12 +204,13 @@ def scratch(n: int) -> tuple[Arr, Arr, Arr, Arr, Arr, Arr, Arr, Arr, Arr]:
 @leaf
 def _interval(
     j: int, s: Arr, w: Arr, cmd: Arr, t0: float, dt: float, nsteps: int, p: Arr, D: Arr, lim: Arr, status: Arr,
-    event_t: Arr, rec_x: Arr, rec_q: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr, k0: int, stride: int,
+    event_t: Arr, rec_x: Arr, rec_q: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr, sat: Arr, k0: int, stride: int,
     k1: Arr, k2: Arr, k3: Arr, k4: Arr, tmp: Arr, F: Arr, wc: Arr, fap: Arr, xe: Arr,
 ) -> None:  # fmt: skip
     """Advance vehicle j (state ``s`` (13,), rotor speeds ``w`` (n,), parameters ``p``, bounds ``lim``, all
     its own rows, updated in place) by ``nsteps`` RK4 steps of ``dt`` from ``t0`` with the held thrust
-    command ``cmd`` (n,); its status, event time and recordings are row ``j`` of those arrays.
+    command ``cmd`` (n,); its status, event time and recordings are row ``j`` of those arrays, and
+    ``sat[j]`` counts its recorded samples with a rotor at or commanded beyond a thrust limit.
 
     The rows come in as arrays of their own and the scratch (``k1`` .. ``xe``, from :func:`scratch`) is
     allocated once by the caller: a row view (``S[j]``) costs an atomic reference count each time it is
@@ -217,10 +218,9 @@ def _interval(
     """
     n = w.shape[0]
     kF, wmin, wmax, tau = p[2], p[3], p[4], p[5]
+    fmin, fmax = kF * (wmin * wmin), kF * (wmax * wmax)
     for i in range(n):
-        c = cmd[i]
-        fmin, fmax = kF * wmin * wmin, kF * wmax * wmax
-        c = min(max(c, fmin), fmax)
+        c = min(max(cmd[i], fmin), fmax)
         wc[i] = math.sqrt(c / kF)
     for k in range(nsteps):
         t = t0 + k * dt
@@ -276,27 +276,47 @@ def _interval(
                     rec_w[j, r, i] = w[i]
                     rec_f[j, r, i] = fap[i]
                     rec_cmd[j, r, i] = cmd[i]
+                if _saturated(fap, cmd, fmin, fmax):
+                    sat[j] += 1.0
         if status[j] != 0:
             break
 
 
 @leaf
-def start_motors(j: int, w: Arr, trim: Arr, cmd: Arr, p: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr) -> None:
+def _saturated(thrust: Arr, cmd: Arr, fmin: float, fmax: float) -> bool:
+    """Is a rotor at (within 1e-9 of the upper limit) or commanded beyond a thrust limit? The test of
+    :func:`quadctl.metrics.saturated_fraction`, one sample at a time."""
+    tol = 1e-9 * fmax
+    for i in range(thrust.shape[0]):
+        if thrust[i] >= fmax - tol or thrust[i] <= fmin + tol or cmd[i] > fmax + tol or cmd[i] < fmin - tol:
+            return True
+    return False
+
+
+@leaf
+def start_motors(
+    j: int, w: Arr, trim: Arr, cmd: Arr, p: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr, sat: Arr, F: Arr
+) -> None:
     """Motor speeds ``w`` (n,) of vehicle j (parameters ``p``) at t = 0: steady state at the trim thrusts
-    ``trim`` (n,) (saturated); recorded at 0 with the first command ``cmd`` (n,)."""
+    ``trim`` (n,) (saturated); recorded at 0 with the first command ``cmd`` (n,) (``F`` (n,): scratch)."""
     kF, wmin, wmax = p[2], p[3], p[4]
+    fmin, fmax = kF * (wmin * wmin), kF * (wmax * wmax)
     for i in range(w.shape[0]):
-        c = min(max(trim[i], kF * wmin * wmin), kF * wmax * wmax)
+        c = min(max(trim[i], fmin), fmax)
         w[i] = math.sqrt(c / kF)
+        F[i] = kF * w[i] ** 2
         rec_w[j, 0, i] = w[i]
-        rec_f[j, 0, i] = kF * w[i] ** 2
+        rec_f[j, 0, i] = F[i]
         rec_cmd[j, 0, i] = cmd[i]
+    if _saturated(F, cmd, fmin, fmax):
+        sat[j] += 1.0
 
 
 @compiled
 def advance(
     S: Arr, W: Arr, cmd: Arr, t0: float, dt: float, nsteps: int, P: Arr, D: Arr, limits: Arr, status: Arr,
-    event_t: Arr, X: Arr, rec_x: Arr, rec_q: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr, k0: int, stride: int,
+    event_t: Arr, X: Arr, rec_x: Arr, rec_q: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr, sat: Arr, k0: int,
+    stride: int,
 ) -> None:  # fmt: skip
     """Advance N vehicles by ``nsteps`` RK4 steps of ``dt`` from time ``t0`` with held thrust commands.
 
@@ -309,6 +329,7 @@ def advance(
     status : (N,) int, 0 ok / 1 diverged / 2 crashed; runs already ended are skipped.
     event_t : (N,) time of the status change [s].   X : (N, 12) latest Euler state, written.
     rec_* : recordings (N, K, .) written at global steps k0+k+1 that are multiples of ``stride``.
+    sat : (N,) recorded samples with a rotor at or commanded beyond a thrust limit, counted on.
     """
     n = W.shape[1]
     k1, k2, k3, k4, tmp, F, wc, fap, xe = scratch(n)
@@ -321,7 +342,7 @@ def advance(
         for i in range(n):
             u[i] = cmd[j, i]
         _interval(
-            j, s, w, u, t0, dt, nsteps, p, D, lim, status, event_t, rec_x, rec_q, rec_w, rec_f, rec_cmd, k0,
+            j, s, w, u, t0, dt, nsteps, p, D, lim, status, event_t, rec_x, rec_q, rec_w, rec_f, rec_cmd, sat, k0,
             stride, k1, k2, k3, k4, tmp, F, wc, fap, xe,
         )  # fmt: skip
         _store(j, s, w, S, W, X, xe)
@@ -355,8 +376,8 @@ def _store(j: int, s: Arr, w: Arr, S: Arr, W: Arr, X: Arr, xe: Arr) -> None:
 @compiled
 def fly(
     S: Arr, W: Arr, X: Arr, P: Arr, D: Arr, limits: Arr, status: Arr, event_t: Arr, rec_x: Arr, rec_q: Arr,
-    rec_w: Arr, rec_f: Arr, rec_cmd: Arr, kind: int, params: Arr, cstate: Arr, queue: Arr, delay: int, c0: int,
-    c1: int, sub: int, dt: float, stride: int, noise: Arr, trim: Arr, total: int,
+    rec_w: Arr, rec_f: Arr, rec_cmd: Arr, sat: Arr, kind: int, params: Arr, cstate: Arr, queue: Arr, delay: int,
+    c0: int, c1: int, sub: int, dt: float, stride: int, noise: Arr, trim: Arr, total: int,
 ) -> None:  # fmt: skip
     """Fly N vehicles through controller samples ``c0 .. c1 - 1`` with a compiled law in the loop.
 
@@ -364,7 +385,7 @@ def fly(
     the law's command, the ``delay``-sample FIFO ``queue`` (N, delay, n), then ``sub`` physics steps.
     Motors and the FIFO start at the trim thrusts ``trim`` (N, n); the run ends after ``total``
     physics steps (the last sample's interval may be shorter). ``cstate`` (N, STATE_LEN) holds each
-    run's law state.
+    run's law state; ``sat`` counts saturated samples as :func:`advance` does.
     """
     n = W.shape[1]
     meas = np.empty(12)
@@ -397,7 +418,7 @@ def fly(
             if c == 0:
                 for i in range(n):
                     tr[i] = trim[j, i]
-                start_motors(j, w, tr, cmd, p, rec_w, rec_f, rec_cmd)
+                start_motors(j, w, tr, cmd, p, rec_w, rec_f, rec_cmd, sat, F)
                 for k in range(delay):
                     for i in range(n):
                         queue[j, k, i] = tr[i]
@@ -415,7 +436,7 @@ def fly(
                     applied[i] = cmd[i]
             _interval(
                 j, s, w, applied, t, dt, min(sub, total - c * sub), p, D, lim, status, event_t, rec_x, rec_q,
-                rec_w, rec_f, rec_cmd, c * sub, stride, k1, k2, k3, k4, tmp, F, wc, fap, xe,
+                rec_w, rec_f, rec_cmd, sat, c * sub, stride, k1, k2, k3, k4, tmp, F, wc, fap, xe,
             )  # fmt: skip
             # The measured state of the next sample: the Euler angles of where this interval ended.
             _euler(s, xe)

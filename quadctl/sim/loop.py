@@ -28,7 +28,7 @@ import numpy as np
 from quadctl.controllers.base import Controller
 from quadctl.controllers.compiled import STATE_LEN
 from quadctl.errors import ConfigError
-from quadctl.metrics import at_rotor_limit
+from quadctl.metrics import saturated_fraction
 from quadctl.plant import Quadrotor, state_to_quat_state
 from quadctl.sim import kernel
 from quadctl.sim.adaptive import advance_adaptive
@@ -232,13 +232,15 @@ def run(
     info_t: list[float] = []
     shape_error: list[str] = []
     controller_info: list[dict[str, Any]]
+    # Recorded samples with a rotor at or beyond a thrust limit, counted as the RK4 paths record them.
+    sat = np.zeros(N)
     if law is not None:
         cstate = np.zeros((N, STATE_LEN))
         for c0 in range(0, n_ctrl, CHUNK):
             c1 = min(n_ctrl, c0 + CHUNK)
             noise = _noise_chunk(rngs, std, c1 - c0)
             kernel.fly(
-                S, W, X, P, D, limits, status, event_t, rec["x"], rec["q"], rec["w"], rec["f"], rec["cmd"],
+                S, W, X, P, D, limits, status, event_t, rec["x"], rec["q"], rec["w"], rec["f"], rec["cmd"], sat,
                 law.kind, law.params, cstate, queue, delay, c0, c1, sub, dt, stride, noise.reshape(N, -1, 12),
                 trim, total,
             )  # fmt: skip
@@ -246,7 +248,7 @@ def run(
         controller_info = [{"integrator_held": int(h)} if law.counts_held else {} for h in held]
     else:
         _python_loop(
-            controller, S, W, X, P, D, limits, status, event_t, rec, queue, delay, n_ctrl, sub, dt, stride,
+            controller, S, W, X, P, D, limits, status, event_t, rec, sat, queue, delay, n_ctrl, sub, dt, stride,
             rngs, std, options, batched, info, info_t, trim, total, shape_error,
         )  # fmt: skip
         controller_info = [controller.info()] * N
@@ -265,23 +267,23 @@ def run(
         duration=total * dt,
         detail=shape_error[0] if shape_error else "",
     )
-    _mark_saturated(raw, bounds.max_saturation)
+    # The adaptive integrators record without counting: their fraction comes from the recordings.
+    _mark_saturated(raw, bounds.max_saturation, sat / K if options.method == "rk4" else None)
     return raw
 
 
-def _mark_saturated(raw: RawRun, limit: float) -> None:
+def _mark_saturated(raw: RawRun, limit: float, fraction: np.ndarray | None) -> None:
     """End ``saturated`` every completed run whose rotors sat at a thrust limit in more than ``limit`` of
-    its samples (commanded beyond the limits or applied at them)."""
-    rec = raw.rec
-    for i in np.nonzero(raw.status == kernel.STATUS_OK)[0]:
-        f, cmd = rec["f"][i], rec["cmd"][i]
-        lo, hi = raw.fmin[i], raw.fmax[i]
-        tol = 1e-9 * hi
-        beyond = np.any((cmd > hi + tol) | (cmd < lo - tol), axis=1)
-        fraction = float((at_rotor_limit(f, lo, hi) | beyond).mean())
-        if fraction > limit:
-            raw.status[i] = kernel.STATUS_SATURATED
-            raw.saturation[i] = fraction
+    its samples (commanded beyond the limits or applied at them): ``fraction`` (N,) as counted while
+    recording, or computed here from the recordings when None."""
+    ok = raw.status == kernel.STATUS_OK
+    if not ok.any():
+        return
+    if fraction is None:
+        fraction = saturated_fraction(raw.rec["f"], raw.rec["cmd"], raw.fmin[:, None, :], raw.fmax[:, None, :])
+    hit = ok & (fraction > limit)
+    raw.status[hit] = kernel.STATUS_SATURATED
+    raw.saturation[hit] = fraction[hit]
 
 
 def _python_loop(
@@ -295,6 +297,7 @@ def _python_loop(
     status: np.ndarray,
     event_t: np.ndarray,
     rec: dict[str, np.ndarray],
+    sat: np.ndarray,
     queue: np.ndarray,
     delay: int,
     n_ctrl: int,
@@ -328,7 +331,9 @@ def _python_loop(
             shape_error.append(f"compute() returned shape {cmd.shape}, expected {(N, n) if batched else (n,)}")
             if c == 0:
                 for j in range(N):
-                    kernel.start_motors(j, W[j], trim[j], trim[j], P[j], rec["w"], rec["f"], rec["cmd"])
+                    kernel.start_motors(
+                        j, W[j], trim[j], trim[j], P[j], rec["w"], rec["f"], rec["cmd"], sat, np.empty(n)
+                    )
             break
         cmd = cmd.reshape(N, n)
         step_info = controller.info()
@@ -343,7 +348,7 @@ def _python_loop(
             cmd = np.where(np.isfinite(cmd), cmd, 0.0)
         if c == 0:
             for j in range(N):
-                kernel.start_motors(j, W[j], trim[j], cmd[j], P[j], rec["w"], rec["f"], rec["cmd"])
+                kernel.start_motors(j, W[j], trim[j], cmd[j], P[j], rec["w"], rec["f"], rec["cmd"], sat, np.empty(n))
             queue[:, :delay] = trim[:, None, :]
         if delay:
             slot = c % delay
@@ -355,7 +360,7 @@ def _python_loop(
         if options.method == "rk4":
             kernel.advance(
                 S, W, applied, t, dt, steps, P, D, limits, status, event_t, X, rec["x"], rec["q"], rec["w"], rec["f"],
-                rec["cmd"], c * sub, stride,
+                rec["cmd"], sat, c * sub, stride,
             )  # fmt: skip
         else:
             advance_adaptive(

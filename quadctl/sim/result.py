@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from quadctl.metrics import StepMetrics, at_rotor_limit, step_metrics
+from quadctl.metrics import StepMetrics, saturated_fraction, step_metrics
 from quadctl.states import STATE_NAMES, signal, state_index
 
 __all__ = ["SimResult", "BatchResult", "STATUSES"]
@@ -86,9 +86,7 @@ class SimResult:
     @property
     def saturation_fraction(self) -> float:
         """Fraction of samples where at least one rotor is at a thrust limit or was asked beyond it."""
-        tol = 1e-9 * self.thrust_max
-        beyond = np.any((self.thrust_cmd > self.thrust_max + tol) | (self.thrust_cmd < self.thrust_min - tol), axis=1)
-        return float((at_rotor_limit(self.thrust, self.thrust_min, self.thrust_max) | beyond).mean())
+        return float(saturated_fraction(self.thrust, self.thrust_cmd, self.thrust_min, self.thrust_max))
 
     def step_metrics(self, axis: str, reference: float) -> StepMetrics:
         """Step metrics of ``axis`` (x, y, z, yaw, roll, pitch or a state name) toward ``reference``."""
