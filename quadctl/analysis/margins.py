@@ -236,28 +236,22 @@ class LoopResponse:
         # by 3e-5 or more (a 50-digit solve). No margin is decided there: a gain crossover has |L| = 1,
         # a phase crossing beyond the band is a gain margin below -40 dB, and |S - T| / 2 is 1/2 to
         # 1e-2. Out there the modal form must only stay out of the band.
-        w = _grid(dt, 24)
-        ref = exact(w)
-        got = fast(w)
-        inside = np.abs(ref) <= _BAND
-        agree = np.abs(got[inside] - ref[inside]) <= _FAST_RTOL * (np.abs(ref[inside]) + 1.0)
-        if np.all(agree) and np.all(np.abs(got[~inside]) > _BAND / 10):
-            return fast
-        return exact
+        return fast if _agrees(exact.data, fast.data, _grid(dt, 24), _BAND, _FAST_RTOL) else exact
 
     @property
     def data(self) -> tuple[Any, ...]:
         """The transfer as the compiled evaluators take it: ``(H, b, c, d, poles, residues, modal form?,
-        dt or 0 for a continuous loop)``."""
-        none = np.zeros(0, dtype=complex)
+        dt or 0 for a continuous loop)``, the poles and residues as (2, n) real and imaginary parts (so
+        the partial-fraction sum vectorises)."""
+        none = np.zeros((2, 0))
         modal = self.poles is not None and self.residues is not None
         return (
             np.ascontiguousarray(self.H),
             np.ascontiguousarray(self.b),
             np.ascontiguousarray(self.c),
             self.d,
-            none if self.poles is None else np.ascontiguousarray(self.poles, dtype=complex),
-            none if self.residues is None else np.ascontiguousarray(self.residues, dtype=complex),
+            none if self.poles is None else np.ascontiguousarray([self.poles.real, self.poles.imag]),
+            none if self.residues is None else np.ascontiguousarray([self.residues.real, self.residues.imag]),
             modal,
             0.0 if self.dt is None else float(self.dt),
         )
@@ -265,8 +259,6 @@ class LoopResponse:
     def __call__(self, w: np.ndarray) -> np.ndarray:
         """Response at the frequencies ``w`` [rad/s], shape (len(w),) complex."""
         w = np.ascontiguousarray(np.atleast_1d(np.asarray(w, dtype=float)))
-        if self.H.shape[0] == 0:
-            return np.full(len(w), self.d, dtype=complex)
         return _response_many(self.data, w)
 
 
@@ -321,12 +313,21 @@ def _response_at(x: float, args: Any) -> complex:
         return _hessenberg_solve(H, b, c, s, M, r, y) + d
     # The closed loop T = L / (1 + L) in partial fractions, then L = T / (1 - T). (numba raises on a
     # complex division by zero whatever the error model, hence the explicit tests.)
-    T = 0.0 + 0.0j
-    for k in range(poles.shape[0]):
-        gap = s - poles[k]
-        if gap == 0:  # a closed-loop pole on the point: 1 + L = 0
-            return complex(-1.0, 0.0)
-        T += residues[k] / gap
+    tr = ti = 0.0
+    sr, si = s.real, s.imag
+    hit = False
+    for k in range(poles.shape[1]):
+        gr, gi = sr - poles[0, k], si - poles[1, k]
+        den = gr * gr + gi * gi
+        hit |= den == 0.0
+        # r / g = r conj(g) / |g|^2: one real division instead of complex division's scaled branches
+        # (|g| is never near the square root of the smallest double here).
+        inv = 1.0 / den
+        tr += (residues[0, k] * gr + residues[1, k] * gi) * inv
+        ti += (residues[1, k] * gr - residues[0, k] * gi) * inv
+    if hit:  # a closed-loop pole on the point: 1 + L = 0
+        return complex(-1.0, 0.0)
+    T = complex(tr, ti)
     if T == 1.0:  # an open-loop pole on the point (an integrator at w = 0): L is infinite
         return complex(math.inf, 0.0)
     return T / (1.0 - T) + d
@@ -365,38 +366,106 @@ def _objective(kind: int, x: float, args: Any) -> float:
     return abs((1.0 - Lw) / (2.0 * (1.0 + Lw)))
 
 
-@compiled
-def _roots(data: Any, kind: int, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Refine the sign change of the objective ``kind`` in each bracket ``[lo[i], hi[i]]`` [rad/s] to
-    ``1e-14 + 1e-13 |w|``; the roots and L there."""
-    args = (data, _scratch(data[0].shape[0]))
-    st = np.empty(STATE)
-    x = np.empty(lo.shape[0])
-    L = np.empty(lo.shape[0], dtype=np.complex128)
-    for i in range(lo.shape[0]):
-        a, b = lo[i], hi[i]
-        done = root_start(st, a, _objective(kind, a, args), b, _objective(kind, b, args), 1e-14, 1e-13)
-        it = 0
-        while not done and it < MAX_ITER:
-            done = root_update(st, _objective(kind, st[5], args))
-            it += 1
-        x[i] = st[5]
-        L[i] = _response_at(x[i], args)
-    return x, L
+@leaf
+def _sign(x: float) -> float:
+    """``np.sign``: -1, 0 or 1, NaN for NaN."""
+    if x > 0.0:
+        return 1.0
+    if x < 0.0:
+        return -1.0
+    if x == 0.0:
+        return 0.0
+    return math.nan
+
+
+@leaf
+def _refine_root(kind: int, a: float, b: float, args: Any, st: np.ndarray) -> float:
+    """The sign change of the objective ``kind`` in ``[a, b]`` [rad/s], to ``1e-14 + 1e-13 |w|``."""
+    done = root_start(st, a, _objective(kind, a, args), b, _objective(kind, b, args), 1e-14, 1e-13)
+    it = 0
+    while not done and it < MAX_ITER:
+        done = root_update(st, _objective(kind, st[5], args))
+        it += 1
+    return st[5]
 
 
 @compiled
-def _peak(data: Any, lo: float, hi: float) -> float:
-    """The maximum of ``|S - T| / 2`` on ``[lo, hi]`` [rad/s] (golden section)."""
-    args = (data, _scratch(data[0].shape[0]))
+def _search(
+    data: Any, w: np.ndarray, extra: np.ndarray, real: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """Everything the margins need from L, in one compiled pass over the grid ``w`` [rad/s].
+
+    Returns the gain crossovers and L there; the phase crossings (sign changes of Im L with Re L < 0)
+    and L there; L at the points ``real`` (where L is real by symmetry); and the peak of
+    ``|S - T| / 2`` over ``w`` and the points ``extra`` (the Nyquist frequency), refined by golden
+    section between the grid neighbours of the largest value (inf when it is not finite somewhere: the
+    loop is on the stability boundary).
+    """
+    args = (data, _scratch(data[1].shape[0]))
     st = np.empty(STATE)
-    # Near its peak |S - T| is quadratic in w: locating w to 1e-7 puts the sup within ~1e-14.
-    peak_start(st, lo, hi, 1e-7)
-    done = peak_update(st, _objective(_HALF_ST, st[2], args), _objective(_HALF_ST, st[3], args))
-    while not done:
-        fx = _objective(_HALF_ST, st[6], args)
-        done = peak_update(st, fx, fx)
-    return max(st[4], st[5])
+    nw, ne = w.shape[0], extra.shape[0]
+    wd = np.empty(nw + ne)
+    resp = np.empty(nw + ne, dtype=np.complex128)
+    for k in range(nw):
+        wd[k] = w[k]
+        resp[k] = _response_at(w[k], args)
+    for k in range(ne):
+        wd[nw + k] = extra[k]
+        resp[nw + k] = _response_at(extra[k], args)
+    wc = np.empty(nw)
+    Lc = np.empty(nw, dtype=np.complex128)
+    wp = np.empty(nw)
+    Lp = np.empty(nw, dtype=np.complex128)
+    nc = npc = 0
+    for k in range(nw - 1):
+        if _sign(abs(resp[k]) - 1.0) != _sign(abs(resp[k + 1]) - 1.0):
+            wc[nc] = _refine_root(_GAIN, w[k], w[k + 1], args, st)
+            Lc[nc] = _response_at(wc[nc], args)
+            nc += 1
+        if _sign(resp[k].imag) != _sign(resp[k + 1].imag) and resp[k].real + resp[k + 1].real < 0:
+            wp[npc] = _refine_root(_IMAG, w[k], w[k + 1], args, st)
+            Lp[npc] = _response_at(wp[npc], args)
+            npc += 1
+    Lr = np.empty(real.shape[0], dtype=np.complex128)
+    for k in range(real.shape[0]):
+        Lr[k] = _response_at(real[k], args)
+    # The disk margin's peak.
+    best = -1.0
+    kbest = 0
+    for k in range(nw + ne):
+        Lw = resp[k]
+        v = math.inf if Lw == -1.0 else abs((1.0 - Lw) / (2.0 * (1.0 + Lw)))
+        if not math.isfinite(v):
+            return wc[:nc], Lc[:nc], wp[:npc], Lp[:npc], Lr, math.inf
+        if v > best:
+            best, kbest = v, k
+    lo, hi = wd[max(kbest - 1, 0)], wd[min(kbest + 1, nw + ne - 1)]
+    if hi > lo:
+        # Near its peak |S - T| is quadratic in w: locating w to 1e-7 puts the sup within ~1e-14.
+        peak_start(st, lo, hi, 1e-7)
+        done = peak_update(st, _objective(_HALF_ST, st[2], args), _objective(_HALF_ST, st[3], args))
+        while not done:
+            fx = _objective(_HALF_ST, st[6], args)
+            done = peak_update(st, fx, fx)
+        peak = max(st[4], st[5])
+        if math.isfinite(peak):
+            best = max(best, peak)
+    return wc[:nc], Lc[:nc], wp[:npc], Lp[:npc], Lr, best
+
+
+@compiled
+def _agrees(exact: Any, fast: Any, w: np.ndarray, band: float, rtol: float) -> bool:
+    """Does ``fast`` reproduce ``exact`` at the frequencies ``w`` (see :meth:`LoopResponse.of`)?"""
+    a = (exact, _scratch(exact[1].shape[0]))
+    b = (fast, _scratch(0))
+    for k in range(w.shape[0]):
+        ref, got = _response_at(w[k], a), _response_at(w[k], b)
+        if abs(ref) <= band:
+            if not abs(got - ref) <= rtol * (abs(ref) + 1.0):
+                return False
+        elif not abs(got) > band / 10:
+            return False
+    return True
 
 
 def frequency_response(
@@ -418,24 +487,21 @@ def _grid(dt: float | None, n: int = 2000) -> np.ndarray:
     return np.logspace(-4, math.log10(hi), n)
 
 
-def _margins(L: LoopResponse, w: np.ndarray | None = None, resp: np.ndarray | None = None) -> Margins:
-    w = _grid(L.dt) if w is None else w
-    resp = L(w) if resp is None else resp
-    mag = np.abs(resp) - 1.0
-    idx = np.nonzero(np.diff(np.sign(mag)) != 0)[0]
-    if L.H.shape[0] == 0:  # a constant: L is d everywhere, nothing to refine
-        wc, at_wc = w[idx], resp[idx]
-        cands, at_c = np.zeros(0), np.zeros(0, dtype=complex)
-    else:
-        wc, at_wc = _roots(L.data, _GAIN, w[idx], w[idx + 1])
-        im = resp.imag
-        idx = np.nonzero((np.diff(np.sign(im)) != 0) & (resp.real[:-1] + resp.real[1:] < 0))[0]
-        cands, at_c = _roots(L.data, _IMAG, w[idx], w[idx + 1])
+def _margins(L: LoopResponse, w: np.ndarray | None = None) -> Margins:
+    return _analyse(L, _grid(L.dt) if w is None else w)[0]
+
+
+def _analyse(L: LoopResponse, w: np.ndarray, disk_extra: np.ndarray | None = None) -> tuple[Margins, float]:
+    """The classical margins on the grid ``w``, and the disk margin's peak of ``|S - T| / 2`` over ``w``
+    and the points ``disk_extra`` (see :func:`_search`)."""
+    real = np.array(_real_points(L))
+    extra = np.zeros(0) if disk_extra is None else disk_extra
+    wc, at_wc, cands, at_c, at_real, peak = _search(L.data, np.ascontiguousarray(w, dtype=float), extra, real)
     # L is real at w = 0 and, for a sampled loop, at the Nyquist frequency pi/T (z = 1 and z = -1):
     # a crossing can sit exactly there, where no sign change of Im L announces it.
-    extra = np.array([x for x in _real_points(L) if x not in cands])
-    points = np.concatenate([cands, extra])
-    at = np.concatenate([at_c, L(extra) if len(extra) else np.zeros(0, dtype=complex)])
+    new = np.array([x not in cands for x in real], dtype=bool)
+    points = np.concatenate([cands, real[new]])
+    at = np.concatenate([at_c, at_real[new]])
     # |L| beyond 1e12 is a pole on the point (infinite L); below 1e-12 it is a zero of L, whose sign of
     # Re L is round-off (a "crossing" at the Nyquist frequency with a gain margin of 330 dB).
     keep = (at.real < 0) & (np.abs(at) < _FINITE) & (np.abs(at) > 1.0 / _FINITE)
@@ -457,7 +523,14 @@ def _margins(L: LoopResponse, w: np.ndarray | None = None, resp: np.ndarray | No
             dm = 0.0
     else:
         pm, wgc, dm = math.inf, math.nan, math.inf
-    return Margins(gm, pm, wpc, wgc, dm, PM, wc, GM, w180)
+    return Margins(gm, pm, wpc, wgc, dm, PM, wc, GM, w180), float(peak)
+
+
+def _disk_alpha(peak: float) -> float:
+    """The disk margin from the peak of ``|S - T| / 2`` (0 on the stability boundary, where it is inf)."""
+    if not math.isfinite(peak):
+        return 0.0
+    return 1.0 / peak if peak > 0 else math.inf
 
 
 #: |L| beyond which the loop counts as infinite (a pole on the evaluation point: an integrator at 0);
@@ -478,30 +551,16 @@ def loop_transfer(loop: ClosedLoop, channel: int) -> Any:
     return control.ss(A, B, -C, np.zeros((1, 1)), dt=0 if loop.dt is None else loop.dt)
 
 
-def disk_margin(L: LoopResponse, w: np.ndarray | None = None, resp: np.ndarray | None = None) -> float:
+def disk_margin(L: LoopResponse, w: np.ndarray | None = None) -> float:
     """Balanced disk margin ``alpha = 1 / max_w |(1 - L) / (2 (1 + L))|`` of a negative-feedback loop.
 
-    The peak of ``|S - T| / 2`` is found on the grid ``w`` (where ``resp`` is L, when given) and
-    refined with a bounded scalar golden-section search between the neighbouring grid points (Seiler,
-    Packard and Gahinet 2020, eq. 12 at skew 0). Returns 0 where ``1 + L`` vanishes on the grid (the
-    loop is on the stability boundary).
+    The peak of ``|S - T| / 2`` is found on the grid ``w`` and refined with a bounded scalar
+    golden-section search between the neighbouring grid points (Seiler, Packard and Gahinet 2020, eq. 12
+    at skew 0). Returns 0 where ``1 + L`` vanishes on the grid (the loop is on the stability boundary).
     """
     # Up to the Nyquist frequency itself: a sampled loop's |S - T| often peaks there.
     w = np.logspace(-3, math.log10(1e4 if L.dt is None else math.pi / L.dt), 400) if w is None else w
-
-    Lw = L(w) if resp is None else resp
-    with np.errstate(divide="ignore", invalid="ignore"):
-        vals = np.abs((1 - Lw) / (2 * (1 + Lw)))
-    if not np.all(np.isfinite(vals)):
-        return 0.0
-    k = int(np.argmax(vals))
-    lo, hi = w[max(k - 1, 0)], w[min(k + 1, len(w) - 1)]
-    best = float(vals[k])
-    if hi > lo and L.H.shape[0]:
-        peak = _peak(L.data, lo, hi)
-        if math.isfinite(peak):
-            best = max(best, peak)
-    return 1.0 / best if best > 0 else math.inf
+    return _disk_alpha(_analyse(L, w)[1])
 
 
 def disk_intervals(alpha: float) -> tuple[tuple[float, float | None], float]:
@@ -588,12 +647,9 @@ def loop_margins(
         return ChannelMargins(name, None, None, None, None, None, None, dict.fromkeys(keys, _UNSTABLE))
     A, B, C, dt = broken
     L = LoopResponse.of(A, B, -C, np.zeros((1, 1)), dt, closed)
-    # One evaluation serves both searches: the margins' grid, and for the disk margin the same grid up to
-    # the Nyquist frequency itself (a sampled loop's |S - T| often peaks there).
-    w = _grid(dt, grid_points)
-    w_disk = w if dt is None else np.append(w, math.pi / dt)
-    resp = L(w_disk)
-    mg = _margins(L, w, resp[: len(w)])
+    # One pass serves both searches: the margins' grid, and for the disk margin the same grid up to the
+    # Nyquist frequency itself (a sampled loop's |S - T| often peaks there).
+    mg, peak = _analyse(L, _grid(dt, grid_points), None if dt is None else np.array([math.pi / dt]))
     reasons: dict[str, str] = {}
     dbs = [20 * math.log10(g) for g in mg.all_gain_margins if math.isfinite(g) and g > 0]
     crossings = tuple(Crossing(float(w), d) for w, d in zip(mg.all_phase_crossovers, dbs, strict=True))
@@ -616,7 +672,7 @@ def loop_margins(
         reasons["delay_margin_s"] = "no gain crossover: any delay is tolerated"
     elif pm is not None and pm < 0:
         reasons["delay_margin_s"] = "negative phase margin: no delay is tolerated"
-    dm_val = disk_margin(L, w_disk, resp)
+    dm_val = _disk_alpha(peak)
     dm: float | None = dm_val if math.isfinite(dm_val) else None
     disk_gm: tuple[float, float | None] | None = None
     disk_pm: float | None = None
