@@ -73,12 +73,16 @@ class Mode:
     participation: tuple[tuple[str, float], ...] = ()
 
 
-def _s_of(ev: complex, dt: float | None) -> complex:
+def _s_all(eigenvalues: np.ndarray, dt: float | None) -> np.ndarray:
+    """The continuous-time s of every eigenvalue, (n,) complex: ``ln(z) / dt`` for a sampled loop
+    (``-inf`` for z = 0), the eigenvalue itself otherwise."""
+    ev = np.asarray(eigenvalues, dtype=complex)
     if dt is None:
-        return complex(ev)
-    if ev == 0:
-        return complex(-math.inf, 0.0)
-    return complex(np.log(complex(ev))) / dt
+        return ev.copy()
+    out = np.full(ev.shape, complex(-math.inf, 0.0))
+    nz = ev != 0
+    out[nz] = np.log(ev[nz]) / dt
+    return out
 
 
 def _participation(vectors: np.ndarray) -> np.ndarray:
@@ -115,20 +119,21 @@ def modes(eigenvalues: np.ndarray, vectors: np.ndarray, state_names: tuple[str, 
     names = sorted(set(groups))
     G = np.array([[g == name for g in groups] for name in names], dtype=float)  # (n_groups, n_states)
     by_group = G @ P  # (n_groups, n_modes)
-    s_all = [_s_of(ev, dt) for ev in eigenvalues]
+    s_all = _s_all(eigenvalues, dt)
     # Repeated eigenvalues: clusters of upper-half-plane modes with (nearly) the same s.
     keep = [k for k, ev in enumerate(eigenvalues) if not ev.imag < -1e-12 * max(1.0, abs(ev))]
-    cluster = {k: [k] for k in keep}
-    for a in keep:
-        for b in keep:
-            sa, sb = s_all[a], s_all[b]
-            if a < b and math.isfinite(sa.real) and math.isfinite(sb.real):
-                if abs(sa - sb) <= _REPEATED * max(1.0, abs(sa)):
-                    cluster[a].append(b)
-                    cluster[b].append(a)
+    sk = s_all[keep]
+    finite = np.isfinite(sk.real)
+    with np.errstate(invalid="ignore"):
+        # Pair (a, b), a < b, is measured against |s_a|; the relation is symmetric, and a mode is in its own.
+        near = np.abs(sk[:, None] - sk[None, :]) <= _REPEATED * np.maximum(1.0, np.abs(sk))[:, None]
+    near = np.triu(near & finite[:, None] & finite[None, :], 1)
+    near |= near.T
+    np.fill_diagonal(near, True)
+    cluster = {k: [keep[i] for i in np.nonzero(near[a])[0]] for a, k in enumerate(keep)}
     out = []
     for k in keep:
-        s = s_all[k]
+        s = complex(s_all[k])
         if math.isinf(s.real):
             wn, zeta, tau = math.inf, 1.0, 0.0
         else:
@@ -160,7 +165,7 @@ def decay_rate(eigenvalues: np.ndarray, dt: float | None) -> float:
 
 def marginal_band(eigenvalues: np.ndarray, dt: float | None, band: float = MARGINAL_BAND) -> float:
     """Half-width of the marginal band [1/s]: ``band * max(1 rad/s, fastest finite |s|)``."""
-    s = np.array([_s_of(ev, dt) for ev in eigenvalues])
+    s = _s_all(eigenvalues, dt)
     finite = np.abs(s[np.isfinite(s.real)])
     return band * max(1.0, float(finite.max()) if finite.size else 1.0)
 
