@@ -214,7 +214,8 @@ def _interval(
 
     The rows come in as arrays of their own and the scratch (``k1`` .. ``xe``, from :func:`scratch`) is
     allocated once by the caller: a row view (``S[j]``) costs an atomic reference count each time it is
-    taken, which at one interval per controller sample was a third of the run time.
+    taken, which at one interval per controller sample was a third of the run time. On return ``xe``
+    holds the Euler 12-state of the final state.
     """
     n = w.shape[0]
     kF, wmin, wmax, tau = p[2], p[3], p[4], p[5]
@@ -222,6 +223,7 @@ def _interval(
     for i in range(n):
         c = min(max(cmd[i], fmin), fmax)
         wc[i] = math.sqrt(c / kF)
+    fresh = False
     for k in range(nsteps):
         t = t0 + k * dt
         for i in range(n):
@@ -264,10 +266,12 @@ def _interval(
             status[j] = STATUS_CRASHED
             event_t[j] = tnext
         g = k0 + k + 1
+        fresh = False
         if g % stride == 0 or status[j] != 0:
             r = g // stride if g % stride == 0 else g // stride + 1
             if r < rec_x.shape[1]:
                 _euler(s, xe)
+                fresh = True
                 for q in range(12):
                     rec_x[j, r, q] = xe[q]
                 for q in range(4):
@@ -280,6 +284,9 @@ def _interval(
                     sat[j] += 1.0
         if status[j] != 0:
             break
+    # On return xe holds the Euler 12-state of where the interval ended (the next measurement).
+    if not fresh:
+        _euler(s, xe)
 
 
 @leaf
@@ -438,8 +445,7 @@ def fly(
                 j, s, w, applied, t, dt, min(sub, total - c * sub), p, D, lim, status, event_t, rec_x, rec_q,
                 rec_w, rec_f, rec_cmd, sat, c * sub, stride, k1, k2, k3, k4, tmp, F, wc, fap, xe,
             )  # fmt: skip
-            # The measured state of the next sample: the Euler angles of where this interval ended.
-            _euler(s, xe)
+            # xe is now the measured state of the next sample: where this interval ended.
             if status[j] != 0:
                 break
         _store(j, s, w, S, W, X, xe)
