@@ -179,7 +179,7 @@ def _euler(s: np.ndarray, x: np.ndarray) -> None:
     x[1] = s[1]
     x[2] = s[2]
     x[3] = math.asin(min(1.0, max(-1.0, r21)))
-    if math.hypot(r20, r22) < 1e-12:  # gimbal lock: keep psi from R[1,0], R[0,0]
+    if r20 * r20 + r22 * r22 < 1e-24:  # gimbal lock (hypot < 1e-12): keep psi from R[1,0], R[0,0]
         r00 = 1 - 2 * (qy * qy + qz * qz)
         r10 = 2 * (qx * qy + qw * qz)
         x[4] = 0.0
