@@ -62,7 +62,7 @@ Executor = Literal["local", "process", "dask"]
 METRICS = ("settling_time", "overshoot", "final_error", "peak_tilt_deg", "peak_thrust", "saturation")
 _DESIGN_PREFIXES = ("vehicle", "controller", "hover")
 _BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
-# Frequencies bracketing each sample's crossings (refined to round-off after): 0.8 % steps over 7 decades.
+# Frequencies bracketing each sample's crossings (refined to round-off after): 2 % steps over 7 decades.
 SWEEP_GRID = 800
 # Wilson score interval at 95 % (Wilson 1927): z = Phi^-1(0.975).
 _Z95 = 1.959963984540054
