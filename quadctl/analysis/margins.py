@@ -496,34 +496,36 @@ def _analyse(L: LoopResponse, w: np.ndarray, disk_extra: np.ndarray | None = Non
     and the points ``disk_extra`` (see :func:`_search`)."""
     real = np.array(_real_points(L))
     extra = np.zeros(0) if disk_extra is None else disk_extra
-    wc, at_wc, cands, at_c, at_real, peak = _search(L.data, np.ascontiguousarray(w, dtype=float), extra, real)
+    wc_a, at_wc_a, cands_a, at_c_a, at_real_a, peak = _search(L.data, np.ascontiguousarray(w, dtype=float), extra, real)
+    # A handful of crossings: plain floats are cheaper than numpy calls on arrays this small.
+    wc, at_wc, cands, at_c = wc_a.tolist(), at_wc_a.tolist(), cands_a.tolist(), at_c_a.tolist()
     # L is real at w = 0 and, for a sampled loop, at the Nyquist frequency pi/T (z = 1 and z = -1):
     # a crossing can sit exactly there, where no sign change of Im L announces it.
-    new = np.array([x not in cands for x in real], dtype=bool)
-    points = np.concatenate([cands, real[new]])
-    at = np.concatenate([at_c, at_real[new]])
+    pairs = list(zip(cands, at_c, strict=True))
+    pairs += [(x, z) for x, z in zip(real.tolist(), at_real_a.tolist(), strict=True) if x not in cands]
     # |L| beyond 1e12 is a pole on the point (infinite L); below 1e-12 it is a zero of L, whose sign of
     # Re L is round-off (a "crossing" at the Nyquist frequency with a gain margin of 330 dB).
-    keep = (at.real < 0) & (np.abs(at) < _FINITE) & (np.abs(at) > 1.0 / _FINITE)
-    order = np.argsort(points[keep], kind="stable")
-    w180, at180 = points[keep][order], at[keep][order]
-    with np.errstate(divide="ignore"):
-        GM = 1.0 / np.abs(at180)
-    PM = np.remainder(np.degrees(np.angle(at_wc)), 360.0) - 180.0
-    if len(GM) and not np.all(np.isinf(GM)):
-        k = int(np.argmin(np.abs(np.log(GM))))
-        gm, wpc = float(GM[k]), float(w180[k])
+    kept = sorted(((x, z) for x, z in pairs if z.real < 0 and 1.0 / _FINITE < abs(z) < _FINITE), key=lambda p: p[0])
+    w180 = [x for x, _ in kept]
+    GM = [1.0 / abs(z) for _, z in kept]
+    PM = [math.degrees(cmath.phase(z)) % 360.0 - 180.0 for z in at_wc]
+    if GM:
+        k = min(range(len(GM)), key=lambda i: abs(math.log(GM[i])))
+        gm, wpc = GM[k], w180[k]
     else:
         gm, wpc = math.inf, math.nan
-    if len(PM):
-        k = int(np.argmin(np.abs(PM)))
-        pm, wgc = float(PM[k]), float(wc[k])
-        dm = float(np.min(np.where(PM >= 0, np.radians(PM), np.radians(PM) + 2 * math.pi) / wc))
+    if PM:
+        k = min(range(len(PM)), key=lambda i: abs(PM[i]))
+        pm, wgc = PM[k], wc[k]
+        dm = min(
+            (math.radians(p) if p >= 0 else math.radians(p) + 2 * math.pi) / x for p, x in zip(PM, wc, strict=True)
+        )
         if pm < 0:
             dm = 0.0
     else:
         pm, wgc, dm = math.inf, math.nan, math.inf
-    return Margins(gm, pm, wpc, wgc, dm, PM, wc, GM, w180), float(peak)
+    margins = Margins(gm, pm, wpc, wgc, dm, np.array(PM), np.array(wc), np.array(GM), np.array(w180))
+    return margins, float(peak)
 
 
 def _disk_alpha(peak: float) -> float:
