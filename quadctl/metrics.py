@@ -16,7 +16,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["StepMetrics", "at_rotor_limit", "saturated_fraction", "step_metrics"]
+from quadctl._numba import leaf
+
+__all__ = ["StepMetrics", "at_rotor_limit", "limit_fraction", "saturated_fraction", "step_metrics"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -132,6 +134,34 @@ def at_rotor_limit(thrust: np.ndarray, fmin: np.ndarray, fmax: np.ndarray) -> np
     """
     tol = 1e-9 * fmax
     return _any_rotor((thrust >= fmax - tol) | (thrust <= fmin + tol))
+
+
+def limit_fraction(thrust: np.ndarray, fmin: np.ndarray, fmax: np.ndarray) -> float:
+    """Fraction of the samples of one run where a rotor is at a thrust limit: ``at_rotor_limit(...).mean()``
+    in one compiled pass (a sweep takes it twice per sample; the array form made 13 ns per sample of
+    temporaries).
+
+    Parameters
+    ----------
+    thrust : ndarray, shape (k, n)
+        [N]; k >= 1.
+    fmin, fmax : ndarray, shape (n,)
+        [N].
+    """
+    t = np.ascontiguousarray(thrust, dtype=float)
+    return _limit_fraction(t, np.ascontiguousarray(fmin, dtype=float), np.ascontiguousarray(fmax, dtype=float))
+
+
+@leaf
+def _limit_fraction(thrust: np.ndarray, fmin: np.ndarray, fmax: np.ndarray) -> float:
+    hits = 0
+    for k in range(thrust.shape[0]):
+        for i in range(thrust.shape[1]):
+            tol = 1e-9 * fmax[i]
+            if thrust[k, i] >= fmax[i] - tol or thrust[k, i] <= fmin[i] + tol:
+                hits += 1
+                break
+    return hits / thrust.shape[0]
 
 
 def _any_rotor(mask: np.ndarray) -> np.ndarray:

@@ -49,7 +49,7 @@ from quadctl.config import SimulationSpec, StudySpec, set_path
 from quadctl.distributions import SweepSpec
 from quadctl.errors import ConfigError, QuadctlError
 from quadctl.linearize import linearize
-from quadctl.metrics import at_rotor_limit
+from quadctl.metrics import limit_fraction
 from quadctl.plant import Quadrotor
 from quadctl.sim import simulate_batch
 from quadctl.study import Study, absolute_paths, load_study
@@ -270,7 +270,7 @@ def _recovery_dict(run: Any, target: np.ndarray) -> dict[str, float | None]:
         final_error=float(np.linalg.norm(run.x[-1, 0:3] - target)),
         peak_tilt_deg=float(np.degrees(run.max_tilt)),
         peak_thrust=float(run.thrust.max()),
-        saturation=float(at_rotor_limit(run.thrust, run.thrust_min, run.thrust_max).mean()),
+        saturation=limit_fraction(run.thrust, run.thrust_min, run.thrust_max),
     )
     return figs
 

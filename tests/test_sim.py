@@ -381,3 +381,14 @@ def test_saturation_counted_in_flight_equals_the_recordings(cf: quadctl.Quadroto
         assert np.all((expect > 0) & (expect < 1) | ~hit)
         np.testing.assert_array_equal(raw.saturation[hit], expect[hit])
         assert np.all(expect[~hit] == 0)
+
+
+def test_limit_fraction_is_the_mean_of_the_limit_mask(rng: np.random.Generator) -> None:
+    from quadctl.metrics import at_rotor_limit, limit_fraction
+
+    fmin, fmax = np.array([0.0, 0.0, 0.1, 0.0]), np.full(4, 0.5)
+    thrust = rng.uniform(0.0, 0.5, (999, 4))
+    thrust[::7, 1] = 0.5  # at the top
+    thrust[::11, 2] = 0.1 + 1e-12  # within 1e-9 of the bottom
+    thrust[::13, 3] = 0.5 - 1e-9  # just outside the tolerance: not at the limit
+    assert limit_fraction(thrust, fmin, fmax) == at_rotor_limit(thrust, fmin, fmax).mean() > 0.2

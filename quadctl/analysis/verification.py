@@ -10,7 +10,7 @@ import numpy as np
 
 from quadctl.analysis.closed_loop import ClosedLoop, closed_loop
 from quadctl.analysis.setup import Setup, Step
-from quadctl.metrics import StepMetrics, at_rotor_limit, step_metrics
+from quadctl.metrics import StepMetrics, limit_fraction, step_metrics
 from quadctl.sim import simulate
 from quadctl.sim.loop import record_stride
 from quadctl.sim.result import SimResult
@@ -64,7 +64,7 @@ class StepFigures:
             metrics=step_metrics(t, y, size),
             peak_tilt_deg=float(np.degrees(tilt.max())),
             peak_thrust=float(thrust.max()),
-            saturation=float(at_rotor_limit(thrust, fmin, fmax).mean()),
+            saturation=limit_fraction(thrust, fmin, fmax),
         )
 
     def to_dict(self) -> dict[str, Any]:
