@@ -158,9 +158,10 @@ def _closed_loop_modes(
     ``L = T / (1 - T)``; None when its eigenvectors cannot be inverted.
 
     The loop broken at one rotor keeps the double integrators the three closed rotors cannot hold, a
-    Jordan block whose parallel eigenvectors make partial fractions of L itself useless near it. The
-    closed loop has no such block (a stabilised design has distinct, well-separated poles), so its
-    partial fractions are O(n) per frequency where the Hessenberg solve is O(n^2). Near a pole of L,
+    Jordan block whose parallel eigenvectors make partial fractions of L itself useless near it. A
+    stabilised closed loop has no such block on the shipped studies (where one has, the check in
+    :meth:`LoopResponse.of` refuses the form), so its partial fractions are O(n) per frequency where
+    the Hessenberg solve is O(n^2). Near a pole of L,
     ``1 - T`` is small and L carries a relative error of about eps |L| cond(V): harmless where the
     margins live, and :meth:`LoopResponse.of` checks it there. ``closed`` is the closed loop's
     ``(eigenvalues, eigenvectors, inverse eigenvectors)`` when the caller has them (every channel of a
@@ -232,8 +233,8 @@ class LoopResponse:
         fast = dataclasses.replace(exact, poles=modal[0], residues=modal[1])
         # The modal form is used only where it reproduces the Hessenberg solve to _FAST_RTOL across the
         # band |L| <= _BAND. Beyond it neither is accurate next to a multiple integrator: at 1e-4 rad/s
-        # the shipped study's loops reach |L| = 1e9 to 1e19, where the Hessenberg solve itself is off
-        # by 3e-5 or more (a 50-digit solve). No margin is decided there: a gain crossover has |L| = 1,
+        # the shipped study's loops reach |L| = 1e9 to 1e19, and at |L| = 2.5e9 the Hessenberg solve
+        # itself is 3e-5 off a 50-digit solve. No margin is decided there: a gain crossover has |L| = 1,
         # a phase crossing beyond the band is a gain margin below -40 dB, and |S - T| / 2 is 1/2 to
         # 1e-2. Out there the modal form must only stay out of the band.
         return fast if _agrees(exact.data, fast.data, _grid(dt, 24), _BAND, _FAST_RTOL) else exact
