@@ -61,7 +61,6 @@ def pack_params(vehicle: Any) -> np.ndarray:
 def profile(D: np.ndarray, k: int, t: float) -> float:
     """Scale factor of row ``k`` of the encoded disturbance table ``D`` at time t (see
     :mod:`quadctl.sim.disturbances`)."""
-    # Indexed, not sliced: a row view costs a reference count on every call, even of an empty table.
     kind, start, end = int(D[k, 0]), D[k, 6], D[k, 7]
     # Switching times are matched to 1 ns so an edge that falls on a step boundary is seen by the
     # whole step, whatever the rounding of t0 + k dt.
@@ -212,10 +211,10 @@ def _interval(
     command ``cmd`` (n,); its status, event time and recordings are row ``j`` of those arrays, and
     ``sat[j]`` counts its recorded samples with a rotor at or commanded beyond a thrust limit.
 
-    The rows come in as arrays of their own and the scratch (``k1`` .. ``xe``, from :func:`scratch`) is
-    allocated once by the caller: a row view (``S[j]``) costs an atomic reference count each time it is
-    taken, which at one interval per controller sample was a third of the run time. On return ``xe``
-    holds the Euler 12-state of the final state.
+    The rows come in as arrays of their own (copied once per vehicle by :func:`fly`, where a row view
+    taken per sample would be reference counted) and the scratch (``k1`` .. ``xe``, from
+    :func:`scratch`) is allocated once by the caller: this runs once per controller sample. On return
+    ``xe`` holds the Euler 12-state of the final state.
     """
     n = w.shape[0]
     kF, wmin, wmax, tau = p[2], p[3], p[4], p[5]
