@@ -40,7 +40,7 @@ from typing import Any, Literal, cast
 import numpy as np
 
 from quadctl.analysis.closed_loop import closed_loop
-from quadctl.analysis.margins import ChannelMargins, channel_margins, closed_eigen
+from quadctl.analysis.margins import ChannelMargins, all_channel_margins, closed_eigen
 from quadctl.analysis.modes import modes, verdict
 from quadctl.analysis.setup import Setup, Step
 from quadctl.analysis.stability import check_requirements, json_safe
@@ -407,11 +407,7 @@ def _world_only(study: Study, base: dict[str, Any], spec: SweepSpec, indices: li
         ev, V = loop.eigen()
         v, rate = verdict(ev, loop.dt)
         mds = modes(ev, V, loop.state_names, loop.dt)
-        eigen = closed_eigen(ev, V)
-        margins = [
-            channel_margins(loop, c, stable=v == "stable", grid_points=SWEEP_GRID, eigen=eigen)
-            for c in range(len(loop.channel_names))
-        ]
+        margins = all_channel_margins(loop, stable=v == "stable", grid_points=SWEEP_GRID, eigen=closed_eigen(ev, V))
         outcomes = []
         runs = []
         for k, step in enumerate(steps):

@@ -66,7 +66,7 @@ def test_the_closed_loop_modal_form_is_the_hessenberg_solve(proven: quadctl.Stab
     solve on a dense grid, and in the margins it gives."""
     import dataclasses
 
-    from quadctl.analysis.margins import _grid, _margins, disk_margin
+    from quadctl.analysis.margins import _grid, _margins, _response_margins, disk_margin
 
     loop = proven.loop
     for i in range(len(proven.margins)):
@@ -83,6 +83,14 @@ def test_the_closed_loop_modal_form_is_the_hessenberg_solve(proven: quadctl.Stab
         np.testing.assert_allclose(a.all_phase_margins, b.all_phase_margins, rtol=1e-10, atol=1e-10)
         np.testing.assert_allclose(a.all_gain_margins, b.all_gain_margins, rtol=1e-10)
         assert disk_margin(fast) == pytest.approx(disk_margin(exact), rel=1e-12)
+        # The report's margins (all channels checked at once against a direct solve of the closed loop)
+        # are those of the Hessenberg solve.
+        ref, got = _response_margins(proven.margins[i].channel, exact, 2000), proven.margins[i]
+        for field in ("gain_margin_lower_db", "gain_margin_upper_db", "phase_margin_deg", "delay_margin_s"):
+            a, b = getattr(got, field), getattr(ref, field)
+            assert (a is None and b is None) or a == pytest.approx(b, rel=1e-9, abs=1e-9), field
+        assert got.disk_margin == pytest.approx(ref.disk_margin, rel=1e-12)
+        assert len(got.crossings) == len(ref.crossings)
     # A loop with a feedthrough term keeps the Hessenberg solve.
     A, B, C = broken_loop(loop, 0)
     assert LoopResponse.of(A, B, -C, np.full((1, 1), 0.1), loop.dt).poles is None

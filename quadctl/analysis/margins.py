@@ -36,6 +36,7 @@ __all__ = [
     "Crossing",
     "disk_intervals",
     "channel_margins",
+    "all_channel_margins",
     "closed_eigen",
     "loop_margins",
     "loop_transfer",
@@ -185,9 +186,10 @@ class LoopResponse:
     Attributes
     ----------
     H : ndarray, shape (n, n)
-        Upper Hessenberg form of A (``A = Z H Z'``).
+        Upper Hessenberg form of A (``A = Z H Z'``); shape (0, 0) for a modal form that was checked
+        against a direct solve instead (:func:`all_channel_margins`).
     b, c : ndarray, shape (n,)
-        ``Z' B`` and ``C Z``.
+        ``Z' B`` and ``C Z`` (B and C themselves with an empty H).
     d : float
     dt : float or None
         Sample period [s] of a sampled loop (then ``s = e^{jw dt}``).
@@ -607,6 +609,123 @@ def channel_margins(
     return loop_margins(loop.channel_names[channel], (A, B, C, loop.dt), grid_points=grid_points, closed=eigen)
 
 
+def all_channel_margins(
+    loop: ClosedLoop,
+    *,
+    stable: bool = True,
+    grid_points: int = 2000,
+    eigen: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+) -> tuple[ChannelMargins, ...]:
+    """:func:`channel_margins` of every channel of ``loop``, with one check of the closed loop's modal
+    form for all of them.
+
+    The channels share the closed loop, so its partial fractions (``eigen``: :func:`closed_eigen`) are
+    checked once, against a direct LU solve of ``(sI - A) x = B`` for every channel's injection at the
+    24 check points of :meth:`LoopResponse.of`, with the same tolerances on L. A channel that fails
+    the check gets its own :meth:`LoopResponse.of` (and the Hessenberg solve where that fails too).
+    """
+    names = loop.channel_names
+    if not stable:
+        return tuple(loop_margins(n, None, stable=False) for n in names)
+    broken = [broken_loop(loop, i) for i in range(len(names))]
+    if eigen is None or not broken or broken[0][0].shape[0] == 0:
+        return tuple(
+            loop_margins(n, (A, B, C, loop.dt), grid_points=grid_points, closed=eigen)
+            for n, (A, B, C) in zip(names, broken, strict=True)
+        )
+    lam, V, Vi = eigen
+    bs = np.ascontiguousarray([B[:, 0] for _, B, _ in broken], dtype=float)
+    cs = np.ascontiguousarray([-C[0] for _, _, C in broken], dtype=float)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        residues = (cs @ V) * (Vi @ bs.T).T
+    dt = 0.0 if loop.dt is None else float(loop.dt)
+    poles = np.ascontiguousarray([lam.real, lam.imag])
+    res = np.ascontiguousarray(np.stack([residues.real, residues.imag], axis=1))
+    ok = _closed_agrees(np.ascontiguousarray(loop.A, dtype=float), bs, cs, poles, res, _grid(loop.dt, 24), dt)
+    out = []
+    for i, (n, (A, B, C)) in enumerate(zip(names, broken, strict=True)):
+        if ok[i]:
+            empty = np.zeros((0, 0))
+            L = LoopResponse(H=empty, b=bs[i], c=cs[i], d=0.0, dt=loop.dt, poles=lam, residues=residues[i])
+            out.append(_response_margins(n, L, grid_points))
+        else:
+            out.append(loop_margins(n, (A, B, C, loop.dt), grid_points=grid_points, closed=eigen))
+    return tuple(out)
+
+
+@leaf
+def _dense_solve(A: np.ndarray, s: complex, B: np.ndarray, M: np.ndarray, X: np.ndarray) -> None:
+    """``X = (s I - A)^-1 B^T`` for the rows of ``B`` (m, n), by Gaussian elimination with partial
+    pivoting in the scratch ``M`` (n, n) complex; ``X`` (n, m) complex."""
+    n, m = A.shape[0], B.shape[0]
+    for i in range(n):
+        for k in range(n):
+            M[i, k] = -A[i, k]
+        M[i, i] += s
+        for j in range(m):
+            X[i, j] = B[j, i]
+    for col in range(n):
+        piv, best = col, abs(M[col, col])
+        for i in range(col + 1, n):
+            if abs(M[i, col]) > best:
+                piv, best = i, abs(M[i, col])
+        if piv != col:
+            for k in range(n):
+                M[col, k], M[piv, k] = M[piv, k], M[col, k]
+            for j in range(m):
+                X[col, j], X[piv, j] = X[piv, j], X[col, j]
+        d = M[col, col]
+        if d == 0:
+            d = 1e-300
+        for i in range(col + 1, n):
+            f = M[i, col] / d
+            if f != 0:
+                for k in range(col + 1, n):
+                    M[i, k] -= f * M[col, k]
+                for j in range(m):
+                    X[i, j] -= f * X[col, j]
+    for i in range(n - 1, -1, -1):
+        d = M[i, i]
+        if d == 0:
+            d = 1e-300
+        for j in range(m):
+            acc = X[i, j]
+            for k in range(i + 1, n):
+                acc -= M[i, k] * X[k, j]
+            X[i, j] = acc / d
+
+
+@compiled
+def _closed_agrees(
+    A: np.ndarray, bs: np.ndarray, cs: np.ndarray, poles: np.ndarray, res: np.ndarray, w: np.ndarray, dt: float
+) -> np.ndarray:
+    """Per channel: does the closed loop's modal form give L (through ``L = T / (1 - T)``) as a direct
+    solve of the closed loop does, at the frequencies ``w``? The tolerances of :meth:`LoopResponse.of`."""
+    n, m = A.shape[0], bs.shape[0]
+    M = np.empty((n, n), dtype=np.complex128)
+    X = np.empty((n, m), dtype=np.complex128)
+    ok = np.ones(m, dtype=np.bool_)
+    none2 = np.zeros((0, 0))
+    none1 = np.zeros(0)
+    scratch = _scratch(0)
+    for k in range(w.shape[0]):
+        s = complex(0.0, w[k]) if dt == 0.0 else cmath.exp(complex(0.0, w[k] * dt))
+        _dense_solve(A, s, bs, M, X)
+        for i in range(m):
+            T = 0.0 + 0.0j
+            for q in range(n):
+                T += cs[i, q] * X[q, i]
+            ref = math.inf + 0.0j if T == 1.0 else T / (1.0 - T)
+            data = (none2, none1, none1, 0.0, poles, res[i], True, dt)
+            got = _response_at(w[k], (data, scratch))
+            if abs(ref) <= _BAND:
+                if not abs(got - ref) <= _FAST_RTOL * (abs(ref) + 1.0):
+                    ok[i] = False
+            elif not abs(got) > _BAND / 10:
+                ok[i] = False
+    return ok
+
+
 def closed_eigen(ev: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """``(ev, V, V^-1)`` of a closed loop from :meth:`ClosedLoop.eigen`, for :func:`channel_margins`;
     None when V cannot be inverted (each channel then falls back to its own)."""
@@ -649,7 +768,12 @@ def loop_margins(
         )
         return ChannelMargins(name, None, None, None, None, None, None, dict.fromkeys(keys, _UNSTABLE))
     A, B, C, dt = broken
-    L = LoopResponse.of(A, B, -C, np.zeros((1, 1)), dt, closed)
+    return _response_margins(name, LoopResponse.of(A, B, -C, np.zeros((1, 1)), dt, closed), grid_points)
+
+
+def _response_margins(name: str, L: LoopResponse, grid_points: int) -> ChannelMargins:
+    """The :class:`ChannelMargins` of the loop transfer ``L`` (see :func:`loop_margins`)."""
+    dt = L.dt
     # One pass serves both searches: the margins' grid, and for the disk margin the same grid up to the
     # Nyquist frequency itself (a sampled loop's |S - T| often peaks there).
     mg, peak = _analyse(L, _grid(dt, grid_points), None if dt is None else np.array([math.pi / dt]))

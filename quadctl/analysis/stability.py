@@ -18,7 +18,7 @@ import numpy as np
 
 from quadctl.analysis.cascade import CascadeLaw, CascadeLoop, MultiRateLoop, cascade_loops, multirate_loop
 from quadctl.analysis.closed_loop import ClosedLoop, closed_loop
-from quadctl.analysis.margins import ChannelMargins, channel_margins, closed_eigen
+from quadctl.analysis.margins import ChannelMargins, all_channel_margins, closed_eigen
 from quadctl.analysis.modes import Mode, marginal_band, modes, verdict
 from quadctl.analysis.setup import DesignedController, Requirements, Setup
 from quadctl.analysis.verification import StepFigures, StepResult, design_loop, verify_step
@@ -368,10 +368,7 @@ def analyze(setup: Setup) -> StabilityReport:
         if multirate is not None and _SEVERITY[multirate.verdict] > _SEVERITY[verdict_]:
             verdict_ = multirate.verdict
     mds = tuple(modes(ev, V, loop.state_names, loop.dt))
-    eigen = closed_eigen(ev, V)
-    margins = tuple(
-        channel_margins(loop, i, stable=verdict_ == "stable", eigen=eigen) for i in range(len(loop.channel_names))
-    )
+    margins = all_channel_margins(loop, stable=verdict_ == "stable", eigen=closed_eigen(ev, V))
     steps = tuple(verify_step(setup, s, loop, stable=verdict_ == "stable") for s in setup.steps)
     cascade: tuple[CascadeLoop, ...] = ()
     if isinstance(law, CascadeLaw):
