@@ -324,7 +324,7 @@ def _response_at(x: float, args: Any) -> complex:
         den = gr * gr + gi * gi
         hit |= den == 0.0
         # r / g = r conj(g) / |g|^2: one real division instead of complex division's scaled branches
-        # (|g| is never near the square root of the smallest double here).
+        # (|g|^2 underflows only within 1e-154 of a pole; an exact hit is caught below).
         inv = 1.0 / den
         tr += (residues[0, k] * gr + residues[1, k] * gi) * inv
         ti += (residues[1, k] * gr - residues[0, k] * gi) * inv
