@@ -27,11 +27,22 @@ class StrictModel(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True, strict=False, allow_inf_nan=False)
 
+    # The field names, and those that may hold a boolean: fixed per class, so derived once when the class
+    # is built rather than on every validation (a sweep validates thousands of documents).
+    _allowed: ClassVar[frozenset[str]] = frozenset()
+    _bool_ok: ClassVar[frozenset[str]] = frozenset()
+
+    @classmethod
+    def __pydantic_init_subclass__(cls, **kwargs: Any) -> None:
+        super().__pydantic_init_subclass__(**kwargs)
+        cls._allowed = frozenset(cls.model_fields)
+        cls._bool_ok = frozenset(k for k, f in cls.model_fields.items() if _admits_bool(f.annotation))
+
     @model_validator(mode="before")
     @classmethod
     def _reject_unknown_keys(cls, data: Any) -> Any:
         if isinstance(data, dict):
-            allowed = set(cls.model_fields)
+            allowed = cls._allowed
             for key in data:
                 if not isinstance(key, str):
                     raise PydanticCustomError("bad_key", "keys must be strings, got {key}", {"key": repr(key)})
@@ -44,8 +55,7 @@ class StrictModel(BaseModel):
                         {"key": key, "hint": hint, "allowed": ", ".join(sorted(allowed))},
                     )
                 # Booleans are not numbers (pydantic's lax mode would read `rate_hz: true` as 1 Hz).
-                annotation = str(cls.model_fields[key].annotation)
-                if _has_bool(data[key]) and "bool" not in annotation and "Any" not in annotation:
+                if key not in cls._bool_ok and _has_bool(data[key]):
                     raise PydanticCustomError("bool_not_number", "{key}: a boolean is not a number here", {"key": key})
         return data
 
@@ -83,11 +93,18 @@ class Record(StrictModel):
             raise err from None
 
 
+def _admits_bool(annotation: Any) -> bool:
+    text = str(annotation)
+    return "bool" in text or "Any" in text
+
+
 def _has_bool(value: Any) -> bool:
     if isinstance(value, bool):
         return True
     if isinstance(value, list | tuple):
-        return any(_has_bool(v) for v in value)
+        for v in value:
+            if isinstance(v, bool) or (isinstance(v, list | tuple) and _has_bool(v)):
+                return True
     return False
 
 
