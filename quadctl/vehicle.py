@@ -103,7 +103,7 @@ class VehicleSpec(StrictModel):
             return v
         if arr.shape != (3, 3):
             raise ValueError(f"must be 3 principal values or a 3x3 matrix, got shape {arr.shape}")
-        if not np.allclose(arr, arr.T, rtol=1e-9, atol=0.0):
+        if np.any(np.abs(arr - arr.T) > 1e-9 * np.abs(arr.T)):  # np.allclose(rtol=1e-9, atol=0), finite values
             raise ValueError("3x3 inertia tensor must be symmetric")
         eig = np.linalg.eigvalsh(arr)
         if eig[0] <= 0:
@@ -130,6 +130,15 @@ def mixer_matrix(positions: np.ndarray, yaw_signs: np.ndarray, gamma: float) -> 
     """
     pos = np.asarray(positions, dtype=float)
     return np.vstack([np.ones(len(pos)), pos[:, 1], -pos[:, 0], gamma * np.asarray(yaw_signs, dtype=float)])
+
+
+def _pinv(u: np.ndarray, sv: np.ndarray, vt: np.ndarray) -> np.ndarray:
+    """Moore-Penrose pseudo-inverse from a thin SVD ``A = u diag(sv) vt``, cut off as numpy's ``pinv``
+    (singular values below 1e-15 of the largest count as zero), so the two agree bit for bit."""
+    large = sv > 1e-15 * sv.max()
+    inv = np.zeros_like(sv)
+    np.divide(1.0, sv, out=inv, where=large)
+    return vt.T @ (inv[:, None] * u.T)
 
 
 def _layout_geometry(rotors: RotorsSpec) -> tuple[np.ndarray, np.ndarray]:
@@ -298,14 +307,16 @@ def vehicle_from_spec(spec: VehicleSpec, *, path: str = "vehicle") -> Vehicle:
     pos, signs = _layout_geometry(spec.rotors)
     gamma = spec.k_moment / spec.k_thrust
     mixer = mixer_matrix(pos, signs, gamma)
-    rank = np.linalg.matrix_rank(mixer, tol=1e-9 * max(1.0, np.abs(mixer).max()))
+    # One SVD serves the rank test and the pseudo-inverse (numpy's matrix_rank and pinv would take one each).
+    u, sv, vt = np.linalg.svd(mixer, full_matrices=False)
+    rank = int(np.count_nonzero(sv > 1e-9 * max(1.0, np.abs(mixer).max())))
     if rank < 4:
         raise ConfigError(
             where("rotors"),
             f"mixer is singular (rank {rank} < 4): these rotor positions/yaw signs cannot produce "
             "independent thrust, roll, pitch and yaw (a zero k_moment also makes yaw uncontrollable)",
         )
-    mixer_inv = np.linalg.pinv(mixer)
+    mixer_inv = _pinv(u, sv, vt)
     hover = mixer_inv @ np.array([spec.mass * spec.gravity, 0.0, 0.0, 0.0])
     if np.any(hover < 0):
         # Not a speed limit but the geometry: no rotor can pull downward.

@@ -65,6 +65,11 @@ def test_custom_hexarotor_pseudo_inverse() -> None:
     np.testing.assert_allclose(v.hover_thrusts, np.full(6, v.weight / 6), rtol=1e-12)
     # Yaw sign +1: drag moment +k_moment w^2 about b3.
     assert v.mixer[3, 0] == pytest.approx(1e-7 / 5e-6)
+    # The pseudo-inverse comes from the rank test's SVD; it is numpy's pinv, bit for bit.
+    np.testing.assert_array_equal(v.mixer_inv, np.linalg.pinv(v.mixer))
+    for preset in quadctl.preset_names():
+        w = quadctl.load_vehicle(preset)
+        np.testing.assert_array_equal(w.mixer_inv, np.linalg.pinv(w.mixer))
 
 
 def test_full_inertia_tensor_accepted() -> None:
