@@ -121,7 +121,8 @@ def modes(eigenvalues: np.ndarray, vectors: np.ndarray, state_names: tuple[str, 
     by_group = G @ P  # (n_groups, n_modes)
     s_all = _s_all(eigenvalues, dt)
     # Repeated eigenvalues: clusters of upper-half-plane modes with (nearly) the same s.
-    keep = [k for k, ev in enumerate(eigenvalues) if not ev.imag < -1e-12 * max(1.0, abs(ev))]
+    ev = np.asarray(eigenvalues)
+    keep = np.flatnonzero(~(ev.imag < -1e-12 * np.maximum(1.0, np.abs(ev))))
     sk = s_all[keep]
     finite = np.isfinite(sk.real)
     with np.errstate(invalid="ignore"):
@@ -130,28 +131,29 @@ def modes(eigenvalues: np.ndarray, vectors: np.ndarray, state_names: tuple[str, 
     near = np.triu(near & finite[:, None] & finite[None, :], 1)
     near |= near.T
     np.fill_diagonal(near, True)
-    cluster = {k: [keep[i] for i in np.nonzero(near[a])[0]] for a, k in enumerate(keep)}
+    size = near.sum(axis=1)
+    # A mode's share of each group: the mean over its cluster, (n_groups, n_kept).
+    share = (by_group[:, keep] @ near.T) / size
+    order = np.argsort(-share, axis=0, kind="stable")
+    wn = np.hypot(sk.real, sk.imag)  # libm hypot, as Python's abs(complex) (numpy's SIMD abs differs in the last bit)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        zeta = np.where(wn > 0, -sk.real / wn, np.where(sk.real < 0, 1.0, 0.0))
+        tau = np.where(sk.real != 0, -1.0 / sk.real, math.inf)
+    deadbeat = np.isinf(sk.real)
+    wn[deadbeat], zeta[deadbeat], tau[deadbeat] = math.inf, 1.0, 0.0
+    physical_groups = [i for i, name in enumerate(names) if name not in ("delay", "actuator")]
     out = []
-    for k in keep:
-        s = complex(s_all[k])
-        if math.isinf(s.real):
-            wn, zeta, tau = math.inf, 1.0, 0.0
-        else:
-            wn = abs(s)
-            zeta = -s.real / wn if wn > 0 else (1.0 if s.real < 0 else 0.0)
-            tau = -1.0 / s.real if s.real != 0 else math.inf
-        members = sorted(set(cluster[k]))
-        share = by_group[:, members].sum(axis=1) / len(members)
-        order = np.argsort(-share, kind="stable")
-        top = [(names[i], float(share[i])) for i in order[:2] if share[i] > 0]
-        first = names[int(order[0])] if len(names) else "actuator"
-        if len(members) > 1 and first not in ("delay", "actuator"):
+    for a, k in enumerate(keep.tolist()):
+        col = order[:, a].tolist()
+        top = tuple((names[i], float(share[i, a])) for i in col[:2] if share[i, a] > 0)
+        first = names[col[0]] if names else "actuator"
+        if size[a] > 1 and first not in ("delay", "actuator"):
             # One invariant subspace: as many physical groups as it has modes.
-            physical = [names[i] for i in order if names[i] not in ("delay", "actuator")]
-            label = "/".join(sorted(physical[: len(members)]))
+            physical = [names[i] for i in col if i in physical_groups]
+            label = "/".join(sorted(physical[: int(size[a])]))
         else:
             label = first
-        out.append(Mode(complex(eigenvalues[k]), float(wn), float(zeta), float(tau), label, tuple(top)))
+        out.append(Mode(complex(eigenvalues[k]), float(wn[a]), float(zeta[a]), float(tau[a]), label, top))
     return out
 
 
