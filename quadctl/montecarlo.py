@@ -52,6 +52,7 @@ from quadctl.linearize import linearize
 from quadctl.metrics import limit_fraction
 from quadctl.plant import Quadrotor
 from quadctl.sim import simulate_batch
+from quadctl.sim.loop import Recordings
 from quadctl.study import Study, absolute_paths, load_study
 from quadctl.validation import validate
 
@@ -303,16 +304,18 @@ def _nominal(payload: str) -> tuple[Study, SweepSpec]:
     return study, validate(SweepSpec, data["sweep"], prefix=("sweep",))
 
 
-def evaluate_chunk(payload: str, indices: Sequence[int]) -> list[SampleResult]:
+def evaluate_chunk(payload: str, indices: Sequence[int], recordings: Recordings | None = None) -> list[SampleResult]:
     """Evaluate the samples ``indices`` of a sweep (``payload``: see :func:`sweep`). Top-level and pure
-    in its arguments, so a process pool or a Dask worker can run it."""
+    in its arguments, so a process pool or a Dask worker can run it. ``recordings``: buffers the
+    chunk's batch runs record into (reused by a caller that evaluates many chunks; the results do not
+    depend on them)."""
     study, spec = _nominal(payload)
     base = study.spec.model_dump(mode="json", exclude_none=True)
     base["vehicle"] = study.vehicle.to_dict()
     redesign = any(p.split(".")[0].split("[")[0] in _DESIGN_PREFIXES for p in spec.vary)
     if redesign:
         return [_redesigned(study, base, spec, i) for i in indices]
-    return _world_only(study, base, spec, list(indices))
+    return _world_only(study, base, spec, list(indices), Recordings() if recordings is None else recordings)
 
 
 def _redesigned(study: Study, base: dict[str, Any], spec: SweepSpec, index: int) -> SampleResult:
@@ -339,7 +342,9 @@ def _redesigned(study: Study, base: dict[str, Any], spec: SweepSpec, index: int)
     return SampleResult(index, values, not failed and status == "ok", status, reason, runs, linear)
 
 
-def _world_only(study: Study, base: dict[str, Any], spec: SweepSpec, indices: list[int]) -> list[SampleResult]:
+def _world_only(
+    study: Study, base: dict[str, Any], spec: SweepSpec, indices: list[int], recordings: Recordings
+) -> list[SampleResult]:
     setup: Setup = study.setup
     eq = setup.equilibrium
     worlds: dict[int, tuple[SimulationSpec, Quadrotor] | str] = {}
@@ -379,7 +384,7 @@ def _world_only(study: Study, base: dict[str, Any], spec: SweepSpec, indices: li
             ctrl = setup.design.with_reference(pos, yaw)
             batch = simulate_batch(
                 setup.plant, ctrl, starts, setup.duration, options, vehicles=vehicles, reference=pos,
-                run_indices=members,
+                run_indices=members, recordings=recordings,
             )  # fmt: skip
             for j, i in enumerate(members):
                 run = batch.run(j)
@@ -436,8 +441,9 @@ def _chunks(n: int, size: int) -> list[list[int]]:
 
 
 def _run_local(payload: str, chunks: list[list[int]], tick: Callable[[int], None]) -> Iterator[list[SampleResult]]:
+    recordings = Recordings()
     for c in chunks:
-        res = evaluate_chunk(payload, c)
+        res = evaluate_chunk(payload, c, recordings)
         tick(len(c))
         yield res
 

@@ -392,3 +392,30 @@ def test_limit_fraction_is_the_mean_of_the_limit_mask(rng: np.random.Generator) 
     thrust[::11, 2] = 0.1 + 1e-12  # within 1e-9 of the bottom
     thrust[::13, 3] = 0.5 - 1e-9  # just outside the tolerance: not at the limit
     assert limit_fraction(thrust, fmin, fmax) == at_rotor_limit(thrust, fmin, fmax).mean() > 0.2
+
+
+def test_reused_recordings_equal_fresh_ones(cf: quadctl.Quadrotor) -> None:
+    """Batches flown one after another into the same buffers give what fresh buffers give, also when a
+    run ends early (its tail is the last real sample, not the earlier batch's) and on the Python path."""
+    from quadctl.sim.loop import Recordings
+    from quadctl.sim.options import SimOptions
+
+    eq = cf.hover((0, 0, 1))
+    ctrl = StateFeedback(cf, lqr_gain(cf, eq), eq, rate_hz=500.0)
+    calm = np.stack([initial_state(eq, position=(p, 0, 0)) for p in (0.1, -0.2, 0.3, 0.0, 0.2)])
+    # The second batch is smaller and its last run crashes at once (thrown down at the ground).
+    rough = np.stack([initial_state(eq, attitude=(0.3, 0, 0)), initial_state(eq, position=(0, 0, -0.5))])
+    rough[1, 8] = -20.0
+    bounds = Bounds(ground_z=0.0)
+    rec = Recordings()
+    for compiled in (True, False):
+        opts = SimOptions(bounds=bounds, compiled=compiled)
+        first = simulate_batch(cf, ctrl, calm, 1.0, opts, recordings=rec)
+        np.testing.assert_array_equal(first.x, simulate_batch(cf, ctrl, calm, 1.0, opts).x)
+        reused = simulate_batch(cf, ctrl, rough, 1.0, opts, recordings=rec)
+        fresh = simulate_batch(cf, ctrl, rough, 1.0, opts)
+        assert reused.status == fresh.status and fresh.status[1] == "crashed"
+        for name in ("x", "quat", "thrust", "thrust_cmd", "rotor_speed"):
+            np.testing.assert_array_equal(getattr(reused, name), getattr(fresh, name), err_msg=name)
+        # The buffers were reused, not reallocated: the result is a view of the first batch's arrays.
+        assert np.shares_memory(reused.x, first.x)

@@ -35,7 +35,7 @@ from quadctl.sim.adaptive import advance_adaptive
 from quadctl.sim.disturbances import encode
 from quadctl.sim.options import SimOptions, substeps
 
-__all__ = ["RawRun", "run"]
+__all__ = ["RawRun", "Recordings", "run"]
 
 #: Controller samples per noise chunk (bounds the noise buffer to CHUNK x 12 floats per run).
 CHUNK = 4096
@@ -79,6 +79,37 @@ def check_budget(n_runs: int, total_steps: int, samples: int, n_rotors: int, phy
             f"{MAX_RECORD_BYTES / 2**30:.0f} GiB budget; lower simulation.output_rate_hz, the duration, or "
             "fly the runs in smaller batches",
         )
+
+
+#: What is recorded per sample: state, quaternion, and per rotor speed, thrust and command.
+_RECORDED = (("x", 12), ("q", 4), ("w", 0), ("f", 0), ("cmd", 0))
+
+
+@dataclasses.dataclass(eq=False)
+class Recordings:
+    """Recording buffers that successive batch runs reuse, for callers that fly many batches.
+
+    A fresh buffer costs about as much again as writing it (the pages are faulted in and zeroed:
+    27 ms against 9 ms for 64 runs x 5 s at 1 kHz here), so a sweep that flies thousands of batches
+    of one size gives them all the same buffers.
+
+    A :class:`~quadctl.sim.result.BatchResult` flown into these buffers is a view of them: it is valid
+    until the next run that uses the same ``Recordings``. Every sample a run reaches is written, and
+    :func:`~quadctl.sim.simulate.simulate_batch` holds the last one past its end, so nothing is read
+    from an earlier batch.
+    """
+
+    _arrays: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+
+    def take(self, runs: int, samples: int, rotors: int) -> dict[str, np.ndarray]:
+        """Buffers ``x`` (runs, samples, 12), ``q`` (.., 4), ``w``, ``f``, ``cmd`` (.., rotors), unzeroed;
+        grown when a call needs more runs, reallocated when the samples or the rotor count change."""
+        have = self._arrays.get("x")
+        fits = have is not None and have.shape[0] >= runs and have.shape[1] == samples
+        if not fits or self._arrays["w"].shape[2] != rotors:
+            cap = runs if have is None else max(runs, have.shape[0])
+            self._arrays = {k: np.empty((cap, samples, d or rotors)) for k, d in _RECORDED}
+        return {k: a[:runs] for k, a in self._arrays.items()}
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -169,12 +200,14 @@ def run(
     batched: bool,
     reference: Sequence[float] | np.ndarray | None = None,
     run_indices: Sequence[int] | None = None,
+    recordings: Recordings | None = None,
 ) -> RawRun:
     """Fly ``len(plants)`` runs from the initial 12-states ``X0`` (N, 12) for ``duration`` [s].
 
     ``reference`` (3,) or (N, 3) is the position each run flies to [m] (default: its start); the
     position bound is measured from it (see :class:`~quadctl.sim.options.Bounds`). ``run_indices``
-    gives each run its noise stream ``[seed, index]`` (default: ``run_index + i``). The run lasts
+    gives each run its noise stream ``[seed, index]`` (default: ``run_index + i``); ``recordings``
+    gives the buffers to record into (default: new ones). The run lasts
     ``ceil(duration * physics_rate_hz)`` physics steps; the last controller sample may be cut short.
     """
     N = X0.shape[0]
@@ -222,7 +255,10 @@ def run(
     event_t = np.full(N, np.nan)
     X = X0.copy()
     W = np.zeros((N, n))
-    rec = {k: np.zeros((N, K, d)) for k, d in (("x", 12), ("q", 4), ("w", n), ("f", n), ("cmd", n))}
+    if recordings is None:
+        rec = {k: np.zeros((N, K, d or n)) for k, d in _RECORDED}
+    else:
+        rec = recordings.take(N, K, n)
     delay = options.delay_steps
     queue = np.zeros((N, max(delay, 1), n))
     trim = _trim(plants, options)

@@ -13,7 +13,7 @@ from quadctl.errors import ConfigError
 from quadctl.plant import Equilibrium, Quadrotor
 from quadctl.sim import kernel
 from quadctl.sim.disturbances import Disturbance
-from quadctl.sim.loop import RawRun, run
+from quadctl.sim.loop import RawRun, Recordings, run
 from quadctl.sim.options import Bounds, Method, Mismatch, SimOptions
 from quadctl.sim.result import STATUSES, BatchResult, SimResult
 from quadctl.vehicle import Vehicle
@@ -183,6 +183,7 @@ def simulate_batch(
     vehicles: Sequence[Vehicle] | None = None,
     reference: Sequence[float] | np.ndarray | None = None,
     run_indices: Sequence[int] | None = None,
+    recordings: Recordings | None = None,
     **shortcuts: Unpack[Shortcuts],
 ) -> BatchResult:
     """Fly N runs in one pass (RK4): N initial conditions and/or N perturbed vehicles.
@@ -208,6 +209,9 @@ def simulate_batch(
     run_indices : sequence of int, optional
         Each run's noise stream ``[seed, index]`` (default ``run_index + i``): a sweep passes its sample
         indices, so a sample's noise does not depend on the batch it flies in.
+    recordings : Recordings, optional
+        Buffers to record into, reused across calls (the result is then a view of them, valid until
+        their next use); default: new arrays.
 
     Returns
     -------
@@ -232,7 +236,10 @@ def simulate_batch(
     if not plants:
         raise ConfigError("x0s", "a batch needs at least one run", 0)
     X0 = _x0_array(np.atleast_2d(X0), len(plants))
-    raw = run(plants, ctrl, X0, duration, opts, batched=True, reference=reference, run_indices=run_indices)
+    raw = run(
+        plants, ctrl, X0, duration, opts, batched=True, reference=reference, run_indices=run_indices,
+        recordings=recordings,
+    )  # fmt: skip
     rec, status = raw.rec, raw.status
     n_valid = raw.valid_samples()
     for i in np.nonzero(status)[0]:
