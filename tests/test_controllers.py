@@ -448,3 +448,17 @@ def test_design_error_when_a_mode_is_unweighted(cf: quadctl.Quadrotor) -> None:
     with pytest.raises(DesignError) as info:  # the second mode is unstable and uncontrollable
         design_lqr(A, B, np.eye(2), np.eye(1))
     assert info.value.__cause__ is not None
+
+
+def test_compiled_yaw_wrap_is_the_float_modulo_bit_for_bit(rng: np.random.Generator) -> None:
+    """The compiled laws wrap the yaw error without the float modulo where it is the identity; the
+    result is ``(e + pi) % 2 pi - pi`` exactly, signed zeros and the edges of the range included."""
+    from quadctl.controllers.compiled import _wrap
+
+    edges = [0.0, -0.0, math.pi, -math.pi, 2 * math.pi, -2 * math.pi, 3 * math.pi, 1e-300, -1e-300]
+    edges += [math.nextafter(math.pi, 0.0), math.nextafter(-math.pi, -4.0), math.nextafter(math.pi, 4.0)]
+    for e in [*edges, *rng.uniform(-20.0, 20.0, 20000).tolist()]:
+        want = (e + math.pi) % (2 * math.pi) - math.pi
+        got = _wrap(e)
+        assert got == want and math.copysign(1.0, got) == math.copysign(1.0, want), e
+    assert math.isnan(_wrap(math.inf)) and math.isnan(_wrap(math.nan))

@@ -71,6 +71,16 @@ class CompiledLaw:
 
 
 @leaf
+def _wrap(angle: float) -> float:
+    """``(angle + pi) % 2 pi - pi`` [rad], bit for bit: the float modulo is a library call (4 % of a
+    flight's time), and it is the identity on [0, 2 pi), where a yaw error nearly always is."""
+    a = angle + math.pi
+    if not 0.0 <= a < _TWO_PI:
+        a = a % _TWO_PI
+    return a - math.pi
+
+
+@leaf
 def _clip_into(f: np.ndarray, o_f: int, p: np.ndarray, o_lo: int, o_hi: int, out: np.ndarray) -> bool:
     """``out = clip(f[o_f:], p[o_lo:], p[o_hi:])`` over ``len(out)`` entries; True when nothing was clipped."""
     active = True
@@ -121,7 +131,7 @@ def _feedback(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.nd
     # work: the error e (12) at 0, the integrated errors (x, y, z, yaw) at 12, the thrusts at LAW_WORK.
     for q in range(12):
         work[q] = x[q] - p[o_x + q]
-    work[5] = (work[5] + math.pi) % _TWO_PI - math.pi
+    work[5] = _wrap(work[5])
     work[12], work[13], work[14], work[15] = work[0], work[1], work[2], work[5]
     if n_int:
         _before(st, 0, 4, mode, t)
@@ -178,7 +188,7 @@ def _cascade(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.nda
     u1 = m * (g + work[5])
     if tilt_comp:
         u1 = u1 / max(math.cos(x[3]) * math.cos(x[4]), 0.2)
-    e_yaw = (p[o_ref + 3] - psi + math.pi) % _TWO_PI - math.pi
+    e_yaw = _wrap(p[o_ref + 3] - psi)
     work[6], work[7], work[8] = phi_d - x[3], theta_d - x[4], e_yaw
     if split:
         for i in range(3):
