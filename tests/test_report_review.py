@@ -96,6 +96,37 @@ def test_the_closed_loop_modal_form_is_the_hessenberg_solve(proven: quadctl.Stab
     assert LoopResponse.of(A, B, -C, np.full((1, 1), 0.1), loop.dt).poles is None
 
 
+def test_every_phase_crossing_in_range_is_found(proven: quadctl.StabilityReport) -> None:
+    """Against a plain search: every sign change of Im L with Re L < 0 on the grid, refined by brentq on
+    the Hessenberg solve, and kept where 1e-12 < |L| < 1e12 (the rest is a pole or a zero on the point).
+    The margins skip refining brackets far outside that band; they must lose none inside it."""
+    import dataclasses
+
+    from scipy.optimize import brentq
+
+    from quadctl.analysis.margins import _grid, _margins
+
+    loop = proven.loop
+    nyquist = math.inf if loop.dt is None else math.pi / loop.dt
+    for i in range(len(proven.margins)):
+        A, B, C = broken_loop(loop, i)
+        fast = LoopResponse.of(A, B, -C, np.zeros((1, 1)), loop.dt)
+        exact = dataclasses.replace(fast, poles=None, residues=None)
+        w = _grid(loop.dt, 2000)
+        L = exact(w)
+        def imag(f: float, exact: LoopResponse = exact) -> float:
+            return float(exact(np.array([f]))[0].imag)
+
+        want = []
+        for k in np.nonzero((np.sign(L.imag[:-1]) != np.sign(L.imag[1:])) & (L.real[:-1] + L.real[1:] < 0))[0]:
+            x = brentq(imag, w[k], w[k + 1], xtol=1e-14, rtol=1e-13)
+            z = exact(np.array([x]))[0]
+            if z.real < 0 and 1e-12 < abs(z) < 1e12:
+                want.append(x)
+        got = [x for x in _margins(fast, w).all_phase_crossovers if 0 < x < nyquist * (1 - 1e-12)]
+        np.testing.assert_allclose(got, want, rtol=1e-9, err_msg=proven.margins[i].channel)
+
+
 def test_the_crossings_the_issue_measured() -> None:
     # Numbers measured when the issue was filed (issue: a report a control engineer can sign, items 1-2).
     mpc = {m.channel: m for m in load_study(ROOT / "configs" / "crazyflie_mpc.yaml").report().margins}

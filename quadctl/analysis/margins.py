@@ -351,6 +351,16 @@ def _response_many(data: Any, w: np.ndarray) -> np.ndarray:
     return out
 
 
+#: |L| beyond which the loop counts as infinite (a pole on the evaluation point: an integrator at 0);
+#: below 1 / _FINITE it counts as zero.
+_FINITE = 1e12
+#: A phase crossing between grid points where |L| is beyond 10 _FINITE (or below 1 / (10 _FINITE)) at
+#: both is not refined: it would be discarded (a pole or a zero on the point), and |L| does not
+#: change tenfold within one grid step (1 % in frequency) there. Near a loop's integrators T = 1 to
+#: round-off, and the sign of Im L flips dozens of times (69 refinements for one channel of the
+#: default study, two thirds of its margin time).
+_SKIP_ABOVE, _SKIP_BELOW = 10.0 * _FINITE, 0.1 / _FINITE
+
 #: What :func:`_objective` evaluates: |L| - 1 (zero at a gain crossover), Im L (zero at a phase
 #: crossing), |S - T| / 2 (whose peak is the inverse balanced disk margin).
 _GAIN, _IMAG, _HALF_ST = 0, 1, 2
@@ -426,6 +436,9 @@ def _search(
             Lc[nc] = _response_at(wc[nc], args)
             nc += 1
         if _sign(resp[k].imag) != _sign(resp[k + 1].imag) and resp[k].real + resp[k + 1].real < 0:
+            lo, hi = min(abs(resp[k]), abs(resp[k + 1])), max(abs(resp[k]), abs(resp[k + 1]))
+            if lo > _SKIP_ABOVE or hi < _SKIP_BELOW:
+                continue
             wp[npc] = _refine_root(_IMAG, w[k], w[k + 1], args, st)
             Lp[npc] = _response_at(wp[npc], args)
             npc += 1
@@ -536,11 +549,6 @@ def _disk_alpha(peak: float) -> float:
     if not math.isfinite(peak):
         return 0.0
     return 1.0 / peak if peak > 0 else math.inf
-
-
-#: |L| beyond which the loop counts as infinite (a pole on the evaluation point: an integrator at 0);
-#: below 1 / _FINITE it counts as zero.
-_FINITE = 1e12
 
 
 def _real_points(L: LoopResponse) -> list[float]:
