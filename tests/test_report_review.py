@@ -114,6 +114,7 @@ def test_every_phase_crossing_in_range_is_found(proven: quadctl.StabilityReport)
         exact = dataclasses.replace(fast, poles=None, residues=None)
         w = _grid(loop.dt, 2000)
         L = exact(w)
+
         def imag(f: float, exact: LoopResponse = exact) -> float:
             return float(exact(np.array([f]))[0].imag)
 
