@@ -56,7 +56,7 @@ from quadctl.sim.loop import Recordings
 from quadctl.study import Study, absolute_paths, load_study
 from quadctl.validation import validate
 
-__all__ = ["SampleResult", "SweepResult", "sweep", "evaluate_chunk", "wilson", "Executor", "METRICS"]
+__all__ = ["SampleResult", "SweepResult", "sweep", "evaluate_chunk", "evaluate_chunks", "wilson", "Executor", "METRICS"]
 
 Executor = Literal["local", "process", "dask"]
 #: Per-run figures summarised by the sweep (the step's, or a recovery's).
@@ -318,6 +318,14 @@ def evaluate_chunk(payload: str, indices: Sequence[int], recordings: Recordings 
     return _world_only(study, base, spec, list(indices), Recordings() if recordings is None else recordings)
 
 
+def evaluate_chunks(payload: str, chunks: Sequence[Sequence[int]]) -> list[SampleResult]:
+    """:func:`evaluate_chunk` of each of ``chunks`` in turn, their batch runs recording into the same
+    buffers: the unit of work a pool or cluster worker is given (a chunk each would give every chunk
+    fresh buffers)."""
+    recordings = Recordings()
+    return [r for c in chunks for r in evaluate_chunk(payload, c, recordings)]
+
+
 def _redesigned(study: Study, base: dict[str, Any], spec: SweepSpec, index: int) -> SampleResult:
     values = spec.values(index)
     data = copy.deepcopy(base)
@@ -456,6 +464,13 @@ def _single_threaded_blas() -> None:
     threadpool_limits(1)
 
 
+def _tasks(chunks: list[list[int]], workers: int) -> list[list[list[int]]]:
+    """Chunks grouped into about 16 tasks per worker: each task reuses its recording buffers over its
+    chunks, and 16 keep the workers evenly loaded to the end."""
+    per = max(1, math.ceil(len(chunks) / (16 * workers)))
+    return [chunks[a : a + per] for a in range(0, len(chunks), per)]
+
+
 def _run_process(
     payload: str, chunks: list[list[int]], workers: int, tick: Callable[[int], None]
 ) -> Iterator[list[SampleResult]]:
@@ -464,11 +479,12 @@ def _run_process(
     # Single-threaded BLAS in the workers: two workers each spinning two BLAS threads on two cores only
     # get in each other's way (measured: 1.4x with, 1.0x without, on 2 cores).
     pool = ProcessPoolExecutor(max_workers=workers, initializer=_single_threaded_blas)
+    tasks = _tasks(chunks, workers)
     with pool:
-        futures = [pool.submit(evaluate_chunk, payload, c) for c in chunks]
-        for f, c in zip(futures, chunks, strict=True):
+        futures = [pool.submit(evaluate_chunks, payload, t) for t in tasks]
+        for f, t in zip(futures, tasks, strict=True):
             res = f.result()
-            tick(len(c))
+            tick(sum(len(c) for c in t))
             yield res
 
 
@@ -495,10 +511,12 @@ def _run_dask(
         except OSError as exc:
             raise ConfigError("--scheduler", f"cannot reach the Dask scheduler ({exc})", scheduler) from None
     try:
-        futures = [client.submit(evaluate_chunk, payload, c, pure=False) for c in chunks]
-        for f, c in zip(futures, chunks, strict=True):
+        # An existing cluster: as many tasks per thread it offers as the local pool gives a worker.
+        tasks = _tasks(chunks, workers if scheduler is None else max(1, sum(client.nthreads().values())))
+        futures = [client.submit(evaluate_chunks, payload, t, pure=False) for t in tasks]
+        for f, t in zip(futures, tasks, strict=True):
             res = f.result()
-            tick(len(c))
+            tick(sum(len(c) for c in t))
             yield res
     finally:
         client.close()

@@ -100,6 +100,28 @@ def test_same_seed_gives_identical_json_on_every_executor() -> None:
     assert json.dumps(local, sort_keys=True) == json.dumps(body(chunk_size=16), sort_keys=True)
 
 
+def test_a_worker_reusing_its_buffers_over_many_chunks_gives_the_same_json() -> None:
+    """A pool worker evaluates several chunks per task with one set of recording buffers (the last
+    chunk smaller than the others): the result is the in-process one."""
+    from quadctl.montecarlo import _tasks
+
+    study = _study(f"{MASS}: {{normal: {{mean: 1.0, std: 0.3}}}}", samples=43)
+    # chunk_size 2: 22 chunks, the last of one sample, in tasks of two chunks.
+    chunks = [list(range(a, min(43, a + 2))) for a in range(0, 43, 2)]
+    assert [len(t) for t in _tasks(chunks, 1)] == [2] * 11 and len(chunks[-1]) == 1
+
+    def body(**kw: object) -> dict:
+        d = sweep(study, **kw).to_dict()
+        d.pop("executor")
+        d.pop("timing")
+        return d
+
+    local = body()
+    assert 0 < local["success_rate"] < 1, "the spread must make some samples fail"
+    assert body(executor="process", workers=1, chunk_size=1) == local
+    assert body(executor="process", workers=1, chunk_size=2) == local
+
+
 def test_one_sample_reruns_alone_exactly() -> None:
     study = _study(f"{MASS}: {{uniform: {{low: 0.7, high: 1.3}}}}", samples=12)
     full = sweep(study)
