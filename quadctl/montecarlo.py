@@ -356,11 +356,12 @@ def _world_only(
     setup: Setup = study.setup
     eq = setup.equilibrium
     worlds: dict[int, tuple[SimulationSpec, Quadrotor] | str] = {}
+    drawn = {i: spec.values(i) for i in indices}
     for i in indices:
         sim_data = copy.deepcopy(base["simulation"])
         doc = {"simulation": sim_data}
         try:
-            for path, v in spec.values(i).items():
+            for path, v in drawn[i].items():
                 set_path(doc, path, v, where=f"sweep.vary.{path}")
             sim_spec = validate(SimulationSpec, doc["simulation"], prefix=("simulation",))
             flown = setup.plant if sim_spec.mismatch is None else Quadrotor(sim_spec.mismatch.apply(setup.vehicle))
@@ -406,7 +407,7 @@ def _world_only(
     out = []
     for i in indices:
         w = worlds[i]
-        values = spec.values(i)
+        values = drawn[i]
         if isinstance(w, str):
             out.append(SampleResult(i, values, False, "invalid", w, (), {}))
             continue

@@ -96,6 +96,22 @@ def test_the_closed_loop_modal_form_is_the_hessenberg_solve(proven: quadctl.Stab
     assert LoopResponse.of(A, B, -C, np.full((1, 1), 0.1), loop.dt).poles is None
 
 
+@pytest.mark.parametrize(
+    "path", [None, *sorted((ROOT / "configs").glob("*.yaml"))], ids=lambda p: getattr(p, "stem", "default")
+)
+def test_channel_ports_are_the_broken_loops_injection_and_output(path: Path | None) -> None:
+    """The margins take every channel's B and C from :func:`channel_ports`; they are the broken loops'."""
+    from quadctl.analysis.closed_loop import channel_ports
+    from quadctl.analysis.verification import design_loop
+
+    loop = design_loop(load_study(path).setup)
+    B, C = channel_ports(loop)
+    for i in range(len(loop.channel_names)):
+        _, Bi, Ci = broken_loop(loop, i)
+        np.testing.assert_array_equal(B[i], Bi[:, 0])
+        np.testing.assert_array_equal(C[i], Ci[0])
+
+
 def test_every_phase_crossing_in_range_is_found(proven: quadctl.StabilityReport) -> None:
     """Against a plain search: every sign change of Im L with Re L < 0 on the grid, refined by brentq on
     the Hessenberg solve, and kept where 1e-12 < |L| < 1e12 (the rest is a pole or a zero on the point).

@@ -19,7 +19,7 @@ import numpy as np
 from quadctl.controllers.base import LinearController
 from quadctl.linearize import LinearModel, zoh
 
-__all__ = ["ClosedLoop", "closed_loop", "broken_loop", "plant_with_lag", "assemble_loop"]
+__all__ = ["ClosedLoop", "closed_loop", "broken_loop", "channel_ports", "plant_with_lag", "assemble_loop"]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -105,6 +105,26 @@ def plant_with_lag(
     return Ap, Bp, names + tuple(f"F{i + 1}_lag" for i in range(n))
 
 
+def _command_rows(
+    npl: int, Cc: np.ndarray, Dc: np.ndarray, m: int, delay: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The selector ``S`` (s, npl) of the plant states the controller reads, and over the loop state
+    (plant, controller, delay registers) the rows of the command ``u = Cc xi + Dc S xp`` and of the
+    command arriving at the plant (the last delay register, or ``u`` itself), both (m, N)."""
+    q, s = Cc.shape[1], Dc.shape[1]
+    S = np.zeros((s, npl))
+    S[:, :s] = np.eye(s)
+    N = npl + q + delay * m
+    cmd = np.zeros((m, N))
+    cmd[:, :npl] = Dc @ S
+    cmd[:, npl : npl + q] = Cc
+    if delay == 0:
+        return S, cmd, cmd
+    arriving = np.zeros((m, N))
+    arriving[:, N - m :] = np.eye(m)
+    return S, cmd, arriving
+
+
 def assemble_loop(
     Ap: np.ndarray,
     Bp: np.ndarray,
@@ -128,27 +148,15 @@ def assemble_loop(
     empty. State order: plant, controller, delay registers.
     """
     npl, q, m = Ap.shape[0], Ac.shape[0], T.shape[1]
-    s = Dc.shape[1]
-    S = np.zeros((s, npl))
-    S[:, :s] = np.eye(s)
+    S, cmd, arriving = _command_rows(npl, Cc, Dc, m, delay)
+    N = cmd.shape[1]
     P = np.eye(m)
     if cut is not None:
         P[cut, cut] = 0.0
-    nd = delay * m
-    N = npl + q + nd
     width = 0 if cut is None and inject is None else 1
     A = np.zeros((N, N))
     B = np.zeros((N, width))
     C = np.zeros((width, N))
-    # Controller command u = Cc xi + Dc S xp, as a row block over the loop state.
-    cmd = np.zeros((m, N))
-    cmd[:, :npl] = Dc @ S
-    cmd[:, npl : npl + q] = Cc
-    if delay == 0:
-        arriving = cmd
-    else:
-        arriving = np.zeros((m, N))
-        arriving[:, N - m :] = np.eye(m)
     A[:npl] = Bp @ T @ P @ arriving
     A[:npl, :npl] += Ap
     A[npl : npl + q, :npl] = Bc @ S
@@ -214,6 +222,21 @@ def closed_loop(
     return ClosedLoop(
         A=A, dt=ctrl.dt, state_names=names, Ap=Ap, Bp=Bp, T=T, ctrl=ctrl, delay=delay_steps, channel_names=channels
     )
+
+
+def channel_ports(loop: ClosedLoop) -> tuple[np.ndarray, np.ndarray]:
+    """Every channel's injection and output, without assembling its broken loop: rows ``i`` of the
+    results (m, N) are ``B[:, 0]`` and ``C[0]`` of :func:`broken_loop` ``(loop, i)``, bit for bit.
+
+    Opening a channel changes only ``A``; the injection (through ``Bp T``) and the command arriving at
+    the break are those of the closed loop.
+    """
+    npl, m = loop.Ap.shape[0], loop.T.shape[1]
+    _, _, arriving = _command_rows(npl, loop.ctrl.Cc, loop.ctrl.Dc, m, loop.delay)
+    B = np.zeros_like(arriving)
+    for i in range(m):
+        B[i, :npl] = loop.Bp @ loop.T[:, i]
+    return B, arriving.copy()
 
 
 def broken_loop(loop: ClosedLoop, channel: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

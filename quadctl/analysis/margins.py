@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from quadctl._numba import compiled, leaf
-from quadctl.analysis.closed_loop import ClosedLoop, broken_loop
+from quadctl.analysis.closed_loop import ClosedLoop, broken_loop, channel_ports
 from quadctl.analysis.refine import MAX_ITER, STATE, peak_start, peak_update, root_start, root_update
 
 __all__ = [
@@ -635,15 +635,14 @@ def all_channel_margins(
     names = loop.channel_names
     if not stable:
         return tuple(loop_margins(n, None, stable=False) for n in names)
-    broken = [broken_loop(loop, i) for i in range(len(names))]
-    if eigen is None or not broken or broken[0][0].shape[0] == 0:
-        return tuple(
-            loop_margins(n, (A, B, C, loop.dt), grid_points=grid_points, closed=eigen)
-            for n, (A, B, C) in zip(names, broken, strict=True)
-        )
+    if eigen is None or not names or loop.A.shape[0] == 0:
+        return tuple(channel_margins(loop, i, grid_points=grid_points, eigen=eigen) for i in range(len(names)))
     lam, V, Vi = eigen
-    bs = np.ascontiguousarray([B[:, 0] for _, B, _ in broken], dtype=float)
-    cs = np.ascontiguousarray([-C[0] for _, _, C in broken], dtype=float)
+    # The channels' injections and outputs; a broken loop's A is assembled only for a channel whose
+    # modal form fails its check.
+    ports_b, ports_c = channel_ports(loop)
+    bs = np.ascontiguousarray(ports_b, dtype=float)
+    cs = np.ascontiguousarray(-ports_c, dtype=float)
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         residues = (cs @ V) * (Vi @ bs.T).T
     dt = 0.0 if loop.dt is None else float(loop.dt)
@@ -651,13 +650,14 @@ def all_channel_margins(
     res = np.ascontiguousarray(np.stack([residues.real, residues.imag], axis=1))
     ok = _closed_agrees(np.ascontiguousarray(loop.A, dtype=float), bs, cs, poles, res, _grid(loop.dt, 24), dt)
     out = []
-    for i, (n, (A, B, C)) in enumerate(zip(names, broken, strict=True)):
+    w = _grid(loop.dt, grid_points)
+    for i, n in enumerate(names):
         if ok[i]:
             empty = np.zeros((0, 0))
             L = LoopResponse(H=empty, b=bs[i], c=cs[i], d=0.0, dt=loop.dt, poles=lam, residues=residues[i])
-            out.append(_response_margins(n, L, grid_points))
+            out.append(_response_margins(n, L, grid_points, w))
         else:
-            out.append(loop_margins(n, (A, B, C, loop.dt), grid_points=grid_points, closed=eigen))
+            out.append(channel_margins(loop, i, grid_points=grid_points, eigen=eigen))
     return tuple(out)
 
 
@@ -779,12 +779,13 @@ def loop_margins(
     return _response_margins(name, LoopResponse.of(A, B, -C, np.zeros((1, 1)), dt, closed), grid_points)
 
 
-def _response_margins(name: str, L: LoopResponse, grid_points: int) -> ChannelMargins:
-    """The :class:`ChannelMargins` of the loop transfer ``L`` (see :func:`loop_margins`)."""
+def _response_margins(name: str, L: LoopResponse, grid_points: int, w: np.ndarray | None = None) -> ChannelMargins:
+    """The :class:`ChannelMargins` of the loop transfer ``L`` (see :func:`loop_margins`); ``w``: the
+    grid of ``grid_points`` frequencies, when the caller has it."""
     dt = L.dt
     # One pass serves both searches: the margins' grid, and for the disk margin the same grid up to the
     # Nyquist frequency itself (a sampled loop's |S - T| often peaks there).
-    mg, peak = _analyse(L, _grid(dt, grid_points), None if dt is None else np.array([math.pi / dt]))
+    mg, peak = _analyse(L, _grid(dt, grid_points) if w is None else w, None if dt is None else np.array([math.pi / dt]))
     reasons: dict[str, str] = {}
     dbs = [20 * math.log10(g) for g in mg.all_gain_margins if math.isfinite(g) and g > 0]
     crossings = tuple(Crossing(float(w), d) for w, d in zip(mg.all_phase_crossovers, dbs, strict=True))
