@@ -8,7 +8,8 @@ Rows: in-process executor; process pool (2 workers); Dask LocalCluster (2 worker
 ``distributed`` is installed); peak RSS of an in-process sweep of ``--rss-samples`` samples (a fresh
 process); ``tune`` with a 200-evaluation budget on the default study.
 
-Run: ``python benchmarks/bench_sweep.py [--samples N] [--rss-samples N] [--rss-duration S]``.
+Run: ``python benchmarks/bench_sweep.py [--samples N] [--rounds R] [--rss-samples N] [--rss-duration S]``.
+With ``--rounds R`` the three executors run R times, interleaved, and each row is its best round.
 """
 
 from __future__ import annotations
@@ -57,30 +58,46 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=2000)
     ap.add_argument("--rss-samples", type=int, default=20000)
     # Peak RSS is bounded by streaming chunks, not by run length: shorter runs make 100k samples affordable.
+    ap.add_argument("--rounds", type=int, default=1, help="rounds of the three executors, interleaved")
     ap.add_argument("--rss-duration", type=float, default=5.0, help="run length of the RSS probe [s]")
     args = ap.parse_args()
     st = study(args.samples)
     sweep(study(4))  # compiled kernels loaded
-    rows = []
-    for name, kw in (
+    executors = (
         ("in-process (local)", {}),
         ("process pool, 2 workers", {"executor": "process", "workers": 2}),
         ("Dask LocalCluster, 2 workers", {"executor": "dask", "workers": 2}),
-    ):
-        try:
-            t0 = time.perf_counter()
-            res = sweep(st, **kw)
-            wall = time.perf_counter() - t0
-        except quadctl.QuadctlError as exc:
-            rows.append((name, "-", "-", "-", str(exc)))
+    )
+    # Rounds interleave the executors, so a slow spell of the machine (timings here drift by up to 2x
+    # over minutes) hits them alike; each row gives its best round and the range over the rounds.
+    walls: dict[str, list[float]] = {name: [] for name, _ in executors}
+    notes: dict[str, str] = {}
+    for _ in range(args.rounds):
+        for name, kw in executors:
+            try:
+                t0 = time.perf_counter()
+                res = sweep(st, **kw)
+                walls[name].append(time.perf_counter() - t0)
+                notes[name] = f"success {100 * res.success_rate:.1f} %"
+            except quadctl.QuadctlError as exc:
+                notes[name] = str(exc)
+    steps = args.samples * steps_per_sample(st)
+    best = {name: min(w) for name, w in walls.items() if w}
+    rows = []
+    for name, _ in executors:
+        if name not in best:
+            rows.append((name, "-", "-", "-", notes[name]))
             continue
-        steps = res.n_samples * steps_per_sample(st)
+        w = best[name]
+        spread = (
+            f"best of {len(walls[name])}: {min(walls[name]):.1f}-{max(walls[name]):.1f} s; " if args.rounds > 1 else ""
+        )
+        ratio = f"{best['in-process (local)'] / w:.2f}x in-process"
+        if name.startswith("Dask") and "process pool, 2 workers" in best:
+            ratio += f", {100 * (w / best['process pool, 2 workers'] - 1):.0f} % behind the pool"
         rows.append(
-            (name, f"{wall:.2f}", f"{res.n_samples / wall:.0f}", f"{steps / wall / 1e6:.2f}",
-             f"success {100 * res.success_rate:.1f} %")
-        )  # fmt: skip
-    base = float(rows[0][1])
-    rows = [(*r[:4], f"{r[4]}; {base / float(r[1]):.2f}x in-process" if r[1] != "-" else r[4]) for r in rows]
+            (name, f"{w:.2f}", f"{args.samples / w:.0f}", f"{steps / w / 1e6:.2f}", f"{spread}{notes[name]}; {ratio}")
+        )
     rss = rss_probe(args.rss_samples, args.rss_duration)
     what = f"peak RSS, in-process sweep of {args.rss_samples} samples x {args.rss_duration:g} s runs"
     rows.append((what, "-", "-", "-", f"{rss:.0f} MB"))
@@ -96,7 +113,7 @@ def main() -> None:
         table.add_column(col)
     for r in rows:
         table.add_row(*r)
-    Console(width=150).print(table)
+    Console(width=180).print(table)
 
 
 if __name__ == "__main__":

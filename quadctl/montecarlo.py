@@ -498,13 +498,19 @@ def _run_dask(
         raise ConfigError("--executor", "dask needs the distributed extra: pip install 'quadctl[distributed]'") from exc
     cluster = None
     if scheduler is None:
-        cluster = LocalCluster(
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-            env=dict.fromkeys(_BLAS_THREADS, "1"),
-        )
+        import dask
+
+        # No dashboard, so nothing reads the workers' statistical profiler, which samples every
+        # worker thread's stack each 10 ms: on this Python-heavy work it cost 25 % (13.7 s against
+        # 9.8 s for 3000 samples on 2 workers). The nannies hand the workers the config they start with.
+        with dask.config.set({"distributed.worker.profile.enabled": False}):
+            cluster = LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                env=dict.fromkeys(_BLAS_THREADS, "1"),
+            )
         client = Client(cluster)
     else:
         try:
