@@ -29,6 +29,7 @@ import copy
 import csv
 import dataclasses
 import json
+import logging
 import math
 import os
 import time
@@ -489,6 +490,10 @@ def _run_process(
             yield res
 
 
+def _quiet_worker_log() -> None:
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)
+
+
 def _run_dask(
     payload: str, chunks: list[list[int]], scheduler: str | None, workers: int, tick: Callable[[int], None]
 ) -> Iterator[list[SampleResult]]:
@@ -512,6 +517,11 @@ def _run_dask(
                 env=dict.fromkeys(_BLAS_THREADS, "1"),
             )
         client = Client(cluster)
+        # The workers of this cluster log only CRITICAL messages: a heartbeat racing the shutdown logs
+        # a traceback on the user's terminal (dask/distributed#7192), and a task's failure reaches this
+        # client as the exception itself. (LocalCluster's silence_logs sets only the nanny's logger in
+        # a worker process.)
+        client.run(_quiet_worker_log)
     else:
         try:
             client = Client(scheduler, timeout=10)
