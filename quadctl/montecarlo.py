@@ -446,10 +446,6 @@ def _world_only(
 # -- executors -----------------------------------------------------------------------------------------------
 
 
-def _chunks(n: int, size: int) -> list[list[int]]:
-    return [list(range(a, min(n, a + size))) for a in range(0, n, size)]
-
-
 def _run_local(payload: str, chunks: list[list[int]], tick: Callable[[int], None]) -> Iterator[list[SampleResult]]:
     recordings = Recordings()
     for c in chunks:

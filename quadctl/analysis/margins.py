@@ -356,9 +356,9 @@ def _response_many(data: Any, w: np.ndarray) -> np.ndarray:
 _FINITE = 1e12
 #: A phase crossing between grid points where |L| is beyond 10 _FINITE (or below 1 / (10 _FINITE)) at
 #: both is not refined: it would be discarded (a pole or a zero on the point), and |L| does not
-#: change tenfold within one grid step (1 % in frequency) there. Near a loop's integrators T = 1 to
-#: round-off, and the sign of Im L flips dozens of times (69 refinements for one channel of the
-#: default study, two thirds of its margin time).
+#: change tenfold within one grid step (1 to 2 % in frequency) there. Near a loop's integrators T = 1
+#: to round-off, and the sign of Im L flips dozens of times (69 refinements for one channel of the
+#: default study, more than half of that channel's margin time).
 _SKIP_ABOVE, _SKIP_BELOW = 10.0 * _FINITE, 0.1 / _FINITE
 
 #: What :func:`_objective` evaluates: |L| - 1 (zero at a gain crossover), Im L (zero at a phase
