@@ -42,7 +42,7 @@ import numpy as np
 
 from quadctl.analysis.closed_loop import closed_loop
 from quadctl.analysis.margins import ChannelMargins, all_channel_margins, closed_eigen
-from quadctl.analysis.modes import modes, verdict
+from quadctl.analysis.modes import min_damping, verdict
 from quadctl.analysis.setup import Setup, Step
 from quadctl.analysis.stability import check_requirements, json_safe
 from quadctl.analysis.verification import StepFigures, mpc_counts, nonlinear_figures, step_reference
@@ -284,11 +284,11 @@ def _worst(margins: Sequence[ChannelMargins], attr: str) -> float | None:
     return min(vals, key=abs) if attr == "gain_margin_db" else min(vals)
 
 
-def _linear_summary(v: str, rate: float, mds: Sequence[Any], margins: Sequence[ChannelMargins]) -> dict[str, Any]:
+def _linear_summary(v: str, rate: float, damping: float | None, margins: Sequence[ChannelMargins]) -> dict[str, Any]:
     return {
         "verdict": v,
         "decay_rate_1_s": rate,
-        "min_damping": min((m.damping for m in mds), default=None),
+        "min_damping": damping,
         "phase_margin_deg": _worst(margins, "phase_margin_deg"),
         "gain_margin_db": _worst(margins, "gain_margin_db"),
         "delay_margin_s": _worst(margins, "delay_margin_s"),
@@ -347,7 +347,8 @@ def _redesigned(study: Study, base: dict[str, Any], spec: SweepSpec, index: int)
     status = recovery.status if recovery.status != "ok" else ("ok" if bad_step is None else bad_step.status)
     bad_message = recovery.message if recovery.status != "ok" else (bad_step.message if bad_step else "")
     reason = "; ".join(failed) if failed else ("" if status == "ok" else bad_message)
-    linear = _linear_summary(rep.verdict, rep.decay_rate_1_s, rep.modes, rep.margins)
+    damping = min((m.damping for m in rep.modes), default=None)
+    linear = _linear_summary(rep.verdict, rep.decay_rate_1_s, damping, rep.margins)
     return SampleResult(index, values, not failed and status == "ok", status, reason, runs, linear)
 
 
@@ -421,7 +422,8 @@ def _world_only(
         )
         ev, V = loop.eigen()
         v, rate = verdict(ev, loop.dt)
-        mds = modes(ev, V, loop.state_names, loop.dt)
+        # The requirements and the summary need only the least damping, not the modes' make-up.
+        damping = min_damping(ev, loop.dt)
         margins = all_channel_margins(loop, stable=v == "stable", grid_points=SWEEP_GRID, eigen=closed_eigen(ev, V))
         outcomes = []
         runs = []
@@ -429,7 +431,7 @@ def _world_only(
             st, _msg, counts = run_status[(i, k)]
             outcomes.append(RunOutcome("recovery" if step is None else step.axis, st, fig_objs[(i, k)], counts))
             runs.append(figures[(i, k)])
-        reqs = check_requirements(setup.requirements, mds, margins, outcomes[1:], v)
+        reqs = check_requirements(setup.requirements, damping, margins, outcomes[1:], v)
         failed = [r.name for r in reqs if not r.passed]
         bad = next((k for k, o in enumerate(outcomes) if o.status != "ok"), None)
         if v != "stable" and "closed loop" not in " ".join(failed):
@@ -438,7 +440,7 @@ def _world_only(
         reason = "; ".join(failed) if failed else ("" if bad is None else run_status[(i, bad)][1])
         success = not failed and bad is None
         out.append(
-            SampleResult(i, values, success, status, reason, tuple(runs), _linear_summary(v, rate, mds, margins))
+            SampleResult(i, values, success, status, reason, tuple(runs), _linear_summary(v, rate, damping, margins))
         )
     return out
 

@@ -99,12 +99,18 @@ def test_the_closed_loop_modal_form_is_the_hessenberg_solve(proven: quadctl.Stab
 @pytest.mark.parametrize(
     "path", [None, *sorted((ROOT / "configs").glob("*.yaml"))], ids=lambda p: getattr(p, "stem", "default")
 )
-def test_channel_ports_are_the_broken_loops_injection_and_output(path: Path | None) -> None:
-    """The margins take every channel's B and C from :func:`channel_ports`; they are the broken loops'."""
+def test_the_sweeps_shortcuts_are_the_reports_figures(path: Path | None) -> None:
+    """A sweep takes every channel's B and C from :func:`channel_ports` (they are the broken loops') and
+    the least damping from :func:`min_damping` (it is the modes')."""
     from quadctl.analysis.closed_loop import channel_ports
     from quadctl.analysis.verification import design_loop
 
     loop = design_loop(load_study(path).setup)
+    # The sweep's least damping without the modes' make-up is the modes' own, bit for bit.
+    from quadctl.analysis.modes import min_damping, modes
+
+    ev, V = loop.eigen()
+    assert min_damping(ev, loop.dt) == min(m.damping for m in modes(ev, V, loop.state_names, loop.dt))
     B, C = channel_ports(loop)
     for i in range(len(loop.channel_names)):
         _, Bi, Ci = broken_loop(loop, i)

@@ -29,7 +29,7 @@ import numpy as np
 
 from quadctl.states import axis_of
 
-__all__ = ["Mode", "modes", "verdict", "decay_rate", "marginal_band", "group_of", "MARGINAL_BAND"]
+__all__ = ["Mode", "modes", "min_damping", "verdict", "decay_rate", "marginal_band", "group_of", "MARGINAL_BAND"]
 
 #: Width of the marginal band, relative to the fastest finite mode's natural frequency.
 MARGINAL_BAND = 1e-7
@@ -101,6 +101,31 @@ def _participation(vectors: np.ndarray) -> np.ndarray:
     return P / np.where(total > 0, total, 1.0) if n else P
 
 
+def _kept(eigenvalues: np.ndarray) -> np.ndarray:
+    """Indices of the eigenvalues that stand for a mode: one of each conjugate pair (Im >= 0)."""
+    ev = np.asarray(eigenvalues)
+    return np.flatnonzero(~(ev.imag < -1e-12 * np.maximum(1.0, np.abs(ev))))
+
+
+def _figures(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Natural frequency [rad/s], damping [-] and time constant [s] of each continuous-time ``s``
+    (a deadbeat ``s = -inf``: inf, 1 and 0)."""
+    wn = np.hypot(s.real, s.imag)  # libm hypot, as Python's abs(complex) (numpy's SIMD abs differs in the last bit)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        zeta = np.where(wn > 0, -s.real / wn, np.where(s.real < 0, 1.0, 0.0))
+        tau = np.where(s.real != 0, -1.0 / s.real, math.inf)
+    deadbeat = np.isinf(s.real)
+    wn[deadbeat], zeta[deadbeat], tau[deadbeat] = math.inf, 1.0, 0.0
+    return wn, zeta, tau
+
+
+def min_damping(eigenvalues: np.ndarray, dt: float | None) -> float | None:
+    """The least damping over the modes [-]: ``min(m.damping for m in modes(...))`` without the
+    eigenvectors and participation a sweep's requirements do not need (None for an empty loop)."""
+    zeta = _figures(_s_all(eigenvalues, dt)[_kept(eigenvalues)])[1]
+    return float(zeta.min()) if zeta.size else None
+
+
 def modes(eigenvalues: np.ndarray, vectors: np.ndarray, state_names: tuple[str, ...], dt: float | None) -> list[Mode]:
     """Modes of the eigenvalues (one per conjugate pair), each labelled by its participation.
 
@@ -121,8 +146,7 @@ def modes(eigenvalues: np.ndarray, vectors: np.ndarray, state_names: tuple[str, 
     by_group = G @ P  # (n_groups, n_modes)
     s_all = _s_all(eigenvalues, dt)
     # Repeated eigenvalues: clusters of upper-half-plane modes with (nearly) the same s.
-    ev = np.asarray(eigenvalues)
-    keep = np.flatnonzero(~(ev.imag < -1e-12 * np.maximum(1.0, np.abs(ev))))
+    keep = _kept(eigenvalues)
     sk = s_all[keep]
     finite = np.isfinite(sk.real)
     with np.errstate(invalid="ignore"):
@@ -135,12 +159,7 @@ def modes(eigenvalues: np.ndarray, vectors: np.ndarray, state_names: tuple[str, 
     # A mode's share of each group: the mean over its cluster, (n_groups, n_kept).
     share = (by_group[:, keep] @ near.T) / size
     order = np.argsort(-share, axis=0, kind="stable")
-    wn = np.hypot(sk.real, sk.imag)  # libm hypot, as Python's abs(complex) (numpy's SIMD abs differs in the last bit)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        zeta = np.where(wn > 0, -sk.real / wn, np.where(sk.real < 0, 1.0, 0.0))
-        tau = np.where(sk.real != 0, -1.0 / sk.real, math.inf)
-    deadbeat = np.isinf(sk.real)
-    wn[deadbeat], zeta[deadbeat], tau[deadbeat] = math.inf, 1.0, 0.0
+    wn, zeta, tau = _figures(sk)
     physical_groups = [i for i, name in enumerate(names) if name not in ("delay", "actuator")]
     out = []
     for a, k in enumerate(keep.tolist()):

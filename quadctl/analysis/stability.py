@@ -234,12 +234,13 @@ class StepOutcome(Protocol):
 
 def check_requirements(
     req: Requirements,
-    mds: Sequence[Mode],
+    damping: float | None,
     margins: Sequence[ChannelMargins],
     steps: Sequence[StepOutcome],
     verdict_: str,
 ) -> list[Requirement]:
-    """Every requirement that is set, checked against a loop's modes and margins and its flown steps."""
+    """Every requirement that is set, checked against a loop's least modal damping (``min_damping``),
+    its margins and its flown steps."""
     out: list[Requirement] = []
 
     def worst_margin(attr: str) -> tuple[float | None, str]:
@@ -270,7 +271,6 @@ def check_requirements(
         passed = value is not None and value <= limit
         out.append(Requirement(name, limit, value, passed, reason))
 
-    damping = min((m.damping for m in mds), default=None)
     check_min("min_damping", req.min_damping, damping, "" if verdict_ == "stable" else f"closed loop {verdict_}")
     for name, attr in (
         ("min_phase_margin_deg", "phase_margin_deg"),
@@ -386,7 +386,11 @@ def analyze(setup: Setup) -> StabilityReport:
         modes=mds,
         margins=margins,
         steps=steps,
-        requirements=tuple(check_requirements(setup.requirements, mds, margins, steps, verdict_)),
+        requirements=tuple(
+            check_requirements(
+                setup.requirements, min((m.damping for m in mds), default=None), margins, steps, verdict_
+            )
+        ),
         design=setup.design,
         study=setup.study,
         version=__version__,
