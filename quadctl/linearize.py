@@ -105,6 +105,8 @@ class LinearModel:
         Sample period [s] of a discretised model; None when continuous.
     mixer : ndarray, shape (4, n), optional
         The vehicle's mixer, for models with thrust inputs.
+    mixer_inv : ndarray, shape (n, 4), optional
+        Its pseudo-inverse (the vehicle's own, numpy's ``pinv`` bit for bit).
     """
 
     A: np.ndarray
@@ -115,6 +117,13 @@ class LinearModel:
     inputs: InputKind
     dt: float | None = None
     mixer: np.ndarray | None = None
+    mixer_inv: np.ndarray | None = None
+
+    def wrench_map(self) -> np.ndarray:
+        """``mixer^+`` (n, 4): thrusts from a wrench, the vehicle's when known (ValueError without a mixer)."""
+        if self.mixer is None:
+            raise ValueError("the model has no mixer")
+        return np.linalg.pinv(self.mixer) if self.mixer_inv is None else self.mixer_inv
 
     @property
     def n_states(self) -> int:
@@ -181,7 +190,7 @@ class LinearModel:
         names_in = self.input_names
         if self.inputs == "thrusts" and self.mixer is not None:
             # B_wrench = B_thrusts @ mixer^+ is exact because mixer @ mixer^+ = I (full row rank).
-            B = self.B @ np.linalg.pinv(self.mixer)
+            B = self.B @ self.wrench_map()
             names_in = ("u1", "Mx", "My", "Mz")
         n, m = self.n_states, self.n_inputs
         parent = list(range(n + m))
@@ -290,4 +299,5 @@ def linearize(
         equilibrium=eq,
         inputs=inputs,
         mixer=plant.vehicle.mixer if isinstance(plant, Quadrotor) else None,
+        mixer_inv=plant.vehicle.mixer_inv if isinstance(plant, Quadrotor) else None,
     )

@@ -191,6 +191,9 @@ def euler_rate_matrix_inv(phi: np.ndarray, theta: np.ndarray, *, check: bool = T
         bad = np.asarray(phi, dtype=float).ravel()[int(np.argmin(np.abs(np.ravel(cf))))]
         raise SingularityError(float(bad), SINGULARITY_TOL)
     tf = sf / cf
+    if np.ndim(cf) == 0 and np.ndim(ct) == 0:
+        # One attitude (a linearisation): the same entries without the stacking, which took 50 us.
+        return np.array([[ct, 0.0, st], [st * tf, 1.0, -ct * tf], [-st / cf, 0.0, ct / cf]], dtype=float)
     zero, one = np.zeros_like(cf * ct), np.ones_like(cf * ct)
     rows = [[ct, zero, st], [st * tf, one, -ct * tf], [-st / cf, zero, ct / cf]]
     return np.stack([np.stack(np.broadcast_arrays(*r), axis=-1) for r in rows], axis=-2)

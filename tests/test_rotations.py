@@ -81,3 +81,16 @@ def test_gimbal_lock_extraction_is_consistent() -> None:
     R = euler_to_rotmat(np.pi / 2, 0.4, 0.3)
     a = rotmat_to_euler(R)
     np.testing.assert_allclose(euler_to_rotmat(*a), R, atol=1e-12)
+
+
+def test_euler_rate_inverse_of_one_attitude_is_the_batch_entry(rng: np.random.Generator) -> None:
+    """One attitude (what a linearisation asks for) takes a shortcut; it is the batch's entry, bit for bit."""
+    phi, theta = rng.uniform(-1.4, 1.4, (2, 50))
+    batch = euler_rate_matrix_inv(phi, theta)
+    for k in range(50):
+        one = euler_rate_matrix_inv(phi[k], theta[k])
+        assert one.shape == (3, 3)
+        np.testing.assert_array_equal(one, batch[k])
+        np.testing.assert_array_equal(euler_rate_matrix_inv(float(phi[k]), float(theta[k])), batch[k])
+    with pytest.raises(SingularityError):
+        euler_rate_matrix_inv(np.pi / 2, 0.1)

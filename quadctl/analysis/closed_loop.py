@@ -212,7 +212,7 @@ def closed_loop(
     n = lin.B.shape[1]
     if lin.mixer is None:
         raise ValueError("closed_loop needs the 3-D model's linearisation (with its mixer)")
-    T = np.linalg.pinv(lin.mixer) if ctrl.input == "wrench" else np.eye(n)
+    T = lin.wrench_map() if ctrl.input == "wrench" else np.eye(n)
     Ap, Bp, names = plant_with_lag(lin.A, lin.B, tuple(lin.state_names), motor_time_constant)
     if ctrl.dt is not None:
         Ap, Bp = zoh(Ap, Bp, ctrl.dt)
