@@ -118,6 +118,25 @@ def test_the_sweeps_shortcuts_are_the_reports_figures(path: Path | None) -> None
         np.testing.assert_array_equal(C[i], Ci[0])
 
 
+def test_all_channels_on_one_grid_are_each_channels_response(proven: quadctl.StabilityReport) -> None:
+    """The margins evaluate every channel's L on the grid in one pass; each row is that channel's own
+    modal response, bit for bit."""
+    from quadctl.analysis.closed_loop import channel_ports
+    from quadctl.analysis.margins import _grid, _modal_grid, closed_eigen
+
+    loop = proven.loop
+    lam, V, Vi = closed_eigen(*loop.eigen())
+    B, C = channel_ports(loop)
+    residues = (-C @ V) * (Vi @ B.T).T
+    poles = np.ascontiguousarray([lam.real, lam.imag])
+    by_pole = np.ascontiguousarray(np.stack([residues.real, residues.imag], axis=1).transpose(2, 1, 0))
+    w = np.concatenate([_grid(loop.dt, 800), [math.pi / loop.dt]])
+    grid = _modal_grid(poles, by_pole, 0.0, w, loop.dt)
+    for i in range(len(loop.channel_names)):
+        L = LoopResponse(H=np.zeros((0, 0)), b=B[i], c=-C[i], d=0.0, dt=loop.dt, poles=lam, residues=residues[i])
+        np.testing.assert_array_equal(grid[i], L(w))
+
+
 def test_every_phase_crossing_in_range_is_found(proven: quadctl.StabilityReport) -> None:
     """Against a plain search: every sign change of Im L with Re L < 0 on the grid, refined by brentq on
     the Hessenberg solve, and kept where 1e-12 < |L| < 1e12 (the rest is a pole or a zero on the point).

@@ -337,6 +337,44 @@ def _response_at(x: float, args: Any) -> complex:
 
 
 @compiled
+def _modal_grid(poles: np.ndarray, res: np.ndarray, d: float, w: np.ndarray, dt: float) -> np.ndarray:
+    """L of every channel at every frequency of ``w`` [rad/s], (m, len(w)) complex, from the closed
+    loop's partial fractions: ``poles`` (2, n) and the channels' residues ``res`` (n, 2, m) (real and
+    imaginary parts; the channel axis last, so the channels' sums run over contiguous memory).
+
+    The arithmetic of :func:`_response_at`'s modal form, operation for operation (so bit for bit),
+    with what depends only on the frequency and the pole (the point on the unit circle, ``1 / |g|^2``)
+    computed once for all channels instead of once per channel.
+    """
+    n, m = poles.shape[1], res.shape[2]
+    out = np.empty((m, w.shape[0]), dtype=np.complex128)
+    tr, ti = np.empty(m), np.empty(m)
+    for k in range(w.shape[0]):
+        x = w[k]
+        s = complex(0.0, x) if dt == 0.0 else cmath.exp(complex(0.0, x * dt))
+        sr, si = s.real, s.imag
+        for c in range(m):
+            tr[c] = 0.0
+            ti[c] = 0.0
+        hit = False
+        for q in range(n):
+            gr, gi = sr - poles[0, q], si - poles[1, q]
+            den = gr * gr + gi * gi
+            hit |= den == 0.0
+            inv = 1.0 / den
+            for c in range(m):
+                tr[c] += (res[q, 0, c] * gr + res[q, 1, c] * gi) * inv
+                ti[c] += (res[q, 1, c] * gr - res[q, 0, c] * gi) * inv
+        for c in range(m):
+            if hit:
+                out[c, k] = complex(-1.0, 0.0)
+                continue
+            T = complex(tr[c], ti[c])
+            out[c, k] = complex(math.inf, 0.0) if T == 1.0 else T / (1.0 - T) + d
+    return out
+
+
+@compiled
 def _scratch(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.empty((n, n), dtype=np.complex128), np.empty(n, dtype=np.complex128), np.empty(n, dtype=np.complex128)
 
@@ -404,7 +442,7 @@ def _refine_root(kind: int, a: float, b: float, args: Any, st: np.ndarray) -> fl
 
 @compiled
 def _search(
-    data: Any, w: np.ndarray, extra: np.ndarray, real: np.ndarray
+    data: Any, w: np.ndarray, extra: np.ndarray, real: np.ndarray, pre: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
     """Everything the margins need from L, in one compiled pass over the grid ``w`` [rad/s].
 
@@ -412,19 +450,21 @@ def _search(
     and L there; L at the points ``real`` (where L is real by symmetry); and the peak of
     ``|S - T| / 2`` over ``w`` and the points ``extra`` (the Nyquist frequency), refined by golden
     section between the grid neighbours of the largest value (inf when it is not finite somewhere: the
-    loop is on the stability boundary).
+    loop is on the stability boundary). ``pre``: L already evaluated on ``w`` then ``extra`` (by
+    :func:`_modal_grid`), or empty.
     """
     args = (data, _scratch(data[1].shape[0]))
     st = np.empty(STATE)
     nw, ne = w.shape[0], extra.shape[0]
     wd = np.empty(nw + ne)
     resp = np.empty(nw + ne, dtype=np.complex128)
+    given = pre.shape[0] == nw + ne
     for k in range(nw):
         wd[k] = w[k]
-        resp[k] = _response_at(w[k], args)
+        resp[k] = pre[k] if given else _response_at(w[k], args)
     for k in range(ne):
         wd[nw + k] = extra[k]
-        resp[nw + k] = _response_at(extra[k], args)
+        resp[nw + k] = pre[nw + k] if given else _response_at(extra[k], args)
     wc = np.empty(nw)
     Lc = np.empty(nw, dtype=np.complex128)
     wp = np.empty(nw)
@@ -507,12 +547,17 @@ def _margins(L: LoopResponse, w: np.ndarray | None = None) -> Margins:
     return _analyse(L, _grid(L.dt) if w is None else w)[0]
 
 
-def _analyse(L: LoopResponse, w: np.ndarray, disk_extra: np.ndarray | None = None) -> tuple[Margins, float]:
+def _analyse(
+    L: LoopResponse, w: np.ndarray, disk_extra: np.ndarray | None = None, pre: np.ndarray | None = None
+) -> tuple[Margins, float]:
     """The classical margins on the grid ``w``, and the disk margin's peak of ``|S - T| / 2`` over ``w``
-    and the points ``disk_extra`` (see :func:`_search`)."""
+    and the points ``disk_extra`` (see :func:`_search`; ``pre``: L there, when already evaluated)."""
     real = np.array(_real_points(L))
     extra = np.zeros(0) if disk_extra is None else disk_extra
-    wc_a, at_wc_a, cands_a, at_c_a, at_real_a, peak = _search(L.data, np.ascontiguousarray(w, dtype=float), extra, real)
+    given = np.zeros(0, dtype=complex) if pre is None else np.ascontiguousarray(pre)
+    wc_a, at_wc_a, cands_a, at_c_a, at_real_a, peak = _search(
+        L.data, np.ascontiguousarray(w, dtype=float), extra, real, given
+    )
     # A handful of crossings: plain floats are cheaper than numpy calls on arrays this small.
     wc, at_wc, cands, at_c = wc_a.tolist(), at_wc_a.tolist(), cands_a.tolist(), at_c_a.tolist()
     # L is real at w = 0 and, for a sampled loop, at the Nyquist frequency pi/T (z = 1 and z = -1):
@@ -549,6 +594,11 @@ def _disk_alpha(peak: float) -> float:
     if not math.isfinite(peak):
         return 0.0
     return 1.0 / peak if peak > 0 else math.inf
+
+
+def _nyquist(dt: float | None) -> np.ndarray | None:
+    """The disk margin's extra point: the Nyquist frequency of a sampled loop [rad/s]."""
+    return None if dt is None else np.array([math.pi / dt])
 
 
 def _real_points(L: LoopResponse) -> list[float]:
@@ -651,11 +701,14 @@ def all_channel_margins(
     ok = _closed_agrees(np.ascontiguousarray(loop.A, dtype=float), bs, cs, poles, res, _grid(loop.dt, 24), dt)
     out = []
     w = _grid(loop.dt, grid_points)
+    extra = _nyquist(loop.dt)
+    by_pole = np.ascontiguousarray(res.transpose(2, 1, 0))
+    pre = _modal_grid(poles, by_pole, 0.0, w if extra is None else np.concatenate([w, extra]), dt)
     for i, n in enumerate(names):
         if ok[i]:
             empty = np.zeros((0, 0))
             L = LoopResponse(H=empty, b=bs[i], c=cs[i], d=0.0, dt=loop.dt, poles=lam, residues=residues[i])
-            out.append(_response_margins(n, L, grid_points, w))
+            out.append(_response_margins(n, L, grid_points, w, pre[i]))
         else:
             out.append(channel_margins(loop, i, grid_points=grid_points, eigen=eigen))
     return tuple(out)
@@ -779,13 +832,16 @@ def loop_margins(
     return _response_margins(name, LoopResponse.of(A, B, -C, np.zeros((1, 1)), dt, closed), grid_points)
 
 
-def _response_margins(name: str, L: LoopResponse, grid_points: int, w: np.ndarray | None = None) -> ChannelMargins:
+def _response_margins(
+    name: str, L: LoopResponse, grid_points: int, w: np.ndarray | None = None, pre: np.ndarray | None = None
+) -> ChannelMargins:
     """The :class:`ChannelMargins` of the loop transfer ``L`` (see :func:`loop_margins`); ``w``: the
-    grid of ``grid_points`` frequencies, when the caller has it."""
+    grid of ``grid_points`` frequencies, and ``pre``: L on it then at the Nyquist frequency, when the
+    caller has them."""
     dt = L.dt
     # One pass serves both searches: the margins' grid, and for the disk margin the same grid up to the
     # Nyquist frequency itself (a sampled loop's |S - T| often peaks there).
-    mg, peak = _analyse(L, _grid(dt, grid_points) if w is None else w, None if dt is None else np.array([math.pi / dt]))
+    mg, peak = _analyse(L, _grid(dt, grid_points) if w is None else w, _nyquist(dt), pre)
     reasons: dict[str, str] = {}
     dbs = [20 * math.log10(g) for g in mg.all_gain_margins if math.isfinite(g) and g > 0]
     crossings = tuple(Crossing(float(w), d) for w, d in zip(mg.all_phase_crossovers, dbs, strict=True))
