@@ -5,11 +5,13 @@ The sweep: the bundled default study (Crazyflie, discrete LQR at 500 Hz, one-sam
 recovery from its offset and the study's z step, and gets its perturbed loop's eigenvalues and margins.
 
 Rows: in-process executor; process pool (2 workers); Dask LocalCluster (2 workers, when
-``distributed`` is installed); peak RSS of an in-process sweep of ``--rss-samples`` samples (a fresh
-process); ``tune`` with a 200-evaluation budget on the default study.
+``distributed`` is installed); the in-process executor on the same study without its step, so a
+sample is one 5 s run (the issue's "10,000 samples x 5 s" read literally); peak RSS of an
+in-process sweep of ``--rss-samples`` samples (a fresh process); ``tune`` with a 200-evaluation
+budget on the default study.
 
 Run: ``python benchmarks/bench_sweep.py [--samples N] [--rounds R] [--rss-samples N] [--rss-duration S]``.
-With ``--rounds R`` the three executors run R times, interleaved, and each row is its best round.
+With ``--rounds R`` the four sweep rows run R times, interleaved, and each row is its best round.
 """
 
 from __future__ import annotations
@@ -33,14 +35,20 @@ SECTION = (
 OVERRIDES = ["steps=[{axis: z, size: 0.5}]"]
 
 
-def study(samples: int, duration: float = 5.0) -> quadctl.Study:
-    return quadctl.load_study(overrides=[*OVERRIDES, f"simulation.duration={duration}", SECTION % samples])
+def study(samples: int, duration: float = 5.0, steps: bool = True) -> quadctl.Study:
+    """The benchmark's study; ``steps=False``: no set-point steps, so a sample is one run (its recovery),
+    and only the linear requirements (a step requirement fails with no step to measure)."""
+    linear = (
+        "requirements={min_damping: 0.5, min_phase_margin_deg: 45, min_gain_margin_db: 6, min_delay_margin_s: 0.01}"
+    )
+    flown = OVERRIDES if steps else ["steps=[]", linear]
+    return quadctl.load_study(overrides=[*flown, f"simulation.duration={duration}", SECTION % samples])
 
 
 def steps_per_sample(st: quadctl.Study) -> int:
-    # Two runs (recovery and the z step) of duration x physics rate each.
+    # One run per sample (the recovery) and one per step, of duration x physics rate each.
     s = st.setup
-    return 2 * round(s.duration * s.options.physics_rate_hz)
+    return (1 + len(s.steps)) * round(s.duration * s.options.physics_rate_hz)
 
 
 def rss_probe(samples: int, duration: float) -> float:
@@ -53,6 +61,9 @@ def rss_probe(samples: int, duration: float) -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
+_ONE_RUN = "in-process, one run per sample (no steps: the recovery only)"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--samples", type=int, default=2000)
@@ -62,11 +73,13 @@ def main() -> None:
     ap.add_argument("--rss-duration", type=float, default=5.0, help="run length of the RSS probe [s]")
     args = ap.parse_args()
     st = study(args.samples)
+    one_run = study(args.samples, steps=False)
     sweep(study(4))  # compiled kernels loaded
     executors = (
         ("in-process (local)", {}),
         ("process pool, 2 workers", {"executor": "process", "workers": 2}),
         ("Dask LocalCluster, 2 workers", {"executor": "dask", "workers": 2}),
+        (_ONE_RUN, {}),
     )
     # Rounds interleave the executors, so a slow spell of the machine (timings here drift by up to 2x
     # over minutes) hits them alike; each row gives its best round and the range over the rounds.
@@ -76,12 +89,11 @@ def main() -> None:
         for name, kw in executors:
             try:
                 t0 = time.perf_counter()
-                res = sweep(st, **kw)
+                res = sweep(one_run if name == _ONE_RUN else st, **kw)
                 walls[name].append(time.perf_counter() - t0)
                 notes[name] = f"success {100 * res.success_rate:.1f} %"
             except quadctl.QuadctlError as exc:
                 notes[name] = str(exc)
-    steps = args.samples * steps_per_sample(st)
     best = {name: min(w) for name, w in walls.items() if w}
     rows = []
     for name, _ in executors:
@@ -89,14 +101,15 @@ def main() -> None:
             rows.append((name, "-", "-", "-", notes[name]))
             continue
         w = best[name]
+        steps = args.samples * steps_per_sample(one_run if name == _ONE_RUN else st)
         spread = (
             f"best of {len(walls[name])}: {min(walls[name]):.1f}-{max(walls[name]):.1f} s; " if args.rounds > 1 else ""
         )
-        ratio = f"{best['in-process (local)'] / w:.2f}x in-process"
+        ratio = "" if name == _ONE_RUN else f"; {best['in-process (local)'] / w:.2f}x in-process"
         if name.startswith("Dask") and "process pool, 2 workers" in best:
             ratio += f", {100 * (w / best['process pool, 2 workers'] - 1):.0f} % behind the pool"
         rows.append(
-            (name, f"{w:.2f}", f"{args.samples / w:.0f}", f"{steps / w / 1e6:.2f}", f"{spread}{notes[name]}; {ratio}")
+            (name, f"{w:.2f}", f"{args.samples / w:.0f}", f"{steps / w / 1e6:.2f}", f"{spread}{notes[name]}{ratio}")
         )
     rss = rss_probe(args.rss_samples, args.rss_duration)
     what = f"peak RSS, in-process sweep of {args.rss_samples} samples x {args.rss_duration:g} s runs"
@@ -108,7 +121,8 @@ def main() -> None:
     tuned = tune(default, fields, budget=200)
     wall = time.perf_counter() - t0
     rows.append(("tune, default study, budget 200", f"{wall:.2f}", "-", "-", f"{tuned.evaluations} evaluations"))
-    table = Table(title=f"Sweeps of {args.samples} samples x 2 runs x 5 s at 1 kHz (+ linear analysis), and tune")
+    title = f"Sweeps of {args.samples} samples x 2 runs (or 1) x 5 s at 1 kHz (+ linear analysis), and tune"
+    table = Table(title=title)
     for col in ("case", "wall [s]", "samples/s", "M vehicle-steps/s", "note"):
         table.add_column(col)
     for r in rows:
