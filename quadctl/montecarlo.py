@@ -45,7 +45,7 @@ from quadctl.analysis.margins import ChannelMargins, all_channel_margins, closed
 from quadctl.analysis.modes import min_damping, verdict
 from quadctl.analysis.setup import Setup, Step
 from quadctl.analysis.stability import check_requirements, json_safe
-from quadctl.analysis.verification import StepFigures, mpc_counts, nonlinear_figures, step_reference
+from quadctl.analysis.verification import StepFigures, mpc_counts, recorded_figures, step_reference
 from quadctl.config import SimulationSpec, StudySpec, set_path
 from quadctl.distributions import SweepSpec
 from quadctl.errors import ConfigError, QuadctlError
@@ -54,6 +54,7 @@ from quadctl.metrics import limit_fraction
 from quadctl.plant import Quadrotor
 from quadctl.sim import simulate_batch
 from quadctl.sim.loop import Recordings
+from quadctl.sim.result import tilt_angle
 from quadctl.study import Study, absolute_paths, load_study
 from quadctl.validation import validate
 
@@ -267,12 +268,19 @@ def _figures_dict(fig: StepFigures | None) -> dict[str, float | None]:
 
 def _recovery_dict(run: Any, target: np.ndarray) -> dict[str, float | None]:
     """Figures of a recovery run: final distance to the target, peaks and saturation."""
+    return _recovery_figures(run.x, run.quat, run.thrust, run.thrust_min, run.thrust_max, target)
+
+
+def _recovery_figures(
+    x: np.ndarray, quat: np.ndarray, thrust: np.ndarray, fmin: np.ndarray, fmax: np.ndarray, target: np.ndarray
+) -> dict[str, float | None]:
+    """:func:`_recovery_dict` of a run's recordings (states (k, 12), quaternions (k, 4), thrusts (k, n))."""
     figs: dict[str, float | None] = dict.fromkeys(METRICS)
     figs.update(
-        final_error=float(np.linalg.norm(run.x[-1, 0:3] - target)),
-        peak_tilt_deg=float(np.degrees(run.max_tilt)),
-        peak_thrust=float(run.thrust.max()),
-        saturation=limit_fraction(run.thrust, run.thrust_min, run.thrust_max),
+        final_error=float(np.linalg.norm(x[-1, 0:3] - target)),
+        peak_tilt_deg=float(np.degrees(float(tilt_angle(quat).max()))),
+        peak_thrust=float(thrust.max()),
+        saturation=limit_fraction(thrust, fmin, fmax),
     )
     return figs
 
@@ -398,14 +406,20 @@ def _world_only(
                 run_indices=members, recordings=recordings,
             )  # fmt: skip
             for j, i in enumerate(members):
-                run = batch.run(j)
+                # Each run's figures from its valid samples, read off the batch (a SimResult per run would
+                # also compute the wrench at every sample, which nothing here reads).
+                n = int(batch.n_valid[j])
+                x, quat, thrust = batch.x[j, :n], batch.quat[j, :n], batch.thrust[j, :n]
+                fmin, fmax = batch.thrust_min[j], batch.thrust_max[j]
                 if step is None:
-                    figures[(i, k)] = _recovery_dict(run, pos)
+                    figures[(i, k)] = _recovery_figures(x, quat, thrust, fmin, fmax, pos)
                     fig_objs[(i, k)] = None
                 else:
-                    _, fig_objs[(i, k)] = nonlinear_figures(run, idx, float(eq.x[idx]), size)
+                    start = float(eq.x[idx])
+                    _, fig_objs[(i, k)] = recorded_figures(batch.t[:n], x, quat, thrust, fmin, fmax, idx, start, size)
                     figures[(i, k)] = _figures_dict(fig_objs[(i, k)])
-                run_status[(i, k)] = (run.status, run.message, mpc_counts(run.controller_info))
+                # A batch's runs carry no controller info (BatchResult.run gives each an empty one).
+                run_status[(i, k)] = (batch.status[j], batch.message[j], mpc_counts({}))
     out = []
     for i in indices:
         w = worlds[i]

@@ -13,7 +13,7 @@ from quadctl.analysis.setup import Setup, Step
 from quadctl.metrics import StepMetrics, limit_fraction, step_metrics
 from quadctl.sim import simulate
 from quadctl.sim.loop import record_stride
-from quadctl.sim.result import SimResult
+from quadctl.sim.result import SimResult, tilt_angle
 from quadctl.states import signal, wrap_angle
 
 __all__ = [
@@ -23,6 +23,7 @@ __all__ = [
     "verify_step",
     "design_loop",
     "mpc_counts",
+    "recorded_figures",
     "nonlinear_figures",
     "step_reference",
 ]
@@ -218,10 +219,27 @@ def step_reference(setup: Setup, step: Step) -> tuple[np.ndarray, float, float]:
 
 def nonlinear_figures(sim: SimResult, index: int, start: float, size: float) -> tuple[np.ndarray, StepFigures | None]:
     """The stepped signal of a run relative to ``start`` and its figures (None before a second sample)."""
-    y = signal(sim.x, index) - start
-    if len(sim.t) < 2:
+    return recorded_figures(sim.t, sim.x, sim.quat, sim.thrust, sim.thrust_min, sim.thrust_max, index, start, size)
+
+
+def recorded_figures(
+    t: np.ndarray,
+    x: np.ndarray,
+    quat: np.ndarray,
+    thrust: np.ndarray,
+    fmin: np.ndarray,
+    fmax: np.ndarray,
+    index: int,
+    start: float,
+    size: float,
+) -> tuple[np.ndarray, StepFigures | None]:
+    """:func:`nonlinear_figures` of a run's recordings: times ``t`` (k,) [s], states ``x`` (k, 12),
+    quaternions (k, 4), thrusts (k, n) [N] and the rotor limits (n,) [N] (a sweep reads them from its
+    batch without building a :class:`~quadctl.sim.result.SimResult` per run)."""
+    y = signal(x, index) - start
+    if len(t) < 2:
         return y, None
-    return y, StepFigures.of(sim.t, y, size, sim.tilt, sim.thrust, sim.thrust_min, sim.thrust_max)
+    return y, StepFigures.of(t, y, size, tilt_angle(quat), thrust, fmin, fmax)
 
 
 def verify_step(setup: Setup, step: Step, loop: ClosedLoop | None = None, *, stable: bool = True) -> StepResult:

@@ -11,13 +11,14 @@ import numpy as np
 from quadctl.metrics import StepMetrics, saturated_fraction, step_metrics
 from quadctl.states import STATE_NAMES, signal, state_index
 
-__all__ = ["SimResult", "BatchResult", "STATUSES"]
+__all__ = ["SimResult", "BatchResult", "STATUSES", "tilt_angle"]
 
 STATUSES = ("ok", "diverged", "crashed", "controller_error", "saturated")
 
 
-def _tilt(q: np.ndarray) -> np.ndarray:
-    # Angle between b3 and a3: cos(tilt) = R[2, 2] = 1 - 2 (qx^2 + qy^2).
+def tilt_angle(q: np.ndarray) -> np.ndarray:
+    """Tilt [rad] of unit quaternions ``q`` (..., 4) ``[w, x, y, z]``: the angle between body b3 and world a3."""
+    # cos(tilt) = R[2, 2] = 1 - 2 (qx^2 + qy^2).
     return np.arccos(np.clip(1.0 - 2.0 * (q[..., 1] ** 2 + q[..., 2] ** 2), -1.0, 1.0))
 
 
@@ -76,7 +77,7 @@ class SimResult:
     @property
     def tilt(self) -> np.ndarray:
         """Angle between body b3 and world a3 at each sample [rad]."""
-        return _tilt(self.quat)
+        return tilt_angle(self.quat)
 
     @property
     def max_tilt(self) -> float:
@@ -173,4 +174,4 @@ class BatchResult:
     @property
     def max_tilt(self) -> np.ndarray:
         """Per-run maximum tilt [rad], shape (runs,)."""
-        return _tilt(self.quat).max(axis=1)
+        return tilt_angle(self.quat).max(axis=1)
