@@ -272,7 +272,8 @@ class Vehicle:
         if motor_time_constant is not None:
             data["motor_time_constant"] = motor_time_constant
         data["name"] = f"{self.name} (perturbed)"
-        return build_vehicle(data, path="mismatch")
+        spec = validate(VehicleSpec, data, prefix=("mismatch",))
+        return vehicle_from_spec(spec, path="mismatch", like=self)
 
 
 def build_vehicle(data: Mapping[str, Any], *, path: str = "vehicle") -> Vehicle:
@@ -288,8 +289,11 @@ def build_vehicle(data: Mapping[str, Any], *, path: str = "vehicle") -> Vehicle:
     return vehicle_from_spec(spec, path=path)
 
 
-def vehicle_from_spec(spec: VehicleSpec, *, path: str = "vehicle") -> Vehicle:
+def vehicle_from_spec(spec: VehicleSpec, *, path: str = "vehicle", like: Vehicle | None = None) -> Vehicle:
     """The :class:`Vehicle` of an already validated spec: mixer, limits, hover point and their checks.
+
+    ``like``: a vehicle this one is a variant of (a perturbed copy); when both have the same rotors and
+    drag-to-thrust ratio, its mixer and pseudo-inverse are this one's too and are not computed again.
 
     Raises
     ------
@@ -304,19 +308,24 @@ def vehicle_from_spec(spec: VehicleSpec, *, path: str = "vehicle") -> Vehicle:
     if inertia.shape == (3,):
         inertia = np.diag(inertia)
     inertia = 0.5 * (inertia + inertia.T)
-    pos, signs = _layout_geometry(spec.rotors)
     gamma = spec.k_moment / spec.k_thrust
-    mixer = mixer_matrix(pos, signs, gamma)
-    # One SVD serves the rank test and the pseudo-inverse (numpy's matrix_rank and pinv would take one each).
-    u, sv, vt = np.linalg.svd(mixer, full_matrices=False)
-    rank = int(np.count_nonzero(sv > 1e-9 * max(1.0, np.abs(mixer).max())))
-    if rank < 4:
-        raise ConfigError(
-            where("rotors"),
-            f"mixer is singular (rank {rank} < 4): these rotor positions/yaw signs cannot produce "
-            "independent thrust, roll, pitch and yaw (a zero k_moment also makes yaw uncontrollable)",
-        )
-    mixer_inv = _pinv(u, sv, vt)
+    if like is not None and like.gamma == gamma and like.spec.rotors == spec.rotors:
+        # The same geometry and ratio make the same mixer, whose rank test ``like`` passed.
+        pos, signs = like.rotor_positions.copy(), like.yaw_signs.copy()
+        mixer, mixer_inv = like.mixer.copy(), like.mixer_inv.copy()
+    else:
+        pos, signs = _layout_geometry(spec.rotors)
+        mixer = mixer_matrix(pos, signs, gamma)
+        # One SVD serves the rank test and the pseudo-inverse (numpy's matrix_rank and pinv would take one each).
+        u, sv, vt = np.linalg.svd(mixer, full_matrices=False)
+        rank = int(np.count_nonzero(sv > 1e-9 * max(1.0, np.abs(mixer).max())))
+        if rank < 4:
+            raise ConfigError(
+                where("rotors"),
+                f"mixer is singular (rank {rank} < 4): these rotor positions/yaw signs cannot produce "
+                "independent thrust, roll, pitch and yaw (a zero k_moment also makes yaw uncontrollable)",
+            )
+        mixer_inv = _pinv(u, sv, vt)
     hover = mixer_inv @ np.array([spec.mass * spec.gravity, 0.0, 0.0, 0.0])
     if np.any(hover < 0):
         # Not a speed limit but the geometry: no rotor can pull downward.

@@ -193,3 +193,25 @@ def test_random_junk_top_level(data: object) -> None:
         quadctl.load_vehicle(data)  # type: ignore[arg-type]
     except ConfigError:
         pass
+
+
+def test_a_perturbed_vehicle_is_the_vehicle_built_from_its_numbers() -> None:
+    """A perturbed copy reuses its parent's mixer when the geometry and drag ratio are the same; every
+    derived array equals a vehicle built from scratch, bit for bit, for each kind of perturbation."""
+    import dataclasses
+
+    from quadctl.vehicle import build_vehicle
+
+    base = quadctl.load_vehicle("crazyflie")
+    for kw in ({"mass_scale": 1.3}, {"inertia_scale": (1.2, 0.9, 1.1)}, {"k_thrust_scale": 1.1},
+               {"k_moment_scale": 0.8}, {"k_thrust_scale": 1.1, "k_moment_scale": 1.1}):  # fmt: skip
+        got = base.perturbed(**kw)
+        want = build_vehicle(got.to_dict(), path="mismatch")
+        for f in dataclasses.fields(want):
+            a, b = getattr(got, f.name), getattr(want, f.name)
+            if isinstance(a, np.ndarray):
+                np.testing.assert_array_equal(a, b, err_msg=f"{kw} {f.name}")
+            elif f.name != "spec":
+                assert a == b, (kw, f.name)
+    # The copy owns its arrays.
+    assert not np.shares_memory(base.perturbed(mass_scale=1.1).mixer, base.mixer)
