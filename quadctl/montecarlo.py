@@ -25,7 +25,6 @@ whatever the executor, chunk size and worker count.
 
 from __future__ import annotations
 
-import copy
 import csv
 import dataclasses
 import json
@@ -335,9 +334,20 @@ def evaluate_chunks(payload: str, chunks: Sequence[Sequence[int]]) -> list[Sampl
     return [r for c in chunks for r in evaluate_chunk(payload, c, recordings)]
 
 
+def _copy_json(data: Any) -> Any:
+    """A copy of a JSON document (a ``model_dump(mode="json")``): its dicts and lists copied, its scalars
+    (immutable) shared. ``copy.deepcopy`` does the same with a memo and per-object dispatch, at 3 to 5
+    times the cost, twice per sample."""
+    if isinstance(data, dict):
+        return {k: _copy_json(v) for k, v in data.items()}
+    if isinstance(data, list):
+        return [_copy_json(v) for v in data]
+    return data
+
+
 def _redesigned(study: Study, base: dict[str, Any], spec: SweepSpec, index: int) -> SampleResult:
     values = spec.values(index)
-    data = copy.deepcopy(base)
+    data = _copy_json(base)
     try:
         for path, v in values.items():
             set_path(data, path, v, where=f"sweep.vary.{path}")
@@ -368,7 +378,7 @@ def _world_only(
     worlds: dict[int, tuple[SimulationSpec, Quadrotor] | str] = {}
     drawn = {i: spec.values(i) for i in indices}
     for i in indices:
-        sim_data = copy.deepcopy(base["simulation"])
+        sim_data = _copy_json(base["simulation"])
         doc = {"simulation": sim_data}
         try:
             for path, v in drawn[i].items():
@@ -653,7 +663,7 @@ def _check_paths(study: Study, spec: SweepSpec) -> None:
     base.pop("sweep", None)
     values = spec.values(0)
     for path, v in values.items():
-        data = copy.deepcopy(base)
+        data = _copy_json(base)
         set_path(data, path, v, where=f"sweep.vary.{path}")
         try:
             validate(StudySpec, data)

@@ -211,3 +211,18 @@ def test_a_noisy_sweep_does_not_depend_on_its_chunks() -> None:
         d.pop("timing")
     assert a == b
     assert sweep(study, only=[4]).samples[0] == sweep(study).samples[4]
+
+
+def test_a_samples_document_is_its_own_copy() -> None:
+    """Each sample sets its values into a copy of the study's document; the copy shares no dict or list
+    with the original (or one sample's values would leak into the next)."""
+    from quadctl.config import set_path
+    from quadctl.montecarlo import _copy_json
+
+    base = quadctl.load_study().spec.model_dump(mode="json", exclude_none=True)
+    doc = _copy_json(base)
+    assert doc == base
+    set_path(doc, "simulation.initial_offset.attitude_deg[0]", 12.0)
+    set_path(doc, "controller.bryson.max_state.position[1]", 0.5)
+    assert base == quadctl.load_study().spec.model_dump(mode="json", exclude_none=True)
+    assert doc != base
