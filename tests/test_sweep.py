@@ -82,22 +82,24 @@ def test_wilson_interval_matches_its_closed_form() -> None:
     assert wilson(0, 10)[0] == 0.0 and wilson(10, 10)[1] == pytest.approx(1.0)
 
 
+def _body(study: quadctl.Study, **kw: object) -> dict:
+    """A sweep's JSON without what may differ between executors (``executor``, ``timing``)."""
+    d = sweep(study, **kw).to_dict()
+    d.pop("executor")
+    d.pop("timing")
+    return d
+
+
 def test_same_seed_gives_identical_json_on_every_executor() -> None:
     pytest.importorskip("distributed")
     study = _study(f"{MASS}: {{normal: {{mean: 1.0, std: 0.15}}}}, simulation.delay_steps: {{choice: [0, 1, 2]}}",
                    samples=16)  # fmt: skip
 
-    def body(**kw: object) -> dict:
-        d = sweep(study, **kw).to_dict()
-        d.pop("executor")
-        d.pop("timing")
-        return d
-
-    local = body()
-    assert body(chunk_size=3) == local
-    assert body(executor="process", workers=2, chunk_size=5) == local
-    assert body(executor="dask", workers=2, chunk_size=4) == local  # a LocalCluster, started and closed here
-    assert json.dumps(local, sort_keys=True) == json.dumps(body(chunk_size=16), sort_keys=True)
+    local = _body(study)
+    assert _body(study, chunk_size=3) == local
+    assert _body(study, executor="process", workers=2, chunk_size=5) == local
+    assert _body(study, executor="dask", workers=2, chunk_size=4) == local  # a LocalCluster, started and closed here
+    assert json.dumps(local, sort_keys=True) == json.dumps(_body(study, chunk_size=16), sort_keys=True)
 
 
 def test_a_worker_reusing_its_buffers_over_many_chunks_gives_the_same_json() -> None:
@@ -110,16 +112,10 @@ def test_a_worker_reusing_its_buffers_over_many_chunks_gives_the_same_json() -> 
     chunks = [list(range(a, min(43, a + 2))) for a in range(0, 43, 2)]
     assert [len(t) for t in _tasks(chunks, 1)] == [2] * 11 and len(chunks[-1]) == 1
 
-    def body(**kw: object) -> dict:
-        d = sweep(study, **kw).to_dict()
-        d.pop("executor")
-        d.pop("timing")
-        return d
-
-    local = body()
+    local = _body(study)
     assert 0 < local["success_rate"] < 1, "the spread must make some samples fail"
-    assert body(executor="process", workers=1, chunk_size=1) == local
-    assert body(executor="process", workers=1, chunk_size=2) == local
+    assert _body(study, executor="process", workers=1, chunk_size=1) == local
+    assert _body(study, executor="process", workers=1, chunk_size=2) == local
 
 
 def test_one_sample_reruns_alone_exactly() -> None:
@@ -205,11 +201,7 @@ def test_a_noisy_sweep_does_not_depend_on_its_chunks() -> None:
         ROOT / "configs" / "crazyflie_lqr_robust.yaml",
         overrides=["sweep={samples: 6, seed: 3, vary: {" + MASS + ": {uniform: {low: 1.0, high: 1.2}}}}"],
     )
-    a, b = sweep(study, chunk_size=6).to_dict(), sweep(study, chunk_size=2).to_dict()
-    for d in (a, b):
-        d.pop("executor")
-        d.pop("timing")
-    assert a == b
+    assert _body(study, chunk_size=6) == _body(study, chunk_size=2)
     assert sweep(study, only=[4]).samples[0] == sweep(study).samples[4]
 
 

@@ -236,7 +236,7 @@ def channel_ports(loop: ClosedLoop) -> tuple[np.ndarray, np.ndarray]:
     B = np.zeros_like(arriving)
     for i in range(m):
         B[i, :npl] = loop.Bp @ loop.T[:, i]
-    return B, arriving.copy()
+    return B, arriving
 
 
 def broken_loop(loop: ClosedLoop, channel: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
