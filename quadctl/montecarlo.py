@@ -30,6 +30,7 @@ import dataclasses
 import json
 import logging
 import math
+import multiprocessing
 import os
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -512,8 +513,14 @@ def _run_process(
             yield res
 
 
-def _quiet_worker_log() -> None:
+def _dask_worker_setup() -> None:
+    """Run on each worker of a local cluster: only CRITICAL log messages (a heartbeat racing the
+    shutdown logs a traceback on the user's terminal, dask/distributed#7192, and a task's failure
+    reaches the client as the exception itself; LocalCluster's silence_logs sets only the nanny's
+    logger), and single-threaded BLAS as in the process pool (a forked worker has its BLAS set up
+    already, so the environment variables the cluster passes do not reach it)."""
     logging.getLogger("distributed").setLevel(logging.CRITICAL)
+    _single_threaded_blas()
 
 
 def _run_dask(
@@ -530,7 +537,16 @@ def _run_dask(
         # No dashboard, so nothing reads the workers' statistical profiler, which samples every
         # worker thread's stack each 10 ms: on this Python-heavy work it cost 25 % (13.7 s against
         # 9.8 s for 3000 samples on 2 workers). The nannies hand the workers the config they start with.
-        with dask.config.set({"distributed.worker.profile.enabled": False}):
+        # The workers start as the process pool's do, with the platform's default start method
+        # (fork on Linux before Python 3.14) rather than Dask's spawn: a forked worker has this
+        # process's imports and compiled kernels, so the cluster is up in 0.2 s against 1.2-2.2 s,
+        # closes in 0.05 s against 0.5-1.4 s, and its first task ends 0.5-1 s sooner (measured with
+        # 4000 samples on 2 workers; a worker spawned afresh also ran its tasks 5-20 % slower).
+        config = {
+            "distributed.worker.profile.enabled": False,
+            "distributed.worker.multiprocessing-method": multiprocessing.get_all_start_methods()[0],
+        }
+        with dask.config.set(config):
             cluster = LocalCluster(
                 n_workers=workers,
                 threads_per_worker=1,
@@ -539,11 +555,7 @@ def _run_dask(
                 env=dict.fromkeys(_BLAS_THREADS, "1"),
             )
         client = Client(cluster)
-        # The workers of this cluster log only CRITICAL messages: a heartbeat racing the shutdown logs
-        # a traceback on the user's terminal (dask/distributed#7192), and a task's failure reaches this
-        # client as the exception itself. (LocalCluster's silence_logs sets only the nanny's logger in
-        # a worker process.)
-        client.run(_quiet_worker_log)
+        client.run(_dask_worker_setup)
     else:
         try:
             client = Client(scheduler, timeout=10)

@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import itertools
 import json
+import logging
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +16,7 @@ from typer.testing import CliRunner
 
 import quadctl
 from quadctl.cli import app
-from quadctl.montecarlo import sweep, wilson
+from quadctl.montecarlo import _BLAS_THREADS, sweep, wilson
 from quadctl.roa import parse_axis, region_of_attraction
 from quadctl.tuning import parse_tune_field, tune
 
@@ -100,6 +104,21 @@ def test_same_seed_gives_identical_json_on_every_executor() -> None:
     assert _body(study, executor="process", workers=2, chunk_size=5) == local
     assert _body(study, executor="dask", workers=2, chunk_size=4) == local  # a LocalCluster, started and closed here
     assert json.dumps(local, sort_keys=True) == json.dumps(_body(study, chunk_size=16), sort_keys=True)
+
+
+def test_a_local_dask_worker_is_set_up_like_a_pool_worker() -> None:
+    """A LocalCluster worker forked from this process inherits its BLAS threads (the environment the
+    cluster passes is read only by a fresh interpreter): the setup run on each worker makes BLAS
+    single-threaded and the distributed logger quiet. Run in a fresh process, so that process's BLAS
+    starts with its default thread count."""
+    code = (
+        "import logging, numpy; from threadpoolctl import threadpool_info;"
+        "from quadctl.montecarlo import _dask_worker_setup; _dask_worker_setup();"
+        "print(max(i['num_threads'] for i in threadpool_info()), logging.getLogger('distributed').level)"
+    )
+    env = {k: v for k, v in os.environ.items() if k not in _BLAS_THREADS}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
+    assert out.stdout.split() == ["1", str(logging.CRITICAL)]
 
 
 def test_a_worker_reusing_its_buffers_over_many_chunks_gives_the_same_json() -> None:
