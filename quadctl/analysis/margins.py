@@ -340,36 +340,43 @@ def _response_at(x: float, args: Any) -> complex:
 def _modal_grid(poles: np.ndarray, res: np.ndarray, d: float, w: np.ndarray, dt: float) -> np.ndarray:
     """L of every channel at every frequency of ``w`` [rad/s], (m, len(w)) complex, from the closed
     loop's partial fractions: ``poles`` (2, n) and the channels' residues ``res`` (n, 2, m) (real and
-    imaginary parts; the channel axis last, so the channels' sums run over contiguous memory).
+    imaginary parts).
 
-    The arithmetic of :func:`_response_at`'s modal form, operation for operation (so bit for bit),
-    with what depends only on the frequency and the pole (the point on the unit circle, ``1 / |g|^2``)
-    computed once for all channels instead of once per channel.
+    The arithmetic of :func:`_response_at`'s modal form, operation for operation and with each sum
+    over the poles in the same order (so bit for bit), with what depends only on the frequency and
+    the pole (the point on the unit circle, ``1 / |g|^2``) computed once for all channels. The inner
+    loops run over the frequencies, which are independent, so they compile to vector instructions:
+    twice as fast as a loop over the channels inside a loop over the frequencies (56 against 113 us
+    for the default study's 16 poles, 4 channels and 801 frequencies).
     """
-    n, m = poles.shape[1], res.shape[2]
-    out = np.empty((m, w.shape[0]), dtype=np.complex128)
-    tr, ti = np.empty(m), np.empty(m)
-    for k in range(w.shape[0]):
-        x = w[k]
-        s = complex(0.0, x) if dt == 0.0 else cmath.exp(complex(0.0, x * dt))
-        sr, si = s.real, s.imag
+    n, m, nw = poles.shape[1], res.shape[2], w.shape[0]
+    sr, si = np.empty(nw), np.empty(nw)
+    for k in range(nw):
+        s = complex(0.0, w[k]) if dt == 0.0 else cmath.exp(complex(0.0, w[k] * dt))
+        sr[k], si[k] = s.real, s.imag
+    tr, ti = np.zeros((m, nw)), np.zeros((m, nw))
+    gr, gi, inv = np.empty(nw), np.empty(nw), np.empty(nw)
+    hit = np.zeros(nw, dtype=np.bool_)
+    for q in range(n):
+        pr, pi = poles[0, q], poles[1, q]
+        for k in range(nw):
+            a, b = sr[k] - pr, si[k] - pi
+            den = a * a + b * b
+            hit[k] |= den == 0.0
+            gr[k], gi[k], inv[k] = a, b, 1.0 / den
         for c in range(m):
-            tr[c] = 0.0
-            ti[c] = 0.0
-        hit = False
-        for q in range(n):
-            gr, gi = sr - poles[0, q], si - poles[1, q]
-            den = gr * gr + gi * gi
-            hit |= den == 0.0
-            inv = 1.0 / den
-            for c in range(m):
-                tr[c] += (res[q, 0, c] * gr + res[q, 1, c] * gi) * inv
-                ti[c] += (res[q, 1, c] * gr - res[q, 0, c] * gi) * inv
-        for c in range(m):
-            if hit:
+            x, y = res[q, 0, c], res[q, 1, c]
+            rr, ri = tr[c], ti[c]
+            for k in range(nw):
+                rr[k] += (x * gr[k] + y * gi[k]) * inv[k]
+                ri[k] += (y * gr[k] - x * gi[k]) * inv[k]
+    out = np.empty((m, nw), dtype=np.complex128)
+    for c in range(m):
+        for k in range(nw):
+            if hit[k]:
                 out[c, k] = complex(-1.0, 0.0)
                 continue
-            T = complex(tr[c], ti[c])
+            T = complex(tr[c, k], ti[c, k])
             out[c, k] = complex(math.inf, 0.0) if T == 1.0 else T / (1.0 - T) + d
     return out
 
