@@ -158,22 +158,11 @@ def derivative(s: np.ndarray, F: np.ndarray, t: float, p: np.ndarray, D: np.ndar
 
 
 @leaf
-def motor_factor(tau: float, dt: float) -> float:
-    """``exp(-dt / tau)``: the share of a first-order motor's (time constant tau [s]) distance to its
-    held command left after dt [s]; 0 for an ideal motor (tau <= 0)."""
-    if tau <= 0.0:
-        return 0.0
-    return math.exp(-dt / tau)
-
-
-@leaf
-def rotor_speed_at(w0: float, wc: float, tau: float, e: float) -> float:
-    """Speed of a first-order motor from w0 toward the held command wc (exact), ``e``: its
-    :func:`motor_factor` for the time elapsed. Computed once per interval, the factor costs one
-    ``exp`` for the interval where it cost three per rotor and RK4 step."""
+def rotor_speed_at(w0: float, wc: float, tau: float, dt: float) -> float:
+    """Speed after dt [s] of a first-order motor from w0 toward the held command wc (exact)."""
     if tau <= 0.0:
         return wc
-    return wc + (w0 - wc) * e
+    return wc + (w0 - wc) * math.exp(-dt / tau)
 
 
 @leaf
@@ -233,15 +222,14 @@ def _interval(
     for i in range(n):
         c = min(max(cmd[i], fmin), fmax)
         wc[i] = math.sqrt(c / kF)
-    e0, e_half, e_full = motor_factor(tau, 0.0), motor_factor(tau, 0.5 * dt), motor_factor(tau, dt)
     fresh = False
     for k in range(nsteps):
         t = t0 + k * dt
         for i in range(n):
-            F[i] = kF * rotor_speed_at(w[i], wc[i], tau, e0) ** 2
+            F[i] = kF * rotor_speed_at(w[i], wc[i], tau, 0.0) ** 2
         derivative(s, F, t, p, D, k1)
         for i in range(n):
-            F[i] = kF * rotor_speed_at(w[i], wc[i], tau, e_half) ** 2
+            F[i] = kF * rotor_speed_at(w[i], wc[i], tau, 0.5 * dt) ** 2
         for q in range(13):
             tmp[q] = s[q] + 0.5 * dt * k1[q]
         derivative(tmp, F, t + 0.5 * dt, p, D, k2)
@@ -249,7 +237,7 @@ def _interval(
             tmp[q] = s[q] + 0.5 * dt * k2[q]
         derivative(tmp, F, t + 0.5 * dt, p, D, k3)
         for i in range(n):
-            w[i] = rotor_speed_at(w[i], wc[i], tau, e_full)
+            w[i] = rotor_speed_at(w[i], wc[i], tau, dt)
             F[i] = kF * w[i] ** 2
             fap[i] = F[i]
         for q in range(13):
