@@ -522,13 +522,18 @@ def _agrees(exact: Any, fast: Any, w: np.ndarray, band: float, rtol: float) -> b
     a = (exact, _scratch(exact[1].shape[0]))
     b = (fast, _scratch(0))
     for k in range(w.shape[0]):
-        ref, got = _response_at(w[k], a), _response_at(w[k], b)
-        if abs(ref) <= band:
-            if not abs(got - ref) <= rtol * (abs(ref) + 1.0):
-                return False
-        elif not abs(got) > band / 10:
+        if not _reproduces(_response_at(w[k], a), _response_at(w[k], b), band, rtol):
             return False
     return True
+
+
+@leaf
+def _reproduces(ref: complex, got: complex, band: float, rtol: float) -> bool:
+    """Is ``got`` the reference value ``ref`` of L to ``rtol`` (relative, plus as much absolute) where
+    ``|ref| <= band``, and beyond the band does ``got`` stay out of it (above ``band / 10``)?"""
+    if abs(ref) <= band:
+        return abs(got - ref) <= rtol * (abs(ref) + 1.0)
+    return abs(got) > band / 10
 
 
 def frequency_response(
@@ -785,11 +790,7 @@ def _closed_agrees(
                 T += cs[i, q] * X[q, i]
             ref = math.inf + 0.0j if T == 1.0 else T / (1.0 - T)
             data = (none2, none1, none1, 0.0, poles, res[i], True, dt)
-            got = _response_at(w[k], (data, scratch))
-            if abs(ref) <= _BAND:
-                if not abs(got - ref) <= _FAST_RTOL * (abs(ref) + 1.0):
-                    ok[i] = False
-            elif not abs(got) > _BAND / 10:
+            if not _reproduces(ref, _response_at(w[k], (data, scratch)), _BAND, _FAST_RTOL):
                 ok[i] = False
     return ok
 
