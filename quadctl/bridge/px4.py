@@ -104,7 +104,9 @@ def cascade_params(
     ki = np.asarray(spec.position.ki, dtype=float)
     if np.any(kd <= 0):
         raise ConfigError("controller.position.kd", "PX4's velocity loop needs kd > 0 on every axis", kd.tolist())
-    if not (math.isclose(kp[0], kp[1], rel_tol=1e-12) and math.isclose(kd[0], kd[1], rel_tol=1e-12)):
+    # A Riccati solution of a symmetric vehicle agrees on x and y only to round-off (1.2e-12 seen with
+    # scipy 1.17): 1e-9 tells that from a real difference.
+    if not (math.isclose(kp[0], kp[1], rel_tol=1e-9) and math.isclose(kd[0], kd[1], rel_tol=1e-9)):
         inexact.append(f"PX4 has one x/y gain: x ({kp[0]:g}, {kd[0]:g}) and y ({kp[1]:g}, {kd[1]:g}) averaged")
     kp_xy, kd_xy, ki_xy = float(np.mean(kp[:2])), float(np.mean(kd[:2])), float(np.mean(ki[:2]))
 
