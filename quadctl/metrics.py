@@ -1,12 +1,15 @@
 """Step-response metrics shared by the simulator and the linear predictions.
 
 Rise time (10-90 %), settling time (2 % band) and overshoot follow
-python-control's ``step_info`` on the response relative to its initial value:
-they are measured against the response's *final value* (the last sample), as
-``step_info`` does, so a loop that settles off its set-point (no integral
-action under a payload) still has a settling time. How far that final value is
-from the commanded set-point is the ``steady_state_error``, reported next to
-them. A figure that does not exist is ``None`` with its reason.
+python-control's ``step_info`` on the response relative to its initial value,
+measured against the loop's *true steady state*: the final value of the
+closed loop (its DC gain, as ``step_info`` takes it from a system), which is
+the set-point for a loop that tracks it, and the rest point under a constant
+bias for one that does not (no integral action under a payload). A run that
+is still outside the band at its end has not settled: its settling time is
+``None`` with the reason. How far the last sample is from the commanded
+set-point is the ``steady_state_error``, reported next to them. A figure that
+does not exist is ``None`` with its reason.
 """
 
 from __future__ import annotations
@@ -28,11 +31,15 @@ class StepMetrics:
     Attributes
     ----------
     rise_time : float or None
-        10 % to 90 % of the final value [s].
+        10 % to 90 % of the final value (the loop's steady state) [s].
     settling_time : float or None
-        Time after which the signal stays within 2 % of its final value [s].
+        Time after which the signal stays within 2 % of its final value [s]; None when it is outside
+        the band at the end of the run.
     overshoot : float or None
         Peak excursion beyond the final value, percent of the final value (>= 0).
+    final_value : float
+        The steady state measured against, relative to the initial value (the step for a loop that
+        tracks its set-point).
     peak : float
         Largest deviation from the initial value, in the signal's unit.
     peak_time : float
@@ -52,6 +59,7 @@ class StepMetrics:
     peak_time: float
     steady_state_error: float
     step: float
+    final_value: float
     reasons: dict[str, str] = dataclasses.field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -67,6 +75,7 @@ def step_metrics(
     *,
     settling_band: float = 0.02,
     rise_limits: tuple[float, float] = (0.1, 0.9),
+    final: float | None = None,
 ) -> StepMetrics:
     """Metrics of a response ``y(t)`` that started at ``y[0]`` and was commanded to ``reference``.
 
@@ -77,6 +86,9 @@ def step_metrics(
     y : ndarray, shape (k,)
     reference : float
         Commanded final value.
+    final : float, optional
+        The loop's true steady state of ``y`` (same unit, absolute), when it is not ``reference``
+        (a loop without integral action under a constant bias).
     """
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -84,26 +96,31 @@ def step_metrics(
     step = float(reference - y[0])
     if step == 0.0 or not np.isfinite(step):
         raise ValueError("step_metrics needs a non-zero finite step (reference != initial value)")
-    final = float(dy[-1])
+    final = float((reference if final is None else final) - y[0])
     k = int(np.abs(dy).argmax())
     reasons: dict[str, str] = {}
     rise = settling = overshoot = None
     if not np.isfinite(final) or final == 0.0 or np.sign(final) != np.sign(step):
-        why = "the response ended at or behind its start (no final value to measure against)"
+        why = "the loop's steady state is at or behind its start (no final value to measure against)"
         reasons = {"rise_time": why, "settling_time": why, "overshoot": why}
     else:
         s = np.sign(final)
         lo = np.nonzero(s * (dy - rise_limits[0] * final) >= 0)[0]
         hi = np.nonzero(s * (dy - rise_limits[1] * final) >= 0)[0]
-        rise = float(t[hi[0]] - t[lo[0]])
+        if hi.size:
+            rise = float(t[hi[0]] - t[lo[0]])
+        else:
+            reasons["rise_time"] = (
+                f"never reached {100 * rise_limits[1]:g} % of its final value within the run (t = {t[-1]:.4g} s)"
+            )
         outside = np.nonzero(np.abs(dy / final - 1.0) >= settling_band)[0]
         settled = 0 if outside.size == 0 else outside[-1] + 1
         if settled < len(t):
             settling = float(t[settled])
         else:
             reasons["settling_time"] = (
-                f"did not settle: still outside the {100 * settling_band:g} % band of its final value at the end "
-                f"(t = {t[-1]:.4g} s)"
+                f"not settled within the run: {100 * abs(float(dy[-1]) / final - 1.0):.3g} % from its final value "
+                f"at the end (t = {t[-1]:.4g} s), outside the {100 * settling_band:g} % band"
             )
         overshoot = max(0.0, 100.0 * (float((s * dy).max()) - abs(final)) / abs(final))
     return StepMetrics(
@@ -114,6 +131,7 @@ def step_metrics(
         peak_time=float(t[k]),
         steady_state_error=float(reference - y[-1]),
         step=step,
+        final_value=final,
         reasons=reasons,
     )
 

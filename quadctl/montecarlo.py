@@ -40,20 +40,19 @@ from typing import Any, Literal, cast
 
 import numpy as np
 
-from quadctl.analysis.closed_loop import closed_loop
-from quadctl.analysis.margins import ChannelMargins, all_channel_margins, closed_eigen
-from quadctl.analysis.modes import min_damping, verdict
+from quadctl.analysis.margins import ChannelMargins
 from quadctl.analysis.setup import Setup, Step
 from quadctl.analysis.stability import check_requirements, json_safe
+from quadctl.analysis.summary import LoopSummary, loop_summary, world_bias
 from quadctl.analysis.verification import StepFigures, mpc_counts, recorded_figures, step_reference
 from quadctl.config import SimulationSpec, StudySpec, set_path
 from quadctl.distributions import SweepSpec
 from quadctl.errors import ConfigError, QuadctlError
-from quadctl.linearize import linearize
 from quadctl.metrics import limit_fraction
 from quadctl.plant import Quadrotor
 from quadctl.sim import simulate_batch
 from quadctl.sim.loop import Recordings
+from quadctl.sim.options import flown_plant
 from quadctl.sim.result import tilt_angle
 from quadctl.study import Study, absolute_paths, load_study
 from quadctl.validation import validate
@@ -378,6 +377,7 @@ def _world_only(
     eq = setup.equilibrium
     worlds: dict[int, tuple[SimulationSpec, Quadrotor] | str] = {}
     drawn = {i: spec.values(i) for i in indices}
+    summaries: dict[int, tuple[LoopSummary, np.ndarray]] = {}
     for i in indices:
         sim_data = _copy_json(base["simulation"])
         doc = {"simulation": sim_data}
@@ -385,8 +385,18 @@ def _world_only(
             for path, v in drawn[i].items():
                 set_path(doc, path, v, where=f"sweep.vary.{path}")
             sim_spec = validate(SimulationSpec, doc["simulation"], prefix=("simulation",))
-            flown = setup.plant if sim_spec.mismatch is None else Quadrotor(sim_spec.mismatch.apply(setup.vehicle))
+            flown = flown_plant(setup.plant, sim_spec.mismatch)
             worlds[i] = (sim_spec, flown)
+            # The one analysis of the law on this sample's world (as `quadctl report` judges it).
+            summary = loop_summary(
+                setup,
+                flown,
+                delay_steps=sim_spec.delay_steps,
+                physics_rate_hz=sim_spec.physics_rate_hz,
+                grid_points=SWEEP_GRID,
+            )
+            rest = summary.steady_state(world_bias(setup, flown, sim_spec.disturbances))
+            summaries[i] = (summary, np.zeros(12) if rest is None else rest)
         except QuadctlError as exc:
             worlds[i] = str(exc)
     steps: list[Step | None] = [None, *setup.steps]
@@ -427,7 +437,10 @@ def _world_only(
                     fig_objs[(i, k)] = None
                 else:
                     start = float(eq.x[idx])
-                    _, fig_objs[(i, k)] = recorded_figures(batch.t[:n], x, quat, thrust, fmin, fmax, idx, start, size)
+                    final = size + float(summaries[i][1][idx])
+                    _, fig_objs[(i, k)] = recorded_figures(
+                        batch.t[:n], x, quat, thrust, fmin, fmax, idx, start, size, final
+                    )
                     figures[(i, k)] = _figures_dict(fig_objs[(i, k)])
                 # A batch's runs carry no controller info (BatchResult.run gives each an empty one).
                 run_status[(i, k)] = (batch.status[j], batch.message[j], mpc_counts({}))
@@ -438,18 +451,9 @@ def _world_only(
         if isinstance(w, str):
             out.append(SampleResult(i, values, False, "invalid", w, (), {}))
             continue
-        sim_spec, flown = w
-        loop = closed_loop(
-            linearize(flown, flown.hover(eq.position, eq.yaw), inputs="thrusts"),
-            setup.design.linear,
-            motor_time_constant=flown.vehicle.motor_time_constant,
-            delay_steps=sim_spec.delay_steps,
-        )
-        ev, V = loop.eigen()
-        v, rate = verdict(ev, loop.dt)
-        # The requirements and the summary need only the least damping, not the modes' make-up.
-        damping = min_damping(ev, loop.dt)
-        margins = all_channel_margins(loop, stable=v == "stable", grid_points=SWEEP_GRID, eigen=closed_eigen(ev, V))
+        sim_spec, _ = w
+        summary = summaries[i][0]
+        v, rate, damping, margins = summary.verdict, summary.decay_rate_1_s, summary.min_damping, summary.margins
         outcomes = []
         runs = []
         for k, step in enumerate(steps):

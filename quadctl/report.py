@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from quadctl.analysis.modes import verdict
 from quadctl.analysis.stability import StabilityReport
 from quadctl.analysis.verification import StepResult
 from quadctl.states import STATE_NAMES, UNITS
@@ -305,11 +306,18 @@ def headline(report: StabilityReport) -> str:
         )
     fl = report.flown
     if fl is not None and fl.verdict != "stable" and fl.verdict == report.verdict:
-        detail = (
-            f"when flown at the physics rate {fl.rate_hz:g} Hz (max |z| = {fmt(fl.spectral_radius, 4)}), though "
-            f"stable in continuous time (decay rate {fmt(report.decay_rate_1_s, 4)} 1/s): give controller.rate_hz "
-            "or a slower design"
-        )
+        at_rate = f"at the physics rate {fl.rate_hz:g} Hz (max |z| = {fmt(fl.spectral_radius, 4)})"
+        if verdict(report.eigenvalues, None)[0] == "stable":
+            detail = (
+                f"when flown {at_rate}, though stable in continuous time (decay rate "
+                f"{fmt(report.decay_rate_1_s, 4)} 1/s): give controller.rate_hz or a slower design"
+            )
+        else:
+            # The law fails the model itself: sampling is not the cause, and a rate would not cure it.
+            detail = (
+                f"in continuous time (decay rate {fmt(report.decay_rate_1_s, 4)} 1/s, {raw}), and so when flown "
+                f"{at_rate}: the law does not stabilise the model"
+            )
     failed = [r.name for r in report.requirements if not r.passed]
     if report.passed:
         return f"PASS: {report.verdict} {detail}; all {len(report.requirements)} requirements met"

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from quadctl.analysis.verification import design_loop
+from quadctl.analysis.summary import loop_summary
 from quadctl.errors import ConfigError
 from quadctl.sim import simulate_batch
 from quadctl.study import Study
@@ -143,7 +143,8 @@ def _lyapunov(study: Study) -> tuple[np.ndarray, float, np.ndarray]:
     import scipy.linalg
 
     setup = study.setup
-    loop = design_loop(setup)
+    # The loop that is flown (the study's mismatch included), as every other path judges it.
+    loop = loop_summary(setup).loop
     n = loop.A.shape[0]
     I = np.eye(n)
     if loop.dt is None:

@@ -27,6 +27,7 @@ from quadctl.controllers.static import StaticLaw
 from quadctl.errors import ConfigError
 from quadctl.linearize import linearize
 from quadctl.plant import Equilibrium, Quadrotor
+from quadctl.sim.options import flown_plant
 from quadctl.validation import load_yaml, validate
 from quadctl.vehicle import Vehicle, load_vehicle, vehicle_mapping
 
@@ -100,7 +101,7 @@ def resolve(spec: StudySpec, base_dir: Path | None = None) -> Setup:
     vehicle: Vehicle = load_vehicle(spec.vehicle, base_dir=base_dir, path="vehicle")
     plant = Quadrotor(vehicle)
     eq = plant.hover(spec.hover.position, spec.hover.yaw_rad)
-    flown = plant if sim.mismatch is None else Quadrotor(sim.mismatch.apply(vehicle))
+    flown = flown_plant(plant, sim.mismatch)
     study = spec.model_dump(mode="json", exclude_none=True)
     study["vehicle"] = vehicle.to_dict()
     designed = design(spec, plant, eq, base_dir)

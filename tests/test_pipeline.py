@@ -275,6 +275,7 @@ def test_json_contract_is_unchanged_by_the_pipeline() -> None:
         "peak",
         "peak_time",
         "steady_state_error",
+        "final_value",
         "peak_tilt_deg",
         "peak_thrust",
         "saturation",

@@ -177,7 +177,11 @@ def test_the_crossings_the_issue_measured() -> None:
     assert mpc["Mz"].gain_margin_upper_db == pytest.approx(9.5, abs=0.05)
     assert mpc["Mx"].gain_margin_db == pytest.approx(6.8, abs=0.05)  # binding, not the -23.6 dB side
     assert mpc["Mx"].gain_margin_lower_db == pytest.approx(-23.6, abs=0.05)
-    lqi = {m.channel: m for m in load_study(ROOT / "configs" / "crazyflie_lqi.yaml").report().margins}
+    # The LQI study flies a 1.2x heavier vehicle: these are its design model's figures (the report's
+    # margins are the flown loop's, its design model's beside them).
+    lqi_rep = load_study(ROOT / "configs" / "crazyflie_lqi.yaml").report()
+    assert lqi_rep.design_model is not None
+    lqi = {m.channel: m for m in lqi_rep.design_model.margins}
     for ch, up in (("u1", 36.9), ("Mx", 14.6), ("My", 14.6), ("Mz", 19.9)):
         assert lqi[ch].gain_margin_upper_db == pytest.approx(up, abs=0.05)
     default = {m.channel: m for m in load_study().report().margins}
@@ -246,8 +250,9 @@ def test_step_metrics_follow_control_step_info() -> None:
     rep = load_study(ROOT / "configs" / "crazyflie_lqr_robust.yaml").report()  # mass +10 %, no integrator
     for s in rep.steps:
         y, t = s.nonlinear_y, s.sim.t
-        info = control.step_info(y - y[0], t)
         m = s.nonlinear.metrics
+        # Measured against the flown loop's true steady state (step_info's yfinal), not the last sample.
+        info = control.step_info(y - y[0], t, yfinal=m.final_value)
         assert m.rise_time == pytest.approx(info["RiseTime"], abs=1e-12)
         assert m.settling_time == pytest.approx(info["SettlingTime"], abs=1e-12)
         assert m.overshoot == pytest.approx(info["Overshoot"], abs=1e-9)

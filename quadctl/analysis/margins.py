@@ -419,8 +419,18 @@ def _objective(kind: int, x: float, args: Any) -> float:
         return abs(Lw) - 1.0
     if kind == _IMAG:
         return Lw.imag
+    return _half_s_minus_t(Lw)
+
+
+@leaf
+def _half_s_minus_t(Lw: complex) -> float:
+    """``|S - T| / 2 = |(1 - L) / (2 (1 + L))|`` at one frequency: inf on ``L = -1``, and its limit 1/2 where
+    L is infinite (an integrator's pole, or the modal form's ``T = 1`` in round-off at a low frequency,
+    where ``(1 - L) / (1 + L)`` would be inf / inf = NaN and the disk margin 0)."""
     if Lw == -1.0:
         return math.inf
+    if math.isinf(Lw.real) or math.isinf(Lw.imag):
+        return 0.5
     return abs((1.0 - Lw) / (2.0 * (1.0 + Lw)))
 
 
@@ -496,8 +506,7 @@ def _search(
     best = -1.0
     kbest = 0
     for k in range(nw + ne):
-        Lw = resp[k]
-        v = math.inf if Lw == -1.0 else abs((1.0 - Lw) / (2.0 * (1.0 + Lw)))
+        v = _half_s_minus_t(resp[k])
         if not math.isfinite(v):
             return wc[:nc], Lc[:nc], wp[:npc], Lp[:npc], Lr, math.inf
         if v > best:
@@ -716,8 +725,11 @@ def all_channel_margins(
     extra = _nyquist(loop.dt)
     by_pole = np.ascontiguousarray(res.transpose(2, 1, 0))
     pre = _modal_grid(poles, by_pole, 0.0, w if extra is None else np.concatenate([w, extra]), dt)
+    # Where the modal form gives an infinite L away from w = 0 (T = 1 in round-off), the compiled path has
+    # lost its accuracy there: that channel is evaluated the robust way instead.
+    finite = np.isfinite(pre).all(axis=1)
     for i, n in enumerate(names):
-        if ok[i]:
+        if ok[i] and finite[i]:
             empty = np.zeros((0, 0))
             L = LoopResponse(H=empty, b=bs[i], c=cs[i], d=0.0, dt=loop.dt, poles=lam, residues=residues[i])
             out.append(_response_margins(n, L, grid_points, w, pre[i]))

@@ -16,12 +16,13 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from quadctl.analysis.cascade import CascadeLaw, CascadeLoop, MultiRateLoop, cascade_loops, multirate_loop
-from quadctl.analysis.closed_loop import ClosedLoop, closed_loop
-from quadctl.analysis.margins import ChannelMargins, all_channel_margins, closed_eigen
-from quadctl.analysis.modes import Mode, marginal_band, modes, verdict
+from quadctl.analysis.cascade import CascadeLaw, CascadeLoop, MultiRateLoop, cascade_loops
+from quadctl.analysis.closed_loop import ClosedLoop
+from quadctl.analysis.margins import ChannelMargins
+from quadctl.analysis.modes import Mode, marginal_band, modes
 from quadctl.analysis.setup import DesignedController, Requirements, Setup
-from quadctl.analysis.verification import StepFigures, StepResult, design_loop, verify_step
+from quadctl.analysis.summary import FlownLoop, LoopSummary, loop_summary, world_bias
+from quadctl.analysis.verification import StepFigures, StepResult, verify_step
 
 __all__ = ["Requirement", "StabilityReport", "analyze", "json_safe", "check_requirements", "StepOutcome", "FlownLoop"]
 
@@ -35,29 +36,6 @@ class Requirement:
     value: float | None
     passed: bool
     reason: str = ""
-
-
-@dataclasses.dataclass(frozen=True)
-class FlownLoop:
-    """A continuous-time design as the simulator flies it: sampled at the physics rate with a ZOH.
-
-    Attributes
-    ----------
-    rate_hz : float
-        The physics rate the controller is applied at [Hz].
-    verdict : str
-    decay_rate_1_s : float
-    spectral_radius : float
-        max |z| at that rate.
-    """
-
-    rate_hz: float
-    verdict: str
-    decay_rate_1_s: float
-    spectral_radius: float
-
-
-_SEVERITY = {"stable": 0, "marginal": 1, "unstable": 2}
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -81,6 +59,7 @@ class StabilityReport:
     flown: FlownLoop | None = None
     cascade: tuple[CascadeLoop, ...] = ()
     multirate: MultiRateLoop | None = None
+    design_model: LoopSummary | None = None
 
     @property
     def stable(self) -> bool:
@@ -170,6 +149,7 @@ class StabilityReport:
             "cascade_margins": {c.name: c.to_dict() for c in self.cascade},
             "multirate_loop": None if self.multirate is None else self.multirate.to_dict(),
             "flown_loop": None if self.flown is None else dataclasses.asdict(self.flown),
+            **({} if self.design_model is None else {"design_model": _design_model_dict(self.design_model)}),
             "steps": [s.to_dict() for s in self.steps],
             "requirements": [
                 {
@@ -187,6 +167,19 @@ class StabilityReport:
             "quadctl_version": self.version,
         }
         return json_safe(data)
+
+
+def _design_model_dict(d: LoopSummary) -> dict[str, Any]:
+    """The design model's own figures, shown beside the flown loop's (the JSON ``design_model`` block)."""
+    return {
+        "verdict": d.verdict,
+        "decay_rate_1_s": d.decay_rate_1_s,
+        "min_damping": d.min_damping,
+        "eigenvalues": _pairs(d.eigenvalues),
+        "flown_loop": None if d.flown is None else dataclasses.asdict(d.flown),
+        "multirate_loop": None if d.multirate is None else d.multirate.to_dict(),
+        "margins": {m.channel: m.to_dict() for m in d.margins},
+    }
 
 
 def _pairs(ev: np.ndarray) -> list[list[float]]:
@@ -337,64 +330,35 @@ def analyze(setup: Setup) -> StabilityReport:
     """
     from quadctl import __version__
 
-    lin = setup.linear_model
-    loop = design_loop(setup)
-    ev, V = loop.eigen()
-    verdict_, rate = verdict(ev, loop.dt)
-    flown = None
-    if loop.dt is None:
-        # The simulator applies a continuous design at the physics rate (zero-order hold): judge it
-        # there too, and let the worse verdict stand (a 7e4 rad/s pole cannot be flown at 1 kHz).
-        T = 1.0 / setup.options.physics_rate_hz
-        sampled = closed_loop(
-            lin, setup.design.linear.sampled(T), motor_time_constant=setup.vehicle.motor_time_constant
-        )
-        ev_f = np.linalg.eigvals(sampled.A)
-        v_f, rate_f = verdict(ev_f, T)
-        flown = FlownLoop(setup.options.physics_rate_hz, v_f, rate_f, float(np.abs(ev_f).max()))
-        if _SEVERITY[v_f] > _SEVERITY[verdict_]:
-            verdict_ = v_f
+    flown = loop_summary(setup)
+    design = None if setup.flown_plant is setup.plant else loop_summary(setup, setup.plant)
+    lin, loop, ev, verdict_ = flown.linear_model, flown.loop, flown.eigenvalues, flown.verdict
+    mds = tuple(modes(ev, flown.vectors, loop.state_names, loop.dt))
+    rest = flown.steady_state(world_bias(setup, setup.flown_plant, setup.options.disturbances))
+    rest = np.zeros(12) if rest is None else rest  # no unique rest point: measured against the set-point
+    steps = tuple(verify_step(setup, s, loop, stable=verdict_ == "stable", rest=rest) for s in setup.steps)
     law = setup.design.controller
-    multirate: MultiRateLoop | None = None
-    if isinstance(law, CascadeLaw):
-        # The outer loops at their own rates, exactly: the periodic loop's verdict stands if it is worse.
-        multirate = multirate_loop(
-            law,
-            lin,
-            float(np.abs(ev).max()),
-            motor_time_constant=setup.vehicle.motor_time_constant,
-            delay_steps=setup.options.delay_steps,
-        )
-        if multirate is not None and _SEVERITY[multirate.verdict] > _SEVERITY[verdict_]:
-            verdict_ = multirate.verdict
-    mds = tuple(modes(ev, V, loop.state_names, loop.dt))
-    margins = all_channel_margins(loop, stable=verdict_ == "stable", eigen=closed_eigen(ev, V))
-    steps = tuple(verify_step(setup, s, loop, stable=verdict_ == "stable") for s in setup.steps)
     cascade: tuple[CascadeLoop, ...] = ()
     if isinstance(law, CascadeLaw):
-        cascade = cascade_loops(
-            law, lin, motor_time_constant=setup.vehicle.motor_time_constant, delay_steps=setup.options.delay_steps
-        )
+        tau = setup.flown_plant.vehicle.motor_time_constant
+        cascade = cascade_loops(law, lin, motor_time_constant=tau, delay_steps=setup.options.delay_steps)
     return StabilityReport(
         verdict=verdict_,
-        decay_rate_1_s=rate,
+        decay_rate_1_s=flown.decay_rate_1_s,
         open_loop_eigenvalues=lin.eigenvalues(),
         controllable=lin.controllable,
         controllability_rank=lin.controllability_rank,
         loop=loop,
         eigenvalues=ev,
         modes=mds,
-        margins=margins,
+        margins=flown.margins,
         steps=steps,
-        requirements=tuple(
-            check_requirements(
-                setup.requirements, min((m.damping for m in mds), default=None), margins, steps, verdict_
-            )
-        ),
+        requirements=tuple(check_requirements(setup.requirements, flown.min_damping, flown.margins, steps, verdict_)),
         design=setup.design,
         study=setup.study,
         version=__version__,
-        flown=flown,
+        flown=flown.flown,
         cascade=cascade,
-        multirate=multirate,
+        multirate=flown.multirate,
+        design_model=design,
     )

@@ -59,10 +59,12 @@ class StepFigures:
         thrust: np.ndarray,
         fmin: np.ndarray,
         fmax: np.ndarray,
+        final: float | None = None,
     ) -> StepFigures:
-        """Figures of the response ``y(t)`` to a step of ``size``, with its tilt [rad] and thrusts [N]."""
+        """Figures of the response ``y(t)`` to a step of ``size``, with its tilt [rad] and thrusts [N],
+        measured against the loop's steady state ``final`` (``size`` by default)."""
         return StepFigures(
-            metrics=step_metrics(t, y, size),
+            metrics=step_metrics(t, y, size, final=final),
             peak_tilt_deg=float(np.degrees(tilt.max())),
             peak_thrust=float(thrust.max()),
             saturation=limit_fraction(thrust, fmin, fmax),
@@ -217,9 +219,14 @@ def step_reference(setup: Setup, step: Step) -> tuple[np.ndarray, float, float]:
     return pos, yaw, size
 
 
-def nonlinear_figures(sim: SimResult, index: int, start: float, size: float) -> tuple[np.ndarray, StepFigures | None]:
-    """The stepped signal of a run relative to ``start`` and its figures (None before a second sample)."""
-    return recorded_figures(sim.t, sim.x, sim.quat, sim.thrust, sim.thrust_min, sim.thrust_max, index, start, size)
+def nonlinear_figures(
+    sim: SimResult, index: int, start: float, size: float, final: float | None = None
+) -> tuple[np.ndarray, StepFigures | None]:
+    """The stepped signal of a run relative to ``start`` and its figures (None before a second sample),
+    measured against the loop's steady state ``final`` (relative to ``start``; ``size`` by default)."""
+    return recorded_figures(
+        sim.t, sim.x, sim.quat, sim.thrust, sim.thrust_min, sim.thrust_max, index, start, size, final
+    )
 
 
 def recorded_figures(
@@ -232,6 +239,7 @@ def recorded_figures(
     index: int,
     start: float,
     size: float,
+    final: float | None = None,
 ) -> tuple[np.ndarray, StepFigures | None]:
     """:func:`nonlinear_figures` of a run's recordings: times ``t`` (k,) [s], states ``x`` (k, 12),
     quaternions (k, 4), thrusts (k, n) [N] and the rotor limits (n,) [N] (a sweep reads them from its
@@ -239,10 +247,17 @@ def recorded_figures(
     y = signal(x, index) - start
     if len(t) < 2:
         return y, None
-    return y, StepFigures.of(t, y, size, tilt_angle(quat), thrust, fmin, fmax)
+    return y, StepFigures.of(t, y, size, tilt_angle(quat), thrust, fmin, fmax, final)
 
 
-def verify_step(setup: Setup, step: Step, loop: ClosedLoop | None = None, *, stable: bool = True) -> StepResult:
+def verify_step(
+    setup: Setup,
+    step: Step,
+    loop: ClosedLoop | None = None,
+    *,
+    stable: bool = True,
+    rest: np.ndarray | None = None,
+) -> StepResult:
     """Fly one set-point step with the study's actuators and disturbances, next to the linear prediction.
 
     Parameters
@@ -250,17 +265,29 @@ def verify_step(setup: Setup, step: Step, loop: ClosedLoop | None = None, *, sta
     setup : Setup
     step : Step
     loop : ClosedLoop, optional
-        The design's linear loop (:func:`design_loop`), when the caller already has it.
+        The flown linear loop (:func:`quadctl.analysis.summary.loop_summary`), when the caller has it;
+        the design model's (:func:`design_loop`) otherwise.
     stable : bool
         Whether that loop is stable; an unstable loop's linear prediction gets no metrics.
+    rest : ndarray, shape (12,), optional
+        Where the flown loop comes to rest relative to its set-point (:meth:`LoopSummary.steady_state`
+        of the world's bias): the run's settling, rise and overshoot are measured against it. Computed
+        here when not given; the set-point itself when the loop has no rest point.
     """
-    loop = design_loop(setup) if loop is None else loop
+    if loop is None or rest is None:
+        from quadctl.analysis.summary import loop_summary, world_bias
+
+        summary = loop_summary(setup)
+        loop = summary.loop if loop is None else loop
+        if rest is None:
+            rest = summary.steady_state(world_bias(setup, setup.flown_plant, setup.options.disturbances))
+    offset = 0.0 if rest is None else float(rest[step.index])
     eq = setup.equilibrium
     idx = step.index
     pos, yaw, size = step_reference(setup, step)
     ctrl = setup.design.with_reference(pos, yaw)
     sim = simulate(setup.flown_plant, ctrl, eq.x.copy(), setup.duration, setup.options, reference=pos)
-    y, nonlinear = nonlinear_figures(sim, idx, float(eq.x[idx]), size)
+    y, nonlinear = nonlinear_figures(sim, idx, float(eq.x[idx]), size, size + offset)
     opts = setup.options
     dt_out = record_stride(opts.physics_rate_hz, opts.output_rate_hz) / opts.physics_rate_hz
     lt, X = linear_step(loop, idx, size, setup.duration, dt_out)

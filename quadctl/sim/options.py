@@ -15,6 +15,7 @@ import numpy as np
 from pydantic import Field, field_validator
 
 from quadctl.errors import ConfigError
+from quadctl.plant import Quadrotor
 from quadctl.sim.disturbances import Disturbance
 from quadctl.validation import Record
 from quadctl.vehicle import Vehicle
@@ -73,6 +74,12 @@ class Mismatch(Record):
             raise ConfigError(
                 f"{self._path}.{factor}", f"the flown vehicle cannot hover at {what} ({exc.message})", value
             ) from None
+
+
+def flown_plant(plant: Quadrotor, mismatch: Mismatch | None) -> Quadrotor:
+    """The vehicle the simulator flies: ``plant`` itself, or its copy perturbed by ``mismatch`` (the one
+    place every path builds it)."""
+    return plant if mismatch is None else Quadrotor(mismatch.apply(plant.vehicle))
 
 
 class Bounds(Record):

@@ -14,7 +14,7 @@ from quadctl.plant import Equilibrium, Quadrotor
 from quadctl.sim import kernel
 from quadctl.sim.disturbances import Disturbance
 from quadctl.sim.loop import RawRun, Recordings, run
-from quadctl.sim.options import Bounds, Method, Mismatch, SimOptions
+from quadctl.sim.options import Bounds, Method, Mismatch, SimOptions, flown_plant
 from quadctl.sim.result import STATUSES, BatchResult, SimResult
 from quadctl.vehicle import Vehicle
 
@@ -143,7 +143,7 @@ def simulate(
     SimResult
     """
     opts = _options(options, shortcuts)
-    flown = plant if mismatch is None else Quadrotor(mismatch.apply(plant.vehicle))
+    flown = flown_plant(plant, mismatch)
     ctrl = as_controller(plant, controller)
     raw = run([flown], ctrl, _x0_array(x0, None), duration, opts, batched=False, reference=reference)
     status, event_t = raw.status, raw.event_t
