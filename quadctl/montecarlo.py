@@ -46,11 +46,12 @@ from quadctl.analysis.stability import check_requirements, json_safe
 from quadctl.analysis.summary import LoopSummary, loop_summary, world_bias
 from quadctl.analysis.verification import StepFigures, mpc_counts, recorded_figures, step_reference
 from quadctl.config import SimulationSpec, StudySpec, set_path
+from quadctl.controllers.mpc import MPC
 from quadctl.distributions import SweepSpec
 from quadctl.errors import ConfigError, QuadctlError
 from quadctl.metrics import limit_fraction
 from quadctl.plant import Quadrotor
-from quadctl.sim import simulate_batch
+from quadctl.sim import simulate, simulate_batch
 from quadctl.sim.loop import Recordings
 from quadctl.sim.options import flown_plant
 from quadctl.sim.result import tilt_angle
@@ -400,6 +401,7 @@ def _world_only(
         except QuadctlError as exc:
             worlds[i] = str(exc)
     steps: list[Step | None] = [None, *setup.steps]
+    one_at_a_time = isinstance(setup.design.controller, MPC)
     # Flown runs, batched per group of samples that share their simulation options.
     figures: dict[tuple[int, int], dict[str, float | None]] = {}
     fig_objs: dict[tuple[int, int], StepFigures | None] = {}
@@ -421,29 +423,48 @@ def _world_only(
             else:
                 pos, yaw, size = step_reference(setup, step)
                 idx = step.index
-            ctrl = setup.design.with_reference(pos, yaw)
-            batch = simulate_batch(
-                setup.plant, ctrl, starts, setup.duration, options, vehicles=vehicles, reference=pos,
-                run_indices=members, recordings=recordings,
-            )  # fmt: skip
+            if one_at_a_time:
+                # A law with per-run solver state (the MPC) flies each sample alone, with the noise stream
+                # its batch run would have had; its fallbacks are counted per run.
+                sims = [
+                    simulate(
+                        w[1],
+                        setup.design.with_reference(pos, yaw),
+                        starts[j],
+                        setup.duration,
+                        options.model_copy(update={"run_index": i}),
+                        reference=pos,
+                    )
+                    for j, (i, w) in enumerate(zip(members, world, strict=True))
+                ]
+            else:
+                ctrl = setup.design.with_reference(pos, yaw)
+                batch = simulate_batch(
+                    setup.plant, ctrl, starts, setup.duration, options, vehicles=vehicles, reference=pos,
+                    run_indices=members, recordings=recordings,
+                )  # fmt: skip
             for j, i in enumerate(members):
                 # Each run's figures from its valid samples, read off the batch (a SimResult per run would
                 # also compute the wrench at every sample, which nothing here reads).
-                n = int(batch.n_valid[j])
-                x, quat, thrust = batch.x[j, :n], batch.quat[j, :n], batch.thrust[j, :n]
-                fmin, fmax = batch.thrust_min[j], batch.thrust_max[j]
+                if one_at_a_time:
+                    sim = sims[j]
+                    t, x, quat, thrust = sim.t, sim.x, sim.quat, sim.thrust
+                    fmin, fmax = sim.thrust_min, sim.thrust_max
+                    run_status[(i, k)] = (sim.status, sim.message, mpc_counts(sim.controller_info))
+                else:
+                    n = int(batch.n_valid[j])
+                    t, x, quat, thrust = batch.t[:n], batch.x[j, :n], batch.quat[j, :n], batch.thrust[j, :n]
+                    fmin, fmax = batch.thrust_min[j], batch.thrust_max[j]
+                    # A batch's runs carry no controller info (BatchResult.run gives each an empty one).
+                    run_status[(i, k)] = (batch.status[j], batch.message[j], mpc_counts({}))
                 if step is None:
                     figures[(i, k)] = _recovery_figures(x, quat, thrust, fmin, fmax, pos)
                     fig_objs[(i, k)] = None
                 else:
                     start = float(eq.x[idx])
                     final = size + float(summaries[i][1][idx])
-                    _, fig_objs[(i, k)] = recorded_figures(
-                        batch.t[:n], x, quat, thrust, fmin, fmax, idx, start, size, final
-                    )
+                    _, fig_objs[(i, k)] = recorded_figures(t, x, quat, thrust, fmin, fmax, idx, start, size, final)
                     figures[(i, k)] = _figures_dict(fig_objs[(i, k)])
-                # A batch's runs carry no controller info (BatchResult.run gives each an empty one).
-                run_status[(i, k)] = (batch.status[j], batch.message[j], mpc_counts({}))
     out = []
     for i in indices:
         w = worlds[i]

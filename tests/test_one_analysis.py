@@ -1,0 +1,190 @@
+"""One analysis on every path: report, sweep samples and the flown loop agree (issue: one analysis on
+every path), and the defects that the second copy hid (disk margin, unsettled steps, headlines)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+import quadctl
+from quadctl.analysis.closed_loop import broken_loop
+from quadctl.analysis.summary import loop_summary
+from quadctl.cli import app
+from quadctl.montecarlo import sweep
+from quadctl.sim.options import Mismatch, flown_plant
+
+ROOT = Path(__file__).resolve().parents[1]
+runner = CliRunner()
+ZERO = "sweep={samples: 2, seed: 3, vary: {simulation.mismatch.mass_scale: {normal: {mean: 1.0, std: 0.0}}}}"
+CONTINUOUS_QR = [
+    "controller={type: lqr, Q: [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1], R: [1, 1, 1, 1]}",
+    "simulation.delay_steps=0",
+]
+
+
+@pytest.mark.parametrize(
+    ("path", "overrides"),
+    [
+        (None, []),
+        (None, CONTINUOUS_QR),
+        (ROOT / "configs" / "px4" / "px4_default.yaml", []),
+        (ROOT / "configs" / "crazyflie_mpc.yaml", []),
+    ],
+    ids=["default", "continuous-QR-LQR", "px4-multirate", "mpc"],
+)
+def test_a_zero_spread_sweep_gives_the_reports_verdict_and_margins(path: Path | None, overrides: list[str]) -> None:
+    study = quadctl.load_study(path, overrides=[*overrides, ZERO])
+    rep = study.report()
+    res = sweep(study)
+    worst = {
+        "phase_margin_deg": min(m.phase_margin_deg for m in rep.margins) if rep.stable else None,
+        "delay_margin_s": min(m.delay_margin_s for m in rep.margins) if rep.stable else None,
+        "disk_margin": min(m.disk_margin for m in rep.margins) if rep.stable else None,
+    }
+    for s in res.samples:
+        assert s.linear["verdict"] == rep.verdict
+        assert s.linear["decay_rate_1_s"] == rep.decay_rate_1_s
+        for key, ref in worst.items():
+            if ref is None:
+                assert s.linear[key] is None
+            else:
+                assert s.linear[key] == pytest.approx(ref, rel=1e-9, abs=1e-12), key
+        # The sample's verdict is the report's: a sample of an unstable study cannot succeed.
+        assert s.success == rep.passed or not rep.stable and not s.success
+    if overrides == CONTINUOUS_QR:
+        # The continuous Q = R = I law cannot be flown at 1 kHz: every path says so.
+        assert rep.verdict == "unstable" and rep.flown is not None and rep.flown.spectral_radius > 60
+        assert all("closed loop unstable" in s.reason for s in res.samples)
+
+
+def _dense_disk_margin(loop: object, channel: int) -> float:
+    """Independent disk margin: python-control's frequency response of the broken loop on a dense grid,
+    the peak of |S - T| / 2 refined by a bounded scalar search around the grid's largest value."""
+    control = pytest.importorskip("control")
+    from scipy.optimize import minimize_scalar
+
+    A, B, C = broken_loop(loop, channel)  # type: ignore[arg-type]
+    dt = loop.dt  # type: ignore[attr-defined]
+    sys = control.ss(A, B, -C, np.zeros((1, 1)), dt=dt)
+
+    def half_st(w: float) -> float:
+        L = complex(np.squeeze(sys(np.exp(1j * w * dt))))
+        return abs((1 - L) / (2 * (1 + L)))
+
+    w = np.logspace(-3, math.log10(math.pi / dt), 6000)
+    vals = [half_st(x) for x in w]
+    k = int(np.argmax(vals))
+    lo, hi = w[max(k - 1, 0)], w[min(k + 1, len(w) - 1)]
+    best = minimize_scalar(lambda x: -half_st(x), bounds=(lo, hi), method="bounded", options={"xatol": 1e-10})
+    return 1.0 / max(vals[k], -best.fun)
+
+
+@pytest.mark.parametrize(
+    ("mass_scale", "tau"),
+    # Found by a 1500-sample search over mass 0.8-1.3 x and lag 0-30 ms on the default study: before the
+    # fix, My's disk margin was 0.0 on these (the modal form's T = 1 in round-off at 2.3e-4 rad/s gave
+    # L = inf and |S - T| / 2 = inf / inf), while the symmetric Mx had its true value.
+    [(1.0034739003196531, 9.02070320768722e-06), (1.1155085392134148, 0.00044641472397372706), (1.10375, 0.0147)],
+)
+def test_the_disk_margin_equals_an_independent_evaluation_on_both_symmetric_channels(
+    mass_scale: float, tau: float
+) -> None:
+    setup = quadctl.load_study().setup
+    plant = flown_plant(setup.plant, Mismatch(mass_scale=mass_scale, motor_time_constant=tau))
+    for grid in (800, 2000):  # the sweep's grid and the report's
+        s = loop_summary(setup, plant, grid_points=grid)
+        mx, my = s.margins[1].disk_margin, s.margins[2].disk_margin
+        assert mx == pytest.approx(my, rel=1e-9)
+        for ch in (1, 2):
+            assert s.margins[ch].disk_margin == pytest.approx(_dense_disk_margin(s.loop, ch), abs=1e-6)
+
+
+def _json(args: list[str]) -> tuple[int, dict]:
+    res = runner.invoke(app, ["report", *args, "--format", "json"])
+    return res.exit_code, json.loads(res.stdout)
+
+
+def test_a_step_that_never_settled_fails_with_not_settled() -> None:
+    # Issue reproducer 1: the 0.5 m step of the slow LQR cut to 0.5 s moves 0.055 m.
+    code, d = _json([str(ROOT / "configs" / "tuning" / "slow_lqr.yaml"), "--set", "simulation.duration=0.5"])
+    assert code == 1
+    req = next(r for r in d["requirements"] if r["name"] == "max_settling_time_s")
+    assert not req["passed"] and req["value"] is None
+    step = d["steps"][0]["nonlinear"]
+    assert step["settling_time"] is None and "not settled within the run" in step["settling_time_reason"]
+    # Issue reproducer 2: an MPC whose body rate is limited to 1e-6 rad/s hardly moves on a 1 m step
+    # (the study sets no settling limit: with one, the unsettled step fails it).
+    code, d = _json(
+        [str(ROOT / "configs" / "crazyflie_mpc.yaml"), "--set", "controller.max_body_rate=1e-6",
+         "--set", "requirements.max_settling_time_s=5"]
+    )  # fmt: skip
+    assert code == 1
+    x = next(s for s in d["steps"] if s["axis"] == "x")["nonlinear"]
+    assert x["settling_time"] is None and "not settled" in x["settling_time_reason"]
+    assert x["steady_state_error"] > 0.8  # 0.165 m of the 1 m step flown in 5 s
+    assert not next(r for r in d["requirements"] if r["name"] == "max_settling_time_s")["passed"]
+
+
+def test_the_px4_split_z_step_is_measured_against_its_true_final_value() -> None:
+    rep = quadctl.load_study(ROOT / "configs" / "px4_pd_split.yaml").report()
+    z = next(s for s in rep.steps if s.axis == "z")
+    # The z integral brings the loop to its set-point: that is the final value, not the last sample
+    # (3.7 % short of it at 10 s): overshoot 6.02 % against it (2.25 % against the last sample, as the
+    # issue measured), and not settled within the run.
+    for fig in (z.nonlinear, z.linear):
+        assert fig.metrics.final_value == z.flown_size
+        assert fig.metrics.settling_time is None
+    assert z.linear.metrics.overshoot == pytest.approx(6.02, abs=0.01)
+    last = z.linear_y[-1]
+    assert abs(last / z.flown_size - 1) > 0.02
+
+
+def test_the_final_value_under_a_bias_is_the_loops_rest_point() -> None:
+    # A 1.1x heavier vehicle under an LQR (no integral action) sinks: its z step is measured against
+    # the linear loop's rest point under that bias; the nonlinear run ends 0.14 % of the step from it
+    # (the linearisation's second-order terms), well inside the 2 % settling band.
+    rep = quadctl.load_study(ROOT / "configs" / "crazyflie_lqr_robust.yaml").report()
+    z = next(s for s in rep.steps if s.axis == "z")
+    final = z.nonlinear.metrics.final_value
+    assert abs(final - z.flown_size) > 0.1 * abs(z.flown_size)
+    assert abs(z.nonlinear_y[-1] - final) < 0.005 * abs(final)
+    assert z.nonlinear.metrics.settling_time is not None
+
+
+@pytest.mark.parametrize(
+    "path",
+    ["failing/negative_kd.yaml", "failing/kd_zero.yaml", "teaching/marginal_no_attitude_damping.yaml"],
+)
+def test_the_headline_says_the_law_itself_is_unstable(path: str) -> None:
+    res = runner.invoke(app, ["report", str(ROOT / "configs" / path)])
+    assert res.exit_code == 1
+    head = " ".join(res.stdout.split("study ")[0].split())
+    assert head.startswith("FAIL: unstable in continuous time")
+    assert "though stable" not in head and "does not stabilise the model" in head
+
+
+def test_the_report_judges_the_flown_loop_equal_to_the_frozen_law_on_that_vehicle(tmp_path: Path) -> None:
+    # Issue (the vehicle that flies), item 4: default study + 40 ms flown motor lag.
+    study = quadctl.load_study(overrides=["simulation.mismatch.motor_time_constant=0.04"])
+    rep = study.report()
+    gains = tmp_path / "k.yaml"
+    assert runner.invoke(app, ["export", "--to", "yaml", "-o", str(gains)]).exit_code == 0
+    frozen = quadctl.load_study(
+        overrides=[f"controller={{type: static, gain_file: {gains}}}", "vehicle.motor_time_constant=0.04"]
+    ).report()
+    assert rep.verdict == frozen.verdict == "stable"
+    np.testing.assert_allclose(np.sort_complex(rep.eigenvalues), np.sort_complex(frozen.eigenvalues), atol=1e-9)
+    for a, b in zip(rep.margins, frozen.margins, strict=True):
+        assert a.phase_margin_deg == pytest.approx(b.phase_margin_deg, abs=1e-9)
+        assert a.disk_margin == pytest.approx(b.disk_margin, abs=1e-9)
+    assert min(m.phase_margin_deg for m in rep.margins) == pytest.approx(19.4, abs=0.05)
+    assert not rep.passed
+    # The design model's figures are beside them, not instead of them.
+    assert rep.design_model is not None
+    assert min(m.phase_margin_deg for m in rep.design_model.margins) == pytest.approx(63.2, abs=0.05)
+    assert "design_model" in rep.to_dict()
