@@ -55,7 +55,7 @@ def test_a_zero_spread_sweep_gives_the_reports_verdict_and_margins(path: Path | 
             else:
                 assert s.linear[key] == pytest.approx(ref, rel=1e-9, abs=1e-12), key
         # The sample's verdict is the report's: a sample of an unstable study cannot succeed.
-        assert s.success == rep.passed or not rep.stable and not s.success
+        assert s.success == rep.passed or (not rep.stable and not s.success)
     if overrides == CONTINUOUS_QR:
         # The continuous Q = R = I law cannot be flown at 1 kHz: every path says so.
         assert rep.verdict == "unstable" and rep.flown is not None and rep.flown.spectral_radius > 60

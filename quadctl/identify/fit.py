@@ -1,0 +1,546 @@
+"""Identify a quadrotor from its flight logs: motor lag, thrust curve, inertia, yaw moment, hover command.
+
+Method (after Eschmann, Albani and Loianno, "Data-Driven System Identification of Quadrotors Subject
+to Motor Delays", 2024, with the accelerometer's scale in standard g, intervals and held-out data):
+
+- Windows: airborne stretches (mean command above ``AIRBORNE_COMMAND`` for at least 2 s, 0.5 s
+  trimmed at each end to drop take-off and landing), cut into 1 s blocks; every fifth block is held
+  out for validation; an axis's torque fit uses the blocks that excite it (rate std above 0.3 rad/s).
+- Motor lag: a first-order lag ``T_m`` on the normalised command ``c`` (``c_f' = (c - c_f) / T_m``).
+- Thrust: per motor ``F(c_f) = c0 + c1 c_f + c2 c_f^2`` [N], fitted with ``T_m`` to the total thrust
+  ``m a_z`` (the body z specific force times the mass) by least squares; ``T_m`` is the minimiser of
+  the residual over a log-spaced grid, refined by a parabola in ``log T_m``. A common curve for the four
+  motors: the vertical specific force sees only their sum.
+- Inertia: body torque ``r_i x F_i`` of the lagged thrusts against the angular acceleration (the
+  gyro's derivative), ``tau = I w' + b`` per axis. Both sides pass the same zero-phase low-pass filter
+  (15 Hz), so the lag between them is the model's alone. Torque is the regressand: its errors (each
+  motor's own curve, unmodelled aerodynamics) are the larger, and a regressor's error would bias the
+  slope towards zero; the other direction's value is given as a bracket in the warnings.
+- Yaw: ``Izz w_z' = kappa sum s_i F_i``: the yaw moment per unit thrust ``kappa`` [m] relative to
+  ``Izz``, which is given (``izz``) or taken as ``izz_ratio`` x mean(Ixx, Iyy) (the paper's 1.832).
+- Hover command: the median mean command over level, steady samples (|a_z - g| < 0.5 m/s^2, rates
+  below 0.5 rad/s); it varies by flight with the battery.
+- 95 % intervals: a block bootstrap over the 1 s fit blocks (``bootstrap`` replicates, seeded):
+  ``T_m`` and the curve jointly; the inertias and ``kappa`` with each replicate's curve, at the point
+  ``T_m``.
+- Validation on the held-out blocks: NRMSE (RMSE over the signal's std) of the thrust and of each
+  axis's angular acceleration, and a replay: the logged commands through the model from each
+  held-out block's logged rates over 0.25 s, against the logged rates.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from quadctl.errors import ConfigError
+from quadctl.identify.logs import G0, FlightLog
+
+__all__ = ["Geometry", "Estimate", "Identification", "identify", "CRAZYFLIE_GEOMETRY", "lagged", "Window"]
+
+AIRBORNE_COMMAND = 0.2
+BLOCK_S = 1.0
+HOLDOUT_EVERY = 5
+EXCITED_RATE_STD = 0.3  # rad/s
+FILTER_HZ = 15.0
+REPLAY_S = 0.25
+_TAU_GRID = np.geomspace(0.005, 0.4, 64)
+
+
+@dataclasses.dataclass(frozen=True)
+class Geometry:
+    """Rotor positions (n, 2) [m] in the log's body frame (x forward, y left, z up) and yaw signs (n,)
+    (+1: the rotor's drag moment on the body is along +z)."""
+
+    positions: tuple[tuple[float, float], ...]
+    yaw_signs: tuple[float, ...]
+
+    def torque_maps(self) -> np.ndarray:
+        """(3, n): body torque [roll, pitch, yaw-per-kappa] from the rotor thrusts."""
+        P = np.asarray(self.positions, dtype=float)
+        return np.vstack([P[:, 1], -P[:, 0], np.asarray(self.yaw_signs, dtype=float)])
+
+
+#: The Crazyflie 2.1 of the published logs (its README): m1 (+, -), m2 (-, -), m3 (-, +), m4 (+, +) at
+#: 0.028 m; drag moment signs m1 -, m2 +, m3 -, m4 +.
+CRAZYFLIE_GEOMETRY = Geometry(
+    ((0.028, -0.028), (-0.028, -0.028), (-0.028, 0.028), (0.028, 0.028)), (-1.0, 1.0, -1.0, 1.0)
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class Estimate:
+    """A point estimate and its 95 % interval."""
+
+    value: float
+    ci95: tuple[float, float]
+
+
+@dataclasses.dataclass(frozen=True)
+class Window:
+    """A stretch of one log used for the fit [s]."""
+
+    log: str
+    start: float
+    end: float
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Identification:
+    """What :func:`identify` found (see the module docstring for the method).
+
+    Attributes
+    ----------
+    mass : float
+        [kg], given.
+    motor_time_constant : Estimate
+        [s], first-order lag on the normalised command.
+    thrust_curve : tuple of Estimate
+        ``c0`` [N], ``c1`` [N], ``c2`` [N] of ``F(c) = c0 + c1 c + c2 c^2`` per motor.
+    inertia : tuple of Estimate
+        Ixx, Iyy, Izz [kg m^2] (Izz given or from the stated ratio: ``izz_source``).
+    izz_source : str
+    yaw_moment_per_thrust : Estimate
+        kappa [m].
+    hover_command : Estimate
+        Measured normalised command in level hover.
+    validation : dict
+        NRMSE on held-out data (see the module docstring).
+    windows : tuple of Window
+    warnings : tuple of str
+    geometry : Geometry
+    """
+
+    mass: float
+    motor_time_constant: Estimate
+    thrust_curve: tuple[Estimate, Estimate, Estimate]
+    inertia: tuple[Estimate, Estimate, Estimate]
+    izz_source: str
+    yaw_moment_per_thrust: Estimate
+    hover_command: Estimate
+    validation: dict[str, Any]
+    windows: tuple[Window, ...]
+    warnings: tuple[str, ...]
+    geometry: Geometry
+    logs: tuple[str, ...]
+
+    def thrust(self, c: np.ndarray | float) -> np.ndarray:
+        """Per-motor thrust [N] at normalised command ``c``."""
+        c0, c1, c2 = (e.value for e in self.thrust_curve)
+        return np.asarray(c0 + c1 * np.asarray(c) + c2 * np.asarray(c) ** 2)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON contract of ``quadctl identify --format json``."""
+
+        def ci(e: Estimate) -> list[float]:
+            return [e.ci95[0], e.ci95[1]]
+
+        return {
+            "mass": self.mass,
+            "motor_time_constant": self.motor_time_constant.value,
+            "motor_time_constant_ci95": ci(self.motor_time_constant),
+            "thrust_curve": {
+                "coefficients": [e.value for e in self.thrust_curve],
+                "coefficients_ci95": [ci(e) for e in self.thrust_curve],
+                "input": "normalised command",
+                "unit": "N per motor",
+            },
+            "inertia": [e.value for e in self.inertia],
+            "inertia_ci95": [ci(e) for e in self.inertia],
+            "izz_source": self.izz_source,
+            "yaw_moment_per_thrust": self.yaw_moment_per_thrust.value,
+            "yaw_moment_per_thrust_ci95": ci(self.yaw_moment_per_thrust),
+            "hover_command": self.hover_command.value,
+            "hover_command_ci95": ci(self.hover_command),
+            "validation": self.validation,
+            "windows": [dataclasses.asdict(w) for w in self.windows],
+            "warnings": list(self.warnings),
+            "logs": list(self.logs),
+        }
+
+
+def lagged(c: np.ndarray, tau: float, dt: float) -> np.ndarray:
+    """Commands (k, n) through a first-order lag ``tau`` [s] sampled at ``dt`` [s] (exact for a
+    zero-order-held command), starting at rest at the first command."""
+    from scipy.signal import lfilter, lfiltic
+
+    a = math.exp(-dt / tau)
+    out = np.empty_like(c, dtype=float)
+    for i in range(c.shape[1]):
+        zi = lfiltic([1 - a], [1, -a], y=[c[0, i]], x=[c[0, i]])
+        out[:, i] = lfilter([1 - a], [1, -a], c[:, i], zi=zi)[0]
+    return out
+
+
+@dataclasses.dataclass
+class _Segment:
+    """One airborne stretch of one log, with its block index per sample."""
+
+    log: FlightLog
+    start: int
+    end: int
+    blocks: np.ndarray  # (k,) global block id per sample
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.log.t[self.start : self.end]
+
+    @property
+    def commands(self) -> np.ndarray:
+        return self.log.commands[self.start : self.end]
+
+    @property
+    def gyro(self) -> np.ndarray:
+        return self.log.gyro[self.start : self.end]
+
+    @property
+    def acc(self) -> np.ndarray:
+        return self.log.specific_force[self.start : self.end]
+
+
+def _airborne(log: FlightLog, trim: float = 0.5, min_len: float = 2.0) -> list[tuple[float, float]]:
+    """Airborne stretches [s]: mean command above AIRBORNE_COMMAND, gaps under 0.3 s bridged."""
+    on = log.commands.mean(axis=1) > AIRBORNE_COMMAND
+    d = np.diff(np.concatenate([[0], on.astype(np.int8), [0]]))
+    starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    spans: list[list[float]] = []
+    for s, e in zip(starts, ends, strict=True):
+        t0, t1 = float(log.t[s]), float(log.t[e - 1])
+        if spans and t0 - spans[-1][1] < 0.3:
+            spans[-1][1] = t1
+        else:
+            spans.append([t0, t1])
+    return [(a + trim, b - trim) for a, b in spans if b - a - 2 * trim >= min_len]
+
+
+def _filter(x: np.ndarray, fs: float) -> np.ndarray:
+    from scipy.signal import butter, sosfiltfilt
+
+    sos = butter(2, FILTER_HZ, fs=fs, output="sos")
+    return np.asarray(sosfiltfilt(sos, x, axis=0))
+
+
+def _bootstrap_weights(blocks: np.ndarray, n_rep: int, rng: np.random.Generator) -> np.ndarray:
+    """(n_rep, n_blocks) resampling counts of the fit blocks (a block bootstrap)."""
+    nb = blocks.shape[0]
+    draws = rng.integers(0, nb, size=(n_rep, nb))
+    W = np.zeros((n_rep, nb))
+    np.add.at(W, (np.repeat(np.arange(n_rep), nb), draws.ravel()), 1.0)
+    return W
+
+
+def _ci(values: np.ndarray, point: float) -> tuple[float, float]:
+    lo, hi = np.percentile(values, [2.5, 97.5])
+    return (float(min(lo, point)), float(max(hi, point)))
+
+
+def _parabola_min(x: np.ndarray, y: np.ndarray) -> float:
+    """The minimiser of samples ``y(x)``: the grid's best, refined by the parabola through it and its
+    neighbours."""
+    k = int(np.argmin(y))
+    if k == 0 or k == len(x) - 1:
+        return float(x[k])
+    x0, x1, x2 = x[k - 1 : k + 2]
+    y0, y1, y2 = y[k - 1 : k + 2]
+    den = (x0 - x1) * (x0 - x2) * (x1 - x2)
+    a = (x2 * (y1 - y0) + x1 * (y0 - y2) + x0 * (y2 - y1)) / den
+    b = (x2 * x2 * (y0 - y1) + x1 * x1 * (y2 - y0) + x0 * x0 * (y1 - y2)) / den
+    return float(-b / (2 * a)) if a > 0 else float(x1)
+
+
+def identify(
+    logs: Sequence[FlightLog],
+    mass: float,
+    geometry: Geometry = CRAZYFLIE_GEOMETRY,
+    *,
+    izz: float | None = None,
+    izz_ratio: float = 1.832,
+    windows: Sequence[Window] | None = None,
+    bootstrap: int = 200,
+    seed: int = 0,
+    progress: Callable[[str], None] | None = None,
+) -> Identification:
+    """Identify the vehicle flown in ``logs`` (see the module docstring).
+
+    Parameters
+    ----------
+    logs : sequence of FlightLog
+    mass : float
+        [kg].
+    geometry : Geometry
+        Rotor positions and yaw signs in the logs' body frame.
+    izz : float, optional
+        [kg m^2]; else ``izz_ratio`` x mean(Ixx, Iyy).
+    windows : sequence of Window, optional
+        Stretches to use instead of the automatic airborne selection.
+    bootstrap : int
+        Replicates of the block bootstrap.
+    seed : int
+        Seeds the bootstrap.
+    progress : callable, optional
+        Called with a stage name as each stage starts.
+
+    Raises
+    ------
+    ConfigError
+        Bad arguments, or logs without enough airborne, excited data (naming what is missing).
+    """
+    say = progress or (lambda _s: None)
+    if not (math.isfinite(mass) and 0 < mass <= 1000):
+        raise ConfigError("--mass", "must be in (0, 1000] kg", mass)
+    if not logs:
+        raise ConfigError("LOG", "give at least one flight log")
+    n_mot = len(geometry.yaw_signs)
+    for lg in logs:
+        if lg.n_motors != n_mot:
+            raise ConfigError(lg.path, f"logs {lg.n_motors} motors; the geometry has {n_mot}")
+    say("windows")
+    segs: list[_Segment] = []
+    used: list[Window] = []
+    next_block = 0
+    for lg in logs:
+        spans = _airborne(lg) if windows is None else [(w.start, w.end) for w in windows if w.log == lg.path]
+        for a, b in spans:
+            i0, i1 = int(np.searchsorted(lg.t, a)), int(np.searchsorted(lg.t, b))
+            if i1 - i0 < int(2 * lg.rate_hz):
+                continue
+            blk = next_block + ((lg.t[i0:i1] - lg.t[i0]) // BLOCK_S).astype(int)
+            next_block = int(blk[-1]) + 1
+            segs.append(_Segment(lg, i0, i1, blk))
+            used.append(Window(lg.path, float(lg.t[i0]), float(lg.t[i1 - 1])))
+    if not segs:
+        raise ConfigError(
+            ", ".join(lg.path for lg in logs),
+            f"no airborne stretch of >= 2 s (mean motor command above {AIRBORNE_COMMAND:g}): nothing to identify",
+        )
+    n_blocks = next_block
+    held = np.arange(n_blocks) % HOLDOUT_EVERY == HOLDOUT_EVERY - 1
+    if held.all() or not held.any():
+        held = np.zeros(n_blocks, dtype=bool)
+    # Per sample of all segments: block id, thrust target, filtered rates and their derivative.
+    blk = np.concatenate([s.blocks for s in segs])
+    fs = np.array([s.log.rate_hz for s in segs])
+    y = np.concatenate([_filter(mass * s.acc[:, 2], f) for s, f in zip(segs, fs, strict=True)])
+    gyro_f = [_filter(s.gyro, f) for s, f in zip(segs, fs, strict=True)]
+    wdot = np.concatenate([np.gradient(g, s.t, axis=0) for g, s in zip(gyro_f, segs, strict=True)])
+    rates = np.concatenate(gyro_f)
+    ~held[blk]
+    say("motor lag and thrust curve")
+
+    def basis(tau: float) -> list[np.ndarray]:
+        """Per segment (k, 3, n): [1, c_f, c_f^2] per motor, filtered like the targets."""
+        out = []
+        for s, f in zip(segs, fs, strict=True):
+            cf = lagged(s.commands, tau, 1.0 / f)
+            stack = np.stack([np.ones_like(cf), cf, cf * cf], axis=1)  # (k, 3, n)
+            out.append(_filter(stack.reshape(len(cf), -1), f).reshape(stack.shape))
+        return out
+
+    # Normal equations of the thrust fit per block and per grid T_m: X = sum over motors of the basis.
+    nb = n_blocks
+    XtX = np.zeros((len(_TAU_GRID), nb, 3, 3))
+    Xty = np.zeros((len(_TAU_GRID), nb, 3))
+    yty = np.bincount(blk, weights=y * y, minlength=nb)
+    for g, tau in enumerate(_TAU_GRID):
+        X = np.concatenate([b.sum(axis=2) for b in basis(float(tau))])
+        for j in range(3):
+            Xty[g, :, j] = np.bincount(blk, weights=X[:, j] * y, minlength=nb)
+            for k in range(j, 3):
+                XtX[g, :, j, k] = XtX[g, :, k, j] = np.bincount(blk, weights=X[:, j] * X[:, k], minlength=nb)
+    fit_blocks = np.flatnonzero(~held)
+
+    def thrust_fit(w: np.ndarray) -> tuple[float, np.ndarray]:
+        """(T_m, [c0, c1, c2]) for block weights ``w`` (nb,)."""
+        A = np.einsum("b,gbjk->gjk", w, XtX)
+        r = np.einsum("b,gbj->gj", w, Xty)
+        th = np.linalg.solve(A, r[..., None])[..., 0]
+        sse = w @ yty - 2 * np.einsum("gj,gj->g", th, r) + np.einsum("gj,gjk,gk->g", th, A, th)
+        tau = math.exp(_parabola_min(np.log(_TAU_GRID), sse))
+        # The curve at the refined T_m: interpolate the normal equations between the grid's neighbours.
+        x = np.interp(math.log(tau), np.log(_TAU_GRID), np.arange(len(_TAU_GRID)))
+        g0 = min(int(x), len(_TAU_GRID) - 2)
+        f = x - g0
+        Ai, ri = (1 - f) * A[g0] + f * A[g0 + 1], (1 - f) * r[g0] + f * r[g0 + 1]
+        return tau, np.linalg.solve(Ai, ri)
+
+    w_fit = np.zeros(nb)
+    w_fit[fit_blocks] = 1.0
+    tau, theta = thrust_fit(w_fit)
+    rng = np.random.default_rng(seed)
+    W = np.zeros((bootstrap, nb))
+    W[:, fit_blocks] = _bootstrap_weights(fit_blocks, bootstrap, rng)
+    boot = [thrust_fit(w) for w in W]
+    boot_tau = np.array([b[0] for b in boot])
+    boot_theta = np.array([b[1] for b in boot])
+    warnings: list[str] = []
+    if tau <= _TAU_GRID[0] * 1.01 or tau >= _TAU_GRID[-1] * 0.99:
+        warnings.append(f"motor time constant at the edge of the searched range ({tau:.3g} s): not identified")
+    say("inertia and yaw moment")
+    # Torque basis at the point T_m: per axis (k, 3) so that torque = basis @ theta.
+    B = basis(tau)
+    maps = geometry.torque_maps()
+    tb = np.concatenate([np.einsum("kjn,an->kaj", b, maps) for b in B])  # (k, 3 axes, 3 coefficients)
+    excited = np.zeros((3, nb), dtype=bool)
+    for ax in range(3):
+        ss = np.bincount(blk, weights=rates[:, ax] ** 2, minlength=nb)
+        s1 = np.bincount(blk, weights=rates[:, ax], minlength=nb)
+        cnt = np.maximum(np.bincount(blk, minlength=nb), 1)
+        excited[ax] = np.sqrt(np.maximum(ss / cnt - (s1 / cnt) ** 2, 0.0)) > EXCITED_RATE_STD
+
+    def axis_sums(ax: int) -> dict[str, np.ndarray]:
+        d, bas = wdot[:, ax], tb[:, ax, :]
+        return {
+            "n": np.bincount(blk, minlength=nb).astype(float),
+            "d": np.bincount(blk, weights=d, minlength=nb),
+            "dd": np.bincount(blk, weights=d * d, minlength=nb),
+            "b": np.stack([np.bincount(blk, weights=bas[:, j], minlength=nb) for j in range(3)], 1),
+            "bd": np.stack([np.bincount(blk, weights=bas[:, j] * d, minlength=nb) for j in range(3)], 1),
+        }
+
+    def slope(sums: dict[str, np.ndarray], w: np.ndarray, th: np.ndarray) -> tuple[float, float]:
+        """Least-squares ``torque = I w' + b`` on the weighted blocks: ``(I, b)``."""
+        n, sd, sdd = w @ sums["n"], w @ sums["d"], w @ sums["dd"]
+        st, std_ = (w @ sums["b"]) @ th, (w @ sums["bd"]) @ th
+        i_ = (std_ - st * sd / n) / (sdd - sd * sd / n)
+        return float(i_), float((st - i_ * sd) / n)
+
+    names = ("roll", "pitch", "yaw")
+    inertia_point: list[float] = []
+    inertia_boot: list[np.ndarray] = []
+    bracket: list[tuple[float, float]] = []
+    intercepts: list[float] = []
+    for ax in range(3):
+        wa = w_fit * excited[ax]
+        if wa.sum() < 3:
+            raise ConfigError(
+                ", ".join(lg.path for lg in logs),
+                f"fewer than 3 s of airborne flight excite {names[ax]} (rate std above {EXCITED_RATE_STD} rad/s):"
+                f" {names[ax]} cannot be identified; add a log that excites it",
+            )
+        sums = axis_sums(ax)
+        i_ax, b_ax = slope(sums, wa, theta)
+        inertia_point.append(i_ax)
+        intercepts.append(b_ax)
+        inertia_boot.append(
+            np.array([slope(sums, w * excited[ax], th)[0] for w, th in zip(W, boot_theta, strict=True)])
+        )
+        # The other regression direction (angular acceleration on torque), for the bracket.
+        sel = wa[blk] > 0
+        tq = tb[sel, ax, :] @ theta
+        d = wdot[sel, ax]
+        tq_c, d_c = tq - tq.mean(), d - d.mean()
+        bracket.append((float((tq_c @ tq_c) / (tq_c @ d_c)), float(np.corrcoef(tq, d)[0, 1] ** 2)))
+    ixx, iyy, yaw_slope = inertia_point  # yaw: Izz / kappa
+    if izz is None:
+        izz_v = izz_ratio * 0.5 * (ixx + iyy)
+        izz_boot = izz_ratio * 0.5 * (inertia_boot[0] + inertia_boot[1])
+        izz_source = f"{izz_ratio:g} x mean(Ixx, Iyy) (the ratio the published identification takes)"
+    else:
+        izz_v, izz_boot = izz, np.full(bootstrap, izz)
+        izz_source = "given"
+    kappa = izz_v / yaw_slope
+    kappa_boot = izz_boot / inertia_boot[2]
+    for ax, (other, r2) in enumerate(bracket):
+        if ax < 2:
+            warnings.append(
+                f"{'I' + 'xy'[ax] * 2}: torque on angular acceleration {inertia_point[ax]:.4g} kg m^2; the other "
+                f"regression direction gives {other:.4g} (R^2 = {r2:.2f})"
+            )
+        else:
+            warnings.append(
+                f"yaw moment per thrust: {kappa:.4g} m; the other regression direction gives {izz_v / other:.4g} m "
+                f"(R^2 = {r2:.2f}): with a poor fit the two bracket the value"
+            )
+    warnings.append("one thrust curve for all motors: the vertical specific force sees only their sum")
+    say("hover command")
+    acc_z = np.concatenate([s.acc[:, 2] for s in segs])
+    cmd_mean = np.concatenate([s.commands.mean(axis=1) for s in segs])
+    level = (np.abs(acc_z - G0) < 0.5) & (np.linalg.norm(rates, axis=1) < 0.5)
+    if level.sum() < 100:
+        raise ConfigError(", ".join(lg.path for lg in logs), "no level, steady hover to measure the hover command")
+    hov = float(np.median(cmd_mean[level]))
+    hov_blocks = np.unique(blk[level])
+    med = np.array([np.median(cmd_mean[level & (blk == b)]) for b in hov_blocks])
+    hov_boot = np.array([np.median(rng.choice(med, size=len(med))) for _ in range(bootstrap)])
+    say("validation")
+    validation = _validate(
+        held, blk, y, tb, wdot, rates, theta, (ixx, iyy, izz_v / kappa), np.asarray(intercepts), segs, B, fs
+    )
+    return Identification(
+        mass=mass,
+        motor_time_constant=Estimate(tau, _ci(boot_tau, tau)),
+        thrust_curve=tuple(Estimate(float(theta[j]), _ci(boot_theta[:, j], float(theta[j]))) for j in range(3)),  # type: ignore[arg-type]
+        inertia=(
+            Estimate(ixx, _ci(inertia_boot[0], ixx)),
+            Estimate(iyy, _ci(inertia_boot[1], iyy)),
+            Estimate(izz_v, _ci(izz_boot, izz_v)),
+        ),
+        izz_source=izz_source,
+        yaw_moment_per_thrust=Estimate(kappa, _ci(kappa_boot, kappa)),
+        hover_command=Estimate(hov, _ci(hov_boot, hov)),
+        validation=validation,
+        windows=tuple(used),
+        warnings=tuple(warnings),
+        geometry=geometry,
+        logs=tuple(lg.path for lg in logs),
+    )
+
+
+def _nrmse(pred: np.ndarray, meas: np.ndarray) -> float | None:
+    sd = float(np.std(meas))
+    return None if sd == 0 or meas.size == 0 else float(np.sqrt(np.mean((pred - meas) ** 2)) / sd)
+
+
+def _validate(
+    held: np.ndarray,
+    blk: np.ndarray,
+    y: np.ndarray,
+    tb: np.ndarray,
+    wdot: np.ndarray,
+    rates: np.ndarray,
+    theta: np.ndarray,
+    inertia: tuple[float, float, float],
+    intercepts: np.ndarray,
+    segs: list[_Segment],
+    B: list[np.ndarray],
+    fs: np.ndarray,
+) -> dict[str, Any]:
+    """NRMSE on the held-out blocks: thrust, angular acceleration per axis, and a short replay of rates."""
+    sel = held[blk]
+    if not sel.any():
+        return {"held_out_s": 0.0, "reason": "too little data to hold any out"}
+    thrust_pred = np.concatenate([b.sum(axis=2) for b in B]) @ theta
+    I = np.asarray(inertia)
+    wdot_pred = (tb @ theta - intercepts) / I  # (k, 3)
+    # Replay: from each held-out block's start, integrate the model's angular acceleration and compare
+    # with the logged rates over REPLAY_S.
+    errs: list[np.ndarray] = []
+    off = 0
+    for s, f in zip(segs, fs, strict=True):
+        k = len(s.t)
+        idx = np.arange(off, off + k)
+        for b in np.unique(blk[idx][held[blk[idx]]]):
+            loc = np.flatnonzero(blk[idx] == b)
+            n = min(len(loc), int(REPLAY_S * f))
+            if n < 10:
+                continue
+            ii = idx[loc[:n]]
+            acc = wdot_pred[ii]
+            w = rates[ii[0]] + np.concatenate([np.zeros((1, 3)), np.cumsum(acc[:-1], axis=0) / f])
+            errs.append(w - rates[ii])
+        off += k
+    out: dict[str, Any] = {
+        "held_out_s": float(sel.sum() / np.mean(fs)),
+        "thrust_nrmse": _nrmse(thrust_pred[sel], y[sel]),
+        "angular_acceleration_nrmse": [_nrmse(wdot_pred[sel, a], wdot[sel, a]) for a in range(3)],
+    }
+    if errs:
+        # Normalised by the rates' spread over all held-out data (a 0.25 s stretch of hover has almost none).
+        e, sd = np.concatenate(errs), np.std(rates[sel], axis=0)
+        out["replay_rate_nrmse"] = [float(np.sqrt(np.mean(e[:, a] ** 2)) / max(sd[a], 1e-12)) for a in range(3)]
+        out["replay_horizon_s"] = REPLAY_S
+    return out
