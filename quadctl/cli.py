@@ -7,6 +7,7 @@ and exit code 2; ``--debug`` shows the traceback instead.
 from __future__ import annotations
 
 import json
+import math
 import sys
 from enum import Enum
 from pathlib import Path
@@ -772,6 +773,137 @@ def px4_import(
         typer.echo(f"wrote {output}", err=True)
     else:
         typer.echo(text, nl=False)
+
+
+def _window(text: str) -> Any:
+    from quadctl.identify.fit import Window
+
+    log, _, rest = text.rpartition(":")
+    log, _, start = log.rpartition(":")
+    try:
+        a, b = float(start), float(rest)
+    except ValueError:
+        raise ConfigError("--window", "expected LOG:START:END with START and END in seconds", text) from None
+    if not (math.isfinite(a) and math.isfinite(b) and b > a >= 0):
+        raise ConfigError("--window", "needs 0 <= START < END [s]", text)
+    return Window(str(Path(log)), a, b)
+
+
+@app.command()
+def identify(
+    logs: Annotated[list[str], typer.Argument(help="Flight logs: Crazyflie uSD binary logs or PX4 .ulg files.")],
+    vehicle: Annotated[
+        str | None,
+        typer.Option(
+            help="Base vehicle (preset or YAML): its rotor positions and yaw signs are the geometry "
+            "(body frame x forward, y left, z up). Default: the Crazyflie 2.1 of the bundled logs."
+        ),
+    ] = None,
+    mass: Annotated[float | None, typer.Option(help="Take-off mass [kg] (default: the base vehicle's).")] = None,
+    izz: Annotated[float | None, typer.Option(help="Izz [kg m^2] (default: 1.832 x mean(Ixx, Iyy)).")] = None,
+    fmt: Annotated[Fmt, typer.Option("--format", help="Output format.")] = Fmt.text,
+    out: Annotated[str | None, typer.Option("-o", "--out", help="Write the identified vehicle YAML here.")] = None,
+    name: Annotated[str, typer.Option(help="Name of the written vehicle.")] = "identified",
+    window: Annotated[
+        list[str] | None, typer.Option(help="LOG:START:END [s]: use this stretch instead of the automatic windows.")
+    ] = None,
+    bootstrap: Annotated[int, typer.Option(help="Block-bootstrap replicates for the 95 % intervals.")] = 200,
+    seed: Annotated[int, typer.Option(help="Seed of the bootstrap.")] = 0,
+    no_progress: Annotated[bool, typer.Option("--no-progress", help="No progress display.")] = False,
+) -> None:
+    """Identify a vehicle from flight logs: motor lag, thrust curve, inertia, yaw moment, hover command."""
+    from quadctl.identify.fit import CRAZYFLIE_GEOMETRY, Geometry
+    from quadctl.identify.fit import identify as _identify
+    from quadctl.identify.logs import read_log
+    from quadctl.identify.vehicle import vehicle_yaml
+
+    try:
+        if not 10 <= bootstrap <= 10000:
+            raise ConfigError("--bootstrap", "must be in [10, 10000]", bootstrap)
+        target = output_file(out, "-o", (".yaml", ".yml")) if out else None
+        geometry, base_mass = CRAZYFLIE_GEOMETRY, 0.027
+        if vehicle is not None:
+            from quadctl.vehicle import load_vehicle
+
+            v = load_vehicle(vehicle, path="--vehicle")
+            geometry = Geometry(
+                tuple((float(p[0]), float(p[1])) for p in v.rotor_positions), tuple(float(s) for s in v.yaw_signs)
+            )
+            base_mass = v.mass
+        m = base_mass if mass is None else mass
+        wins = [_window(w) for w in window] if window else None
+        if target is not None and any(Path(lg).resolve() == target.resolve() for lg in logs):
+            raise ConfigError("-o", "is one of the input logs", out)
+        from rich.console import Console as _Console
+        from rich.progress import Progress
+
+        show = not no_progress and sys.stderr.isatty()
+        with Progress(transient=True, disable=not show, console=_Console(stderr=True)) as bar:
+            task = bar.add_task("reading logs", total=len(logs) + 5)
+            read = []
+            for lg in logs:
+                read.append(read_log(lg))
+                bar.advance(task)
+
+            def stage(what: str) -> None:
+                bar.update(task, description=what)
+                bar.advance(task)
+
+            if wins is not None:
+                known = {r.path for r in read}
+                for w in wins:
+                    if w.log not in known:
+                        raise ConfigError("--window", f"{w.log} is not one of the logs given", w.log)
+            res = _identify(read, m, geometry, izz=izz, windows=wins, bootstrap=bootstrap, seed=seed, progress=stage)
+        if target is not None:
+            from quadctl.vehicle import load_vehicle
+
+            text = vehicle_yaml(res, name)
+            target.write_text(text, encoding="utf-8")
+            load_vehicle(target, path="-o")  # the file must read back
+    except QuadctlError as exc:
+        _fail(exc)
+        return
+    d = res.to_dict()
+    if fmt is Fmt.json:
+        typer.echo(json.dumps(d, indent=2))
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    con = Console()
+    tab = Table(title="Identified vehicle (95 % block-bootstrap intervals)")
+    for col in ("quantity", "value", "95 % interval", "unit"):
+        tab.add_column(col)
+
+    def row(q: str, v: float, ci: list[float], unit: str) -> None:
+        tab.add_row(q, f"{v:.4g}", f"[{ci[0]:.4g}, {ci[1]:.4g}]", unit)
+
+    row("motor time constant", d["motor_time_constant"], d["motor_time_constant_ci95"], "s")
+    for j, c in enumerate(("c0", "c1", "c2")):
+        row(f"thrust curve {c}", d["thrust_curve"]["coefficients"][j], d["thrust_curve"]["coefficients_ci95"][j], "N")
+    for j, ax in enumerate(("Ixx", "Iyy", "Izz")):
+        row(ax, d["inertia"][j], d["inertia_ci95"][j], "kg m^2")
+    row("yaw moment per thrust", d["yaw_moment_per_thrust"], d["yaw_moment_per_thrust_ci95"], "m")
+    row("hover command", d["hover_command"], d["hover_command_ci95"], "-")
+    con.print(tab)
+    val = d["validation"]
+    def g3(v: Any) -> str:
+        if isinstance(v, list):
+            return "[" + ", ".join(g3(x) for x in v) + "]"
+        return "n/a" if v is None else f"{v:.3g}"
+
+    con.print(
+        f"held-out validation ({val.get('held_out_s', 0):.1f} s): thrust NRMSE {g3(val.get('thrust_nrmse'))}, "
+        f"angular acceleration NRMSE (roll, pitch, yaw) {g3(val.get('angular_acceleration_nrmse'))}, "
+        f"{val.get('replay_horizon_s', 0):g} s rate replay NRMSE {g3(val.get('replay_rate_nrmse'))}"
+    )
+    con.print(f"Izz: {d['izz_source']}")
+    con.print("windows: " + "; ".join(f"{Path(w['log']).name} {w['start']:.2f}-{w['end']:.2f} s" for w in d["windows"]))
+    for w in d["warnings"]:
+        con.print(f"note: {w}")
+    if target is not None:
+        con.print(f"wrote {target}")
 
 
 @app.command()

@@ -1,0 +1,88 @@
+"""The vehicle an identification gives: a vehicle YAML that :func:`quadctl.load_vehicle` reads.
+
+quadctl's vehicle schema describes a rotor by ``F = k_thrust w^2`` between ``rotor_speed.min`` and
+``.max`` with a first-order lag on ``w``. The identified rotor is ``F(c) = c0 + c1 c + c2 c^2`` on the
+normalised command with the lag on ``c``. The file carries the equivalent that keeps what the analysis
+and the simulator read: the thrust range ``[F(0), F(1)]`` exactly (``w`` is the command-equivalent speed
+``w = W sqrt(F / F(1))`` with ``W = EQUIVALENT_MAX_SPEED``), the measured time constant, which about
+hover is the same first-order lag on the thrust whether it acts on ``c`` or on ``w``, the yaw moment
+per thrust as ``k_moment / k_thrust``, the inertia, mass and rotor geometry. Away from hover the lag
+acts on ``sqrt(F)`` rather than on ``c``: the file says so. The identified curve, the intervals, the
+logs and windows are in its header as provenance.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+from typing import Any
+
+from quadctl.identify.fit import Identification
+
+__all__ = ["vehicle_document", "vehicle_yaml", "EQUIVALENT_MAX_SPEED"]
+
+#: The command-equivalent rotor speed at full command [rad/s] (a scale: nothing reads it but F = k w^2).
+EQUIVALENT_MAX_SPEED = 1000.0
+
+
+def vehicle_document(ident: Identification, name: str, gravity: float = 9.81) -> dict[str, Any]:
+    """The vehicle mapping (the schema of :func:`quadctl.load_vehicle`) of an identification."""
+    f_max = float(ident.thrust(1.0))
+    f_min = float(ident.thrust(0.0))
+    if not (f_max > 0 and f_max > f_min):
+        raise ValueError(
+            f"the identified thrust curve does not rise over the command range: F(0) {f_min}, F(1) {f_max}"
+        )
+    k = f_max / EQUIVALENT_MAX_SPEED**2
+    w_min = EQUIVALENT_MAX_SPEED * math.sqrt(max(f_min, 0.0) / f_max)
+    ixx, iyy, izz = (e.value for e in ident.inertia)
+    return {
+        "name": name,
+        "source": "quadctl identify on " + ", ".join(ident.logs),
+        "mass": ident.mass,
+        "inertia": [ixx, iyy, izz],
+        "gravity": gravity,
+        "k_thrust": k,
+        "k_moment": k * ident.yaw_moment_per_thrust.value,
+        "rotor_speed": {"min": w_min, "max": EQUIVALENT_MAX_SPEED},
+        "motor_time_constant": ident.motor_time_constant.value,
+        "rotors": {
+            "layout": "custom",
+            "positions": [[x, y, 0.0] for x, y in ident.geometry.positions],
+            "yaw_signs": [int(s) for s in ident.geometry.yaw_signs],
+        },
+    }
+
+
+def vehicle_yaml(ident: Identification, name: str, date: _dt.date | None = None) -> str:
+    """The vehicle file: provenance as a comment header, then :func:`vehicle_document` as YAML."""
+    import yaml
+
+    d = ident.to_dict()
+    day = (date or _dt.datetime.now(_dt.timezone.utc).date()).isoformat()
+    c = d["thrust_curve"]["coefficients"]
+    ci = d["thrust_curve"]["coefficients_ci95"]
+
+    def iv(v: float, lohi: list[float]) -> str:
+        return f"{v:.4g} [{lohi[0]:.4g}, {lohi[1]:.4g}]"
+
+    lines = [
+        f"# Identified by quadctl identify on {day} from:",
+        *[f"#   {p}" for p in d["logs"]],
+        "# Windows used [s]:",
+        *[f"#   {w['log']}: {w['start']:.2f} - {w['end']:.2f}" for w in d["windows"]],
+        "# Estimates with 95 % block-bootstrap intervals:",
+        f"#   motor time constant [s] (measured, first order on the normalised command): "
+        f"{iv(d['motor_time_constant'], d['motor_time_constant_ci95'])}",
+        f"#   thrust per motor F(c) = c0 + c1 c + c2 c^2 [N], c in [0, 1]: c0 {iv(c[0], ci[0])}, "
+        f"c1 {iv(c[1], ci[1])}, c2 {iv(c[2], ci[2])}",
+        f"#   Ixx, Iyy [kg m^2]: {iv(d['inertia'][0], d['inertia_ci95'][0])}, "
+        f"{iv(d['inertia'][1], d['inertia_ci95'][1])}",
+        f"#   Izz [kg m^2]: {iv(d['inertia'][2], d['inertia_ci95'][2])} ({d['izz_source']})",
+        f"#   yaw moment per thrust [m]: {iv(d['yaw_moment_per_thrust'], d['yaw_moment_per_thrust_ci95'])}",
+        f"#   hover command: {iv(d['hover_command'], d['hover_command_ci95'])}",
+        "# Mass and rotor geometry: given. k_thrust and rotor_speed are the command-equivalent of the curve",
+        "# (w = 1000 sqrt(F / F(1)) rad/s): the thrust range is the curve's exactly and the lag about hover the",
+        "# measured one; away from hover quadctl lags sqrt(F), the vehicle lags the command.",
+    ]
+    return "\n".join(lines) + "\n" + yaml.safe_dump(vehicle_document(ident, name), sort_keys=False)
