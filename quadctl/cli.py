@@ -888,6 +888,7 @@ def identify(
     row("hover command", d["hover_command"], d["hover_command_ci95"], "-")
     con.print(tab)
     val = d["validation"]
+
     def g3(v: Any) -> str:
         if isinstance(v, list):
             return "[" + ", ".join(g3(x) for x in v) + "]"

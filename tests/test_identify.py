@@ -1,0 +1,222 @@
+"""Identification from flight logs (issue: the vehicle that flies): the real Crazyflie logs, a synthetic
+log written in the uSD format from quadctl's own simulator, and bad logs."""
+
+from __future__ import annotations
+
+import json
+import struct
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+import quadctl
+from quadctl.cli import app
+from quadctl.identify.fit import Geometry, Window, identify
+from quadctl.identify.logs import G0, read_log
+from quadctl.sim import simulate
+
+DATA = Path(__file__).resolve().parent / "data"
+LOGS = [DATA / "crazyflie-flights" / n for n in ("log10", "log15", "log16")]
+runner = CliRunner()
+MASS = 0.027  # kg, the logs' README
+
+
+@pytest.fixture(scope="module")
+def real() -> object:
+    return identify([read_log(p) for p in LOGS], MASS)
+
+
+def test_the_real_logs_give_the_published_vehicle(real: object) -> None:
+    r = real
+    # Published (Eschmann, Albani, Loianno 2024, the logs' notebook): T_m = 0.072 s; Ixx 1.029e-5 and
+    # Iyy 1.105e-5 with acc.z scaled by 9.18 instead of 9.81: x 9.81 / 9.18 = 1.10e-5 and 1.18e-5.
+    assert r.motor_time_constant.value == pytest.approx(0.072, rel=0.15)
+    assert r.inertia[0].value == pytest.approx(1.10e-5, rel=0.15)
+    assert r.inertia[1].value == pytest.approx(1.18e-5, rel=0.15)
+    # The check that does not depend on the accelerometer's scale: the curve gives m g / 4 per motor at
+    # the hover command measured in the data.
+    f = float(r.thrust(r.hover_command.value))
+    assert f == pytest.approx(MASS * G0 / 4, rel=0.06)
+    assert 0.58 < r.hover_command.value < 0.66  # 0.59-0.64 by flight (the data's README)
+    for e in (r.motor_time_constant, *r.thrust_curve, *r.inertia, r.yaw_moment_per_thrust, r.hover_command):
+        assert e.ci95[0] <= e.value <= e.ci95[1]
+    # The published yaw figure sits in the bracket of the two regression directions.
+    assert 0.004 < r.yaw_moment_per_thrust.value < 0.01
+    v = r.validation
+    assert v["held_out_s"] > 10 and v["thrust_nrmse"] < 0.5 and v["angular_acceleration_nrmse"][1] < 0.6
+
+
+def test_intervals_shrink_with_more_data(real: object) -> None:
+    logs = [read_log(p) for p in LOGS]
+    half = [Window(w.log, w.start, w.start + 0.5 * (w.end - w.start)) for w in real.windows]
+    less = identify(logs, MASS, windows=half)
+
+    def width(e: object) -> float:
+        return e.ci95[1] - e.ci95[0]
+
+    assert width(real.motor_time_constant) < width(less.motor_time_constant)
+    assert width(real.inertia[0]) < width(less.inertia[0])
+    assert width(real.inertia[1]) < width(less.inertia[1])
+
+
+def _usd(path: Path, t: np.ndarray, acc_g: np.ndarray, gyro_deg: np.ndarray, motors: np.ndarray) -> None:
+    """Write a uSD log (version 2, one event) in the format the Crazyflie deck writes."""
+    names = [*(f"acc.{a}" for a in "xyz"), *(f"gyro.{a}" for a in "xyz"), *(f"motor.m{i + 1}" for i in range(4))]
+    head = bytes([0xBC]) + struct.pack("<HH", 2, 1) + struct.pack("<H", 0xFFFF) + b"fixedFrequency\0"
+    head += struct.pack("<H", len(names))
+    head += b"".join(f"{n}({'f' if i < 6 else 'I'})".encode() + b"\0" for i, n in enumerate(names))
+    rec = np.dtype([("id", "<u2"), ("ts", "<u8"), ("f", "<f4", 6), ("m", "<u4", 4)])
+    body = np.zeros(len(t), dtype=rec)
+    body["id"] = 0xFFFF
+    body["ts"] = np.round(t * 1e6).astype(np.uint64)
+    body["f"] = np.column_stack([acc_g, gyro_deg])
+    body["m"] = np.clip(np.round(motors * 65536), 0, 65535).astype(np.uint32)
+    data = head + body.tobytes()
+    path.write_bytes(data + struct.pack("<I", zlib.crc32(data) & 0xFFFFFFFF))
+
+
+def test_a_synthetic_log_of_known_parameters_is_recovered(tmp_path: Path) -> None:
+    # A vehicle that is not a Crazyflie: heavier, another inertia, a 45 ms lag, yaw ratio 0.012 m.
+    truth = {"mass": 0.045, "inertia": [2.2e-5, 3.0e-5, 5.0e-5], "tau": 0.045, "kappa": 0.012}
+    k = 3.0e-8
+    w_max = 3000.0
+    geo = ((0.035, -0.035), (-0.035, -0.035), (-0.035, 0.035), (0.035, 0.035))
+    signs = (-1, 1, -1, 1)
+    vehicle = {
+        "name": "synthetic", "mass": truth["mass"], "inertia": truth["inertia"], "k_thrust": k,
+        "k_moment": k * truth["kappa"], "rotor_speed": {"min": 0.0, "max": w_max},
+        "motor_time_constant": truth["tau"],
+        "rotors": {"layout": "custom", "positions": [[x, y, 0] for x, y in geo], "yaw_signs": list(signs)},
+    }  # fmt: skip
+    # quadctl's simulator: the LQR flown with seeded sensor noise, which keeps every axis excited.
+    study = quadctl.load_study(
+        {
+            "vehicle": vehicle,
+            "hover": {"position": [0, 0, 1]},
+            "controller": {
+                "type": "lqr",
+                "rate_hz": 1000,
+                "input": "wrench",
+                "bryson": {
+                    "max_state": {
+                        "position": [0.3, 0.3, 0.3],
+                        "attitude_deg": [10, 10, 10],
+                        "velocity": [1, 1, 1],
+                        "body_rates": [2, 2, 2],
+                    },
+                    "max_input": [0.2, 1e-3, 1e-3, 1e-3],
+                },
+            },
+            "simulation": {
+                "duration": 30.0,
+                "physics_rate_hz": 1000,
+                "noise": {
+                    "std": {
+                        "position": [0.01, 0.01, 0.15],
+                        "attitude": [0.1, 0.1, 0.25],
+                        "velocity": [0.02, 0.02, 0.4],
+                        "body_rates": [2.5, 2.5, 5.0],
+                    },
+                    "seed": 5,
+                },
+            },
+        }  # fmt: skip
+    )
+    s = study.setup
+    sim = simulate(s.flown_plant, s.design.with_reference(np.array([0.0, 0.0, 1.0]), 0.0), s.equilibrium.x,
+                   s.duration, s.options)  # fmt: skip
+    assert sim.status == "ok"
+    # The logged command: the commanded rotor speed over full scale (F = k w^2 with the lag on w), so the
+    # curve is c2 = k w_max^2 with c0 = c1 = 0.
+    cmd = np.sqrt(np.clip(sim.thrust_cmd, 0, None) / k) / w_max
+    acc = sim.thrust.sum(axis=1) / truth["mass"]  # body z specific force [m/s^2]
+    t = sim.t + 10.0
+    log = tmp_path / "synthetic.usd"
+    _usd(log, t, np.column_stack([np.zeros_like(acc), np.zeros_like(acc), acc / G0]),
+         np.degrees(sim.x[:, 9:12]), cmd)  # fmt: skip
+    res = runner.invoke(
+        app,
+        ["identify", str(log), "--vehicle", str(_write_vehicle(tmp_path, vehicle)), "--izz", str(truth["inertia"][2]),
+         "--format", "json", "--no-progress"],
+    )  # fmt: skip
+    assert res.exit_code == 0, res.output
+    d = json.loads(res.stdout)
+    assert d["motor_time_constant"] == pytest.approx(truth["tau"], rel=0.10)
+    assert d["inertia"][0] == pytest.approx(truth["inertia"][0], rel=0.10)
+    assert d["inertia"][1] == pytest.approx(truth["inertia"][1], rel=0.10)
+    assert d["yaw_moment_per_thrust"] == pytest.approx(truth["kappa"], rel=0.15)
+    c0, c1, c2 = d["thrust_curve"]["coefficients"]
+    hover = truth["mass"] * 9.81 / 4
+    c_h = d["hover_command"]
+    assert c_h == pytest.approx(np.sqrt(hover / k) / w_max, rel=0.10)
+    # Within +-15 % of the hover command, where this flight keeps its thrust, the curve is the simulator's
+    # k w_max^2 c^2; the three coefficients alone are not identified by it (correlated: see their intervals).
+    c = np.linspace(0.85 * c_h, 1.15 * c_h, 5)
+    np.testing.assert_allclose(c0 + c1 * c + c2 * c**2, k * w_max**2 * c**2, rtol=0.10)
+
+
+def _write_vehicle(folder: Path, vehicle: dict) -> Path:
+    import yaml
+
+    p = folder / "base.yaml"
+    p.write_text(yaml.safe_dump(vehicle))
+    return p
+
+
+def test_the_identified_vehicle_file_reads_back_and_flies_what_was_identified(real: object, tmp_path: Path) -> None:
+    from quadctl.identify.vehicle import vehicle_yaml
+
+    p = tmp_path / "cf.yaml"
+    p.write_text(vehicle_yaml(real, "crazyflie-identified"))
+    v = quadctl.load_vehicle(p)
+    assert v.motor_time_constant == real.motor_time_constant.value
+    assert v.inertia[0, 0] == real.inertia[0].value
+    assert v.thrust_max[0] == pytest.approx(float(real.thrust(1.0)), rel=1e-12)
+    assert v.thrust_min[0] == pytest.approx(float(real.thrust(0.0)), rel=1e-12)
+    assert v.k_moment / v.k_thrust == pytest.approx(real.yaw_moment_per_thrust.value, rel=1e-12)
+    assert "motor time constant" in p.read_text() and "log10" in p.read_text()
+
+
+@pytest.mark.parametrize(
+    ("make", "expect"),
+    [
+        (lambda p: p.write_bytes(np.random.default_rng(1).bytes(5000)), "not a flight log"),
+        (lambda p: p.write_bytes(LOGS[0].read_bytes()[:100000]), "CRC mismatch"),
+        (None, "no such file"),
+        ("no-motors", "no motor commands"),
+        (lambda p: p.write_bytes((DATA / "px4-logs" / "sample_px4_events.ulg").read_bytes()), "logged at 50 Hz"),
+        (
+            lambda p: p.write_bytes((DATA / "px4-logs" / "sample_px4_events.ulg").read_bytes()[:3000]),
+            "no body-rate topic",
+        ),
+    ],
+    ids=["random-bytes", "truncated", "missing", "no-motor-data", "ulog-slow-topics", "ulog-without-topics"],
+)
+def test_bad_logs_are_one_line_exit_2(tmp_path: Path, make: object, expect: str) -> None:
+    p = tmp_path / "bad.log"
+    if make == "no-motors":
+        t = np.arange(2000) / 1000.0
+        names = [*(f"acc.{a}" for a in "xyz"), *(f"gyro.{a}" for a in "xyz")]
+        head = bytes([0xBC]) + struct.pack("<HHH", 2, 1, 7) + b"imu\0" + struct.pack("<H", 6)
+        head += b"".join(f"{n}(f)".encode() + b"\0" for n in names)
+        rec = b"".join(struct.pack("<HQ6f", 7, int(x * 1e6), 0, 0, 1, 0, 0, 0) for x in t)
+        data = head + rec
+        p.write_bytes(data + struct.pack("<I", zlib.crc32(data) & 0xFFFFFFFF))
+    elif callable(make):
+        make(p)
+    res = runner.invoke(app, ["identify", str(p), "--no-progress"])
+    assert res.exit_code == 2, res.output
+    lines = [ln for ln in res.output.splitlines() if ln.strip()]
+    assert len(lines) == 1 and str(p) in lines[0] and expect in lines[0], res.output
+    assert "Traceback" not in res.output
+
+
+def test_geometry_maps_rotor_thrusts_to_body_torque() -> None:
+    # r x F b3 = (y F, -x F, 0): rotor 1 at (+x, -y) gives roll -y... = -0.1 and pitch -x = -0.1 per newton.
+    g = Geometry(((0.1, -0.1), (-0.1, -0.1), (-0.1, 0.1), (0.1, 0.1)), (-1, 1, -1, 1))
+    M = g.torque_maps()
+    np.testing.assert_allclose(M[:, 0], [-0.1, -0.1, -1.0])
+    np.testing.assert_allclose(M @ np.ones(4), [0, 0, 0], atol=1e-15)
