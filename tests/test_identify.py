@@ -123,7 +123,7 @@ def test_a_synthetic_log_of_known_parameters_is_recovered(tmp_path: Path) -> Non
                     "seed": 5,
                 },
             },
-        }  # fmt: skip
+        }
     )
     s = study.setup
     sim = simulate(s.flown_plant, s.design.with_reference(np.array([0.0, 0.0, 1.0]), 0.0), s.equilibrium.x,
