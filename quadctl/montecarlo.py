@@ -43,7 +43,7 @@ import numpy as np
 from quadctl.analysis.margins import ChannelMargins
 from quadctl.analysis.setup import Setup, Step
 from quadctl.analysis.stability import check_requirements, json_safe
-from quadctl.analysis.summary import LoopSummary, loop_summary, world_bias
+from quadctl.analysis.summary import LoopSummary, loop_summary
 from quadctl.analysis.verification import StepFigures, mpc_counts, recorded_figures, step_reference
 from quadctl.config import SimulationSpec, StudySpec, set_path
 from quadctl.controllers.mpc import MPC
@@ -396,8 +396,7 @@ def _world_only(
                 physics_rate_hz=sim_spec.physics_rate_hz,
                 grid_points=SWEEP_GRID,
             )
-            rest = summary.steady_state(world_bias(setup, flown, sim_spec.disturbances))
-            summaries[i] = (summary, np.zeros(12) if rest is None else rest)
+            summaries[i] = (summary, summary.rest_point(setup, flown, sim_spec.disturbances))
         except QuadctlError as exc:
             worlds[i] = str(exc)
     steps: list[Step | None] = [None, *setup.steps]

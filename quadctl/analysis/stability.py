@@ -21,7 +21,7 @@ from quadctl.analysis.closed_loop import ClosedLoop
 from quadctl.analysis.margins import ChannelMargins
 from quadctl.analysis.modes import Mode, marginal_band, modes
 from quadctl.analysis.setup import DesignedController, Requirements, Setup
-from quadctl.analysis.summary import FlownLoop, LoopSummary, loop_summary, world_bias
+from quadctl.analysis.summary import FlownLoop, LoopSummary, loop_summary
 from quadctl.analysis.verification import StepFigures, StepResult, verify_step
 
 __all__ = ["Requirement", "StabilityReport", "analyze", "json_safe", "check_requirements", "StepOutcome", "FlownLoop"]
@@ -334,8 +334,7 @@ def analyze(setup: Setup) -> StabilityReport:
     design = None if setup.flown_plant is setup.plant else loop_summary(setup, setup.plant)
     lin, loop, ev, verdict_ = flown.linear_model, flown.loop, flown.eigenvalues, flown.verdict
     mds = tuple(modes(ev, flown.vectors, loop.state_names, loop.dt))
-    rest = flown.steady_state(world_bias(setup, setup.flown_plant, setup.options.disturbances))
-    rest = np.zeros(12) if rest is None else rest  # no unique rest point: measured against the set-point
+    rest = flown.rest_point(setup, setup.flown_plant, setup.options.disturbances)
     steps = tuple(verify_step(setup, s, loop, stable=verdict_ == "stable", rest=rest) for s in setup.steps)
     law = setup.design.controller
     cascade: tuple[CascadeLoop, ...] = ()

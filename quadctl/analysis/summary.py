@@ -121,6 +121,12 @@ class LoopSummary:
             return None
         return np.linalg.solve(M, rhs)[:12]
 
+    def rest_point(self, setup: Setup, plant: Quadrotor, disturbances: Sequence[Disturbance]) -> np.ndarray:
+        """:meth:`steady_state` under the world's bias (:func:`world_bias` of ``plant``, the vehicle this
+        summary was made on), or the set-point (zeros) where the loop has no unique rest point."""
+        rest = self.steady_state(world_bias(setup, plant, disturbances, self.linear_model))
+        return np.zeros(12) if rest is None else rest
+
 
 def flown_linear_model(setup: Setup, plant: Quadrotor) -> LinearModel:
     """``plant``'s continuous thrust-input linearisation at its own hover (same position and yaw as the
@@ -131,7 +137,9 @@ def flown_linear_model(setup: Setup, plant: Quadrotor) -> LinearModel:
     return linearize(plant, plant.hover(eq.position, eq.yaw), inputs="thrusts")
 
 
-def world_bias(setup: Setup, plant: Quadrotor, disturbances: Sequence[Disturbance]) -> np.ndarray:
+def world_bias(
+    setup: Setup, plant: Quadrotor, disturbances: Sequence[Disturbance], lin: LinearModel | None = None
+) -> np.ndarray:
     """The constant derivative (12,) the flown world adds at the design's hover: the design's hover
     thrusts on ``plant`` (a heavier vehicle sinks), and what each disturbance settles to (a constant, the
     end of a ramp; a sine averages out, a pulse ends).
@@ -140,7 +148,7 @@ def world_bias(setup: Setup, plant: Quadrotor, disturbances: Sequence[Disturbanc
     matrix carries the thrust difference, and a force or torque enters as its acceleration at hover.
     """
     eq = setup.equilibrium
-    lin = flown_linear_model(setup, plant)
+    lin = flown_linear_model(setup, plant) if lin is None else lin
     bias = lin.B @ (eq.thrusts - plant.vehicle.hover_thrusts)
     v = plant.vehicle
     c, s_ = math.cos(eq.yaw), math.sin(eq.yaw)

@@ -275,13 +275,13 @@ def verify_step(
         here when not given; the set-point itself when the loop has no rest point.
     """
     if loop is None or rest is None:
-        from quadctl.analysis.summary import loop_summary, world_bias
+        from quadctl.analysis.summary import loop_summary
 
         summary = loop_summary(setup)
         loop = summary.loop if loop is None else loop
         if rest is None:
-            rest = summary.steady_state(world_bias(setup, setup.flown_plant, setup.options.disturbances))
-    offset = 0.0 if rest is None else float(rest[step.index])
+            rest = summary.rest_point(setup, setup.flown_plant, setup.options.disturbances)
+    offset = float(rest[step.index])
     eq = setup.equilibrium
     idx = step.index
     pos, yaw, size = step_reference(setup, step)

@@ -177,12 +177,15 @@ def read_usd(path: str | Path) -> FlightLog:
     return FlightLog(str(p), "crazyflie-usd", t, gyro, acc, cmd)
 
 
+#: struct type characters (little-endian, standard sizes) as numpy type codes.
+_NUMPY_CODES = {"b": "i1", "B": "u1", "h": "i2", "H": "u2", "i": "i4", "I": "u4", "q": "i8", "Q": "u8",
+                "f": "f4", "d": "f8"}  # fmt: skip
+
+
 def _numpy_fields(names: list[str], fmt: struct.Struct) -> np.dtype:
+    """The numpy record type of one event's packed variables."""
     codes = fmt.format.lstrip("<")
-    return np.dtype([(n, "<" + c.replace("I", "u4").replace("H", "u2").replace("B", "u1")
-                      .replace("b", "i1").replace("h", "i2").replace("i", "i4").replace("Q", "u8")
-                      .replace("q", "i8").replace("f", "f4").replace("d", "f8"))
-                     for n, c in zip(names, codes, strict=True)])  # fmt: skip
+    return np.dtype([(n, "<" + _NUMPY_CODES[c]) for n, c in zip(names, codes, strict=True)])
 
 
 def _records(
