@@ -49,7 +49,9 @@ def design(
     spec: StudySpec, plant: Quadrotor, equilibrium: Equilibrium, base_dir: Path | None = None
 ) -> DesignedController:
     """Design the study's controller on ``plant`` at ``equilibrium`` (once) and describe it for the analysis."""
-    ctrl = build_controller(spec.controller, plant, equilibrium, base_dir=base_dir)
+    ctrl = build_controller(
+        spec.controller, plant, equilibrium, base_dir=base_dir, delay_steps=spec.simulation.delay_steps
+    )
     if not isinstance(ctrl, SetPointController):  # pragma: no cover - every built-in controller is one
         raise TypeError(f"{type(ctrl).__name__} cannot fly set-point steps")
     kind = spec.controller.type
@@ -177,7 +179,13 @@ class Study:
 
     def build_controller(self) -> Any:
         """A fresh, independent design of the study's controller."""
-        return build_controller(self.spec.controller, self.plant, self.equilibrium, base_dir=self.base_dir)
+        return build_controller(
+            self.spec.controller,
+            self.plant,
+            self.equilibrium,
+            base_dir=self.base_dir,
+            delay_steps=self.spec.simulation.delay_steps,
+        )
 
     def initial_state(self) -> np.ndarray:
         """Hover plus the configured initial offset, shape (12,)."""

@@ -59,10 +59,13 @@ def build_controller(
     *,
     path: str = "controller",
     base_dir: Path | None = None,
+    delay_steps: int = 0,
 ) -> Any:
     """Design the controller described by ``spec`` (a mapping or a parsed spec) for ``plant`` at ``equilibrium``.
 
     ``base_dir`` is the folder a relative file named by the spec (a PX4 parameter file) resolves against.
+    ``delay_steps`` is the computation delay the law will be flown with [controller samples]; a design
+    that models it (``design_model: lag_augmented``) compensates it, the others ignore it.
 
     Raises
     ------
@@ -84,5 +87,9 @@ def build_controller(
         from quadctl.controllers.static import StaticLaw, read_gain_file
 
         return StaticLaw(plant, read_gain_file(s.gain_file, base_dir, f"{path}.gain_file"), path=f"{path}.gain_file")
+    if isinstance(s, LQRSpec) and s.design_model == "lag_augmented":
+        from quadctl.controllers.lag import LagAugmentedLQR
+
+        return LagAugmentedLQR(plant, eq, s, delay_steps=delay_steps, path=path)
     cls = {LQRSpec: LQR, LQISpec: LQI, PDCascadeSpec: PDCascade, MPCSpec: MPC}[type(s)]
     return cls(plant, eq, s, path=path)

@@ -91,9 +91,32 @@ class _WeightsBase(StrictModel):
 
 
 class LQRSpec(_WeightsBase):
-    """Linear-quadratic regulator (``control.lqr`` or ``control.dlqr`` at ``rate_hz``)."""
+    """Linear-quadratic regulator (``control.lqr`` or ``control.dlqr`` at ``rate_hz``).
+
+    ``design_model: lag_augmented`` designs on the hover model with the vehicle's first-order motor
+    lag and the study's computation delay in it, and flies the law with an observer of the motor
+    state (:mod:`quadctl.controllers.lag`); ``observer_bandwidth_hz`` places that observer's poles.
+    """
 
     type: Literal["lqr"]
+    design_model: Literal["rigid_body", "lag_augmented"] = "rigid_body"
+    observer_bandwidth_hz: float | None = Field(
+        default=None, gt=0, description="[Hz] motor-state observer (lag_augmented); default 50 Hz"
+    )
+
+    @model_validator(mode="after")
+    def _lag_needs(self) -> LQRSpec:
+        if self.design_model == "lag_augmented":
+            if self.rate_hz is None:
+                raise ValueError("design_model lag_augmented is a discrete design: give rate_hz")
+            if self.observer_bandwidth_hz is not None and self.observer_bandwidth_hz >= self.rate_hz / 2:
+                raise ValueError(
+                    f"observer_bandwidth_hz must be below half the rate ({self.rate_hz / 2:g} Hz), "
+                    f"got {self.observer_bandwidth_hz:g}"
+                )
+        elif self.observer_bandwidth_hz is not None:
+            raise ValueError("observer_bandwidth_hz belongs to design_model lag_augmented")
+        return self
 
 
 class LQISpec(_WeightsBase):

@@ -1,8 +1,9 @@
-# quadctl default study: Crazyflie 2.x hovering at 1 m under a discrete LQR at 500 Hz,
-# with a one-sample computation delay, three set-point steps and CI-style requirements.
+# quadctl default study: the Crazyflie 2.1 measured on real flights (72 ms motor lag) hovering at
+# 1 m under a discrete LQR at 500 Hz designed with its motor lag and one-sample computation delay
+# in the model, three set-point steps and CI-style requirements.
 # `quadctl report` runs this when no study is given.
 name: crazyflie-lqr-500hz
-description: Discrete LQR (Bryson weights) on the Crazyflie preset, one-sample computation delay.
+description: Discrete lag-augmented LQR (Bryson weights, motor-state observer) on the measured Crazyflie, one-sample computation delay.
 vehicle: crazyflie
 hover:
   position: [0.0, 0.0, 1.0]   # m
@@ -11,6 +12,9 @@ controller:
   type: lqr
   rate_hz: 500
   input: wrench
+  # The rigid-body design (design_model: rigid_body) has PM 0.4 deg on this vehicle: the motor lag
+  # has to be in the design. The observer estimates the motor state from the gyro (50 Hz default).
+  design_model: lag_augmented
   bryson:
     max_state:
       position: [0.2, 0.2, 0.2]        # m
