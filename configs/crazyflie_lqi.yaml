@@ -1,6 +1,9 @@
 # LQI on the Crazyflie: integral action removes the droop of a 20 % heavier payload.
 name: crazyflie-lqi-payload
-vehicle: crazyflie
+# Ideal motors (crazyflie_rotorpy) so the lesson is integral action alone. On the measured
+# `crazyflie` (72 ms motor lag) this rigid-body LQI is unstable (min damping -0.008, quadctl
+# report configs/crazyflie_lqi.yaml --set vehicle=crazyflie): lqi has no lag-augmented design yet.
+vehicle: crazyflie_rotorpy
 hover: {position: [0, 0, 1]}
 controller:
   type: lqi

@@ -1,11 +1,13 @@
 # Crazyflie discrete LQR flown against what the linear model leaves out:
-# a 10 % heavier vehicle, a gust, sensor noise and a one-sample computation delay.
+# a 10 % heavier vehicle, a gust, sensor noise and a one-sample computation delay, on the
+# Crazyflie measured on real flights (72 ms motor lag, in the design: lag_augmented).
 name: crazyflie-lqr-robustness
 vehicle: crazyflie
 hover: {position: [0, 0, 1], yaw: 0.0}
 controller:
   type: lqr
   rate_hz: 500
+  design_model: lag_augmented
   bryson:
     max_state:
       position: [0.2, 0.2, 0.2]

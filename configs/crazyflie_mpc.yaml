@@ -1,6 +1,9 @@
 # Linear MPC on OSQP at 100 Hz with rotor-thrust and 15 deg tilt limits (soft).
 name: crazyflie-mpc
-vehicle: crazyflie
+# Ideal motors (crazyflie_rotorpy): the MPC's prediction model has no motor lag. On the measured
+# `crazyflie` (72 ms) it is unstable (damping -0.050) and its x step diverges
+# (quadctl report configs/crazyflie_mpc.yaml --set vehicle=crazyflie).
+vehicle: crazyflie_rotorpy
 hover: {position: [0, 0, 1]}
 controller:
   type: mpc

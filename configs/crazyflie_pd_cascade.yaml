@@ -1,6 +1,9 @@
 # The seeds' near-hover PD cascade, continuous time, gains as natural frequency and damping.
 name: crazyflie-pd-cascade
-vehicle: crazyflie
+# Ideal motors (crazyflie_rotorpy): the cascade's gains were placed without the motor lag. On the
+# measured `crazyflie` (72 ms) it stays stable but with PM 7.7 deg and damping 0.08
+# (quadctl report configs/crazyflie_pd_cascade.yaml --set vehicle=crazyflie).
+vehicle: crazyflie_rotorpy
 hover: {position: [0, 0, 1]}
 controller:
   type: pd_cascade

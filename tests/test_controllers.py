@@ -20,7 +20,7 @@ R4 = [10, 1e4, 1e4, 1e4]
 
 @pytest.fixture(scope="module")
 def cf() -> quadctl.Quadrotor:
-    return quadctl.Quadrotor("crazyflie")
+    return quadctl.Quadrotor("crazyflie_rotorpy")
 
 
 def test_lqr_gain_equals_scipy_riccati(cf: quadctl.Quadrotor) -> None:

@@ -55,7 +55,7 @@ def test_frozen_gains_reload_as_the_same_design(tmp_path: Path, to: str, suffix:
 
 
 def test_static_study_names_a_missing_gain_file(tmp_path: Path) -> None:
-    study = {"vehicle": "crazyflie", "controller": {"type": "static", "gain_file": "nope.yaml"}}
+    study = {"vehicle": "crazyflie_rotorpy", "controller": {"type": "static", "gain_file": "nope.yaml"}}
     (tmp_path / "s.yaml").write_text(yaml.safe_dump(study))
     res = runner.invoke(app, ["report", str(tmp_path / "s.yaml")])
     assert res.exit_code == 2 and "controller.gain_file" in res.output and res.output.count("\n") == 1

@@ -220,3 +220,15 @@ def test_geometry_maps_rotor_thrusts_to_body_torque() -> None:
     M = g.torque_maps()
     np.testing.assert_allclose(M[:, 0], [-0.1, -0.1, -1.0])
     np.testing.assert_allclose(M @ np.ones(4), [0, 0, 0], atol=1e-15)
+
+
+def test_a_base_vehicle_that_numbers_its_rotors_otherwise_is_refused_by_name() -> None:
+    """crazyflie_rotorpy numbers its X rotors from front left, the logs from front right: the torque
+    its geometry predicts has the wrong sign, and the fit says so instead of writing a negative inertia."""
+    logs = [str(p) for p in LOGS]
+    res = runner.invoke(
+        app, ["identify", *logs, "--vehicle", "crazyflie_rotorpy", "--mass", "0.027", "--bootstrap", "10"]
+    )
+    assert res.exit_code == 2
+    line = res.output.strip()
+    assert "\n" not in line and "--vehicle" in line and "roll torque of the wrong sign" in line

@@ -53,9 +53,9 @@ def test_json_has_no_nan_and_is_deterministic(default_report) -> None:
 
 
 def test_lqr_eigenvalues_equal_independent_eig() -> None:
-    study = load_study({"vehicle": "crazyflie", "controller": {"type": "lqr", "Q": Q12, "R": R4}})
+    study = load_study({"vehicle": "crazyflie_rotorpy", "controller": {"type": "lqr", "Q": Q12, "R": R4}})
     rep = study.report()
-    plant = quadctl.Quadrotor("crazyflie")
+    plant = quadctl.Quadrotor("crazyflie_rotorpy")
     lin = quadctl.linearize(plant, plant.hover((0, 0, 1)), inputs="wrench")
     K, _, _ = control.lqr(lin.A, lin.B, np.diag(Q12), np.diag(R4))
     expected = np.linalg.eigvals(lin.A - lin.B @ K)
@@ -63,7 +63,7 @@ def test_lqr_eigenvalues_equal_independent_eig() -> None:
     assert rep.domain == "continuous"
     # Sampled design: eig(Ad - Bd K) of the ZOH model.
     drep = load_study(
-        {"vehicle": "crazyflie", "controller": {"type": "lqr", "Q": Q12, "R": R4, "rate_hz": 200}}
+        {"vehicle": "crazyflie_rotorpy", "controller": {"type": "lqr", "Q": Q12, "R": R4, "rate_hz": 200}}
     ).report()
     d = lin.discretize(200)
     Kd, _, _ = control.dlqr(d.A, d.B, np.diag(Q12), np.diag(R4))
@@ -76,7 +76,7 @@ def test_pd_cascade_report_equals_characteristic_roots() -> None:
     kp, kd, kpa, kda = [2.0, 3.0, 8.0], [2.5, 3.5, 6.0], [150.0, 180.0, 40.0], [20.0, 22.0, 10.0]
     rep = load_study(
         {
-            "vehicle": "crazyflie",
+            "vehicle": "crazyflie_rotorpy",
             "controller": {"type": "pd_cascade", "position": {"kp": kp, "kd": kd}, "attitude": {"kp": kpa, "kd": kda}},
         }
     ).report()
@@ -95,9 +95,9 @@ def test_pd_cascade_report_equals_characteristic_roots() -> None:
 
 def test_z_channel_margins_match_python_control() -> None:
     """Continuous LQR at yaw 0: the u1 loop only sees the z chain, L(s) = (k_vz s + k_z) / (m s^2)."""
-    rep = load_study({"vehicle": "crazyflie", "controller": {"type": "lqr", "Q": Q12, "R": R4}}).report()
+    rep = load_study({"vehicle": "crazyflie_rotorpy", "controller": {"type": "lqr", "Q": Q12, "R": R4}}).report()
     K = np.array(rep.controller["gain"])
-    m = quadctl.load_vehicle("crazyflie").mass
+    m = quadctl.load_vehicle("crazyflie_rotorpy").mass
     L = control.tf([K[0, 8], K[0, 2]], [m, 0, 0])
     gm, pm, _, _wpc, wgc, _ = control.stability_margins(L)
     u1 = rep.margins[0]
@@ -149,7 +149,7 @@ def test_pure_proportional_attitude_is_never_stable() -> None:
     for kd_x in (4.0, 0.0):
         rep = load_study(
             {
-                "vehicle": "crazyflie",
+                "vehicle": "crazyflie_rotorpy",
                 "controller": {
                     "type": "pd_cascade",
                     "position": {"kp": [4, 4, 9], "kd": [kd_x, kd_x, 6]},
@@ -192,7 +192,7 @@ def test_yaw_step_across_pi_is_measured_continuously() -> None:
     # Hover at 170 deg, step +30 deg: the Euler output wraps at +-180 deg, the metrics must not.
     rep = load_study(
         {
-            "vehicle": "crazyflie",
+            "vehicle": "crazyflie_rotorpy",
             "hover": {"position": [0, 0, 1], "yaw_deg": 170},
             "controller": {"type": "lqr", "Q": Q12, "R": R4, "rate_hz": 500},
             "steps": [{"axis": "yaw", "size_deg": 30}],

@@ -16,7 +16,7 @@ from quadctl.sim.disturbances import encode, evaluate
 
 @pytest.fixture(scope="module")
 def cf() -> quadctl.Quadrotor:
-    return quadctl.Quadrotor("crazyflie")
+    return quadctl.Quadrotor("crazyflie_rotorpy")
 
 
 def lqr_gain(plant: quadctl.Quadrotor, eq: quadctl.Equilibrium) -> np.ndarray:

@@ -23,9 +23,9 @@ def test_presets_load_with_sources(preset: str) -> None:
     np.testing.assert_allclose(v.thrust_from_speed(v.hover_speeds), v.hover_thrusts, rtol=1e-14)
 
 
-def test_crazyflie_numbers() -> None:
+def test_crazyflie_rotorpy_numbers() -> None:
     # RotorPy crazyflie_params.py: m = 0.03 kg, k_thrust = 2.3e-8, w_max = 2500 rad/s.
-    v = quadctl.load_vehicle("crazyflie")
+    v = quadctl.load_vehicle("crazyflie_rotorpy")
     assert v.thrust_max[0] == pytest.approx(2.3e-8 * 2500**2)
     assert v.hover_thrusts[0] == pytest.approx(0.03 * 9.81 / 4)
     assert v.thrust_to_weight == pytest.approx(4 * 2.3e-8 * 2500**2 / (0.03 * 9.81))
@@ -41,7 +41,7 @@ def test_plus_mixer_is_the_seeds_matrix() -> None:
 
 
 def test_x_mixer_signs() -> None:
-    v = quadctl.load_vehicle("crazyflie")
+    v = quadctl.load_vehicle("crazyflie_rotorpy")
     L = 0.043 / math.sqrt(2)
     # Rotor 1 at (+L, +L): more thrust on it rolls right-wing-down? r x F b3 = (y F, -x F, 0).
     np.testing.assert_allclose(v.rotor_positions[0], [L, L, 0], atol=1e-15)

@@ -1,6 +1,6 @@
 # Expected to FAIL (exit 1): pure proportional attitude control (kd = 0) has no attitude damping.
 name: attitude-p-only
-vehicle: crazyflie
+vehicle: crazyflie_rotorpy   # ideal motors: one effect at a time (configs/README.md)
 hover: {position: [0, 0, 2]}
 controller:
   type: pd_cascade

@@ -1,6 +1,6 @@
 # Expected to FAIL (exit 1): a negative attitude derivative gain destabilises the cascade.
 name: negative-attitude-kd
-vehicle: crazyflie
+vehicle: crazyflie_rotorpy   # ideal motors: one effect at a time (configs/README.md)
 hover: {position: [0, 0, 2]}
 controller:
   type: pd_cascade

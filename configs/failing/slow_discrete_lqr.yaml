@@ -1,7 +1,7 @@
 # Expected to FAIL (exit 1): aggressive LQR weights sampled at 25 Hz with a one-sample
 # computation delay the design does not know about.
 name: lqr-too-slow
-vehicle: crazyflie
+vehicle: crazyflie_rotorpy   # ideal motors: one effect at a time (configs/README.md)
 hover: {position: [0, 0, 2]}
 controller:
   type: lqr

@@ -1,7 +1,7 @@
 # Teaching case: the default LQR (no integral action) flown 30 % heavier. Stable, but the altitude sags
 # below the 2 cm requirement: compare configs/crazyflie_lqi.yaml, whose integrators remove the offset.
 name: teaching-heavy-payload
-vehicle: crazyflie
+vehicle: crazyflie_rotorpy   # ideal motors: one effect at a time (configs/README.md)
 hover: {position: [0, 0, 1]}
 controller:
   type: lqr

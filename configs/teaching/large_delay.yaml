@@ -2,7 +2,7 @@
 # delay. Each sample of delay eats a sample period of delay margin; two are survivable here, three are not:
 # the sampled loop is unstable and the flown step ends saturated (notebook 04 sweeps this).
 name: teaching-large-delay
-vehicle: crazyflie
+vehicle: crazyflie_rotorpy   # ideal motors: one effect at a time (configs/README.md)
 hover: {position: [0, 0, 1]}
 controller:
   type: lqr

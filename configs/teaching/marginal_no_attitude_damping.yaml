@@ -1,7 +1,7 @@
 # Teaching case: the PD cascade with no attitude damping (kd = 0 on roll and pitch). The attitude loops
 # become undamped oscillators: the closed loop is on (or just beyond) the stability boundary.
 name: teaching-no-attitude-damping
-vehicle: crazyflie
+vehicle: crazyflie_rotorpy   # ideal motors: one effect at a time (configs/README.md)
 hover: {position: [0, 0, 1]}
 controller:
   type: pd_cascade

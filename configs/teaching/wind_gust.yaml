@@ -1,7 +1,7 @@
 # Teaching case: a (1 - cos) wind gust of 50 mN (about a fifth of the Crazyflie's weight) across the hover:
 # the LQR rides it out within its 25 deg tilt requirement.
 name: teaching-wind-gust
-vehicle: crazyflie
+vehicle: crazyflie_rotorpy   # ideal motors: one effect at a time (configs/README.md)
 hover: {position: [0, 0, 1]}
 controller:
   type: lqr

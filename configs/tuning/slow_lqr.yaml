@@ -3,7 +3,7 @@
 #   quadctl tune configs/tuning/slow_lqr.yaml --tune controller.bryson.max_state.position[0] \
 #       --tune controller.bryson.max_state.position[2] --out tuned.yaml
 name: crazyflie-lqr-slow
-vehicle: crazyflie
+vehicle: crazyflie_rotorpy   # ideal motors: one effect at a time (configs/README.md)
 hover: {position: [0, 0, 1]}
 controller:
   type: lqr

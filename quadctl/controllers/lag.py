@@ -266,8 +266,8 @@ class LagAugmentedLQR(StateFeedback):
         m = D.m
         if self._w is None or self._w.shape[:-1] != x.shape[:-1]:
             # The motors start at the trim the simulator spins them up to: no estimated deviation.
-            self._w = np.zeros(x.shape[:-1] + (m,))
-            self._queue = np.zeros(x.shape[:-1] + (D.delay * m,))
+            self._w = np.zeros((*x.shape[:-1], m))
+            self._queue = np.zeros((*x.shape[:-1], D.delay * m))
         else:
             assert self._prev is not None and self._queue is not None
             # Correct with the measured change over the sample (the state's, not the error's, so a

@@ -435,6 +435,17 @@ def identify(
         tq_c, d_c = tq - tq.mean(), d - d.mean()
         bracket.append((float((tq_c @ tq_c) / (tq_c @ d_c)), float(np.corrcoef(tq, d)[0, 1] ** 2)))
     ixx, iyy, yaw_slope = inertia_point  # yaw: Izz / kappa
+    if min(ixx, iyy, yaw_slope) <= 0:
+        # Torque and angular acceleration of opposite sign: the geometry does not number its rotors
+        # (or sign their drag) as the logs number their motors.
+        axis = next(a for a, v in zip(("roll", "pitch", "yaw"), (ixx, iyy, yaw_slope), strict=True) if v <= 0)
+        raise ConfigError(
+            "--vehicle",
+            f"its rotor geometry turns the logged commands into {axis} torque of the wrong sign against the "
+            "logged rates: rotor i of the base vehicle must be motor i of the logs, with the logs' body frame "
+            "(x forward, y left) and drag-moment signs; rotor positions",
+            [list(p) for p in geometry.positions],
+        )
     if izz is None:
         izz_v = izz_ratio * 0.5 * (ixx + iyy)
         izz_boot = izz_ratio * 0.5 * (inertia_boot[0] + inertia_boot[1])

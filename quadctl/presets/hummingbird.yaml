@@ -2,6 +2,7 @@
 # Source: RotorPy (Folk et al., 2023), rotorpy/vehicles/hummingbird_params.py, which cites
 #   digitalrepository.unm.edu ece_etds article 1189 and IEEE Xplore 7991501.
 # RotorPy places the rotors at d(+-1, +-1)/sqrt(2), d = 0.17 m, i.e. an X layout.
+# Motor lag: RotorPy's tau_m = 0.005 s, taken from the source (not measured by quadctl).
 name: hummingbird
 source: "RotorPy hummingbird_params.py (UNM ECE ETD 1189; IEEE 7991501)"
 mass: 0.500                              # kg

@@ -5,6 +5,7 @@
 #   (moment arms, so rotors at (+-0.2, +-0.2) m: arm length 0.2 * sqrt(2) m), SIH_T_TAU = 0.05 s.
 # SIH is parametrised by thrust, not speed; quadctl assumes a 1000 rad/s maximum rotor speed, so
 #   k_thrust = T_MAX / 1000^2 and k_moment = Q_MAX / 1000^2 (this choice does not change the dynamics).
+# Motor lag: SIH_T_TAU = 0.05 s, SIH's simulated motor (a simulator default, not measured on a vehicle).
 name: px4-quadx
 source: "PX4 SIH default parameters (SIH_MASS, SIH_IXX.., SIH_T_MAX, SIH_Q_MAX, SIH_L_ROLL, SIH_T_TAU)"
 mass: 1.0                                # kg
