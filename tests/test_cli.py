@@ -195,7 +195,19 @@ MALFORMED = [
         _with(simulation={"disturbances": [{"kind": "gust", "vector": [1, 0, 0]}]}),
         "simulation.disturbances[0].kind",
     ),
-    ("delay_without_rate", _with(controller__rate_hz=KeyError), "simulation.delay_steps"),
+    (
+        "delay_without_rate",
+        _with(controller__rate_hz=KeyError, controller__design_model="rigid_body"),
+        "simulation.delay_steps",
+    ),
+    ("lag_design_without_rate", _with(controller__rate_hz=KeyError), "lag_augmented is a discrete design"),
+    ("observer_too_fast", _with(controller__observer_bandwidth_hz=300), "observer_bandwidth_hz must be below half"),
+    (
+        "observer_without_lag_design",
+        _with(controller__design_model="rigid_body", controller__observer_bandwidth_hz=30),
+        "observer_bandwidth_hz belongs to design_model lag_augmented",
+    ),
+    ("lag_design_on_ideal_motors", _with(vehicle="crazyflie_rotorpy"), "controller.design_model"),
     ("rate_not_divisor", _with(controller__rate_hz=300), "controller.rate_hz"),
     ("mismatch_negative", _with(simulation={"mismatch": {"mass_scale": 0}}), "simulation.mismatch.mass_scale"),
 ]

@@ -357,20 +357,26 @@ def _vehicle_specs(plant: quadctl.Quadrotor) -> list[dict]:
             "attitude": {"mode": "split", "kp": [4, 4, 2], "rate_p": [16, 16, 8]},
         },
         {"type": "mpc", "bryson": bry, "rate_hz": 50, "horizon": 15, "max_tilt_deg": 25},
+        {"type": "lqr", "bryson": bry, "rate_hz": 250, "design_model": "lag_augmented"},
     ]
 
 
-@pytest.mark.parametrize("idx", range(6))
+# Designs that leave the measured Crazyflie's 72 ms motor lag out of their model: they do not hover it
+# (asserted: should one start to, the lesson of configs/README.md has changed and must be re-read).
+IGNORES_LAG = {("crazyflie", 0), ("crazyflie", 1), ("crazyflie", 2), ("crazyflie", 5)}
+
+
+@pytest.mark.parametrize("idx", range(7))
 def test_every_controller_stabilises_every_preset(preset: str, idx: int) -> None:
     plant = quadctl.Quadrotor(preset)
+    if idx == 6 and plant.vehicle.motor_time_constant == 0:
+        pytest.skip("an ideal-motor vehicle has no lag to design for (the schema refuses it)")
     eq = plant.hover((0, 0, 2))
     c = build_controller(_vehicle_specs(plant)[idx], plant, eq)
     x0 = initial_state(eq, position=(0.5, -0.3, 0.2), attitude=(math.radians(10), math.radians(-10), 0.2))
     r = simulate(plant, c, x0, 12.0)
-    assert r.ok, r.message
-    assert np.linalg.norm(r.x[-1, 0:3] - eq.x[0:3]) < 0.02, (preset, idx, r.x[-1, :3])
-    assert abs(r.x[-1, 5]) < 0.02
-
+    hovers = r.ok and np.linalg.norm(r.x[-1, 0:3] - eq.x[0:3]) < 0.02 and abs(r.x[-1, 5]) < 0.02
+    assert hovers == ((preset, idx) not in IGNORES_LAG), (preset, idx, r.message, r.x[-1, :3])
 
 BAD_SPECS = [
     ({"type": "lqr", "Q": Q12[:11], "R": R4}, "controller.Q", "12 diagonal"),

@@ -15,8 +15,11 @@ from typer.testing import CliRunner
 import quadctl
 from quadctl.bridge.export import c_header, gain_data
 from quadctl.cli import app
+from quadctl.sim import initial_state
 
 ROOT = Path(__file__).resolve().parents[1]
+# The rigid-body LQR on ideal motors (the old default study).
+IDEAL = str(ROOT / "configs" / "teaching" / "ideal_motor_lqr.yaml")
 runner = CliRunner()
 CC = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
 needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler (cc, gcc or clang) on this machine")
@@ -33,7 +36,7 @@ def _export(tmp_path: Path, study: str | None, to: str, suffix: str, *sets: str)
 
 
 @pytest.mark.parametrize(("to", "suffix"), [("yaml", ".yaml"), ("json", ".json")])
-@pytest.mark.parametrize("study", [None, str(ROOT / "configs" / "crazyflie_lqi.yaml")])
+@pytest.mark.parametrize("study", [IDEAL, str(ROOT / "configs" / "crazyflie_lqi.yaml")])
 def test_frozen_gains_reload_as_the_same_design(tmp_path: Path, to: str, suffix: str, study: str | None) -> None:
     gains = _export(tmp_path, study, to, suffix)
     if to == "json":
@@ -52,6 +55,29 @@ def test_frozen_gains_reload_as_the_same_design(tmp_path: Path, to: str, suffix:
         assert fa.metrics.settling_time == pytest.approx(fb.metrics.settling_time, abs=1e-12)
         assert fa.metrics.overshoot == pytest.approx(fb.metrics.overshoot, abs=1e-9)
     assert "frozen" in (b.design.note or "")
+
+
+def test_the_lag_augmented_law_freezes_to_its_linear_form_sample_for_sample(tmp_path: Path) -> None:
+    """The default (lag-augmented) law exported: the same loop exactly, and the same commands sample for
+    sample while no rotor is at a limit (the flown law feeds its observer the command the rotors were
+    given, the frozen linear form the unclipped one: they part only where a rotor saturates)."""
+    gains = _export(tmp_path, None, "yaml", ".yaml")
+    original = quadctl.load_study()
+    frozen = quadctl.load_study({**original.data, "controller": {"type": "static", "gain_file": str(gains)}})
+    a, b = original.report(), frozen.report()
+    assert np.array_equal(a.eigenvalues, b.eigenvalues) and a.passed == b.passed
+    for ma, mb in zip(a.margins, b.margins, strict=True):
+        assert ma.phase_margin_deg == pytest.approx(mb.phase_margin_deg, abs=1e-12)
+    eq = original.equilibrium
+    la = original.setup.design.with_reference(np.array(eq.position), eq.yaw)
+    lb = frozen.setup.design.with_reference(np.array(eq.position), eq.yaw)
+    run = original.simulate(x0=initial_state(eq, position=(0.1, -0.1, 0.05), attitude=(0.05, 0, 0)), duration=1.0)
+    X = run.x[::2]
+    fa = np.array([la.compute(k / 500, x) for k, x in enumerate(X)])
+    fb = np.array([lb.compute(k / 500, x) for k, x in enumerate(X)])
+    v = original.vehicle
+    assert np.all(fa > v.thrust_min) and np.all(fa < v.thrust_max)
+    np.testing.assert_allclose(fa, fb, rtol=1e-12, atol=1e-15)
 
 
 def test_static_study_names_a_missing_gain_file(tmp_path: Path) -> None:
@@ -97,7 +123,7 @@ int main(void)
 
 
 @needs_cc
-@pytest.mark.parametrize("study", [None, str(ROOT / "configs" / "crazyflie_lqi.yaml")])
+@pytest.mark.parametrize("study", [IDEAL, None, str(ROOT / "configs" / "crazyflie_lqi.yaml")])
 def test_c_header_compiles_and_computes_quadctls_thrusts(tmp_path: Path, study: str | None) -> None:
     st = quadctl.load_study(study)
     header = tmp_path / "gains.h"
@@ -124,6 +150,11 @@ def test_c_header_compiles_and_computes_quadctls_thrusts(tmp_path: Path, study: 
     eq = st.setup.equilibrium
     # 100 states near hover (inside the rotor limits, so the comparison is of the law, not of a clip).
     dx = rng.normal(0.0, 1.0, (100, 12)) * np.array([0.02] * 3 + [0.02] * 3 + [0.05] * 3 + [0.1] * 3)
+    if study is None:
+        # The default law observes its motors from the change of the state over a sample: give it a
+        # flight (from a small offset), not states that jump at random between samples.
+        run = st.simulate(x0=eq.x + 0.1 * dx[0], duration=0.2)
+        dx = run.x[:: int(1000 / 500)][:100] - eq.x
     X = (eq.x + dx).astype(np.float32).astype(float)
     ref = np.array([*eq.position, eq.yaw], dtype=np.float32).astype(float)
     text = " ".join(f"{v:.9g}" for v in ref) + "\n" + "\n".join(" ".join(f"{v:.9g}" for v in row) for row in X)

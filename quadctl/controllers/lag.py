@@ -15,7 +15,8 @@ measured state, whose change over a sample is driven by ``w``,
 
     ``w^[k+1] = a w^[k] + (1 - a) u_a[k] + L (x[k+1] - Ad x[k] - Aw w^[k] - Bx u_a[k])``,
 
-``a = exp(-dt / T_m)``, ``u_a`` the applied command, and ``L = (a - p) Aw^+``: the estimation error
+``a = exp(-dt / T_m)``, ``u_a`` the applied command, and ``L = (a - p) Aw^+`` over the states that
+drive it (roll, pitch, velocities, body rates; not position or yaw): the estimation error
 obeys ``e[k+1] = p e[k]`` with ``p = exp(-2 pi f_o dt)``, ``f_o`` the observer bandwidth. As ``f_o``
 grows the loop at the plant input recovers the full-information loop (loop-transfer recovery); the
 price is gyro noise through ``L``. The law feeds the observer the command the rotors can give
@@ -40,6 +41,9 @@ from quadctl.plant import Equilibrium, Quadrotor
 from quadctl.states import YAW, wrap_angle
 
 __all__ = ["LagAugmentedLQR", "LagDesign", "lag_design", "DEFAULT_OBSERVER_HZ"]
+
+# States the observer reads: roll, pitch, the velocities and the body rates.
+_OBSERVED = [3, 4, 6, 7, 8, 9, 10, 11]
 
 #: Observer bandwidth when the study gives none [Hz]: on the Crazyflie at 500 Hz it keeps the
 #: input phase margins within 3 deg of the full-information design (55 deg against 57 deg).
@@ -185,7 +189,10 @@ def lag_design(
     f_o = DEFAULT_OBSERVER_HZ if spec.observer_bandwidth_hz is None else spec.observer_bandwidth_hz
     pole = math.exp(-2.0 * math.pi * f_o * dt)
     Aw = Ad[:12, 12:]
-    L = (a - pole) * np.linalg.pinv(Aw)
+    # The observer reads every state but position and yaw: those do not move the hover dynamics, so
+    # a moved set-point never enters the estimate, in the flown law and in its linearisation alike.
+    L = np.zeros((m, 12))
+    L[:, _OBSERVED] = (a - pole) * np.linalg.pinv(Aw[_OBSERVED])
     return LagDesign(
         dt=dt,
         delay=d,
@@ -265,8 +272,9 @@ class LagAugmentedLQR(StateFeedback):
         e = self.error(x)
         m = D.m
         if self._w is None or self._w.shape[:-1] != x.shape[:-1]:
-            # The motors start at the trim the simulator spins them up to: no estimated deviation.
-            self._w = np.zeros((*x.shape[:-1], m))
+            # The observer starts from its reduced state z = 0 (w^ = L dx), as the linearisation does, so
+            # the flown law and its frozen linear form agree from the first sample.
+            self._w = e @ self._L_T
             self._queue = np.zeros((*x.shape[:-1], D.delay * m))
         else:
             assert self._prev is not None and self._queue is not None
