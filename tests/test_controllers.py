@@ -378,6 +378,7 @@ def test_every_controller_stabilises_every_preset(preset: str, idx: int) -> None
     hovers = r.ok and np.linalg.norm(r.x[-1, 0:3] - eq.x[0:3]) < 0.02 and abs(r.x[-1, 5]) < 0.02
     assert hovers == ((preset, idx) not in IGNORES_LAG), (preset, idx, r.message, r.x[-1, :3])
 
+
 BAD_SPECS = [
     ({"type": "lqr", "Q": Q12[:11], "R": R4}, "controller.Q", "12 diagonal"),
     ({"type": "lqr", "Q": Q12, "R": [1, 1, 1]}, "controller.R", "4 diagonal"),

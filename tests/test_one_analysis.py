@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from typer.testing import CliRunner
 
 import quadctl
@@ -19,6 +20,8 @@ from quadctl.montecarlo import sweep
 from quadctl.sim.options import Mismatch, flown_plant
 
 ROOT = Path(__file__).resolve().parents[1]
+# The rigid-body LQR on ideal motors (the default study before the measured Crazyflie).
+IDEAL = str(ROOT / "configs" / "teaching" / "ideal_motor_lqr.yaml")
 runner = CliRunner()
 ZERO = "sweep={samples: 2, seed: 3, vary: {simulation.mismatch.mass_scale: {normal: {mean: 1.0, std: 0.0}}}}"
 CONTINUOUS_QR = [
@@ -31,7 +34,7 @@ CONTINUOUS_QR = [
     ("path", "overrides"),
     [
         (None, []),
-        (None, CONTINUOUS_QR),
+        (IDEAL, CONTINUOUS_QR),
         (ROOT / "configs" / "px4" / "px4_default.yaml", []),
         (ROOT / "configs" / "crazyflie_mpc.yaml", []),
     ],
@@ -94,7 +97,7 @@ def _dense_disk_margin(loop: object, channel: int) -> float:
 def test_the_disk_margin_equals_an_independent_evaluation_on_both_symmetric_channels(
     mass_scale: float, tau: float
 ) -> None:
-    setup = quadctl.load_study().setup
+    setup = quadctl.load_study(IDEAL).setup
     plant = flown_plant(setup.plant, Mismatch(mass_scale=mass_scale, motor_time_constant=tau))
     for grid in (800, 2000):  # the sweep's grid and the report's
         s = loop_summary(setup, plant, grid_points=grid)
@@ -148,7 +151,10 @@ def test_the_final_value_under_a_bias_is_the_loops_rest_point() -> None:
     # A 1.1x heavier vehicle under an LQR (no integral action) sinks: its z step is measured against
     # the linear loop's rest point under that bias; the nonlinear run ends 0.14 % of the step from it
     # (the linearisation's second-order terms), well inside the 2 % settling band.
-    rep = quadctl.load_study(ROOT / "configs" / "crazyflie_lqr_robust.yaml").report()
+    rep = quadctl.load_study(
+        ROOT / "configs" / "crazyflie_lqr_robust.yaml",
+        overrides=["vehicle=crazyflie_rotorpy", "controller.design_model=rigid_body"],
+    ).report()
     z = next(s for s in rep.steps if s.axis == "z")
     final = z.nonlinear.metrics.final_value
     assert abs(final - z.flown_size) > 0.1 * abs(z.flown_size)
@@ -168,23 +174,44 @@ def test_the_headline_says_the_law_itself_is_unstable(path: str) -> None:
     assert "though stable" not in head and "does not stabilise the model" in head
 
 
-def test_the_report_judges_the_flown_loop_equal_to_the_frozen_law_on_that_vehicle(tmp_path: Path) -> None:
-    # Issue (the vehicle that flies), item 4: default study + 40 ms flown motor lag.
-    study = quadctl.load_study(overrides=["simulation.mismatch.motor_time_constant=0.04"])
+MISMATCHES = [
+    # Issue (the vehicle that flies), item 4, measured there: (study, the flown vehicle's change, the
+    # vehicle built with it for the frozen law, flown PM, design model's PM, passes).
+    (IDEAL, "simulation.mismatch.motor_time_constant=0.04", "vehicle.motor_time_constant=0.04", 19.4, 63.2, False),
+    (str(ROOT / "configs" / "hummingbird_lqr.yaml"), "simulation.mismatch.motor_time_constant=0.03",
+     "vehicle.motor_time_constant=0.03", 38.9, 59.5, None),
+    (str(ROOT / "configs" / "crazyflie_lqi.yaml"), "simulation.mismatch.mass_scale=1.3",
+     "vehicle.mass=0.039", None, None, None),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("path", "mismatch", "built", "pm", "pm_design", "passes"), MISMATCHES)
+def test_the_report_judges_the_flown_loop_equal_to_the_frozen_law_on_that_vehicle(
+    tmp_path: Path, path: str, mismatch: str, built: str, pm: float | None, pm_design: float | None,
+    passes: bool | None,
+) -> None:  # fmt: skip
+    base = yaml.safe_load(Path(path).read_text())
+    study = quadctl.load_study(path, overrides=["simulation.mismatch=null", mismatch])
     rep = study.report()
     gains = tmp_path / "k.yaml"
-    assert runner.invoke(app, ["export", "--to", "yaml", "-o", str(gains)]).exit_code == 0
+    assert runner.invoke(app, ["export", path, "--to", "yaml", "-o", str(gains)]).exit_code == 0
+    # The frozen law on a vehicle with the mismatch built in (crazyflie_lqi's own mismatch is replaced).
     frozen = quadctl.load_study(
-        overrides=[f"controller={{type: static, gain_file: {gains}}}", "vehicle.motor_time_constant=0.04"]
+        path,
+        overrides=[f"controller={{type: static, gain_file: {gains}}}", "simulation.mismatch=null", built],
     ).report()
-    assert rep.verdict == frozen.verdict == "stable"
+    assert rep.verdict == frozen.verdict
     np.testing.assert_allclose(np.sort_complex(rep.eigenvalues), np.sort_complex(frozen.eigenvalues), atol=1e-9)
     for a, b in zip(rep.margins, frozen.margins, strict=True):
         assert a.phase_margin_deg == pytest.approx(b.phase_margin_deg, abs=1e-9)
         assert a.disk_margin == pytest.approx(b.disk_margin, abs=1e-9)
-    assert min(m.phase_margin_deg for m in rep.margins) == pytest.approx(19.4, abs=0.05)
-    assert not rep.passed
+    assert [r.passed for r in rep.requirements] == [r.passed for r in frozen.requirements]
+    if pm is not None:
+        assert min(m.phase_margin_deg for m in rep.margins) == pytest.approx(pm, abs=0.05)
+    if passes is not None:
+        assert rep.passed is passes
     # The design model's figures are beside them, not instead of them.
-    assert rep.design_model is not None
-    assert min(m.phase_margin_deg for m in rep.design_model.margins) == pytest.approx(63.2, abs=0.05)
-    assert "design_model" in rep.to_dict()
+    assert rep.design_model is not None and "design_model" in rep.to_dict()
+    if pm_design is not None:
+        assert min(m.phase_margin_deg for m in rep.design_model.margins) == pytest.approx(pm_design, abs=0.05)
+    assert base is not None

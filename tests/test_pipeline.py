@@ -259,7 +259,9 @@ def test_a_bug_inside_a_validator_is_not_a_config_error(monkeypatch: pytest.Monk
         validation.validate(VehicleSpec, {"name": "x"})
     # A real user error still is one, with its path.
     with pytest.raises(quadctl.ConfigError) as info:
-        validation.validate(StudySpec, {"vehicle": "crazyflie_rotorpy", "controller": {"type": "lqr", "Q": Q12, "R": "x"}})
+        validation.validate(
+            StudySpec, {"vehicle": "crazyflie_rotorpy", "controller": {"type": "lqr", "Q": Q12, "R": "x"}}
+        )
     assert info.value.path.startswith("controller.R")
 
 

@@ -19,7 +19,8 @@ from quadctl.study import load_study
 
 ROOT = Path(__file__).resolve().parents[1]
 runner = CliRunner()
-PROVEN = [None, ROOT / "configs" / "crazyflie_mpc.yaml", ROOT / "configs" / "crazyflie_lqi.yaml"]
+IDEAL = ROOT / "configs" / "teaching" / "ideal_motor_lqr.yaml"
+PROVEN = [IDEAL, ROOT / "configs" / "crazyflie_mpc.yaml", ROOT / "configs" / "crazyflie_lqi.yaml"]
 
 
 def _unstable(A: np.ndarray, dt: float | None) -> bool:
@@ -27,7 +28,7 @@ def _unstable(A: np.ndarray, dt: float | None) -> bool:
     return bool(ev.real.max() >= 0) if dt is None else bool(np.abs(ev).max() >= 1)
 
 
-@pytest.fixture(scope="module", params=PROVEN, ids=["default", "mpc", "lqi"])
+@pytest.fixture(scope="module", params=PROVEN, ids=["ideal_motor_lqr", "mpc", "lqi"])
 def proven(request: pytest.FixtureRequest) -> quadctl.StabilityReport:
     return load_study(request.param).report()
 
@@ -184,7 +185,7 @@ def test_the_crossings_the_issue_measured() -> None:
     lqi = {m.channel: m for m in lqi_rep.design_model.margins}
     for ch, up in (("u1", 36.9), ("Mx", 14.6), ("My", 14.6), ("Mz", 19.9)):
         assert lqi[ch].gain_margin_upper_db == pytest.approx(up, abs=0.05)
-    default = {m.channel: m for m in load_study().report().margins}
+    default = {m.channel: m for m in load_study(IDEAL).report().margins}
     assert default["Mx"].gain_margin_lower_db == pytest.approx(-14.3, abs=0.05)
     assert default["Mx"].gain_margin_upper_db == pytest.approx(25.9, abs=0.05)
     # The requirement checks both sides: the MPC study cannot pass a 10 dB gain margin.
@@ -289,7 +290,7 @@ def test_decay_rate_is_one_definition_in_both_domains() -> None:
 
 
 def test_mode_labels_come_from_participation() -> None:
-    rep = load_study().report()
+    rep = load_study(IDEAL).report()
     slow = [m for m in rep.modes if abs(m.natural_frequency - 3.631) < 0.01]
     assert len(slow) == 2 and all(m.axis == "x/y" for m in slow)
     fast = [m for m in rep.modes if m.natural_frequency > 1000]
