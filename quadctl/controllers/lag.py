@@ -38,7 +38,6 @@ from quadctl.controllers.spec import LQRSpec, cross_weight, input_weight, state_
 from quadctl.errors import ConfigError
 from quadctl.linearize import linearize, zoh
 from quadctl.plant import Equilibrium, Quadrotor
-from quadctl.states import YAW, wrap_angle
 
 __all__ = ["LagAugmentedLQR", "LagDesign", "lag_design", "DEFAULT_OBSERVER_HZ"]
 
@@ -208,6 +207,13 @@ def lag_design(
     )
 
 
+def _rows(a: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """``a @ M`` over the last axis of ``a`` (..., k) with ``M`` (k, j), summed in the same order for every
+    row whatever the batch: a matrix product's blocking depends on the batch size, and a sweep's
+    results must not depend on how its samples were chunked."""
+    return (a[..., :, None] * M).sum(axis=-2)
+
+
 class LagAugmentedLQR(StateFeedback):
     """The lag-augmented LQR with its motor-state observer (module docstring), saturated at the rotors.
 
@@ -246,7 +252,7 @@ class LagAugmentedLQR(StateFeedback):
         self._Kw_T = D.Kw.T.copy()
         self._Kq_T = D.Kq.T.copy()
         self._L_T = D.L.T.copy()
-        self._step_T = (D.Ad - np.eye(12)).T.copy()
+        self._Ad_T = D.Ad.T.copy()
         self._Aw_T = D.Aw.T.copy()
         self._Bx_T = D.Bx.T.copy()
         self.reset()
@@ -274,29 +280,24 @@ class LagAugmentedLQR(StateFeedback):
         if self._w is None or self._w.shape[:-1] != x.shape[:-1]:
             # The observer starts from its reduced state z = 0 (w^ = L dx), as the linearisation does, so
             # the flown law and its frozen linear form agree from the first sample.
-            self._w = e @ self._L_T
+            self._w = _rows(e, self._L_T)
             self._queue = np.zeros((*x.shape[:-1], D.delay * m))
         else:
             assert self._prev is not None and self._queue is not None
-            # Correct with the measured change over the sample (the state's, not the error's, so a
-            # moved set-point does not enter it; the position and yaw columns of Ad - I are zero).
-            x_prev, e_prev, u_a = self._prev[..., :12], self._prev[..., 12:24], self._prev[..., 24:]
-            change = x - x_prev
-            change[..., YAW] = wrap_angle(change[..., YAW])
-            self._w = (
-                D.a * self._w
-                + (1.0 - D.a) * u_a
-                + (change - e_prev @ self._step_T - self._w @ self._Aw_T - u_a @ self._Bx_T) @ self._L_T
-            )
+            # Correct with what the sample's change says about the motors. L has no position or yaw
+            # columns, so a moved set-point (a jump of the error there) does not enter the estimate.
+            e_prev, u_a = self._prev[..., :12], self._prev[..., 12:]
+            innovation = e - _rows(e_prev, self._Ad_T) - _rows(self._w, self._Aw_T) - _rows(u_a, self._Bx_T)
+            self._w = D.a * self._w + (1.0 - D.a) * u_a + _rows(innovation, self._L_T)
         assert self._queue is not None
-        du = -(e @ self._Kx_T) - self._w @ self._Kw_T - self._queue @ self._Kq_T
-        f = self._f_ref + du @ self._to_thrusts.T
+        du = -_rows(e, self._Kx_T) - _rows(self._w, self._Kw_T) - _rows(self._queue, self._Kq_T)
+        f = self._f_ref + _rows(du, self._to_thrusts.T)
         sat = np.minimum(np.maximum(f, self._fmin), self._fmax)
-        given = (sat - self._f_ref) @ self._from_thrusts.T
+        given = _rows(sat - self._f_ref, self._from_thrusts.T)
         if D.delay == 0:
             applied = given
         else:
             applied = self._queue[..., :m].copy()
             self._queue = np.concatenate([self._queue[..., m:], given], axis=-1)
-        self._prev = np.concatenate([x, e, applied], axis=-1)
+        self._prev = np.concatenate([e, applied], axis=-1)
         return sat
