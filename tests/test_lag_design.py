@@ -1,0 +1,130 @@
+"""The lag-augmented LQR: the design model with the motors in it, its motor-state observer, and the loop flown."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+import quadctl
+from quadctl.analysis.modes import min_damping
+from quadctl.cli import app
+from quadctl.controllers.lag import LagAugmentedLQR
+
+runner = CliRunner()
+
+
+def _match(found: np.ndarray, expected: np.ndarray, tol: float, repeated: tuple[float, ...], rtol: float) -> None:
+    """Every expected eigenvalue is found, each used once (greedy nearest match); those in ``repeated``
+    within ``rtol`` (a defective eigenvalue of multiplicity k splits at eps^(1/k) in round-off)."""
+    left = list(found)
+    for e in expected:
+        i = int(np.argmin([abs(f - e) for f in left]))
+        t = rtol if any(abs(e - r) < 1e-6 for r in repeated) else tol
+        assert abs(left[i] - e) < t * max(1.0, abs(e)), (e, left[i])
+        left.pop(i)
+    assert not left
+
+
+@pytest.mark.parametrize("delay", [0, 1, 2])
+def test_the_flown_loop_is_the_designed_loop_and_the_observer_separation_principle(delay: int) -> None:
+    """On the vehicle it was designed for, the report's closed loop has exactly the eigenvalues of the
+    design (the lag- and delay-augmented model under its LQR gain), the observer's error pole p four
+    times, and 0 for each command the law and the simulator both hold (two copies of one delay line)."""
+    study = quadctl.load_study(overrides=[f"simulation.delay_steps={delay}", "steps=[]"])
+    law = study.controller
+    assert isinstance(law, LagAugmentedLQR)
+    D = law.design
+    m, n = 4, 12 + 4 + 4 * delay
+    A = np.zeros((n, n))
+    B = np.zeros((n, m))
+    A[:12, :12], A[:12, 12:16] = D.Ad, D.Aw
+    A[12:16, 12:16] = D.a * np.eye(4)
+    first = np.vstack([D.Bx, (1 - D.a) * np.eye(4)])
+    if delay == 0:
+        B[:16] = first
+    else:
+        A[:16, 16:20] = first
+        for j in range(delay - 1):
+            A[16 + 4 * j : 20 + 4 * j, 20 + 4 * j : 24 + 4 * j] = np.eye(4)
+        B[16 + 4 * (delay - 1) :] = np.eye(4)
+    K = np.hstack([D.Kx, D.Kw, D.Kq])
+    expected = np.concatenate([np.linalg.eigvals(A - B @ K), np.full(4, D.pole), np.zeros(4 * delay)])
+    rep = study.report()
+    assert len(rep.eigenvalues) == len(expected)
+    # p four times and 0 for every duplicated command are repeated: they split in round-off.
+    _match(rep.eigenvalues, expected, 1e-9, (D.pole, 0.0), 1e-4)
+
+
+def test_the_observer_error_decays_at_its_pole_whatever_the_motors_do() -> None:
+    """Drive the discrete design model with random commands and a motor state the observer does not know:
+    the estimation error obeys e[k+1] = p e[k] exactly (to round-off), p = exp(-2 pi f_o dt)."""
+    law = quadctl.load_study(overrides=["simulation.delay_steps=0", "controller.observer_bandwidth_hz=30"]).controller
+    D = law.design
+    assert D.pole == pytest.approx(np.exp(-2 * np.pi * 30 / 500), rel=1e-15)
+    rng = np.random.default_rng(3)
+    x, w = np.zeros(12), rng.normal(0, 1e-3, 4)
+    w_hat = np.zeros(4)
+    errors = []
+    for _ in range(20):
+        u = rng.normal(0, 1e-3, 4)
+        x_next = D.Ad @ x + D.Aw @ w + D.Bx @ u
+        w_next = D.a * w + (1 - D.a) * u
+        w_hat = D.a * w_hat + (1 - D.a) * u + D.L @ (x_next - D.Ad @ x - D.Aw @ w_hat - D.Bx @ u)
+        x, w = x_next, w_next
+        errors.append(w - w_hat)
+    e = np.array(errors)
+    np.testing.assert_allclose(e[1:], D.pole * e[:-1], rtol=1e-9, atol=1e-18)
+    # Position and yaw are not read: a moved set-point cannot enter the estimate.
+    assert np.all(D.L[:, [0, 1, 2, 5]] == 0.0)
+
+
+def test_the_main_job_passes_on_the_measured_crazyflie_with_a_reviewers_margins() -> None:
+    """`quadctl report` on the bundled study: the measured vehicle (72 ms lag), PM >= 45 deg, GM >= 6 dB
+    (both sides), delay margin >= 10 ms, damping >= 0.5, and the original speed requirements."""
+    res = runner.invoke(app, ["report"])
+    assert res.exit_code == 0, res.output[-400:]
+    study = quadctl.load_study()
+    assert study.vehicle.name == "crazyflie" and study.vehicle.motor_time_constant == pytest.approx(0.0714, abs=5e-4)
+    rep = study.report()
+    assert rep.passed and rep.design_model is None  # no mismatch: the design model is the flown vehicle
+    assert min(m.phase_margin_deg for m in rep.margins) >= 45
+    assert min(abs(m.gain_margin_db) for m in rep.margins) >= 6
+    assert min(m.delay_margin_s for m in rep.margins) >= 0.01
+    assert min_damping(rep.eigenvalues, rep.loop.dt) >= 0.5
+    limits = {r.name: r.limit for r in rep.requirements}
+    assert limits["max_settling_time_s"] == 2.0 and limits["max_overshoot"] == 10 and limits["max_tilt_deg"] == 25
+
+
+def test_the_rigid_body_design_of_the_same_weights_does_not_fly_the_measured_vehicle() -> None:
+    rep = quadctl.load_study(overrides=["controller.design_model=rigid_body"]).report()
+    assert not rep.passed
+    assert min(m.phase_margin_deg for m in rep.margins) < 1.0  # issue: PM 0.26 deg on the paper's vehicle
+
+
+def test_a_faster_observer_recovers_more_of_the_full_information_margin() -> None:
+    """Loop-transfer recovery: the input phase margin rises with the observer bandwidth."""
+    pm = [
+        min(m.phase_margin_deg for m in quadctl.load_study(overrides=[f"controller.observer_bandwidth_hz={f}",
+                                                                      "steps=[]"]).report().margins)
+        for f in (10, 25, 50, 100, 200)
+    ]  # fmt: skip
+    assert all(np.diff(pm) > 0), pm
+    assert pm[0] < 45 < pm[2]
+
+
+def test_the_lag_design_flies_a_batch_as_it_flies_one() -> None:
+    """The law on a batch of states gives each row what it gives that state alone, bit for bit."""
+    study = quadctl.load_study()
+    eq = study.equilibrium
+    rng = np.random.default_rng(0)
+    X = eq.x + rng.normal(0, 0.01, (5, 30, 12))
+    one = study.setup.design.with_reference(np.array(eq.position), eq.yaw)
+    batch = study.setup.design.with_reference(np.array(eq.position), eq.yaw)
+    for k in range(30):
+        fb = batch.compute(k / 500, X[:, k])
+        if k == 0:
+            rows = [study.setup.design.with_reference(np.array(eq.position), eq.yaw) for _ in range(5)]
+        fr = np.array([rows[i].compute(k / 500, X[i, k]) for i in range(5)])
+        assert np.array_equal(fb, fr)
+    assert one is not batch
