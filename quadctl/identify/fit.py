@@ -234,7 +234,15 @@ def _bootstrap_weights(blocks: np.ndarray, n_rep: int, rng: np.random.Generator)
 
 
 def _ci(values: np.ndarray, point: float) -> tuple[float, float]:
-    lo, hi = np.percentile(values, [2.5, 97.5])
+    # A replicate that drew no block exciting an axis has no slope there (0 / 0): it says nothing.
+    finite = values[np.isfinite(values)]
+    if finite.size < 0.9 * values.size:
+        raise ConfigError(
+            "LOG",
+            f"too little excited data: {values.size - finite.size} of {values.size} bootstrap replicates "
+            "have no estimate; add flight or widen the windows",
+        )
+    lo, hi = np.percentile(finite, [2.5, 97.5])
     return (float(min(lo, point)), float(max(hi, point)))
 
 
@@ -405,8 +413,9 @@ def identify(
         """Least-squares ``torque = I w' + b`` on the weighted blocks: ``(I, b)``."""
         n, sd, sdd = w @ sums["n"], w @ sums["d"], w @ sums["dd"]
         st, std_ = (w @ sums["b"]) @ th, (w @ sums["bd"]) @ th
-        i_ = (std_ - st * sd / n) / (sdd - sd * sd / n)
-        return float(i_), float((st - i_ * sd) / n)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            i_ = (std_ - st * sd / n) / (sdd - sd * sd / n)
+            return float(i_), float((st - i_ * sd) / n)
 
     names = ("roll", "pitch", "yaw")
     inertia_point: list[float] = []
