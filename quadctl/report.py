@@ -124,6 +124,20 @@ def text_width() -> int:
         return DEFAULT_WIDTH
 
 
+def _design_columns(report: StabilityReport) -> list[Column]:
+    """The design model's margins beside the flown loop's, when the study flies another vehicle."""
+    d = report.design_model
+    if d is None:
+        return []
+    dm = {m.channel: m for m in d.margins}
+    ch = [m.channel for m in report.margins]
+    return [
+        Column("design PM [deg]", tuple(fmt(dm[c].phase_margin_deg, 3) if c in dm else "—" for c in ch), priority=2),
+        Column("design GM [dB]", tuple(signed(dm[c].gain_margin_db) if c in dm else "—" for c in ch), priority=2),
+        Column("design delay [s]", tuple(fmt(dm[c].delay_margin_s, 3) if c in dm else "—" for c in ch), priority=3),
+    ]
+
+
 def report_tables(report: StabilityReport) -> list[tuple[str, list[Column]]]:
     """Every table of the report as titled columns (shared by text and Markdown)."""
     out: list[tuple[str, list[Column]]] = []
@@ -173,6 +187,7 @@ def report_tables(report: StabilityReport) -> list[tuple[str, list[Column]]]:
                 Column("disk α [-]", tuple(fmt(m.disk_margin, 3) for m in mg)),
                 Column("disk GM [dB]", tuple(_interval(m.disk_gain_margin_db) for m in mg), priority=4),
                 Column("disk PM [deg]", tuple(fmt(m.disk_phase_margin_deg, 3) for m in mg), priority=4),
+                *_design_columns(report),
             ],
         )
     )
@@ -350,6 +365,14 @@ def intro_lines(report: StabilityReport) -> list[str]:
             f"multi-rate loop, exact over its {1e3 * mr.period_s:g} ms period ({mr.samples} rate-loop samples): "
             f"{mr.verdict}, decay rate {fmt(mr.decay_rate_1_s, 4)} 1/s, max |z| = {fmt(mr.spectral_radius, 6)} per "
             f"period (single-rate model: {fmt(mr.single_rate_radius, 6)}); the verdict is the worse of the two"
+        )
+    dm = report.design_model
+    if dm is not None:
+        pms = [m.phase_margin_deg for m in dm.margins if m.phase_margin_deg is not None]
+        lines.append(
+            "the flown vehicle is not the design model: every figure is the designed law on the flown vehicle; on "
+            f"its design model the loop is {dm.verdict}, decay rate {fmt(dm.decay_rate_1_s, 4)} 1/s, damping "
+            f"{fmt(dm.min_damping, 3)}" + (f", worst PM {min(pms):.3g} deg" if pms else "") + " (design columns)"
         )
     return lines
 

@@ -215,3 +215,16 @@ def test_the_report_judges_the_flown_loop_equal_to_the_frozen_law_on_that_vehicl
     if pm_design is not None:
         assert min(m.phase_margin_deg for m in rep.design_model.margins) == pytest.approx(pm_design, abs=0.05)
     assert base is not None
+
+
+def test_the_design_models_figures_stand_beside_the_flown_ones_in_text_and_markdown() -> None:
+    over = ["--set", "simulation.mismatch.motor_time_constant=0.04"]
+    md = runner.invoke(app, ["report", IDEAL, *over, "--format", "markdown"])
+    row = next(line for line in md.stdout.splitlines() if line.startswith("| Mx |"))
+    head = next(line for line in md.stdout.splitlines() if line.startswith("| channel |"))
+    cells = dict(zip([c.strip() for c in head.split("|")], [c.strip() for c in row.split("|")], strict=True))
+    assert cells["PM [deg]"] == "19.4" and cells["design PM [deg]"] == "63.2"
+    text = runner.invoke(app, ["report", IDEAL, *over], env={"COLUMNS": "220"})
+    assert "the flown vehicle is not the design model" in text.stdout and "design PM" in text.stdout
+    plain = runner.invoke(app, ["report", IDEAL, "--format", "markdown"])
+    assert "design PM" not in plain.stdout
