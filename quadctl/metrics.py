@@ -195,7 +195,8 @@ def _any_rotor(mask: np.ndarray) -> np.ndarray:
 
 def saturated_fraction(thrust: np.ndarray, command: np.ndarray, fmin: np.ndarray, fmax: np.ndarray) -> np.ndarray:
     """Fraction of samples where at least one rotor is at a thrust limit (:func:`at_rotor_limit`) or
-    was asked beyond it (by more than 1e-9 of the upper limit).
+    was asked for it or beyond (within 1e-9 of the upper limit): a lagging motor never reaches a
+    limit its controller holds it at, and a law that clips itself never asks beyond one.
 
     Parameters
     ----------
@@ -209,5 +210,5 @@ def saturated_fraction(thrust: np.ndarray, command: np.ndarray, fmin: np.ndarray
     ndarray, shape (...)
     """
     tol = 1e-9 * fmax
-    beyond = _any_rotor((command > fmax + tol) | (command < fmin - tol))
+    beyond = _any_rotor((command >= fmax - tol) | (command <= fmin + tol))
     return np.asarray((at_rotor_limit(thrust, fmin, fmax) | beyond).mean(axis=-1))

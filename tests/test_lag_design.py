@@ -128,3 +128,34 @@ def test_the_lag_design_flies_a_batch_as_it_flies_one() -> None:
         fr = np.array([rows[i].compute(k / 500, X[i, k]) for i in range(5)])
         assert np.array_equal(fb, fr)
     assert one is not batch
+
+
+@pytest.mark.parametrize("delay", [0, 1, 3])
+def test_compiled_and_python_paths_fly_the_lag_law_alike(delay: int) -> None:
+    """The compiled LAW_OBSERVER and the Python compute() on a saturating kick with noise and a gust."""
+    from quadctl.sim import SimOptions, initial_state, simulate
+
+    study = quadctl.load_study(overrides=[f"simulation.delay_steps={delay}"])
+    law = study.setup.design.with_reference(np.array(study.equilibrium.position), study.equilibrium.yaw)
+    assert law.compiled_law() is not None
+    eq = study.equilibrium
+    x0 = initial_state(eq, position=(-0.5, 0.3, -0.3), attitude=(0.3, 0.0, 0.0), rates=(4.0, 0, 0))
+    opts = SimOptions(
+        noise_std=tuple([1e-3] * 6 + [1e-2] * 6),
+        seed=11,
+        delay_steps=delay,
+        disturbances=(quadctl.Disturbance("pulse", "force", (0.005, 0, 0), start=0.5, end=1.5),),
+    )
+    fast = simulate(study.plant, law, x0, 3.0, opts)
+    slow = simulate(study.plant, law, x0, 3.0, opts, compiled=False)
+    assert fast.status == slow.status == "ok"
+    assert fast.saturation_fraction > 0
+    np.testing.assert_allclose(fast.x, slow.x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fast.thrust_cmd, slow.thrust_cmd, rtol=0, atol=1e-12)
+
+
+def test_a_law_with_more_states_than_the_compiled_loop_holds_runs_from_python() -> None:
+    law = quadctl.load_study(overrides=["simulation.delay_steps=5", "steps=[]"]).controller
+    assert law.compiled_law() is None  # 4 + 5 x 4 = 24 states > OBSERVER_STATES
+    rep = quadctl.load_study(overrides=["simulation.delay_steps=5"]).report()
+    assert all(s.status == "ok" for s in rep.steps)

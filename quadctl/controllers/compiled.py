@@ -12,6 +12,11 @@ Layouts (``n`` rotors):
     ``[n, n_int, integ_mode, rate_hz, anti_windup, x_ref (12), f_ref (n), fmin (n), fmax (n),
     Kt (n x 12), Ki (n x 4)]``; ``F = f_ref - Kt e - Ki xi`` with ``e = x - x_ref`` (yaw wrapped)
     and ``xi`` the integrals of the x, y, z, yaw errors.
+``LAW_OBSERVER`` (lag-augmented LQR, :mod:`quadctl.controllers.lag`)
+    ``[n, m, q, x_ref (12), f_ref (n), fmin (n), fmax (n), T (n x m), M (m x n), Cc (m x q), Dc (m x 12),
+    As (q x q), Bs (q x 12), Es (q x m)]``; ``du = Cc s + Dc e``, ``F = clip(f_ref + T du)``, then
+    ``s <- As s + Bs e + Es M (F - f_ref)``: the law's q states (observer and commands in flight) at
+    the head of the state vector.
 ``LAW_CASCADE`` (PD cascade)
     ``[n, integ_mode, rate_hz, split, tilt_comp, gyro, max_tilt, max_acc, m, g, ref (4),
     kp_pos, kd_pos, ki_pos, kp_att, kd_att, rate_p, rate_i (3 each), I (9), Minv (n x 4), fmin (n),
@@ -30,15 +35,27 @@ import numpy as np
 
 from quadctl._numba import leaf
 
-__all__ = ["CompiledLaw", "LAW_FEEDBACK", "LAW_CASCADE", "LAW_WORK", "law_step", "STATE_LEN", "integrator_mode"]
+__all__ = [
+    "CompiledLaw",
+    "LAW_FEEDBACK",
+    "LAW_CASCADE",
+    "LAW_OBSERVER",
+    "LAW_WORK",
+    "OBSERVER_STATES",
+    "law_step",
+    "STATE_LEN",
+    "integrator_mode",
+]
 
-LAW_FEEDBACK, LAW_CASCADE = 1, 2
+LAW_FEEDBACK, LAW_CASCADE, LAW_OBSERVER = 1, 2, 3
 #: Controller-state vector: two integrator blocks of 10 (values 4, pending errors 4, previous
 #: time, has-previous flag) at 0 and 10, then the count of samples anti-windup held, at 20.
 STATE_LEN = 21
 _HELD = 20
 #: Scratch floats a law needs besides ``n`` for its rotor thrusts (see :func:`law_step`).
 LAW_WORK = 32
+#: Most states a ``LAW_OBSERVER`` law may have to run compiled (they share the state vector, before _HELD).
+OBSERVER_STATES = 20
 _TWO_PI = 2.0 * math.pi
 
 
@@ -223,6 +240,57 @@ def _cascade(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.nda
 
 
 @leaf
+def _observer(p: np.ndarray, st: np.ndarray, x: np.ndarray, out: np.ndarray, work: np.ndarray) -> None:
+    n, m, q = int(p[0]), int(p[1]), int(p[2])
+    o_x = 3
+    o_f = o_x + 12
+    o_lo, o_hi = o_f + n, o_f + 2 * n
+    o_t = o_f + 3 * n
+    o_m = o_t + n * m
+    o_c = o_m + m * n
+    o_d = o_c + m * q
+    o_as = o_d + m * 12
+    o_bs = o_as + q * q
+    o_es = o_bs + q * 12
+    # work: e (12) at 0, du (m) at 12, the given command (m) at 12 + m, thrusts at LAW_WORK.
+    for k in range(12):
+        work[k] = x[k] - p[o_x + k]
+    work[5] = _wrap(work[5])
+    for i in range(m):
+        acc = 0.0
+        for k in range(q):
+            acc += p[o_c + i * q + k] * st[k]
+        for k in range(12):
+            acc += p[o_d + i * 12 + k] * work[k]
+        work[12 + i] = acc
+    for i in range(n):
+        acc = 0.0
+        for k in range(m):
+            acc += p[o_t + i * m + k] * work[12 + k]
+        work[LAW_WORK + i] = p[o_f + i] + acc
+    _clip_into(work, LAW_WORK, p, o_lo, o_hi, out)
+    g = 12 + m
+    for i in range(m):
+        acc = 0.0
+        for k in range(n):
+            acc += p[o_m + i * n + k] * (out[k] - p[o_f + k])
+        work[g + i] = acc
+    # The new state goes to scratch after the thrusts first: its update reads the old one.
+    o_new = LAW_WORK + n
+    for i in range(q):
+        acc = 0.0
+        for k in range(q):
+            acc += p[o_as + i * q + k] * st[k]
+        for k in range(12):
+            acc += p[o_bs + i * 12 + k] * work[k]
+        for k in range(m):
+            acc += p[o_es + i * m + k] * work[g + k]
+        work[o_new + i] = acc
+    for i in range(q):
+        st[i] = work[o_new + i]
+
+
+@leaf
 def law_step(
     kind: int, p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.ndarray, work: np.ndarray
 ) -> None:
@@ -230,9 +298,11 @@ def law_step(
 
     ``st`` (``STATE_LEN``,) is the law's internal state (integrators), updated in place;
     ``st[20]`` counts samples whose integration anti-windup held. ``work`` is scratch space of
-    ``LAW_WORK + n`` floats, allocated once by the caller.
+    ``LAW_WORK + n + OBSERVER_STATES`` floats, allocated once by the caller.
     """
     if kind == LAW_FEEDBACK:
         _feedback(p, st, t, x, out, work)
+    elif kind == LAW_OBSERVER:
+        _observer(p, st, x, out, work)
     else:
         _cascade(p, st, t, x, out, work)

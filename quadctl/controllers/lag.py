@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from quadctl.controllers.base import LinearController, StateFeedback
-from quadctl.controllers.compiled import CompiledLaw
+from quadctl.controllers.compiled import LAW_OBSERVER, OBSERVER_STATES, CompiledLaw
 from quadctl.controllers.lqr import design_lqr
 from quadctl.controllers.spec import LQRSpec, cross_weight, input_weight, state_weight
 from quadctl.errors import ConfigError
@@ -90,38 +90,45 @@ class LagDesign:
     def m(self) -> int:
         return self.Kx.shape[0]
 
-    def linear_controller(self, input: Any) -> LinearController:
-        """The law with its observer as a :class:`LinearController` over ``[z, u in flight]``.
+    def law_matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(As, Bs, Es, Cc, Dc)`` of the flown law over its states ``s = [z, u in flight]``.
 
-        ``z = w^ - L dx`` is the observer's reduced state: ``z[k+1] = F w^ + G u_a - L Ad dx``, with
-        ``F = a I - L Aw`` and ``G = (1 - a) I - L Bx``; its poles are the observer's, ``p``.
+        ``du = Cc s + Dc dx``; after the rotors' limits, ``s <- As s + Bs dx + Es g`` with ``g`` the
+        command the rotors were given. ``z = w^ - L dx`` is the observer's reduced state:
+        ``z[k+1] = F w^ + G u_a - L Ad dx``, ``F = a I - L Aw``, ``G = (1 - a) I - L Bx``, ``u_a`` the
+        applied command (the oldest in flight, or ``g`` itself without delay). The state starts at 0.
         """
         m, d = self.m, self.delay
         eye = np.eye(m)
         F = self.a * eye - self.L @ self.Aw
         G = (1.0 - self.a) * eye - self.L @ self.Bx
+        q = m * (1 + d)
+        As = np.zeros((q, q))
+        Bs = np.zeros((q, 12))
+        Es = np.zeros((q, m))
+        As[:m, :m] = F
+        Bs[:m] = F @ self.L - self.L @ self.Ad
+        if d == 0:
+            Es[:m] = G
+        else:
+            As[:m, m : 2 * m] = G
+            for j in range(d - 1):
+                As[m * (1 + j) : m * (2 + j), m * (2 + j) : m * (3 + j)] = eye
+            Es[m * d :] = eye
         Cc = np.hstack([-self.Kw, -self.Kq])
         Dc = -self.Kx - self.Kw @ self.L
-        q = m * (1 + d)
-        Ac = np.zeros((q, q))
-        Bc = np.zeros((q, 12))
-        Ac[:m, :m] = F
-        Bc[:m] = F @ self.L - self.L @ self.Ad
-        if d == 0:
-            # The applied command is this sample's own.
-            Ac[:m] += G @ Cc
-            Bc[:m] += G @ Dc
-        else:
-            Ac[:m, m : 2 * m] = G
-            for j in range(d - 1):
-                Ac[m * (1 + j) : m * (2 + j), m * (2 + j) : m * (3 + j)] = eye
-            Ac[m * d :, :] = Cc
-            Bc[m * d :] = Dc
+        return As, Bs, Es, Cc, Dc
+
+    def linear_controller(self, input: Any) -> LinearController:
+        """The law with its observer as a :class:`LinearController` over ``[z, u in flight]`` (the flown
+        law with the rotors inside their limits: ``g = du``)."""
+        As, Bs, Es, Cc, Dc = self.law_matrices()
+        m, d = self.m, self.delay
         # Named so the modes table groups them as actuator (the estimates) and delay (the commands).
         names = tuple(f"motor_estimate{i + 1}" for i in range(m)) + tuple(
             f"delay_command{j + 1}_{i + 1}" for j in range(d) for i in range(m)
         )
-        return LinearController(Ac, Bc, Cc, Dc, self.dt, input, names)
+        return LinearController(As + Es @ Cc, Bs + Es @ Dc, Cc, Dc, self.dt, input, names)
 
 
 def lag_design(
@@ -217,9 +224,10 @@ def _rows(a: np.ndarray, M: np.ndarray) -> np.ndarray:
 class LagAugmentedLQR(StateFeedback):
     """The lag-augmented LQR with its motor-state observer (module docstring), saturated at the rotors.
 
-    Works on a single state (12,) or a batch (N, 12); runs from Python (the observer has no
-    compiled form). ``linear_controller`` is its exact linearisation, observer and commands in
-    flight included, so the report's loop is the loop that is flown.
+    Works on a single state (12,) or a batch (N, 12), and runs in the simulator's compiled loop
+    (``LAW_OBSERVER``, the same matrices: :meth:`LagDesign.law_matrices`) while its states fit there.
+    ``linear_controller`` is its exact linearisation, observer and commands in flight included, so the
+    report's loop is the loop that is flown.
 
     Parameters
     ----------
@@ -247,23 +255,26 @@ class LagAugmentedLQR(StateFeedback):
         v = plant.vehicle
         # Back from rotor thrusts to the input channel, for the command the rotors were given.
         self._from_thrusts = v.mixer if spec.input == "wrench" else np.eye(v.n_rotors)
-        D = self.design
-        self._Kx_T = D.Kx.T.copy()
-        self._Kw_T = D.Kw.T.copy()
-        self._Kq_T = D.Kq.T.copy()
-        self._L_T = D.L.T.copy()
-        self._Ad_T = D.Ad.T.copy()
-        self._Aw_T = D.Aw.T.copy()
-        self._Bx_T = D.Bx.T.copy()
+        As, Bs, Es, Cc, Dc = self.design.law_matrices()
+        self._law = (As, Bs, Es, Cc, Dc)
+        self._As_T, self._Bs_T, self._Es_T = As.T.copy(), Bs.T.copy(), Es.T.copy()
+        self._Cc_T, self._Dc_T = Cc.T.copy(), Dc.T.copy()
         self.reset()
 
     def reset(self) -> None:
-        self._w: np.ndarray | None = None
-        self._queue: np.ndarray | None = None
-        self._prev: np.ndarray | None = None
+        self._s: np.ndarray | None = None
 
     def compiled_law(self) -> CompiledLaw | None:
-        return None
+        """The law for the simulator's compiled loop (``LAW_OBSERVER``), when its states fit there."""
+        As, Bs, Es, Cc, Dc = self._law
+        q = As.shape[0]
+        if q > OBSERVER_STATES:
+            return None
+        n, m = self._to_thrusts.shape
+        head = [n, m, q]
+        parts = [head, self._x_ref, self._f_ref, self._fmin, self._fmax, self._to_thrusts.ravel(),
+                 self._from_thrusts.ravel(), Cc.ravel(), Dc.ravel(), As.ravel(), Bs.ravel(), Es.ravel()]  # fmt: skip
+        return CompiledLaw(LAW_OBSERVER, np.concatenate([np.asarray(a, dtype=float).ravel() for a in parts]))
 
     def linear_controller(self) -> LinearController:
         return self.design.linear_controller(self.input)
@@ -273,31 +284,12 @@ class LagAugmentedLQR(StateFeedback):
         return self.linear_controller().gain
 
     def compute(self, t: float, x: np.ndarray) -> np.ndarray:
-        D = self.design
-        x = np.asarray(x, dtype=float)
-        e = self.error(x)
-        m = D.m
-        if self._w is None or self._w.shape[:-1] != x.shape[:-1]:
-            # The observer starts from its reduced state z = 0 (w^ = L dx), as the linearisation does, so
-            # the flown law and its frozen linear form agree from the first sample.
-            self._w = _rows(e, self._L_T)
-            self._queue = np.zeros((*x.shape[:-1], D.delay * m))
-        else:
-            assert self._prev is not None and self._queue is not None
-            # Correct with what the sample's change says about the motors. L has no position or yaw
-            # columns, so a moved set-point (a jump of the error there) does not enter the estimate.
-            e_prev, u_a = self._prev[..., :12], self._prev[..., 12:]
-            innovation = e - _rows(e_prev, self._Ad_T) - _rows(self._w, self._Aw_T) - _rows(u_a, self._Bx_T)
-            self._w = D.a * self._w + (1.0 - D.a) * u_a + _rows(innovation, self._L_T)
-        assert self._queue is not None
-        du = -_rows(e, self._Kx_T) - _rows(self._w, self._Kw_T) - _rows(self._queue, self._Kq_T)
+        e = self.error(np.asarray(x, dtype=float))
+        if self._s is None or self._s.shape[:-1] != e.shape[:-1]:
+            self._s = np.zeros((*e.shape[:-1], self._As_T.shape[0]))
+        du = _rows(self._s, self._Cc_T) + _rows(e, self._Dc_T)
         f = self._f_ref + _rows(du, self._to_thrusts.T)
         sat = np.minimum(np.maximum(f, self._fmin), self._fmax)
         given = _rows(sat - self._f_ref, self._from_thrusts.T)
-        if D.delay == 0:
-            applied = given
-        else:
-            applied = self._queue[..., :m].copy()
-            self._queue = np.concatenate([self._queue[..., m:], given], axis=-1)
-        self._prev = np.concatenate([e, applied], axis=-1)
+        self._s = _rows(self._s, self._As_T) + _rows(e, self._Bs_T) + _rows(given, self._Es_T)
         return sat

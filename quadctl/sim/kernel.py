@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from quadctl._numba import compiled, leaf
-from quadctl.controllers.compiled import LAW_WORK, law_step
+from quadctl.controllers.compiled import LAW_WORK, OBSERVER_STATES, law_step
 
 __all__ = [
     "PARAM_LEN",
@@ -209,7 +209,7 @@ def _interval(
     """Advance vehicle j (state ``s`` (13,), rotor speeds ``w`` (n,), parameters ``p``, bounds ``lim``, all
     its own rows, updated in place) by ``nsteps`` RK4 steps of ``dt`` from ``t0`` with the held thrust
     command ``cmd`` (n,); its status, event time and recordings are row ``j`` of those arrays, and
-    ``sat[j]`` counts its recorded samples with a rotor at or commanded beyond a thrust limit.
+    ``sat[j]`` counts its recorded samples with a rotor at, or commanded to or beyond, a thrust limit.
 
     The rows come in as arrays of their own (copied once per vehicle by :func:`fly`, where a row view
     taken per sample would be reference counted) and the scratch (``k1`` .. ``xe``, from
@@ -290,11 +290,11 @@ def _interval(
 
 @leaf
 def _saturated(thrust: Arr, cmd: Arr, fmin: float, fmax: float) -> bool:
-    """Is a rotor at (within 1e-9 of the upper limit) or commanded beyond a thrust limit? The test of
-    :func:`quadctl.metrics.saturated_fraction`, one sample at a time."""
+    """Is a rotor at, or commanded to or beyond, a thrust limit (within 1e-9 of the upper limit)? The test
+    of :func:`quadctl.metrics.saturated_fraction`, one sample at a time."""
     tol = 1e-9 * fmax
     for i in range(thrust.shape[0]):
-        if thrust[i] >= fmax - tol or thrust[i] <= fmin + tol or cmd[i] > fmax + tol or cmd[i] < fmin - tol:
+        if thrust[i] >= fmax - tol or thrust[i] <= fmin + tol or cmd[i] >= fmax - tol or cmd[i] <= fmin + tol:
             return True
     return False
 
@@ -335,7 +335,7 @@ def advance(
     status : (N,) int, 0 ok / 1 diverged / 2 crashed; runs already ended are skipped.
     event_t : (N,) time of the status change [s].   X : (N, 12) latest Euler state, written.
     rec_* : recordings (N, K, .) written at global steps k0+k+1 that are multiples of ``stride``.
-    sat : (N,) recorded samples with a rotor at or commanded beyond a thrust limit, counted on.
+    sat : (N,) recorded samples with a rotor at, or commanded to or beyond, a thrust limit, counted on.
     """
     n = W.shape[1]
     k1, k2, k3, k4, tmp, F, wc, fap, xe = scratch(n)
@@ -398,7 +398,7 @@ def fly(
     cmd = np.empty(n)
     applied = np.empty(n)
     tr = np.empty(n)
-    law_work = np.empty(LAW_WORK + n)
+    law_work = np.empty(LAW_WORK + n + OBSERVER_STATES)
     k1, k2, k3, k4, tmp, F, wc, fap, xe = scratch(n)
     s, w = np.empty(13), np.empty(n)
     p, lim, cst = np.empty(P.shape[1]), np.empty(limits.shape[1]), np.empty(cstate.shape[1])

@@ -310,7 +310,7 @@ def run(
 
 def _mark_saturated(raw: RawRun, limit: float, fraction: np.ndarray | None) -> None:
     """End ``saturated`` every completed run whose rotors sat at a thrust limit in more than ``limit`` of
-    its samples (commanded beyond the limits or applied at them): ``fraction`` (N,) as counted while
+    its samples (commanded to or beyond the limits, or applied at them): ``fraction`` (N,) as counted while
     recording, or computed here from the recordings when None."""
     ok = raw.status == kernel.STATUS_OK
     if not ok.any():

@@ -86,7 +86,7 @@ class SimResult:
 
     @property
     def saturation_fraction(self) -> float:
-        """Fraction of samples where at least one rotor is at a thrust limit or was asked beyond it."""
+        """Fraction of samples where at least one rotor is at a thrust limit or was asked for it or beyond."""
         return float(saturated_fraction(self.thrust, self.thrust_cmd, self.thrust_min, self.thrust_max))
 
     def step_metrics(self, axis: str, reference: float) -> StepMetrics:
