@@ -803,6 +803,9 @@ def identify(
     izz: Annotated[float | None, typer.Option(help="Izz [kg m^2] (default: 1.832 x mean(Ixx, Iyy)).")] = None,
     fmt: Annotated[Fmt, typer.Option("--format", help="Output format.")] = Fmt.text,
     out: Annotated[str | None, typer.Option("-o", "--out", help="Write the identified vehicle YAML here.")] = None,
+    plots: Annotated[
+        str | None, typer.Option("--plots", help="Folder for the thrust fit, lag, torque and replay figures.")
+    ] = None,
     name: Annotated[str, typer.Option(help="Name of the written vehicle.")] = "identified",
     window: Annotated[
         list[str] | None, typer.Option(help="LOG:START:END [s]: use this stretch instead of the automatic windows.")
@@ -821,6 +824,7 @@ def identify(
         if not 10 <= bootstrap <= 10000:
             raise ConfigError("--bootstrap", "must be in [10, 10000]", bootstrap)
         target = output_file(out, "-o", (".yaml", ".yml")) if out else None
+        folder = output_folder(plots, "--plots") if plots else None
         geometry, base_mass = CRAZYFLIE_GEOMETRY, 0.027
         if vehicle is not None:
             from quadctl.vehicle import load_vehicle
@@ -861,9 +865,16 @@ def identify(
             text = vehicle_yaml(res, name)
             target.write_text(text, encoding="utf-8")
             load_vehicle(target, path="-o")  # the file must read back
+        written = []
+        if folder is not None:
+            from quadctl.plots import identification_plots
+
+            written = identification_plots(res, folder)
     except QuadctlError as exc:
         _fail(exc)
         return
+    if written:
+        typer.echo(f"wrote {len(written)} figures to {plots}", err=True)
     d = res.to_dict()
     if fmt is Fmt.json:
         typer.echo(json.dumps(d, indent=2))

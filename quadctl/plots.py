@@ -351,3 +351,69 @@ def roa_plot(res: Any, path: Path) -> Path:
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="upper right")
     return _save(fig, path)
+
+
+def identification_plots(ident: Any, folder: Path) -> list[Path]:
+    """The figures of ``quadctl identify --plots``: the thrust fit, the fit error against the motor
+    time constant, torque against angular acceleration per axis, and a held-out replay of the rates.
+
+    Parameters
+    ----------
+    ident : quadctl.identify.fit.Identification
+        With its ``diagnostics``.
+    folder : Path
+        An existing folder; the files are ``identify_thrust_fit.png``, ``identify_lag.png``,
+        ``identify_torque.png``, ``identify_replay.png`` (the last only when data was held out).
+    """
+    plt = _plt()
+    d = ident.diagnostics
+    if d is None:  # pragma: no cover - identify() always records them
+        return []
+    folder = Path(folder)
+    paths = []
+    tau = ident.motor_time_constant
+    fig, ax = plt.subplots(figsize=(5.5, 5))
+    ax.plot(d.thrust_measured, d.thrust_fitted, ".", ms=1.5, alpha=0.4)
+    lo, hi = float(np.min(d.thrust_measured)), float(np.max(d.thrust_measured))
+    ax.plot([lo, hi], [lo, hi], "k--", lw=0.8, label="equal")
+    ax.set_xlabel("measured vertical force m a_z [N]")
+    ax.set_ylabel(f"fitted rotor thrust sum (T_m = {1e3 * tau.value:.1f} ms) [N]")
+    ax.set_title("Thrust fit (fit data)")
+    ax.legend()
+    ax.grid(True, alpha=0.3)
+    paths.append(_save(fig, folder / "identify_thrust_fit.png"))
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    ax.semilogx(1e3 * d.lag_grid, d.lag_sse / np.min(d.lag_sse), "o-", ms=3)
+    ax.axvline(1e3 * tau.value, color="C3", label=f"identified {1e3 * tau.value:.1f} ms")
+    ax.axvspan(1e3 * tau.ci95[0], 1e3 * tau.ci95[1], color="C3", alpha=0.2, label="95 % interval")
+    ax.set_xlabel("motor time constant [ms]")
+    ax.set_ylabel("thrust fit error / its minimum [-]")
+    ax.legend()
+    ax.grid(True, which="both", alpha=0.3)
+    paths.append(_save(fig, folder / "identify_lag.png"))
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+    inertia = [e.value for e in ident.inertia]
+    slopes = (inertia[0], inertia[1], inertia[2] / ident.yaw_moment_per_thrust.value)
+    for k, (ax, name) in enumerate(zip(axes, ("roll", "pitch", "yaw"), strict=True)):
+        acc, tq = d.angular_acceleration[k], d.torque[k]
+        ax.plot(acc, tq, ".", ms=1.5, alpha=0.4)
+        if acc.size:
+            xs = np.array([float(np.min(acc)), float(np.max(acc))])
+            ax.plot(xs, slopes[k] * xs + float(np.mean(tq) - slopes[k] * np.mean(acc)), "C3", lw=1.2)
+        ax.set_xlabel(f"{name} angular acceleration [rad/s^2]")
+        ax.set_ylabel("modelled torque [N m]" if k < 2 else "modelled torque / kappa [N]")
+        ax.set_title(f"{name}: slope {slopes[k]:.3g}")
+        ax.grid(True, alpha=0.3)
+    paths.append(_save(fig, folder / "identify_torque.png"))
+    if d.replay_t.size:
+        fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), sharex=True)
+        for k, (ax, name) in enumerate(zip(axes, ("p", "q", "r"), strict=True)):
+            ax.plot(d.replay_t, d.replay_logged[:, k], label="logged")
+            ax.plot(d.replay_t, d.replay_model[:, k], "--", label="model replay")
+            ax.set_xlabel("t from the stretch's start [s]")
+            ax.set_ylabel(f"{name} [rad/s]")
+            ax.grid(True, alpha=0.3)
+        axes[0].legend(fontsize=8)
+        fig.suptitle("Held-out replay of the logged commands against the logged rates")
+        paths.append(_save(fig, folder / "identify_replay.png"))
+    return paths

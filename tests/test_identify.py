@@ -232,3 +232,23 @@ def test_a_base_vehicle_that_numbers_its_rotors_otherwise_is_refused_by_name() -
     assert res.exit_code == 2
     line = res.output.strip()
     assert "\n" not in line and "--vehicle" in line and "roll torque of the wrong sign" in line
+
+
+def test_plots_draw_the_fit_the_lag_the_torque_and_the_replay(tmp_path: Path) -> None:
+    out = tmp_path / "figs"
+    out.mkdir()
+    res = runner.invoke(app, ["identify", *map(str, LOGS), "--plots", str(out), "--bootstrap", "20", "--no-progress"])
+    assert res.exit_code == 0, res.output
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["identify_lag.png", "identify_replay.png", "identify_thrust_fit.png", "identify_torque.png"]
+    assert all((out / n).stat().st_size > 10_000 for n in names)
+    onto_file = runner.invoke(app, ["identify", str(LOGS[0]), "--plots", str(out / "identify_lag.png")])
+    assert onto_file.exit_code == 2 and "--plots" in onto_file.output
+
+
+def test_the_lag_scan_has_its_minimum_at_the_identified_time_constant(real) -> None:
+    d = real.diagnostics
+    best = d.lag_grid[int(np.argmin(d.lag_sse))]
+    lo, hi = real.motor_time_constant.ci95
+    # The grid's best point is a neighbour of the refined minimum (geometric grid, 7 % apart).
+    assert lo / 1.08 <= best <= hi * 1.08

@@ -40,7 +40,16 @@ import numpy as np
 from quadctl.errors import ConfigError
 from quadctl.identify.logs import G0, FlightLog
 
-__all__ = ["Geometry", "Estimate", "Identification", "identify", "CRAZYFLIE_GEOMETRY", "lagged", "Window"]
+__all__ = [
+    "Geometry",
+    "Estimate",
+    "Identification",
+    "Diagnostics",
+    "identify",
+    "CRAZYFLIE_GEOMETRY",
+    "lagged",
+    "Window",
+]
 
 AIRBORNE_COMMAND = 0.2
 BLOCK_S = 1.0
@@ -90,6 +99,44 @@ class Window:
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
+class Diagnostics:
+    """What the fit saw, for plots (decimated to at most ``_PLOT_POINTS`` samples per series).
+
+    Attributes
+    ----------
+    lag_grid, lag_sse : ndarray, shape (g,)
+        Motor time constants tried [s] and the thrust fit's squared error at each [N^2].
+    thrust_measured, thrust_fitted : ndarray, shape (k,)
+        Vertical force m a_z and the fitted rotor thrust sum [N], fit data.
+    torque, angular_acceleration : tuple of 3 ndarray
+        Per axis (roll, pitch, yaw): modelled torque [N m, yaw per kappa] and angular acceleration
+        [rad/s^2] on the excited fit data.
+    replay_t, replay_logged, replay_model : ndarray, shapes (r,), (r, 3), (r, 3)
+        One held-out stretch: time from its start [s], logged rates and the model's open-loop replay
+        [rad/s] (empty when nothing was held out).
+    """
+
+    lag_grid: np.ndarray
+    lag_sse: np.ndarray
+    thrust_measured: np.ndarray
+    thrust_fitted: np.ndarray
+    torque: tuple[np.ndarray, np.ndarray, np.ndarray]
+    angular_acceleration: tuple[np.ndarray, np.ndarray, np.ndarray]
+    replay_t: np.ndarray
+    replay_logged: np.ndarray
+    replay_model: np.ndarray
+
+
+_PLOT_POINTS = 4000
+
+
+def _thin(*arrays: np.ndarray) -> list[np.ndarray]:
+    """Every k-th sample so that at most ``_PLOT_POINTS`` remain (the same k for all)."""
+    k = max(1, len(arrays[0]) // _PLOT_POINTS)
+    return [np.ascontiguousarray(a[::k]) for a in arrays]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
 class Identification:
     """What :func:`identify` found (see the module docstring for the method).
 
@@ -113,6 +160,8 @@ class Identification:
     windows : tuple of Window
     warnings : tuple of str
     geometry : Geometry
+    diagnostics : Diagnostics or None
+        What the fit saw, for ``quadctl identify --plots``.
     """
 
     mass: float
@@ -127,6 +176,7 @@ class Identification:
     warnings: tuple[str, ...]
     geometry: Geometry
     logs: tuple[str, ...]
+    diagnostics: Diagnostics | None = None
 
     def thrust(self, c: np.ndarray | float) -> np.ndarray:
         """Per-motor thrust [N] at normalised command ``c``."""
@@ -361,12 +411,16 @@ def identify(
                 XtX[g, :, j, k] = XtX[g, :, k, j] = np.bincount(blk, weights=X[:, j] * X[:, k], minlength=nb)
     fit_blocks = np.flatnonzero(~held)
 
-    def thrust_fit(w: np.ndarray) -> tuple[float, np.ndarray]:
-        """(T_m, [c0, c1, c2]) for block weights ``w`` (nb,)."""
+    def grid_sse(w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The thrust fit at every grid T_m for block weights ``w``: ``(sse (g,), A, r)``."""
         A = np.einsum("b,gbjk->gjk", w, XtX)
         r = np.einsum("b,gbj->gj", w, Xty)
         th = np.linalg.solve(A, r[..., None])[..., 0]
-        sse = w @ yty - 2 * np.einsum("gj,gj->g", th, r) + np.einsum("gj,gjk,gk->g", th, A, th)
+        return w @ yty - 2 * np.einsum("gj,gj->g", th, r) + np.einsum("gj,gjk,gk->g", th, A, th), A, r
+
+    def thrust_fit(w: np.ndarray) -> tuple[float, np.ndarray]:
+        """(T_m, [c0, c1, c2]) for block weights ``w`` (nb,)."""
+        sse, A, r = grid_sse(w)
         tau = math.exp(_parabola_min(np.log(_TAU_GRID), sse))
         # The curve at the refined T_m: interpolate the normal equations between the grid's neighbours.
         x = np.interp(math.log(tau), np.log(_TAU_GRID), np.arange(len(_TAU_GRID)))
@@ -487,8 +541,28 @@ def identify(
     med = np.array([np.median(cmd_mean[level & (blk == b)]) for b in hov_blocks])
     hov_boot = np.array([np.median(rng.choice(med, size=len(med))) for _ in range(bootstrap)])
     say("validation")
-    validation = _validate(
+    validation, replay = _validate(
         held, blk, y, tb, wdot, rates, theta, (ixx, iyy, izz_v / kappa), np.asarray(intercepts), segs, B, fs
+    )
+    fit_rows = ~held[blk]
+    thrust_all = np.concatenate([b.sum(axis=2) for b in B]) @ theta
+    torque, accel = [], []
+    for ax in range(3):
+        sel = fit_rows & excited[ax][blk]
+        tq, d = _thin(tb[sel, ax, :] @ theta, wdot[sel, ax])
+        torque.append(tq)
+        accel.append(d)
+    meas, fitted = _thin(y[fit_rows], thrust_all[fit_rows])
+    diagnostics = Diagnostics(
+        lag_grid=_TAU_GRID.copy(),
+        lag_sse=grid_sse(w_fit)[0],
+        thrust_measured=meas,
+        thrust_fitted=fitted,
+        torque=(torque[0], torque[1], torque[2]),
+        angular_acceleration=(accel[0], accel[1], accel[2]),
+        replay_t=replay[0],
+        replay_logged=replay[1],
+        replay_model=replay[2],
     )
     return Identification(
         mass=mass,
@@ -507,6 +581,7 @@ def identify(
         warnings=tuple(warnings),
         geometry=geometry,
         logs=tuple(lg.path for lg in logs),
+        diagnostics=diagnostics,
     )
 
 
@@ -528,17 +603,20 @@ def _validate(
     segs: list[_Segment],
     B: list[np.ndarray],
     fs: np.ndarray,
-) -> dict[str, Any]:
-    """NRMSE on the held-out blocks: thrust, angular acceleration per axis, and a short replay of rates."""
+) -> tuple[dict[str, Any], tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """NRMSE on the held-out blocks: thrust, angular acceleration per axis, and a short replay of rates;
+    with the replay of the held-out stretch whose rates vary most ``(t, logged, replayed)``, for plots."""
     sel = held[blk]
+    none = (np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)))
     if not sel.any():
-        return {"held_out_s": 0.0, "reason": "too little data to hold any out"}
+        return {"held_out_s": 0.0, "reason": "too little data to hold any out"}, none
     thrust_pred = np.concatenate([b.sum(axis=2) for b in B]) @ theta
     I = np.asarray(inertia)
     wdot_pred = (tb @ theta - intercepts) / I  # (k, 3)
     # Replay: from each held-out block's start, integrate the model's angular acceleration and compare
     # with the logged rates over REPLAY_S.
     errs: list[np.ndarray] = []
+    example, spread = none, -1.0
     off = 0
     for s, f in zip(segs, fs, strict=True):
         k = len(s.t)
@@ -552,6 +630,9 @@ def _validate(
             acc = wdot_pred[ii]
             w = rates[ii[0]] + np.concatenate([np.zeros((1, 3)), np.cumsum(acc[:-1], axis=0) / f])
             errs.append(w - rates[ii])
+            if float(np.std(rates[ii])) > spread:
+                spread = float(np.std(rates[ii]))
+                example = (np.arange(n) / f, rates[ii].copy(), w)
         off += k
     out: dict[str, Any] = {
         "held_out_s": float(sel.sum() / np.mean(fs)),
@@ -563,4 +644,4 @@ def _validate(
         e, sd = np.concatenate(errs), np.std(rates[sel], axis=0)
         out["replay_rate_nrmse"] = [float(np.sqrt(np.mean(e[:, a] ** 2)) / max(sd[a], 1e-12)) for a in range(3)]
         out["replay_horizon_s"] = REPLAY_S
-    return out
+    return out, example
