@@ -236,9 +236,9 @@ def test_a_long_delay_is_analysed_in_bounded_time_and_memory() -> None:
     t0 = time.perf_counter()
     rep = quadctl.load_study(overrides=["simulation.delay_steps=100", "steps=[]"]).report()
     assert time.perf_counter() - t0 < 30
-    # 12 rigid-body + 4 motor lags + 100 samples of 4 commands in the simulator's delay line, and the
-    # lag-augmented law's own 4 motor estimates and 100 x 4 commands in flight.
-    assert len(rep.eigenvalues) == 12 + 4 + 4 * 100 + 4 + 4 * 100
+    # 12 rigid-body + 4 motor lags, and the lag-augmented law's 4 motor estimates and 100 x 4 commands in
+    # flight (which are the loop's delay line: the simulator's copy of them is not held twice).
+    assert len(rep.eigenvalues) == 12 + 4 + 4 + 4 * 100
 
 
 # -- property: generated and mutated studies -----------------------------------------------------------------

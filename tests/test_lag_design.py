@@ -29,8 +29,8 @@ def _match(found: np.ndarray, expected: np.ndarray, tol: float, repeated: tuple[
 @pytest.mark.parametrize("delay", [0, 1, 2])
 def test_the_flown_loop_is_the_designed_loop_and_the_observer_separation_principle(delay: int) -> None:
     """On the vehicle it was designed for, the report's closed loop has exactly the eigenvalues of the
-    design (the lag- and delay-augmented model under its LQR gain), the observer's error pole p four
-    times, and 0 for each command the law and the simulator both hold (two copies of one delay line)."""
+    design (the lag- and delay-augmented model under its LQR gain) and the observer's error pole p four
+    times: the law's own commands in flight are the loop's delay line, held once."""
     study = quadctl.load_study(overrides=[f"simulation.delay_steps={delay}", "steps=[]"])
     law = study.controller
     assert isinstance(law, LagAugmentedLQR)
@@ -49,10 +49,10 @@ def test_the_flown_loop_is_the_designed_loop_and_the_observer_separation_princip
             A[16 + 4 * j : 20 + 4 * j, 20 + 4 * j : 24 + 4 * j] = np.eye(4)
         B[16 + 4 * (delay - 1) :] = np.eye(4)
     K = np.hstack([D.Kx, D.Kw, D.Kq])
-    expected = np.concatenate([np.linalg.eigvals(A - B @ K), np.full(4, D.pole), np.zeros(4 * delay)])
+    expected = np.concatenate([np.linalg.eigvals(A - B @ K), np.full(4, D.pole)])
     rep = study.report()
     assert len(rep.eigenvalues) == len(expected)
-    # p four times and 0 for every duplicated command are repeated: they split in round-off.
+    # p four times, and the deadbeat modes at 0 of the delayed design, are repeated: they split in round-off.
     _match(rep.eigenvalues, expected, 1e-9, (D.pole, 0.0), 1e-4)
 
 

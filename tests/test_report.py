@@ -37,9 +37,9 @@ def test_default_study_is_stable_and_complete(default_report) -> None:
     assert set(d["margins"]) == {"u1", "Mx", "My", "Mz"}
     assert {"eigenvalue", "natural_frequency", "damping", "time_constant", "axis"} <= set(cl["modes"][0])
     assert all(len(e) == 2 for e in cl["eigenvalues"])
-    # 12 rigid body + 4 motor lags + 4 delay registers (one-sample delay on 4 channels), and the law's
-    # 4 motor estimates and 4 commands in flight = 28 closed-loop states.
-    assert len(cl["eigenvalues"]) == 28
+    # 12 rigid body + 4 motor lags, and the law's 4 motor estimates and its 4 commands in flight (the
+    # one-sample delay line, held once) = 24 closed-loop states.
+    assert len(cl["eigenvalues"]) == 24
     assert [s["status"] for s in d["steps"]] == ["ok", "ok", "ok"]
     assert {r["name"] for r in d["requirements"]} >= {"min_damping", "min_phase_margin_deg", "max_settling_time_s"}
 

@@ -209,6 +209,9 @@ def closed_loop(
         raise ValueError("closed_loop needs the continuous thrust-input linearisation")
     if delay_steps and ctrl.dt is None:
         raise ValueError("a computation delay needs a sampled controller")
+    if ctrl.in_flight and ctrl.in_flight == delay_steps:
+        # The law holds the commands in flight itself: its oldest is what the delay line delivers.
+        ctrl, delay_steps = ctrl.applying_its_commands(), 0
     n = lin.B.shape[1]
     if lin.mixer is None:
         raise ValueError("closed_loop needs the 3-D model's linearisation (with its mixer)")

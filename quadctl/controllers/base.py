@@ -299,6 +299,10 @@ class LinearController:
     input : {"wrench", "thrusts"}
     state_names : tuple of str
         Names of the q controller states (integrators).
+    in_flight : int
+        The law's last ``in_flight * m`` states are its own commands in flight, oldest first, shifted
+        in as each sample's command: a law that compensates a computation delay of that many samples
+        (:mod:`quadctl.controllers.lag`). 0 for the others.
     """
 
     Ac: np.ndarray
@@ -308,6 +312,7 @@ class LinearController:
     dt: float | None
     input: InputKind
     state_names: tuple[str, ...] = ()
+    in_flight: int = 0
 
     @staticmethod
     def static(K: np.ndarray, dt: float | None, input: InputKind) -> LinearController:
@@ -327,6 +332,18 @@ class LinearController:
             raise ValueError("already a sampled law")
         q = self.n_states
         return dataclasses.replace(self, Ac=np.eye(q) + dt * self.Ac, Bc=dt * self.Bc, dt=dt)
+
+    def applying_its_commands(self) -> LinearController:
+        """The same law read at the plant input of a loop with its computation delay: the output is the
+        oldest command in flight (which the delay line would deliver now), so the loop needs no second
+        copy of the commands (its modes at z = 0 would be defective and nothing else).
+
+        Only for ``in_flight > 0`` and a loop whose delay is ``in_flight`` samples."""
+        m = self.Dc.shape[0]
+        q = self.n_states
+        C = np.zeros((m, q))
+        C[:, q - m * self.in_flight : q - m * (self.in_flight - 1)] = np.eye(m)
+        return dataclasses.replace(self, Cc=C, Dc=np.zeros_like(self.Dc), in_flight=0)
 
     @property
     def gain(self) -> np.ndarray:

@@ -128,7 +128,7 @@ class LagDesign:
         names = tuple(f"motor_estimate{i + 1}" for i in range(m)) + tuple(
             f"delay_command{j + 1}_{i + 1}" for j in range(d) for i in range(m)
         )
-        return LinearController(As + Es @ Cc, Bs + Es @ Dc, Cc, Dc, self.dt, input, names)
+        return LinearController(As + Es @ Cc, Bs + Es @ Dc, Cc, Dc, self.dt, input, names, in_flight=d)
 
 
 def lag_design(

@@ -55,6 +55,9 @@ class GainIntegrators(StrictModel):
     A: Matrix
     B: Matrix
     C: Matrix
+    in_flight: int = Field(
+        default=0, ge=0, le=100, description="the last in_flight x m states are the law's commands in flight"
+    )
 
 
 class GainFile(StrictModel):
@@ -154,7 +157,15 @@ class StaticLaw(StateFeedback):
             Cc = _matrix(gains.integrators.C, (len(gains.K), q), f"{wq}.C")
             self._Cc = Minv @ Cc if channel != gains.input else Cc
             self._names = tuple(gains.integrators.names)
+            if gains.integrators.in_flight * Cc.shape[0] > q:
+                raise ConfigError(
+                    f"{wq}.in_flight", f"more commands in flight than the law's {q} states", gains.integrators.in_flight
+                )
+            # Analysed in rotor thrusts, the law's commands in flight stay in its own channel: they are not
+            # the thrusts the delay line carries, so the loop keeps the simulator's copy.
+            self._in_flight = gains.integrators.in_flight if channel == gains.input else 0
         else:
+            self._in_flight = 0
             self._Ac, self._Bc, self._names = np.zeros((0, 0)), np.zeros((0, 12)), ()
             self._Cc = np.zeros((self.K.shape[0], 0))  # in the channel analysed (thrusts if converted)
         self.n_integrators = q
@@ -199,7 +210,9 @@ class StaticLaw(StateFeedback):
     def linear_controller(self) -> LinearController:
         """The frozen law exactly (``Dc = -K``; integrators as written)."""
         dt = None if self.rate_hz is None else 1.0 / self.rate_hz
-        return LinearController(self._Ac, self._Bc, self._Cc, -self.K, dt, self.input, self._names)
+        return LinearController(
+            self._Ac, self._Bc, self._Cc, -self.K, dt, self.input, self._names, in_flight=self._in_flight
+        )
 
     def linear_gain(self) -> np.ndarray:
         return self.linear_controller().gain
@@ -247,6 +260,7 @@ def gain_record(
             "A": linear.Ac.tolist(),
             "B": linear.Bc.tolist(),
             "C": linear.Cc.tolist(),
+            "in_flight": linear.in_flight,
         },
         "anti_windup": anti_windup,
         "mixer": v.mixer.tolist(),
