@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 from enum import Enum
 from pathlib import Path
@@ -34,11 +35,27 @@ def _usage_error() -> type[Exception]:
 class _OneLineErrors(TyperGroup):
     """Usage errors (unknown option, bad choice, missing argument) as one line on stderr, exit 2."""
 
+    def invoke(self, ctx: Any) -> Any:
+        try:
+            return super().invoke(ctx)
+        except BrokenPipeError:
+            # The reader closed stdout (`quadctl report | head`): the verdict, not the pipe, is the exit code
+            # (click would make it 1, which a CI gate reads as "the design fails").
+            _quiet_stdout()
+            raise typer.Exit(_STATE["exit"]) from None
+
     def main(  # type: ignore[override]
         self, args: Any = None, prog_name: str | None = None, standalone_mode: bool = True, **kwargs: Any
     ) -> Any:
         try:
             rv = super().main(args, prog_name, standalone_mode=False, **kwargs)
+            sys.stdout.flush()
+        except BrokenPipeError:
+            # The reader closed stdout (`quadctl report | head`): the verdict, not the pipe, is the exit code.
+            _quiet_stdout()
+            raise SystemExit(_STATE["exit"]) from None
+        except QuadctlError:
+            raise  # --debug: main() prints its traceback, exit 2
         except typer.Abort:
             typer.echo("error: aborted", err=True)
             raise SystemExit(130) from None
@@ -51,6 +68,16 @@ class _OneLineErrors(TyperGroup):
             where = f"{ctx.command_path}: " if ctx is not None else ""
             typer.echo(f"error: {where}{message} (see --help)", err=True)
             raise SystemExit(2) from None
+        except Exception as exc:
+            # Not a verdict: CI gates read exit 1 as "the design fails", so a crash has its own code.
+            if _STATE["debug"] or os.environ.get("QUADCTL_DEBUG"):
+                raise
+            typer.echo(
+                f"internal error: {type(exc).__name__}: {' '.join(str(exc).split())[:300]} (a quadctl bug; "
+                "--debug or QUADCTL_DEBUG=1 shows the traceback)",
+                err=True,
+            )
+            raise SystemExit(3) from None
         if not standalone_mode:
             return rv
         raise SystemExit(rv if isinstance(rv, int) else 0)
@@ -66,7 +93,32 @@ app = typer.Typer(
     help="Control-design workbench for quadrotor hover stabilisation.",
 )
 
-_STATE = {"debug": False}
+# Per process: the --debug flag, and the exit code a command has decided before it prints (kept for a
+# reader that closes stdout early).
+_STATE = {"debug": False, "exit": 0}
+
+
+def _console(**kwargs: Any) -> Any:
+    """A rich Console on stdout whose closed pipe ends the command with its verdict's exit code (rich's own
+    handler exits 1, which a CI gate reads as "the design fails")."""
+    from rich.console import Console
+
+    class _Pipe(Console):
+        def on_broken_pipe(self) -> None:
+            self.quiet = True
+            _quiet_stdout()
+            raise typer.Exit(_STATE["exit"])
+
+    return _Pipe(**kwargs)
+
+
+def _quiet_stdout() -> None:
+    """Point stdout at /dev/null, so that nothing more (nor the interpreter's last flush) hits the closed pipe."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # pragma: no cover - stdout without a descriptor (an in-process runner)
+        pass
 
 
 class Fmt(str, Enum):
@@ -172,9 +224,8 @@ def linearize(
     if fmt is Fmt.json:
         typer.echo(json.dumps(data, indent=2))
         return
-    from rich.console import Console
 
-    con = Console()
+    con = _console()
     v = plant.vehicle
     con.print(f"[bold]{v.name}[/]: m = {v.mass:g} kg, {v.n_rotors} rotors, thrust/weight = {v.thrust_to_weight:.3g}")
     con.print(
@@ -245,8 +296,9 @@ def report(
         return
     from quadctl import report as render
 
+    _STATE["exit"] = rep.exit_code
     if fmt is ReportFmt.text and not output:
-        render.print_text(rep)
+        render.print_text(rep, _console(width=render.text_width()))
     else:
         if fmt is ReportFmt.json:
             text = render.to_json(rep)
@@ -344,7 +396,6 @@ def step(
     if fmt is Fmt.json:
         typer.echo(json.dumps(s, indent=2))
     else:
-        from rich.console import Console
         from rich.markup import escape
         from rich.table import Table
 
@@ -357,7 +408,7 @@ def step(
         t.add_column("linear", justify="right")
         for k in s["linear"]:
             t.add_row(k, f(s["nonlinear"].get(k)), f(s["linear"].get(k)))
-        Console(width=text_width()).print(t)
+        _console(width=text_width()).print(t)
     raise typer.Exit(0 if s["status"] == "ok" else 1)
 
 
@@ -412,7 +463,6 @@ def compare(
     if fmt is Fmt.json:
         typer.echo(json.dumps(rows, indent=2))
     else:
-        from rich.console import Console
         from rich.markup import escape
         from rich.table import Table
 
@@ -425,7 +475,7 @@ def compare(
         for r in rows:
             cells = tuple(signed(r[k]) if k == "min_gain_margin_db" else f(r[k], 3) for k in names)
             cols.append(Column(Path(r["study"]).stem, cells, priority=1))
-        con = Console(width=text_width())
+        con = _console(width=text_width())
         kept, dropped = fit_columns(cols, con.width)
         t = Table(title="quadctl compare")
         for c in kept:
@@ -508,6 +558,7 @@ def sweep(
     except QuadctlError as exc:
         _fail(exc)
         return
+    _STATE["exit"] = res.exit_code
     if csv_path:
         res.to_csv(csv_path)
     if folder is not None:
@@ -612,14 +663,14 @@ def tune(
     except QuadctlError as exc:
         _fail(exc)
         return
-    from rich.console import Console
+    _STATE["exit"] = res.after.exit_code
     from rich.markup import escape
     from rich.table import Table
 
     from quadctl.report import fmt as f
     from quadctl.report import headline, text_width
 
-    con = Console(width=text_width())
+    con = _console(width=text_width())
     t = Table(title=escape(f"quadctl tune: {res.evaluations} evaluations in {res.wall_s:.1f} s"))
     for col in ("", "before", "after"):
         t.add_column(col)
@@ -879,10 +930,9 @@ def identify(
     if fmt is Fmt.json:
         typer.echo(json.dumps(d, indent=2))
         return
-    from rich.console import Console
     from rich.table import Table
 
-    con = Console()
+    con = _console()
     tab = Table(title="Identified vehicle (95 % block-bootstrap intervals)")
     for col in ("quantity", "value", "95 % interval", "unit"):
         tab.add_column(col)

@@ -64,9 +64,17 @@ def parse_tune_field(text: str, study: Study) -> TuneField:
     Raises
     ------
     ConfigError
-        Naming ``--tune`` for an unknown field, a non-number, or bad bounds.
+        Naming ``--tune`` for a field outside the design (not ``controller.*``), an unknown field, a
+        non-number, or bad bounds.
     """
     path, *bounds = text.split(":")
+    if path.split(".", 1)[0] != "controller":
+        # Tuning the requirements, the steps, the run or the flown vehicle changes the test, not the design.
+        raise ConfigError(
+            f"--tune {path}",
+            "only design fields (controller.*) may be tuned: requirements, steps, simulation and the vehicle "
+            "are the test the design must pass",
+        )
     current = _get(_resolved(study), path)
     if isinstance(current, bool) or not isinstance(current, int | float):
         raise ConfigError(f"--tune {path}", "must name a number", current)
@@ -219,7 +227,9 @@ def tune(
         raise ConfigError("--tune", "the study as given cannot be analysed")
     z0 = np.array([math.log(current[f.path]) if f.log else current[f.path] for f in fields])
     start = (z0 - lo) / (hi - lo)
-    best_cost, best_values = cost0, current
+    # A start outside the box is not a candidate: the result must lie within the bounds asked for.
+    inside = all(f.low <= current[f.path] <= f.high for f in fields)
+    best_cost, best_values = (cost0, current) if inside else (math.inf, current)
 
     def fun(u: np.ndarray) -> float:
         nonlocal best_cost, best_values

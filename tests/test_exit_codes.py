@@ -1,0 +1,56 @@
+"""Exit codes a CI gate can trust: 0 pass, 1 the design fails, 2 bad input, 3 a quadctl bug (never a verdict)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+QUADCTL = [sys.executable, "-c", "from quadctl.cli import main; main()"]
+
+
+def _run(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([*QUADCTL, *args], capture_output=True, text=True, cwd=ROOT, env=env, timeout=300)
+
+
+@pytest.mark.parametrize(("study", "code"), [(None, 0), ("configs/tuning/slow_lqr.yaml", 1)])
+def test_a_reader_that_closes_stdout_does_not_change_the_verdict(study: str | None, code: int) -> None:
+    """`quadctl report | head -1`: the passing default still exits 0, the failing study 1."""
+    proc = subprocess.Popen(
+        [*QUADCTL, "report", *([study] if study else [])], stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT
+    )
+    assert proc.stdout is not None and proc.stderr is not None
+    first = proc.stdout.readline()
+    proc.stdout.close()  # what head does after its line
+    err = proc.stderr.read()
+    assert proc.wait(timeout=300) == code, err
+    assert first.startswith(b"PASS" if code == 0 else b"FAIL")
+    assert b"Traceback" not in err
+
+
+def test_an_internal_error_is_exit_3_in_one_line_and_its_traceback_behind_debug(monkeypatch) -> None:
+    from typer.testing import CliRunner
+
+    import quadctl.study
+    from quadctl.cli import app
+
+    def broken(self: object) -> None:
+        raise RuntimeError("something quadctl did not expect")
+
+    monkeypatch.setattr(quadctl.study.Study, "report", broken)
+    res = CliRunner().invoke(app, ["report"])
+    assert res.exit_code == 3
+    line = res.stderr.strip()
+    assert "\n" not in line and line.startswith("internal error: RuntimeError: something quadctl did not expect")
+    monkeypatch.setenv("QUADCTL_DEBUG", "1")
+    debug = CliRunner().invoke(app, ["report"])
+    assert isinstance(debug.exception, RuntimeError)  # raised, with its traceback, not mapped
+
+
+def test_a_shipped_studys_px4_export_that_trips_is_not_read_as_a_failing_design() -> None:
+    # Issue (hardening, round three) item 4: `export configs/hexa_lqr.yaml --to px4` gave a traceback, exit 1.
+    res = _run("export", "configs/hexa_lqr.yaml", "--to", "px4")
+    assert res.returncode in (0, 2, 3) and "Traceback" not in res.stderr, res.stderr
