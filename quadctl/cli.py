@@ -947,6 +947,9 @@ def identify(
         row(ax, d["inertia"][j], d["inertia_ci95"][j], "kg m^2")
     row("yaw moment per thrust", d["yaw_moment_per_thrust"], d["yaw_moment_per_thrust_ci95"], "m")
     row("hover command", d["hover_command"], d["hover_command_ci95"], "-")
+    per = d["thrust_curves_per_motor"]
+    for i, (v, ci) in enumerate(zip(per["scale"], per["scale_ci95"], strict=True)):
+        row(f"motor {i + 1} thrust / common curve", v, ci, "-")
     con.print(tab)
     val = d["validation"]
 

@@ -47,6 +47,10 @@ def test_the_real_logs_give_the_published_vehicle(real: object) -> None:
     assert 0.004 < r.yaw_moment_per_thrust.value < 0.01
     v = r.validation
     assert v["held_out_s"] > 10 and v["thrust_nrmse"] < 0.5 and v["angular_acceleration_nrmse"][1] < 0.6
+    # Per motor: within 10 % of the common curve (measured 0.93-1.03), each interval about its point.
+    assert len(r.motor_scale) == 4
+    for e in r.motor_scale:
+        assert 0.9 < e.value < 1.1 and e.ci95[0] <= e.value <= e.ci95[1] and e.ci95[1] - e.ci95[0] < 0.15
 
 
 def test_intervals_shrink_with_more_data(real: object) -> None:
@@ -148,6 +152,8 @@ def test_a_synthetic_log_of_known_parameters_is_recovered(tmp_path: Path) -> Non
     assert d["inertia"][0] == pytest.approx(truth["inertia"][0], rel=0.10)
     assert d["inertia"][1] == pytest.approx(truth["inertia"][1], rel=0.10)
     assert d["yaw_moment_per_thrust"] == pytest.approx(truth["kappa"], rel=0.15)
+    # quadctl's simulator flies identical motors: every per-motor scale is 1 within 5 %.
+    np.testing.assert_allclose(d["thrust_curves_per_motor"]["scale"], 1.0, atol=0.05)
     c0, c1, c2 = d["thrust_curve"]["coefficients"]
     hover = truth["mass"] * 9.81 / 4
     c_h = d["hover_command"]

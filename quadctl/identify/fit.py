@@ -160,6 +160,9 @@ class Identification:
     windows : tuple of Window
     warnings : tuple of str
     geometry : Geometry
+    motor_scale : tuple of Estimate
+        Each motor's thrust relative to the common curve, ``F_i(c) = s_i F(c)`` (see
+        :func:`_motor_scales`).
     diagnostics : Diagnostics or None
         What the fit saw, for ``quadctl identify --plots``.
     """
@@ -176,6 +179,7 @@ class Identification:
     warnings: tuple[str, ...]
     geometry: Geometry
     logs: tuple[str, ...]
+    motor_scale: tuple[Estimate, ...] = ()
     diagnostics: Diagnostics | None = None
 
     def thrust(self, c: np.ndarray | float) -> np.ndarray:
@@ -206,6 +210,12 @@ class Identification:
             "yaw_moment_per_thrust_ci95": ci(self.yaw_moment_per_thrust),
             "hover_command": self.hover_command.value,
             "hover_command_ci95": ci(self.hover_command),
+            "thrust_curves_per_motor": {
+                "model": "F_i(c) = scale_i x the common thrust_curve",
+                "scale": [e.value for e in self.motor_scale],
+                "scale_ci95": [ci(e) for e in self.motor_scale],
+                "coefficients": [[e.value * c.value for c in self.thrust_curve] for e in self.motor_scale],
+            },
             "validation": self.validation,
             "windows": [dataclasses.asdict(w) for w in self.windows],
             "warnings": list(self.warnings),
@@ -529,7 +539,9 @@ def identify(
                 f"yaw moment per thrust: {kappa:.4g} m; the other regression direction gives {izz_v / other:.4g} m "
                 f"(R^2 = {r2:.2f}): with a poor fit the two bracket the value"
             )
-    warnings.append("one thrust curve for all motors: the vertical specific force sees only their sum")
+    say("per-motor thrust")
+    per_motor = [np.einsum("kjn,j->kn", b, theta) for b in B]
+    scale_point, scale_boot = _motor_scales(per_motor, y, wdot, blk, w_fit, W, geometry, (ixx, iyy), excited)
     say("hover command")
     acc_z = np.concatenate([s.acc[:, 2] for s in segs])
     cmd_mean = np.concatenate([s.commands.mean(axis=1) for s in segs])
@@ -581,8 +593,75 @@ def identify(
         warnings=tuple(warnings),
         geometry=geometry,
         logs=tuple(lg.path for lg in logs),
+        motor_scale=tuple(Estimate(float(v), _ci(scale_boot[:, i], float(v))) for i, v in enumerate(scale_point)),
         diagnostics=diagnostics,
     )
+
+
+def _motor_scales(
+    per_motor: list[np.ndarray],
+    y: np.ndarray,
+    wdot: np.ndarray,
+    blk: np.ndarray,
+    w_fit: np.ndarray,
+    W: np.ndarray,
+    geometry: Geometry,
+    inertia: tuple[float, float],
+    excited: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each motor's thrust scale ``s_i`` in ``F_i(c) = s_i F(c)``, with its bootstrap replicates.
+
+    The vertical force sees only the sum of the motors; their differences show in the roll and pitch
+    torques. One least-squares problem over the fit data: ``m a_z = sum_i s_i F(c_i)``,
+    ``Ixx p' = sum_i y_i s_i F(c_i) + b_x`` and ``Iyy q' = -sum_i x_i s_i F(c_i) + b_y`` (the latter
+    two on the samples that excite their axis), each equation scaled by its target's spread. The
+    constant torques ``b`` take up a centre of mass off the rotors' centre, which in steady hover is
+    indistinguishable from unequal motors: the thrust-varying flight is what separates them. Yaw is
+    left out (its torque is relative to the drag ratio being estimated). The replicates use the block
+    weights ``W`` on the point common curve: the scales are relative to it.
+
+    Returns
+    -------
+    (ndarray (n,), ndarray (R, n))
+    """
+    Fm = np.concatenate(per_motor)  # (k, n): each motor's thrust on the common curve [N]
+    n = Fm.shape[1]
+    pos = np.asarray(geometry.positions, dtype=float)
+    k = len(y)
+    sets: list[tuple[np.ndarray, np.ndarray, np.ndarray, int | None]] = [(np.ones(k, dtype=bool), Fm, y, None)]
+    for axis, arm, inertia_ax in ((0, pos[:, 1], inertia[0]), (1, -pos[:, 0], inertia[1])):
+        sel = excited[axis][blk]
+        sets.append((sel, Fm * arm, inertia_ax * wdot[:, axis], axis))
+    nb = len(w_fit)
+    p = n + 2
+    XtX = np.zeros((nb, p, p))
+    Xty = np.zeros((nb, p))
+    for sel, X, target, ax in sets:
+        scale = 1.0 / max(float(np.std(target[sel])), 1e-300)
+        Xf = np.zeros((k, p))
+        Xf[:, :n] = X * scale
+        if ax is not None:
+            Xf[:, n + ax] = scale
+        Xf[~sel] = 0.0
+        t = np.where(sel, target * scale, 0.0)
+        for a in range(p):
+            Xty[:, a] += np.bincount(blk, weights=Xf[:, a] * t, minlength=nb)
+            for b in range(a, p):
+                v = np.bincount(blk, weights=Xf[:, a] * Xf[:, b], minlength=nb)
+                XtX[:, a, b] += v
+                if b != a:
+                    XtX[:, b, a] += v
+
+    def solve(w: np.ndarray) -> np.ndarray:
+        A = np.einsum("b,bjk->jk", w, XtX)
+        r = np.einsum("b,bj->j", w, Xty)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            try:
+                return np.linalg.solve(A, r)[:n]
+            except np.linalg.LinAlgError:
+                return np.full(n, np.nan)
+
+    return solve(w_fit), np.array([solve(w) for w in W])
 
 
 def _nrmse(pred: np.ndarray, meas: np.ndarray) -> float | None:

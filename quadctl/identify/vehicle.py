@@ -81,6 +81,14 @@ def vehicle_yaml(ident: Identification, name: str, date: _dt.date | None = None)
         f"#   Izz [kg m^2]: {iv(d['inertia'][2], d['inertia_ci95'][2])} ({d['izz_source']})",
         f"#   yaw moment per thrust [m]: {iv(d['yaw_moment_per_thrust'], d['yaw_moment_per_thrust_ci95'])}",
         f"#   hover command: {iv(d['hover_command'], d['hover_command_ci95'])}",
+        "#   each motor's thrust over the common curve: "
+        + ", ".join(
+            f"m{i + 1} {iv(v, c)}"
+            for i, (v, c) in enumerate(
+                zip(d["thrust_curves_per_motor"]["scale"], d["thrust_curves_per_motor"]["scale_ci95"], strict=True)
+            )
+        )
+        + " (this file flies the common curve on every rotor)",
         "# Mass and rotor geometry: given. k_thrust and rotor_speed are the command-equivalent of the curve",
         "# (w = 1000 sqrt(F / F(1)) rad/s): the thrust range is the curve's exactly and the lag about hover the",
         "# measured one; away from hover quadctl lags sqrt(F), the vehicle lags the command.",

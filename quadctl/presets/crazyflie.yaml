@@ -25,6 +25,7 @@
 #   Izz [kg m^2]: 1.908e-05 [1.801e-05, 1.995e-05] (1.832 x mean(Ixx, Iyy) (the ratio the published identification takes))
 #   yaw moment per thrust [m]: 0.007637 [0.006461, 0.008964]
 #   hover command: 0.6298 [0.6288, 0.653]
+#   each motor's thrust over the common curve: m1 1.027 [0.9913, 1.06], m2 0.9349 [0.8994, 0.969], m3 1.003 [0.9659, 1.039], m4 0.962 [0.9214, 1.005] (this file flies the common curve on every rotor)
 # Mass and rotor geometry: given. k_thrust and rotor_speed are the command-equivalent of the curve
 # (w = 1000 sqrt(F / F(1)) rad/s): the thrust range is the curve's exactly and the lag about hover the
 # measured one; away from hover quadctl lags sqrt(F), the vehicle lags the command.
