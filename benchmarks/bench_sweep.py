@@ -25,8 +25,8 @@ from rich.console import Console
 from rich.table import Table
 
 import quadctl
-from quadctl.montecarlo import sweep
-from quadctl.tuning import parse_tune_field, tune
+from quadctl.explore.sweep import sweep
+from quadctl.explore.tune import parse_tune_field, tune
 
 SECTION = (
     "sweep={samples: %d, seed: 1, vary: {simulation.mismatch.mass_scale: {normal: {mean: 1.0, std: 0.1}}, "
@@ -54,7 +54,7 @@ def steps_per_sample(st: quadctl.Study) -> int:
 def rss_probe(samples: int, duration: float) -> float:
     code = (
         "import resource, sys; sys.path.insert(0, 'benchmarks'); import bench_sweep as b; "
-        f"from quadctl.montecarlo import sweep; sweep(b.study({samples}, {duration})); "
+        f"from quadctl.explore.sweep import sweep; sweep(b.study({samples}, {duration})); "
         "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

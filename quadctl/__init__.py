@@ -52,11 +52,11 @@ _LAZY: dict[str, str] = {
     "analyze": "quadctl.analysis.stability",
     "verify_step": "quadctl.analysis.verification",
     "StabilityReport": "quadctl.analysis.stability",
-    "sweep": "quadctl.montecarlo",
-    "SweepResult": "quadctl.montecarlo",
-    "tune": "quadctl.tuning",
-    "TuneResult": "quadctl.tuning",
-    "region_of_attraction": "quadctl.roa",
+    "sweep": "quadctl.explore.sweep",
+    "SweepResult": "quadctl.explore.results",
+    "tune": "quadctl.explore.tune",
+    "TuneResult": "quadctl.explore.tune",
+    "region_of_attraction": "quadctl.explore.roa",
 }
 
 

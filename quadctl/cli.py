@@ -531,8 +531,8 @@ def sweep(
 
     Exit 0 when the success rate's lower bound meets sweep.min_success_rate (or none is set), else 1.
     """
-    from quadctl.montecarlo import overrides_for
-    from quadctl.montecarlo import sweep as run_sweep
+    from quadctl.explore.sweep import overrides_for
+    from quadctl.explore.sweep import sweep as run_sweep
 
     try:
         if csv_path:
@@ -600,7 +600,7 @@ def roa(
     sets: SetOpt = None,
 ) -> None:
     """Region of attraction: which initial offsets recover, the boundary, and the Lyapunov estimate."""
-    from quadctl.roa import parse_axis, region_of_attraction
+    from quadctl.explore.roa import parse_axis, region_of_attraction
 
     try:
         ax, ay = parse_axis(x, "--x"), parse_axis(y, "--y")
@@ -651,8 +651,8 @@ def tune(
     sets: SetOpt = None,
 ) -> None:
     """Tune weights or gains so the requirements hold and the objective is smallest; exit 0 if it passes."""
-    from quadctl.tuning import current_value, parse_tune_field
-    from quadctl.tuning import tune as run_tune
+    from quadctl.explore.tune import current_value, parse_tune_field
+    from quadctl.explore.tune import tune as run_tune
 
     try:
         if out:

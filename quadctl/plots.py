@@ -244,14 +244,6 @@ def report_figures(report: StabilityReport) -> Iterator[tuple[str, Any]]:
     yield from bode_figures(report)
 
 
-def step_plots(report: StabilityReport, folder: Path) -> list[Path]:
-    return [_save(fig, folder / f"{name}.png") for name, fig in step_figures(report)]
-
-
-def bode_plots(report: StabilityReport, folder: Path) -> list[Path]:
-    return [_save(fig, folder / f"{name}.png") for name, fig in bode_figures(report)]
-
-
 def svg(fig: Any) -> str:
     """A figure as inline SVG text (closed afterwards)."""
     import io
@@ -322,7 +314,7 @@ def roa_plot(res: Any, path: Path) -> Path:
     """The simulated region (recovered / failed by status), its boundary, the Lyapunov estimate and the
     nominal operating point."""
     plt = _plt()
-    from quadctl.roa import VARIABLES
+    from quadctl.explore.roa import VARIABLES
 
     fig, ax = plt.subplots(figsize=(8, 6.5))
     gx, gy = np.meshgrid(res.x.values, res.y.values)

@@ -216,10 +216,6 @@ class Study:
 
         return analyze(self.setup)
 
-    def resolved(self) -> dict[str, Any]:
-        """The study as plain data with every default filled in (the report's ``study`` section)."""
-        return self.setup.study
-
 
 def absolute_paths(data: dict[str, Any], base_dir: Path | None) -> dict[str, Any]:
     """A copy of study ``data`` whose file references (a vehicle YAML, a PX4 parameter file, a gain

@@ -16,7 +16,7 @@ import quadctl
 from quadctl.analysis.closed_loop import broken_loop
 from quadctl.analysis.summary import loop_summary
 from quadctl.cli import app
-from quadctl.montecarlo import sweep
+from quadctl.explore.sweep import sweep
 from quadctl.sim.options import Mismatch, flown_plant
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -16,9 +16,11 @@ from typer.testing import CliRunner
 
 import quadctl
 from quadctl.cli import app
-from quadctl.montecarlo import _BLAS_THREADS, sweep, wilson
-from quadctl.roa import parse_axis, region_of_attraction
-from quadctl.tuning import parse_tune_field, tune
+from quadctl.explore.executors import BLAS_THREADS
+from quadctl.explore.results import wilson
+from quadctl.explore.roa import parse_axis, region_of_attraction
+from quadctl.explore.sweep import sweep
+from quadctl.explore.tune import parse_tune_field, tune
 
 ROOT = Path(__file__).resolve().parents[1]
 runner = CliRunner()
@@ -113,10 +115,10 @@ def test_a_local_dask_worker_is_set_up_like_a_pool_worker() -> None:
     starts with its default thread count."""
     code = (
         "import logging, numpy; from threadpoolctl import threadpool_info;"
-        "from quadctl.montecarlo import _dask_worker_setup; _dask_worker_setup();"
+        "from quadctl.explore.executors import dask_worker_setup; dask_worker_setup();"
         "print(max(i['num_threads'] for i in threadpool_info()), logging.getLogger('distributed').level)"
     )
-    env = {k: v for k, v in os.environ.items() if k not in _BLAS_THREADS}
+    env = {k: v for k, v in os.environ.items() if k not in BLAS_THREADS}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
     assert out.stdout.split() == ["1", str(logging.CRITICAL)]
 
@@ -124,7 +126,7 @@ def test_a_local_dask_worker_is_set_up_like_a_pool_worker() -> None:
 def test_a_worker_reusing_its_buffers_over_many_chunks_gives_the_same_json() -> None:
     """A pool worker evaluates several chunks per task with one set of recording buffers (the last
     chunk smaller than the others): the result is the in-process one."""
-    from quadctl.montecarlo import _tasks
+    from quadctl.explore.executors import split_tasks as _tasks
 
     study = _study(f"{MASS}: {{normal: {{mean: 1.0, std: 0.3}}}}", samples=43)
     # chunk_size 2: 22 chunks, the last of one sample, in tasks of two chunks.
@@ -228,7 +230,7 @@ def test_a_samples_document_is_its_own_copy() -> None:
     """Each sample sets its values into a copy of the study's document; the copy shares no dict or list
     with the original (or one sample's values would leak into the next)."""
     from quadctl.config import set_path
-    from quadctl.montecarlo import _copy_json
+    from quadctl.explore.samples import copy_json as _copy_json
 
     base = quadctl.load_study().spec.model_dump(mode="json", exclude_none=True)
     doc = _copy_json(base)

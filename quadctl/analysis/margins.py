@@ -39,7 +39,6 @@ __all__ = [
     "all_channel_margins",
     "closed_eigen",
     "loop_margins",
-    "loop_transfer",
     "frequency_response",
     "ss_margins",
     "disk_margin",
@@ -625,14 +624,6 @@ def _nyquist(dt: float | None) -> np.ndarray | None:
 def _real_points(L: LoopResponse) -> list[float]:
     """Frequencies where L is real by symmetry: 0, and pi/T for a sampled loop [rad/s]."""
     return [0.0] if L.dt is None else [0.0, math.pi / L.dt]
-
-
-def loop_transfer(loop: ClosedLoop, channel: int) -> Any:
-    """Loop transfer ``L`` at plant input ``channel`` as a python-control system (negative feedback)."""
-    import control
-
-    A, B, C = broken_loop(loop, channel)
-    return control.ss(A, B, -C, np.zeros((1, 1)), dt=0 if loop.dt is None else loop.dt)
 
 
 def disk_margin(L: LoopResponse, w: np.ndarray | None = None) -> float:

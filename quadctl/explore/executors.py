@@ -1,0 +1,119 @@
+"""Where a sweep's chunks run: in-process, a local process pool, or a Dask cluster (the same results)."""
+
+from __future__ import annotations
+
+import logging
+import math
+import multiprocessing
+from collections.abc import Callable, Iterator
+
+from quadctl.errors import ConfigError
+from quadctl.explore.results import SampleResult
+from quadctl.explore.samples import evaluate_chunk, evaluate_chunks
+from quadctl.sim.loop import Recordings
+
+__all__ = ["run_local", "run_process", "run_dask", "split_tasks", "dask_worker_setup", "BLAS_THREADS"]
+
+BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def run_local(payload: str, chunks: list[list[int]], tick: Callable[[int], None]) -> Iterator[list[SampleResult]]:
+    recordings = Recordings()
+    for c in chunks:
+        res = evaluate_chunk(payload, c, recordings)
+        tick(len(c))
+        yield res
+
+
+def _single_threaded_blas() -> None:
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - a dependency; without it the pool still works, slower
+        return
+    threadpool_limits(1)
+
+
+def split_tasks(chunks: list[list[int]], workers: int) -> list[list[list[int]]]:
+    """Chunks grouped into about 16 tasks per worker: each task reuses its recording buffers over its
+    chunks, and 16 keep the workers evenly loaded to the end."""
+    per = max(1, math.ceil(len(chunks) / (16 * workers)))
+    return [chunks[a : a + per] for a in range(0, len(chunks), per)]
+
+
+def run_process(
+    payload: str, chunks: list[list[int]], workers: int, tick: Callable[[int], None]
+) -> Iterator[list[SampleResult]]:
+    from concurrent.futures import ProcessPoolExecutor
+
+    # Single-threaded BLAS in the workers: two workers each spinning two BLAS threads on two cores only
+    # get in each other's way (measured: 1.4x with, 1.0x without, on 2 cores).
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_single_threaded_blas)
+    work = split_tasks(chunks, workers)
+    with pool:
+        futures = [pool.submit(evaluate_chunks, payload, t) for t in work]
+        for f, t in zip(futures, work, strict=True):
+            res = f.result()
+            tick(sum(len(c) for c in t))
+            yield res
+
+
+def dask_worker_setup() -> None:
+    """Run on each worker of a local cluster: only CRITICAL log messages (a heartbeat racing the
+    shutdown logs a traceback on the user's terminal, dask/distributed#7192, and a task's failure
+    reaches the client as the exception itself; LocalCluster's silence_logs sets only the nanny's
+    logger), and single-threaded BLAS as in the process pool (a forked worker has its BLAS set up
+    already, so the environment variables the cluster passes do not reach it)."""
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)
+    _single_threaded_blas()
+
+
+def run_dask(
+    payload: str, chunks: list[list[int]], scheduler: str | None, workers: int, tick: Callable[[int], None]
+) -> Iterator[list[SampleResult]]:
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError as exc:
+        raise ConfigError("--executor", "dask needs the distributed extra: pip install 'quadctl[distributed]'") from exc
+    cluster = None
+    if scheduler is None:
+        import dask
+
+        # No dashboard, so nothing reads the workers' statistical profiler, which samples every
+        # worker thread's stack each 10 ms: on this Python-heavy work it cost 25 % (13.7 s against
+        # 9.8 s for 3000 samples on 2 workers). The nannies hand the workers the config they start with.
+        # The workers start as the process pool's do, with the platform's default start method
+        # (fork on Linux before Python 3.14) rather than Dask's spawn: a forked worker has this
+        # process's imports and compiled kernels, so the cluster is up in 0.2 s against 1.2-2.2 s,
+        # closes in 0.05 s against 0.5-1.4 s, and its first task ends 0.5-1 s sooner (measured with
+        # 4000 samples on 2 workers; a worker spawned afresh also ran its tasks 5-20 % slower).
+        config = {
+            "distributed.worker.profile.enabled": False,
+            "distributed.worker.multiprocessing-method": multiprocessing.get_all_start_methods()[0],
+        }
+        with dask.config.set(config):
+            cluster = LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                env=dict.fromkeys(BLAS_THREADS, "1"),
+            )
+        client = Client(cluster)
+        client.run(dask_worker_setup)
+    else:
+        try:
+            client = Client(scheduler, timeout=10)
+        except OSError as exc:
+            raise ConfigError("--scheduler", f"cannot reach the Dask scheduler ({exc})", scheduler) from None
+    try:
+        # An existing cluster: as many tasks per thread it offers as the local pool gives a worker.
+        work = split_tasks(chunks, workers if scheduler is None else max(1, sum(client.nthreads().values())))
+        futures = [client.submit(evaluate_chunks, payload, t, pure=False) for t in work]
+        for f, t in zip(futures, work, strict=True):
+            res = f.result()
+            tick(sum(len(c) for c in t))
+            yield res
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()

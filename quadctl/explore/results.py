@@ -1,0 +1,195 @@
+"""Results of a sweep: per-sample records, the sweep's statistics (Wilson interval), JSON and CSV."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from quadctl.analysis.stability import json_safe
+from quadctl.analysis.verification import StepFigures
+
+__all__ = ["SampleResult", "SweepResult", "RunOutcome", "wilson", "METRICS", "Executor"]
+
+Executor = Literal["local", "process", "dask"]
+#: Per-run figures summarised by the sweep (the step's, or a recovery's).
+METRICS = ("settling_time", "overshoot", "final_error", "peak_tilt_deg", "peak_thrust", "saturation")
+# Wilson score interval at 95 % (Wilson 1927): z = Phi^-1(0.975).
+_Z95 = 1.959963984540054
+
+
+def wilson(successes: int, n: int, z: float = _Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion, ``(low, high)``."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+@dataclasses.dataclass(frozen=True)
+class RunOutcome:
+    """One flown run of a sample, as the requirements read it."""
+
+    axis: str
+    status: str
+    nonlinear: StepFigures | None
+    mpc: dict[str, Any] | None
+
+
+@dataclasses.dataclass(frozen=True)
+class SampleResult:
+    """One sample: its values, how its runs ended, its figures and its loop's margins.
+
+    Attributes
+    ----------
+    index : int
+    values : dict
+        The varied fields and their values.
+    success : bool
+        Every run ended ok and every requirement held.
+    status : str
+        ``ok``, the first run status that was not, or ``invalid`` (the values make no vehicle).
+    reason : str
+        Why it failed ("" on success).
+    runs : tuple of dict
+        Per run (step, or recovery): ``METRICS`` values (None where undefined).
+    linear : dict
+        ``verdict, decay_rate_1_s, min_damping, phase_margin_deg, gain_margin_db, delay_margin_s,
+        disk_margin`` of the perturbed loop (worst channel).
+    """
+
+    index: int
+    values: dict[str, Any]
+    success: bool
+    status: str
+    reason: str
+    runs: tuple[dict[str, float | None], ...]
+    linear: dict[str, Any]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SweepResult:
+    """A finished sweep: the summary (``to_dict``) and every sample (``to_csv``)."""
+
+    study: str
+    run_labels: tuple[str, ...]
+    samples: tuple[SampleResult, ...]
+    min_success_rate: float | None
+    executor: dict[str, Any]
+    timing: dict[str, float]
+
+    @property
+    def n_samples(self) -> int:
+        return len(self.samples)
+
+    @property
+    def successes(self) -> int:
+        return sum(s.success for s in self.samples)
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / self.n_samples if self.samples else 0.0
+
+    @property
+    def success_rate_ci(self) -> tuple[float, float]:
+        return wilson(self.successes, self.n_samples)
+
+    @property
+    def passed(self) -> bool:
+        """The success rate's lower 95 % bound meets ``sweep.min_success_rate`` (or none is set)."""
+        return self.min_success_rate is None or self.success_rate_ci[0] >= self.min_success_rate
+
+    @property
+    def exit_code(self) -> int:
+        return 0 if self.passed else 1
+
+    def percentiles(self) -> dict[str, dict[str, dict[str, float | None]]]:
+        """Per run label and metric: p5, p50, p95 and max over the samples where it is defined."""
+        out: dict[str, dict[str, dict[str, float | None]]] = {}
+        for k, label in enumerate(self.run_labels):
+            out[label] = {}
+            for m in METRICS:
+                vals = np.array(
+                    [s.runs[k][m] for s in self.samples if k < len(s.runs) and s.runs[k][m] is not None], dtype=float
+                )
+                if m == "final_error":
+                    vals = np.abs(vals)
+                if vals.size == 0:
+                    out[label][m] = {"p5": None, "p50": None, "p95": None, "max": None, "n": 0}
+                    continue
+                p5, p50, p95 = np.percentile(vals, [5, 50, 95])
+                out[label][m] = {"p5": p5, "p50": p50, "p95": p95, "max": float(vals.max()), "n": int(vals.size)}
+        return out
+
+    def worst_margins(self) -> dict[str, Any]:
+        """The worst linear figure over the samples, with the sample it came from."""
+        out: dict[str, Any] = {}
+        for key in ("decay_rate_1_s", "min_damping", "phase_margin_deg", "gain_margin_db", "delay_margin_s",
+                    "disk_margin"):  # fmt: skip
+            cand = [(float(s.linear[key]), s.index) for s in self.samples if s.linear.get(key) is not None]
+            if not cand:
+                out[key] = {"value": None, "index": None}
+                continue
+            value, index = min(cand, key=lambda c: abs(c[0]) if key == "gain_margin_db" else c[0])
+            out[key] = {"value": value, "index": index}
+        unstable = [s.index for s in self.samples if s.linear.get("verdict") not in (None, "stable")]
+        out["unstable_samples"] = len(unstable)
+        return out
+
+    def failures(self, limit: int = 1000) -> list[dict[str, Any]]:
+        return [
+            {"index": s.index, "values": s.values, "status": s.status, "reason": s.reason}
+            for s in self.samples
+            if not s.success
+        ][:limit]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON summary: identical across executors outside ``executor`` and ``timing``."""
+        lo, hi = self.success_rate_ci
+        n_fail = self.n_samples - self.successes
+        return json_safe(
+            {
+                "study": self.study,
+                "n_samples": self.n_samples,
+                "successes": self.successes,
+                "success_rate": self.success_rate,
+                "success_rate_ci": [lo, hi],
+                "min_success_rate": self.min_success_rate,
+                "passed": self.passed,
+                "percentiles": self.percentiles(),
+                "worst_margins": self.worst_margins(),
+                "failures": self.failures(),
+                "failures_listed": min(n_fail, 1000),
+                "failures_total": n_fail,
+                "executor": self.executor,
+                "timing": self.timing,
+            }
+        )
+
+    def to_csv(self, path: str | Path) -> None:
+        """One row per sample: index, values, success, status, reason, per-run metrics, linear figures."""
+        keys = list(self.samples[0].values) if self.samples else []
+        lin = ["verdict", "decay_rate_1_s", "min_damping", "phase_margin_deg", "gain_margin_db", "delay_margin_s",
+               "disk_margin"]  # fmt: skip
+        runs = [f"{label}:{m}" for label in self.run_labels for m in METRICS]
+        with open(path, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(["index", *keys, "success", "status", "reason", *runs, *lin])
+            for s in self.samples:
+                cells = [
+                    s.runs[k][m] if k < len(s.runs) else None for k in range(len(self.run_labels)) for m in METRICS
+                ]
+                w.writerow(
+                    [s.index, *(s.values[k] for k in keys), s.success, s.status, s.reason, *cells,
+                     *(s.linear.get(k) for k in lin)]
+                )  # fmt: skip
+
+
+# -- evaluation ----------------------------------------------------------------------------------------------

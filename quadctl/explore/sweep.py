@@ -1,0 +1,159 @@
+"""Monte Carlo sweeps: the study's design flown on many perturbed worlds, with statistics.
+
+Each sample ``i`` is the study with the ``sweep.vary`` fields set to the values
+drawn for ``(seed, i)`` (:mod:`quadctl.distributions`). What the study means
+follows: when only ``simulation.*`` fields vary, the controller is designed once
+on the nominal model and flown on each sample's world (mismatch, delay, wind,
+noise, initial offset); when a design field varies (``vehicle.*``,
+``controller.*``, ``hover.*``) each sample is redesigned and analysed as a study
+of its own.
+
+Per sample: a *recovery* from hover plus the sample's
+``simulation.initial_offset`` back to hover (what ``quadctl simulate`` flies),
+and every configured step from hover (what ``quadctl report`` flies); the
+linear analysis of the perturbed loop (the flown vehicle
+linearised at its own hover with the nominal controller): decay rate, damping,
+margins; and the study's requirements. A sample succeeds when every run ends
+``ok`` and every requirement holds.
+
+Samples are evaluated in chunks (runs batched in the compiled loop), in-process,
+on a local process pool or on a Dask cluster; a chunk reduces its runs to
+figures at once (no trajectory is kept), and a sample depends on (seed, index)
+alone, so the JSON (outside ``executor`` and ``timing``) is byte-identical
+whatever the executor, chunk size and worker count.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from quadctl.config import StudySpec, set_path
+from quadctl.distributions import SweepSpec
+from quadctl.errors import ConfigError
+from quadctl.explore.executors import run_dask, run_local, run_process
+from quadctl.explore.results import Executor, SampleResult, SweepResult
+from quadctl.explore.samples import copy_json, run_label
+from quadctl.study import Study, absolute_paths
+from quadctl.validation import validate
+
+__all__ = ["sweep", "overrides_for"]
+
+
+def sweep(
+    study: Study,
+    *,
+    samples: int | None = None,
+    seed: int | None = None,
+    executor: Executor = "local",
+    scheduler: str | None = None,
+    workers: int | None = None,
+    chunk_size: int | None = None,
+    only: Sequence[int] | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> SweepResult:
+    """Run the study's ``sweep:`` section (``samples`` / ``seed`` override it).
+
+    Parameters
+    ----------
+    study : Study
+        With a ``sweep`` section.
+    executor : {"local", "process", "dask"}
+        In-process batches, a local process pool, or a Dask cluster (``scheduler`` address, or a
+        ``LocalCluster`` of ``workers`` processes when None).
+    chunk_size : int, optional
+        Samples per chunk (default: 256 in-process, else spread over the workers).
+    only : sequence of int, optional
+        Evaluate just these sample indices (each exactly as in the full sweep).
+    progress : callable, optional
+        ``progress(done, total)`` after each chunk.
+
+    Raises
+    ------
+    ConfigError
+        For a missing or bad sweep section, naming the field.
+    """
+    if study.spec.sweep is None:
+        raise ConfigError("sweep", "the study has no sweep section (sweep: {samples, seed, vary})")
+    spec = study.spec.sweep
+    if samples is not None:
+        if not 1 <= samples <= 1_000_000:
+            raise ConfigError("--samples", "must be in [1, 1000000]", samples)
+        spec = spec.model_copy(update={"samples": samples})
+    if seed is not None:
+        if seed < 0:
+            raise ConfigError("--seed", "must be >= 0", seed)
+        spec = spec.model_copy(update={"seed": seed})
+    if not spec.vary:
+        raise ConfigError("sweep.vary", "needs at least one field to vary (path: {normal|uniform|choice|grid: ...})")
+    if executor not in ("local", "process", "dask"):
+        raise ConfigError("--executor", "must be local, process or dask", executor)
+    data = absolute_paths(study.spec.model_dump(mode="json", exclude_none=True), study.base_dir)
+    data["vehicle"] = study.vehicle.to_dict()
+    data.pop("sweep", None)
+    payload = json.dumps({"study": data, "sweep": spec.model_dump(mode="json")}, sort_keys=True)
+    # The first sample's values are checked up front: a path that names no field is a user error.
+    _check_paths(study, spec)
+    indices = list(range(spec.samples)) if only is None else sorted(set(only))
+    if only is not None and any(not 0 <= i < spec.samples for i in indices):
+        raise ConfigError("--only", f"sample indices are 0 .. {spec.samples - 1}", list(only))
+    n_workers = max(1, workers or (os.cpu_count() or 1))
+    # Chunks bound the memory: a chunk records its runs whole (at most 1 kHz) before reducing them.
+    size = chunk_size or (64 if executor == "local" else max(1, min(64, math.ceil(len(indices) / (4 * n_workers)))))
+    if size < 1:
+        raise ConfigError("--chunk-size", "must be >= 1", size)
+    chunks = [indices[a : a + size] for a in range(0, len(indices), size)]
+    done = [0]
+
+    def tick(n: int) -> None:
+        done[0] += n
+        if progress is not None:
+            progress(done[0], len(indices))
+
+    t0 = time.perf_counter()
+    if executor == "local":
+        parts = run_local(payload, chunks, tick)
+    elif executor == "process":
+        parts = run_process(payload, chunks, n_workers, tick)
+    else:
+        parts = run_dask(payload, chunks, scheduler, n_workers, tick)
+    results = [r for part in parts for r in part]
+    wall = time.perf_counter() - t0
+    labels = ("recovery", *(run_label(s) for s in study.setup.steps))
+    info: dict[str, Any] = {"kind": executor, "workers": 1 if executor == "local" else n_workers, "chunk_size": size}
+    if executor == "dask":
+        info["scheduler"] = scheduler or "LocalCluster"
+    return SweepResult(
+        study=study.spec.name,
+        run_labels=labels,
+        samples=tuple(sorted(results, key=lambda s: s.index)),
+        min_success_rate=spec.min_success_rate,
+        executor=info,
+        timing={"wall_s": wall, "samples_per_s": len(results) / wall if wall > 0 else math.inf},
+    )
+
+
+def _check_paths(study: Study, spec: SweepSpec) -> None:
+    """Every ``sweep.vary`` path names a study field that takes the drawn value (checked on sample 0)."""
+    base = study.spec.model_dump(mode="json", exclude_none=True)
+    base["vehicle"] = study.vehicle.to_dict()
+    base.pop("sweep", None)
+    values = spec.values(0)
+    for path, v in values.items():
+        data = copy_json(base)
+        set_path(data, path, v, where=f"sweep.vary.{path}")
+        try:
+            validate(StudySpec, data)
+        except ConfigError as exc:
+            if "unknown key" in exc.message or "required field" in exc.message:
+                raise ConfigError(f"sweep.vary.{path}", f"names no study field ({exc})") from None
+            raise ConfigError(f"sweep.vary.{path}", f"the drawn value {v!r} is not valid there ({exc})") from None
+
+
+def overrides_for(result: SampleResult) -> list[str]:
+    """``--set`` overrides that reproduce a sample as a single study (``quadctl report``)."""
+    return [f"{k}={json.dumps(v)}" for k, v in result.values.items()]
