@@ -172,7 +172,7 @@ def test_c_header_compiles_and_computes_quadctls_thrusts(tmp_path: Path, study: 
 
 def test_px4_export_of_a_px4_tune_writes_its_parameters(tmp_path: Path) -> None:
     out = _export(tmp_path, str(ROOT / "configs" / "px4" / "px4_default.yaml"), "px4", ".params")
-    from quadctl.controllers.px4_params import parse_params
+    from quadctl.controllers.px4.params import parse_params
 
     again = parse_params(out.read_text())
     original = parse_params((ROOT / "configs" / "px4" / "px4_default.params").read_text())

@@ -28,9 +28,10 @@ def test_the_public_names_are_these_and_each_resolves() -> None:
     ("quadctl.montecarlo", "quadctl.explore.sweep", "sweep"),
     ("quadctl.roa", "quadctl.explore.roa", "region_of_attraction"),
     ("quadctl.tuning", "quadctl.explore.tune", "tune"),
+    ("quadctl.controllers.px4_params", "quadctl.controllers.px4.params", "parse_params"),
 ])  # fmt: skip
 def test_a_moved_module_still_imports_for_a_release_and_says_where_it_went(old: str, new: str, name: str) -> None:
     sys.modules.pop(old, None)
-    with pytest.warns(DeprecationWarning, match=new.rsplit(".", 1)[0]):
+    with pytest.warns(DeprecationWarning, match=new.rsplit(".", 1)[0].replace(".", r"\.")):
         mod = importlib.import_module(old)
     assert getattr(mod, name) is getattr(importlib.import_module(new), name)

@@ -16,7 +16,7 @@ from quadctl.analysis.verification import design_loop
 from quadctl.bridge.px4 import export_px4
 from quadctl.cli import app
 from quadctl.controllers.px4 import PX4Cascade, allocation_matrix
-from quadctl.controllers.px4_params import parse_params
+from quadctl.controllers.px4.params import parse_params
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_PARAMS = ROOT / "configs" / "px4" / "px4_default.params"

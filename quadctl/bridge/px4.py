@@ -29,7 +29,7 @@ import numpy as np
 
 from quadctl.analysis.stability import StabilityReport
 from quadctl.controllers.px4 import PX4Cascade, allocation_matrix, thrust_curve_at, thrust_signal, vehicle_allocator
-from quadctl.controllers.px4_params import PX4Params, format_qgc, read_params
+from quadctl.controllers.px4.params import PX4Params, format_qgc, read_params
 from quadctl.controllers.spec import PDCascadeSpec
 from quadctl.errors import ConfigError
 from quadctl.study import Study, load_study

@@ -1,0 +1,269 @@
+"""PX4 parameter files: reading them, the parameters quadctl models, and their PX4 defaults.
+
+A parameter set comes from a QGroundControl parameter file (tab-separated
+``vehicle-id component-id NAME VALUE type`` lines, ``#`` comments), a plain
+``NAME VALUE`` list, or a mapping. Names quadctl does not model are kept aside
+and reported in one warning; a missing required gain, a value that is not a
+number, or a malformed line is a :class:`~quadctl.errors.ConfigError` naming the
+parameter.
+
+Defaults are PX4's own, from its parameter definitions (file named per group
+below, paths in PX4-Autopilot). Angles and rates in PX4 parameters are in
+degrees, filter cut-offs in Hz, gains as PX4 defines them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from quadctl.errors import ConfigError
+
+__all__ = ["PX4Params", "DEFAULTS", "REQUIRED", "read_params", "parse_params", "format_qgc", "MAX_ROTORS"]
+
+#: PX4's control allocator supports up to 12 rotors (``NUM_ROTORS_MAX``, ActuatorEffectivenessRotors.hpp).
+MAX_ROTORS = 12
+
+_RATE = "src/modules/mc_rate_control/mc_rate_control_params.yaml"
+_ATT = "src/modules/mc_att_control/mc_att_control_params.c"
+_POS = "src/modules/mc_pos_control/multicopter_*_params.c"
+_IMU = "src/modules/sensors/vehicle_angular_velocity/imu_gyro_parameters.c"
+_SIH = "src/modules/simulation/simulator_sih/sih_params.c"
+_CA = "src/modules/control_allocator/module.yaml"
+
+#: Modelled parameters: name -> (PX4 default, unit / meaning, defining file in PX4-Autopilot).
+DEFAULTS: dict[str, tuple[float, str, str]] = {
+    # Rate loop: torque = K (P e + I int(e) - D d(omega)/dt) + FF rate_sp (MulticopterRateControl.cpp).
+    "MC_ROLLRATE_P": (0.15, "normalised torque per rad/s", _RATE),
+    "MC_ROLLRATE_I": (0.2, "normalised torque per rad", _RATE),
+    "MC_ROLLRATE_D": (0.003, "normalised torque per rad/s^2", _RATE),
+    "MC_ROLLRATE_FF": (0.0, "normalised torque per rad/s", _RATE),
+    "MC_ROLLRATE_K": (1.0, "scales P, I, D", _RATE),
+    "MC_RR_INT_LIM": (0.3, "normalised torque", _RATE),
+    "MC_PITCHRATE_P": (0.15, "normalised torque per rad/s", _RATE),
+    "MC_PITCHRATE_I": (0.2, "normalised torque per rad", _RATE),
+    "MC_PITCHRATE_D": (0.003, "normalised torque per rad/s^2", _RATE),
+    "MC_PITCHRATE_FF": (0.0, "normalised torque per rad/s", _RATE),
+    "MC_PITCHRATE_K": (1.0, "scales P, I, D", _RATE),
+    "MC_PR_INT_LIM": (0.3, "normalised torque", _RATE),
+    "MC_YAWRATE_P": (0.2, "normalised torque per rad/s", _RATE),
+    "MC_YAWRATE_I": (0.1, "normalised torque per rad", _RATE),
+    "MC_YAWRATE_D": (0.0, "normalised torque per rad/s^2", _RATE),
+    "MC_YAWRATE_FF": (0.0, "normalised torque per rad/s", _RATE),
+    "MC_YAWRATE_K": (1.0, "scales P, I, D", _RATE),
+    "MC_YR_INT_LIM": (0.3, "normalised torque", _RATE),
+    "MC_YAW_TQ_CUTOFF": (2.0, "Hz, yaw torque low-pass (0 = off)", _RATE),
+    # Attitude loop: rate_sp = P * 2 imag(q^-1 q_d) (AttitudeControl.cpp).
+    "MC_ROLL_P": (6.5, "1/s", _ATT),
+    "MC_PITCH_P": (6.5, "1/s", _ATT),
+    "MC_YAW_P": (2.8, "1/s", _ATT),
+    "MC_YAW_WEIGHT": (0.4, "yaw weight of the attitude error, 0..1", _ATT),
+    "MC_ROLLRATE_MAX": (220.0, "deg/s", _ATT),
+    "MC_PITCHRATE_MAX": (220.0, "deg/s", _ATT),
+    "MC_YAWRATE_MAX": (200.0, "deg/s", _ATT),
+    # Position and velocity loops (PositionControl.cpp), gains in acceleration units.
+    "MPC_XY_P": (0.95, "1/s", _POS),
+    "MPC_Z_P": (1.0, "1/s", _POS),
+    "MPC_XY_VEL_P_ACC": (1.8, "m/s^2 per m/s", _POS),
+    "MPC_XY_VEL_I_ACC": (0.4, "m/s^2 per m", _POS),
+    "MPC_XY_VEL_D_ACC": (0.2, "m/s^2 per m/s^2", _POS),
+    "MPC_Z_VEL_P_ACC": (4.0, "m/s^2 per m/s", _POS),
+    "MPC_Z_VEL_I_ACC": (2.0, "m/s^2 per m", _POS),
+    "MPC_Z_VEL_D_ACC": (0.0, "m/s^2 per m/s^2", _POS),
+    "MPC_THR_HOVER": (0.5, "normalised collective thrust at hover", _POS),
+    "MPC_USE_HTE": (1.0, "hover-thrust estimator on (1) or off (0)", _POS),
+    "MPC_THR_MIN": (0.12, "normalised", _POS),
+    "MPC_THR_MAX": (1.0, "normalised", _POS),
+    "MPC_THR_XY_MARG": (0.3, "normalised horizontal thrust kept when vertical saturates", _POS),
+    "MPC_TILTMAX_AIR": (45.0, "deg", _POS),
+    "MPC_XY_VEL_MAX": (12.0, "m/s", _POS),
+    "MPC_Z_VEL_MAX_UP": (3.0, "m/s", _POS),
+    "MPC_Z_VEL_MAX_DN": (1.5, "m/s", _POS),
+    "MPC_VELD_LP": (5.0, "Hz, low-pass of the velocity derivative", _POS),
+    # Gyro filtering and loop rates.
+    "IMU_GYRO_CUTOFF": (40.0, "Hz, 2nd-order low-pass of the rates (0 = off)", _IMU),
+    "IMU_DGYRO_CUTOFF": (30.0, "Hz, 2nd-order low-pass of the rate derivative (0 = off)", _IMU),
+    "IMU_GYRO_RATEMAX": (400.0, "Hz, rate-loop rate", _IMU),
+    "IMU_INTEG_RATE": (
+        200.0,
+        "Hz, attitude published at this rate (attitude loop)",
+        "src/modules/sensors/sensors_params.c",
+    ),
+    "EKF2_PREDICT_US": (10000.0, "us, estimator period (position loop)", "src/modules/ekf2/params_*.yaml"),
+    # Thrust curve: rel_thrust = fac sig^2 + (1 - fac) sig (mixer_module).
+    "THR_MDL_FAC": (0.0, "0 = linear, 1 = quadratic", "src/lib/mixer_module/params.c"),
+    # Control allocator geometry (per rotor; see rotor_keys()).
+    "CA_ROTOR_COUNT": (0.0, "rotors", _CA),
+    # Simulation-in-hardware vehicle (used to derive a vehicle when none is given).
+    "SIH_MASS": (1.0, "kg", _SIH),
+    "SIH_IXX": (0.025, "kg m^2", _SIH),
+    "SIH_IYY": (0.025, "kg m^2", _SIH),
+    "SIH_IZZ": (0.030, "kg m^2", _SIH),
+    "SIH_T_MAX": (5.0, "N per rotor", _SIH),
+    "SIH_Q_MAX": (0.1, "N m per rotor", _SIH),
+    "SIH_L_ROLL": (0.2, "m", _SIH),
+    "SIH_L_PITCH": (0.2, "m", _SIH),
+    "SIH_T_TAU": (0.05, "s", _SIH),
+}
+
+#: Per-rotor allocator keys and their defaults (module.yaml): position [m, FRD], thrust and moment coefficients.
+_ROTOR_KEYS = {"PX": 0.0, "PY": 0.0, "PZ": 0.0, "CT": 6.5, "KM": 0.05, "AX": 0.0, "AY": 0.0, "AZ": -1.0}
+_ROTOR_RE = re.compile(r"^CA_ROTOR(\d+)_(PX|PY|PZ|CT|KM|AX|AY|AZ)$")
+
+#: Gains with no safe default: a tune that leaves one out is not a tune.
+REQUIRED = (
+    "MC_ROLLRATE_P",
+    "MC_PITCHRATE_P",
+    "MC_YAWRATE_P",
+    "MC_ROLL_P",
+    "MC_PITCH_P",
+    "MC_YAW_P",
+    "MPC_XY_P",
+    "MPC_Z_P",
+    "MPC_XY_VEL_P_ACC",
+    "MPC_Z_VEL_P_ACC",
+    "MPC_THR_HOVER",
+)
+
+
+def _known(name: str) -> bool:
+    return name in DEFAULTS or _ROTOR_RE.match(name) is not None
+
+
+@dataclasses.dataclass(frozen=True)
+class PX4Params:
+    """A PX4 parameter set as read.
+
+    Attributes
+    ----------
+    values : dict of str to float
+        The modelled parameters that were given (PX4 units).
+    unknown : tuple of str
+        Names given that quadctl does not model (reported, not used).
+    source : str
+        Where they came from (a path or ``<mapping>``).
+    """
+
+    values: dict[str, float]
+    unknown: tuple[str, ...]
+    source: str
+
+    def get(self, name: str) -> float:
+        """The value of ``name``: as given, else PX4's default (a rotor key's default for ``CA_ROTOR{i}_*``)."""
+        if name in self.values:
+            return self.values[name]
+        m = _ROTOR_RE.match(name)
+        if m is not None:
+            return _ROTOR_KEYS[m.group(2)]
+        return DEFAULTS[name][0]
+
+    def given(self, name: str) -> bool:
+        return name in self.values
+
+    def where(self, name: str) -> str:
+        """The path a message about ``name`` names."""
+        return f"controller.params: {name}"
+
+    def warning(self) -> str | None:
+        """One line listing the names that are not modelled, or None."""
+        if not self.unknown:
+            return None
+        shown = ", ".join(self.unknown[:30])
+        more = f" (+{len(self.unknown) - 30} more)" if len(self.unknown) > 30 else ""
+        return f"{self.source}: {len(self.unknown)} parameter(s) not modelled by quadctl and ignored: {shown}{more}"
+
+
+def _number(name: str, raw: Any, where: str) -> float:
+    if isinstance(raw, bool):
+        raise ConfigError(f"{where}: {name}", "must be a number, not a boolean", raw)
+    try:
+        value = float(raw)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{where}: {name}", "must be a number", raw) from None
+    if not math.isfinite(value):
+        raise ConfigError(f"{where}: {name}", "must be finite", raw)
+    return value
+
+
+def parse_params(data: Mapping[str, Any] | str, source: str = "<mapping>") -> PX4Params:
+    """Parse a parameter mapping, or the text of a QGC / ``NAME VALUE`` file.
+
+    Raises
+    ------
+    ConfigError
+        For a malformed line, a non-numeric value, a repeated name, or a missing required gain.
+    """
+    pairs: list[tuple[str, Any, str]] = []
+    if isinstance(data, str):
+        for lineno, line in enumerate(data.splitlines(), start=1):
+            text = line.split("#", 1)[0].strip()
+            if not text:
+                continue
+            fields = text.split("\t") if "\t" in text else text.replace(",", " ").split()
+            fields = [f.strip() for f in fields if f.strip()]
+            if len(fields) >= 5 and fields[0].isdigit() and fields[1].isdigit():
+                name, raw = fields[2], fields[3]  # QGC: vehicle-id component-id NAME VALUE type
+            elif len(fields) == 2:
+                name, raw = fields
+            else:
+                raise ConfigError(
+                    f"{source}:{lineno}",
+                    "expected 'NAME VALUE' or QGroundControl's 'vehicle-id component-id NAME VALUE type'",
+                    text,
+                )
+            pairs.append((name, raw, f"{source}:{lineno}"))
+    elif isinstance(data, Mapping):
+        pairs = [(str(k), v, source) for k, v in data.items()]
+    else:
+        raise ConfigError("controller.params", "expected a parameter file path or a NAME: VALUE mapping", data)
+    values: dict[str, float] = {}
+    unknown: list[str] = []
+    for name, raw, where in pairs:
+        if not re.fullmatch(r"[A-Za-z0-9_]{1,16}", name):
+            raise ConfigError(where, "a PX4 parameter name is 1 to 16 letters, digits or '_'", name)
+        if name in values:
+            raise ConfigError(f"{where}: {name}", "given twice")
+        if not _known(name):
+            unknown.append(name)
+            continue
+        values[name] = _number(name, raw, where)
+    out = PX4Params(values, tuple(unknown), source)
+    for name in REQUIRED:
+        if name not in values:
+            raise ConfigError(
+                out.where(name), f"required gain missing ({DEFAULTS[name][1]}; PX4 default {DEFAULTS[name][0]:g})"
+            )
+    return out
+
+
+def read_params(source: str | Path | Mapping[str, Any], base_dir: Path | None = None) -> PX4Params:
+    """A parameter set from a file path (relative to ``base_dir``) or a mapping."""
+    if isinstance(source, Mapping):
+        return parse_params(source, "controller.params")
+    path = Path(source)
+    if not path.is_absolute() and base_dir is not None:
+        path = base_dir / path
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError("controller.params", f"cannot read the parameter file ({exc.strerror})", str(path)) from None
+    return parse_params(text, str(path))
+
+
+def _fmt(value: float) -> str:
+    return f"{value:.9g}"
+
+
+def format_qgc(values: Mapping[str, float], *, header: str = "", vehicle_id: int = 1, component_id: int = 1) -> str:
+    """A QGroundControl parameter file (type 9 = float, 6 = int32 for counts)."""
+    lines = [f"# {h}" if h else "#" for h in header.splitlines()]
+    lines.append("# Vehicle-Id Component-Id Name Value Type")
+    for name, value in values.items():
+        kind = 6 if name == "CA_ROTOR_COUNT" else 9
+        text = str(int(value)) if kind == 6 else _fmt(value)
+        lines.append(f"{vehicle_id}\t{component_id}\t{name}\t{text}\t{kind}")
+    return "\n".join(lines) + "\n"
