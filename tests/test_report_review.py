@@ -67,7 +67,8 @@ def test_the_closed_loop_modal_form_is_the_hessenberg_solve(proven: quadctl.Stab
     solve on a dense grid, and in the margins it gives."""
     import dataclasses
 
-    from quadctl.analysis.margins import _grid, _margins, _response_margins, disk_margin
+    from quadctl.analysis.freqresp import frequency_grid as _grid
+    from quadctl.analysis.margins import _margins, _response_margins, disk_margin
 
     loop = proven.loop
     for i in range(len(proven.margins)):
@@ -123,7 +124,9 @@ def test_all_channels_on_one_grid_are_each_channels_response(proven: quadctl.Sta
     """The margins evaluate every channel's L on the grid in one pass; each row is that channel's own
     modal response, bit for bit."""
     from quadctl.analysis.closed_loop import channel_ports
-    from quadctl.analysis.margins import _grid, _modal_grid, closed_eigen
+    from quadctl.analysis.freqresp import closed_eigen
+    from quadctl.analysis.freqresp import frequency_grid as _grid
+    from quadctl.analysis.freqresp import modal_grid as _modal_grid
 
     loop = proven.loop
     lam, V, Vi = closed_eigen(*loop.eigen())
@@ -146,7 +149,8 @@ def test_every_phase_crossing_in_range_is_found(proven: quadctl.StabilityReport)
 
     from scipy.optimize import brentq
 
-    from quadctl.analysis.margins import _grid, _margins
+    from quadctl.analysis.freqresp import frequency_grid as _grid
+    from quadctl.analysis.margins import _margins
 
     loop = proven.loop
     nyquist = math.inf if loop.dt is None else math.pi / loop.dt

@@ -29,6 +29,16 @@ import numpy as np
 
 from quadctl._numba import compiled, leaf
 from quadctl.analysis.closed_loop import ClosedLoop, broken_loop, channel_ports
+from quadctl.analysis.freqresp import (
+    LoopResponse,
+    closed_agrees,
+    closed_eigen,
+    frequency_grid,
+    frequency_response,
+    modal_grid,
+    response_at,
+    scratch_space,
+)
 from quadctl.analysis.refine import MAX_ITER, STATE, peak_start, peak_update, root_start, root_update
 
 __all__ = [
@@ -145,256 +155,6 @@ class ChannelMargins:
         }
 
 
-# How closely the modal form must reproduce the Hessenberg solve, relative to |L| + 1, to be used.
-_FAST_RTOL = 1e-11
-# |L| up to which that agreement is required (see LoopResponse.of).
-_BAND = 1e2
-
-
-def _closed_loop_modes(
-    A: np.ndarray, b: np.ndarray, c: np.ndarray, closed: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """Poles and residues of the *closed* loop ``T = c (sI - A + b c)^-1 b = L / (1 + L)``, from which
-    ``L = T / (1 - T)``; None when its eigenvectors cannot be inverted.
-
-    The loop broken at one rotor keeps the double integrators the three closed rotors cannot hold, a
-    Jordan block whose parallel eigenvectors make partial fractions of L itself useless near it. A
-    stabilised closed loop has no such block on the shipped studies (where one has, the check in
-    :meth:`LoopResponse.of` refuses the form), so its partial fractions are O(n) per frequency where
-    the Hessenberg solve is O(n^2). Near a pole of L,
-    ``1 - T`` is small and L carries a relative error of about eps |L| cond(V): harmless where the
-    margins live, and :meth:`LoopResponse.of` checks it there. ``closed`` is the closed loop's
-    ``(eigenvalues, eigenvectors, inverse eigenvectors)`` when the caller has them (every channel of a
-    loop shares them).
-    """
-    if closed is None:
-        lam, V = np.linalg.eig(A - np.outer(b, c))
-        try:
-            Vi = np.linalg.inv(V)
-        except np.linalg.LinAlgError:
-            return None
-    else:
-        lam, V, Vi = closed
-    return lam, (c @ V) * (Vi @ b)
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class LoopResponse:
-    """A SISO transfer ``C (sI - A)^-1 B + D`` prepared for fast evaluation at many frequencies.
-
-    Attributes
-    ----------
-    H : ndarray, shape (n, n)
-        Upper Hessenberg form of A (``A = Z H Z'``); shape (0, 0) for a modal form that was checked
-        against a direct solve instead (:func:`all_channel_margins`).
-    b, c : ndarray, shape (n,)
-        ``Z' B`` and ``C Z`` (B and C themselves with an empty H).
-    d : float
-    dt : float or None
-        Sample period [s] of a sampled loop (then ``s = e^{jw dt}``).
-    poles, residues : ndarray or None
-        The closed loop's poles and residues, where its modal form is used instead of the Hessenberg
-        solve (:func:`_closed_loop_modes`).
-    """
-
-    H: np.ndarray
-    b: np.ndarray
-    c: np.ndarray
-    d: float
-    dt: float | None
-    poles: np.ndarray | None = None
-    residues: np.ndarray | None = None
-
-    @staticmethod
-    def of(
-        A: np.ndarray,
-        B: np.ndarray,
-        C: np.ndarray,
-        D: np.ndarray,
-        dt: float | None,
-        closed: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
-    ) -> LoopResponse:
-        """Reduce ``(A, B, C, D)`` (first input, first output) to Hessenberg form once, and to the closed
-        loop's modal form where that reproduces it (:func:`_closed_loop_modes`, which ``closed`` is
-        passed to)."""
-        import scipy.linalg
-
-        A = np.asarray(A, dtype=float)
-        b = np.asarray(B, dtype=float)[:, 0]
-        c = np.asarray(C, dtype=float)[0]
-        H, Z = scipy.linalg.hessenberg(A, calc_q=True)
-        exact = LoopResponse(H=H, b=Z.T @ b, c=c @ Z, d=float(np.asarray(D, dtype=float).ravel()[0]), dt=dt)
-        if A.shape[0] == 0 or exact.d != 0.0:
-            return exact
-        # A near-singular eigenvector matrix can overflow; the check below then refuses the form.
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            modal = _closed_loop_modes(A, b, c, closed)
-        if modal is None:
-            return exact
-        fast = dataclasses.replace(exact, poles=modal[0], residues=modal[1])
-        # The modal form is used only where it reproduces the Hessenberg solve to _FAST_RTOL across the
-        # band |L| <= _BAND. Beyond it neither is accurate next to a multiple integrator: at 1e-4 rad/s
-        # the shipped study's loops reach |L| = 1e9 to 1e19, and at |L| = 2.5e9 the Hessenberg solve
-        # itself is 3e-5 off a 50-digit solve. No margin is decided there: a gain crossover has |L| = 1,
-        # a phase crossing beyond the band is a gain margin below -40 dB, and |S - T| / 2 is 1/2 to
-        # 1e-2. Out there the modal form must only stay out of the band.
-        return fast if _agrees(exact.data, fast.data, _grid(dt, 24), _BAND, _FAST_RTOL) else exact
-
-    @property
-    def data(self) -> tuple[Any, ...]:
-        """The transfer as the compiled evaluators take it: ``(H, b, c, d, poles, residues, modal form?,
-        dt or 0 for a continuous loop)``, the poles and residues as (2, n) real and imaginary parts (so
-        the partial-fraction sum vectorises)."""
-        none = np.zeros((2, 0))
-        modal = self.poles is not None and self.residues is not None
-        return (
-            np.ascontiguousarray(self.H),
-            np.ascontiguousarray(self.b),
-            np.ascontiguousarray(self.c),
-            self.d,
-            none if self.poles is None else np.ascontiguousarray([self.poles.real, self.poles.imag]),
-            none if self.residues is None else np.ascontiguousarray([self.residues.real, self.residues.imag]),
-            modal,
-            0.0 if self.dt is None else float(self.dt),
-        )
-
-    def __call__(self, w: np.ndarray) -> np.ndarray:
-        """Response at the frequencies ``w`` [rad/s], shape (len(w),) complex."""
-        w = np.ascontiguousarray(np.atleast_1d(np.asarray(w, dtype=float)))
-        return _response_many(self.data, w)
-
-
-@leaf
-def _hessenberg_solve(
-    H: np.ndarray, b: np.ndarray, c: np.ndarray, s: complex, M: np.ndarray, r: np.ndarray, y: np.ndarray
-) -> complex:
-    """``c (s I - H)^-1 b`` for upper Hessenberg H: Gaussian elimination with adjacent-row pivoting,
-    O(n^2), in the scratch ``M`` (n, n), ``r`` and ``y`` (n,) (complex)."""
-    n = H.shape[0]
-    for i in range(n):
-        r[i] = b[i]
-        for k in range(n):
-            M[i, k] = -H[i, k]
-        M[i, i] += s
-    for j in range(n - 1):
-        # Hessenberg: only row j + 1 has an entry below the diagonal in column j.
-        if abs(M[j + 1, j]) > abs(M[j, j]):
-            for k in range(j, n):
-                tmp = M[j, k]
-                M[j, k] = M[j + 1, k]
-                M[j + 1, k] = tmp
-            tmp = r[j]
-            r[j] = r[j + 1]
-            r[j + 1] = tmp
-        piv = M[j, j]
-        if piv == 0:
-            piv = 1e-300
-        lk = M[j + 1, j] / piv
-        for k in range(j, n):
-            M[j + 1, k] -= lk * M[j, k]
-        r[j + 1] -= lk * r[j]
-    acc_out = 0.0 + 0.0j
-    for i in range(n - 1, -1, -1):
-        acc = r[i]
-        for k in range(i + 1, n):
-            acc -= M[i, k] * y[k]
-        d = M[i, i]
-        if d == 0:  # a pole exactly on the evaluation point (an integrator at s = 0): L is infinite
-            d = 1e-300
-        y[i] = acc / d
-        acc_out += c[i] * y[i]
-    return acc_out
-
-
-@leaf
-def _response_at(x: float, args: Any) -> complex:
-    """L at the frequency x [rad/s]; ``args`` is ``(LoopResponse.data, (M, r, y))`` (scratch)."""
-    (H, b, c, d, poles, residues, modal, dt), (M, r, y) = args
-    s = complex(0.0, x) if dt == 0.0 else cmath.exp(complex(0.0, x * dt))
-    if not modal:
-        return _hessenberg_solve(H, b, c, s, M, r, y) + d
-    # The closed loop T = L / (1 + L) in partial fractions, then L = T / (1 - T). (numba raises on a
-    # complex division by zero whatever the error model, hence the explicit tests.)
-    tr = ti = 0.0
-    sr, si = s.real, s.imag
-    hit = False
-    for k in range(poles.shape[1]):
-        gr, gi = sr - poles[0, k], si - poles[1, k]
-        den = gr * gr + gi * gi
-        hit |= den == 0.0
-        # r / g = r conj(g) / |g|^2: one real division instead of complex division's scaled branches
-        # (|g|^2 underflows only within 1e-154 of a pole; an exact hit is caught below).
-        inv = 1.0 / den
-        tr += (residues[0, k] * gr + residues[1, k] * gi) * inv
-        ti += (residues[1, k] * gr - residues[0, k] * gi) * inv
-    if hit:  # a closed-loop pole on the point: 1 + L = 0
-        return complex(-1.0, 0.0)
-    T = complex(tr, ti)
-    if T == 1.0:  # an open-loop pole on the point (an integrator at w = 0): L is infinite
-        return complex(math.inf, 0.0)
-    return T / (1.0 - T) + d
-
-
-@compiled
-def _modal_grid(poles: np.ndarray, res: np.ndarray, d: float, w: np.ndarray, dt: float) -> np.ndarray:
-    """L of every channel at every frequency of ``w`` [rad/s], (m, len(w)) complex, from the closed
-    loop's partial fractions: ``poles`` (2, n) and the channels' residues ``res`` (n, 2, m) (real and
-    imaginary parts).
-
-    The arithmetic of :func:`_response_at`'s modal form, operation for operation and with each sum
-    over the poles in the same order (so bit for bit), with what depends only on the frequency and
-    the pole (the point on the unit circle, ``1 / |g|^2``) computed once for all channels. The inner
-    loops run over the frequencies, which are independent, so they compile to vector instructions:
-    twice as fast as a loop over the channels inside a loop over the frequencies (56 against 113 us
-    for the default study's 16 poles, 4 channels and 801 frequencies).
-    """
-    n, m, nw = poles.shape[1], res.shape[2], w.shape[0]
-    sr, si = np.empty(nw), np.empty(nw)
-    for k in range(nw):
-        s = complex(0.0, w[k]) if dt == 0.0 else cmath.exp(complex(0.0, w[k] * dt))
-        sr[k], si[k] = s.real, s.imag
-    tr, ti = np.zeros((m, nw)), np.zeros((m, nw))
-    gr, gi, inv = np.empty(nw), np.empty(nw), np.empty(nw)
-    hit = np.zeros(nw, dtype=np.bool_)
-    for q in range(n):
-        pr, pi = poles[0, q], poles[1, q]
-        for k in range(nw):
-            a, b = sr[k] - pr, si[k] - pi
-            den = a * a + b * b
-            hit[k] |= den == 0.0
-            gr[k], gi[k], inv[k] = a, b, 1.0 / den
-        for c in range(m):
-            x, y = res[q, 0, c], res[q, 1, c]
-            rr, ri = tr[c], ti[c]
-            for k in range(nw):
-                rr[k] += (x * gr[k] + y * gi[k]) * inv[k]
-                ri[k] += (y * gr[k] - x * gi[k]) * inv[k]
-    out = np.empty((m, nw), dtype=np.complex128)
-    for c in range(m):
-        for k in range(nw):
-            if hit[k]:
-                out[c, k] = complex(-1.0, 0.0)
-                continue
-            T = complex(tr[c, k], ti[c, k])
-            out[c, k] = complex(math.inf, 0.0) if T == 1.0 else T / (1.0 - T) + d
-    return out
-
-
-@compiled
-def _scratch(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    return np.empty((n, n), dtype=np.complex128), np.empty(n, dtype=np.complex128), np.empty(n, dtype=np.complex128)
-
-
-@compiled
-def _response_many(data: Any, w: np.ndarray) -> np.ndarray:
-    """L at each frequency of ``w`` [rad/s] (``data``: :attr:`LoopResponse.data`), in O(n^2) memory."""
-    args = (data, _scratch(data[0].shape[0]))
-    out = np.empty(w.shape[0], dtype=np.complex128)
-    for k in range(w.shape[0]):
-        out[k] = _response_at(w[k], args)
-    return out
-
-
 #: |L| beyond which the loop counts as infinite (a pole on the evaluation point: an integrator at 0);
 #: below 1 / _FINITE it counts as zero.
 _FINITE = 1e12
@@ -413,7 +173,7 @@ _GAIN, _IMAG, _HALF_ST = 0, 1, 2
 @leaf
 def _objective(kind: int, x: float, args: Any) -> float:
     """The refined quantity ``kind`` at the frequency x [rad/s]."""
-    Lw = _response_at(x, args)
+    Lw = response_at(x, args)
     if kind == _GAIN:
         return abs(Lw) - 1.0
     if kind == _IMAG:
@@ -467,9 +227,9 @@ def _search(
     ``|S - T| / 2`` over ``w`` and the points ``extra`` (the Nyquist frequency), refined by golden
     section between the grid neighbours of the largest value (inf when it is not finite somewhere: the
     loop is on the stability boundary). ``pre``: L already evaluated on ``w`` then ``extra`` (by
-    :func:`_modal_grid`), or empty.
+    :func:`modal_grid`), or empty.
     """
-    args = (data, _scratch(data[1].shape[0]))
+    args = (data, scratch_space(data[1].shape[0]))
     st = np.empty(STATE)
     nw, ne = w.shape[0], extra.shape[0]
     wd = np.empty(nw + ne)
@@ -477,10 +237,10 @@ def _search(
     given = pre.shape[0] == nw + ne
     for k in range(nw):
         wd[k] = w[k]
-        resp[k] = pre[k] if given else _response_at(w[k], args)
+        resp[k] = pre[k] if given else response_at(w[k], args)
     for k in range(ne):
         wd[nw + k] = extra[k]
-        resp[nw + k] = pre[nw + k] if given else _response_at(extra[k], args)
+        resp[nw + k] = pre[nw + k] if given else response_at(extra[k], args)
     wc = np.empty(nw)
     Lc = np.empty(nw, dtype=np.complex128)
     wp = np.empty(nw)
@@ -489,18 +249,18 @@ def _search(
     for k in range(nw - 1):
         if _sign(abs(resp[k]) - 1.0) != _sign(abs(resp[k + 1]) - 1.0):
             wc[nc] = _refine_root(_GAIN, w[k], w[k + 1], args, st)
-            Lc[nc] = _response_at(wc[nc], args)
+            Lc[nc] = response_at(wc[nc], args)
             nc += 1
         if _sign(resp[k].imag) != _sign(resp[k + 1].imag) and resp[k].real + resp[k + 1].real < 0:
             lo, hi = min(abs(resp[k]), abs(resp[k + 1])), max(abs(resp[k]), abs(resp[k + 1]))
             if lo > _SKIP_ABOVE or hi < _SKIP_BELOW:
                 continue
             wp[npc] = _refine_root(_IMAG, w[k], w[k + 1], args, st)
-            Lp[npc] = _response_at(wp[npc], args)
+            Lp[npc] = response_at(wp[npc], args)
             npc += 1
     Lr = np.empty(real.shape[0], dtype=np.complex128)
     for k in range(real.shape[0]):
-        Lr[k] = _response_at(real[k], args)
+        Lr[k] = response_at(real[k], args)
     # The disk margin's peak.
     best = -1.0
     kbest = 0
@@ -524,33 +284,6 @@ def _search(
     return wc[:nc], Lc[:nc], wp[:npc], Lp[:npc], Lr, best
 
 
-@compiled
-def _agrees(exact: Any, fast: Any, w: np.ndarray, band: float, rtol: float) -> bool:
-    """Does ``fast`` reproduce ``exact`` at the frequencies ``w`` (see :meth:`LoopResponse.of`)?"""
-    a = (exact, _scratch(exact[1].shape[0]))
-    b = (fast, _scratch(0))
-    for k in range(w.shape[0]):
-        if not _reproduces(_response_at(w[k], a), _response_at(w[k], b), band, rtol):
-            return False
-    return True
-
-
-@leaf
-def _reproduces(ref: complex, got: complex, band: float, rtol: float) -> bool:
-    """Is ``got`` the reference value ``ref`` of L to ``rtol`` (relative, plus as much absolute) where
-    ``|ref| <= band``, and beyond the band does ``got`` stay out of it (above ``band / 10``)?"""
-    if abs(ref) <= band:
-        return abs(got - ref) <= rtol * (abs(ref) + 1.0)
-    return abs(got) > band / 10
-
-
-def frequency_response(
-    A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, dt: float | None, w: np.ndarray
-) -> np.ndarray:
-    """SISO frequency response at ``w`` [rad/s], shape (len(w),) (see :class:`LoopResponse`)."""
-    return LoopResponse.of(A, B, C, D, dt)(w)
-
-
 def ss_margins(
     A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, dt: float | None, w: np.ndarray | None = None
 ) -> Margins:
@@ -558,13 +291,8 @@ def ss_margins(
     return _margins(LoopResponse.of(A, B, C, D, dt), w)
 
 
-def _grid(dt: float | None, n: int = 2000) -> np.ndarray:
-    hi = 1e4 if dt is None else 0.9999 * math.pi / dt
-    return np.logspace(-4, math.log10(hi), n)
-
-
 def _margins(L: LoopResponse, w: np.ndarray | None = None) -> Margins:
-    return _analyse(L, _grid(L.dt) if w is None else w)[0]
+    return _analyse(L, frequency_grid(L.dt) if w is None else w)[0]
 
 
 def _analyse(
@@ -710,12 +438,12 @@ def all_channel_margins(
     dt = 0.0 if loop.dt is None else float(loop.dt)
     poles = np.ascontiguousarray([lam.real, lam.imag])
     res = np.ascontiguousarray(np.stack([residues.real, residues.imag], axis=1))
-    ok = _closed_agrees(np.ascontiguousarray(loop.A, dtype=float), bs, cs, poles, res, _grid(loop.dt, 24), dt)
+    ok = closed_agrees(np.ascontiguousarray(loop.A, dtype=float), bs, cs, poles, res, frequency_grid(loop.dt, 24), dt)
     out = []
-    w = _grid(loop.dt, grid_points)
+    w = frequency_grid(loop.dt, grid_points)
     extra = _nyquist(loop.dt)
     by_pole = np.ascontiguousarray(res.transpose(2, 1, 0))
-    pre = _modal_grid(poles, by_pole, 0.0, w if extra is None else np.concatenate([w, extra]), dt)
+    pre = modal_grid(poles, by_pole, 0.0, w if extra is None else np.concatenate([w, extra]), dt)
     # Where the modal form gives an infinite L away from w = 0 (T = 1 in round-off), the compiled path has
     # lost its accuracy there: that channel is evaluated the robust way instead.
     finite = np.isfinite(pre).all(axis=1)
@@ -727,84 +455,6 @@ def all_channel_margins(
         else:
             out.append(channel_margins(loop, i, grid_points=grid_points, eigen=eigen))
     return tuple(out)
-
-
-@leaf
-def _dense_solve(A: np.ndarray, s: complex, B: np.ndarray, M: np.ndarray, X: np.ndarray) -> None:
-    """``X = (s I - A)^-1 B^T`` for the rows of ``B`` (m, n), by Gaussian elimination with partial
-    pivoting in the scratch ``M`` (n, n) complex; ``X`` (n, m) complex."""
-    n, m = A.shape[0], B.shape[0]
-    for i in range(n):
-        for k in range(n):
-            M[i, k] = -A[i, k]
-        M[i, i] += s
-        for j in range(m):
-            X[i, j] = B[j, i]
-    for col in range(n):
-        piv, best = col, abs(M[col, col])
-        for i in range(col + 1, n):
-            if abs(M[i, col]) > best:
-                piv, best = i, abs(M[i, col])
-        if piv != col:
-            for k in range(n):
-                M[col, k], M[piv, k] = M[piv, k], M[col, k]
-            for j in range(m):
-                X[col, j], X[piv, j] = X[piv, j], X[col, j]
-        d = M[col, col]
-        if d == 0:
-            d = 1e-300
-        for i in range(col + 1, n):
-            f = M[i, col] / d
-            if f != 0:
-                for k in range(col + 1, n):
-                    M[i, k] -= f * M[col, k]
-                for j in range(m):
-                    X[i, j] -= f * X[col, j]
-    for i in range(n - 1, -1, -1):
-        d = M[i, i]
-        if d == 0:
-            d = 1e-300
-        for j in range(m):
-            acc = X[i, j]
-            for k in range(i + 1, n):
-                acc -= M[i, k] * X[k, j]
-            X[i, j] = acc / d
-
-
-@compiled
-def _closed_agrees(
-    A: np.ndarray, bs: np.ndarray, cs: np.ndarray, poles: np.ndarray, res: np.ndarray, w: np.ndarray, dt: float
-) -> np.ndarray:
-    """Per channel: does the closed loop's modal form give L (through ``L = T / (1 - T)``) as a direct
-    solve of the closed loop does, at the frequencies ``w``? The tolerances of :meth:`LoopResponse.of`."""
-    n, m = A.shape[0], bs.shape[0]
-    M = np.empty((n, n), dtype=np.complex128)
-    X = np.empty((n, m), dtype=np.complex128)
-    ok = np.ones(m, dtype=np.bool_)
-    none2 = np.zeros((0, 0))
-    none1 = np.zeros(0)
-    scratch = _scratch(0)
-    for k in range(w.shape[0]):
-        s = complex(0.0, w[k]) if dt == 0.0 else cmath.exp(complex(0.0, w[k] * dt))
-        _dense_solve(A, s, bs, M, X)
-        for i in range(m):
-            T = 0.0 + 0.0j
-            for q in range(n):
-                T += cs[i, q] * X[q, i]
-            ref = math.inf + 0.0j if T == 1.0 else T / (1.0 - T)
-            data = (none2, none1, none1, 0.0, poles, res[i], True, dt)
-            if not _reproduces(ref, _response_at(w[k], (data, scratch)), _BAND, _FAST_RTOL):
-                ok[i] = False
-    return ok
-
-
-def closed_eigen(ev: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """``(ev, V, V^-1)`` of a closed loop from :meth:`ClosedLoop.eigen`, for :func:`channel_margins`;
-    None when V cannot be inverted (each channel then falls back to its own)."""
-    try:
-        return ev, V, np.linalg.inv(V)
-    except np.linalg.LinAlgError:
-        return None
 
 
 def loop_margins(
@@ -852,7 +502,7 @@ def _response_margins(
     dt = L.dt
     # One pass serves both searches: the margins' grid, and for the disk margin the same grid up to the
     # Nyquist frequency itself (a sampled loop's |S - T| often peaks there).
-    mg, peak = _analyse(L, _grid(dt, grid_points) if w is None else w, _nyquist(dt), pre)
+    mg, peak = _analyse(L, frequency_grid(dt, grid_points) if w is None else w, _nyquist(dt), pre)
     reasons: dict[str, str] = {}
     dbs = [20 * math.log10(g) for g in mg.all_gain_margins if math.isfinite(g) and g > 0]
     crossings = tuple(Crossing(float(w), d) for w, d in zip(mg.all_phase_crossovers, dbs, strict=True))
