@@ -38,6 +38,13 @@ class _OneLineErrors(TyperGroup):
     def invoke(self, ctx: Any) -> Any:
         try:
             return super().invoke(ctx)
+        except QuadctlError as exc:
+            # Every command's bad input, in one place: one line naming the field, exit 2 (--debug: raised,
+            # and main() prints the traceback).
+            if _STATE["debug"]:
+                raise
+            typer.echo(f"error: {exc}", err=True)
+            raise typer.Exit(2) from None
         except BrokenPipeError:
             # The reader closed stdout (`quadctl report | head`): the verdict, not the pipe, is the exit code
             # (click would make it 1, which a CI gate reads as "the design fails").
@@ -131,13 +138,6 @@ class InputKind(str, Enum):
     wrench = "wrench"
 
 
-def _fail(exc: BaseException) -> None:
-    if _STATE["debug"]:
-        raise exc
-    typer.echo(f"error: {exc}", err=True)
-    raise typer.Exit(2)
-
-
 def _version(value: bool) -> None:
     if value:
         from quadctl import __version__
@@ -213,12 +213,8 @@ def linearize(
     from quadctl.linearize import linearize as _linearize
     from quadctl.plant import Quadrotor
 
-    try:
-        plant = Quadrotor(vehicle)
-        model = _linearize(plant, plant.hover(position, yaw), inputs=inputs.value)
-    except QuadctlError as exc:
-        _fail(exc)
-        return
+    plant = Quadrotor(vehicle)
+    model = _linearize(plant, plant.hover(position, yaw), inputs=inputs.value)
     data = model.to_dict()
     data["vehicle"] = plant.vehicle.to_dict()
     if fmt is Fmt.json:
@@ -279,21 +275,17 @@ def report(
     sets: SetOpt = None,
 ) -> None:
     """Stability report: modes, margins, nonlinear steps, requirements. Exit 0 = stable and all passed."""
-    try:
-        if output:
-            suffix = {"html": (".html", ".htm"), "json": (".json",), "markdown": (".md",), "text": (".txt",)}
-            output_file(output, "--output", suffix[fmt.value])
-        folder = output_folder(plots, "--plots") if plots else None
-        st = _study(study, sets)
-        _warn_params(st)
-        rep = st.report()
-        if folder is not None:
-            from quadctl.plots import write_plots
+    if output:
+        suffix = {"html": (".html", ".htm"), "json": (".json",), "markdown": (".md",), "text": (".txt",)}
+        output_file(output, "--output", suffix[fmt.value])
+    folder = output_folder(plots, "--plots") if plots else None
+    st = _study(study, sets)
+    _warn_params(st)
+    rep = st.report()
+    if folder is not None:
+        from quadctl.plots import write_plots
 
-            written = write_plots(rep, folder)
-    except QuadctlError as exc:
-        _fail(exc)
-        return
+        written = write_plots(rep, folder)
     from quadctl import report as render
 
     _STATE["exit"] = rep.exit_code
@@ -335,18 +327,14 @@ def simulate(
     sets: SetOpt = None,
 ) -> None:
     """Fly the study's controller from its initial offset; exit 1 unless the run ends ok."""
-    try:
-        if csv:
-            output_file(csv, "--csv", (".csv",))
-        if npz:
-            output_file(npz, "--npz", (".npz",))
-        if plot:
-            output_file(plot, "--plot", (".png", ".svg", ".pdf"))
-        st = _study(study, sets)
-        res = st.simulate()
-    except QuadctlError as exc:
-        _fail(exc)
-        return
+    if csv:
+        output_file(csv, "--csv", (".csv",))
+    if npz:
+        output_file(npz, "--npz", (".npz",))
+    if plot:
+        output_file(plot, "--plot", (".png", ".svg", ".pdf"))
+    st = _study(study, sets)
+    res = st.simulate()
     if csv:
         res.to_csv(csv)
     if npz:
@@ -382,16 +370,12 @@ def step(
     sets: SetOpt = None,
 ) -> None:
     """One set-point step: nonlinear simulation next to the linear prediction."""
-    try:
-        if size == 0 or size != size:
-            from quadctl.errors import ConfigError
+    if size == 0 or size != size:
+        from quadctl.errors import ConfigError
 
-            raise ConfigError("--size", "must be non-zero and finite", size)
-        st = _study(study, [*(sets or []), f"steps=[{{axis: {axis.value}, size: {size!r}}}]"])
-        rep = st.report()
-    except QuadctlError as exc:
-        _fail(exc)
-        return
+        raise ConfigError("--size", "must be non-zero and finite", size)
+    st = _study(study, [*(sets or []), f"steps=[{{axis: {axis.value}, size: {size!r}}}]"])
+    rep = st.report()
     s = rep.to_dict()["steps"][0]
     if fmt is Fmt.json:
         typer.echo(json.dumps(s, indent=2))
@@ -422,41 +406,37 @@ def compare(
     from quadctl.report import step_label
 
     rows = []
-    try:
-        for path in studies:
-            rep = _study(path, sets).report()
-            slow = rep.slowest_mode()
+    for path in studies:
+        rep = _study(path, sets).report()
+        slow = rep.slowest_mode()
 
-            def worst(attr: str, margins: Any = rep.margins) -> float | None:
-                vals = [getattr(m, attr) for m in margins if getattr(m, attr) is not None]
-                if not vals:
-                    return None
-                # The gain margin binds on either side: smallest |dB|, sign kept.
-                return min(vals, key=abs) if attr == "gain_margin_db" else min(vals)
+        def worst(attr: str, margins: Any = rep.margins) -> float | None:
+            vals = [getattr(m, attr) for m in margins if getattr(m, attr) is not None]
+            if not vals:
+                return None
+            # The gain margin binds on either side: smallest |dB|, sign kept.
+            return min(vals, key=abs) if attr == "gain_margin_db" else min(vals)
 
-            first = rep.steps[0] if rep.steps else None
-            fig = None if first is None else first.nonlinear
-            rows.append(
-                {
-                    "study": path,
-                    "controller": rep.design.kind,
-                    "verdict": rep.verdict,
-                    "passed": rep.passed,
-                    "decay_rate_1_s": rep.decay_rate_1_s,
-                    "slowest_mode_s": None if slow is None else slow.time_constant,
-                    "min_damping": min((m.damping for m in rep.modes), default=None),
-                    "min_phase_margin_deg": worst("phase_margin_deg"),
-                    "min_gain_margin_db": worst("gain_margin_db"),
-                    "min_delay_margin_s": worst("delay_margin_s"),
-                    "min_disk_margin": worst("disk_margin"),
-                    "first_step": None if first is None else step_label(first),
-                    "settling_time_s": None if fig is None else fig.metrics.settling_time,
-                    "overshoot_pct": None if fig is None else fig.metrics.overshoot,
-                }
-            )
-    except QuadctlError as exc:
-        _fail(exc)
-        return
+        first = rep.steps[0] if rep.steps else None
+        fig = None if first is None else first.nonlinear
+        rows.append(
+            {
+                "study": path,
+                "controller": rep.design.kind,
+                "verdict": rep.verdict,
+                "passed": rep.passed,
+                "decay_rate_1_s": rep.decay_rate_1_s,
+                "slowest_mode_s": None if slow is None else slow.time_constant,
+                "min_damping": min((m.damping for m in rep.modes), default=None),
+                "min_phase_margin_deg": worst("phase_margin_deg"),
+                "min_gain_margin_db": worst("gain_margin_db"),
+                "min_delay_margin_s": worst("delay_margin_s"),
+                "min_disk_margin": worst("disk_margin"),
+                "first_step": None if first is None else step_label(first),
+                "settling_time_s": None if fig is None else fig.metrics.settling_time,
+                "overshoot_pct": None if fig is None else fig.metrics.overshoot,
+            }
+        )
     from quadctl.analysis.stability import json_safe
 
     rows = json_safe(rows)
@@ -534,30 +514,26 @@ def sweep(
     from quadctl.explore.sweep import overrides_for
     from quadctl.explore.sweep import sweep as run_sweep
 
+    if csv_path:
+        output_file(csv_path, "--csv", (".csv",))
+    folder = output_folder(plots, "--plots") if plots else None
+    st = _study(study, sets)
+    update, bar = _progress(fmt is ReportFmt.text and only is None)
     try:
-        if csv_path:
-            output_file(csv_path, "--csv", (".csv",))
-        folder = output_folder(plots, "--plots") if plots else None
-        st = _study(study, sets)
-        update, bar = _progress(fmt is ReportFmt.text and only is None)
-        try:
-            res = run_sweep(
-                st,
-                samples=samples,
-                seed=seed,
-                executor=executor.value,
-                scheduler=scheduler,
-                workers=workers,
-                chunk_size=chunk_size,
-                only=None if only is None else [only],
-                progress=update,
-            )
-        finally:
-            if bar is not None:
-                bar.stop()
-    except QuadctlError as exc:
-        _fail(exc)
-        return
+        res = run_sweep(
+            st,
+            samples=samples,
+            seed=seed,
+            executor=executor.value,
+            scheduler=scheduler,
+            workers=workers,
+            chunk_size=chunk_size,
+            only=None if only is None else [only],
+            progress=update,
+        )
+    finally:
+        if bar is not None:
+            bar.stop()
     _STATE["exit"] = res.exit_code
     if csv_path:
         res.to_csv(csv_path)
@@ -602,13 +578,9 @@ def roa(
     """Region of attraction: which initial offsets recover, the boundary, and the Lyapunov estimate."""
     from quadctl.explore.roa import parse_axis, region_of_attraction
 
-    try:
-        ax, ay = parse_axis(x, "--x"), parse_axis(y, "--y")
-        folder = output_folder(plots, "--plots") if plots else None
-        res = region_of_attraction(_study(study, sets), ax, ay)
-    except QuadctlError as exc:
-        _fail(exc)
-        return
+    ax, ay = parse_axis(x, "--x"), parse_axis(y, "--y")
+    folder = output_folder(plots, "--plots") if plots else None
+    res = region_of_attraction(_study(study, sets), ax, ay)
     if folder is not None:
         from quadctl.plots import roa_plot
 
@@ -654,15 +626,11 @@ def tune(
     from quadctl.explore.tune import current_value, parse_tune_field
     from quadctl.explore.tune import tune as run_tune
 
-    try:
-        if out:
-            output_file(out, "--out", (".yaml", ".yml"))
-        st = _study(study, sets)
-        parsed = [parse_tune_field(f, st) for f in fields]
-        res = run_tune(st, parsed, objective=objective.value, over_sweep=over_sweep, budget=budget)
-    except QuadctlError as exc:
-        _fail(exc)
-        return
+    if out:
+        output_file(out, "--out", (".yaml", ".yml"))
+    st = _study(study, sets)
+    parsed = [parse_tune_field(f, st) for f in fields]
+    res = run_tune(st, parsed, objective=objective.value, over_sweep=over_sweep, budget=budget)
     _STATE["exit"] = res.after.exit_code
     from rich.markup import escape
     from rich.table import Table
@@ -749,23 +717,19 @@ def export(
     """Hand a design to a flight stack: PX4 parameters, a C header, or the gains as YAML/JSON (type: static)."""
     from quadctl import __version__
 
-    try:
-        if output:
-            output_file(output, "--output", _EXPORT_SUFFIX[to.value])
-        st = _study(study, sets)
-        if to is ExportTo.px4:
-            from quadctl.bridge.px4 import export_px4
+    if output:
+        output_file(output, "--output", _EXPORT_SUFFIX[to.value])
+    st = _study(study, sets)
+    if to is ExportTo.px4:
+        from quadctl.bridge.px4 import export_px4
 
-            ex = export_px4(st)
-            text = ex.text(st.spec.name, __version__)
-        else:
-            from quadctl.bridge import export as ex_mod
+        ex = export_px4(st)
+        text = ex.text(st.spec.name, __version__)
+    else:
+        from quadctl.bridge import export as ex_mod
 
-            data = ex_mod.gain_data(st)
-            text = {"yaml": ex_mod.to_yaml, "json": ex_mod.to_json}.get(to.value, ex_mod.c_header)(data)
-    except QuadctlError as exc:
-        _fail(exc)
-        return
+        data = ex_mod.gain_data(st)
+        text = {"yaml": ex_mod.to_yaml, "json": ex_mod.to_json}.get(to.value, ex_mod.c_header)(data)
     if to is ExportTo.px4:
         for note in ex.notes:
             typer.echo(f"note: {note}", err=True)
@@ -804,15 +768,11 @@ def px4_import(
 
     from quadctl.bridge.px4 import import_study
 
-    try:
-        if output:
-            output_file(output, "--output", (".yaml", ".yml"))
-        if rate_hz is not None and not (rate_hz > 0 and rate_hz < float("inf")):
-            raise ConfigError("--rate-hz", "must be > 0 and finite", rate_hz)
-        data, p = import_study(params, vehicle, rate_hz=rate_hz, out=output)
-    except QuadctlError as exc:
-        _fail(exc)
-        return
+    if output:
+        output_file(output, "--output", (".yaml", ".yml"))
+    if rate_hz is not None and not (rate_hz > 0 and rate_hz < float("inf")):
+        raise ConfigError("--rate-hz", "must be > 0 and finite", rate_hz)
+    data, p = import_study(params, vehicle, rate_hz=rate_hz, out=output)
     warning = p.warning()
     if warning:
         typer.echo(f"warning: {warning}", err=True)
@@ -871,59 +831,55 @@ def identify(
     from quadctl.identify.logs import read_log
     from quadctl.identify.vehicle import vehicle_yaml
 
-    try:
-        if not 10 <= bootstrap <= 10000:
-            raise ConfigError("--bootstrap", "must be in [10, 10000]", bootstrap)
-        target = output_file(out, "-o", (".yaml", ".yml")) if out else None
-        folder = output_folder(plots, "--plots") if plots else None
-        geometry, base_mass = CRAZYFLIE_GEOMETRY, 0.027
-        if vehicle is not None:
-            from quadctl.vehicle import load_vehicle
+    if not 10 <= bootstrap <= 10000:
+        raise ConfigError("--bootstrap", "must be in [10, 10000]", bootstrap)
+    target = output_file(out, "-o", (".yaml", ".yml")) if out else None
+    folder = output_folder(plots, "--plots") if plots else None
+    geometry, base_mass = CRAZYFLIE_GEOMETRY, 0.027
+    if vehicle is not None:
+        from quadctl.vehicle import load_vehicle
 
-            v = load_vehicle(vehicle, path="--vehicle")
-            geometry = Geometry(
-                tuple((float(p[0]), float(p[1])) for p in v.rotor_positions), tuple(float(s) for s in v.yaw_signs)
-            )
-            base_mass = v.mass
-        m = base_mass if mass is None else mass
-        wins = [_window(w) for w in window] if window else None
-        if target is not None and any(Path(lg).resolve() == target.resolve() for lg in logs):
-            raise ConfigError("-o", "is one of the input logs", out)
-        from rich.console import Console as _Console
-        from rich.progress import Progress
+        v = load_vehicle(vehicle, path="--vehicle")
+        geometry = Geometry(
+            tuple((float(p[0]), float(p[1])) for p in v.rotor_positions), tuple(float(s) for s in v.yaw_signs)
+        )
+        base_mass = v.mass
+    m = base_mass if mass is None else mass
+    wins = [_window(w) for w in window] if window else None
+    if target is not None and any(Path(lg).resolve() == target.resolve() for lg in logs):
+        raise ConfigError("-o", "is one of the input logs", out)
+    from rich.console import Console as _Console
+    from rich.progress import Progress
 
-        show = not no_progress and sys.stderr.isatty()
-        with Progress(transient=True, disable=not show, console=_Console(stderr=True)) as bar:
-            task = bar.add_task("reading logs", total=len(logs) + 5)
-            read = []
-            for lg in logs:
-                read.append(read_log(lg))
-                bar.advance(task)
+    show = not no_progress and sys.stderr.isatty()
+    with Progress(transient=True, disable=not show, console=_Console(stderr=True)) as bar:
+        task = bar.add_task("reading logs", total=len(logs) + 5)
+        read = []
+        for lg in logs:
+            read.append(read_log(lg))
+            bar.advance(task)
 
-            def stage(what: str) -> None:
-                bar.update(task, description=what)
-                bar.advance(task)
+        def stage(what: str) -> None:
+            bar.update(task, description=what)
+            bar.advance(task)
 
-            if wins is not None:
-                known = {r.path for r in read}
-                for w in wins:
-                    if w.log not in known:
-                        raise ConfigError("--window", f"{w.log} is not one of the logs given", w.log)
-            res = _identify(read, m, geometry, izz=izz, windows=wins, bootstrap=bootstrap, seed=seed, progress=stage)
-        if target is not None:
-            from quadctl.vehicle import load_vehicle
+        if wins is not None:
+            known = {r.path for r in read}
+            for w in wins:
+                if w.log not in known:
+                    raise ConfigError("--window", f"{w.log} is not one of the logs given", w.log)
+        res = _identify(read, m, geometry, izz=izz, windows=wins, bootstrap=bootstrap, seed=seed, progress=stage)
+    if target is not None:
+        from quadctl.vehicle import load_vehicle
 
-            text = vehicle_yaml(res, name)
-            target.write_text(text, encoding="utf-8")
-            load_vehicle(target, path="-o")  # the file must read back
-        written = []
-        if folder is not None:
-            from quadctl.plots import identification_plots
+        text = vehicle_yaml(res, name)
+        target.write_text(text, encoding="utf-8")
+        load_vehicle(target, path="-o")  # the file must read back
+    written = []
+    if folder is not None:
+        from quadctl.plots import identification_plots
 
-            written = identification_plots(res, folder)
-    except QuadctlError as exc:
-        _fail(exc)
-        return
+        written = identification_plots(res, folder)
     if written:
         typer.echo(f"wrote {len(written)} figures to {plots}", err=True)
     d = res.to_dict()
@@ -983,7 +939,7 @@ def main() -> None:
     """Console-script entry point."""
     try:
         app()
-    except QuadctlError as exc:  # raised again by _fail under --debug, or a command that forgot to catch
+    except QuadctlError as exc:  # raised again under --debug (see _OneLineErrors.invoke)
         if _STATE["debug"]:
             import traceback
 
