@@ -44,8 +44,9 @@ __all__ = ["LagAugmentedLQR", "LagDesign", "lag_design", "DEFAULT_OBSERVER_HZ"]
 # States the observer reads: roll, pitch, the velocities and the body rates.
 _OBSERVED = [3, 4, 6, 7, 8, 9, 10, 11]
 
-#: Observer bandwidth when the study gives none [Hz]: on the Crazyflie at 500 Hz it keeps the
-#: input phase margins within 3 deg of the full-information design (55 deg against 57 deg).
+#: Observer bandwidth when the study gives none [Hz]. On the measured Crazyflie at 500 Hz the worst input
+#: phase margin is 44.8 deg at 10 Hz, 54.5 deg at 50 Hz and 56.3 deg at 100 Hz (README): past 50 Hz little
+#: is recovered for the gyro noise a faster observer lets through.
 DEFAULT_OBSERVER_HZ = 50.0
 
 
