@@ -9,17 +9,28 @@ from __future__ import annotations
 
 import difflib
 from pathlib import Path
-from typing import Any, ClassVar, Literal, TypeVar, get_args, get_origin
+from typing import Annotated, Any, ClassVar, Literal, TypeVar, get_args, get_origin
 
 import yaml
-from pydantic import BaseModel, ConfigDict, ValidationError, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, ValidationError, model_validator
 from pydantic_core import PydanticCustomError
 
 from quadctl.errors import ConfigError, format_path
 
-__all__ = ["StrictModel", "Record", "validate", "load_yaml", "parse_yaml", "MAX_YAML_NODES"]
+__all__ = ["StrictModel", "Record", "validate", "load_yaml", "parse_yaml", "MAX_YAML_NODES", "Matrix"]
 
 M = TypeVar("M", bound=BaseModel)
+
+
+def _rectangular(rows: list[list[float]]) -> list[list[float]]:
+    if len({len(r) for r in rows}) > 1:
+        lengths = ", ".join(str(len(r)) for r in rows)
+        raise ValueError(f"rows of different lengths ({lengths} numbers): every row of a matrix has the same length")
+    return rows
+
+
+#: A matrix in a study, vehicle or gain file: rows of numbers, all of one length.
+Matrix = Annotated[list[list[float]], AfterValidator(_rectangular)]
 
 
 class StrictModel(BaseModel):
@@ -239,7 +250,11 @@ def parse_yaml(text: str, source: str) -> Any:
     ConfigError
         Naming ``source`` (or the duplicate key's path) and what is wrong.
     """
-    loader = yaml.SafeLoader(text)
+    try:
+        loader = yaml.SafeLoader(text)
+    except yaml.YAMLError as exc:  # the reader refuses a NUL or control character before any parsing
+        first = str(exc).strip().splitlines()
+        raise ConfigError(source, "invalid YAML: " + " ".join(s.strip() for s in first[:3])) from None
     try:
         try:
             node = loader.get_single_node()

@@ -54,3 +54,60 @@ def test_a_shipped_studys_px4_export_that_trips_is_not_read_as_a_failing_design(
     # Issue (hardening, round three) item 4: `export configs/hexa_lqr.yaml --to px4` gave a traceback, exit 1.
     res = _run("export", "configs/hexa_lqr.yaml", "--to", "px4")
     assert res.returncode in (0, 2, 3) and "Traceback" not in res.stderr, res.stderr
+
+
+_BAD_INPUTS = [
+    # (the study, the --set overrides, words of the one line); issue: hardening, round three, items 1, 3, 6.
+    (None, ["controller.rate_hz=5\x01"], "invalid YAML"),
+    (None, ["controller={type: lqr, rate_hz: 500, Q: [[1, 0], [1]], R: [1, 1, 1, 1]}"], "controller.Q"),
+    (None, ["controller={type: lqr, rate_hz: 500, Q: [1,1,1,1,1,1,1,1,1,1,1,1], R: [[1, 0], [0]]}"], "controller.R"),
+    ("configs/crazyflie_mpc.yaml", ["controller.terminal={P: [[1, 0], [0]]}"], "controller.terminal"),
+    (None, ["vehicle.inertia=[[1.0e-5, 0, 0], [0, 1.0e-5], [0, 0, 2.0e-5]]"], "vehicle.inertia"),
+    (None, ["steps=[{axis: yaw, size_deg: 360}]"], "whole turns"),
+    (None, ["steps=[{axis: yaw, size_deg: 720}]"], "whole turns"),
+    (None, ["steps=[{axis: yaw, size: 6.283185307179586}]"], "whole turns"),
+]
+
+
+@pytest.mark.parametrize(("study", "sets", "words"), _BAD_INPUTS)
+def test_bad_input_is_exit_2_in_one_line_never_an_internal_error(
+    study: str | None, sets: list[str], words: str
+) -> None:
+    from typer.testing import CliRunner
+
+    from quadctl.cli import app
+
+    args = ["report", *([str(ROOT / study)] if study else [])]
+    for s in sets:
+        args += ["--set", s]
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 2, res.output
+    line = res.stderr.strip()
+    assert "\n" not in line and line.startswith("error: ") and words in line, line
+
+
+def test_a_nul_in_a_study_file_is_exit_2_naming_the_file(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from quadctl.cli import app
+
+    bad = tmp_path / "nul.yaml"
+    bad.write_bytes(b"vehicle: crazyflie\x00\ncontroller: {type: lqr, Q: [1], R: [1]}\n")
+    res = CliRunner().invoke(app, ["report", str(bad)])
+    assert res.exit_code == 2 and str(bad) in res.stderr and "invalid YAML" in res.stderr
+
+
+def test_a_ragged_gain_file_is_exit_2_naming_the_field(tmp_path: Path) -> None:
+    import yaml
+    from typer.testing import CliRunner
+
+    from quadctl.cli import app
+
+    gains = tmp_path / "k.yaml"
+    assert CliRunner().invoke(app, ["export", "--to", "yaml", "-o", str(gains)]).exit_code == 0
+    data = yaml.safe_load(gains.read_text())
+    data["K"][1] = data["K"][1][:5]
+    gains.write_text(yaml.safe_dump(data))
+    res = CliRunner().invoke(app, ["report", "--set", f"controller={{type: static, gain_file: {gains}}}"])
+    assert res.exit_code == 2, res.output
+    assert "K" in res.stderr and "\n" not in res.stderr.strip()

@@ -43,6 +43,9 @@ class Step(Record):
             raise ValueError("size_deg is only for the yaw axis")
         if self.value == 0 or not math.isfinite(self.value):
             raise ValueError("step size must be non-zero and finite")
+        if self.axis == "yaw" and abs(math.remainder(self.value, 2 * math.pi)) < 1e-9:
+            # The yaw set-point is flown wrapped to [-pi, pi): a whole turn puts it back where it was.
+            raise ValueError("a yaw step of whole turns returns the set-point to the start: nothing to measure")
         return self
 
     @property

@@ -20,7 +20,7 @@ from pydantic import Field, field_validator, model_validator
 
 from quadctl.errors import ConfigError
 from quadctl.states import GROUPS, StateGroups
-from quadctl.validation import StrictModel
+from quadctl.validation import Matrix, StrictModel
 
 __all__ = [
     "StateGroups",
@@ -68,7 +68,6 @@ class BrysonSpec(StrictModel):
     max_integral: list[Annotated[float, Field(gt=0)]] | None = None
 
 
-Matrix = list[list[float]]
 #: Longest MPC horizon the schema admits [samples] (see MPCSpec.horizon).
 MAX_HORIZON = 100
 

@@ -29,14 +29,12 @@ from quadctl.controllers.compiled import CompiledLaw
 from quadctl.errors import ConfigError
 from quadctl.plant import Equilibrium, Quadrotor
 from quadctl.states import STATE_NAMES
-from quadctl.validation import StrictModel, load_yaml, validate
+from quadctl.validation import Matrix, StrictModel, load_yaml, validate
 
 __all__ = ["GainFile", "StaticLaw", "GAIN_FORMAT", "read_gain_file", "gain_record"]
 
 #: The ``format`` tag of a gain file (bumped if the layout ever changes).
 GAIN_FORMAT = "quadctl-gains/1"
-
-Matrix = list[list[float]]
 
 
 class GainEquilibrium(StrictModel):
