@@ -111,3 +111,29 @@ def test_a_ragged_gain_file_is_exit_2_naming_the_field(tmp_path: Path) -> None:
     res = CliRunner().invoke(app, ["report", "--set", f"controller={{type: static, gain_file: {gains}}}"])
     assert res.exit_code == 2, res.output
     assert "K" in res.stderr and "\n" not in res.stderr.strip()
+
+
+@pytest.mark.parametrize(
+    ("content", "words"),
+    [
+        (b"MC_ROLLRATE_P\t0.15\xe9\n", "not UTF-8"),  # Latin-1
+        (bytes(range(256)), "not UTF-8"),  # binary
+        (None, "is a PX4 ULog flight log"),  # a real .ulg given where a parameter file is expected
+    ],
+)
+def test_a_parameter_file_that_is_not_text_is_exit_2_naming_it(
+    tmp_path: Path, content: bytes | None, words: str
+) -> None:
+    from typer.testing import CliRunner
+
+    from quadctl.cli import app
+
+    if content is None:
+        path = next((ROOT / "tests" / "data" / "px4-logs").glob("*.ulg"))
+    else:
+        path = tmp_path / "bad.params"
+        path.write_bytes(content)
+    res = CliRunner().invoke(app, ["px4", "import", str(path), "--vehicle", "px4-quadx"])
+    assert res.exit_code == 2, res.output
+    line = res.stderr.strip()
+    assert "\n" not in line and str(path) in line and words in line, line

@@ -240,6 +240,10 @@ def parse_params(data: Mapping[str, Any] | str, source: str = "<mapping>") -> PX
     return out
 
 
+# The first bytes of every ULog file ("ULog" and the format's magic), ulog_file_format in PX4's docs.
+_ULOG_MAGIC = b"ULog\x01\x12\x35"
+
+
 def read_params(source: str | Path | Mapping[str, Any], base_dir: Path | None = None) -> PX4Params:
     """A parameter set from a file path (relative to ``base_dir``) or a mapping."""
     if isinstance(source, Mapping):
@@ -248,9 +252,23 @@ def read_params(source: str | Path | Mapping[str, Any], base_dir: Path | None = 
     if not path.is_absolute() and base_dir is not None:
         path = base_dir / path
     try:
-        text = path.read_text()
+        raw = path.read_bytes()
     except OSError as exc:
         raise ConfigError("controller.params", f"cannot read the parameter file ({exc.strerror})", str(path)) from None
+    if raw.startswith(_ULOG_MAGIC):
+        raise ConfigError(
+            str(path),
+            "is a PX4 ULog flight log, not a parameter file: export its parameters with QGroundControl or "
+            "`ulog_params -f qgc` and give that file",
+        )
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            str(path),
+            f"not a text parameter file: byte 0x{raw[exc.start]:02x} at offset {exc.start} is not UTF-8 "
+            "(QGroundControl writes UTF-8 text)",
+        ) from None
     return parse_params(text, str(path))
 
 
