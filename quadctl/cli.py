@@ -20,6 +20,7 @@ import typer.core
 from typer.core import TyperGroup
 
 from quadctl.errors import ConfigError, QuadctlError
+from quadctl.files import write_text_atomic
 
 
 def _usage_error() -> type[Exception]:
@@ -174,11 +175,11 @@ def output_folder(path: str, option: str) -> Path:
     return p
 
 
-def output_file(path: str, option: str, suffixes: tuple[str, ...]) -> Path:
-    """A file to write, checked before any work: known suffix, and a folder that exists and is writable."""
-    import os
-
+def output_file(path: str, option: str, suffixes: tuple[str, ...], inputs: tuple[str | Path | None, ...] = ()) -> Path:
+    """A file to write, checked before any work: known suffix, a folder that exists and is writable, and
+    none of the command's ``inputs`` (writing there would destroy what the command read)."""
     p = Path(path)
+    _not_an_input(p, option, inputs)
     if p.suffix.lower() not in suffixes:
         raise ConfigError(option, f"unsupported format '{p.suffix or '(none)'}'; use {', '.join(suffixes)}", path)
     folder = p.parent if str(p.parent) else Path(".")
@@ -187,6 +188,19 @@ def output_file(path: str, option: str, suffixes: tuple[str, ...]) -> Path:
     if not os.access(folder, os.W_OK) or (p.exists() and (p.is_dir() or not os.access(p, os.W_OK))):
         raise ConfigError(option, "cannot be written", path)
     return p
+
+
+def _not_an_input(p: Path, option: str, inputs: tuple[str | Path | None, ...]) -> None:
+    for source in inputs:
+        if source is not None and Path(source).resolve() == p.resolve():
+            raise ConfigError(option, "is one of this command's inputs, which writing it would destroy", str(p))
+
+
+def _study_file(study: str | None) -> Path:
+    """The study file a command reads (the bundled default when none is given)."""
+    from quadctl.config import default_study_path
+
+    return Path(study) if study else default_study_path()
 
 
 def _matrix_table(title: str, M: Any, rows: tuple[str, ...], cols: tuple[str, ...]) -> Any:
@@ -277,7 +291,7 @@ def report(
     """Stability report: modes, margins, nonlinear steps, requirements. Exit 0 = stable and all passed."""
     if output:
         suffix = {"html": (".html", ".htm"), "json": (".json",), "markdown": (".md",), "text": (".txt",)}
-        output_file(output, "--output", suffix[fmt.value])
+        output_file(output, "--output", suffix[fmt.value], (_study_file(study),))
     folder = output_folder(plots, "--plots") if plots else None
     st = _study(study, sets)
     _warn_params(st)
@@ -309,7 +323,7 @@ def report(
             render.print_text(rep, Console(file=buf, width=render.text_width()))
             text = buf.getvalue()
         if output:
-            Path(output).write_text(text if text.endswith("\n") else text + "\n", encoding="utf-8")
+            write_text_atomic(output, text if text.endswith("\n") else text + "\n", "--output")
             typer.echo(f"wrote {output}", err=True)
         else:
             typer.echo(text)
@@ -627,7 +641,7 @@ def tune(
     from quadctl.explore.tune import tune as run_tune
 
     if out:
-        output_file(out, "--out", (".yaml", ".yml"))
+        output_file(out, "--out", (".yaml", ".yml"), (_study_file(study),))
     st = _study(study, sets)
     parsed = [parse_tune_field(f, st) for f in fields]
     res = run_tune(st, parsed, objective=objective.value, over_sweep=over_sweep, budget=budget)
@@ -718,8 +732,14 @@ def export(
     from quadctl import __version__
 
     if output:
-        output_file(output, "--output", _EXPORT_SUFFIX[to.value])
+        output_file(output, "--output", _EXPORT_SUFFIX[to.value], (_study_file(study),))
     st = _study(study, sets)
+    if output and getattr(st.spec.controller, "type", None) == "px4" and isinstance(st.spec.controller.params, str):
+        # The study's own PX4 parameter file is an input too.
+        source = Path(st.spec.controller.params)
+        _not_an_input(
+            Path(output), "--output", (source if source.is_absolute() else (st.base_dir or Path.cwd()) / source,)
+        )
     if to is ExportTo.px4:
         from quadctl.bridge.px4 import export_px4
 
@@ -742,7 +762,7 @@ def export(
         if ex.original is not None and ex.nearest is not None:
             _print_comparison(ex)
     if output:
-        Path(output).write_text(text, encoding="utf-8")
+        write_text_atomic(output, text, "--output")
         typer.echo(f"wrote {output}", err=True)
     else:
         typer.echo(text, nl=False)
@@ -769,7 +789,7 @@ def px4_import(
     from quadctl.bridge.px4 import import_study
 
     if output:
-        output_file(output, "--output", (".yaml", ".yml"))
+        output_file(output, "--output", (".yaml", ".yml"), (params,))
     if rate_hz is not None and not (rate_hz > 0 and rate_hz < float("inf")):
         raise ConfigError("--rate-hz", "must be > 0 and finite", rate_hz)
     data, p = import_study(params, vehicle, rate_hz=rate_hz, out=output)
@@ -780,7 +800,7 @@ def px4_import(
         data, sort_keys=False
     )
     if output:
-        Path(output).write_text(text, encoding="utf-8")
+        write_text_atomic(output, text, "--output")
         typer.echo(f"wrote {output}", err=True)
     else:
         typer.echo(text, nl=False)
@@ -873,7 +893,7 @@ def identify(
         from quadctl.vehicle import load_vehicle
 
         text = vehicle_yaml(res, name)
-        target.write_text(text, encoding="utf-8")
+        write_text_atomic(target, text, "-o")
         load_vehicle(target, path="-o")  # the file must read back
     written = []
     if folder is not None:

@@ -128,12 +128,14 @@ class TuneResult:
         """The tuned study as YAML (it reloads and reports the same as ``after``)."""
         import yaml
 
-        p = Path(path)
-        p.write_text(
+        from quadctl.files import write_text_atomic
+
+        return write_text_atomic(
+            path,
             "# Tuned by quadctl tune: " + ", ".join(f"{k} = {v:.6g}" for k, v in self.values.items()) + "\n"
-            + yaml.safe_dump(self.data, sort_keys=False)
+            + yaml.safe_dump(self.data, sort_keys=False),
+            "--out",
         )  # fmt: skip
-        return p
 
 
 def _objective(rep: StabilityReport, objective: str) -> float:
