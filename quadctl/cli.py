@@ -853,7 +853,7 @@ def identify(
 
     if not 10 <= bootstrap <= 10000:
         raise ConfigError("--bootstrap", "must be in [10, 10000]", bootstrap)
-    target = output_file(out, "-o", (".yaml", ".yml")) if out else None
+    target = output_file(out, "-o", (".yaml", ".yml"), tuple(logs)) if out else None
     folder = output_folder(plots, "--plots") if plots else None
     geometry, base_mass = CRAZYFLIE_GEOMETRY, 0.027
     if vehicle is not None:
@@ -866,8 +866,6 @@ def identify(
         base_mass = v.mass
     m = base_mass if mass is None else mass
     wins = [_window(w) for w in window] if window else None
-    if target is not None and any(Path(lg).resolve() == target.resolve() for lg in logs):
-        raise ConfigError("-o", "is one of the input logs", out)
     from rich.console import Console as _Console
     from rich.progress import Progress
 

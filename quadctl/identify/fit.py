@@ -414,11 +414,7 @@ def identify(
     Xty = np.zeros((len(_TAU_GRID), nb, 3))
     yty = np.bincount(blk, weights=y * y, minlength=nb)
     for g, tau in enumerate(_TAU_GRID):
-        X = np.concatenate([b.sum(axis=2) for b in basis(float(tau))])
-        for j in range(3):
-            Xty[g, :, j] = np.bincount(blk, weights=X[:, j] * y, minlength=nb)
-            for k in range(j, 3):
-                XtX[g, :, j, k] = XtX[g, :, k, j] = np.bincount(blk, weights=X[:, j] * X[:, k], minlength=nb)
+        XtX[g], Xty[g] = _block_normal_equations(np.concatenate([b.sum(axis=2) for b in basis(float(tau))]), y, blk, nb)
     fit_blocks = np.flatnonzero(~held)
 
     def grid_sse(w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -598,6 +594,19 @@ def identify(
     )
 
 
+def _block_normal_equations(X: np.ndarray, y: np.ndarray, blk: np.ndarray, nb: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per block, ``X' X`` (nb, p, p) and ``X' y`` (nb, p) of the rows ``X`` (k, p), ``y`` (k,) in each block
+    ``blk`` (k,): a weighted least-squares fit over blocks is then two weighted sums (the bootstrap's)."""
+    p = X.shape[1]
+    XtX = np.zeros((nb, p, p))
+    Xty = np.zeros((nb, p))
+    for a in range(p):
+        Xty[:, a] = np.bincount(blk, weights=X[:, a] * y, minlength=nb)
+        for b in range(a, p):
+            XtX[:, a, b] = XtX[:, b, a] = np.bincount(blk, weights=X[:, a] * X[:, b], minlength=nb)
+    return XtX, Xty
+
+
 def _motor_scales(
     per_motor: list[np.ndarray],
     y: np.ndarray,
@@ -643,14 +652,9 @@ def _motor_scales(
         if ax is not None:
             Xf[:, n + ax] = scale
         Xf[~sel] = 0.0
-        t = np.where(sel, target * scale, 0.0)
-        for a in range(p):
-            Xty[:, a] += np.bincount(blk, weights=Xf[:, a] * t, minlength=nb)
-            for b in range(a, p):
-                v = np.bincount(blk, weights=Xf[:, a] * Xf[:, b], minlength=nb)
-                XtX[:, a, b] += v
-                if b != a:
-                    XtX[:, b, a] += v
+        A, r = _block_normal_equations(Xf, np.where(sel, target * scale, 0.0), blk, nb)
+        XtX += A
+        Xty += r
 
     def solve(w: np.ndarray) -> np.ndarray:
         A = np.einsum("b,bjk->jk", w, XtX)
