@@ -294,7 +294,6 @@ def report(
         output_file(output, "--output", suffix[fmt.value], (_study_file(study),))
     folder = output_folder(plots, "--plots") if plots else None
     st = _study(study, sets)
-    _warn_params(st)
     rep = st.report()
     if folder is not None:
         from quadctl.plots import write_plots
@@ -684,14 +683,6 @@ class ExportTo(str, Enum):
 _EXPORT_SUFFIX = {"px4": (".params", ".txt"), "c-header": (".h",), "yaml": (".yaml", ".yml"), "json": (".json",)}
 
 
-def _warn_params(study: Any) -> None:
-    """Unknown PX4 parameter names: one warning line on stderr (they are not an error)."""
-    params = getattr(study.setup.design.controller, "params", None)
-    warning = None if params is None else params.warning()
-    if warning:
-        typer.echo(f"warning: {warning}", err=True)
-
-
 def _print_comparison(ex: Any) -> None:
     """The study's plant-input margins next to its nearest cascade's (stderr)."""
     from rich.console import Console
@@ -776,7 +767,12 @@ app.add_typer(px4_app, name="px4")
 
 @px4_app.command("import")
 def px4_import(
-    params: Annotated[str, typer.Argument(help="PX4 parameter file (QGroundControl .params, or NAME VALUE lines).")],
+    params: Annotated[
+        str,
+        typer.Argument(
+            help="PX4 flight log (.ulg: its initial parameters) or parameter file (QGroundControl .params, NAME VALUE)."
+        ),
+    ],
     vehicle: Annotated[
         str | None, typer.Option("--vehicle", help="Preset or vehicle YAML (default: derived from SIH_* parameters).")
     ] = None,
@@ -786,7 +782,7 @@ def px4_import(
     """A study that analyses a PX4 tune on a vehicle: run `quadctl report` on it."""
     import yaml
 
-    from quadctl.bridge.px4 import import_study
+    from quadctl.bridge.px4 import CASCADE_GATE_SOURCE, import_study
 
     if output:
         output_file(output, "--output", (".yaml", ".yml"), (params,))
@@ -796,9 +792,15 @@ def px4_import(
     warning = p.warning()
     if warning:
         typer.echo(f"warning: {warning}", err=True)
-    text = "# Imported by quadctl px4 import; analyse with: quadctl report <this file>\n" + yaml.safe_dump(
-        data, sort_keys=False
+    for what in p.conversions.values():
+        typer.echo(f"converted: {what}", err=True)
+    if p.changed_in_flight:
+        typer.echo(f"changed in flight (the initial values are used): {', '.join(p.changed_in_flight)}", err=True)
+    head = (
+        "# Imported by quadctl px4 import; analyse with: quadctl report <this file>\n"
+        f"# requirements.cascade: every loop of the cascade gated at {CASCADE_GATE_SOURCE}\n"
     )
+    text = head + yaml.safe_dump(data, sort_keys=False)
     if output:
         write_text_atomic(output, text, "--output")
         typer.echo(f"wrote {output}", err=True)

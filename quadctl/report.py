@@ -359,6 +359,9 @@ def intro_lines(report: StabilityReport) -> list[str]:
         )
     elif d.note is not None:
         lines.append(d.note)
+    params_line = getattr(d.controller, "params_line", None)
+    if callable(params_line):
+        lines.append(params_line())
     mr = report.multirate
     if mr is not None:
         lines.append(

@@ -9,6 +9,7 @@ paths resolve against the study file's folder.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from functools import cached_property
 from pathlib import Path
@@ -16,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from quadctl.analysis.cascade import CascadeLaw
 from quadctl.analysis.setup import DesignedController, Setup
 from quadctl.config import StudySpec, apply_overrides, default_study_path
 from quadctl.controllers import build_controller
@@ -56,8 +58,10 @@ def design(
         raise TypeError(f"{type(ctrl).__name__} cannot fly set-point steps")
     kind = spec.controller.type
     note = _NOTES.get(kind)
+    details: dict[str, Any] = {}
     if isinstance(ctrl, PX4Cascade):
         note = ctrl.analysis_note
+        details = ctrl.details()
     if isinstance(ctrl, StaticLaw):
         g = ctrl.gains
         note = "; ".join(
@@ -78,7 +82,46 @@ def design(
         gain=ctrl.linear_gain(),
         bandwidth_ratio=ctrl.bandwidth_ratio if isinstance(ctrl, PDCascade) else None,
         note=note,
+        details=details,
     )
+
+
+#: The physics rate a study gets when it sets none [Hz] (SimulationSpec's default).
+_PHYSICS_HZ = 1000.0
+
+
+def _with_physics_rate(spec: StudySpec, designed: DesignedController) -> StudySpec:
+    """``spec`` with a physics rate its sampled controller runs on.
+
+    A study that sets no ``simulation.physics_rate_hz`` gets the smallest whole multiple of the
+    controller's rate that is at least 1 kHz (1600 Hz for PX4's 800 Hz rate loop). One that sets a
+    rate the controller's does not divide is refused, naming where the controller's rate comes from.
+    """
+    dt = designed.linear.dt
+    if dt is None:
+        return spec
+    rate = 1.0 / dt
+    law = designed.controller
+    source = (
+        "IMU_GYRO_RATEMAX in controller.params"
+        if isinstance(law, PX4Cascade) and getattr(spec.controller, "rate_hz", None) is None
+        else "controller.rate_hz"
+    )
+    multiple = rate * max(1, math.ceil(_PHYSICS_HZ / rate - 1e-9))
+    sim = spec.simulation
+    if "physics_rate_hz" not in sim.model_fields_set:
+        if sim.physics_rate_hz == multiple:
+            return spec
+        return spec.model_copy(update={"simulation": sim.model_copy(update={"physics_rate_hz": multiple})})
+    ratio = sim.physics_rate_hz / rate
+    if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-9 * ratio:
+        raise ConfigError(
+            "simulation.physics_rate_hz",
+            f"must be a whole multiple of the controller's {rate:g} Hz ({source}): set it to {multiple:g}, "
+            "or leave it out to have it chosen",
+            sim.physics_rate_hz,
+        )
+    return spec
 
 
 def resolve(spec: StudySpec, base_dir: Path | None = None) -> Setup:
@@ -99,14 +142,20 @@ def resolve(spec: StudySpec, base_dir: Path | None = None) -> Setup:
     DesignError
         For a design that cannot work.
     """
-    sim = spec.simulation
     vehicle: Vehicle = load_vehicle(spec.vehicle, base_dir=base_dir, path="vehicle")
     plant = Quadrotor(vehicle)
     eq = plant.hover(spec.hover.position, spec.hover.yaw_rad)
+    designed = design(spec, plant, eq, base_dir)
+    spec = _with_physics_rate(spec, designed)
+    if spec.requirements.cascade is not None and not isinstance(designed.controller, CascadeLaw):
+        raise ConfigError(
+            "requirements.cascade",
+            f"a {spec.controller.type} controller has no cascade loops to gate (a px4 controller has)",
+        )
+    sim = spec.simulation
     flown = flown_plant(plant, sim.mismatch)
     study = spec.model_dump(mode="json", exclude_none=True)
     study["vehicle"] = vehicle.to_dict()
-    designed = design(spec, plant, eq, base_dir)
     if sim.delay_steps and designed.linear.dt is None:
         raise ConfigError(
             "simulation.delay_steps",
@@ -276,6 +325,15 @@ def load_study(source: str | Path | Mapping[str, Any] | None = None, *, override
         # An override of one vehicle field applies to the preset or file the study names.
         data["vehicle"] = vehicle_mapping(data["vehicle"], None if path is None else path.parent)
     data = apply_overrides(data, overrides)
+    ctrl = data.get("controller")
+    if "vehicle" not in data and isinstance(ctrl, Mapping) and ctrl.get("type") == "px4" and "params" in ctrl:
+        # A PX4 tune with PX4's SIH simulation parameters describes its vehicle: fly that one; without
+        # them, PX4's SIH default vehicle (the px4-quadx preset), as PX4's own simulation would.
+        from quadctl.controllers.px4.airframe import vehicle_from_params
+        from quadctl.controllers.px4.params import read_params
+
+        params = read_params(ctrl["params"], None if path is None else path.parent)
+        data["vehicle"] = vehicle_from_params(params) if params.given("SIH_MASS") else "px4-quadx"
     if "vehicle" not in data:
         raise ConfigError("vehicle", "required field is missing (a preset name, a YAML path or a mapping)")
     if "controller" not in data:

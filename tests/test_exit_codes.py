@@ -118,21 +118,24 @@ def test_a_ragged_gain_file_is_exit_2_naming_the_field(tmp_path: Path) -> None:
     [
         (b"MC_ROLLRATE_P\t0.15\xe9\n", "not UTF-8"),  # Latin-1
         (bytes(range(256)), "not UTF-8"),  # binary
-        (None, "is a PX4 ULog flight log"),  # a real .ulg given where a parameter file is expected
+        (b"truncated", "the log holds no parameters"),  # a real .ulg cut after its header
+        (b"corrupt", "not a readable ULog"),  # a real .ulg with bytes overwritten in its definitions
     ],
 )
-def test_a_parameter_file_that_is_not_text_is_exit_2_naming_it(
-    tmp_path: Path, content: bytes | None, words: str
-) -> None:
+def test_a_parameter_file_that_is_not_text_is_exit_2_naming_it(tmp_path: Path, content: bytes, words: str) -> None:
     from typer.testing import CliRunner
 
     from quadctl.cli import app
 
-    if content is None:
-        path = next((ROOT / "tests" / "data" / "px4-logs").glob("*.ulg"))
-    else:
-        path = tmp_path / "bad.params"
-        path.write_bytes(content)
+    path = tmp_path / "bad.params"
+    if content in (b"truncated", b"corrupt"):
+        raw = bytearray((ROOT / "tests" / "data" / "px4-logs" / "sample_px4_events.ulg").read_bytes())
+        if content == b"truncated":
+            raw = raw[:5000]
+        else:
+            raw[200:260] = b"\xff" * 60
+        content = bytes(raw)
+    path.write_bytes(content)
     res = CliRunner().invoke(app, ["px4", "import", str(path), "--vehicle", "px4-quadx"])
     assert res.exit_code == 2, res.output
     line = res.stderr.strip()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -16,7 +17,7 @@ from quadctl.analysis.verification import design_loop
 from quadctl.bridge.px4 import export_px4
 from quadctl.cli import app
 from quadctl.controllers.px4 import PX4Cascade, allocation_matrix
-from quadctl.controllers.px4.params import parse_params
+from quadctl.controllers.px4.params import DEFAULTS, parse_params
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_PARAMS = ROOT / "configs" / "px4" / "px4_default.params"
@@ -119,7 +120,7 @@ def test_linearisation_matches_finite_differences_of_the_flown_law(extra: list[s
     x0 = st.setup.equilibrium.x.copy()
 
     def flown(z: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        zn, f, _ = law._step(z, x, lin=False, run_pos=True, run_att=True, loops="all")
+        zn, f, _ = law._step(z, x, lin=False, phase=0, loops="all")
         return zn, f
 
     h = 1e-6
@@ -299,11 +300,22 @@ def test_bad_parameter_files_exit_2_naming_the_parameter(tmp_path: Path, edit, n
     assert res.output.count("\n") == 1 and named in res.output, res.output
 
 
-def test_unknown_parameters_are_a_warning_listing_them(tmp_path: Path) -> None:
+def test_unknown_parameters_are_summarised_once_and_the_used_ones_listed_with_their_sources(tmp_path: Path) -> None:
     path = _study_with(tmp_path, DEFAULT_PARAMS.read_text() + "1\t1\tBAT1_N_CELLS\t4\t6\n1\t1\tCOM_RC_IN_MODE\t1\t6\n")
     res = runner.invoke(app, ["report", str(path), "--format", "json"])
     assert res.exit_code in (0, 1), res.output
-    assert "warning:" in res.stderr and "BAT1_N_CELLS" in res.stderr and "COM_RC_IN_MODE" in res.stderr
+    ctrl = json.loads(res.stdout)["controller"]
+    assert ctrl["params_unmodelled"] == {"count": 2, "families": {"BAT1": 1, "COM": 1}}
+    given = parse_params(DEFAULT_PARAMS.read_text()).values
+    assert set(DEFAULTS) <= set(ctrl["params"])
+    assert all(ctrl["params"][k] == v for k, v in given.items())
+    assert all(ctrl["param_sources"][k] == "file" for k in given)
+    assert {k for k, s in ctrl["param_sources"].items() if s == "PX4 default"} == set(ctrl["params"]) - set(given)
+    text = runner.invoke(app, ["report", str(path)])
+    flat = " ".join(text.stdout.split())  # rich wraps the line to the terminal
+    assert flat.count("not modelled by quadctl") == 1
+    assert "ignored: BAT1_N_CELLS, COM_RC_IN_MODE" in flat
+    assert "BAT1_N_CELLS" not in text.stderr
 
 
 def test_multi_rate_outer_loops_hold_between_their_samples() -> None:
@@ -381,25 +393,44 @@ def test_each_cascade_loop_has_a_bode_plot(default_report) -> None:
         plt.close(f)
 
 
-def test_multi_rate_linear_loop_predicts_the_multi_rate_flight() -> None:
-    """The exact periodic (400/200/100 Hz) linear loop against the nonlinear multi-rate flight from a 1 mm offset."""
+ULOG = ROOT / "tests" / "data" / "px4-logs" / "sample_px4_events.ulg"
+
+
+@pytest.mark.parametrize(
+    ("source", "phases"),
+    [
+        ("default", 4),  # 400/200/100 Hz: the outer loops' samples fall on every 2nd and 4th rate-loop sample
+        ("ulog", 16),  # 800/250/100 Hz, PX4's stock rates in the SITL log: attitude every 3 or 4 samples
+    ],
+)
+def test_multi_rate_linear_loop_predicts_the_multi_rate_flight(source: str, phases: int) -> None:
+    """The exact periodic linear loop against the nonlinear multi-rate flight from a 1 mm offset."""
     from quadctl.analysis.cascade import _ALL, _assemble, _plant
     from quadctl.sim import simulate
 
-    st = quadctl.load_study(DEFAULT_STUDY, overrides=["simulation.output_rate_hz=400"])
+    if source == "default":
+        st = quadctl.load_study(DEFAULT_STUDY, overrides=["simulation.output_rate_hz=400"])
+    else:
+        st = quadctl.load_study(
+            {
+                "vehicle": "iris",
+                "controller": {"type": "px4", "params": str(ULOG)},
+                "simulation": {"output_rate_hz": 800},
+            }
+        )
     s = st.setup
     law = s.design.controller
-    assert isinstance(law, PX4Cascade) and law.phases == 4
+    assert isinstance(law, PX4Cascade) and law.phases == phases
     rep = st.report()
-    assert rep.multirate is not None and rep.multirate.verdict == "stable" and rep.multirate.samples == 4
+    assert rep.multirate is not None and rep.multirate.verdict == "stable" and rep.multirate.samples == phases
     dt = 1.0 / law.rate_hz
     keep = law.live_states("all", None, "period")
     Ap, Bp = _plant(s.linear_model, _ALL, s.vehicle.motor_time_constant, dt)
-    A = [_assemble(law.linear_maps("all", None, k), keep, np.asarray(_ALL), Ap, Bp, 0, False)[0] for k in range(4)]
+    A = [_assemble(law.linear_maps("all", None, k), keep, np.asarray(_ALL), Ap, Bp, 0, False)[0] for k in range(phases)]
     dx = np.zeros(12)
     dx[0] = 1e-3
     x0 = s.equilibrium.x + dx
-    n = 400  # 1 s of rate-loop samples
+    n = round(law.rate_hz)  # 1 s of rate-loop samples
     res = simulate(s.flown_plant, s.design.with_reference(np.array(s.equilibrium.position), 0.0), x0, n * dt, s.options)
     single = _assemble(law.linear_maps(), law.live_states(), np.asarray(_ALL), Ap, Bp, 0, False)[0]
     X = np.zeros(A[0].shape[0])
@@ -410,7 +441,7 @@ def test_multi_rate_linear_loop_predicts_the_multi_rate_flight() -> None:
     for k in range(n + 1):
         pred.append(X[:12].copy())
         pred_single.append(Y[:12].copy())
-        X = A[k % 4] @ X
+        X = A[k % phases] @ X
         Y = single @ Y
     flown = res.x[: n + 1] - s.equilibrium.x
     assert np.allclose(res.t[: n + 1], np.arange(n + 1) * dt)
@@ -422,6 +453,9 @@ def test_multi_rate_linear_loop_predicts_the_multi_rate_flight() -> None:
     # periodic model, against 2e-3 .. 1.5e-2 for the single-rate model the report's modes and margins use.
     assert np.all(err < 1e-6), err
     assert np.all(err_single > 100 * err), (err_single, err)
+    # The decay over the last periods is the monodromy matrix's spectral radius (the report's figure).
+    M = np.linalg.multi_dot(A[::-1])
+    assert math.isclose(float(np.abs(np.linalg.eigvals(M)).max()), rep.multirate.spectral_radius, rel_tol=1e-9)
 
 
 def test_the_multi_rate_check_fails_a_loop_the_single_rate_model_passes(tmp_path: Path) -> None:

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
+from collections.abc import Mapping
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -59,6 +60,42 @@ class Step(Record):
         return state_index(self.axis)
 
 
+#: The axes of each cascade loop, as the report names them (the components of the signal it is broken at).
+CASCADE_AXES = {"rate": ("roll", "pitch", "yaw"), "attitude": ("roll", "pitch", "yaw"), "velocity": ("x", "y", "z")}
+
+
+class LoopRequirement(Record):
+    """Limits on one loop of a cascade (broken at its output, its outer loops open), on chosen axes."""
+
+    _path = "requirements.cascade"
+
+    min_phase_margin_deg: float | None = Field(default=None, ge=0, le=180)
+    min_gain_margin_db: float | None = Field(default=None, ge=0, description="both sides: the smallest |dB|")
+    axes: list[Literal["roll", "pitch", "yaw", "x", "y", "z"]] | None = Field(
+        default=None, description="default: every axis of the loop"
+    )
+
+
+class CascadeRequirements(Record):
+    """``requirements.cascade``: limits on the cascade's own loops (a PX4 tune), checked in report, sweep and tune."""
+
+    _path = "requirements.cascade"
+
+    rate: LoopRequirement | None = None
+    attitude: LoopRequirement | None = None
+    velocity: LoopRequirement | None = None
+
+    @model_validator(mode="after")
+    def _axes(self) -> CascadeRequirements:
+        for loop, axes in CASCADE_AXES.items():
+            req = getattr(self, loop)
+            if req is not None and req.axes is not None:
+                bad = [a for a in req.axes if a not in axes]
+                if bad:
+                    raise ValueError(f"{loop}.axes: the {loop} loop's axes are {', '.join(axes)}, not {', '.join(bad)}")
+        return self
+
+
 class Requirements(Record):
     """Pass/fail limits. Each is optional; the report lists every one that is set."""
 
@@ -77,6 +114,7 @@ class Requirements(Record):
     max_mpc_fallback_fraction: float | None = Field(
         default=0.01, ge=0, le=1, description="MPC only: fallback solves over all solves, worst step"
     )
+    cascade: CascadeRequirements | None = None
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -97,6 +135,9 @@ class DesignedController:
         Inner over outer natural frequency (cascades only).
     note : str or None
         What the linear analysis covers for this controller.
+    details : dict
+        Controller-specific plain data for the report's ``controller`` section (a PX4 tune's
+        parameters as used and their sources).
     """
 
     kind: str
@@ -105,6 +146,7 @@ class DesignedController:
     gain: np.ndarray
     bandwidth_ratio: float | None = None
     note: str | None = None
+    details: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
     def with_reference(self, position: np.ndarray, yaw: float) -> Controller:
         """A run-ready copy flying to ``position`` [m] and ``yaw`` [rad], without redesigning."""

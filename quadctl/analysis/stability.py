@@ -16,11 +16,11 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from quadctl.analysis.cascade import CascadeLaw, CascadeLoop, MultiRateLoop, cascade_loops
+from quadctl.analysis.cascade import CascadeLoop, MultiRateLoop
 from quadctl.analysis.closed_loop import ClosedLoop
 from quadctl.analysis.margins import ChannelMargins
 from quadctl.analysis.modes import Mode, marginal_band, modes
-from quadctl.analysis.setup import DesignedController, Requirements, Setup
+from quadctl.analysis.setup import CASCADE_AXES, DesignedController, Requirements, Setup
 from quadctl.analysis.summary import FlownLoop, LoopSummary, loop_summary
 from quadctl.analysis.verification import StepFigures, StepResult, verify_step
 
@@ -102,6 +102,7 @@ class StabilityReport:
             info["bandwidth_ratio"] = d.bandwidth_ratio
         if d.note is not None:
             info["note"] = d.note
+        info.update(d.details)
         return info
 
     @property
@@ -231,12 +232,15 @@ def check_requirements(
     margins: Sequence[ChannelMargins],
     steps: Sequence[StepOutcome],
     verdict_: str,
+    cascade: Sequence[CascadeLoop] = (),
 ) -> list[Requirement]:
     """Every requirement that is set, checked against a loop's least modal damping (``min_damping``),
-    its margins and its flown steps."""
+    its margins, its flown steps, and a cascade's own loops (``cascade``, for ``requirements.cascade``)."""
     out: list[Requirement] = []
 
-    def worst_margin(attr: str) -> tuple[float | None, str]:
+    def worst_margin(
+        attr: str, margins: Sequence[ChannelMargins] = margins, verdict_: str = verdict_
+    ) -> tuple[float | None, str]:
         if verdict_ != "stable":
             return None, f"closed loop {verdict_}: no margins"
         vals = [getattr(m, attr) for m in margins]
@@ -296,6 +300,28 @@ def check_requirements(
         if limit is not None:
             value, why = over_steps(key, absolute)
             check_max(name, limit, value, why)
+    if req.cascade is not None:
+        by_name = {c.name.removesuffix(" loop"): c for c in cascade}
+        for loop in CASCADE_AXES:
+            lim = getattr(req.cascade, loop)
+            if lim is None:
+                continue
+            c = by_name.get(loop)
+            axes = lim.axes or list(CASCADE_AXES[loop])
+            for name, attr in (("min_phase_margin_deg", "phase_margin_deg"), ("min_gain_margin_db", "gain_margin_db")):
+                limit = getattr(lim, name)
+                if limit is None:
+                    continue
+                full = f"cascade.{loop}.{name}"
+                if c is None:
+                    out.append(Requirement(full, limit, None, False, "the controller has no such loop"))
+                    continue
+                picked = [m for m in c.margins if m.channel in axes]
+                value, why = worst_margin(attr, picked, c.verdict)
+                if why == "" and value is not None:
+                    why = next(m.channel for m in picked if getattr(m, attr) == value)
+                check_min(name, limit, value, why)
+                out[-1] = dataclasses.replace(out[-1], name=full)
     mpc = [s.mpc for s in steps if s.mpc is not None]
     if mpc and req.max_mpc_fallback_fraction is not None:
         worst = max(mpc, key=lambda c: c["fallback_fraction"])
@@ -336,11 +362,7 @@ def analyze(setup: Setup) -> StabilityReport:
     mds = tuple(modes(ev, flown.vectors, loop.state_names, loop.dt))
     rest = flown.rest_point(setup, setup.flown_plant, setup.options.disturbances)
     steps = tuple(verify_step(setup, s, loop, stable=verdict_ == "stable", rest=rest) for s in setup.steps)
-    law = setup.design.controller
-    cascade: tuple[CascadeLoop, ...] = ()
-    if isinstance(law, CascadeLaw):
-        tau = setup.flown_plant.vehicle.motor_time_constant
-        cascade = cascade_loops(law, lin, motor_time_constant=tau, delay_steps=setup.options.delay_steps)
+    cascade = flown.cascade
     return StabilityReport(
         verdict=verdict_,
         decay_rate_1_s=flown.decay_rate_1_s,
@@ -352,7 +374,9 @@ def analyze(setup: Setup) -> StabilityReport:
         modes=mds,
         margins=flown.margins,
         steps=steps,
-        requirements=tuple(check_requirements(setup.requirements, flown.min_damping, flown.margins, steps, verdict_)),
+        requirements=tuple(
+            check_requirements(setup.requirements, flown.min_damping, flown.margins, steps, verdict_, cascade)
+        ),
         design=setup.design,
         study=setup.study,
         version=__version__,

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from quadctl.analysis.cascade import CascadeLaw, MultiRateLoop, multirate_loop
+from quadctl.analysis.cascade import CascadeLaw, CascadeLoop, MultiRateLoop, cascade_loops, multirate_loop
 from quadctl.analysis.closed_loop import ClosedLoop, closed_loop
 from quadctl.analysis.margins import ChannelMargins, all_channel_margins, closed_eigen
 from quadctl.analysis.modes import min_damping, verdict
@@ -79,6 +79,9 @@ class LoopSummary:
         Least modal damping of ``loop`` [-].
     margins : tuple of ChannelMargins
         At every plant input channel (None with the reason when ``verdict`` is not stable).
+    cascade : tuple of CascadeLoop
+        For a cascade: each of its loops with its outer loops open, and its margins per axis (empty
+        when not asked for, or the law is not a cascade).
     """
 
     linear_model: LinearModel
@@ -92,6 +95,7 @@ class LoopSummary:
     multirate: MultiRateLoop | None
     min_damping: float | None
     margins: tuple[ChannelMargins, ...]
+    cascade: tuple[CascadeLoop, ...] = ()
 
     @property
     def stable(self) -> bool:
@@ -177,6 +181,7 @@ def loop_summary(
     delay_steps: int | None = None,
     physics_rate_hz: float | None = None,
     grid_points: int = 2000,
+    cascade: bool = True,
 ) -> LoopSummary:
     """The designed law of ``setup`` flown on ``plant``: verdict, damping, margins.
 
@@ -193,6 +198,8 @@ def loop_summary(
         The rate a continuous law is applied at [Hz]; the study's by default.
     grid_points : int
         Frequencies that bracket the margins' crossings (each then refined to round-off).
+    cascade : bool
+        Whether to analyse a cascade's own loops (:func:`~quadctl.analysis.cascade.cascade_loops`).
     """
     plant = setup.flown_plant if plant is None else plant
     delay = setup.options.delay_steps if delay_steps is None else delay_steps
@@ -220,6 +227,9 @@ def loop_summary(
         if multirate is not None:
             worst = max(worst, multirate.verdict, key=SEVERITY.__getitem__)
     margins = all_channel_margins(loop, stable=worst == "stable", grid_points=grid_points, eigen=closed_eigen(ev, V))
+    loops: tuple[CascadeLoop, ...] = ()
+    if cascade and isinstance(law, CascadeLaw):
+        loops = cascade_loops(law, lin, motor_time_constant=tau, delay_steps=delay)
     return LoopSummary(
         linear_model=lin,
         loop=loop,
@@ -232,4 +242,5 @@ def loop_summary(
         multirate=multirate,
         min_damping=min_damping(ev, loop.dt),
         margins=margins,
+        cascade=loops,
     )

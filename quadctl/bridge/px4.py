@@ -28,14 +28,30 @@ from typing import Any
 import numpy as np
 
 from quadctl.analysis.stability import StabilityReport
-from quadctl.controllers.px4 import PX4Cascade, allocation_matrix, thrust_curve_at, thrust_signal, vehicle_allocator
+from quadctl.controllers.px4 import PX4Cascade, allocation_matrix, thrust_curve_at, vehicle_allocator
+from quadctl.controllers.px4.airframe import vehicle_from_params
 from quadctl.controllers.px4.params import PX4Params, format_qgc, read_params
 from quadctl.controllers.spec import PDCascadeSpec
 from quadctl.errors import ConfigError
 from quadctl.study import Study, load_study
 from quadctl.vehicle import Vehicle, load_vehicle, preset_names
 
-__all__ = ["PX4Export", "export_px4", "nearest_cascade", "cascade_params", "import_study", "vehicle_from_params"]
+__all__ = [
+    "PX4Export",
+    "export_px4",
+    "nearest_cascade",
+    "cascade_params",
+    "import_study",
+    "vehicle_from_params",
+    "CASCADE_GATE",
+    "CASCADE_GATE_SOURCE",
+]
+
+#: The gate ``px4 import`` puts on every loop of the cascade: the stability margins of MIL-F-9490D
+#: (flight control systems, 3.1.3.6.1, table III: 6 dB gain and 45 degrees phase margin for loop modes
+#: below the first structural mode), a flight-control standard's own numbers rather than quadctl's.
+CASCADE_GATE = {"min_phase_margin_deg": 45.0, "min_gain_margin_db": 6.0}
+CASCADE_GATE_SOURCE = "MIL-F-9490D 3.1.3.6.1 (6 dB gain margin, 45 deg phase margin)"
 
 #: PX4's largest allowed rate limit (MC_*RATE_MAX) [deg/s] and tilt limit (MPC_TILTMAX_AIR) [deg].
 _RATE_MAX_DEG = 1800.0
@@ -276,62 +292,6 @@ def export_px4(study: Study) -> PX4Export:
     return PX4Export(params, exact, tuple(notes + inexact + more), cascade, study.report(), near.report())
 
 
-def vehicle_from_params(p: PX4Params) -> dict[str, Any]:
-    """A vehicle mapping derived from a tune (for ``px4 import`` without a vehicle).
-
-    Mass and inertia are not part of a tune: they come from PX4's SIH simulation parameters
-    (``SIH_MASS``, ``SIH_IXX/IYY/IZZ``). The rest is derived from the tune where SIH does not give it:
-    the rotor geometry and spin directions from ``CA_ROTOR*`` (else SIH's arm lengths, quad X); the
-    maximum rotor thrust from ``SIH_T_MAX``, else from the hover thrust (``MPC_THR_HOVER`` through the
-    ``THR_MDL_FAC`` curve holds the weight); the moment ratio from ``SIH_Q_MAX / SIH_T_MAX``, else
-    ``|CA_ROTOR0_KM|``; the motor lag from ``SIH_T_TAU``, else none.
-
-    Raises
-    ------
-    ConfigError
-        Naming the first mass or inertia parameter missing.
-    """
-    for name in ("SIH_MASS", "SIH_IXX", "SIH_IYY", "SIH_IZZ"):
-        if not p.given(name):
-            raise ConfigError(
-                p.where(name), "needed to derive the vehicle (give --vehicle, or the SIH_* simulation parameters)"
-            )
-    mass = p.get("SIH_MASS")
-    if p.given("CA_ROTOR_COUNT"):
-        n = int(p.get("CA_ROTOR_COUNT"))
-        pos = [[p.get(f"CA_ROTOR{i}_PX"), -p.get(f"CA_ROTOR{i}_PY"), -p.get(f"CA_ROTOR{i}_PZ")] for i in range(n)]
-        signs = [-1 if p.get(f"CA_ROTOR{i}_KM") > 0 else 1 for i in range(n)]
-        rotors: dict[str, Any] = {"layout": "custom", "positions": pos, "yaw_signs": signs}
-    else:
-        n = 4
-        rotors = {"layout": "x", "arm_length": math.hypot(p.get("SIH_L_ROLL"), p.get("SIH_L_PITCH"))}
-    derived = []
-    if p.given("SIH_T_MAX"):
-        t_max = p.get("SIH_T_MAX")
-    else:
-        s = float(thrust_signal(p.get("MPC_THR_HOVER"), p.get("THR_MDL_FAC")))
-        t_max = mass * 9.81 / (n * s * s)
-        derived.append(f"maximum thrust {t_max:.4g} N from MPC_THR_HOVER")
-    if p.given("SIH_Q_MAX"):
-        gamma = p.get("SIH_Q_MAX") / t_max
-    else:
-        gamma = abs(p.get("CA_ROTOR0_KM"))
-        derived.append(f"moment ratio {gamma:g} m from CA_ROTOR0_KM")
-    w_max = 1000.0  # SIH gives thrust, not speed; as the px4-quadx preset, the speed scale is a free choice.
-    source = f"derived from the PX4 parameters in {p.source} (rotor speed scale {w_max:g} rad/s assumed"
-    return {
-        "name": "px4-sih",
-        "source": source + "".join(f"; {d}" for d in derived) + ")",
-        "mass": mass,
-        "inertia": [p.get("SIH_IXX"), p.get("SIH_IYY"), p.get("SIH_IZZ")],
-        "k_thrust": t_max / w_max**2,
-        "k_moment": gamma * t_max / w_max**2,
-        "rotor_speed": {"min": 0.0, "max": w_max},
-        "motor_time_constant": p.get("SIH_T_TAU") if p.given("SIH_T_TAU") else 0.0,
-        "rotors": rotors,
-    }
-
-
 def import_study(
     params_path: str, vehicle: str | None = None, *, rate_hz: float | None = None, out: str | None = None
 ) -> tuple[dict[str, Any], PX4Params]:
@@ -342,7 +302,7 @@ def import_study(
     """
     p = read_params(params_path)
     if vehicle is None:
-        veh: Any = vehicle_from_params(p)
+        veh: Any = vehicle_from_params(p, "give --vehicle")
     elif vehicle in preset_names():
         veh = vehicle
     else:
@@ -354,15 +314,14 @@ def import_study(
         ppath = os.path.relpath(ppath, base)
         if not isinstance(veh, dict) and veh not in preset_names():
             veh = os.path.relpath(veh, base)
-    gyro = rate_hz if rate_hz is not None else p.get("IMU_GYRO_RATEMAX")
-    physics = gyro * math.ceil(1000.0 / gyro - 1e-9)
     data: dict[str, Any] = {
         "name": Path(params_path).stem,
         "description": f"PX4 tune {Path(params_path).name}, imported by quadctl px4 import",
         "vehicle": veh,
         "controller": {"type": "px4", "params": ppath, **({} if rate_hz is None else {"rate_hz": rate_hz})},
-        "simulation": {"physics_rate_hz": physics, "duration": 8.0},
+        "simulation": {"duration": 8.0},  # the physics rate is chosen for the rate loop (quadctl.study)
         "steps": [{"axis": "x", "size": 1.0}, {"axis": "z", "size": 1.0}, {"axis": "yaw", "size_deg": 30.0}],
+        "requirements": {"cascade": {loop: dict(CASCADE_GATE) for loop in ("rate", "attitude", "velocity")}},
     }
     st = load_study(dict(data))
     st.path = None if base is None else base / "study.yaml"

@@ -187,6 +187,7 @@ def _world_only(
                 delay_steps=sim_spec.delay_steps,
                 physics_rate_hz=sim_spec.physics_rate_hz,
                 grid_points=SWEEP_GRID,
+                cascade=setup.requirements.cascade is not None,
             )
             summaries[i] = (summary, summary.rest_point(setup, flown, sim_spec.disturbances))
         except QuadctlError as exc:
@@ -272,7 +273,7 @@ def _world_only(
             st, _msg, counts = run_status[(i, k)]
             outcomes.append(RunOutcome("recovery" if step is None else step.axis, st, fig_objs[(i, k)], counts))
             runs.append(figures[(i, k)])
-        reqs = check_requirements(setup.requirements, damping, margins, outcomes[1:], v)
+        reqs = check_requirements(setup.requirements, damping, margins, outcomes[1:], v, summary.cascade)
         failed = [r.name for r in reqs if not r.passed]
         bad = next((k for k, o in enumerate(outcomes) if o.status != "ok"), None)
         if v != "stable" and "closed loop" not in " ".join(failed):

@@ -39,8 +39,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from fractions import Fraction
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -49,11 +50,11 @@ from quadctl.controllers.px4.filters import alpha, lowpass2, lowpass2_coefficien
 from quadctl.controllers.px4.params import read_params
 from quadctl.controllers.px4.tune import PX4Tune, sih_differences, thrust_curve_at, thrust_signal
 from quadctl.controllers.spec import PX4Spec
-from quadctl.errors import DesignError
+from quadctl.errors import ConfigError, DesignError
 from quadctl.plant import Equilibrium, Quadrotor
 from quadctl.rotations import euler_to_rotmat, quat_multiply, rotmat_to_quat
 
-__all__ = ["PX4Cascade", "Loops"]
+__all__ = ["PX4Cascade", "Loops", "Schedule", "MAX_PERIOD"]
 
 
 Loops = Literal["rate", "attitude", "all"]
@@ -102,6 +103,64 @@ _STATE_NAMES = (
     *(f"hold_thrust_{a}" for a in "xyz"),
     *(f"hold_rate_sp_{a}" for a in "pqr"),
 )
+
+
+#: The longest common period of the loop rates the exact periodic model is built over [rate-loop samples].
+MAX_PERIOD = 4000
+
+
+@dataclasses.dataclass(frozen=True)
+class Schedule:
+    """When PX4's outer loops run on the rate loop's samples, over one common period.
+
+    PX4 runs its loops asynchronously: the attitude loop on each attitude estimate (``IMU_INTEG_RATE``),
+    the position loop on each estimator output (``EKF2_PREDICT_US``), the rate loop on each gyro sample
+    (``IMU_GYRO_RATEMAX``). An outer loop's output is used by the rate loop from its next sample on, so
+    on the rate loop's grid an outer loop with ticks at ``j / r`` runs at the first rate-loop sample at
+    or after each tick and holds its output in between. With rates that do not divide (800/250 Hz)
+    the runs are unevenly spaced (every 3 or 4 samples) and the pattern repeats over the common period
+    (16 samples, 20 ms for 800/250/100 Hz).
+
+    Attributes
+    ----------
+    period : int
+        Rate-loop samples per common period.
+    att_run, pos_run : tuple of bool
+        Whether the attitude / position loop runs at each sample of the period.
+    pos_steps : tuple of int
+        Rate-loop samples since the position loop's previous run (its ``dt`` in samples), per sample.
+    """
+
+    period: int
+    att_run: tuple[bool, ...]
+    pos_run: tuple[bool, ...]
+    pos_steps: tuple[int, ...]
+
+    @staticmethod
+    def build(gyro_hz: float, att_hz: float, pos_hz: float) -> Schedule:
+        """The schedule of loops at ``att_hz`` and ``pos_hz`` (each at most ``gyro_hz``) on ``gyro_hz``.
+
+        Raises
+        ------
+        ValueError
+            When the common period exceeds :data:`MAX_PERIOD` samples.
+        """
+        g = Fraction(gyro_hz).limit_denominator(10**6)
+        ratios = [Fraction(r).limit_denominator(10**6) / g for r in (att_hz, pos_hz)]
+        period = math.lcm(*(r.denominator for r in ratios))
+        if period > MAX_PERIOD:
+            raise ValueError(period)
+        runs = []
+        for r in ratios:
+            ticks = [math.floor(k * r) for k in range(-1, period)]  # ticks in (.., k / g], exactly
+            runs.append(tuple(k == 0 or ticks[k + 1] > ticks[k] for k in range(period)))
+        last = max(k for k in range(period) if runs[1][k]) - period
+        steps = []
+        for k in range(period):
+            steps.append(k - last)
+            if runs[1][k]:
+                last = k
+        return Schedule(period, runs[0], runs[1], tuple(steps))
 
 
 def _shortest_arc(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
@@ -153,13 +212,21 @@ class PX4Cascade(PositionYawSetPoint, ControllerBase):
         gyro_hz, att_hz, pos_hz = tune.rates_hz
         self.rate_hz = gyro_hz
         self._dt = 1.0 / gyro_hz
-        self._n_att = round(gyro_hz / att_hz)
-        self._n_pos = round(gyro_hz / pos_hz)
+        try:
+            self.schedule = Schedule.build(gyro_hz, att_hz, pos_hz)
+        except ValueError as exc:
+            raise ConfigError(
+                self.params.where("EKF2_PREDICT_US"),
+                f"with IMU_GYRO_RATEMAX {gyro_hz:g} Hz and IMU_INTEG_RATE {att_hz:g} Hz the loops' common period is "
+                f"{exc.args[0]} rate-loop samples, more than the {MAX_PERIOD} the exact periodic model is built over",
+                self.params.get("EKF2_PREDICT_US"),
+            ) from None
         self._g = v.gravity
         self._gyro = lowpass2_coefficients(gyro_hz, tune.gyro_cutoff)
         self._dgyro = lowpass2_coefficients(gyro_hz, tune.dgyro_cutoff)
         self._ytq = alpha(gyro_hz, tune.yaw_tq_cutoff)
-        self._veld = alpha(pos_hz, tune.veld_cutoff)
+        # PX4's velocity-derivative filter takes the measured dt of each position-loop run.
+        self._veld_at = tuple(alpha(gyro_hz / n, tune.veld_cutoff) for n in self.schedule.pos_steps)
         self._veld_lin = alpha(gyro_hz, tune.veld_cutoff)
         self._k = v.k_thrust
         self._wmin, self._wmax = v.rotor_speed_min, v.rotor_speed_max
@@ -198,9 +265,6 @@ class PX4Cascade(PositionYawSetPoint, ControllerBase):
                 f"the hover needs rate-integrator torques {np.round(tau_flu, 4).tolist()} beyond MC_*R_INT_LIM "
                 f"{tune.int_lim.tolist()}: PX4 cannot hold this trim (centre-of-mass offset)"
             )
-        warning = self.params.warning()
-        if warning:
-            notes.append(warning)
         if tune.vel_i[2] == 0 and abs(self._trim[_L.vint.start + 2]) > 0:
             notes.append("MPC_Z_VEL_I_ACC = 0: the hover offset is held by the trimmed integrator, which never moves")
         self.notes = tuple(notes)
@@ -238,9 +302,7 @@ class PX4Cascade(PositionYawSetPoint, ControllerBase):
             self._z = z
             self._k_sample = 0
         k = self._k_sample
-        z_next, f, _ = self._step(
-            self._z, x, lin=False, run_pos=k % self._n_pos == 0, run_att=k % self._n_att == 0, loops="all"
-        )
+        z_next, f, _ = self._step(self._z, x, lin=False, phase=k % self.schedule.period, loops="all")
         self._z = z_next
         self._k_sample = k + 1
         return f
@@ -253,18 +315,17 @@ class PX4Cascade(PositionYawSetPoint, ControllerBase):
         x: np.ndarray,
         *,
         lin: bool,
-        run_pos: bool,
-        run_att: bool,
+        phase: int | None,
         loops: Loops,
         inject: tuple[str, int] | None = None,
         w: np.ndarray | None = None,
-        multirate: bool = True,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """One rate-loop sample: ``(next state, rotor thrusts [N], tapped signal)``.
 
-        ``run_pos`` / ``run_att``: whether the position / attitude loop runs at this sample (else its last
-        output is held). ``multirate=False`` (linear mode only) gives the single-rate model: the outer
-        loops' integrators and derivatives stepped at the rate-loop period.
+        ``phase``: the sample's place in the :attr:`schedule` (whether the position and attitude loops
+        run at it, else their last outputs are held, and the position loop's ``dt``). ``phase=None``
+        (linear mode only) gives the single-rate model: every loop runs, the outer loops' integrators
+        and derivatives stepped at the rate-loop period.
 
         ``lin`` evaluates the law's exact linearisation at trim instead (``z`` and ``x`` are then
         deviations and the thrusts are thrust deviations); ``loops`` opens the outer loops (``rate``:
@@ -287,10 +348,12 @@ class PX4Cascade(PositionYawSetPoint, ControllerBase):
             return value
 
         # ---- position and velocity loops (PositionControl.cpp) ----
-        single = lin and not multirate
+        sch = self.schedule
+        run_pos = phase is None or sch.pos_run[phase]
+        run_att = phase is None or sch.att_run[phase]
         if loops == "all" and run_pos:
-            dt_p = self._dt if single else self._dt * self._n_pos
-            alpha = self._veld_lin if single else self._veld
+            dt_p = self._dt if phase is None else self._dt * sch.pos_steps[phase]
+            alpha = self._veld_lin if phase is None else self._veld_at[phase]
             e_pos = (0.0 if lin else self._ref[0:3]) - x[..., 0:3]
             vel_sp = T.pos_p * e_pos
             if not lin:
@@ -437,7 +500,7 @@ class PX4Cascade(PositionYawSetPoint, ControllerBase):
     @property
     def phases(self) -> int:
         """Rate-loop samples in one period of the multi-rate schedule (1 when every loop runs at one rate)."""
-        return math.lcm(self._n_pos, self._n_att)
+        return self.schedule.period
 
     def linear_maps(
         self, loops: Loops = "all", inject: tuple[str, int] | None = None, phase: int | None = None
@@ -458,20 +521,14 @@ class PX4Cascade(PositionYawSetPoint, ControllerBase):
         Z[:nz] = np.eye(nz)
         X[nz : nz + 12] = np.eye(12)
         W[-1] = 1.0
-        if phase is None:
-            run_pos = run_att = True
-        else:
-            run_pos, run_att = phase % self._n_pos == 0, phase % self._n_att == 0
         zn, f, tap = self._step(
             Z,
             X,
             lin=True,
-            run_pos=run_pos,
-            run_att=run_att,
+            phase=None if phase is None else phase % self.schedule.period,
             loops=loops,
             inject=inject,
             w=W,
-            multirate=phase is not None,
         )
         Ac, Bc, Bw = zn[:nz].T, zn[nz : nz + 12].T, zn[-1:].T
         Cc, Dc, Dw = f[:nz].T, f[nz : nz + 12].T, f[-1:].T
@@ -525,6 +582,43 @@ class PX4Cascade(PositionYawSetPoint, ControllerBase):
     def linear_gain(self) -> np.ndarray:
         """``[-Dc, -Cc]`` of :meth:`linear_controller` (rotor-thrust channel)."""
         return self.linear_controller().gain
+
+    def details(self) -> dict[str, Any]:
+        """The parameters as used, for the report's ``controller`` section (PX4 names and units).
+
+        ``params``: every modelled parameter's value; ``param_sources``: where each came from (the file
+        or log, a conversion from an older name, or PX4's default); ``params_converted``,
+        ``params_changed_in_flight``; ``params_unmodelled``: the count and the families of the rest.
+        """
+        p = self.params
+        families: dict[str, int] = {}
+        for name in p.unknown:
+            fam = name.split("_", 1)[0]
+            families[fam] = families.get(fam, 0) + 1
+        return {
+            "param_file": p.source,
+            "params": p.used(),
+            "param_sources": p.sources(),
+            "params_converted": list(p.conversions.values()),
+            "params_changed_in_flight": list(p.changed_in_flight),
+            "params_unmodelled": {"count": len(p.unknown), "families": dict(sorted(families.items()))},
+        }
+
+    def params_line(self) -> str:
+        """One line on the parameters used: how many from the source, PX4 defaults, converted; the rest."""
+        p = self.params
+        src = p.sources()
+        given = sum(1 for v in src.values() if v == p.origin)
+        default = sum(1 for v in src.values() if v == "PX4 default")
+        parts = [f"PX4 parameters ({p.origin} {p.source}): {len(src)} used, {given} from the {p.origin}"]
+        parts.append(f"{default} PX4 defaults")
+        if p.conversions:
+            parts.append(f"{len(p.conversions)} converted from older names ({'; '.join(p.conversions.values())})")
+        if p.changed_in_flight:
+            parts.append(f"changed in flight (initial values used): {', '.join(p.changed_in_flight)}")
+        line = ", ".join(parts)
+        warning = p.warning()
+        return f"{line}; {warning}" if warning else line
 
     @property
     def analysis_note(self) -> str:

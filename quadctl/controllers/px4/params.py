@@ -2,10 +2,17 @@
 
 A parameter set comes from a QGroundControl parameter file (tab-separated
 ``vehicle-id component-id NAME VALUE type`` lines, ``#`` comments), a plain
-``NAME VALUE`` list, or a mapping. Names quadctl does not model are kept aside
-and reported in one warning; a missing required gain, a value that is not a
-number, or a malformed line is a :class:`~quadctl.errors.ConfigError` naming the
-parameter.
+``NAME VALUE`` list, a PX4 ULog flight log (its initial parameters; ``pyulog``,
+the ``px4`` extra), or a mapping. Names quadctl does not model are kept aside
+and summarised in one line; a missing required gain, a value that is not a
+number, or a malformed line or log is a :class:`~quadctl.errors.ConfigError`
+naming the parameter or the file.
+
+Older firmware's names are translated as PX4 itself does on import
+(``src/lib/parameters/param_translation.cpp``): the velocity gains of before
+PX4 v1.11 (thrust per m/s, ``MPC_XY_VEL_P``) times 20 into acceleration units
+(``MPC_XY_VEL_P_ACC``), and ``MC_DTERM_CUTOFF`` renamed ``IMU_DGYRO_CUTOFF``;
+each translation is kept (:attr:`PX4Params.conversions`) for the report.
 
 Defaults are PX4's own, from its parameter definitions (file named per group
 below, paths in PX4-Autopilot). Angles and rates in PX4 parameters are in
@@ -23,7 +30,18 @@ from typing import Any
 
 from quadctl.errors import ConfigError
 
-__all__ = ["PX4Params", "DEFAULTS", "REQUIRED", "read_params", "parse_params", "format_qgc", "MAX_ROTORS"]
+__all__ = [
+    "PX4Params",
+    "DEFAULTS",
+    "REQUIRED",
+    "LEGACY",
+    "MULTICOPTER_TYPES",
+    "VTOL_TYPES",
+    "read_params",
+    "parse_params",
+    "format_qgc",
+    "MAX_ROTORS",
+]
 
 #: PX4's control allocator supports up to 12 rotors (``NUM_ROTORS_MAX``, ActuatorEffectivenessRotors.hpp).
 MAX_ROTORS = 12
@@ -108,6 +126,23 @@ DEFAULTS: dict[str, tuple[float, str, str]] = {
     "SIH_L_ROLL": (0.2, "m", _SIH),
     "SIH_L_PITCH": (0.2, "m", _SIH),
     "SIH_T_TAU": (0.05, "s", _SIH),
+    # What the vehicle is (read to say what the analysis does not cover, not part of the law).
+    "MAV_TYPE": (2.0, "MAVLink vehicle type (2 quad, 13 hexa, 14 octo, 19-25 VTOL)", "src/modules/mavlink"),
+    "MC_AIRMODE": (0.0, "air mode (0 off, 1 roll/pitch, 2 roll/pitch/yaw)", _RATE),
+}
+
+#: MAVLink MAV_TYPE values of multicopters that hover on their rotors, and of VTOLs (MAV_TYPE enum, common.xml).
+MULTICOPTER_TYPES = {2: "quadrotor", 3: "coaxial", 13: "hexarotor", 14: "octorotor", 15: "tricopter"}
+VTOL_TYPES = range(19, 26)
+
+#: Names older firmware used, translated as PX4's param_translation.cpp does: old name -> (new name, factor, when).
+LEGACY = {
+    **{
+        f"MPC_{ax}_VEL_{k}": (f"MPC_{ax}_VEL_{k}_ACC", 20.0, "PX4 v1.11, 2020-04: thrust per m/s to m/s^2 per m/s")
+        for ax in ("XY", "Z")
+        for k in ("P", "I", "D")
+    },
+    "MC_DTERM_CUTOFF": ("IMU_DGYRO_CUTOFF", 1.0, "PX4 v1.11, 2020-03: renamed"),
 }
 
 #: Per-rotor allocator keys and their defaults (module.yaml): position [m, FRD], thrust and moment coefficients.
@@ -134,6 +169,10 @@ def _known(name: str) -> bool:
     return name in DEFAULTS or _ROTOR_RE.match(name) is not None
 
 
+def _family(name: str) -> str:
+    return name.split("_", 1)[0]
+
+
 @dataclasses.dataclass(frozen=True)
 class PX4Params:
     """A PX4 parameter set as read.
@@ -146,11 +185,21 @@ class PX4Params:
         Names given that quadctl does not model (reported, not used).
     source : str
         Where they came from (a path or ``<mapping>``).
+    origin : str
+        What kind of source: ``file``, ``log`` (a ULog's initial parameters) or ``mapping``.
+    conversions : dict of str to str
+        New name -> how it was translated from an older firmware's parameter
+        (``MPC_XY_VEL_P 0.09 -> MPC_XY_VEL_P_ACC 1.8 (x20, ...)``).
+    changed_in_flight : tuple of str
+        A log's parameters changed after the start (``NAME a -> b at t s``); the initial values are used.
     """
 
     values: dict[str, float]
     unknown: tuple[str, ...]
     source: str
+    origin: str = "mapping"
+    conversions: Mapping[str, str] = dataclasses.field(default_factory=dict)
+    changed_in_flight: tuple[str, ...] = ()
 
     def get(self, name: str) -> float:
         """The value of ``name``: as given, else PX4's default (a rotor key's default for ``CA_ROTOR{i}_*``)."""
@@ -168,18 +217,52 @@ class PX4Params:
         """The path a message about ``name`` names."""
         return f"controller.params: {name}"
 
+    def used(self) -> dict[str, float]:
+        """Every parameter the cascade reads, as used: given, converted, or PX4's default (PX4 names and units).
+
+        The ``CA_ROTOR{i}_*`` keys are listed for the rotors ``CA_ROTOR_COUNT`` declares.
+        """
+        out = {name: self.get(name) for name in DEFAULTS}
+        if self.given("CA_ROTOR_COUNT"):
+            for i in range(int(self.get("CA_ROTOR_COUNT"))):
+                out.update({f"CA_ROTOR{i}_{k}": self.get(f"CA_ROTOR{i}_{k}") for k in _ROTOR_KEYS})
+        return out
+
+    def sources(self) -> dict[str, str]:
+        """Where each value of :meth:`used` comes from: ``file``, ``log``, ``mapping``, ``converted from
+        OLD`` or ``PX4 default``."""
+        out = {}
+        for name in self.used():
+            if name in self.conversions:
+                out[name] = "converted: " + self.conversions[name]
+            else:
+                out[name] = self.origin if name in self.values else "PX4 default"
+        return out
+
     def warning(self) -> str | None:
-        """One line listing the names that are not modelled, or None."""
+        """One line summarising the names that are not modelled (their count and families), or None."""
         if not self.unknown:
             return None
-        shown = ", ".join(self.unknown[:30])
-        more = f" (+{len(self.unknown) - 30} more)" if len(self.unknown) > 30 else ""
-        return f"{self.source}: {len(self.unknown)} parameter(s) not modelled by quadctl and ignored: {shown}{more}"
+        if len(self.unknown) <= 8:
+            return f"{len(self.unknown)} parameter(s) not modelled by quadctl and ignored: {', '.join(self.unknown)}"
+        families: dict[str, int] = {}
+        for name in self.unknown:
+            families[_family(name)] = families.get(_family(name), 0) + 1
+        top = sorted(families.items(), key=lambda kv: (-kv[1], kv[0]))
+        shown = ", ".join(f"{f}_* {n}" for f, n in top[:8])
+        more = f", +{len(top) - 8} more families" if len(top) > 8 else ""
+        return f"{len(self.unknown)} parameter(s) not modelled by quadctl and ignored ({shown}{more})"
+
+
+# A number as QGroundControl and PX4 write one: no underscores, no 'inf'/'nan' words, no hex.
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
 
 
 def _number(name: str, raw: Any, where: str) -> float:
     if isinstance(raw, bool):
         raise ConfigError(f"{where}: {name}", "must be a number, not a boolean", raw)
+    if isinstance(raw, str) and not _NUMBER.fullmatch(raw.strip()):
+        raise ConfigError(f"{where}: {name}", "must be a decimal number (like 0.15 or 1e-3)", raw)
     try:
         value = float(raw)
     except (TypeError, ValueError):
@@ -189,8 +272,15 @@ def _number(name: str, raw: Any, where: str) -> float:
     return value
 
 
-def parse_params(data: Mapping[str, Any] | str, source: str = "<mapping>") -> PX4Params:
-    """Parse a parameter mapping, or the text of a QGC / ``NAME VALUE`` file.
+def parse_params(
+    data: Mapping[str, Any] | str,
+    source: str = "<mapping>",
+    *,
+    origin: str | None = None,
+    changed_in_flight: tuple[str, ...] = (),
+) -> PX4Params:
+    """Parse a parameter mapping, or the text of a QGC / ``NAME VALUE`` file (``origin``: what kind of
+    source it is, default ``file`` for text and ``mapping`` otherwise).
 
     Raises
     ------
@@ -222,16 +312,37 @@ def parse_params(data: Mapping[str, Any] | str, source: str = "<mapping>") -> PX
         raise ConfigError("controller.params", "expected a parameter file path or a NAME: VALUE mapping", data)
     values: dict[str, float] = {}
     unknown: list[str] = []
+    conversions: dict[str, str] = {}
+    seen: set[str] = set()
     for name, raw, where in pairs:
         if not re.fullmatch(r"[A-Za-z0-9_]{1,16}", name):
             raise ConfigError(where, "a PX4 parameter name is 1 to 16 letters, digits or '_'", name)
-        if name in values:
+        if name in seen:
             raise ConfigError(f"{where}: {name}", "given twice")
+        seen.add(name)
+        if name in LEGACY:
+            new, factor, why = LEGACY[name]
+            old = _number(name, raw, where)
+            if new in seen and new not in conversions:
+                continue  # the current name was given too: it wins, as PX4 would keep it
+            values[new] = old * factor
+            times = "" if factor == 1 else f" (x{factor:g})"
+            conversions[new] = f"{name} {old:g} -> {new} {old * factor:g}{times}, {why}"
+            continue
         if not _known(name):
             unknown.append(name)
             continue
+        conversions.pop(name, None)  # the current name after its legacy one: the current name wins
         values[name] = _number(name, raw, where)
-    out = PX4Params(values, tuple(unknown), source)
+    count = values.get("CA_ROTOR_COUNT")
+    if count is not None and count == int(count):
+        # Rotor keys past CA_ROTOR_COUNT are PX4's unused slots (a log holds all 12): not modelled.
+        spare = [k for k in values if (m := _ROTOR_RE.match(k)) is not None and int(m.group(1)) >= count]
+        unknown += spare
+        for k in spare:
+            del values[k]
+    kind = origin or ("file" if isinstance(data, str) else "mapping")
+    out = PX4Params(values, tuple(unknown), source, kind, conversions, changed_in_flight)
     for name in REQUIRED:
         if name not in values:
             raise ConfigError(
@@ -244,8 +355,31 @@ def parse_params(data: Mapping[str, Any] | str, source: str = "<mapping>") -> PX
 _ULOG_MAGIC = b"ULog\x01\x12\x35"
 
 
+def _read_ulog(path: Path) -> PX4Params:
+    """The initial parameters of a ULog (and the ones changed in flight, listed)."""
+    try:
+        from pyulog import ULog
+    except ImportError:
+        raise ConfigError(str(path), 'reading a PX4 ULog needs pyulog: pip install "quadctl[px4]"') from None
+    try:
+        log = ULog(str(path), [], False)  # no data messages: the header, definitions and parameters only
+    except Exception as exc:  # pyulog raises bare exceptions of many kinds on a corrupt file
+        why = " ".join(str(exc).split())[:160]
+        raise ConfigError(str(path), f"not a readable ULog ({type(exc).__name__}: {why})") from None
+    params = dict(log.initial_parameters)
+    if not params:
+        raise ConfigError(str(path), "the log holds no parameters (truncated, or logged without them)")
+    t0 = log.start_timestamp
+    changed = tuple(
+        f"{name} {params.get(name, float('nan')):g} -> {value:g} at {(t - t0) * 1e-6:.1f} s"
+        for t, name, value in log.changed_parameters
+        if _known(name) or name in LEGACY
+    )
+    return parse_params(params, str(path), origin="log", changed_in_flight=changed)
+
+
 def read_params(source: str | Path | Mapping[str, Any], base_dir: Path | None = None) -> PX4Params:
-    """A parameter set from a file path (relative to ``base_dir``) or a mapping."""
+    """A parameter set from a file path (relative to ``base_dir``: a parameter file or a ULog) or a mapping."""
     if isinstance(source, Mapping):
         return parse_params(source, "controller.params")
     path = Path(source)
@@ -256,11 +390,7 @@ def read_params(source: str | Path | Mapping[str, Any], base_dir: Path | None = 
     except OSError as exc:
         raise ConfigError("controller.params", f"cannot read the parameter file ({exc.strerror})", str(path)) from None
     if raw.startswith(_ULOG_MAGIC):
-        raise ConfigError(
-            str(path),
-            "is a PX4 ULog flight log, not a parameter file: export its parameters with QGroundControl or "
-            "`ulog_params -f qgc` and give that file",
-        )
+        return _read_ulog(path)
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:

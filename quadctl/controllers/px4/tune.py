@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from quadctl.controllers.px4.params import MAX_ROTORS, PX4Params
+from quadctl.controllers.px4.params import MAX_ROTORS, MULTICOPTER_TYPES, VTOL_TYPES, PX4Params
 from quadctl.errors import ConfigError
 from quadctl.vehicle import Vehicle
 
@@ -168,23 +168,22 @@ class PX4Tune:
         att_p = np.array(
             [get("MC_ROLL_P", 0.0, open_lo=True), get("MC_PITCH_P", 0.0, open_lo=True), get("MC_YAW_P", 0.0)]
         )
-        notes: list[str] = []
+        notes: list[str] = _vehicle_notes(p)
         if rate_hz is not None:
             rates = (rate_hz, rate_hz, rate_hz)
         else:
-            gyro = get("IMU_GYRO_RATEMAX", 0.0, open_lo=True)
-            att = get("IMU_INTEG_RATE", 0.0, open_lo=True)
-            pos = 1e6 / get("EKF2_PREDICT_US", 0.0, open_lo=True)
+            # Bounds around PX4's own ranges (IMU_GYRO_RATEMAX 100-2000 Hz, IMU_INTEG_RATE 100-1000 Hz,
+            # EKF2_PREDICT_US 1-20 ms), wide enough to ask what-if questions, narrow enough to build.
+            gyro = get("IMU_GYRO_RATEMAX", 50.0, 8000.0)
+            att = get("IMU_INTEG_RATE", 10.0, 8000.0)
+            pos = 1e6 / get("EKF2_PREDICT_US", 125.0, 200000.0)
             for name, r in (("IMU_INTEG_RATE", att), ("EKF2_PREDICT_US", pos)):
-                ratio = gyro / r
-                if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-9:
-                    raise ConfigError(
-                        p.where(name),
-                        f"its loop rate ({r:g} Hz) must divide the rate-loop rate IMU_GYRO_RATEMAX ({gyro:g} Hz) "
-                        "(or set controller.rate_hz to run every loop at one rate)",
-                        p.get(name),
+                if r > gyro:
+                    notes.append(
+                        f"{name} asks for {r:g} Hz, faster than the rate loop's {gyro:g} Hz (IMU_GYRO_RATEMAX): "
+                        "the rate loop uses one output per sample, so that loop runs at the rate-loop rate"
                     )
-            rates = (gyro, att, pos)
+            rates = (gyro, min(att, gyro), min(pos, gyro))
         tilt = get("MPC_TILTMAX_AIR", 0.0, 90.0, open_lo=True)
         thr_min, thr_max = get("MPC_THR_MIN", 0.0, 1.0), get("MPC_THR_MAX", 0.0, 1.0, open_lo=True)
         if thr_min >= thr_max:
@@ -228,6 +227,26 @@ class PX4Tune:
         )
 
 
+def _vehicle_notes(p: PX4Params) -> list[str]:
+    """What the parameters say about the airframe that the hover analysis does not cover."""
+    notes = []
+    if p.given("MAV_TYPE"):
+        kind = int(p.get("MAV_TYPE"))
+        if kind in VTOL_TYPES:
+            notes.append(
+                f"MAV_TYPE {kind} is a VTOL: analysed as a multicopter in hover only (its fixed-wing flight, "
+                "transitions and tilting rotors are not modelled)"
+            )
+        elif kind not in MULTICOPTER_TYPES:
+            notes.append(f"MAV_TYPE {kind} is not a multicopter: the hover analysis may not apply to this airframe")
+    if p.given("MC_AIRMODE") and p.get("MC_AIRMODE") != 0:
+        notes.append(
+            f"MC_AIRMODE {p.get('MC_AIRMODE'):g} (air mode on): not modelled; the allocator's commands are clipped "
+            "(matters only when a rotor saturates)"
+        )
+    return notes
+
+
 def vehicle_allocator(vehicle: Vehicle, ct: float = 6.5) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``CA_ROTOR*`` geometry for ``vehicle``: positions (FRD, [m]), CT, KM (FRD yaw torque is ``+CT KM``)."""
     pos_v = vehicle.rotor_positions
@@ -252,6 +271,10 @@ def sih_differences(p: PX4Params, vehicle: Vehicle) -> list[str]:
         if p.given(name) and not math.isclose(p.get(name), value, rel_tol=0.01, abs_tol=1e-12)
     ]
     return [f"the parameters' SIH vehicle differs from the vehicle flown ({'; '.join(off)})"] if off else []
+
+
+#: How far apart in direction a PX4 rotor and the vehicle's rotor it is matched to may be [deg].
+_MATCH_DEG = 20.0
 
 
 def _allocator(p: PX4Params, vehicle: Vehicle) -> tuple[np.ndarray, tuple[int, ...], list[str]]:
@@ -287,18 +310,21 @@ def _allocator(p: PX4Params, vehicle: Vehicle) -> tuple[np.ndarray, tuple[int, .
         if ct[i] <= 0:
             raise ConfigError(p.where(f"CA_ROTOR{i}_CT"), "must be > 0", ct[i])
         km[i] = p.get(f"CA_ROTOR{i}_KM")
-    # Match each PX4 rotor to the vehicle rotor at the same place (FRD y = -FLU y).
+    # Match each PX4 rotor to the vehicle rotor in the same direction from the centre (FRD y = -FLU y):
+    # an airframe's allocator geometry is often measured differently from its model (the Gazebo Iris:
+    # 0.1515/0.245 m in PX4's parameters, 0.13/0.22 m in its model), and PX4 allocates with its own.
     flu = np.column_stack([pos[:, 0], -pos[:, 1]])
-    tol = 0.05 * max(float(np.max(np.hypot(pos_v[:, 0], pos_v[:, 1]))), 1e-3)
+    az_v = np.arctan2(pos_v[:, 1], pos_v[:, 0])
     order: list[int] = []
+    worst = 0.0
     for i in range(n):
-        d = np.hypot(pos_v[:, 0] - flu[i, 0], pos_v[:, 1] - flu[i, 1])
+        d = np.abs(np.angle(np.exp(1j * (az_v - math.atan2(flu[i, 1], flu[i, 0])))))
         j = int(np.argmin(d))
-        if d[j] > tol or j in order:
+        if d[j] > math.radians(_MATCH_DEG) or j in order:
             raise ConfigError(
                 p.where(f"CA_ROTOR{i}_PX"),
                 f"rotor at ({pos[i, 0]:g}, {pos[i, 1]:g}) m FRD matches no rotor of the vehicle '{vehicle.name}' "
-                f"(within {tol:.3g} m)",
+                f"(none within {_MATCH_DEG:g} degrees of its direction)",
             )
         if km[i] != 0 and vehicle.yaw_signs[j] != -np.sign(km[i]):
             raise ConfigError(
@@ -306,7 +332,14 @@ def _allocator(p: PX4Params, vehicle: Vehicle) -> tuple[np.ndarray, tuple[int, .
                 f"spins the other way from vehicle rotor {j + 1} (yaw sign {vehicle.yaw_signs[j]:+g})",
                 km[i],
             )
+        worst = max(worst, float(np.hypot(*(flu[i] - pos_v[j, :2]))))
         order.append(j)
+    arm = float(np.max(np.hypot(pos_v[:, 0], pos_v[:, 1])))
+    if worst > 0.05 * arm:
+        notes.append(
+            f"CA_ROTOR* positions differ from the vehicle's rotors by up to {worst:.3g} m ({100 * worst / arm:.0f} % "
+            "of its arm): PX4 allocates with its parameters' geometry, the vehicle answers with its own (modelled)"
+        )
     if gamma > 0 and np.any(np.abs(np.abs(km) - gamma) > 0.05 * gamma):
         notes.append(
             f"CA_ROTOR*_KM ({', '.join(f'{abs(k):g}' for k in km)}) differ from the vehicle's k_moment/k_thrust "

@@ -1,0 +1,75 @@
+"""The vehicle a PX4 parameter set describes, where it describes one: PX4's SIH simulation vehicle
+(``SIH_*``) with the allocator geometry (``CA_ROTOR*``)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from quadctl.controllers.px4.params import PX4Params
+from quadctl.controllers.px4.tune import thrust_signal
+from quadctl.errors import ConfigError
+from quadctl.vehicle import preset_names
+
+__all__ = ["vehicle_from_params"]
+
+
+def vehicle_from_params(p: PX4Params, how: str = "name the study's vehicle") -> dict[str, Any]:
+    """A vehicle mapping derived from a tune (for ``px4 import`` without a vehicle).
+
+    Mass and inertia are not part of a tune: they come from PX4's SIH simulation parameters
+    (``SIH_MASS``, ``SIH_IXX/IYY/IZZ``). The rest is derived from the tune where SIH does not give it:
+    the rotor geometry and spin directions from ``CA_ROTOR*`` (else SIH's arm lengths, quad X); the
+    maximum rotor thrust from ``SIH_T_MAX``, else from the hover thrust (``MPC_THR_HOVER`` through the
+    ``THR_MDL_FAC`` curve holds the weight); the moment ratio from ``SIH_Q_MAX / SIH_T_MAX``, else
+    ``|CA_ROTOR0_KM|``; the motor lag from ``SIH_T_TAU``, else none.
+
+    ``how`` says, in the error, how to give a vehicle instead.
+
+    Raises
+    ------
+    ConfigError
+        Naming the first mass or inertia parameter missing.
+    """
+    for name in ("SIH_MASS", "SIH_IXX", "SIH_IYY", "SIH_IZZ"):
+        if not p.given(name):
+            raise ConfigError(
+                p.where(name),
+                "a tune does not say the vehicle's mass and inertia, and these parameters have no SIH_* simulation "
+                f"vehicle: {how} (a preset: {', '.join(preset_names())}; or a vehicle YAML, e.g. from "
+                "`quadctl identify LOG --mass M -o vehicle.yaml` on a log with gyro and motor topics at >= 200 Hz)",
+            )
+    mass = p.get("SIH_MASS")
+    if p.given("CA_ROTOR_COUNT"):
+        n = int(p.get("CA_ROTOR_COUNT"))
+        pos = [[p.get(f"CA_ROTOR{i}_PX"), -p.get(f"CA_ROTOR{i}_PY"), -p.get(f"CA_ROTOR{i}_PZ")] for i in range(n)]
+        signs = [-1 if p.get(f"CA_ROTOR{i}_KM") > 0 else 1 for i in range(n)]
+        rotors: dict[str, Any] = {"layout": "custom", "positions": pos, "yaw_signs": signs}
+    else:
+        n = 4
+        rotors = {"layout": "x", "arm_length": math.hypot(p.get("SIH_L_ROLL"), p.get("SIH_L_PITCH"))}
+    derived = []
+    if p.given("SIH_T_MAX"):
+        t_max = p.get("SIH_T_MAX")
+    else:
+        s = float(thrust_signal(p.get("MPC_THR_HOVER"), p.get("THR_MDL_FAC")))
+        t_max = mass * 9.81 / (n * s * s)
+        derived.append(f"maximum thrust {t_max:.4g} N from MPC_THR_HOVER")
+    if p.given("SIH_Q_MAX"):
+        gamma = p.get("SIH_Q_MAX") / t_max
+    else:
+        gamma = abs(p.get("CA_ROTOR0_KM"))
+        derived.append(f"moment ratio {gamma:g} m from CA_ROTOR0_KM")
+    w_max = 1000.0  # SIH gives thrust, not speed; as the px4-quadx preset, the speed scale is a free choice.
+    source = f"derived from the PX4 parameters in {p.source} (rotor speed scale {w_max:g} rad/s assumed"
+    return {
+        "name": "px4-sih",
+        "source": source + "".join(f"; {d}" for d in derived) + ")",
+        "mass": mass,
+        "inertia": [p.get("SIH_IXX"), p.get("SIH_IYY"), p.get("SIH_IZZ")],
+        "k_thrust": t_max / w_max**2,
+        "k_moment": gamma * t_max / w_max**2,
+        "rotor_speed": {"min": 0.0, "max": w_max},
+        "motor_time_constant": p.get("SIH_T_TAU") if p.given("SIH_T_TAU") else 0.0,
+        "rotors": rotors,
+    }

@@ -1,0 +1,144 @@
+"""PX4 tunes as PX4 users have them: straight from flight logs, from older firmware, with stock loop rates.
+
+The two ULogs are PX4 SITL flights (tests/data/px4-logs, BSD-3): IMU_GYRO_RATEMAX 800, IMU_INTEG_RATE 250,
+EKF2_PREDICT_US 10000; one has the Gazebo Iris's allocator geometry (CA_ROTOR*), the other none.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+import quadctl
+from quadctl.cli import app
+from quadctl.controllers.px4.params import read_params
+
+ROOT = Path(__file__).resolve().parents[1]
+LOGS = ROOT / "tests" / "data" / "px4-logs"
+EVENTS = LOGS / "sample_px4_events.ulg"  # has CA_ROTOR* (Gazebo Iris airframe 10017)
+TAGGED = LOGS / "sample_logging_tagged_and_default_params.ulg"  # no allocator geometry
+runner = CliRunner()
+
+
+def _pyulog_initial(path: Path) -> dict[str, float]:
+    from pyulog import ULog
+
+    return dict(ULog(str(path), [], False).initial_parameters)
+
+
+@pytest.mark.parametrize(("log", "vehicle"), [(EVENTS, "iris"), (TAGGED, "px4-quadx")])
+def test_import_straight_from_a_ulog_reports_the_multi_rate_verdict_with_the_logs_parameters(
+    tmp_path: Path, log: Path, vehicle: str
+) -> None:
+    out = tmp_path / "study.yaml"
+    res = runner.invoke(app, ["px4", "import", str(log), "--vehicle", vehicle, "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    rep = runner.invoke(app, ["report", str(out), "--format", "json"])
+    assert rep.exit_code in (0, 1), rep.output
+    data = json.loads(rep.stdout)
+    # Stock rates are not refused: the exact periodic model over 800/250/100 Hz's 20 ms decides.
+    mr = data["multirate_loop"]
+    assert mr["samples"] == 16 and math.isclose(mr["period_s"], 0.02)
+    assert data["verdict"] == mr["verdict"] == "stable"
+    # The physics rate was chosen for the 800 Hz rate loop (the study sets none that divides 1000 Hz).
+    assert data["study"]["simulation"]["physics_rate_hz"] % 800 == 0
+    ctrl = data["controller"]
+    logged = _pyulog_initial(log)
+    modelled = {k: v for k, v in logged.items() if k in ctrl["params"]}
+    assert len(modelled) > 50
+    assert all(ctrl["params"][k] == float(v) for k, v in modelled.items())
+    assert all(ctrl["param_sources"][k] == "log" for k in modelled)
+    assert ctrl["params_unmodelled"]["count"] == len(logged) - len(modelled)
+    assert ctrl["params_changed_in_flight"] == []
+
+
+def test_the_iris_tune_allocates_with_its_own_geometry_and_says_how_it_differs_from_the_model() -> None:
+    rep = quadctl.load_study({"vehicle": "iris", "controller": {"type": "px4", "params": str(EVENTS)}}).report()
+    note = rep.design.note or ""
+    # PX4's CA_ROTOR0 (0.1515, 0.245) m FRD against the Gazebo model's rotor at (0.13, -0.22) m FLU.
+    assert "CA_ROTOR* positions differ from the vehicle's rotors by up to 0.033 m" in note
+    assert rep.verdict == "stable"
+
+
+def test_legacy_velocity_gains_are_translated_as_px4_does_and_said(tmp_path: Path) -> None:
+    # A 2017-era file: velocity gains in thrust per m/s (PX4 v1.11 moved to m/s^2 per m/s, x20).
+    params = tmp_path / "old.params"
+    required = "MC_ROLLRATE_P 0.15\nMC_PITCHRATE_P 0.15\nMC_YAWRATE_P 0.2\nMC_ROLL_P 6.5\nMC_PITCH_P 6.5\n"
+    required += "MC_YAW_P 2.8\nMPC_XY_P 0.95\nMPC_Z_P 1.0\nMPC_THR_HOVER 0.5\nMC_DTERM_CUTOFF 25\n"
+    params.write_text(required + "MPC_XY_VEL_P 0.09\nMPC_Z_VEL_P 0.2\n")
+    p = read_params(params)
+    assert math.isclose(p.get("MPC_XY_VEL_P_ACC"), 1.8) and math.isclose(p.get("MPC_Z_VEL_P_ACC"), 4.0)
+    assert p.get("IMU_DGYRO_CUTOFF") == 25
+    out = tmp_path / "old.yaml"
+    assert runner.invoke(app, ["px4", "import", str(params), "--vehicle", "px4-quadx", "-o", str(out)]).exit_code == 0
+    res = runner.invoke(app, ["report", str(out)])
+    assert res.exit_code in (0, 1), res.output
+    flat = " ".join(res.stdout.split())
+    assert (
+        "MPC_XY_VEL_P 0.09 -> MPC_XY_VEL_P_ACC 1.8 (x20)" in flat
+        and "MPC_Z_VEL_P 0.2 -> MPC_Z_VEL_P_ACC 4 (x20)" in flat
+    )
+    data = json.loads(runner.invoke(app, ["report", str(out), "--format", "json"]).stdout)
+    assert data["controller"]["param_sources"]["MPC_XY_VEL_P_ACC"].startswith("converted: MPC_XY_VEL_P 0.09")
+
+
+def test_a_px4_study_without_simulation_runs_at_a_physics_rate_it_chooses(tmp_path: Path) -> None:
+    study = tmp_path / "s.yaml"
+    study.write_text(
+        yaml.safe_dump({"controller": {"type": "px4", "params": str(ROOT / "configs/px4/px4_default.params")}})
+    )
+    res = runner.invoke(app, ["report", str(study), "--format", "json"])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["study"]["simulation"]["physics_rate_hz"] == 1200  # 3 x PX4's 400 Hz
+    # A physics rate the user sets that the rate loop does not divide: the field they set, and the fix.
+    bad = runner.invoke(app, ["report", str(study), "--set", "simulation.physics_rate_hz=1000"])
+    assert bad.exit_code == 2
+    line = bad.stderr.strip()
+    assert "\n" not in line and "simulation.physics_rate_hz" in line and "IMU_GYRO_RATEMAX" in line and "1200" in line
+
+
+def test_a_tune_without_a_vehicle_or_sih_parameters_names_the_way_to_give_one() -> None:
+    res = runner.invoke(app, ["px4", "import", str(TAGGED)])
+    assert res.exit_code == 2
+    line = res.stderr.strip()
+    assert "\n" not in line and "--vehicle" in line and "iris" in line and "quadctl identify" in line
+
+
+@pytest.mark.parametrize(
+    ("extra", "words"),
+    [
+        ({"MAV_TYPE": 22}, "MAV_TYPE 22 is a VTOL: analysed as a multicopter in hover only"),
+        ({"MAV_TYPE": 1}, "MAV_TYPE 1 is not a multicopter"),
+        ({"MC_AIRMODE": 1}, "MC_AIRMODE 1 (air mode on): not modelled"),
+        ({"IMU_INTEG_RATE": 1000}, "IMU_INTEG_RATE asks for 1000 Hz, faster than the rate loop's 400 Hz"),
+    ],
+)
+def test_what_the_hover_analysis_does_not_cover_is_stated(extra: dict[str, float], words: str) -> None:
+    params = {**read_params(ROOT / "configs/px4/px4_default.params").values, **extra}
+    rep = quadctl.load_study({"vehicle": "px4-quadx", "controller": {"type": "px4", "params": params}}).report()
+    assert words in (rep.design.note or "")
+
+
+@pytest.mark.parametrize(
+    ("line", "words"),
+    [
+        ("MC_ROLLRATE_P 0_15", "must be a decimal number"),  # Python's float() would read 15
+        ("IMU_GYRO_RATEMAX 1e9", "IMU_GYRO_RATEMAX: must be >= 50 and <= 8000"),
+        ("EKF2_PREDICT_US 1e9", "EKF2_PREDICT_US: must be >= 125 and <= 200000"),
+        ("IMU_INTEG_RATE 0", "IMU_INTEG_RATE: must be >= 10"),
+    ],
+)
+def test_bad_numbers_and_rates_are_exit_2_naming_the_parameter(tmp_path: Path, line: str, words: str) -> None:
+    text = (ROOT / "configs/px4/px4_default.params").read_text()
+    name = line.split()[0]
+    kept = "".join(row for row in text.splitlines(keepends=True) if f"\t{name}\t" not in row)
+    params = tmp_path / "t.params"
+    params.write_text(kept + line + "\n")
+    res = runner.invoke(app, ["px4", "import", str(params), "--vehicle", "px4-quadx"])
+    assert res.exit_code == 2, res.output
+    assert words in res.stderr and "\n" not in res.stderr.strip(), res.stderr
