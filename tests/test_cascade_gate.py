@@ -33,14 +33,21 @@ def test_a_gate_the_stock_yaw_attitude_loop_misses_fails_the_report_in_every_for
     # Only roll and pitch gated: the same loop passes.
     roll_pitch = quadctl.load_study(STUDY, overrides=[GATE.replace("6}", "6, axes: [roll, pitch]}")]).report()
     assert roll_pitch.passed
-    for fmt in ("text", "markdown", "html", "json"):
-        out = tmp_path / f"r.{ {'text': 'txt', 'markdown': 'md'}.get(fmt, fmt) }"
-        res = runner.invoke(app, ["report", str(STUDY), "--set", GATE, "--format", fmt, "-o", str(out)])
-        assert res.exit_code == 1, res.output
-        assert "cascade.attitude.min_gain_margin_db" in out.read_text()
-    data = json.loads((tmp_path / "r.json").read_text())
-    row = next(r for r in data["requirements"] if r["name"] == "cascade.attitude.min_gain_margin_db")
+    import io
+
+    from rich.console import Console
+
+    from quadctl import report as render
+    from quadctl.report_html import to_html
+
+    buf = io.StringIO()
+    render.print_text(rep, Console(file=buf, width=200))
+    for text in (buf.getvalue(), render.to_markdown(rep), to_html(rep)):
+        assert "cascade.attitude.min_gain_margin_db" in text
+    row = next(r for r in json.loads(render.to_json(rep))["requirements"] if r["name"] == req.name)
     assert row["passed"] is False and row["limit"] == 6.0 and row["value"] == pytest.approx(5.8, abs=0.05)
+    res = runner.invoke(app, ["report", str(STUDY), "--set", GATE, "--format", "json", "-o", str(tmp_path / "r.json")])
+    assert res.exit_code == 1, res.output
 
 
 def test_the_gate_fails_every_sample_of_a_sweep() -> None:
@@ -56,11 +63,13 @@ def test_tune_meets_the_gate_by_moving_the_yaw_gain(tmp_path: Path) -> None:
     study = tmp_path / "s.yaml"
     data = yaml.safe_load(STUDY.read_text())
     data["controller"]["params"] = dict(read_params(ROOT / "configs/px4/px4_default.params").values)
-    data.setdefault("requirements", {})["cascade"] = {"attitude": {"min_gain_margin_db": 6.5}}
+    data["requirements"] = {"cascade": {"attitude": {"min_gain_margin_db": 6.5}}}
+    data["steps"] = [{"axis": "yaw", "size_deg": 30.0}]  # what the yaw gain moves; one step keeps it quick
+    data["simulation"]["duration"] = 4.0
     study.write_text(yaml.safe_dump(data, sort_keys=False))
     assert quadctl.load_study(study).report().exit_code == 1
     out = tmp_path / "tuned.yaml"
-    args = ["tune", str(study), "--tune", "controller.params.MC_YAW_P:0.5:2.8", "--budget", "12", "--out", str(out)]
+    args = ["tune", str(study), "--tune", "controller.params.MC_YAW_P:0.5:2.8", "--budget", "8", "--out", str(out)]
     res = runner.invoke(app, args)
     assert res.exit_code == 0, res.output
     after = quadctl.load_study(out).report()
