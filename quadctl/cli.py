@@ -718,12 +718,23 @@ def export(
     to: Annotated[ExportTo, typer.Option("--to", help="What to write.")] = ExportTo.yaml,
     output: Annotated[str | None, typer.Option("-o", "--output", help="File to write (default: stdout).")] = None,
     sets: SetOpt = None,
+    base: Annotated[
+        str | None,
+        typer.Option("--base", help="--to px4: a PX4 tune (.params or .ulg) whose filters and limits are kept."),
+    ] = None,
+    filters: Annotated[
+        str, typer.Option("--filters", help="--to px4: keep (the base's or PX4's defaults) or off (exact loop).")
+    ] = "keep",
 ) -> None:
     """Hand a design to a flight stack: PX4 parameters, a C header, or the gains as YAML/JSON (type: static)."""
     from quadctl import __version__
 
+    if (base is not None or filters != "keep") and to is not ExportTo.px4:
+        raise ConfigError("--base" if base is not None else "--filters", "only with --to px4")
+    if filters not in ("keep", "off"):
+        raise ConfigError("--filters", "must be keep or off", filters)
     if output:
-        output_file(output, "--output", _EXPORT_SUFFIX[to.value], (_study_file(study),))
+        output_file(output, "--output", _EXPORT_SUFFIX[to.value], (_study_file(study), *((base,) if base else ())))
     st = _study(study, sets)
     if output and getattr(st.spec.controller, "type", None) == "px4" and isinstance(st.spec.controller.params, str):
         # The study's own PX4 parameter file is an input too.
@@ -733,8 +744,9 @@ def export(
         )
     if to is ExportTo.px4:
         from quadctl.bridge.px4 import export_px4
+        from quadctl.controllers.px4.params import read_params
 
-        ex = export_px4(st)
+        ex = export_px4(st, base=None if base is None else read_params(base), filters=filters)
         text = ex.text(st.spec.name, __version__)
     else:
         from quadctl.bridge import export as ex_mod
@@ -752,6 +764,8 @@ def export(
         )
         if ex.original is not None and ex.nearest is not None:
             _print_comparison(ex)
+        for line in ex.differences():
+            typer.echo(f"study -> exported tune, flown in quadctl: {line}", err=True)
     if output:
         write_text_atomic(output, text, "--output")
         typer.echo(f"wrote {output}", err=True)

@@ -218,11 +218,11 @@ def _split_study() -> quadctl.Study:
 def test_split_cascade_round_trip_through_px4_parameters(tmp_path: Path) -> None:
     st = _split_study()
     out = tmp_path / "tune.params"
-    res = runner.invoke(
-        app, ["export", str(st.path), "--to", "px4", "-o", str(out), "--set", "controller.position.ki=[0,0,0]"]
-    )
+    args = ["export", str(st.path), "--to", "px4", "-o", str(out), "--set", "controller.position.ki=[0,0,0]"]
+    res = runner.invoke(app, [*args, "--filters", "off"])  # the study has no filters: off for the exact loop
     assert res.exit_code == 0, res.output
     assert "reproduces the study's linear loop exactly" in res.output
+    assert "filters are OFF" in res.stderr
     study = tmp_path / "imported.yaml"
     res = runner.invoke(
         app, ["px4", "import", str(out), "--vehicle", "px4-quadx", "-o", str(study), "--rate-hz", "250"]
@@ -237,7 +237,7 @@ def test_split_cascade_round_trip_through_px4_parameters(tmp_path: Path) -> None
 
 
 def test_full_state_law_exports_its_nearest_cascade_with_both_margins() -> None:
-    ex = export_px4(quadctl.load_study(ROOT / "configs" / "px4_lqr.yaml"))
+    ex = export_px4(quadctl.load_study(ROOT / "configs" / "px4_lqr.yaml"), filters="off")
     assert ex.cascade is not None and ex.original is not None and ex.nearest is not None
     # A hover LQR with diagonal weights at yaw 0 decouples into the four chains: the cascade is the same law.
     assert ex.exact

@@ -30,7 +30,7 @@ import numpy as np
 from quadctl.analysis.stability import StabilityReport
 from quadctl.controllers.px4 import PX4Cascade, allocation_matrix, thrust_curve_at, vehicle_allocator
 from quadctl.controllers.px4.airframe import vehicle_from_params
-from quadctl.controllers.px4.params import PX4Params, format_qgc, read_params
+from quadctl.controllers.px4.params import DEFAULTS, PX4Params, format_qgc, read_params
 from quadctl.controllers.spec import PDCascadeSpec
 from quadctl.errors import ConfigError
 from quadctl.study import Study, load_study
@@ -53,8 +53,7 @@ __all__ = [
 CASCADE_GATE = {"min_phase_margin_deg": 45.0, "min_gain_margin_db": 6.0}
 CASCADE_GATE_SOURCE = "MIL-F-9490D 3.1.3.6.1 (6 dB gain margin, 45 deg phase margin)"
 
-#: PX4's largest allowed rate limit (MC_*RATE_MAX) [deg/s] and tilt limit (MPC_TILTMAX_AIR) [deg].
-_RATE_MAX_DEG = 1800.0
+#: PX4's largest allowed tilt limit (MPC_TILTMAX_AIR) [deg].
 _TILT_MAX_DEG = 89.0
 
 
@@ -74,6 +73,9 @@ class PX4Export:
         The nearest split cascade (``controller:`` mapping) when the study was not a cascade.
     original, nearest : StabilityReport or None
         The study's report and the nearest cascade's, for the side-by-side margins.
+    px4 : StabilityReport or None
+        When PX4's loop is not the study's: the exported parameters flown as a PX4 tune on the study's
+        vehicle, steps and requirements.
     """
 
     params: dict[str, float]
@@ -82,6 +84,36 @@ class PX4Export:
     cascade: dict[str, Any] | None = None
     original: StabilityReport | None = None
     nearest: StabilityReport | None = None
+    px4: StabilityReport | None = None
+
+    def differences(self) -> list[str]:
+        """What changes from the study to the exported PX4 tune, measured: margins and each step's metrics."""
+        a, b = self.original, self.px4
+        if a is None or b is None:
+            return []
+
+        def worst_pm(r: StabilityReport) -> str:
+            pms = [m.phase_margin_deg for m in r.margins if m.phase_margin_deg is not None]
+            return f"{min(pms):.3g} deg" if pms else "none"
+
+        def metric(r: StabilityReport, i: int, key: str, unit: str) -> str:
+            f = r.steps[i].nonlinear if i < len(r.steps) else None
+            v = None if f is None else getattr(f.metrics, key)
+            return "not settled" if v is None else f"{v:.3g}{unit}"
+
+        head = f"verdict {a.verdict} -> {b.verdict}, decay rate {a.decay_rate_1_s:.4g} -> {b.decay_rate_1_s:.4g} 1/s"
+        if a.design.linear.input == b.design.linear.input:
+            head += f"; worst plant-input PM {worst_pm(a)} -> {worst_pm(b)}"
+        else:  # per-wrench-channel against per-rotor margins would compare different break points
+            head += f" (margins at other plant inputs: {a.design.linear.input} vs {b.design.linear.input})"
+        out = [head]
+        for i, st in enumerate(a.steps):
+            out.append(
+                f"{st.step.axis} step: settling {metric(a, i, 'settling_time', ' s')} -> "
+                f"{metric(b, i, 'settling_time', ' s')}, overshoot {metric(a, i, 'overshoot', ' %')} -> "
+                f"{metric(b, i, 'overshoot', ' %')}"
+            )
+        return out
 
     def text(self, study_name: str, version: str) -> str:
         """The QGroundControl parameter file."""
@@ -91,6 +123,7 @@ class PX4Export:
             if self.exact
             else "They do NOT reproduce the study's linear loop exactly; see the notes.",
             *(f"note: {n}" for n in self.notes),
+            *(f"study -> this tune, flown in quadctl: {d}" for d in self.differences()),
         ]
         return format_qgc(self.params, header="\n".join(head))
 
@@ -106,10 +139,38 @@ def _allocator_gain(vehicle: Vehicle, thrusts: np.ndarray) -> np.ndarray:
     return vehicle.mixer @ np.diag(slope) @ mix @ flip
 
 
+#: What a quadctl design does not choose and PX4 needs: filters, limits, the yaw weight. Exported from
+#: the base tune (``--base``) or at PX4's defaults; ``filters="off"`` switches the filters off instead.
+KEPT = (
+    "IMU_GYRO_CUTOFF",
+    "IMU_DGYRO_CUTOFF",
+    "MC_YAW_TQ_CUTOFF",
+    "MPC_VELD_LP",
+    "MC_ROLLRATE_MAX",
+    "MC_PITCHRATE_MAX",
+    "MC_YAWRATE_MAX",
+    "MC_RR_INT_LIM",
+    "MC_PR_INT_LIM",
+    "MC_YR_INT_LIM",
+    "MC_YAW_WEIGHT",
+)
+_FILTERS = ("IMU_GYRO_CUTOFF", "IMU_DGYRO_CUTOFF", "MC_YAW_TQ_CUTOFF", "MPC_VELD_LP")
+
+
 def cascade_params(
-    spec: PDCascadeSpec, vehicle: Vehicle, thrusts: np.ndarray
+    spec: PDCascadeSpec,
+    vehicle: Vehicle,
+    thrusts: np.ndarray,
+    *,
+    base: PX4Params | None = None,
+    filters: str = "keep",
 ) -> tuple[dict[str, float], list[str], list[str]]:
     """PX4 parameters of a PD cascade on ``vehicle`` (hover ``thrusts`` [N]).
+
+    The design's gains map exactly; what it does not choose (:data:`KEPT`: filters, rate and integrator
+    limits, the yaw weight) is taken from ``base`` (a PX4 tune) or PX4's defaults. ``filters="off"``
+    writes the filters off, so PX4's linear loop is the study's exactly (a loop for simulation: a real
+    gyro needs its filters).
 
     Returns ``(params, inexact, notes)``: what makes PX4's linear loop differ from the study's, and
     what differs only away from hover (limits, nonlinear compensations).
@@ -136,8 +197,9 @@ def cascade_params(
             return kp_ / kd_, kd_, 0.0
         pp = (kp_ + math.sqrt(disc)) / (2 * kd_)
         inexact.append(
-            f"{axis}: the position-error integral is carried as PX4's velocity-error integral (equal in continuous "
-            "time; the sampled integrators differ at O(dt))"
+            f"{axis}: the position-error integral is carried as PX4's velocity-error integral: the same closed-loop "
+            "poles in continuous time, but the integrator integrates another signal (a step's zeros differ) and "
+            "the sampled integrators differ at O(dt); the step metrics of both are compared below"
         )
         return pp, kd_, kp_ - kd_ * pp
 
@@ -185,15 +247,20 @@ def cascade_params(
         p[f"MC_{ax}RATE_D"] = 0.0
         p[f"MC_{ax}RATE_FF"] = 0.0
         p[f"MC_{ax}RATE_K"] = 1.0
-    p.update({"MC_RR_INT_LIM": 1.0, "MC_PR_INT_LIM": 1.0, "MC_YR_INT_LIM": 1.0, "MC_YAW_TQ_CUTOFF": 0.0})
+    kept = {name: (base.get(name) if base is not None else DEFAULTS[name][0]) for name in KEPT}
+    if filters == "off":
+        kept.update({name: 0.0 for name in _FILTERS})
+    p.update({name: kept[name] for name in ("MC_RR_INT_LIM", "MC_PR_INT_LIM", "MC_YR_INT_LIM", "MC_YAW_TQ_CUTOFF")})
     p.update({"MC_ROLL_P": float(att_p[0]), "MC_PITCH_P": float(att_p[1]), "MC_YAW_P": float(att_p[2])})
-    p["MC_YAW_WEIGHT"] = 1.0
-    p.update({f"MC_{ax}RATE_MAX": _RATE_MAX_DEG for ax in rpy})
+    p["MC_YAW_WEIGHT"] = kept["MC_YAW_WEIGHT"]
+    p.update({f"MC_{ax}RATE_MAX": kept[f"MC_{ax}RATE_MAX"] for ax in rpy})
     p.update({"MPC_XY_P": xy_p, "MPC_Z_P": z_p, "MPC_XY_VEL_P_ACC": xy_vp, "MPC_XY_VEL_I_ACC": xy_vi})
     p.update({"MPC_XY_VEL_D_ACC": 0.0, "MPC_Z_VEL_P_ACC": z_vp, "MPC_Z_VEL_I_ACC": z_vi, "MPC_Z_VEL_D_ACC": 0.0})
     p["MPC_THR_HOVER"] = float(hover)
-    p["MPC_TILTMAX_AIR"] = _TILT_MAX_DEG if spec.max_tilt_deg is None else float(spec.max_tilt_deg)
-    p.update({"IMU_GYRO_CUTOFF": 0.0, "IMU_DGYRO_CUTOFF": 0.0})
+    tilt = base.get("MPC_TILTMAX_AIR") if base is not None else DEFAULTS["MPC_TILTMAX_AIR"][0]
+    p["MPC_TILTMAX_AIR"] = tilt if spec.max_tilt_deg is None else min(float(spec.max_tilt_deg), _TILT_MAX_DEG)
+    p.update({"IMU_GYRO_CUTOFF": kept["IMU_GYRO_CUTOFF"], "IMU_DGYRO_CUTOFF": kept["IMU_DGYRO_CUTOFF"]})
+    p["MPC_VELD_LP"] = kept["MPC_VELD_LP"]
     p.update({"IMU_GYRO_RATEMAX": rate, "IMU_INTEG_RATE": rate, "EKF2_PREDICT_US": 1e6 / rate})
     p["THR_MDL_FAC"] = 1.0
     pos, ct, km = vehicle_allocator(vehicle)
@@ -201,10 +268,33 @@ def cascade_params(
     for i in range(vehicle.n_rotors):
         p[f"CA_ROTOR{i}_PX"], p[f"CA_ROTOR{i}_PY"], p[f"CA_ROTOR{i}_PZ"] = (float(c) for c in pos[i])
         p[f"CA_ROTOR{i}_CT"], p[f"CA_ROTOR{i}_KM"] = float(ct[i]), float(km[i])
+    origin = f"from the base tune {base.source}" if base is not None else "at PX4's defaults"
+    on = [f"{n} {kept[n]:g} Hz" for n in ("IMU_GYRO_CUTOFF", "IMU_DGYRO_CUTOFF", "MC_YAW_TQ_CUTOFF") if kept[n] > 0]
+    if on:
+        inexact.append(
+            f"filters kept {origin} ({', '.join(on)}): the study has none, so PX4's loop differs from it (the "
+            "exported tune's own figures are compared below); --filters off writes them off for an exact loop"
+        )
+    else:
+        notes.append(
+            "the gyro, D-term and yaw-torque filters are OFF (IMU_GYRO_CUTOFF 0, IMU_DGYRO_CUTOFF 0, "
+            "MC_YAW_TQ_CUTOFF 0): the exact loop, for simulation; a real gyro needs them"
+        )
+    rate_max = "/".join(f"{kept['MC_' + ax + 'RATE_MAX']:g}" for ax in rpy)
+    int_lim = "/".join(f"{kept[n]:g}" for n in ("MC_RR_INT_LIM", "MC_PR_INT_LIM", "MC_YR_INT_LIM"))
     notes.append(
-        "not part of the linear loop, chosen wide: rate limits 1800 deg/s, integrator limits 1.0, MC_YAW_WEIGHT 1 "
-        "(quadctl does not de-prioritise yaw); the ESC is taken as linear in rotor speed (THR_MDL_FAC 1)"
+        f"not part of the linear loop, kept {origin}: rate limits {rate_max} deg/s, integrator limits "
+        f"{int_lim}, MC_YAW_WEIGHT "
+        f"{kept['MC_YAW_WEIGHT']:g}, tilt limit {p['MPC_TILTMAX_AIR']:g} deg; the ESC is taken as linear in rotor "
+        "speed (THR_MDL_FAC 1)"
     )
+    if base is not None:
+        changed = [
+            f"{n} {base.get(n):g} -> {v:g}"
+            for n, v in p.items()
+            if n in base.values and not math.isclose(base.get(n), v, rel_tol=1e-9, abs_tol=1e-12)
+        ]
+        notes.append(f"changed from the base tune: {', '.join(changed) if changed else 'nothing'}")
     return p, inexact, notes
 
 
@@ -273,23 +363,41 @@ def nearest_cascade(study: Study) -> tuple[dict[str, Any], list[str], bool]:
     return spec, notes, same
 
 
-def export_px4(study: Study) -> PX4Export:
-    """The study's controller as PX4 parameters (a cascade directly; any other law through its nearest cascade)."""
+def export_px4(study: Study, *, base: PX4Params | None = None, filters: str = "keep") -> PX4Export:
+    """The study's controller as PX4 parameters (a cascade directly; any other law through its nearest cascade).
+
+    ``base``: a PX4 tune whose filters and limits are kept (else PX4's defaults); ``filters="off"``
+    writes the filters off (the exact loop). When PX4's loop is not the study's, the exported tune is
+    flown in quadctl as a PX4 study on the same vehicle, steps and requirements (:attr:`PX4Export.px4`),
+    so what changes is measured, not guessed.
+    """
+    if filters not in ("keep", "off"):
+        raise ConfigError("--filters", "must be keep or off", filters)
     s = study.setup
     spec = study.spec.controller
-    if isinstance(spec, PDCascadeSpec):
-        params, inexact, notes = cascade_params(spec, s.vehicle, s.equilibrium.thrusts)
-        return PX4Export(params, not inexact, tuple(inexact + notes))
     law = s.design.controller
     if isinstance(law, PX4Cascade):
         # Already a PX4 tune (a file, or an inline mapping a `quadctl tune` run has changed): write it out.
         return PX4Export(dict(law.params.values), True, (f"the study's own PX4 parameters ({law.params.source})",))
-    cascade, notes, same = nearest_cascade(study)
-    near = load_study({**study.data, "controller": cascade})
-    near.path = study.path
-    params, inexact, more = cascade_params(PDCascadeSpec.model_validate(cascade), s.vehicle, s.equilibrium.thrusts)
-    exact = same and not inexact
-    return PX4Export(params, exact, tuple(notes + inexact + more), cascade, study.report(), near.report())
+    if isinstance(spec, PDCascadeSpec):
+        params, inexact, notes = cascade_params(spec, s.vehicle, s.equilibrium.thrusts, base=base, filters=filters)
+        ex = PX4Export(params, not inexact, tuple(inexact + notes))
+    else:
+        cascade, notes, same = nearest_cascade(study)
+        near = load_study({**study.data, "controller": cascade})
+        near.path = study.path
+        params, inexact, more = cascade_params(
+            PDCascadeSpec.model_validate(cascade), s.vehicle, s.equilibrium.thrusts, base=base, filters=filters
+        )
+        ex = PX4Export(
+            params, same and not inexact, tuple(notes + inexact + more), cascade, study.report(), near.report()
+        )
+    if ex.exact:
+        return ex
+    flown = load_study({**study.data, "controller": {"type": "px4", "params": dict(params)}})
+    flown.path = study.path
+    original = ex.original if ex.original is not None else study.report()
+    return dataclasses.replace(ex, original=original, px4=flown.report())
 
 
 def import_study(
