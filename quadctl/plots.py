@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from quadctl.analysis.modes import DEADBEAT
 from quadctl.analysis.stability import StabilityReport
 
 __all__ = ["write_plots", "plot_simulation"]
@@ -93,16 +94,29 @@ def pole_figure(report: StabilityReport) -> Any:
         "delay": ("s", "C0", "computation delay"),
         "actuator": ("^", "C2", "motor lag"),
     }
-    plant = [k == "plant" for k in kinds]
+    plant = np.array([k == "plant" for k in kinds])
     finite = np.isfinite(s.real)
-    dominant = s[np.array(plant) & finite]
+    # The plant's band: a sampled loop's deadbeat poles (|z| ~ 0, filter and hold registers) and poles
+    # above a quarter of the Nyquist rate (filters) would set the scale and squash the motion modes.
+    beat = np.abs(ev) < DEADBEAT if dt is not None else np.zeros(len(ev), dtype=bool)
+    in_band = plant & finite & ~beat
+    if dt is not None:
+        in_band &= np.abs(s) <= 0.25 * math.pi / dt
+    dominant = s[in_band]
     radius = 1.3 * float(np.abs(dominant).max()) if dominant.size else 1.0
+    off = beat | ~finite | (np.abs(s) > 1.05 * radius)
     _s_plane_grid(ax_s, radius)
     for kind, (marker, colour, name) in style.items():
-        sel = np.array([k == kind for k in kinds]) & finite
+        sel = np.array([k == kind for k in kinds]) & ~off
         if sel.any():
             ax_s.plot(s[sel].real, s[sel].imag, marker, color=colour, ms=8, mfc="none" if kind != "plant" else None,
                       label=name)  # fmt: skip
+    if off.any():
+        # Off-scale poles drawn at the left edge in their direction, counted in the legend.
+        d = np.where(finite, s, -1.0)[off]
+        edge_y = np.clip((d / np.abs(d)).imag * radius, -radius, radius)
+        what = f"{int(off.sum())} off-scale ({int(beat.sum())} deadbeat, |s| > {1.05 * radius:.3g} 1/s)"
+        ax_s.plot(np.full(int(off.sum()), -1.02 * radius), edge_y, "<", color="0.45", ms=7, label=what)
     ax_s.set_xlim(-1.05 * radius, 0.15 * radius)
     ax_s.set_ylim(-1.05 * radius, 1.05 * radius)
     ax_s.set_xlabel("Re(s) [1/s]")
@@ -122,10 +136,13 @@ def pole_figure(report: StabilityReport) -> Any:
             ax_z.plot(zz.real, zz.imag, ":", color="0.6", lw=0.8)
             ax_z.plot(zz.real, -zz.imag, ":", color="0.6", lw=0.8)
         for kind, (marker, colour, name) in style.items():
-            sel = np.array([k == kind for k in kinds])
+            sel = np.array([k == kind for k in kinds]) & ~beat
             if sel.any():
                 ax_z.plot(ev[sel].real, ev[sel].imag, marker, color=colour, ms=8,
                           mfc="none" if kind != "plant" else None, label=name)  # fmt: skip
+        if beat.any():
+            ax_z.plot(ev[beat].real, ev[beat].imag, "o", color="0.45", ms=6, mfc="none",
+                      label=f"{int(beat.sum())} deadbeat (|z| < {DEADBEAT:g})")  # fmt: skip
         ax_z.set_aspect("equal")
         ax_z.set_xlabel("Re(z)")
         ax_z.set_ylabel("Im(z)")

@@ -12,6 +12,7 @@ import dataclasses
 import json
 import math
 import os
+import re
 import shutil
 import sys
 from collections.abc import Sequence
@@ -19,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from quadctl.analysis.modes import verdict
+from quadctl.analysis.modes import DEADBEAT, Mode, verdict
 from quadctl.analysis.stability import StabilityReport
 from quadctl.analysis.verification import StepResult
 from quadctl.states import STATE_NAMES, UNITS
@@ -154,19 +155,29 @@ def report_tables(report: StabilityReport) -> list[tuple[str, list[Column]]]:
             ],
         )
     )
-    md = report.modes
+    md, beat = split_deadbeat(report)
+    title = "Closed-loop modes"
+    if beat:
+        title += f" ({len(beat)} deadbeat poles, |z| < {DEADBEAT:g}, in the last row)"
+    mode_rows = [
+        (_ev(m.eigenvalue), fmt(m.natural_frequency), fmt(m.damping, 3), fmt(m.time_constant), m.axis, m.participation)
+        for m in md
+    ]
+    if beat:
+        # Filter and hold registers whose state is gone within one sample: not motion modes.
+        mode_rows.append((f"{len(beat)} at |z| < {DEADBEAT:g}", "—", "—", f"< {report.loop.dt:g}", "deadbeat", ()))
     out.append(
         (
-            "Closed-loop modes",
+            title,
             [
-                Column("eigenvalue", tuple(_ev(m.eigenvalue) for m in md)),
-                Column("ωn [rad/s]", tuple(fmt(m.natural_frequency) for m in md)),
-                Column("ζ [-]", tuple(fmt(m.damping, 3) for m in md)),
-                Column("τ [s]", tuple(fmt(m.time_constant) for m in md)),
-                Column("mode", tuple(m.axis for m in md)),
+                Column("eigenvalue", tuple(r[0] for r in mode_rows)),
+                Column("ωn [rad/s]", tuple(r[1] for r in mode_rows)),
+                Column("ζ [-]", tuple(r[2] for r in mode_rows)),
+                Column("τ [s]", tuple(r[3] for r in mode_rows)),
+                Column("mode", tuple(r[4] for r in mode_rows)),
                 Column(
                     "participation",
-                    tuple(", ".join(f"{g} {f:.2f}" for g, f in m.participation) for m in md),
+                    tuple(", ".join(f"{g} {f:.2f}" for g, f in r[5]) for r in mode_rows),
                     priority=1,
                     numeric=False,
                 ),
@@ -268,6 +279,14 @@ def report_tables(report: StabilityReport) -> list[tuple[str, list[Column]]]:
     return out
 
 
+def split_deadbeat(report: StabilityReport) -> tuple[list[Mode], list[Mode]]:
+    """The report's modes split into motion modes and deadbeat poles (sampled loops only)."""
+    if report.loop.dt is None:
+        return list(report.modes), []
+    keep = [m for m in report.modes if abs(m.eigenvalue) >= DEADBEAT]
+    return keep, [m for m in report.modes if abs(m.eigenvalue) < DEADBEAT]
+
+
 def _interval(iv: tuple[float, float | None] | None) -> str:
     if iv is None:
         return "—"
@@ -288,18 +307,35 @@ _STATE_UNITS.update({"int_x": "m s", "int_y": "m s", "int_z": "m s", "int_psi": 
 _STATE_UNITS.update({"int_p": "rad", "int_q": "rad", "int_r": "rad"})
 
 
+#: Controller states that are a filter's or a hold's registers (PX4's cascade: gyro_lp1_p, vel_prev_x,
+#: hold_thrust_z, ...): folded into one row of the gain table.
+_REGISTER = re.compile(r"_lp\d?_|_lp$|_prev_|^hold_")
+
+
 def _gain_table(report: StabilityReport) -> tuple[str, list[Column]]:
     """The gain K (du = -K [dx; xi]) transposed: one row per state, one column per input channel."""
     d = report.design
     K = d.gain
     states = [*report.loop.state_names[:12], *d.linear.state_names]
     chan = report.loop.channel_names
-    cols = [Column("state", tuple(f"{s} [{_STATE_UNITS.get(s, '-')}]" for s in states[: K.shape[1]]))]
+    names = states[: K.shape[1]]
+    shown = [j for j, n in enumerate(names) if not _REGISTER.search(n)]
+    folded = [j for j in range(len(names)) if j not in shown]
+    labels = [f"{names[j]} [{_STATE_UNITS.get(names[j], '-')}]" for j in shown]
+    if folded:
+        labels.append(f"{len(folded)} filter and hold registers (largest |K|)")
+    cols = [Column("state", tuple(labels))]
     for i, c in enumerate(chan):
         # Entries below 1e-9 of the channel's largest are round-off of a zero (decoupled axes).
         tiny = 1e-9 * float(np.abs(K[i]).max())
-        cols.append(Column(c, tuple("0" if abs(v) <= tiny else f"{v:.4g}" for v in K[i])))
+        cells = ["0" if abs(K[i, j]) <= tiny else f"{K[i, j]:.4g}" for j in shown]
+        if folded:
+            big = float(np.abs(K[i, folded]).max())
+            cells.append("0" if big <= tiny else f"{big:.4g}")
+        cols.append(Column(c, tuple(cells)))
     title = f"Gain K ({d.linear.input} channels; du = -K [dx; integrators])"
+    if folded:
+        title += f"; {len(folded)} filter and hold registers folded into the last row (JSON: controller.gain)"
     return title, cols
 
 

@@ -3,6 +3,8 @@
 Inline CSS, every figure of ``--plots`` as inline SVG, the same tables as the
 text and Markdown reports; no script, no external fetch (fonts, styles and
 images are all in the file), so it reads the same offline and in a mail client.
+A table of contents links every section; each section folds (``<details>``),
+and the long ones (the gain table, the Bode plots) start folded.
 """
 
 from __future__ import annotations
@@ -30,7 +32,15 @@ figure { margin: 1em 0 2em; }
 figure svg { width: 100%; height: auto; display: block; }
 figcaption { color: #57606a; font-size: 0.85em; }
 .meta { color: #57606a; font-size: 0.9em; }
+nav.toc { background: #f6f8fa; border: 1px solid #d0d7de; border-radius: 6px; padding: 0.4em 1em; margin: 1em 0; }
+nav.toc ol { margin: 0.3em 0; padding-left: 1.4em; columns: 2; }
+details > summary { cursor: pointer; list-style: revert; }
+details > summary h2 { display: inline; border: none; }
+section { border-bottom: 1px solid #d0d7de; margin-top: 1.2em; }
 """
+
+#: Sections that start folded: long and read by few (the full gain, every Bode plot).
+_FOLDED = ("Gain K", "Bode")
 
 
 def to_html(report: StabilityReport) -> str:
@@ -50,14 +60,27 @@ def to_html(report: StabilityReport) -> str:
         *(f'<p class="meta">{e(line)}</p>' for line in intro_lines(report)),
         f'<p class="meta">quadctl {e(report.version)}</p>',
     ]
-    for title, columns in report_tables(report):
-        out.append(f"<h2>{e(title)}</h2>")
-        out.append("<table><thead><tr>" + "".join(f"<th>{e(c.header)}</th>" for c in columns) + "</tr></thead><tbody>")
+    sections: list[tuple[str, str, list[str]]] = []  # (id, title, body)
+    for i, (title, columns) in enumerate(report_tables(report)):
+        body = ["<table><thead><tr>" + "".join(f"<th>{e(c.header)}</th>" for c in columns) + "</tr></thead><tbody>"]
         for row in zip(*(c.cells for c in columns), strict=True):
-            out.append("<tr>" + "".join(f"<td>{e(x)}</td>" for x in row) + "</tr>")
-        out.append("</tbody></table>")
-    out.append("<h2>Figures</h2>")
+            body.append("<tr>" + "".join(f"<td>{e(x)}</td>" for x in row) + "</tr>")
+        body.append("</tbody></table>")
+        sections.append((f"table-{i}", title, body))
+    figures: dict[str, list[str]] = {"Pole map": [], "Step responses": [], "Bode plots": []}
     for name, fig in report_figures(report):
-        out.append(f'<figure id="fig-{e(name)}">{svg(fig)}<figcaption>{e(name)}</figcaption></figure>')
+        group = "Pole map" if name == "poles" else "Bode plots" if name.startswith("bode") else "Step responses"
+        figures[group].append(f'<figure id="fig-{e(name)}">{svg(fig)}<figcaption>{e(name)}</figcaption></figure>')
+    for group, body in figures.items():
+        if body:
+            sections.append((f"fig-{group.split()[0].lower()}", f"Figures: {group}", body))
+    out.append('<nav class="toc"><strong>Contents</strong><ol>')
+    out += [f'<li><a href="#{sid}">{e(title)}</a></li>' for sid, title, _ in sections]
+    out.append("</ol></nav>")
+    for sid, title, body in sections:
+        folded = any(key in title for key in _FOLDED)
+        out.append(f'<section id="{sid}"><details{"" if folded else " open"}><summary><h2>{e(title)}</h2></summary>')
+        out += body
+        out.append("</details></section>")
     out.append("</body></html>")
     return "\n".join(out)

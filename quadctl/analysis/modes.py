@@ -29,7 +29,21 @@ import numpy as np
 
 from quadctl.states import axis_of
 
-__all__ = ["Mode", "modes", "min_damping", "verdict", "decay_rate", "marginal_band", "group_of", "MARGINAL_BAND"]
+__all__ = [
+    "Mode",
+    "modes",
+    "min_damping",
+    "verdict",
+    "decay_rate",
+    "marginal_band",
+    "group_of",
+    "MARGINAL_BAND",
+    "DEADBEAT",
+]
+
+#: A sampled loop's pole with |z| below this is deadbeat: its state shrinks 1000-fold in one sample (a
+#: filter's or a hold's register, not a motion mode); the report groups such poles.
+DEADBEAT = 1e-3
 
 #: Width of the marginal band, relative to the fastest finite mode's natural frequency.
 MARGINAL_BAND = 1e-7

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import re
 from collections.abc import Mapping
 from pathlib import Path
@@ -384,7 +385,7 @@ def read_params(source: str | Path | Mapping[str, Any], base_dir: Path | None = 
         return parse_params(source, "controller.params")
     path = Path(source)
     if not path.is_absolute() and base_dir is not None:
-        path = base_dir / path
+        path = Path(os.path.normpath(base_dir / path))
     try:
         raw = path.read_bytes()
     except OSError as exc:
