@@ -529,6 +529,12 @@ def sweep(
 
     if csv_path:
         output_file(csv_path, "--csv", (".csv",))
+    if scheduler is not None:
+        from quadctl.explore.executors import check_scheduler
+
+        if executor is not ExecutorOpt.dask:
+            raise ConfigError("--scheduler", "only with --executor dask", scheduler)
+        check_scheduler(scheduler)
     folder = output_folder(plots, "--plots") if plots else None
     st = _study(study, sets)
     update, bar = _progress(fmt is ReportFmt.text and only is None)
@@ -691,24 +697,20 @@ def _print_comparison(ex: Any) -> None:
 
     from quadctl.report import fmt, signed
 
+    a_m, b_m = ex.original.margins, ex.nearest.margins
+    caption = f"verdict: study {ex.original.verdict}, nearest cascade {ex.nearest.verdict}"
+    if [m.channel for m in a_m] != [m.channel for m in b_m]:
+        # A rotor-thrust law (6 channels on a hexa) against the cascade's wrench channels: other break
+        # points, so the margins are listed one after the other, not side by side.
+        caption += "; the two laws are broken at different plant inputs, so the rows are not paired"
     t = Table(title="Margins: the study's law vs the nearest PX4 cascade (loop broken at each plant input)")
-    for c in (
-        "channel",
-        "GM− / GM+ [dB] (study)",
-        "PM [deg] (study)",
-        "GM− / GM+ [dB] (cascade)",
-        "PM [deg] (cascade)",
-    ):
+    for c in ("law", "channel", "GM− / GM+ [dB]", "PM [deg]"):
         t.add_column(escape(c), justify="right")
-    for a, b in zip(ex.original.margins, ex.nearest.margins, strict=True):
-        t.add_row(
-            a.channel,
-            f"{signed(a.gain_margin_lower_db)} / {signed(a.gain_margin_upper_db)}",
-            fmt(a.phase_margin_deg, 3),
-            f"{signed(b.gain_margin_lower_db)} / {signed(b.gain_margin_upper_db)}",
-            fmt(b.phase_margin_deg, 3),
-        )
-    t.caption = f"verdict: study {ex.original.verdict}, nearest cascade {ex.nearest.verdict}"
+    for name, margins in (("study", a_m), ("cascade", b_m)):
+        for m in margins:
+            gm = f"{signed(m.gain_margin_lower_db)} / {signed(m.gain_margin_upper_db)}"
+            t.add_row(name, m.channel, gm, fmt(m.phase_margin_deg, 3))
+    t.caption = caption
     Console(stderr=True).print(t)
 
 

@@ -140,3 +140,38 @@ def test_a_parameter_file_that_is_not_text_is_exit_2_naming_it(tmp_path: Path, c
     assert res.exit_code == 2, res.output
     line = res.stderr.strip()
     assert "\n" not in line and str(path) in line and words in line, line
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (["--executor", "dask", "--scheduler", "not a url"], "expected a Dask scheduler address like tcp://host:8786"),
+        (["--executor", "dask", "--scheduler", "localhost:99999"], "expected a Dask scheduler address"),
+        (["--scheduler", "tcp://127.0.0.1:8786"], "only with --executor dask"),
+    ],
+)
+def test_a_bad_scheduler_address_is_exit_2_before_any_work(args: list[str], words: str) -> None:
+    from typer.testing import CliRunner
+
+    from quadctl.cli import app
+
+    sweep = "sweep={samples: 2, seed: 1, vary: {simulation.mismatch.mass_scale: {uniform: {low: 0.9, high: 1.1}}}}"
+    from quadctl.config import default_study_path
+
+    res = CliRunner().invoke(app, ["sweep", str(default_study_path()), "--set", sweep, *args])
+    assert res.exit_code == 2, res.output
+    assert words in res.stderr and "\n" not in res.stderr.strip()
+
+
+def test_the_shipped_hexa_study_exports_to_px4(tmp_path: Path) -> None:
+    # Its LQR drives six rotors; the nearest cascade's margins are at the wrench channels: listed, not paired.
+    from typer.testing import CliRunner
+
+    from quadctl.cli import app
+    from quadctl.controllers.px4.params import parse_params
+
+    out = tmp_path / "hexa.params"
+    res = CliRunner().invoke(app, ["export", str(ROOT / "configs" / "hexa_lqr.yaml"), "--to", "px4", "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    assert parse_params(out.read_text()).values["CA_ROTOR_COUNT"] == 6
+    assert "broken at different plant inputs" in " ".join(res.stderr.split())

@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import math
 import multiprocessing
+import re
 from collections.abc import Callable, Iterator
 
 from quadctl.errors import ConfigError
@@ -67,6 +68,22 @@ def dask_worker_setup() -> None:
     _single_threaded_blas()
 
 
+#: A Dask scheduler address: ``[protocol://]host:port`` (distributed's own address form).
+_ADDRESS = re.compile(r"^(?:(?:tcp|tls|ws|wss|ucx|inproc)://)?(?:\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):\d{1,5}$")
+
+
+def check_scheduler(address: str) -> None:
+    """Refuse, before any work, a ``--scheduler`` that is not ``[protocol://]host:port``.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``--scheduler`` and the form expected.
+    """
+    if not _ADDRESS.fullmatch(address) or not 0 < int(address.rsplit(":", 1)[1]) < 65536:
+        raise ConfigError("--scheduler", "expected a Dask scheduler address like tcp://host:8786", address)
+
+
 def run_dask(
     payload: str, chunks: list[list[int]], scheduler: str | None, workers: int, tick: Callable[[int], None]
 ) -> Iterator[list[SampleResult]]:
@@ -101,9 +118,10 @@ def run_dask(
         client = Client(cluster)
         client.run(dask_worker_setup)
     else:
+        check_scheduler(scheduler)
         try:
             client = Client(scheduler, timeout=10)
-        except OSError as exc:
+        except (OSError, ValueError, TypeError) as exc:  # unreachable, refused, or an address Dask cannot parse
             raise ConfigError("--scheduler", f"cannot reach the Dask scheduler ({exc})", scheduler) from None
     try:
         # An existing cluster: as many tasks per thread it offers as the local pool gives a worker.
