@@ -236,6 +236,10 @@ def validate(model: type[M], data: Any, *, prefix: tuple[str | int, ...] = ()) -
 #: Most nodes a YAML document may expand to (aliases counted at every use): a study is a few hundred.
 MAX_YAML_NODES = 100_000
 
+#: Largest YAML input (a study, vehicle or gain file; a --set value) [characters, about bytes]: refused up
+#: front, before parsing (a real study is a few KB; a 5 MB one would take a minute to parse).
+MAX_YAML_BYTES = 1 << 20
+
 
 def parse_yaml(text: str, source: str) -> Any:
     """Parse YAML text with the safe loader, refusing what ``yaml.safe_load`` lets through.
@@ -250,6 +254,12 @@ def parse_yaml(text: str, source: str) -> Any:
     ConfigError
         Naming ``source`` (or the duplicate key's path) and what is wrong.
     """
+    if len(text) > MAX_YAML_BYTES:
+        raise ConfigError(
+            source,
+            f"{len(text)} characters: larger than the {MAX_YAML_BYTES // 2**20} MiB a study, vehicle or gain file "
+            "may be (a real one is a few KB)",
+        )
     try:
         loader = yaml.SafeLoader(text)
     except yaml.YAMLError as exc:  # the reader refuses a NUL or control character before any parsing
@@ -336,6 +346,14 @@ def load_yaml(path: str | Path) -> Any:
     p = Path(path)
     if not p.is_file():
         raise ConfigError(str(p), "file not found")
+    try:
+        size = p.stat().st_size
+    except OSError as exc:
+        raise ConfigError(str(p), f"cannot read file ({exc.strerror})") from None
+    if size > MAX_YAML_BYTES:
+        raise ConfigError(
+            str(p), f"{size} bytes: larger than the {MAX_YAML_BYTES // 2**20} MiB a study, vehicle or gain file may be"
+        )
     try:
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:

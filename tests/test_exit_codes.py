@@ -175,3 +175,45 @@ def test_the_shipped_hexa_study_exports_to_px4(tmp_path: Path) -> None:
     assert res.exit_code == 0, res.output
     assert parse_params(out.read_text()).values["CA_ROTOR_COUNT"] == 6
     assert "broken at different plant inputs" in " ".join(res.stderr.split())
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "words"),
+    [
+        # 6 MB of flat keys took a minute to parse and was refused as an alias bomb; now refused by size.
+        ("big.yaml", "name: x\n" + "".join(f"k{i}: {i}\n" for i in range(400_000)), "larger than the 1 MiB"),
+        ("big.params", "MC_ROLL_P 6.5\n" * 400_000, "larger than the 4 MiB a parameter file may be"),
+    ],
+)
+def test_oversized_inputs_are_refused_up_front(tmp_path: Path, name: str, text: str, words: str) -> None:
+    from typer.testing import CliRunner
+
+    from quadctl.cli import app
+
+    path = tmp_path / name
+    path.write_text(text)
+    args = ["report", str(path)] if name.endswith(".yaml") else ["px4", "import", str(path), "--vehicle", "px4-quadx"]
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 2, res.output
+    assert words in res.stderr and str(path) in res.stderr and "\n" not in res.stderr.strip()
+
+
+def test_an_oversized_set_value_is_refused() -> None:
+    from typer.testing import CliRunner
+
+    from quadctl.cli import app
+
+    res = CliRunner().invoke(app, ["report", "--set", "name=" + "x" * (1 << 21)])
+    assert res.exit_code == 2 and "larger than the 1 MiB" in res.stderr
+
+
+def test_the_memory_budget_is_the_whole_reports() -> None:
+    # 60 steps of 200 s: each run fits the 2 GiB budget alone, the report keeps all 60 (2.5 GiB).
+    from typer.testing import CliRunner
+
+    from quadctl.cli import app
+
+    steps = "[" + ", ".join("{axis: x, size: 0.1}" for _ in range(60)) + "]"
+    res = CliRunner().invoke(app, ["report", "--set", f"steps={steps}", "--set", "simulation.duration=200"])
+    assert res.exit_code == 2, res.output
+    assert "60 run(s) x 200,001 samples needs 2.5 GiB, over the 2 GiB budget" in res.stderr

@@ -23,6 +23,7 @@ from quadctl.analysis.modes import Mode, marginal_band, modes
 from quadctl.analysis.setup import CASCADE_AXES, DesignedController, Requirements, Setup
 from quadctl.analysis.summary import FlownLoop, LoopSummary, loop_summary
 from quadctl.analysis.verification import StepFigures, StepResult, verify_step
+from quadctl.sim.loop import budget_runs
 
 __all__ = ["Requirement", "StabilityReport", "analyze", "json_safe", "check_requirements", "StepOutcome", "FlownLoop"]
 
@@ -361,6 +362,8 @@ def analyze(setup: Setup) -> StabilityReport:
     lin, loop, ev, verdict_ = flown.linear_model, flown.loop, flown.eigenvalues, flown.verdict
     mds = tuple(modes(ev, flown.vectors, loop.state_names, loop.dt))
     rest = flown.rest_point(setup, setup.flown_plant, setup.options.disturbances)
+    # The report keeps every step's recording: the memory budget is the steps' together.
+    budget_runs(len(setup.steps), setup.duration, setup.options, setup.flown_plant.n_inputs)
     steps = tuple(verify_step(setup, s, loop, stable=verdict_ == "stable", rest=rest) for s in setup.steps)
     cascade = flown.cascade
     return StabilityReport(

@@ -77,8 +77,19 @@ def check_budget(n_runs: int, total_steps: int, samples: int, n_rotors: int, phy
             "simulation.duration",
             f"recording {n_runs} run(s) x {samples:,} samples needs {need / 2**30:.1f} GiB, over the "
             f"{MAX_RECORD_BYTES / 2**30:.0f} GiB budget; lower simulation.output_rate_hz, the duration, or "
-            "fly the runs in smaller batches",
+            "the number of runs kept together (the report's steps, a sweep's --chunk-size)",
         )
+
+
+def budget_runs(n_runs: int, duration: float, options: SimOptions, n_rotors: int) -> tuple[int, int]:
+    """``(physics steps, recorded samples)`` of one run of ``duration`` [s], after checking that
+    ``n_runs`` such runs fit the budgets together (:func:`check_budget`): a report checks all its steps
+    at once, since it keeps every step's recording.
+    """
+    total = math.ceil(duration * options.physics_rate_hz - 1e-9)
+    samples = total // record_stride(options.physics_rate_hz, options.output_rate_hz) + 1
+    check_budget(n_runs, total, samples, n_rotors, options.physics_rate_hz)
+    return total, samples
 
 
 #: What is recorded per sample: state, quaternion, and per rotor speed, thrust and command.
@@ -217,11 +228,9 @@ def run(
     options.check()
     sub = substeps(options.physics_rate_hz, controller.rate_hz)
     dt = 1.0 / options.physics_rate_hz
-    total = math.ceil(duration * options.physics_rate_hz - 1e-9)
+    total, K = budget_runs(N, duration, options, n)
     n_ctrl = math.ceil(total / sub)
     stride = record_stride(options.physics_rate_hz, options.output_rate_hz)
-    K = total // stride + 1
-    check_budget(N, total, K, n, options.physics_rate_hz)
     std = options.noise_vector
     # check() has made sure a noisy run has a seed.
     seed, first = cast(int, options.seed), options.run_index

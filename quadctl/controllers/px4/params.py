@@ -352,6 +352,15 @@ def parse_params(
     return out
 
 
+#: Largest parameter file read [bytes] (a ULog, read for its parameters only, has no limit).
+MAX_PARAMS_BYTES = 4 << 20
+
+
+def _is_ulog(path: Path) -> bool:
+    with path.open("rb") as f:
+        return f.read(len(_ULOG_MAGIC)) == _ULOG_MAGIC
+
+
 # The first bytes of every ULog file ("ULog" and the format's magic), ulog_file_format in PX4's docs.
 _ULOG_MAGIC = b"ULog\x01\x12\x35"
 
@@ -387,11 +396,18 @@ def read_params(source: str | Path | Mapping[str, Any], base_dir: Path | None = 
     if not path.is_absolute() and base_dir is not None:
         path = Path(os.path.normpath(base_dir / path))
     try:
+        if _is_ulog(path):
+            return _read_ulog(path)
+        size = path.stat().st_size
+        if size > MAX_PARAMS_BYTES:
+            raise ConfigError(
+                str(path),
+                f"{size} bytes: larger than the {MAX_PARAMS_BYTES // 2**20} MiB a parameter file may be (PX4's ~1500 "
+                "parameters fill about 60 KB)",
+            )
         raw = path.read_bytes()
     except OSError as exc:
         raise ConfigError("controller.params", f"cannot read the parameter file ({exc.strerror})", str(path)) from None
-    if raw.startswith(_ULOG_MAGIC):
-        return _read_ulog(path)
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
