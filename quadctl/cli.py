@@ -157,6 +157,17 @@ def _main(
     _STATE["debug"] = debug
 
 
+
+def _write_output(path: str | Path, text: str, option: str, write: Any = None) -> None:
+    """Write an output (atomically, or with ``write(path)``) and say so on stderr, and whether it
+    replaced a file that was there (an output that is an input is refused earlier, by :func:`output_file`)."""
+    existed = Path(path).exists()
+    if write is None:
+        write_text_atomic(path, text, option)
+    else:
+        write(path)
+    typer.echo(f"wrote {path}" + (" (replaced the file that was there)" if existed else ""), err=True)
+
 def output_folder(path: str, option: str) -> Path:
     """A folder to write figures into, checked before any work: it may exist (as a folder) or be creatable.
 
@@ -322,8 +333,7 @@ def report(
             render.print_text(rep, Console(file=buf, width=render.text_width()))
             text = buf.getvalue()
         if output:
-            write_text_atomic(output, text if text.endswith("\n") else text + "\n", "--output")
-            typer.echo(f"wrote {output}", err=True)
+            _write_output(output, text if text.endswith("\n") else text + "\n", "--output")
         else:
             typer.echo(text)
     if plots:
@@ -674,8 +684,7 @@ def tune(
     con.print(escape("before: " + headline(res.before)))
     con.print(escape("after:  " + headline(res.after)))
     if out:
-        res.write(out)
-        typer.echo(f"wrote {out}", err=True)
+        _write_output(out, "", "--out", res.write)
     raise typer.Exit(res.after.exit_code)
 
 
@@ -769,8 +778,7 @@ def export(
         for line in ex.differences():
             typer.echo(f"study -> exported tune, flown in quadctl: {line}", err=True)
     if output:
-        write_text_atomic(output, text, "--output")
-        typer.echo(f"wrote {output}", err=True)
+        _write_output(output, text, "--output")
     else:
         typer.echo(text, nl=False)
 
@@ -818,8 +826,7 @@ def px4_import(
     )
     text = head + yaml.safe_dump(data, sort_keys=False)
     if output:
-        write_text_atomic(output, text, "--output")
-        typer.echo(f"wrote {output}", err=True)
+        _write_output(output, text, "--output")
     else:
         typer.echo(text, nl=False)
 

@@ -68,3 +68,11 @@ def test_a_failed_write_leaves_the_old_file_whole_and_says_so_in_one_line(tmp_pa
     assert line.startswith("error: --output") and "unchanged" in line and "Traceback" not in proc.stderr
     assert keep.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["keep.h"]  # no temporary file left behind
+
+
+def test_replacing_an_existing_output_is_said(tmp_path: Path) -> None:
+    out = tmp_path / "gains.yaml"
+    first = CliRunner().invoke(app, ["export", "--to", "yaml", "-o", str(out)])
+    assert first.exit_code == 0 and f"wrote {out}" in first.stderr and "replaced" not in first.stderr
+    again = CliRunner().invoke(app, ["export", "--to", "yaml", "-o", str(out)])
+    assert again.exit_code == 0 and f"wrote {out} (replaced the file that was there)" in again.stderr
