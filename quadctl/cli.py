@@ -157,7 +157,6 @@ def _main(
     _STATE["debug"] = debug
 
 
-
 def _write_output(path: str | Path, text: str, option: str, write: Any = None) -> None:
     """Write an output (atomically, or with ``write(path)``) and say so on stderr, and whether it
     replaced a file that was there (an output that is an input is refused earlier, by :func:`output_file`)."""
@@ -167,6 +166,7 @@ def _write_output(path: str | Path, text: str, option: str, write: Any = None) -
     else:
         write(path)
     typer.echo(f"wrote {path}" + (" (replaced the file that was there)" if existed else ""), err=True)
+
 
 def output_folder(path: str, option: str) -> Path:
     """A folder to write figures into, checked before any work: it may exist (as a folder) or be creatable.

@@ -9,17 +9,21 @@ from pathlib import Path
 
 from quadctl.errors import ConfigError
 
-__all__ = ["write_text_atomic"]
+__all__ = ["write_text_atomic", "write_bytes_atomic"]
 
 
 def write_text_atomic(path: str | Path, text: str, where: str | None = None) -> Path:
-    """Write ``text`` to ``path`` through a temporary file in the same folder, renamed over it at the end.
+    """Write ``text`` (as UTF-8, newlines as given) to ``path`` atomically: see :func:`write_bytes_atomic`."""
+    return write_bytes_atomic(path, text.encode("utf-8"), where)
+
+
+def write_bytes_atomic(path: str | Path, data: bytes, where: str | None = None) -> Path:
+    """Write ``data`` to ``path`` through a temporary file in the same folder, renamed over it at the end.
 
     Parameters
     ----------
     path : str or Path
-    text : str
-        Written as UTF-8.
+    data : bytes
     where : str, optional
         The option or field the path came from, for the error (the path itself by default).
 
@@ -34,8 +38,8 @@ def write_text_atomic(path: str | Path, text: str, where: str | None = None) -> 
     tmp = None
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=folder)
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
         if p.exists():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import math
 from collections.abc import Iterator
 from pathlib import Path
@@ -11,6 +12,7 @@ import numpy as np
 
 from quadctl.analysis.modes import DEADBEAT
 from quadctl.analysis.stability import StabilityReport
+from quadctl.files import write_bytes_atomic
 
 __all__ = ["write_plots", "plot_simulation"]
 
@@ -25,9 +27,12 @@ def _plt() -> Any:
 
 
 def _save(fig: Any, path: Path) -> Path:
+    """A figure as a PNG, written atomically (a failed write leaves any old figure whole)."""
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
     _plt().close(fig)
+    write_bytes_atomic(path, buf.getvalue(), "--plots")
     return path
 
 

@@ -24,15 +24,19 @@ runner = CliRunner()
 
 
 def test_a_gate_the_stock_yaw_attitude_loop_misses_fails_the_report_in_every_format(tmp_path: Path) -> None:
-    base = quadctl.load_study(STUDY).report()
-    assert base.passed  # without the gate, the shipped study passes
     rep = quadctl.load_study(STUDY, overrides=[GATE]).report()
     req = next(r for r in rep.requirements if r.name == "cascade.attitude.min_gain_margin_db")
     assert not req.passed and req.value == pytest.approx(5.8, abs=0.05) and req.reason == "yaw, gain increase"
+    assert all(r.passed for r in rep.requirements if r is not req)  # the gate alone fails the shipped study
     assert rep.exit_code == 1
-    # Only roll and pitch gated: the same loop passes.
-    roll_pitch = quadctl.load_study(STUDY, overrides=[GATE.replace("6}", "6, axes: [roll, pitch]}")]).report()
-    assert roll_pitch.passed
+    # Only roll and pitch gated: the same loop passes (+11.4 dB).
+    from quadctl.analysis.setup import Requirements
+    from quadctl.analysis.stability import check_requirements
+
+    lim = Requirements(cascade={"attitude": {"min_gain_margin_db": 6, "axes": ["roll", "pitch"]}})
+    (rp,) = check_requirements(lim, None, rep.margins, (), rep.verdict, rep.cascade)
+    assert rp.passed and rp.value == pytest.approx(11.38, abs=0.01)
+    assert rp.reason in ("roll, gain increase", "pitch, gain increase")  # equal to round-off on this quad X
     import io
 
     from rich.console import Console
@@ -54,9 +58,8 @@ def test_the_gate_fails_every_sample_of_a_sweep() -> None:
     sweep = "sweep={samples: 3, seed: 1, vary: {simulation.mismatch.mass_scale: {uniform: {low: 0.98, high: 1.02}}}}"
     res = quadctl.sweep(quadctl.load_study(STUDY, overrides=[GATE, sweep]))
     assert res.n_samples == 3 and res.success_rate == 0.0
-    assert all("cascade.attitude.min_gain_margin_db" in s.reason for s in res.samples)
-    ok = quadctl.sweep(quadctl.load_study(STUDY, overrides=[sweep]))
-    assert ok.success_rate == 1.0
+    # The gate is what fails each sample: its runs are fine and nothing else is named.
+    assert all(s.reason == "cascade.attitude.min_gain_margin_db" and s.status == "ok" for s in res.samples)
 
 
 def test_tune_meets_the_gate_by_moving_the_yaw_gain(tmp_path: Path) -> None:

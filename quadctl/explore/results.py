@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import math
 from pathlib import Path
 from typing import Any, Literal
@@ -12,6 +13,7 @@ import numpy as np
 
 from quadctl.analysis.stability import json_safe
 from quadctl.analysis.verification import StepFigures
+from quadctl.files import write_text_atomic
 
 __all__ = ["SampleResult", "SweepResult", "RunOutcome", "wilson", "METRICS", "Executor"]
 
@@ -179,17 +181,16 @@ class SweepResult:
         lin = ["verdict", "decay_rate_1_s", "min_damping", "phase_margin_deg", "gain_margin_db", "delay_margin_s",
                "disk_margin"]  # fmt: skip
         runs = [f"{label}:{m}" for label in self.run_labels for m in METRICS]
-        with open(path, "w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
-            w.writerow(["index", *keys, "success", "status", "reason", *runs, *lin])
-            for s in self.samples:
-                cells = [
-                    s.runs[k][m] if k < len(s.runs) else None for k in range(len(self.run_labels)) for m in METRICS
-                ]
-                w.writerow(
-                    [s.index, *(s.values[k] for k in keys), s.success, s.status, s.reason, *cells,
-                     *(s.linear.get(k) for k in lin)]
-                )  # fmt: skip
+        fh = io.StringIO(newline="")
+        w = csv.writer(fh)
+        w.writerow(["index", *keys, "success", "status", "reason", *runs, *lin])
+        for s in self.samples:
+            cells = [s.runs[k][m] if k < len(s.runs) else None for k in range(len(self.run_labels)) for m in METRICS]
+            w.writerow(
+                [s.index, *(s.values[k] for k in keys), s.success, s.status, s.reason, *cells,
+                 *(s.linear.get(k) for k in lin)]
+            )  # fmt: skip
+        write_text_atomic(path, fh.getvalue(), "--csv")
 
 
 # -- evaluation ----------------------------------------------------------------------------------------------

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+import io
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from quadctl.files import write_text_atomic
 from quadctl.metrics import StepMetrics, saturated_fraction, step_metrics
 from quadctl.states import STATE_NAMES, signal, state_index
 
@@ -124,7 +126,9 @@ class SimResult:
         )
         data = np.column_stack([self.t, self.x, self.quat, self.thrust_cmd, self.thrust, self.wrench, self.rotor_speed])
         header = f"status={self.status}: {self.message}\n" + ",".join(cols)
-        np.savetxt(path, data, delimiter=",", header=header, comments="# ", fmt="%.10g")
+        buf = io.StringIO()
+        np.savetxt(buf, data, delimiter=",", header=header, comments="# ", fmt="%.10g")
+        write_text_atomic(path, buf.getvalue(), "--csv")
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
