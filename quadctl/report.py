@@ -9,6 +9,7 @@ out and the caption says which. Markdown and JSON are not width-bound.
 from __future__ import annotations
 
 import dataclasses
+import html
 import json
 import math
 import os
@@ -464,18 +465,30 @@ def _dropped(dropped: Sequence[Column]) -> str | None:
     return "left out to fit the width: " + ", ".join(c.header for c in dropped) + " (see --format markdown/json)"
 
 
+_MD_SPECIAL = re.compile(r"([\\`*_\[\]()#!|~{}])")
+
+
+def md_escape(text: str) -> str:
+    """User text (a study or vehicle name, a path, a note) as inert Markdown: one line, no raw HTML
+    (``<script>`` becomes text), no link, emphasis or code syntax (``[x](javascript:...)`` stays text)."""
+    flat = "".join(c if c.isprintable() else " " for c in str(text))
+    return _MD_SPECIAL.sub(r"\\\1", html.escape(flat, quote=False))
+
+
 def to_markdown(report: StabilityReport) -> str:
-    """A Markdown page that pastes into a pull request (every column)."""
+    """A Markdown page that pastes into a pull request (every column); the study's own text is escaped."""
     st, d = report.study, report.design
     out = [
-        f"## quadctl stability report: {st['name']}",
+        f"## quadctl stability report: {md_escape(st['name'])}",
         "",
-        f"**{headline(report)}**",
+        f"**{md_escape(headline(report))}**",
         "",
-        f"Vehicle `{st['vehicle']['name']}`, controller `{d.kind}` ({d.linear.input} input), quadctl {report.version}.",
+        f"Vehicle {md_escape(st['vehicle']['name'])}, controller `{d.kind}` ({d.linear.input} input), "
+        f"quadctl {report.version}.",
         "",
     ]
-    out += [*(f"{line}." for line in intro_lines(report)[2:]), ""] if len(intro_lines(report)) > 2 else []
+    lines = intro_lines(report)
+    out += [*(f"{md_escape(line)}." for line in lines[2:]), ""] if len(lines) > 2 else []
     return "\n".join(out + markdown_tables(report_tables(report)))
 
 
@@ -548,5 +561,5 @@ def print_sweep(res: Any, console: Any = None) -> None:
 
 
 def sweep_markdown(res: Any) -> str:
-    out = [f"## quadctl sweep: {res.study}", "", f"**{sweep_headline(res)}**", ""]
+    out = [f"## quadctl sweep: {md_escape(res.study)}", "", f"**{md_escape(sweep_headline(res))}**", ""]
     return "\n".join(out + markdown_tables(_sweep_tables(res)))

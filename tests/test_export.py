@@ -198,3 +198,44 @@ def test_a_frozen_law_keeps_its_own_inverse_mixer(tmp_path: Path) -> None:
     assert np.allclose(-law.Dc, 1.01 * st.vehicle.mixer_inv @ st.setup.design.linear.gain[:, :12])
     assert "mixer differs" in (frozen.setup.design.note or "")
     assert frozen.report().verdict == "stable"
+
+
+@needs_cc
+@pytest.mark.parametrize(
+    "name",
+    [
+        "evil\\\n/ #include <stdlib.h>\nint injected(void) { return 1; } /*",  # backslash-newline splices the line
+        "a */ int injected(void) { return 1; } /* b",  # closes the comment
+        "trigraph ??/\nint injected(void) { return 1; }",  # ??/ is a backslash under -trigraphs
+        "nested /* comment",  # -Wcomment under -Werror
+    ],
+)
+def test_a_study_name_cannot_become_c_code(tmp_path: Path, name: str) -> None:
+    st = quadctl.load_study(IDEAL, overrides=[f"name={json.dumps(name)}"])
+    header = tmp_path / "gains.h"
+    header.write_text(c_header(gain_data(st)))
+    assert CC is not None
+    main = tmp_path / "main.c"
+    main.write_text('#include "gains.h"\nint injected(void);\nint main(void) { return injected(); }\n')
+    obj = subprocess.run(
+        [CC, "-std=c99", "-trigraphs", "-Wall", "-Werror", "-fsyntax-only", "-x", "c", str(header)],
+        capture_output=True,
+        text=True,
+    )
+    assert obj.returncode == 0, obj.stderr
+    # The header defines no symbol called injected: linking a program that calls it fails.
+    link = subprocess.run(
+        [CC, "-std=c99", "-trigraphs", "-o", str(tmp_path / "m"), str(main), "-lm"], capture_output=True, text=True
+    )
+    assert link.returncode != 0 and "injected" in link.stderr
+
+
+def test_markdown_holds_no_raw_html_or_link_from_the_study_name() -> None:
+    from quadctl.report import to_markdown
+
+    name = "x\n<script>alert(1)</script> [click](javascript:alert(1)) <img src=x onerror=alert(1)>"
+    md = to_markdown(quadctl.load_study(IDEAL, overrides=[f"name={json.dumps(name)}"]).report())
+    first = md.splitlines()[0]
+    assert first.startswith("## quadctl stability report: x ")  # one line: the newline did not start a new block
+    assert "<script" not in md and "<img" not in md and "](javascript:" not in md
+    assert "&lt;script&gt;" in first and "\\[click\\]\\(javascript:alert\\(1\\)\\)" in first

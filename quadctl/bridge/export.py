@@ -96,7 +96,14 @@ def _c_array(values: np.ndarray) -> str:
 
 
 def _c_comment(text: str) -> str:
-    return text.replace("*/", "* /")
+    """``text`` safe inside a C block comment: printable ASCII only (a newline, a backslash-newline splice
+    or a non-ASCII byte cannot end the line), no comment delimiters, no trigraphs (``??/`` is a backslash)."""
+    out = "".join(c if 32 <= ord(c) < 127 else "?" for c in text).replace("\\", "/")
+    while "*/" in out or "/*" in out:
+        out = out.replace("*/", "* /").replace("/*", "/ *")
+    while "??" in out:
+        out = out.replace("??", "? ?")
+    return out
 
 
 def c_header(data: dict[str, Any], guard: str = "QUADCTL_GAINS_H") -> str:
