@@ -149,7 +149,7 @@ def report_tables(report: StabilityReport) -> list[tuple[str, list[Column]]]:
             "Requirements",
             [
                 Column("requirement", tuple(r.name for r in req)),
-                Column("value", tuple(_req_value(r.name, r.value) for r in req)),
+                Column("value", tuple(r.shown or _req_value(r.name, r.value) for r in req)),
                 Column("limit", tuple(fmt(r.limit) for r in req)),
                 Column("result", tuple("PASS" if r.passed else "FAIL" for r in req)),
                 Column("note", tuple(r.reason for r in req), priority=1, numeric=False),

@@ -341,3 +341,21 @@ def test_cli_help_version_and_output_paths(tmp_path: Path) -> None:
     existing.write_text("x")
     res = runner.invoke(app, ["report", "--plots", str(existing)])
     assert res.exit_code == 2 and res.stderr.count("\n") == 1 and "--plots" in res.stderr
+
+
+def test_the_gain_margin_requirement_shows_both_sides_as_distances_and_json_keeps_the_sign() -> None:
+    import json
+
+    from quadctl import report as render
+
+    rep = quadctl.load_study(None).report()
+    req = next(r for r in rep.requirements if r.name == "min_gain_margin_db")
+    lo = min(abs(m.gain_margin_lower_db) for m in rep.margins if m.gain_margin_lower_db is not None)
+    hi = min(m.gain_margin_upper_db for m in rep.margins if m.gain_margin_upper_db is not None)
+    assert req.shown == f"-{lo:.3g} / +{hi:.3g} dB (both beyond 6 dB)"  # measured: -13.3 / +23.6 dB
+    assert req.shown in render.to_markdown(rep)
+    row = next(r for r in json.loads(render.to_json(rep))["requirements"] if r["name"] == "min_gain_margin_db")
+    assert row["value"] == req.value < 0  # the binding side, signed
+    tight = quadctl.load_study(None, overrides=["requirements.min_gain_margin_db=20"]).report()
+    r20 = next(r for r in tight.requirements if r.name == "min_gain_margin_db")
+    assert not r20.passed and r20.shown.endswith("(reduction within 20 dB)")

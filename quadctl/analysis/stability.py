@@ -37,6 +37,8 @@ class Requirement:
     value: float | None
     passed: bool
     reason: str = ""
+    #: The value as the report shows it where it differs from the number (a gain margin: both sides).
+    shown: str = ""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -256,12 +258,30 @@ def check_requirements(
             return worst, f"{ch}, {side}"
         return min(finite), ""
 
-    def check_min(name: str, limit: float | None, value: float | None, reason: str = "") -> None:
+    def both_sides(margins: Sequence[ChannelMargins], limit: float) -> str:
+        """``-a / +b dB`` (each side's closest channel), and whether each is beyond ``limit``."""
+        lo = [abs(m.gain_margin_lower_db) for m in margins if m.gain_margin_lower_db is not None]
+        hi = [m.gain_margin_upper_db for m in margins if m.gain_margin_upper_db is not None]
+        a = f"-{min(lo):.3g}" if lo else "-inf"
+        b = f"+{min(hi):.3g}" if hi else "+inf"
+        ok = [x >= limit for x in (min(lo) if lo else math.inf, min(hi) if hi else math.inf)]
+        verdict = (
+            "both beyond"
+            if all(ok)
+            else "reduction within"
+            if not ok[0] and ok[1]
+            else ("increase within" if ok[0] else "both within")
+        )
+        return f"{a} / {b} dB ({verdict} {limit:g} dB)"
+
+    def check_min(
+        name: str, limit: float | None, value: float | None, reason: str = "", shown: str | None = None
+    ) -> None:
         if limit is None:
             return
         size = None if value is None else (abs(value) if name == "min_gain_margin_db" else value)
         passed = size is not None and size >= limit
-        out.append(Requirement(name, limit, value, passed, reason))
+        out.append(Requirement(name, limit, value, passed, reason, shown or ""))
 
     def check_max(name: str, limit: float | None, value: float | None, reason: str = "") -> None:
         if limit is None:
@@ -279,7 +299,8 @@ def check_requirements(
         limit = getattr(req, name)
         if limit is not None:
             value, why = worst_margin(attr)
-            check_min(name, limit, value, why)
+            gm = attr == "gain_margin_db" and verdict_ == "stable" and value is not None and math.isfinite(value)
+            check_min(name, limit, value, why, both_sides(margins, limit) if gm else None)
 
     def over_steps(key: str, absolute: bool = False) -> tuple[float | None, str]:
         if not steps:
@@ -321,7 +342,8 @@ def check_requirements(
                 value, why = worst_margin(attr, picked, c.verdict)
                 if why == "" and value is not None:
                     why = next(m.channel for m in picked if getattr(m, attr) == value)
-                check_min(name, limit, value, why)
+                gm = attr == "gain_margin_db" and c.verdict == "stable" and value is not None and math.isfinite(value)
+                check_min(name, limit, value, why, both_sides(picked, limit) if gm else None)
                 out[-1] = dataclasses.replace(out[-1], name=full)
     mpc = [s.mpc for s in steps if s.mpc is not None]
     if mpc and req.max_mpc_fallback_fraction is not None:
