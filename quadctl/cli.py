@@ -388,16 +388,26 @@ def simulate(
 def step(
     study: Annotated[str, typer.Argument(help="Study YAML.")],
     axis: Annotated[Axis, typer.Option("--axis", help="Axis of the set-point step.")],
-    size: Annotated[float, typer.Option("--size", help="Step size [m] (yaw: [rad]).")],
+    size: Annotated[
+        float | None, typer.Option("--size", help="Step size: [m] for x, y, z; [rad] for yaw (or --size-deg).")
+    ] = None,
+    size_deg: Annotated[
+        float | None, typer.Option("--size-deg", help="Yaw step size [deg] (the YAML's size_deg).")
+    ] = None,
     fmt: Annotated[Fmt, typer.Option("--format", help="Output format.")] = Fmt.text,
     sets: SetOpt = None,
 ) -> None:
     """One set-point step: nonlinear simulation next to the linear prediction."""
-    if size == 0 or size != size:
-        from quadctl.errors import ConfigError
-
-        raise ConfigError("--size", "must be non-zero and finite", size)
-    st = _study(study, [*(sets or []), f"steps=[{{axis: {axis.value}, size: {size!r}}}]"])
+    if (size is None) == (size_deg is None):
+        raise ConfigError("--size", "give exactly one of --size [m or rad] and --size-deg [deg, yaw only]")
+    if size_deg is not None and axis.value != "yaw":
+        raise ConfigError("--size-deg", "is for the yaw axis; x, y and z steps are --size in metres", size_deg)
+    value = size if size is not None else size_deg
+    assert value is not None
+    if value == 0 or not math.isfinite(value):
+        raise ConfigError("--size" if size is not None else "--size-deg", "must be non-zero and finite", value)
+    key = "size" if size is not None else "size_deg"
+    st = _study(study, [*(sets or []), f"steps=[{{axis: {axis.value}, {key}: {value!r}}}]"])
     rep = st.report()
     s = rep.to_dict()["steps"][0]
     if fmt is Fmt.json:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -258,3 +259,20 @@ def test_default_report_runs_from_any_folder(tmp_path: Path) -> None:
     )
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["verdict"] == "stable"
+
+
+def test_a_yaw_step_can_be_given_in_degrees_as_in_the_yaml() -> None:
+    from quadctl.config import default_study_path
+
+    study = str(default_study_path())
+    deg = runner.invoke(app, ["step", study, "--axis", "yaw", "--size-deg", "30", "--format", "json"])
+    rad = runner.invoke(app, ["step", study, "--axis", "yaw", "--size", str(math.radians(30)), "--format", "json"])
+    assert deg.exit_code == rad.exit_code == 0, deg.output
+    assert json.loads(deg.stdout)["nonlinear"] == json.loads(rad.stdout)["nonlinear"]
+    for args, words in (
+        (["--axis", "x", "--size-deg", "30"], "--size-deg: is for the yaw axis"),
+        (["--axis", "x"], "give exactly one of --size"),
+        (["--axis", "yaw", "--size", "0.1", "--size-deg", "5"], "give exactly one of --size"),
+    ):
+        res = runner.invoke(app, ["step", study, *args])
+        assert res.exit_code == 2 and words in res.stderr, res.output
