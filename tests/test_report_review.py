@@ -359,3 +359,18 @@ def test_the_gain_margin_requirement_shows_both_sides_as_distances_and_json_keep
     tight = quadctl.load_study(None, overrides=["requirements.min_gain_margin_db=20"]).report()
     r20 = next(r for r in tight.requirements if r.name == "min_gain_margin_db")
     assert not r20.passed and r20.shown.endswith("(reduction within 20 dB)")
+
+
+def test_results_print_short_in_a_notebook() -> None:
+    # A report used to print 34 KB of arrays.
+    st = quadctl.load_study(None)
+    rep = st.report()
+    assert len(repr(rep)) < 200 and repr(rep).startswith("<StabilityReport 'crazyflie-lqr-500hz': PASS, stable")
+    html_view = rep._repr_html_()
+    assert len(html_view) < 5000 and all(r.name in html_view for r in rep.requirements)
+    run = st.simulate(duration=0.2)
+    assert repr(run) == "<SimResult 201 samples over 0.2 s, 4 rotors, ok>"
+    sweep = "sweep={samples: 2, seed: 1, vary: {simulation.mismatch.mass_scale: {uniform: {low: 0.99, high: 1.01}}}}"
+    res = quadctl.sweep(quadctl.load_study(None, overrides=[sweep, "steps=[]"]))
+    assert repr(res).startswith("<SweepResult 'crazyflie-lqr-500hz': ") and len(repr(res)) < 200
+    assert res._repr_html_().startswith("<p><b>SweepResult")

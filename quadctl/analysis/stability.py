@@ -10,6 +10,7 @@ JSON contract (``StabilityReport.to_dict()``, documented in the README): top-lev
 from __future__ import annotations
 
 import dataclasses
+import html
 import math
 from collections.abc import Sequence
 from typing import Any, Protocol
@@ -67,6 +68,29 @@ class StabilityReport:
     @property
     def stable(self) -> bool:
         return self.verdict == "stable"
+
+    def __repr__(self) -> str:
+        failed = [r.name for r in self.requirements if not r.passed]
+        what = "PASS" if self.passed else "FAIL"
+        tail = f", failed: {', '.join(failed)}" if failed else f", {len(self.requirements)} requirements met"
+        return (
+            f"<StabilityReport {self.study.get('name', '?')!r}: {what}, {self.verdict}, decay rate "
+            f"{self.decay_rate_1_s:.4g} 1/s{tail}>"
+        )
+
+    def _repr_html_(self) -> str:
+        """A notebook's view: the verdict and the requirements (the whole report: quadctl.report_html)."""
+        e = html.escape
+        rows = "".join(
+            f"<tr><td>{e(r.name)}</td><td>{e(r.shown or _short(r.value))}</td><td>{_short(r.limit)}</td>"
+            f"<td>{'PASS' if r.passed else 'FAIL'}</td><td>{e(r.reason)}</td></tr>"
+            for r in self.requirements
+        )
+        head = e(repr(self).strip("<>"))
+        return (
+            f"<p><b>{head}</b></p><table><tr><th>requirement</th><th>value</th><th>limit</th><th>result</th>"
+            f"<th>note</th></tr>{rows}</table>"
+        )
 
     @property
     def passed(self) -> bool:
@@ -184,6 +208,10 @@ def _design_model_dict(d: LoopSummary) -> dict[str, Any]:
         "multirate_loop": None if d.multirate is None else d.multirate.to_dict(),
         "margins": {m.channel: m.to_dict() for m in d.margins},
     }
+
+
+def _short(v: float | None) -> str:
+    return "—" if v is None else f"{v:.4g}"
 
 
 def _pairs(ev: np.ndarray) -> list[list[float]]:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import html
 import io
 import math
 from pathlib import Path
@@ -94,6 +95,22 @@ class SweepResult:
     @property
     def successes(self) -> int:
         return sum(s.success for s in self.samples)
+
+    def __repr__(self) -> str:
+        lo, hi = self.success_rate_ci
+        return (
+            f"<SweepResult {self.study!r}: {'PASS' if self.passed else 'FAIL'}, {self.n_samples} samples, success "
+            f"{100 * self.success_rate:.1f} % (95 % CI {100 * lo:.1f}-{100 * hi:.1f} %)>"
+        )
+
+    def _repr_html_(self) -> str:
+        failed = [s for s in self.samples if not s.success][:10]
+        rows = "".join(
+            f"<tr><td>{s.index}</td><td>{html.escape(s.status)}</td><td>{html.escape(s.reason)}</td></tr>"
+            for s in failed
+        )
+        table = f"<table><tr><th>failed sample</th><th>status</th><th>reason</th></tr>{rows}</table>" if rows else ""
+        return f"<p><b>{html.escape(repr(self).strip('<>'))}</b></p>{table}"
 
     @property
     def success_rate(self) -> float:

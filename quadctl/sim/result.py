@@ -114,6 +114,10 @@ class SimResult:
             message=self.message,
         )
 
+    def __repr__(self) -> str:
+        end = float(self.t[-1]) if len(self.t) else 0.0
+        return f"<SimResult {len(self.t)} samples over {end:g} s, {self.thrust.shape[1]} rotors, {self.status}>"
+
     def to_csv(self, path: str | Path) -> None:
         """Write one row per sample: t, the 12 states, quaternion, commanded/applied thrusts, wrench, speeds."""
         n = self.thrust.shape[1]
