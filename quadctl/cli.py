@@ -652,24 +652,56 @@ class ObjectiveOpt(str, Enum):
 @app.command()
 def tune(
     study: Annotated[str, typer.Argument(help="Study YAML.")],
-    fields: Annotated[list[str], typer.Option("--tune", help="FIELD or FIELD:LOW:HIGH (repeatable).")],
+    fields: Annotated[
+        list[str],
+        typer.Option("--tune", help="FIELD or FIELD:LOW:HIGH (repeatable); FIELD,SIBLING:... moves both together."),
+    ],
     objective: Annotated[ObjectiveOpt, typer.Option("--objective", help="What to minimise.")] = (
         ObjectiveOpt.settling_time
     ),
     over_sweep: Annotated[bool, typer.Option("--over-sweep", help="Requirements across the sweep.")] = False,
     budget: Annotated[int, typer.Option("--budget", help="Most evaluations.")] = 200,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the space-filling start.")] = 0,
+    executor: Annotated[
+        ExecutorOpt, typer.Option("--executor", help="Where --over-sweep's samples run.")
+    ] = ExecutorOpt.local,
+    scheduler: Annotated[str | None, typer.Option("--scheduler", help="Dask scheduler address (tcp://...).")] = None,
+    workers: Annotated[int | None, typer.Option("--workers", help="Processes for --over-sweep.")] = None,
     out: Annotated[str | None, typer.Option("--out", help="Write the tuned study YAML.")] = None,
     sets: SetOpt = None,
 ) -> None:
     """Tune weights or gains so the requirements hold and the objective is smallest; exit 0 if it passes."""
-    from quadctl.explore.tune import current_value, parse_tune_field
+    from quadctl.explore.tune import current_value, parse_tune_field, violation
     from quadctl.explore.tune import tune as run_tune
 
     if out:
         output_file(out, "--out", (".yaml", ".yml"), (_study_file(study),))
+    if not over_sweep and (executor is not ExecutorOpt.local or scheduler is not None or workers is not None):
+        raise ConfigError("--executor", "--executor, --scheduler and --workers are for --over-sweep")
+    if scheduler is not None:
+        from quadctl.explore.executors import check_scheduler
+
+        check_scheduler(scheduler)
+    if seed < 0:
+        raise ConfigError("--seed", "must be >= 0", seed)
     st = _study(study, sets)
     parsed = [parse_tune_field(f, st) for f in fields]
-    res = run_tune(st, parsed, objective=objective.value, over_sweep=over_sweep, budget=budget)
+    options = {"executor": executor.value, "scheduler": scheduler, "workers": workers}
+    update, bar = _progress(True)
+    try:
+        res = run_tune(
+            st,
+            parsed,
+            objective=objective.value,
+            over_sweep=over_sweep,
+            budget=budget,
+            seed=seed,
+            progress=update,
+            sweep_options=options,
+        )
+    finally:
+        if bar is not None:
+            bar.stop()
     _STATE["exit"] = res.after.exit_code
     from rich.markup import escape
     from rich.table import Table
@@ -682,8 +714,9 @@ def tune(
     for col in ("", "before", "after"):
         t.add_column(col)
     for fld in res.fields:
-        t.add_row(escape(fld.path), f(float(current_value(st, fld.path))), f(res.values[fld.path]))
-    t.add_row("cost", f(res.cost_before), f(res.cost_after))
+        for path in fld.paths:
+            t.add_row(escape(path), f(float(current_value(st, path))), f(res.values[path]))
+    t.add_row("requirements violation", f(violation(res.before)), f(violation(res.after)))
     for r0, r1 in zip(res.before.requirements, res.after.requirements, strict=False):
         t.add_row(
             r0.name,
@@ -691,6 +724,7 @@ def tune(
             f"{f(r1.value)} {'PASS' if r1.passed else 'FAIL'}",
         )
     con.print(t)
+    con.print(escape(f"search: {res.search}"))
     con.print(escape("before: " + headline(res.before)))
     con.print(escape("after:  " + headline(res.after)))
     if out:
