@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import BaseModel, Field, model_validator
 
 from quadctl.analysis.setup import Requirements, Step
 from quadctl.controllers.spec import ControllerSpec
@@ -173,12 +173,24 @@ def parse_path(key: str, where: str = "--set") -> list[str | int]:
     return parts
 
 
-def set_path(data: dict[str, Any], key: str, value: Any, where: str = "--set") -> None:
-    """Set ``value`` at the study path ``key`` inside ``data`` (in place); missing mappings are created."""
+def set_path(
+    data: dict[str, Any], key: str, value: Any, where: str = "--set", defaults: dict[str, Any] | None = None
+) -> None:
+    """Set ``value`` at the study path ``key`` inside ``data`` (in place); missing mappings are created.
+
+    ``defaults``: a document of the schema's defaults; a missing section or list the path runs
+    through is filled from it first (``simulation.initial_offset.position[0]`` on a study without
+    ``initial_offset`` sets the first of its default ``[0, 0, 0]``).
+    """
     parts = parse_path(key, where)
     node: Any = data
+    fallback: Any = defaults
     for i, part in enumerate(parts):
         last = i == len(parts) - 1
+        try:
+            fallback = None if fallback is None else fallback[part]
+        except (KeyError, IndexError, TypeError):
+            fallback = None
         if isinstance(node, list):
             if not isinstance(part, int) or part >= len(node):
                 raise ConfigError(f"{where} {key}", f"'{part}' is not an index of a list of {len(node)}")
@@ -192,16 +204,33 @@ def set_path(data: dict[str, Any], key: str, value: Any, where: str = "--set") -
         else:
             nxt = parts[i + 1]
             if isinstance(node, dict) and not isinstance(node.get(part), dict | list):
-                node[part] = [] if isinstance(nxt, int) else {}
+                if isinstance(fallback, dict | list):
+                    node[part] = copy.deepcopy(fallback)
+                else:
+                    node[part] = [] if isinstance(nxt, int) else {}
             node = node[part]
 
 
+def schema_defaults() -> dict[str, Any]:
+    """The study schema's defaulted sections as plain data (``simulation``, ``hover``, ``requirements``)."""
+    out: dict[str, Any] = {}
+    for name, field in StudySpec.model_fields.items():
+        default = field.get_default(call_default_factory=True)
+        if isinstance(default, BaseModel):
+            out[name] = default.model_dump(mode="json", exclude_none=True)
+        elif isinstance(default, list | dict):
+            out[name] = copy.deepcopy(default)
+    return out
+
+
 def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
-    """Apply ``key.path=value`` overrides (value parsed as YAML; ``[n]`` or a number part indexes a list)."""
+    """Apply ``key.path=value`` overrides (value parsed as YAML; ``[n]`` or a number part indexes a list;
+    a path into a section the study leaves to its defaults starts from those defaults)."""
     out = copy.deepcopy(data)
+    defaults = schema_defaults() if overrides else None
     for item in overrides:
         if "=" not in item:
             raise ConfigError("--set", "expected key.path=value", item)
         key, raw = item.split("=", 1)
-        set_path(out, key, _parse_value(raw))
+        set_path(out, key, _parse_value(raw), defaults=defaults)
     return out

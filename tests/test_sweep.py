@@ -65,7 +65,9 @@ def test_zero_spread_reproduces_the_nominal_report_exactly() -> None:
 def test_success_rate_falls_as_the_mass_spread_grows() -> None:
     rates = []
     for std in (0.0, 0.1, 0.2, 0.4):
-        res = sweep(_study(f"{MASS}: {{normal: {{mean: 1.0, std: {std}}}}}", samples=40))
+        # Truncated at half the mass: a lighter Crazyflie cannot hover at its minimum thrust, a world the
+        # sweep refuses up front (exit 2) rather than counts.
+        res = sweep(_study(f"{MASS}: {{normal: {{mean: 1.0, std: {std}, low: 0.5}}}}", samples=40))
         rates.append(res.success_rate)
     assert rates[0] == 1.0
     assert all(a >= b for a, b in itertools.pairwise(rates)), rates

@@ -32,16 +32,20 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from quadctl.config import StudySpec, set_path
+from quadctl.config import SimulationSpec, StudySpec, schema_defaults, set_path
 from quadctl.distributions import SweepSpec
 from quadctl.errors import ConfigError
 from quadctl.explore.executors import run_dask, run_local, run_process
 from quadctl.explore.results import Executor, SampleResult, SweepResult
 from quadctl.explore.samples import copy_json, run_label
+from quadctl.sim.options import flown_plant
 from quadctl.study import Study, absolute_paths
 from quadctl.validation import validate
 
-__all__ = ["sweep", "overrides_for"]
+__all__ = ["sweep", "overrides_for", "WORLD_FIELDS", "DESIGN_FIELDS", "MAX_WORKERS"]
+
+#: Most worker processes a sweep may ask for (it starts at most one per CPU and per sample).
+MAX_WORKERS = 1024
 
 
 def sweep(
@@ -96,16 +100,20 @@ def sweep(
     data["vehicle"] = study.vehicle.to_dict()
     data.pop("sweep", None)
     payload = json.dumps({"study": data, "sweep": spec.model_dump(mode="json")}, sort_keys=True)
-    # The first sample's values are checked up front: a path that names no field is a user error.
-    _check_paths(study, spec)
     indices = list(range(spec.samples)) if only is None else sorted(set(only))
     if only is not None and any(not 0 <= i < spec.samples for i in indices):
         raise ConfigError("--only", f"sample indices are 0 .. {spec.samples - 1}", list(only))
-    n_workers = max(1, workers or (os.cpu_count() or 1))
+    # Every sample's draw is checked up front: an invalid one is the user's error, not a failed sample.
+    _check_paths(study, spec, indices)
+    if workers is not None and not 1 <= workers <= MAX_WORKERS:
+        raise ConfigError("--workers", f"must be a whole number from 1 to {MAX_WORKERS}", workers)
+    if chunk_size is not None and not 1 <= chunk_size <= 1_000_000:
+        raise ConfigError("--chunk-size", "must be a whole number from 1 to 1000000", chunk_size)
+    cpus = os.cpu_count() or 1
+    # More processes than CPUs only compete, more than samples only idle: start at most that many.
+    n_workers = max(1, min(workers or cpus, cpus, len(indices)))
     # Chunks bound the memory: a chunk records its runs whole (at most 1 kHz) before reducing them.
     size = chunk_size or (64 if executor == "local" else max(1, min(64, math.ceil(len(indices) / (4 * n_workers)))))
-    if size < 1:
-        raise ConfigError("--chunk-size", "must be >= 1", size)
     chunks = [indices[a : a + size] for a in range(0, len(indices), size)]
     done = [0]
 
@@ -137,21 +145,76 @@ def sweep(
     )
 
 
-def _check_paths(study: Study, spec: SweepSpec) -> None:
-    """Every ``sweep.vary`` path names a study field that takes the drawn value (checked on sample 0)."""
+#: What a sweep may vary. The world the design flies in (``simulation.*`` below: model mismatch,
+#: computation delay, disturbances, sensor noise, initial offsets and rotor thrusts) is flown with the
+#: nominal design; a design field (the vehicle designed for, the controller, the hover point) is
+#: redesigned per sample. The rest is the test the design must pass (requirements, steps, the run's
+#: duration, rates, integrator and bounds) or the sweep itself: varying it would change the question.
+WORLD_FIELDS = (
+    "simulation.mismatch",
+    "simulation.delay_steps",
+    "simulation.disturbances",
+    "simulation.noise",
+    "simulation.initial_offset",
+    "simulation.initial_rotor_thrusts",
+)
+DESIGN_FIELDS = ("vehicle", "controller", "hover")
+
+
+def _field_kind(path: str) -> str | None:
+    """``world``, ``design`` or None (not a field a sweep may vary)."""
+    head = path.split("[", 1)[0]
+    if any(head == f or head.startswith(f + ".") for f in WORLD_FIELDS):
+        return "world"
+    if head.split(".", 1)[0] in DESIGN_FIELDS:
+        return "design"
+    return None
+
+
+def _check_paths(study: Study, spec: SweepSpec, indices: Sequence[int]) -> None:
+    """Every ``sweep.vary`` path is a world or design field, and every sample's draw is valid there (and,
+    for a world, one the vehicle can hover in): checked before any work, naming the first invalid sample
+    and field. A design field's draw is checked against the schema here; whether it can be designed is
+    each sample's own outcome.
+
+    Raises
+    ------
+    ConfigError
+        Under ``sweep.vary.<path>``.
+    """
+    for path in spec.vary:
+        if _field_kind(path) is None:
+            raise ConfigError(
+                f"sweep.vary.{path}",
+                "is not a field a sweep varies: vary the world (simulation.mismatch, delay_steps, disturbances, "
+                "noise, initial_offset, initial_rotor_thrusts) or a design field (vehicle, controller, hover); "
+                "requirements, steps and the run's settings are the test",
+            )
     base = study.spec.model_dump(mode="json", exclude_none=True)
     base["vehicle"] = study.vehicle.to_dict()
     base.pop("sweep", None)
-    values = spec.values(0)
-    for path, v in values.items():
-        data = copy_json(base)
-        set_path(data, path, v, where=f"sweep.vary.{path}")
+    world_only = all(_field_kind(p) == "world" for p in spec.vary)
+    defaults = schema_defaults()
+    plant = study.setup.plant
+    for i in indices:
+        values = spec.values(i)
+        doc = {"simulation": copy_json(base["simulation"])} if world_only else copy_json(base)
+        for path, v in values.items():
+            set_path(doc, path, v, where=f"sweep.vary.{path}", defaults=defaults)
         try:
-            validate(StudySpec, data)
+            if world_only:
+                sim = validate(SimulationSpec, doc["simulation"], prefix=("simulation",))
+                flown_plant(plant, sim.mismatch)  # a world the vehicle cannot hover in is not a world
+            else:
+                validate(StudySpec, doc)
         except ConfigError as exc:
+            path = next((p for p in values if exc.path.startswith(p.split("[", 1)[0])), next(iter(values)))
             if "unknown key" in exc.message or "required field" in exc.message:
                 raise ConfigError(f"sweep.vary.{path}", f"names no study field ({exc})") from None
-            raise ConfigError(f"sweep.vary.{path}", f"the drawn value {v!r} is not valid there ({exc})") from None
+            hint = "; bound the distribution (normal: {mean, std, low, high})" if spec.vary[path].normal else ""
+            raise ConfigError(
+                f"sweep.vary.{path}", f"sample {i} draws {values[path]!r}, which is not valid there ({exc}){hint}"
+            ) from None
 
 
 def overrides_for(result: SampleResult) -> list[str]:
