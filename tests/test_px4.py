@@ -344,14 +344,15 @@ def test_readme_commands_from_quadctl_to_your_vehicle(tmp_path: Path, monkeypatc
     section = text.split("## From quadctl to your vehicle", 1)[1].split("\n## ", 1)[0]
     block = re.findall(r"```bash\n(.*?)```", section, re.S)[0]
     commands = [line.split("#", 1)[0].strip() for line in block.splitlines() if line.strip()]
-    assert len(commands) == 3
+    assert len(commands) == 4
     monkeypatch.chdir(tmp_path)
     for cmd in commands:
-        args = shlex.split(cmd.replace("configs/", f"{ROOT}/configs/"))
+        args = shlex.split(cmd.replace("configs/", f"{ROOT}/configs/").replace("tests/data/", f"{ROOT}/tests/data/"))
         assert args[0] == "quadctl"
         res = runner.invoke(app, args[1:])
         assert res.exit_code == 0, (cmd, res.output)
-    assert quadctl.load_study(tmp_path / "my_px4.yaml").report().verdict == "stable"
+    assert quadctl.load_study(tmp_path / "my_px4.yaml").report().verdict == "stable"  # the SITL log's tune
+    assert quadctl.load_study(tmp_path / "stock_px4.yaml").report().verdict == "stable"
     assert "MC_ROLLRATE_P" in (tmp_path / "tune.params").read_text()
     assert "static const float QUADCTL_K" in (tmp_path / "gains.h").read_text()
 
