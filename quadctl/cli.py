@@ -433,14 +433,28 @@ def step(
 def compare(
     studies: Annotated[list[str], typer.Argument(help="Two or more study YAMLs.")],
     fmt: Annotated[Fmt, typer.Option("--format", help="Output format.")] = Fmt.text,
+    steps: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--step",
+            help="AXIS:SIZE flown on every study ([m]; yaw in deg), repeatable (default: the first study's steps).",
+        ),
+    ] = None,
     sets: SetOpt = None,
 ) -> None:
-    """Controllers or gains side by side: verdict, slowest mode, damping, margins, step metrics."""
+    """Controllers or gains side by side on the same steps: verdict, slowest mode, damping, margins, step
+    metrics, and which requirement each study failed."""
     from quadctl.report import step_label
+
+    if steps:
+        common = [_step_option(text) for text in steps]
+    else:
+        common = [st.model_dump(mode="json", exclude_none=True) for st in _study(studies[0], sets).spec.steps]
+    flown = [*(sets or []), f"steps={json.dumps(common)}"]
 
     rows = []
     for path in studies:
-        rep = _study(path, sets).report()
+        rep = _study(path, flown).report()
         slow = rep.slowest_mode()
 
         def worst(attr: str, margins: Any = rep.margins) -> float | None:
@@ -450,14 +464,18 @@ def compare(
             # The gain margin binds on either side: smallest |dB|, sign kept.
             return min(vals, key=abs) if attr == "gain_margin_db" else min(vals)
 
-        first = rep.steps[0] if rep.steps else None
-        fig = None if first is None else first.nonlinear
+        per_step: dict[str, Any] = {}
+        for st in rep.steps:
+            fig = st.nonlinear
+            per_step[f"{step_label(st)}: settling_time_s"] = None if fig is None else fig.metrics.settling_time
+            per_step[f"{step_label(st)}: overshoot_pct"] = None if fig is None else fig.metrics.overshoot
         rows.append(
             {
                 "study": path,
                 "controller": rep.design.kind,
                 "verdict": rep.verdict,
                 "passed": rep.passed,
+                "failed": ", ".join(r.name for r in rep.requirements if not r.passed) or "none",
                 "decay_rate_1_s": rep.decay_rate_1_s,
                 "slowest_mode_s": None if slow is None else slow.time_constant,
                 "min_damping": min((m.damping for m in rep.modes), default=None),
@@ -465,9 +483,7 @@ def compare(
                 "min_gain_margin_db": worst("gain_margin_db"),
                 "min_delay_margin_s": worst("delay_margin_s"),
                 "min_disk_margin": worst("disk_margin"),
-                "first_step": None if first is None else step_label(first),
-                "settling_time_s": None if fig is None else fig.metrics.settling_time,
-                "overshoot_pct": None if fig is None else fig.metrics.overshoot,
+                **per_step,
             }
         )
     from quadctl.analysis.stability import json_safe
@@ -486,7 +502,10 @@ def compare(
         names = [k for k in rows[0] if k != "study"]
         cols = [Column("", tuple(names))]
         for r in rows:
-            cells = tuple(signed(r[k]) if k == "min_gain_margin_db" else f(r[k], 3) for k in names)
+            cells = tuple(
+                signed(r[k]) if k == "min_gain_margin_db" else r[k] if isinstance(r[k], str) else f(r[k], 3)
+                for k in names
+            )
             cols.append(Column(Path(r["study"]).stem, cells, priority=1))
         con = _console(width=text_width())
         kept, dropped = fit_columns(cols, con.width)
@@ -499,6 +518,20 @@ def compare(
         if dropped:
             typer.echo(f"not shown (too wide): {', '.join(c.header for c in dropped)}; use --format json", err=True)
     raise typer.Exit(0 if all(r["passed"] for r in rows) else 1)
+
+
+def _step_option(text: str) -> dict[str, Any]:
+    """``AXIS:SIZE`` (``x:0.5``; yaw in degrees, ``yaw:30``) as a study step."""
+    axis, _, size = text.partition(":")
+    try:
+        value = float(size)
+    except ValueError:
+        raise ConfigError("--step", "expected AXIS:SIZE, e.g. x:0.5 (m) or yaw:30 (deg)", text) from None
+    if axis not in ("x", "y", "z", "yaw"):
+        raise ConfigError("--step", "the axis is x, y, z or yaw", text)
+    if value == 0 or not math.isfinite(value):
+        raise ConfigError("--step", "the size must be non-zero and finite", text)
+    return {"axis": axis, "size_deg": value} if axis == "yaw" else {"axis": axis, "size": value}
 
 
 class ExecutorOpt(str, Enum):

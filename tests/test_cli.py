@@ -276,3 +276,24 @@ def test_a_yaw_step_can_be_given_in_degrees_as_in_the_yaml() -> None:
     ):
         res = runner.invoke(app, ["step", study, *args])
         assert res.exit_code == 2 and words in res.stderr, res.output
+
+
+def test_compare_flies_the_same_steps_on_every_study_and_names_what_failed() -> None:
+    # Each study used to fly its own first step (x 0.5 m, z 0.3 m, x 1 m) side by side.
+    studies = [str(default_study_path()), str(ROOT / "configs" / "crazyflie_lqi.yaml")]
+    res = cli("compare", *studies, "--format", "json")
+    rows = json.loads(res.stdout)
+    keys = [sorted(k for k in r if k.endswith("settling_time_s")) for r in rows]
+    assert (
+        keys[0]
+        == keys[1]
+        == sorted(["x 0.5 m: settling_time_s", "z 0.5 m: settling_time_s", "yaw 30 deg: settling_time_s"])
+    )  # fmt: skip  (the first study's)
+    chosen = cli("compare", *studies, "--step", "x:0.2", "--step", "yaw:45", "--format", "json")
+    rows = json.loads(chosen.stdout)
+    assert all({"x 0.2 m: overshoot_pct", "yaw 45 deg: overshoot_pct"} <= set(r) for r in rows)
+    strict = cli("compare", *studies, "--set", "requirements.max_settling_time_s=0.5", "--format", "json")
+    assert strict.exit_code == 1
+    assert all("max_settling_time_s" in r["failed"] for r in json.loads(strict.stdout))
+    bad = cli("compare", *studies, "--step", "q:1")
+    assert bad.exit_code == 2 and "--step" in bad.stderr
