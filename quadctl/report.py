@@ -199,6 +199,8 @@ def report_tables(report: StabilityReport) -> list[tuple[str, list[Column]]]:
                 Column("disk α [-]", tuple(fmt(m.disk_margin, 3) for m in mg)),
                 Column("disk GM [dB]", tuple(_interval(m.disk_gain_margin_db) for m in mg), priority=4),
                 Column("disk PM [deg]", tuple(fmt(m.disk_phase_margin_deg, 3) for m in mg), priority=4),
+                Column("Ms [-]", tuple(fmt(m.sensitivity_peak, 3) for m in mg), priority=2),
+                Column("Mt [-]", tuple(fmt(m.complementary_peak, 3) for m in mg), priority=3),
                 *_design_columns(report),
             ],
         )

@@ -134,6 +134,10 @@ class ChannelMargins:
     crossings: tuple[Crossing, ...] = ()
     disk_gain_margin_db: tuple[float, float | None] | None = None
     disk_phase_margin_deg: float | None = None
+    sensitivity_peak: float | None = None
+    sensitivity_peak_rad_s: float | None = None
+    complementary_peak: float | None = None
+    complementary_peak_rad_s: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON view (the report's ``margins[channel]``)."""
@@ -151,6 +155,10 @@ class ChannelMargins:
             "disk_phase_margin_deg": self.disk_phase_margin_deg,
             "gain_crossover_rad_s": self.gain_crossover_rad_s,
             "phase_crossover_rad_s": self.phase_crossover_rad_s,
+            "sensitivity_peak": self.sensitivity_peak,
+            "sensitivity_peak_rad_s": self.sensitivity_peak_rad_s,
+            "complementary_peak": self.complementary_peak,
+            "complementary_peak_rad_s": self.complementary_peak_rad_s,
             **{f"{k}_reason": v for k, v in self.reasons.items()},
         }
 
@@ -500,9 +508,11 @@ def _response_margins(
     grid of ``grid_points`` frequencies, and ``pre``: L on it then at the Nyquist frequency, when the
     caller has them."""
     dt = L.dt
+    grid = frequency_grid(dt, grid_points) if w is None else w
     # One pass serves both searches: the margins' grid, and for the disk margin the same grid up to the
     # Nyquist frequency itself (a sampled loop's |S - T| often peaks there).
-    mg, peak = _analyse(L, frequency_grid(dt, grid_points) if w is None else w, _nyquist(dt), pre)
+    mg, peak = _analyse(L, grid, _nyquist(dt), pre)
+    peaks = sensitivity_peaks(L, grid, pre)
     reasons: dict[str, str] = {}
     dbs = [20 * math.log10(g) for g in mg.all_gain_margins if math.isfinite(g) and g > 0]
     crossings = tuple(Crossing(float(w), d) for w, d in zip(mg.all_phase_crossovers, dbs, strict=True))
@@ -549,4 +559,55 @@ def _response_margins(
         crossings=crossings,
         disk_gain_margin_db=disk_gm,
         disk_phase_margin_deg=disk_pm,
+        sensitivity_peak=peaks[0][0],
+        sensitivity_peak_rad_s=peaks[0][1],
+        complementary_peak=peaks[1][0],
+        complementary_peak_rad_s=peaks[1][1],
     )
+
+
+def sensitivity_peaks(
+    L: LoopResponse, w: np.ndarray, pre: np.ndarray | None = None
+) -> tuple[tuple[float | None, float | None], tuple[float | None, float | None]]:
+    """``((Ms, w_s), (Mt, w_t))``: the peaks of ``|S| = |1 / (1 + L)|`` and ``|T| = |L / (1 + L)|`` over
+    ``w`` and, for a sampled loop, the Nyquist frequency [-, rad/s], each refined by a bounded scalar
+    search between the grid points around the largest value. ``pre``: L on ``w`` then at the Nyquist
+    frequency, when already evaluated. None where ``1 + L`` vanishes (the stability boundary).
+    """
+    from scipy.optimize import minimize_scalar
+
+    pts = np.asarray(w, dtype=float)
+    if L.dt is not None:
+        pts = np.concatenate([pts, [math.pi / L.dt]])
+    Lw = np.asarray(pre) if pre is not None and len(pre) == len(pts) else L(pts)
+    args = (L.data, scratch_space(L.data[0].shape[0]))
+
+    def s_mag(z: np.ndarray) -> np.ndarray:
+        return np.where(np.isinf(z), 0.0, 1.0 / np.abs(1.0 + z))  # S -> 0 where L is infinite (an integrator)
+
+    def t_mag(z: np.ndarray) -> np.ndarray:
+        return np.where(np.isinf(z), 1.0, np.abs(z / (1.0 + z)))  # T -> 1 there
+
+    out: list[tuple[float | None, float | None]] = []
+    order = np.argsort(pts)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for f in (s_mag, t_mag):
+            vals = np.nan_to_num(f(Lw), nan=0.0, posinf=math.inf)
+            k = int(np.argmax(vals))
+            if not math.isfinite(vals[k]):
+                out.append((None, float(pts[k])))
+                continue
+            best, at = float(vals[k]), float(pts[k])
+            j = int(np.nonzero(order == k)[0][0])
+            lo, hi = float(pts[order[max(j - 1, 0)]]), float(pts[order[min(j + 1, len(pts) - 1)]])
+            if hi > lo:
+                res = minimize_scalar(
+                    lambda x, f=f: -float(f(np.array([response_at(x, args)]))[0]),
+                    bounds=(lo, hi),
+                    method="bounded",
+                    options={"xatol": 1e-10 * max(1.0, hi)},
+                )
+                if -res.fun > best:
+                    best, at = float(-res.fun), float(res.x)
+            out.append((best, at))
+    return out[0], out[1]

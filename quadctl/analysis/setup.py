@@ -114,6 +114,9 @@ class Requirements(Record):
     max_mpc_fallback_fraction: float | None = Field(
         default=0.01, ge=0, le=1, description="MPC only: fallback solves over all solves, worst step"
     )
+    max_sensitivity_peak: float | None = Field(
+        default=None, ge=1, description="Ms = max |1 / (1 + L)| at every plant input (worst channel)"
+    )
     cascade: CascadeRequirements | None = None
 
 

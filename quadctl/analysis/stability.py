@@ -350,6 +350,16 @@ def check_requirements(
         if limit is not None:
             value, why = over_steps(key, absolute)
             check_max(name, limit, value, why)
+    if req.max_sensitivity_peak is not None:
+        if verdict_ != "stable":
+            out.append(Requirement("max_sensitivity_peak", req.max_sensitivity_peak, None, False,
+                                   f"closed loop {verdict_}: no sensitivity"))  # fmt: skip
+        else:
+            known = [m for m in margins if m.sensitivity_peak is not None]
+            peak = max(known, key=lambda m: m.sensitivity_peak or 0.0) if known else None
+            ms = None if peak is None else peak.sensitivity_peak
+            why = "" if peak is None else f"{peak.channel} at {peak.sensitivity_peak_rad_s or 0.0:.4g} rad/s"
+            check_max("max_sensitivity_peak", req.max_sensitivity_peak, ms, why)
     if req.cascade is not None:
         by_name = {c.name.removesuffix(" loop"): c for c in cascade}
         for loop in CASCADE_AXES:

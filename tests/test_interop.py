@@ -1,0 +1,68 @@
+"""python-control interop: the report's loops as control.StateSpace, and the sensitivity peaks checked
+against python-control's own evaluation of them."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import quadctl
+
+ROOT = Path(__file__).resolve().parents[1]
+STUDIES = {
+    "default": None,
+    "lqi": ROOT / "configs" / "crazyflie_lqi.yaml",
+    "px4": ROOT / "configs" / "px4" / "px4_default.yaml",
+}
+
+
+def _response(sys_: object, w: np.ndarray, dt: float | None) -> np.ndarray:
+    import control
+
+    resp = control.frequency_response(sys_, w)  # python-control's own evaluation (e^{jw dt} when sampled)
+    return np.asarray(resp.complex).reshape(-1)
+
+
+@pytest.mark.parametrize("name", list(STUDIES))
+def test_ms_equals_the_peak_of_s_that_python_control_evaluates(name: str) -> None:
+    import control
+
+    rep = quadctl.load_study(STUDIES[name]).report()
+    channels, closed = quadctl.loops(rep)
+    dt = rep.loop.dt
+    assert closed.nstates == rep.loop.A.shape[0] and (closed.dt == dt if dt is not None else closed.dt == 0)
+    nyquist = np.pi / dt if dt is not None else 1e4
+    w = np.geomspace(1e-3, nyquist, 4000)
+    for m in rep.margins:
+        loops = channels[m.channel]
+        assert m.sensitivity_peak is not None and m.complementary_peak is not None
+        S = _response(loops.S, np.array([m.sensitivity_peak_rad_s]), dt)
+        T = _response(loops.T, np.array([m.complementary_peak_rad_s]), dt)
+        # At its frequency python-control's |S| is quadctl's Ms (to round-off) ...
+        assert abs(S[0]) == pytest.approx(m.sensitivity_peak, rel=1e-9)
+        assert abs(T[0]) == pytest.approx(m.complementary_peak, rel=1e-9)
+        # ... and nowhere on a dense grid is it larger.
+        assert np.abs(_response(loops.S, w, dt)).max() <= m.sensitivity_peak * (1 + 1e-9)
+        assert np.abs(_response(loops.T, w, dt)).max() <= m.complementary_peak * (1 + 1e-9)
+        # S and T are control.feedback of L: S + T = 1.
+        L = _response(loops.L, w[:50], dt)
+        assert np.allclose(_response(control.feedback(1, loops.L), w[:50], dt), 1 / (1 + L))
+
+
+def test_a_sensitivity_requirement_is_checked_and_shown() -> None:
+    rep = quadctl.load_study(None, overrides=["requirements.max_sensitivity_peak=1.1"]).report()
+    req = next(r for r in rep.requirements if r.name == "max_sensitivity_peak")
+    worst = max(rep.margins, key=lambda m: m.sensitivity_peak or 0.0)
+    assert not req.passed and req.value == worst.sensitivity_peak and req.reason.startswith(worst.channel)
+    assert quadctl.load_study(None, overrides=["requirements.max_sensitivity_peak=2"]).report().passed
+    assert "sensitivity_peak" in rep.to_dict()["margins"]["Mx"]
+
+
+def test_the_report_path_does_not_import_python_control() -> None:
+    code = "import sys, quadctl; quadctl.load_study(None).report(); print('control' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
