@@ -1,7 +1,10 @@
 """MPC step-time benchmark (issue: controllers).
 
-The problem: Crazyflie, 12 states, 4 inputs, horizon N = 20 at 100 Hz, rotor-thrust and
-10 deg tilt constraints, OSQP eps 1e-4. quadctl's MPC flies a 1 m step in the simulator and
+The problem: Crazyflie (the RotorPy model, ideal motors: the MPC's design model, as in
+configs/crazyflie_mpc.yaml), 12 states, 4 inputs, horizon N = 20 at 100 Hz, rotor-thrust and
+10 deg tilt constraints, OSQP eps 1e-4. Where no constraint binds the MPC checks its unconstrained
+optimum and solves no QP; the table gives both regimes (steps with and without a QP) and the
+fraction that needed one. quadctl's MPC flies a 1 m step in the simulator and
 records the time of each ``compute()`` (bound/linear-term update + solve + mapping to thrusts).
 The peers then solve the *same* QPs, at the same states, in the same run:
 
@@ -203,7 +206,7 @@ def accuracy_states(eq) -> np.ndarray:
 
 
 def main() -> None:
-    plant = quadctl.Quadrotor("crazyflie")
+    plant = quadctl.Quadrotor("crazyflie_rotorpy")
     eq = plant.hover((0, 0, 1))
     spec = {"type": "mpc", "Q": Q12, "R": R4, "rate_hz": RATE, "horizon": N, "max_tilt_deg": TILT}
     mpc = build_controller(spec, plant, eq)
@@ -228,13 +231,20 @@ def main() -> None:
     )
     for col in ("solver", "median ms", "p95 ms", "max ms", "err 1 m step [%]", "err offsets [%]", "note"):
         table.add_column(col, justify="left" if col in ("solver", "note") else "right")
+    qp_steps = np.array([i["iterations"] > 0 for i in run.info])
+    peer_t: np.ndarray | None = None
     for name, solve in solvers:
         res_run, res_acc = solve(ctrl_states), solve(acc_states)
         if res_run is None or res_acc is None:
             table.add_row(name, "-", "-", "-", "-", "-", "not installed")
             continue
         (t, mv), (_, mv_acc) = res_run, res_acc
-        note = f"{int(np.median(iters))} median iterations" if name.startswith("quadctl") else ""
+        note = ""
+        if name.startswith("quadctl"):
+            note = f"QP on {100 * qp_steps.mean():.0f} % of steps, {int(np.median(iters[qp_steps]))} median iterations"
+            ours_t = t
+        elif name.startswith("OSQP sparse"):
+            peer_t = t
         table.add_row(
             name,
             f"{np.median(t) * 1e3:.3f}",
@@ -255,6 +265,16 @@ def main() -> None:
         "3 steps",
     )
     Console(width=170).print(table)
+    if peer_t is not None:
+        # The same states in each regime: where quadctl solved no QP (no constraint binds) and where it did.
+        for label, sel in (("no constraint binds", ~qp_steps), ("a constraint binds", qp_steps)):
+            if sel.any():
+                ratio = np.median(ours_t[sel]) / np.median(peer_t[sel])
+                print(
+                    f"{label} ({int(sel.sum())} steps): quadctl median {np.median(ours_t[sel]) * 1e3:.3f} ms, "
+                    f"sparse OSQP {np.median(peer_t[sel]) * 1e3:.3f} ms: {ratio:.3f}x"
+                )
+        print(f"all steps: {np.median(ours_t) / np.median(peer_t):.3f}x sparse OSQP (median step time)")
     print(
         f"quadctl run: status {run.status}, max tilt {math.degrees(run.max_tilt):.3f} deg, "
         f"fallbacks {run_fallbacks}; target: first-move error <= 0.5 % on the offsets. Error = "

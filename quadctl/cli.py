@@ -641,16 +641,38 @@ def sweep(
 @app.command()
 def roa(
     study: Annotated[str, typer.Argument(help="Study YAML.")],
-    x: Annotated[str, typer.Option("--x", help="Grid axis name:low:high:n, e.g. tilt_deg:0:80:41.")],
+    x: Annotated[str, typer.Option("--x", help="Grid axis name:low:high:n, e.g. roll_deg:0:80:41.")],
     y: Annotated[str, typer.Option("--y", help="Grid axis name:low:high:n, e.g. rate_deg_s:0:720:37.")],
     fmt: Annotated[Fmt, typer.Option("--format", help="Output format.")] = Fmt.text,
     plots: Annotated[str | None, typer.Option("--plots", help="Folder for roa.png.")] = None,
+    adaptive: Annotated[
+        bool, typer.Option("--adaptive", help="Bisect along --y for each --x value instead of flying the grid.")
+    ] = False,
+    resolution: Annotated[
+        float | None, typer.Option("--resolution", help="--adaptive: the boundary's resolution (default: y's step).")
+    ] = None,
     sets: SetOpt = None,
 ) -> None:
     """Region of attraction: which initial offsets recover, the boundary, and the Lyapunov estimate."""
-    from quadctl.explore.roa import parse_axis, region_of_attraction
+    from quadctl.explore.roa import adaptive_boundary, parse_axis, region_of_attraction
 
     ax, ay = parse_axis(x, "--x"), parse_axis(y, "--y")
+    if resolution is not None and not adaptive:
+        raise ConfigError("--resolution", "only with --adaptive", resolution)
+    if adaptive:
+        if plots:
+            raise ConfigError("--plots", "the adaptive boundary has no map to draw; fly the grid for one")
+        found = adaptive_boundary(_study(study, sets), ax, ay, resolution)
+        if fmt is Fmt.json:
+            typer.echo(json.dumps(found.to_dict(), indent=2))
+        else:
+            typer.echo(
+                f"{found.study}: boundary of {ay.name} per {ax.name} to {found.resolution:g} by bisection, "
+                f"{found.runs} runs (the grid: {ax.n * ay.n})"
+            )
+            for bx, by in found.boundary:
+                typer.echo(f"  {ax.name} = {bx:g}: {'none fails' if by is None else f'{by:g}'}")
+        raise typer.Exit(0)
     folder = output_folder(plots, "--plots") if plots else None
     res = region_of_attraction(_study(study, sets), ax, ay)
     if folder is not None:

@@ -152,8 +152,13 @@ def test_mpc_unconstrained_equals_dlqr(cf: quadctl.Quadrotor) -> None:
     eq = cf.hover((0, 0, 1))
     x = initial_state(eq, position=(0.01, -0.02, 0.01), attitude=(0.01, 0.0, 0.02))
     f_mpc, f_lqr = mpc.compute(0.0, x), lqr.compute(0.0, x)
-    assert mpc.info()["status"] == "solved"
-    np.testing.assert_allclose(f_mpc - eq.thrusts, f_lqr - eq.thrusts, rtol=1e-6)
+    # Near hover no constraint binds: the unconstrained optimum is checked feasible and taken, no QP solved.
+    assert mpc.info()["unconstrained"] == 1 and mpc.info()["iterations"] == 0
+    np.testing.assert_allclose(f_mpc - eq.thrusts, f_lqr - eq.thrusts, rtol=1e-9)
+    # It is the QP's own solution: OSQP from scratch to 1e-12 gives the same first move.
+    z = mpc.qp.reference_solution(mpc.error(x))
+    assert z is not None
+    np.testing.assert_allclose(mpc._plan[0], z[:4], rtol=1e-6, atol=1e-12)
 
 
 def _rollout_cost_qp(Ad, Bd, Q, R, P, N, x0, Minv, lo, hi, tilt):

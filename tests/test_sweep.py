@@ -241,3 +241,32 @@ def test_a_samples_document_is_its_own_copy() -> None:
     set_path(doc, "controller.bryson.max_state.position[1]", 0.5)
     assert base == quadctl.load_study().spec.model_dump(mode="json", exclude_none=True)
     assert doc != base
+
+
+def test_the_adaptive_boundary_is_within_one_grid_step_of_the_grids_in_fewer_runs() -> None:
+    from quadctl.explore.roa import adaptive_boundary
+
+    study = quadctl.load_study(None)
+    x, y = parse_axis("roll_deg:0:60:7", "--x"), parse_axis("rate_deg_s:0:1500:31", "--y")
+    grid = region_of_attraction(study, x, y)
+    found = adaptive_boundary(study, x, y)
+    step = (y.high - y.low) / (y.n - 1)
+    assert found.resolution == step and found.runs < x.n * y.n / 3  # measured: 49 runs against 217
+    for (gx, gy), (ax, ay) in zip(grid.boundary, found.boundary, strict=True):
+        assert gx == ax
+        assert (gy is None) == (ay is None)
+        if gy is not None and ay is not None:
+            assert abs(gy - ay) <= step, (gx, gy, ay)
+
+
+def test_roll_pitch_and_a_combined_tilt_are_roa_variables() -> None:
+    from quadctl.explore.roa import _offsets
+    from quadctl.rotations import euler_to_rotmat
+
+    assert parse_axis("tilt_deg:0:80:3", "--x").name == "roll_deg"  # the old name is an alias
+    assert parse_axis("pitch_deg:0:80:3", "--x").name == "pitch_deg"
+    d = _offsets("tilt_xy_deg", np.array([30.0]))[0]
+    R = euler_to_rotmat(*d[3:6])
+    assert np.degrees(np.arccos(R[2, 2])) == pytest.approx(30.0, abs=1e-12)  # the thrust axis tilts 30 deg
+    # ... towards the diagonal between x and y: equal x and y components.
+    assert abs(R[0, 2]) == pytest.approx(abs(R[1, 2]), abs=1e-12) and abs(R[0, 2]) > 0.3

@@ -330,6 +330,26 @@ def polish_active_set(
     return cand
 
 
+@dataclasses.dataclass(frozen=True)
+class _Info:
+    status: str = "unconstrained optimum feasible (no QP solved)"
+    status_val: int = 0
+    iter: int = 0
+    solve_time: float = 0.0
+
+
+@dataclasses.dataclass(frozen=True)
+class _NoQP:
+    """What :meth:`MPC.solve` returns in place of OSQP's result when no constraint binds."""
+
+    info: _Info = _Info()
+    x: None = None
+    y: None = None
+
+
+_NO_QP = _NoQP()
+
+
 class MPC(StateFeedback):
     """Linear MPC at ``rate_hz`` on the ZOH hover model (single state only; no batch).
 
@@ -462,6 +482,7 @@ class MPC(StateFeedback):
         self._by_kind = {"shifted_plan": 0, "lqr": 0}
         self._infeasible = 0
         self._max_solve_time = 0.0
+        self.unconstrained = 0
         nz = self.qp.H.shape[0]
         self._w = np.zeros(nz)
         self._osqp.warm_start(x=self._w)
@@ -478,12 +499,22 @@ class MPC(StateFeedback):
         """
         qp = self.cqp.qp
         l, u = qp.bounds(dx0)
-        self._osqp.update(q=qp.G @ dx0 + qp.h, l=l, u=u)
+        q = qp.G @ dx0 + qp.h
+        # Where no constraint binds, the unconstrained optimum (the LQR move, c = 0, plus any slack
+        # penalty's pull) is the QP's solution exactly, by convexity: check it and skip the solver.
+        w0 = -self._Hinv @ q
+        Aw = qp.A @ w0
+        slack = 1e-9 * (1.0 + np.abs(Aw))
+        if np.all(Aw >= l - slack) and np.all(Aw <= u + slack):
+            self._w = w0
+            self.unconstrained += 1
+            return self.cqp.to_input_space(w0, dx0), _NO_QP
+        self._osqp.update(q=q, l=l, u=u)
         res = self._osqp.solve(raise_error=False)
         ok = res.info.status_val == self._solved and res.x is not None and np.all(np.isfinite(res.x))
         if not ok:
             return None, res
-        w = polish_active_set(self._Hinv, qp.G @ dx0 + qp.h, qp.A, l, u, res.x, res.y) if self.spec.polishing else res.x
+        w = polish_active_set(self._Hinv, q, qp.A, l, u, res.x, res.y) if self.spec.polishing else res.x
         self._w = w
         return self.cqp.to_input_space(w, dx0), res
 
@@ -535,7 +566,8 @@ class MPC(StateFeedback):
 
     def info(self) -> dict[str, Any]:
         """The last step (OSQP status, iterations, solve time [s], step time [s], fallback used) and the
-        counts since :meth:`reset`: solves, fallbacks (and by kind), primal/dual infeasible solves, the
+        counts since :meth:`reset`: solves, fallbacks (and by kind), primal/dual infeasible solves, the steps
+        whose unconstrained optimum was feasible (``unconstrained``: no QP solved), the
         worst solve time [s]."""
         return {
             **self._last,
@@ -545,6 +577,7 @@ class MPC(StateFeedback):
             "fallbacks_lqr": self._by_kind["lqr"],
             "infeasible": self._infeasible,
             "max_solve_time": self._max_solve_time,
+            "unconstrained": self.unconstrained,
         }
 
     def linear_controller(self) -> LinearController:

@@ -28,15 +28,27 @@ from quadctl.errors import ConfigError
 from quadctl.sim import simulate_batch
 from quadctl.study import Study
 
-__all__ = ["Axis", "RoaResult", "region_of_attraction", "parse_axis", "VARIABLES"]
+__all__ = [
+    "Axis",
+    "RoaResult",
+    "RoaBoundary",
+    "region_of_attraction",
+    "adaptive_boundary",
+    "parse_axis",
+    "VARIABLES",
+    "ALIASES",
+]
 
 #: Initial-condition variables: name -> (12-state index, factor to SI units, label).
 VARIABLES: dict[str, tuple[int, float, str]] = {
     "x_m": (0, 1.0, "x offset [m]"),
     "y_m": (1, 1.0, "y offset [m]"),
     "z_m": (2, 1.0, "z offset [m]"),
-    "tilt_deg": (3, math.pi / 180, "roll tilt [deg]"),
-    "pitch_deg": (4, math.pi / 180, "pitch tilt [deg]"),
+    "roll_deg": (3, math.pi / 180, "roll [deg]"),
+    "pitch_deg": (4, math.pi / 180, "pitch [deg]"),
+    # A tilt of the thrust axis by this angle about the horizontal axis halfway between x and y
+    # (roll and pitch together): its 12-state index is the roll's, the pitch set alongside (_offsets).
+    "tilt_xy_deg": (3, math.pi / 180, "tilt about the x = y axis [deg]"),
     "yaw_deg": (5, math.pi / 180, "yaw offset [deg]"),
     "vx_m_s": (6, 1.0, "x velocity [m/s]"),
     "vy_m_s": (7, 1.0, "y velocity [m/s]"),
@@ -45,6 +57,8 @@ VARIABLES: dict[str, tuple[int, float, str]] = {
     "pitch_rate_deg_s": (10, math.pi / 180, "pitch rate [deg/s]"),
     "yaw_rate_deg_s": (11, math.pi / 180, "yaw rate [deg/s]"),
 }
+#: Old names kept as aliases: ``tilt_deg`` was always a roll angle.
+ALIASES = {"tilt_deg": "roll_deg"}
 RECOVERED_POSITION = 0.1  # m, final distance to the hover point
 RECOVERED_TILT_DEG = 5.0  # deg, final tilt
 MAX_CELLS = 20_000
@@ -65,7 +79,7 @@ class Axis:
 
 
 def parse_axis(text: str, option: str) -> Axis:
-    """``name:low:high:n`` (e.g. ``tilt_deg:0:80:41``).
+    """``name:low:high:n`` (e.g. ``roll_deg:0:80:41``; ``tilt_deg`` is kept as roll's old name).
 
     Raises
     ------
@@ -74,8 +88,9 @@ def parse_axis(text: str, option: str) -> Axis:
     """
     parts = text.split(":")
     if len(parts) != 4:
-        raise ConfigError(option, "expected name:low:high:n, e.g. tilt_deg:0:80:41", text)
+        raise ConfigError(option, "expected name:low:high:n, e.g. roll_deg:0:80:41", text)
     name, lo, hi, n = parts
+    name = ALIASES.get(name, name)
     if name not in VARIABLES:
         raise ConfigError(option, f"unknown variable; use one of {', '.join(VARIABLES)}", name)
     try:
@@ -167,6 +182,113 @@ def _lyapunov(study: Study) -> tuple[np.ndarray, float, np.ndarray]:
     return P, c, embed
 
 
+def _offsets(name: str, values: np.ndarray) -> np.ndarray:
+    """12-state offsets (k, 12) of ``values`` of variable ``name`` (SI inside)."""
+    index, factor, _ = VARIABLES[name]
+    d = np.zeros((len(values), 12))
+    if name == "tilt_xy_deg":
+        from quadctl.rotations import quat_to_euler
+
+        half = 0.5 * np.asarray(values, dtype=float) * factor
+        axis = np.array([1.0, 1.0, 0.0]) / math.sqrt(2.0)
+        q = np.column_stack([np.cos(half), np.sin(half)[:, None] * axis])
+        d[:, 3:6] = quat_to_euler(q)
+    else:
+        d[:, index] = values * factor
+    return d
+
+
+def _recovered(study: Study, D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Fly hover + each offset of ``D`` (k, 12): ``(recovered, status)``."""
+    setup = study.setup
+    eq = setup.equilibrium
+    ctrl = setup.design.with_reference(np.array(eq.position, dtype=float), eq.yaw)
+    batch = simulate_batch(setup.flown_plant, ctrl, eq.x + D, setup.duration, setup.options, reference=eq.position)
+    status = np.array(batch.status, dtype=object)
+    final = batch.x[:, -1]
+    err = np.linalg.norm(final[:, 0:3] - np.array(eq.position), axis=1)
+    settled = (err < RECOVERED_POSITION) & (_final_tilt(batch) < RECOVERED_TILT_DEG)
+    status = np.where((status == "ok") & ~settled, "not_recovered", status)
+    return status == "ok", status
+
+
+@dataclasses.dataclass(frozen=True)
+class RoaBoundary:
+    """The boundary found by bisection along ``y`` for each ``x`` value.
+
+    Attributes
+    ----------
+    boundary : list of (float, float or None)
+        Per x value, the first failing y to within ``resolution`` (None: y.high recovers; y.low when
+        y.low itself fails).
+    resolution : float
+        The bracket width each boundary is known to (y's units).
+    runs : int
+        Simulations flown (the grid flies ``x.n * y.n``).
+    """
+
+    study: str
+    x: Axis
+    y: Axis
+    boundary: list[tuple[float, float | None]]
+    resolution: float
+    runs: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "study": self.study,
+            "x": dataclasses.asdict(self.x),
+            "y": dataclasses.asdict(self.y),
+            "boundary": [{"x": bx, "y": by} for bx, by in self.boundary],
+            "resolution": self.resolution,
+            "runs": self.runs,
+            "thresholds": {"position_m": RECOVERED_POSITION, "tilt_deg": RECOVERED_TILT_DEG},
+        }
+
+
+def adaptive_boundary(study: Study, x: Axis, y: Axis, resolution: float | None = None) -> RoaBoundary:
+    """The recovery boundary along ``y`` for each ``x`` value by bisection, to ``resolution`` (default:
+    the grid step of ``y``), flying every column's bracket midpoints in one batch per round.
+
+    It assumes what the grid's boundary reports: along y, recovery up to a first failure. With
+    ``k = ceil(log2((y.high - y.low) / resolution))`` rounds it flies ``x.n (2 + k)`` runs instead of
+    ``x.n y.n``.
+    """
+    if x.name == y.name:
+        raise ConfigError("--y", "must be another variable than --x", y.name)
+    step = resolution if resolution is not None else (y.high - y.low) / max(y.n - 1, 1)
+    if not (step > 0 and math.isfinite(step)):
+        raise ConfigError("--y", "the adaptive boundary needs a y range and at least 2 points (its resolution)")
+    xs = x.values
+    dx = _offsets(x.name, xs)
+
+    def fly(yv: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        return _recovered(study, dx[cols] + _offsets(y.name, yv))[0]
+
+    cols = np.arange(len(xs))
+    runs = 2 * len(xs)
+    ok_low = fly(np.full(len(xs), y.low), cols)
+    ok_high = fly(np.full(len(xs), y.high), cols)
+    lo, hi = np.full(len(xs), y.low), np.full(len(xs), y.high)
+    open_ = ok_low & ~ok_high  # a boundary inside the range: bisect it
+    while np.any(open_ & (hi - lo > step)):
+        sel = np.nonzero(open_ & (hi - lo > step))[0]
+        mid = 0.5 * (lo[sel] + hi[sel])
+        good = fly(mid, sel)
+        runs += len(sel)
+        lo[sel] = np.where(good, mid, lo[sel])
+        hi[sel] = np.where(good, hi[sel], mid)
+    boundary: list[tuple[float, float | None]] = []
+    for i, xv in enumerate(xs):
+        if not ok_low[i]:
+            boundary.append((float(xv), float(y.low)))
+        elif ok_high[i]:
+            boundary.append((float(xv), None))
+        else:
+            boundary.append((float(xv), float(hi[i])))
+    return RoaBoundary(study.spec.name, x, y, boundary, float(step), runs)
+
+
 def region_of_attraction(study: Study, x: Axis, y: Axis) -> RoaResult:
     """Fly the grid ``x`` by ``y`` of initial offsets from hover and compare with the linear estimate."""
     if x.n * y.n > MAX_CELLS:
@@ -177,28 +299,15 @@ def region_of_attraction(study: Study, x: Axis, y: Axis) -> RoaResult:
     eq = setup.equilibrium
     ix, fx, _ = VARIABLES[x.name]
     iy, fy, _ = VARIABLES[y.name]
-    X0 = np.tile(eq.x, (x.n * y.n, 1))
     gx, gy = np.meshgrid(x.values, y.values)
-    X0[:, ix] += gx.ravel() * fx
-    X0[:, iy] += gy.ravel() * fy
-    ctrl = setup.design.with_reference(np.array(eq.position, dtype=float), eq.yaw)
-    batch = simulate_batch(setup.flown_plant, ctrl, X0, setup.duration, setup.options, reference=eq.position)
-    status = np.array(batch.status, dtype=object)
-    final = batch.x[:, -1]
-    err = np.linalg.norm(final[:, 0:3] - np.array(eq.position), axis=1)
-    tilt = _final_tilt(batch)
-    ok = status == "ok"
-    settled = (err < RECOVERED_POSITION) & (tilt < RECOVERED_TILT_DEG)
-    status = np.where(ok & ~settled, "not_recovered", status)
-    recovered = (status == "ok").reshape(y.n, x.n)
+    d = _offsets(x.name, gx.ravel()) + _offsets(y.name, gy.ravel())
+    ok, status = _recovered(study, d)
+    recovered = ok.reshape(y.n, x.n)
     boundary = []
     for i, xv in enumerate(x.values):
         fails = np.nonzero(~recovered[:, i])[0]
         boundary.append((float(xv), float(y.values[fails[0]]) if fails.size else None))
     P, c, embed = _lyapunov(study)
-    d = np.zeros((x.n * y.n, 12))
-    d[:, ix] = gx.ravel() * fx
-    d[:, iy] = gy.ravel() * fy
     Z = d @ embed.T
     inside = (np.einsum("ki,ij,kj->k", Z, P, Z) <= c).reshape(y.n, x.n)
     plane = np.zeros((2, P.shape[0]))
