@@ -287,6 +287,19 @@ def closed_loop_form(qp: CondensedQP, Ad: np.ndarray, Bd: np.ndarray, K: np.ndar
     return ClosedLoopQP(qp=transformed, T=T, F=F, S=S)
 
 
+def _affine_optimum(
+    cqp: ClosedLoopQP, Hinv: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The unconstrained optimum as affine maps of ``dx0``: ``w0 = W dx0 + w1``; the constraint rows
+    less their bounds' ``dx0`` shift, ``A w0 - L dx0 = D dx0 + d1`` (to compare with ``l0``, ``u0``);
+    the input-space solution ``z0 = Z dx0 + z1``."""
+    qp = cqp.qp
+    W, w1 = -Hinv @ qp.G, -Hinv @ qp.h
+    D, d1 = qp.A @ W - qp.L, qp.A @ w1
+    TS = cqp.T * cqp.S[None, :]
+    return W, w1, D, d1, TS @ W + cqp.F, TS @ w1
+
+
 def polish_active_set(
     Hinv: np.ndarray, q: np.ndarray, A: np.ndarray, l: np.ndarray, u: np.ndarray, z: np.ndarray, y: np.ndarray
 ) -> np.ndarray:
@@ -430,6 +443,7 @@ class MPC(StateFeedback):
         self._lqr_Kt_T = (to_thrusts @ self.K_lqr).T.copy()
         self.cqp = closed_loop_form(self.qp, Ad, Bd, self.K_lqr)
         self._Hinv = np.linalg.inv(self.cqp.qp.H)
+        self._free = _affine_optimum(self.cqp, self._Hinv)
         l, u = self.qp.bounds(np.zeros(12))
         if np.any(l > 1e-12) or np.any(u < -1e-12):
             raise DesignError(
@@ -485,6 +499,7 @@ class MPC(StateFeedback):
         self.unconstrained = 0
         nz = self.qp.H.shape[0]
         self._w = np.zeros(nz)
+        self._warm: np.ndarray | None = None
         self._osqp.warm_start(x=self._w)
 
     def solve(self, dx0: np.ndarray) -> tuple[np.ndarray | None, Any]:
@@ -498,18 +513,22 @@ class MPC(StateFeedback):
             Its ``x`` is in the closed-loop variables of :attr:`cqp`.
         """
         qp = self.cqp.qp
-        l, u = qp.bounds(dx0)
-        q = qp.G @ dx0 + qp.h
         # Where no constraint binds, the unconstrained optimum (the LQR move, c = 0, plus any slack
         # penalty's pull) is the QP's solution exactly, by convexity: check it and skip the solver.
-        w0 = -self._Hinv @ q
-        Aw = qp.A @ w0
-        slack = 1e-9 * (1.0 + np.abs(Aw))
-        if np.all(Aw >= l - slack) and np.all(Aw <= u + slack):
-            self._w = w0
+        # Everything is affine in dx0, so the check is one product (precomputed in _affine_optimum).
+        W, w1, D, d1, Z, z1 = self._free
+        g = D @ dx0 + d1  # A w0 - L dx0: compared with the bounds' constant parts
+        tol = 1e-9 * (1.0 + np.abs(g))
+        if np.all(g >= qp.l0 - tol) and np.all(g <= qp.u0 + tol):
+            self._w = W @ dx0 + w1
             self.unconstrained += 1
-            return self.cqp.to_input_space(w0, dx0), _NO_QP
+            return Z @ dx0 + z1, _NO_QP
+        l, u = qp.bounds(dx0)
+        q = qp.G @ dx0 + qp.h
         self._osqp.update(q=q, l=l, u=u)
+        if self._warm is not None:
+            self._osqp.warm_start(x=self._warm)
+            self._warm = None
         res = self._osqp.solve(raise_error=False)
         ok = res.info.status_val == self._solved and res.x is not None and np.all(np.isfinite(res.x))
         if not ok:
@@ -537,7 +556,7 @@ class MPC(StateFeedback):
             nxt = self._w.copy()
             nxt[: m * (N - 1)] = self._w[m : m * N]
             nxt[m * (N - 1) : m * N] = 0.0
-            self._osqp.warm_start(x=nxt)
+            self._warm = nxt  # given to OSQP before its next solve (none is needed while no constraint binds)
             f = self._f_ref + du @ self._to_thrusts.T
         else:
             self.fallbacks += 1
