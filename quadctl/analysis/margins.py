@@ -39,7 +39,15 @@ from quadctl.analysis.freqresp import (
     response_at,
     scratch_space,
 )
-from quadctl.analysis.refine import MAX_ITER, STATE, peak_start, peak_update, root_start, root_update
+from quadctl.analysis.refine import (
+    MAX_ITER,
+    STATE,
+    bracketed_max,
+    peak_start,
+    peak_update,
+    root_start,
+    root_update,
+)
 
 __all__ = [
     "ChannelMargins",
@@ -570,12 +578,10 @@ def sensitivity_peaks(
     L: LoopResponse, w: np.ndarray, pre: np.ndarray | None = None
 ) -> tuple[tuple[float | None, float | None], tuple[float | None, float | None]]:
     """``((Ms, w_s), (Mt, w_t))``: the peaks of ``|S| = |1 / (1 + L)|`` and ``|T| = |L / (1 + L)|`` over
-    ``w`` and, for a sampled loop, the Nyquist frequency [-, rad/s], each refined by a bounded scalar
-    search between the grid points around the largest value. ``pre``: L on ``w`` then at the Nyquist
+    ``w`` and, for a sampled loop, the Nyquist frequency [-, rad/s], each refined by a golden-section
+    search (:func:`~quadctl.analysis.refine.bracketed_max`) between the grid points around the largest. ``pre``: L on ``w`` then at the Nyquist
     frequency, when already evaluated. None where ``1 + L`` vanishes (the stability boundary).
     """
-    from scipy.optimize import minimize_scalar
-
     pts = np.asarray(w, dtype=float)
     if L.dt is not None:
         pts = np.concatenate([pts, [math.pi / L.dt]])
@@ -601,13 +607,8 @@ def sensitivity_peaks(
             j = int(np.nonzero(order == k)[0][0])
             lo, hi = float(pts[order[max(j - 1, 0)]]), float(pts[order[min(j + 1, len(pts) - 1)]])
             if hi > lo:
-                res = minimize_scalar(
-                    lambda x, f=f: -float(f(np.array([response_at(x, args)]))[0]),
-                    bounds=(lo, hi),
-                    method="bounded",
-                    options={"xatol": 1e-10 * max(1.0, hi)},
-                )
-                if -res.fun > best:
-                    best, at = float(-res.fun), float(res.x)
+                x_at, f_at = bracketed_max(lambda x, f=f: float(f(np.array([response_at(x, args)]))[0]), lo, hi)
+                if f_at > best:
+                    best, at = f_at, x_at
             out.append((best, at))
     return out[0], out[1]
