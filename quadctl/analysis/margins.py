@@ -23,6 +23,7 @@ from __future__ import annotations
 import cmath
 import dataclasses
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -579,8 +580,9 @@ def sensitivity_peaks(
 ) -> tuple[tuple[float | None, float | None], tuple[float | None, float | None]]:
     """``((Ms, w_s), (Mt, w_t))``: the peaks of ``|S| = |1 / (1 + L)|`` and ``|T| = |L / (1 + L)|`` over
     ``w`` and, for a sampled loop, the Nyquist frequency [-, rad/s], each refined by a golden-section
-    search (:func:`~quadctl.analysis.refine.bracketed_max`) between the grid points around the largest. ``pre``: L on ``w`` then at the Nyquist
-    frequency, when already evaluated. None where ``1 + L`` vanishes (the stability boundary).
+    search (:func:`~quadctl.analysis.refine.bracketed_max`) between the grid points around the largest
+    value. ``pre``: L on ``w`` then at the Nyquist frequency, when already evaluated. None where
+    ``1 + L`` vanishes (the stability boundary).
     """
     pts = np.asarray(w, dtype=float)
     if L.dt is not None:
@@ -607,7 +609,11 @@ def sensitivity_peaks(
             j = int(np.nonzero(order == k)[0][0])
             lo, hi = float(pts[order[max(j - 1, 0)]]), float(pts[order[min(j + 1, len(pts) - 1)]])
             if hi > lo:
-                x_at, f_at = bracketed_max(lambda x, f=f: float(f(np.array([response_at(x, args)]))[0]), lo, hi)
+
+                def at_x(x: float, f: Callable[[np.ndarray], np.ndarray] = f) -> float:
+                    return float(f(np.array([response_at(x, args)]))[0])
+
+                x_at, f_at = bracketed_max(at_x, lo, hi)
                 if f_at > best:
                     best, at = f_at, x_at
             out.append((best, at))
