@@ -8,6 +8,7 @@ one :class:`~quadctl.errors.ConfigError` naming the field path.
 from __future__ import annotations
 
 import difflib
+import re
 from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal, TypeVar, get_args, get_origin
 
@@ -211,6 +212,26 @@ def _first_error(exc: ValidationError, prefix: tuple[str | int, ...]) -> ConfigE
     return out
 
 
+# Text that Python's float() would read as a number YAML 1.2 does not write: digit groups with underscores
+# (0_15, which YAML 1.1 read as the octal 13) or base-60 colons (1:30). pydantic's lax mode would coerce it.
+_NUMBER_TEXT = re.compile(r"^[-+]?[0-9][0-9]*(?:[_:][0-9]+)+(?:\.[0-9_]*)?(?:[eE][-+]?[0-9]+)?$")
+
+
+def _refuse_number_text(node: Any, path: tuple[str | int, ...]) -> None:
+    """Refuse a string that is a malformed number anywhere in a document (see :data:`_NUMBER_TEXT`)."""
+    stack = [(node, path)]
+    while stack:
+        item, where = stack.pop()
+        if isinstance(item, dict):
+            stack.extend((v, (*where, k)) for k, v in item.items())
+        elif isinstance(item, list):
+            stack.extend((v, (*where, i)) for i, v in enumerate(item))
+        elif isinstance(item, str) and _NUMBER_TEXT.match(item.strip()):
+            raise ConfigError(
+                format_path(where), "is not a number as YAML writes one (no underscores, no base-60 colons)", item
+            )
+
+
 def validate(model: type[M], data: Any, *, prefix: tuple[str | int, ...] = ()) -> M:
     """Validate *data* against *model*; every failure becomes a :class:`ConfigError`.
 
@@ -225,6 +246,7 @@ def validate(model: type[M], data: Any, *, prefix: tuple[str | int, ...] = ()) -
     """
     if not isinstance(data, dict):
         raise ConfigError(format_path(prefix), "expected a mapping of keys to values", type(data).__name__)
+    _refuse_number_text(data, prefix)
     # Only pydantic's own verdicts become ConfigErrors: a bug inside a validator (a TypeError, say)
     # must surface as the bug it is, not as a user's mistake at the document root.
     try:
@@ -239,6 +261,47 @@ MAX_YAML_NODES = 100_000
 #: Largest YAML input (a study, vehicle or gain file; a --set value) [characters, about bytes]: refused up
 #: front, before parsing (a real study is a few KB; a 5 MB one would take a minute to parse).
 MAX_YAML_BYTES = 1 << 20
+
+
+_INT, _FLOAT = "tag:yaml.org,2002:int", "tag:yaml.org,2002:float"
+
+
+class _Loader(yaml.SafeLoader):
+    """The safe loader with YAML 1.2's numbers: PyYAML follows YAML 1.1, where ``0_15`` is the octal 13,
+    ``010`` is 8 and ``1:30`` is 90 (base 60), and ``1e3`` is a string. Here an integer is decimal
+    (or ``0x``/``0o``), a float is decimal with an optional exponent, ``.inf`` or ``.nan``; anything else
+    stays a string and fails the schema's number check, naming the field."""
+
+    yaml_implicit_resolvers: ClassVar[dict[Any, list[tuple[str, Any]]]] = {
+        first: [(tag, rx) for tag, rx in resolvers if tag not in (_INT, _FLOAT)]
+        for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+    }
+
+
+_Loader.add_implicit_resolver(_INT, re.compile(r"^(?:[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+)$"), list("-+0123456789"))
+_Loader.add_implicit_resolver(
+    _FLOAT,
+    re.compile(
+        r"^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$"
+    ),
+    list("-+0123456789."),
+)
+
+
+def _construct_int(loader: yaml.SafeLoader, node: yaml.ScalarNode) -> int:
+    text = str(loader.construct_scalar(node))
+    if text.startswith(("0x", "0o")):
+        return int(text, 0)
+    return int(text)
+
+
+def _construct_float(loader: yaml.SafeLoader, node: yaml.ScalarNode) -> float:
+    text = str(loader.construct_scalar(node)).lower()
+    return float(text.replace(".inf", "inf").replace(".nan", "nan"))
+
+
+_Loader.add_constructor(_INT, _construct_int)
+_Loader.add_constructor(_FLOAT, _construct_float)
 
 
 def parse_yaml(text: str, source: str) -> Any:
@@ -261,7 +324,7 @@ def parse_yaml(text: str, source: str) -> Any:
             "may be (a real one is a few KB)",
         )
     try:
-        loader = yaml.SafeLoader(text)
+        loader = _Loader(text)
     except yaml.YAMLError as exc:  # the reader refuses a NUL or control character before any parsing
         first = str(exc).strip().splitlines()
         raise ConfigError(source, "invalid YAML: " + " ".join(s.strip() for s in first[:3])) from None

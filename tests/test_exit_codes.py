@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -217,3 +218,17 @@ def test_the_memory_budget_is_the_whole_reports() -> None:
     res = CliRunner().invoke(app, ["report", "--set", f"steps={steps}", "--set", "simulation.duration=200"])
     assert res.exit_code == 2, res.output
     assert "60 run(s) x 200,001 samples needs 2.5 GiB, over the 2 GiB budget" in res.stderr
+
+
+@pytest.mark.parametrize("value", ["0_15", "1:30", "1_000.5"])
+def test_yaml_numbers_are_yaml_1_2s(value: str) -> None:
+    # PyYAML's YAML 1.1 read 0_15 as the octal 13, 1:30 as 90 (base 60) and 1_000.5 as 1000.5.
+    from typer.testing import CliRunner
+
+    from quadctl.cli import app
+
+    res = CliRunner().invoke(app, ["report", "--set", f"simulation.duration={value}"])
+    assert res.exit_code == 2 and "simulation.duration" in res.stderr and value in res.stderr, res.output
+    from quadctl.validation import parse_yaml
+
+    assert parse_yaml("a: 1e3\nb: 010\nc: 0x1F\nd: .inf", "x") == {"a": 1000.0, "b": 10, "c": 31, "d": math.inf}

@@ -274,11 +274,15 @@ def _set(doc: Any, path: tuple[Any, ...], value: Any) -> None:
 
 
 @st.composite
-def mutated_studies(draw: st.DrawFn) -> Any:
+def mutated_studies(draw: st.DrawFn) -> bytes:
     doc = copy.deepcopy(DEFAULT)
     paths = _paths(doc)
     for _ in range(draw(st.integers(1, 3))):
-        kind = draw(st.sampled_from(["replace", "unknown_key", "deep", "alias", "drop"]))
+        kind = draw(
+            st.sampled_from(
+                ["replace", "unknown_key", "deep", "alias", "drop", "control", "ragged", "underscore", "latin1"]
+            )
+        )
         path = draw(st.sampled_from(paths))
         if kind == "replace":
             _set(doc, path, draw(_LEAVES))
@@ -298,22 +302,32 @@ def mutated_studies(draw: st.DrawFn) -> Any:
             _set(doc, path, "__ALIAS__")
         elif kind == "drop" and len(path) == 1 and path[0] in doc:
             del doc[path[0]]
+        elif kind == "control":  # a raw control character (or NUL) in a value: the YAML reader refuses it
+            _set(doc, path, "__CTRL__")
+        elif kind == "ragged":  # a matrix whose rows differ in length, where a matrix or a vector is read
+            doc["controller"] = {"type": "lqr", "rate_hz": 500, "Q": [[1.0, 2.0], [3.0]], "R": [1, 1, 1, 1]}
+        elif kind == "underscore":  # a number written with underscores (YAML 1.1 read 0_15 as octal 13)
+            _set(doc, path, "__UNDERSCORE__")
+        elif kind == "latin1":  # a byte that is not UTF-8 (a Latin-1 e-acute)
+            _set(doc, path, "__LATIN1__")
         paths = _paths(doc) or [(draw(st.sampled_from(_SCHEMA_KEYS)),)]
         if not paths:
             break
-    text = yaml.safe_dump(doc, sort_keys=False)
+    text = yaml.safe_dump(doc, sort_keys=False, allow_unicode=False)
     if "__ALIAS__" in text:  # a YAML alias to the study's anchored name (undefined when it comes first)
         text = text.replace("name: ", "name: &x ", 1).replace("__ALIAS__", "*x")
-    return text
+    text = text.replace("__UNDERSCORE__", draw(st.sampled_from(["0_15", "1_000", "1_0.5", "1:30"])))
+    control = draw(st.sampled_from([b"\x00", b"\x01", b"\x07", b"\x1b", b"\x7f"]))
+    return text.encode("utf-8").replace(b"__LATIN1__", b"caf\xe9").replace(b"__CTRL__", b"x" + control + b"y")
 
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(text=mutated_studies())
 def test_generated_studies_end_in_0_1_or_2_never_a_traceback(
-    tmp_path_factory: pytest.TempPathFactory, text: str
+    tmp_path_factory: pytest.TempPathFactory, text: bytes
 ) -> None:
     path = tmp_path_factory.mktemp("gen") / "study.yaml"
-    path.write_text(text)
+    path.write_bytes(text)
     t0 = time.perf_counter()
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     res = runner.invoke(app, ["report", str(path), "--format", "json"])
