@@ -401,6 +401,13 @@ def intro_lines(report: StabilityReport) -> list[str]:
     params_line = getattr(d.controller, "params_line", None)
     if callable(params_line):
         lines.append(params_line())
+    rc = report.recovery
+    if rc is not None:
+        counts = "" if rc.mpc is None else f"; MPC: {rc.mpc['fallbacks']} of {rc.mpc['solves']} solves fell back"
+        lines.append(
+            f"recovery from the initial offset (simulation.initial_offset): {rc.status}, {rc.final_error_m:.3g} m "
+            f"from hover at the end, peak tilt {rc.peak_tilt_deg:.3g} deg{counts}"
+        )
     mr = report.multirate
     if mr is not None:
         lines.append(

@@ -374,3 +374,20 @@ def test_results_print_short_in_a_notebook() -> None:
     res = quadctl.sweep(quadctl.load_study(None, overrides=[sweep, "steps=[]"]))
     assert repr(res).startswith("<SweepResult 'crazyflie-lqr-500hz': ") and len(repr(res)) < 200
     assert res._repr_html_().startswith("<p><b>SweepResult")
+
+
+def test_the_report_flies_the_initial_offset_back_to_hover_and_gates_it() -> None:
+    # An MPC under a 5 deg hard tilt from a 20 deg start: steps from hover solve every QP; the recovery
+    # does not (measured: 7 of 500 solves infeasible, LQR fallback), as simulate() shows.
+    cfg = ROOT / "configs" / "crazyflie_mpc.yaml"
+    over = ["controller.max_tilt_deg=5", "controller.soft=null", "simulation.initial_offset={attitude_deg: [20, 0, 0]}"]
+    st = quadctl.load_study(cfg, overrides=over)
+    rep = st.report()
+    flown = st.simulate().controller_info
+    assert rep.recovery is not None and rep.recovery.status == "ok"
+    assert rep.recovery.mpc is not None and rep.recovery.mpc["fallbacks"] == flown["fallbacks"] > 0
+    gate = next(r for r in rep.requirements if r.name == "max_mpc_fallback_fraction")
+    assert not gate.passed and gate.reason.startswith("recovery:")
+    assert rep.to_dict()["recovery"]["mpc"]["fallbacks"] == flown["fallbacks"]
+    # No offset: no recovery run (the steps start at hover).
+    assert quadctl.load_study(None).report().recovery is None

@@ -23,7 +23,7 @@ from quadctl.analysis.margins import ChannelMargins
 from quadctl.analysis.modes import Mode, marginal_band, modes
 from quadctl.analysis.setup import CASCADE_AXES, DesignedController, Requirements, Setup
 from quadctl.analysis.summary import FlownLoop, LoopSummary, loop_summary
-from quadctl.analysis.verification import StepFigures, StepResult, verify_step
+from quadctl.analysis.verification import StepFigures, StepResult, mpc_counts, verify_step
 from quadctl.sim.loop import budget_runs
 
 __all__ = ["Requirement", "StabilityReport", "analyze", "json_safe", "check_requirements", "StepOutcome", "FlownLoop"]
@@ -40,6 +40,31 @@ class Requirement:
     reason: str = ""
     #: The value as the report shows it where it differs from the number (a gain margin: both sides).
     shown: str = ""
+
+
+@dataclasses.dataclass(frozen=True)
+class Recovery:
+    """The flight back to hover from the study's ``simulation.initial_offset`` (what ``quadctl simulate``
+    flies, and a sweep sample's recovery run), when the offset is not zero.
+
+    Attributes
+    ----------
+    status, message : str
+        How the run ended.
+    final_error_m : float
+        Distance from the hover point at the end [m].
+    peak_tilt_deg : float
+    mpc : dict or None
+        An MPC's solve and fallback counts over the run.
+    """
+
+    status: str
+    message: str
+    final_error_m: float
+    peak_tilt_deg: float
+    mpc: dict[str, Any] | None = None
+    axis: str = "recovery"
+    nonlinear: None = None
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -64,6 +89,7 @@ class StabilityReport:
     cascade: tuple[CascadeLoop, ...] = ()
     multirate: MultiRateLoop | None = None
     design_model: LoopSummary | None = None
+    recovery: Recovery | None = None
 
     @property
     def stable(self) -> bool:
@@ -179,6 +205,7 @@ class StabilityReport:
             "flown_loop": None if self.flown is None else dataclasses.asdict(self.flown),
             **({} if self.design_model is None else {"design_model": _design_model_dict(self.design_model)}),
             "steps": [s.to_dict() for s in self.steps],
+            "recovery": None if self.recovery is None else dataclasses.asdict(self.recovery),
             "requirements": [
                 {
                     "name": r.name,
@@ -264,9 +291,12 @@ def check_requirements(
     steps: Sequence[StepOutcome],
     verdict_: str,
     cascade: Sequence[CascadeLoop] = (),
+    recovery: StepOutcome | None = None,
 ) -> list[Requirement]:
     """Every requirement that is set, checked against a loop's least modal damping (``min_damping``),
-    its margins, its flown steps, and a cascade's own loops (``cascade``, for ``requirements.cascade``)."""
+    its margins, its flown steps, a cascade's own loops (``cascade``, for ``requirements.cascade``), and
+    the recovery from the study's initial offset (``recovery``: it counts in ``failed_nonlinear_runs``
+    and the MPC's fallback fraction, as a sweep sample's does; it has no step metrics)."""
     out: list[Requirement] = []
 
     def worst_margin(
@@ -383,13 +413,17 @@ def check_requirements(
                 gm = attr == "gain_margin_db" and c.verdict == "stable" and value is not None and math.isfinite(value)
                 check_min(name, limit, value, why, both_sides(picked, limit) if gm else None)
                 out[-1] = dataclasses.replace(out[-1], name=full)
-    mpc = [s.mpc for s in steps if s.mpc is not None]
+    runs = [*steps, *([] if recovery is None else [recovery])]
+    mpc = [(s.axis, s.mpc) for s in runs if s.mpc is not None]
     if mpc and req.max_mpc_fallback_fraction is not None:
-        worst = max(mpc, key=lambda c: c["fallback_fraction"])
-        why = f"{worst['fallbacks']} of {worst['solves']} solves fell back ({worst['infeasible']} infeasible)"
+        axis, worst = max(mpc, key=lambda c: c[1]["fallback_fraction"])
+        why = (
+            f"{axis}: {worst['fallbacks']} of {worst['solves']} solves fell back ({worst['infeasible']} infeasible; "
+            f"{worst['fallbacks_shifted_plan']} shifted plan, {worst['fallbacks_lqr']} LQR)"
+        )
         check_max("max_mpc_fallback_fraction", req.max_mpc_fallback_fraction, worst["fallback_fraction"], why)
-    if steps:
-        bad = [f"{s.axis} {s.status}" for s in steps if s.status != "ok"]
+    if runs:
+        bad = [f"{s.axis} {s.status}" for s in runs if s.status != "ok"]
         out.append(Requirement("failed_nonlinear_runs", 0.0, float(len(bad)), not bad, "; ".join(bad)))
     return out
 
@@ -422,8 +456,10 @@ def analyze(setup: Setup) -> StabilityReport:
     lin, loop, ev, verdict_ = flown.linear_model, flown.loop, flown.eigenvalues, flown.verdict
     mds = tuple(modes(ev, flown.vectors, loop.state_names, loop.dt))
     rest = flown.rest_point(setup, setup.flown_plant, setup.options.disturbances)
-    # The report keeps every step's recording: the memory budget is the steps' together.
-    budget_runs(len(setup.steps), setup.duration, setup.options, setup.flown_plant.n_inputs)
+    offset = bool(np.any(setup.initial_state != setup.equilibrium.x))
+    # The report keeps every step's recording: the memory budget is the steps' (and the recovery's) together.
+    budget_runs(len(setup.steps) + offset, setup.duration, setup.options, setup.flown_plant.n_inputs)
+    recovery = _recovery(setup) if offset else None
     steps = tuple(verify_step(setup, s, loop, stable=verdict_ == "stable", rest=rest) for s in setup.steps)
     cascade = flown.cascade
     return StabilityReport(
@@ -438,7 +474,7 @@ def analyze(setup: Setup) -> StabilityReport:
         margins=flown.margins,
         steps=steps,
         requirements=tuple(
-            check_requirements(setup.requirements, flown.min_damping, flown.margins, steps, verdict_, cascade)
+            check_requirements(setup.requirements, flown.min_damping, flown.margins, steps, verdict_, cascade, recovery)
         ),
         design=setup.design,
         study=setup.study,
@@ -447,4 +483,22 @@ def analyze(setup: Setup) -> StabilityReport:
         cascade=cascade,
         multirate=flown.multirate,
         design_model=design,
+        recovery=recovery,
+    )
+
+
+def _recovery(setup: Setup) -> Recovery:
+    """Fly the study's initial offset back to hover with the designed law (as ``quadctl simulate`` does)."""
+    from quadctl.sim import simulate
+    from quadctl.sim.result import tilt_angle
+
+    eq = setup.equilibrium
+    law = setup.design.with_reference(np.array(eq.position, dtype=float), eq.yaw)
+    run = simulate(setup.flown_plant, law, setup.initial_state, setup.duration, setup.options)
+    return Recovery(
+        status=run.status,
+        message=run.message,
+        final_error_m=float(np.linalg.norm(run.x[-1, 0:3] - np.array(eq.position))),
+        peak_tilt_deg=float(np.degrees(float(tilt_angle(run.quat).max()))),
+        mpc=mpc_counts(run.controller_info),
     )
