@@ -178,9 +178,9 @@ def set_path(
 ) -> None:
     """Set ``value`` at the study path ``key`` inside ``data`` (in place); missing mappings are created.
 
-    ``defaults``: a document of the schema's defaults; a missing section or list the path runs
-    through is filled from it first (``simulation.initial_offset.position[0]`` on a study without
-    ``initial_offset`` sets the first of its default ``[0, 0, 0]``).
+    ``defaults``: a document of the schema's defaults; a missing list the path indexes is filled from it
+    first (``simulation.initial_offset.position[0]`` on a study without ``initial_offset`` sets the first
+    of its default ``[0, 0, 0]``).
     """
     parts = parse_path(key, where)
     node: Any = data
@@ -204,7 +204,9 @@ def set_path(
         else:
             nxt = parts[i + 1]
             if isinstance(node, dict) and not isinstance(node.get(part), dict | list):
-                if isinstance(fallback, dict | list):
+                # Only a list is taken from the defaults (an index needs its other entries); a mapping
+                # starts empty, so the study still sets only what it says (defaults stay defaults).
+                if isinstance(fallback, list) and isinstance(nxt, int):
                     node[part] = copy.deepcopy(fallback)
                 else:
                     node[part] = [] if isinstance(nxt, int) else {}

@@ -142,3 +142,11 @@ def test_bad_numbers_and_rates_are_exit_2_naming_the_parameter(tmp_path: Path, l
     res = runner.invoke(app, ["px4", "import", str(params), "--vehicle", "px4-quadx"])
     assert res.exit_code == 2, res.output
     assert words in res.stderr and "\n" not in res.stderr.strip(), res.stderr
+
+
+def test_a_set_into_a_missing_section_leaves_its_defaults_to_be_chosen() -> None:
+    # --set simulation.duration=3 on a study without simulation: the physics rate is still chosen for the
+    # 800 Hz rate loop (it is not filled in as the schema's 1000 Hz, which 800 Hz does not divide).
+    study = {"vehicle": "iris", "controller": {"type": "px4", "params": str(EVENTS)}}
+    st = quadctl.load_study(study, overrides=["simulation.duration=3"])
+    assert st.setup.options.physics_rate_hz == 1600 and st.setup.duration == 3
