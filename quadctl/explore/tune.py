@@ -341,7 +341,7 @@ def tune(
             cand = load_study(data)
             rep = cand.report()
         except QuadctlError:
-            cache[key] = (INFEASIBLE + PENALTY * 100, None)  # cannot even be analysed: worst of all
+            cache[key] = (10 * INFEASIBLE, None)  # cannot even be analysed: worse than any analysed candidate
             return cache[key]
         cost = cost_of(rep, objective)
         if over_sweep:
