@@ -10,6 +10,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from typer.testing import CliRunner
@@ -150,3 +151,22 @@ def test_a_set_into_a_missing_section_leaves_its_defaults_to_be_chosen() -> None
     study = {"vehicle": "iris", "controller": {"type": "px4", "params": str(EVENTS)}}
     st = quadctl.load_study(study, overrides=["simulation.duration=3"])
     assert st.setup.options.physics_rate_hz == 1600 and st.setup.duration == 3
+
+
+def test_rotors_are_matched_by_direction_whatever_their_numbering() -> None:
+    values = dict(read_params(EVENTS).values)
+    swapped = dict(values)
+    for key in ("PX", "PY", "PZ", "KM"):
+        swapped[f"CA_ROTOR0_{key}"], swapped[f"CA_ROTOR1_{key}"] = (
+            values[f"CA_ROTOR1_{key}"],
+            values[f"CA_ROTOR0_{key}"],
+        )
+    a = quadctl.load_study({"vehicle": "iris", "controller": {"type": "px4", "params": values}}).setup.design.controller
+    b = quadctl.load_study(
+        {"vehicle": "iris", "controller": {"type": "px4", "params": swapped}}
+    ).setup.design.controller
+    assert a.tune.rotor_order[:2] == b.tune.rotor_order[1::-1]
+    assert np.allclose(a.tune.mix, b.tune.mix)  # the same allocation, in the vehicle's rotor order
+    turned = {**values, "CA_ROTOR0_PX": 0.0, "CA_ROTOR0_PY": 0.3}  # 90 deg from every Iris rotor's direction
+    with pytest.raises(quadctl.ConfigError, match="CA_ROTOR0_PX"):
+        law(turned)

@@ -319,8 +319,12 @@ def _allocator(p: PX4Params, vehicle: Vehicle) -> tuple[np.ndarray, tuple[int, .
     worst = 0.0
     for i in range(n):
         d = np.abs(np.angle(np.exp(1j * (az_v - math.atan2(flu[i, 1], flu[i, 0])))))
-        j = int(np.argmin(d))
-        if d[j] > math.radians(_MATCH_DEG) or j in order:
+        d[order] = np.inf  # each vehicle rotor is matched once
+        # Among rotors in the same direction (a coaxial pair), the one spinning the same way.
+        near = [k for k in np.argsort(d) if d[k] <= math.radians(_MATCH_DEG)]
+        same = [k for k in near if km[i] == 0 or vehicle.yaw_signs[k] == -np.sign(km[i])]
+        j = int((same or near or [int(np.argmin(d))])[0])
+        if d[j] > math.radians(_MATCH_DEG):
             raise ConfigError(
                 p.where(f"CA_ROTOR{i}_PX"),
                 f"rotor at ({pos[i, 0]:g}, {pos[i, 1]:g}) m FRD matches no rotor of the vehicle '{vehicle.name}' "
