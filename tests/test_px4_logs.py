@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -153,20 +154,19 @@ def test_a_set_into_a_missing_section_leaves_its_defaults_to_be_chosen() -> None
     assert st.setup.options.physics_rate_hz == 1600 and st.setup.duration == 3
 
 
+def _px4_law(params: dict[str, float]) -> Any:
+    return quadctl.load_study({"vehicle": "iris", "controller": {"type": "px4", "params": params}}).setup.design
+
+
 def test_rotors_are_matched_by_direction_whatever_their_numbering() -> None:
     values = dict(read_params(EVENTS).values)
     swapped = dict(values)
     for key in ("PX", "PY", "PZ", "KM"):
-        swapped[f"CA_ROTOR0_{key}"], swapped[f"CA_ROTOR1_{key}"] = (
-            values[f"CA_ROTOR1_{key}"],
-            values[f"CA_ROTOR0_{key}"],
-        )
-    a = quadctl.load_study({"vehicle": "iris", "controller": {"type": "px4", "params": values}}).setup.design.controller
-    b = quadctl.load_study(
-        {"vehicle": "iris", "controller": {"type": "px4", "params": swapped}}
-    ).setup.design.controller
+        r0, r1 = f"CA_ROTOR0_{key}", f"CA_ROTOR1_{key}"
+        swapped[r0], swapped[r1] = values[r1], values[r0]
+    a, b = _px4_law(values).controller, _px4_law(swapped).controller
     assert a.tune.rotor_order[:2] == b.tune.rotor_order[1::-1]
     assert np.allclose(a.tune.mix, b.tune.mix)  # the same allocation, in the vehicle's rotor order
-    turned = {**values, "CA_ROTOR0_PX": 0.0, "CA_ROTOR0_PY": 0.3}  # 90 deg from every Iris rotor's direction
+    turned = {**values, "CA_ROTOR0_PX": 0.0, "CA_ROTOR0_PY": 0.3}  # 31 deg or more from every Iris rotor
     with pytest.raises(quadctl.ConfigError, match="CA_ROTOR0_PX"):
-        law(turned)
+        _px4_law(turned)
