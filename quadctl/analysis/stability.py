@@ -63,8 +63,15 @@ class Recovery:
     final_error_m: float
     peak_tilt_deg: float
     mpc: dict[str, Any] | None = None
-    axis: str = "recovery"
-    nonlinear: None = None
+
+    # What the requirements read of a run (StepOutcome): a recovery has no step, so no step figures.
+    @property
+    def axis(self) -> str:
+        return "recovery"
+
+    @property
+    def nonlinear(self) -> None:
+        return None
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

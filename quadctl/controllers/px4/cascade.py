@@ -591,17 +591,13 @@ class PX4Cascade(PositionYawSetPoint, ControllerBase):
         ``params_changed_in_flight``; ``params_unmodelled``: the count and the families of the rest.
         """
         p = self.params
-        families: dict[str, int] = {}
-        for name in p.unknown:
-            fam = name.split("_", 1)[0]
-            families[fam] = families.get(fam, 0) + 1
         return {
             "param_file": p.source,
             "params": p.used(),
             "param_sources": p.sources(),
             "params_converted": list(p.conversions.values()),
             "params_changed_in_flight": list(p.changed_in_flight),
-            "params_unmodelled": {"count": len(p.unknown), "families": dict(sorted(families.items()))},
+            "params_unmodelled": {"count": len(p.unknown), "families": p.unknown_families()},
         }
 
     def params_line(self) -> str:

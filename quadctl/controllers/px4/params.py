@@ -240,16 +240,20 @@ class PX4Params:
                 out[name] = self.origin if name in self.values else "PX4 default"
         return out
 
+    def unknown_families(self) -> dict[str, int]:
+        """How many unmodelled names each family (the part before the first ``_``) has, by family name."""
+        families: dict[str, int] = {}
+        for name in self.unknown:
+            families[_family(name)] = families.get(_family(name), 0) + 1
+        return dict(sorted(families.items()))
+
     def warning(self) -> str | None:
         """One line summarising the names that are not modelled (their count and families), or None."""
         if not self.unknown:
             return None
         if len(self.unknown) <= 8:
             return f"{len(self.unknown)} parameter(s) not modelled by quadctl and ignored: {', '.join(self.unknown)}"
-        families: dict[str, int] = {}
-        for name in self.unknown:
-            families[_family(name)] = families.get(_family(name), 0) + 1
-        top = sorted(families.items(), key=lambda kv: (-kv[1], kv[0]))
+        top = sorted(self.unknown_families().items(), key=lambda kv: (-kv[1], kv[0]))
         shown = ", ".join(f"{f}_* {n}" for f, n in top[:8])
         more = f", +{len(top) - 8} more families" if len(top) > 8 else ""
         return f"{len(self.unknown)} parameter(s) not modelled by quadctl and ignored ({shown}{more})"
