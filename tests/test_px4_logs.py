@@ -170,3 +170,29 @@ def test_rotors_are_matched_by_direction_whatever_their_numbering() -> None:
     turned = {**values, "CA_ROTOR0_PX": 0.0, "CA_ROTOR0_PY": 0.3}  # 31 deg or more from every Iris rotor
     with pytest.raises(quadctl.ConfigError, match="CA_ROTOR0_PX"):
         _px4_law(turned)
+
+
+def test_the_px4_report_groups_deadbeat_poles_folds_registers_and_scales_the_pole_map() -> None:
+    from quadctl import report as render
+    from quadctl.analysis.modes import DEADBEAT
+    from quadctl.plots import pole_figure
+
+    rep = quadctl.load_study({"vehicle": "iris", "controller": {"type": "px4", "params": str(EVENTS)}}).report()
+    tables = dict(render.report_tables(rep))
+    modes_title = next(t for t in tables if t.startswith("Closed-loop modes"))
+    rows = tables[modes_title][4].cells  # the "mode" column
+    beat = [m for m in rep.modes if abs(m.eigenvalue) < DEADBEAT]
+    assert beat and rows.count("deadbeat") == 1 and rows[-1] == "deadbeat"
+    assert len(rows) == len(rep.modes) - len(beat) + 1  # no deadbeat pole is listed as a motion mode
+    gain_title = next(t for t in tables if t.startswith("Gain K"))
+    states = tables[gain_title][0].cells
+    assert states[-1].endswith("filter and hold registers (largest |K|)")
+    assert not any("_lp" in s or "hold_" in s or "_prev_" in s for s in states[:-1])
+    fig = pole_figure(rep)
+    xlim = fig.axes[0].get_xlim()
+    dt = rep.loop.dt
+    assert dt is not None and -xlim[0] <= 1.3 * 1.05 * 0.25 * np.pi / dt  # the plant's band, not 1e4 rad/s
+    assert any("off-scale" in t.get_text() for t in fig.axes[0].get_legend().get_texts())
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
