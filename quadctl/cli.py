@@ -10,6 +10,7 @@ import json
 import math
 import os
 import sys
+from collections.abc import Sequence
 from enum import Enum
 from pathlib import Path
 from typing import Annotated, Any
@@ -20,7 +21,7 @@ import typer.core
 from typer.core import TyperGroup
 
 from quadctl.errors import ConfigError, QuadctlError
-from quadctl.files import write_text_atomic
+from quadctl.files import not_an_input, output_file, output_folder, write_text_atomic
 
 
 def _usage_error() -> type[Exception]:
@@ -168,43 +169,18 @@ def _write_output(path: str | Path, text: str, option: str, write: Any = None) -
     typer.echo(f"wrote {path}" + (" (replaced the file that was there)" if existed else ""), err=True)
 
 
-def output_folder(path: str, option: str) -> Path:
-    """A folder to write figures into, checked before any work: it may exist (as a folder) or be creatable.
+def _print(before: Sequence[str], tables: Sequence[Any], after: Sequence[str] = (), console: Any = None) -> None:
+    """Lines, then tables fitted to the width (:mod:`quadctl.tables`), then lines, on stdout (or ``console``)."""
+    from rich.markup import escape
 
-    Raises
-    ------
-    ConfigError
-        Naming ``option`` when the path is a file or cannot be created.
-    """
-    p = Path(path)
-    if p.exists() and not p.is_dir():
-        raise ConfigError(option, "is an existing file, not a folder", path)
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(option, f"cannot create the folder ({exc.strerror})", path) from None
-    return p
+    from quadctl.tables import print_tables, text_width
 
-
-def output_file(path: str, option: str, suffixes: tuple[str, ...], inputs: tuple[str | Path | None, ...] = ()) -> Path:
-    """A file to write, checked before any work: known suffix, a folder that exists and is writable, and
-    none of the command's ``inputs`` (writing there would destroy what the command read)."""
-    p = Path(path)
-    _not_an_input(p, option, inputs)
-    if p.suffix.lower() not in suffixes:
-        raise ConfigError(option, f"unsupported format '{p.suffix or '(none)'}'; use {', '.join(suffixes)}", path)
-    folder = p.parent if str(p.parent) else Path(".")
-    if not folder.is_dir():
-        raise ConfigError(option, f"folder {folder} does not exist", path)
-    if not os.access(folder, os.W_OK) or (p.exists() and (p.is_dir() or not os.access(p, os.W_OK))):
-        raise ConfigError(option, "cannot be written", path)
-    return p
-
-
-def _not_an_input(p: Path, option: str, inputs: tuple[str | Path | None, ...]) -> None:
-    for source in inputs:
-        if source is not None and Path(source).resolve() == p.resolve():
-            raise ConfigError(option, "is one of this command's inputs, which writing it would destroy", str(p))
+    con = console or _console(width=text_width())
+    for line in before:
+        con.print(escape(line), highlight=False)
+    print_tables(con, tables)
+    for line in after:
+        con.print(escape(line), highlight=False)
 
 
 def _study_file(study: str | None) -> Path:
@@ -212,18 +188,6 @@ def _study_file(study: str | None) -> Path:
     from quadctl.config import default_study_path
 
     return Path(study) if study else default_study_path()
-
-
-def _matrix_table(title: str, M: Any, rows: tuple[str, ...], cols: tuple[str, ...]) -> Any:
-    from rich.table import Table
-
-    t = Table(title=title, show_lines=False)
-    t.add_column("")
-    for c in cols:
-        t.add_column(c, justify="right")
-    for name, row in zip(rows, M, strict=True):
-        t.add_row(name, *("0" if v == 0 else f"{v:.4g}" for v in row))
-    return t
 
 
 @app.command()
@@ -240,31 +204,15 @@ def linearize(
 
     plant = Quadrotor(vehicle)
     model = _linearize(plant, plant.hover(position, yaw), inputs=inputs.value)
-    data = model.to_dict()
-    data["vehicle"] = plant.vehicle.to_dict()
     if fmt is Fmt.json:
+        data = model.to_dict()
+        data["vehicle"] = plant.vehicle.to_dict()
         typer.echo(json.dumps(data, indent=2))
         return
+    from quadctl.summaries import linearize_lines, linearize_tables
 
-    con = _console()
-    v = plant.vehicle
-    con.print(f"[bold]{v.name}[/]: m = {v.mass:g} kg, {v.n_rotors} rotors, thrust/weight = {v.thrust_to_weight:.3g}")
-    con.print(
-        f"hover at {list(model.equilibrium.position)} m, yaw {yaw:g} rad: thrusts "
-        f"{[round(f, 6) for f in model.equilibrium.thrusts.tolist()]} N, rotor speeds "
-        f"{[round(w, 1) for w in v.hover_speeds.tolist()]} rad/s"
-    )
-    con.print(_matrix_table("A", model.A, model.state_names, model.state_names))
-    con.print(_matrix_table("B", model.B, model.state_names, model.input_names))
-    ev = ", ".join(f"{e[0]:.3g}{e[1]:+.3g}j" for e in data["eigenvalues"])
-    con.print(f"open-loop eigenvalues: {ev}")
-    con.print(
-        f"controllability rank: {data['controllability_rank']} of {model.n_states} "
-        f"({'controllable' if data['controllable'] else 'NOT controllable'})"
-    )
-    con.print(
-        "decoupled subsystems: " + "; ".join(f"{s['name']} <- {', '.join(s['inputs'])}" for s in data["subsystems"])
-    )
+    before, after = linearize_lines(plant.vehicle, model, yaw)
+    _print(before, linearize_tables(model), after)
 
 
 class ReportFmt(str, Enum):
@@ -413,19 +361,9 @@ def step(
     if fmt is Fmt.json:
         typer.echo(json.dumps(s, indent=2))
     else:
-        from rich.markup import escape
-        from rich.table import Table
+        from quadctl.summaries import step_tables
 
-        from quadctl.report import fmt as f
-        from quadctl.report import step_label, text_width
-
-        t = Table(title=escape(f"step {step_label(rep.steps[0])}: {s['status']} ({s['message']})"))
-        t.add_column("metric")
-        t.add_column("nonlinear", justify="right")
-        t.add_column("linear", justify="right")
-        for k in s["linear"]:
-            t.add_row(k, f(s["nonlinear"].get(k)), f(s["linear"].get(k)))
-        _console(width=text_width()).print(t)
+        _print([], step_tables(rep))
     raise typer.Exit(0 if s["status"] == "ok" else 1)
 
 
@@ -444,7 +382,7 @@ def compare(
 ) -> None:
     """Controllers or gains side by side on the same steps: verdict, slowest mode, damping, margins, step
     metrics, and which requirement each study failed."""
-    from quadctl.report import step_label
+    from quadctl.summaries import compare_columns, compare_rows
 
     if steps:
         common = [_step_option(text) for text in steps]
@@ -452,71 +390,11 @@ def compare(
         common = [st.model_dump(mode="json", exclude_none=True) for st in _study(studies[0], sets).spec.steps]
     flown = [*(sets or []), f"steps={json.dumps(common)}"]
 
-    rows = []
-    for path in studies:
-        rep = _study(path, flown).report()
-        slow = rep.slowest_mode()
-
-        def worst(attr: str, margins: Any = rep.margins) -> float | None:
-            vals = [getattr(m, attr) for m in margins if getattr(m, attr) is not None]
-            if not vals:
-                return None
-            # The gain margin binds on either side: smallest |dB|, sign kept.
-            return min(vals, key=abs) if attr == "gain_margin_db" else min(vals)
-
-        per_step: dict[str, Any] = {}
-        for st in rep.steps:
-            fig = st.nonlinear
-            per_step[f"{step_label(st)}: settling_time_s"] = None if fig is None else fig.metrics.settling_time
-            per_step[f"{step_label(st)}: overshoot_pct"] = None if fig is None else fig.metrics.overshoot
-        rows.append(
-            {
-                "study": path,
-                "controller": rep.design.kind,
-                "verdict": rep.verdict,
-                "passed": rep.passed,
-                "failed": ", ".join(r.name for r in rep.requirements if not r.passed) or "none",
-                "decay_rate_1_s": rep.decay_rate_1_s,
-                "slowest_mode_s": None if slow is None else slow.time_constant,
-                "min_damping": min((m.damping for m in rep.modes), default=None),
-                "min_phase_margin_deg": worst("phase_margin_deg"),
-                "min_gain_margin_db": worst("gain_margin_db"),
-                "min_delay_margin_s": worst("delay_margin_s"),
-                "min_disk_margin": worst("disk_margin"),
-                **per_step,
-            }
-        )
-    from quadctl.analysis.stability import json_safe
-
-    rows = json_safe(rows)
+    rows = compare_rows(studies, [_study(path, flown).report() for path in studies])
     if fmt is Fmt.json:
         typer.echo(json.dumps(rows, indent=2))
     else:
-        from rich.markup import escape
-        from rich.table import Table
-
-        from quadctl.report import Column, fit_columns, signed, text_width
-        from quadctl.report import fmt as f
-
-        # One row per quantity, one column per study: as many studies as the width allows side by side.
-        names = [k for k in rows[0] if k != "study"]
-        cols = [Column("", tuple(names))]
-        for r in rows:
-            cells = tuple(
-                signed(r[k]) if k == "min_gain_margin_db" else r[k] if isinstance(r[k], str) else f(r[k], 3)
-                for k in names
-            )
-            cols.append(Column(Path(r["study"]).stem, cells, priority=1))
-        con = _console(width=text_width())
-        kept, dropped = fit_columns(cols, con.width)
-        t = Table(title="quadctl compare")
-        for c in kept:
-            t.add_column(escape(c.header), no_wrap=True)
-        for row in zip(*(c.cells for c in kept), strict=True):
-            t.add_row(*(escape(x) for x in row))
-        con.print(t)
-        if dropped:
-            typer.echo(f"not shown (too wide): {', '.join(c.header for c in dropped)}; use --format json", err=True)
+        _print([], [("quadctl compare", compare_columns(rows))])
     raise typer.Exit(0 if all(r["passed"] for r in rows) else 1)
 
 
@@ -629,7 +507,7 @@ def sweep(
     if fmt is ReportFmt.json:
         typer.echo(json.dumps(d, indent=2, allow_nan=False))
     else:
-        from quadctl.report import print_sweep, sweep_markdown
+        from quadctl.summaries import print_sweep, sweep_markdown
 
         if fmt is ReportFmt.markdown:
             typer.echo(sweep_markdown(res))
@@ -726,7 +604,7 @@ def tune(
     sets: SetOpt = None,
 ) -> None:
     """Tune weights or gains so the requirements hold and the objective is smallest; exit 0 if it passes."""
-    from quadctl.explore.tune import current_value, parse_tune_field, violation
+    from quadctl.explore.tune import current_value, parse_tune_field
     from quadctl.explore.tune import tune as run_tune
 
     if out:
@@ -758,30 +636,10 @@ def tune(
         if bar is not None:
             bar.stop()
     _STATE["exit"] = res.after.exit_code
-    from rich.markup import escape
-    from rich.table import Table
+    from quadctl.summaries import tune_lines, tune_tables
 
-    from quadctl.report import fmt as f
-    from quadctl.report import headline, text_width
-
-    con = _console(width=text_width())
-    t = Table(title=escape(f"quadctl tune: {res.evaluations} evaluations in {res.wall_s:.1f} s"))
-    for col in ("", "before", "after"):
-        t.add_column(col)
-    for fld in res.fields:
-        for path in fld.paths:
-            t.add_row(escape(path), f(float(current_value(st, path))), f(res.values[path]))
-    t.add_row("requirements violation", f(violation(res.before)), f(violation(res.after)))
-    for r0, r1 in zip(res.before.requirements, res.after.requirements, strict=False):
-        t.add_row(
-            r0.name,
-            f"{f(r0.value)} {'PASS' if r0.passed else 'FAIL'}",
-            f"{f(r1.value)} {'PASS' if r1.passed else 'FAIL'}",
-        )
-    con.print(t)
-    con.print(escape(f"search: {res.search}"))
-    con.print(escape("before: " + headline(res.before)))
-    con.print(escape("after:  " + headline(res.after)))
+    start = {path: float(current_value(st, path)) for fld in res.fields for path in fld.paths}
+    _print([], tune_tables(res, start), tune_lines(res))
     if out:
         _write_output(out, "", "--out", res.write)
     raise typer.Exit(res.after.exit_code)
@@ -799,27 +657,10 @@ _EXPORT_SUFFIX = {"px4": (".params", ".txt"), "c-header": (".h",), "yaml": (".ya
 
 def _print_comparison(ex: Any) -> None:
     """The study's plant-input margins next to its nearest cascade's (stderr)."""
-    from rich.console import Console
-    from rich.markup import escape
-    from rich.table import Table
+    from quadctl.summaries import export_comparison
 
-    from quadctl.report import fmt, signed
-
-    a_m, b_m = ex.original.margins, ex.nearest.margins
-    caption = f"verdict: study {ex.original.verdict}, nearest cascade {ex.nearest.verdict}"
-    if [m.channel for m in a_m] != [m.channel for m in b_m]:
-        # A rotor-thrust law (6 channels on a hexa) against the cascade's wrench channels: other break
-        # points, so the margins are listed one after the other, not side by side.
-        caption += "; the two laws are broken at different plant inputs, so the rows are not paired"
-    t = Table(title="Margins: the study's law vs the nearest PX4 cascade (loop broken at each plant input)")
-    for c in ("law", "channel", "GM− / GM+ [dB]", "PM [deg]"):
-        t.add_column(escape(c), justify="right")
-    for name, margins in (("study", a_m), ("cascade", b_m)):
-        for m in margins:
-            gm = f"{signed(m.gain_margin_lower_db)} / {signed(m.gain_margin_upper_db)}"
-            t.add_row(name, m.channel, gm, fmt(m.phase_margin_deg, 3))
-    t.caption = caption
-    Console(stderr=True).print(t)
+    table, caption = export_comparison(ex)
+    _print([], [table], [caption], console=_console(stderr=True))
 
 
 @app.command()
@@ -849,7 +690,7 @@ def export(
     if output and getattr(st.spec.controller, "type", None) == "px4" and isinstance(st.spec.controller.params, str):
         # The study's own PX4 parameter file is an input too.
         source = Path(st.spec.controller.params)
-        _not_an_input(
+        not_an_input(
             Path(output), "--output", (source if source.is_absolute() else (st.base_dir or Path.cwd()) / source,)
         )
     if to is ExportTo.px4:
@@ -1028,45 +869,11 @@ def identify(
     if fmt is Fmt.json:
         typer.echo(json.dumps(d, indent=2))
         return
-    from rich.table import Table
+    from quadctl.summaries import identify_lines, identify_tables
 
-    con = _console()
-    tab = Table(title="Identified vehicle (95 % block-bootstrap intervals)")
-    for col in ("quantity", "value", "95 % interval", "unit"):
-        tab.add_column(col)
-
-    def row(q: str, v: float, ci: list[float], unit: str) -> None:
-        tab.add_row(q, f"{v:.4g}", f"[{ci[0]:.4g}, {ci[1]:.4g}]", unit)
-
-    row("motor time constant", d["motor_time_constant"], d["motor_time_constant_ci95"], "s")
-    for j, c in enumerate(("c0", "c1", "c2")):
-        row(f"thrust curve {c}", d["thrust_curve"]["coefficients"][j], d["thrust_curve"]["coefficients_ci95"][j], "N")
-    for j, ax in enumerate(("Ixx", "Iyy", "Izz")):
-        row(ax, d["inertia"][j], d["inertia_ci95"][j], "kg m^2")
-    row("yaw moment per thrust", d["yaw_moment_per_thrust"], d["yaw_moment_per_thrust_ci95"], "m")
-    row("hover command", d["hover_command"], d["hover_command_ci95"], "-")
-    per = d["thrust_curves_per_motor"]
-    for i, (v, ci) in enumerate(zip(per["scale"], per["scale_ci95"], strict=True)):
-        row(f"motor {i + 1} thrust / common curve", v, ci, "-")
-    con.print(tab)
-    val = d["validation"]
-
-    def g3(v: Any) -> str:
-        if isinstance(v, list):
-            return "[" + ", ".join(g3(x) for x in v) + "]"
-        return "n/a" if v is None else f"{v:.3g}"
-
-    con.print(
-        f"held-out validation ({val.get('held_out_s', 0):.1f} s): thrust NRMSE {g3(val.get('thrust_nrmse'))}, "
-        f"angular acceleration NRMSE (roll, pitch, yaw) {g3(val.get('angular_acceleration_nrmse'))}, "
-        f"{val.get('replay_horizon_s', 0):g} s rate replay NRMSE {g3(val.get('replay_rate_nrmse'))}"
-    )
-    con.print(f"Izz: {d['izz_source']}")
-    con.print("windows: " + "; ".join(f"{Path(w['log']).name} {w['start']:.2f}-{w['end']:.2f} s" for w in d["windows"]))
-    for w in d["warnings"]:
-        con.print(f"note: {w}")
+    _print([], identify_tables(d), identify_lines(d))
     if target is not None:
-        con.print(f"wrote {target}")
+        typer.echo(f"wrote {target}")
 
 
 @app.command()

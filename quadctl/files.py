@@ -1,4 +1,5 @@
-"""Writing output files so that a failed write never leaves a truncated file behind."""
+"""Output files: checked before any work (suffix, folder, not an input), written so that a failed write
+never leaves a truncated file behind."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from pathlib import Path
 
 from quadctl.errors import ConfigError
 
-__all__ = ["write_text_atomic", "write_bytes_atomic"]
+__all__ = ["not_an_input", "output_file", "output_folder", "write_bytes_atomic", "write_text_atomic"]
 
 
 def write_text_atomic(path: str | Path, text: str, where: str | None = None) -> Path:
@@ -64,3 +65,43 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+def output_folder(path: str, option: str) -> Path:
+    """A folder to write figures into, checked before any work: it may exist (as a folder) or be creatable.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``option`` when the path is a file or cannot be created.
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ConfigError(option, "is an existing file, not a folder", path)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(option, f"cannot create the folder ({exc.strerror})", path) from None
+    return p
+
+
+def output_file(path: str, option: str, suffixes: tuple[str, ...], inputs: tuple[str | Path | None, ...] = ()) -> Path:
+    """A file to write, checked before any work: known suffix, a folder that exists and is writable, and
+    none of the command's ``inputs`` (writing there would destroy what the command read)."""
+    p = Path(path)
+    not_an_input(p, option, inputs)
+    if p.suffix.lower() not in suffixes:
+        raise ConfigError(option, f"unsupported format '{p.suffix or '(none)'}'; use {', '.join(suffixes)}", path)
+    folder = p.parent if str(p.parent) else Path(".")
+    if not folder.is_dir():
+        raise ConfigError(option, f"folder {folder} does not exist", path)
+    if not os.access(folder, os.W_OK) or (p.exists() and (p.is_dir() or not os.access(p, os.W_OK))):
+        raise ConfigError(option, "cannot be written", path)
+    return p
+
+
+def not_an_input(p: Path, option: str, inputs: tuple[str | Path | None, ...]) -> None:
+    """Refuse an output path that is one of ``inputs`` (a ``ConfigError`` naming ``option``)."""
+    for source in inputs:
+        if source is not None and Path(source).resolve() == p.resolve():
+            raise ConfigError(option, "is one of this command's inputs, which writing it would destroy", str(p))

@@ -1,22 +1,15 @@
 """Rendering a :class:`~quadctl.analysis.stability.StabilityReport`: rich text, Markdown, JSON.
 
-Text and Markdown read the report's records; JSON is ``to_dict()``. The text
-tables fit the terminal (its width, ``COLUMNS`` when piped, else 100): numbers
-are never cut; when a table is too wide, its lowest-priority columns are left
-out and the caption says which. Markdown and JSON are not width-bound.
+Text and Markdown read the report's records; JSON is ``to_dict()``. The
+tables are :mod:`quadctl.tables`' (fitted to the terminal, numbers never cut);
+the other commands' tables are in :mod:`quadctl.summaries`.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import html
 import json
 import math
-import os
 import re
-import shutil
-import sys
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -25,29 +18,9 @@ from quadctl.analysis.modes import DEADBEAT, Mode, verdict
 from quadctl.analysis.stability import StabilityReport
 from quadctl.analysis.verification import StepResult
 from quadctl.states import STATE_NAMES, UNITS
+from quadctl.tables import Column, Table, fit_columns, fmt, markdown_tables, md_escape, print_tables, signed, text_width
 
 __all__ = ["to_json", "to_markdown", "print_text", "fmt", "headline", "Column", "fit_columns", "text_width"]
-
-#: Width of text output when it goes to no terminal and ``COLUMNS`` is not set.
-DEFAULT_WIDTH = 100
-
-
-def fmt(v: Any, digits: int = 4) -> str:
-    """Compact number formatting; None/NaN print as an em dash."""
-    if v is None:
-        return "—"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, float | np.floating):
-        if not math.isfinite(v):
-            return "∞" if v > 0 else ("-∞" if v < 0 else "—")
-        return f"{v:.{digits}g}"
-    return str(v)
-
-
-def signed(v: float | None, digits: int = 3) -> str:
-    """A margin in dB with its sign always shown (+25.9, -14.3)."""
-    return "—" if v is None else f"{v:+.{digits}g}"
 
 
 def to_json(report: StabilityReport) -> str:
@@ -73,59 +46,6 @@ def step_label(s: StepResult) -> str:
     return text
 
 
-@dataclasses.dataclass(frozen=True)
-class Column:
-    """A table column: header (with its unit), cells, priority (0 = always kept; higher = dropped first).
-
-    ``numeric`` cells are never wrapped or cut; text cells may wrap."""
-
-    header: str
-    cells: tuple[str, ...]
-    priority: int = 0
-    numeric: bool = True
-
-
-def fit_columns(columns: Sequence[Column], width: int) -> tuple[list[Column], list[Column]]:
-    """The columns that fit ``width`` characters without cutting a cell, and those left out.
-
-    A rich table with borders needs ``3`` characters per column plus ``1``; a column is as wide as
-    its header or its widest cell. Columns are dropped highest priority first.
-    """
-    kept = list(columns)
-    dropped: list[Column] = []
-
-    def need(cols: Sequence[Column]) -> int:
-        return 1 + sum(3 + _natural(c) for c in cols)
-
-    while need(kept) > width:
-        candidates = [c for c in kept if c.priority > 0]
-        if not candidates:
-            break
-        worst = max(candidates, key=lambda c: (c.priority, kept.index(c)))
-        kept.remove(worst)
-        dropped.append(worst)
-    return kept, dropped
-
-
-#: Text (non-numeric) columns may wrap; they claim at most this width when a table is fitted.
-_TEXT_WIDTH = 24
-
-
-def _natural(c: Column) -> int:
-    wide = max([len(c.header), *(len(x) for x in c.cells)])
-    return wide if c.numeric else min(wide, max(_TEXT_WIDTH, max((len(w) for w in c.header.split()), default=0)))
-
-
-def text_width() -> int:
-    """The terminal's width; ``COLUMNS`` when not a terminal (CI logs, pipes); else :data:`DEFAULT_WIDTH`."""
-    if sys.stdout.isatty():
-        return shutil.get_terminal_size((DEFAULT_WIDTH, 24)).columns
-    try:
-        return max(40, int(os.environ.get("COLUMNS", "")))
-    except ValueError:
-        return DEFAULT_WIDTH
-
-
 def _design_columns(report: StabilityReport) -> list[Column]:
     """The design model's margins beside the flown loop's, when the study flies another vehicle."""
     d = report.design_model
@@ -140,9 +60,9 @@ def _design_columns(report: StabilityReport) -> list[Column]:
     ]
 
 
-def report_tables(report: StabilityReport) -> list[tuple[str, list[Column]]]:
+def report_tables(report: StabilityReport) -> list[Table]:
     """Every table of the report as titled columns (shared by text and Markdown)."""
-    out: list[tuple[str, list[Column]]] = []
+    out: list[Table] = []
     req = report.requirements
     out.append(
         (
@@ -315,7 +235,7 @@ _STATE_UNITS.update({"int_p": "rad", "int_q": "rad", "int_r": "rad"})
 _REGISTER = re.compile(r"_lp\d?_|_lp$|_prev_|^hold_")
 
 
-def _gain_table(report: StabilityReport) -> tuple[str, list[Column]]:
+def _gain_table(report: StabilityReport) -> Table:
     """The gain K (du = -K [dx; xi]) transposed: one row per state, one column per input channel."""
     d = report.design
     K = d.gain
@@ -439,51 +359,6 @@ def print_text(report: StabilityReport, console: Any = None) -> None:
     print_tables(con, report_tables(report))
 
 
-def print_tables(con: Any, tables: Sequence[tuple[str, list[Column]]]) -> None:
-    """Titled tables on a rich console, each fitted to its width (low-priority columns left out)."""
-    from rich.markup import escape
-    from rich.table import Table
-
-    for title, columns in tables:
-        kept, dropped = fit_columns(columns, con.width)
-        caption = _dropped(dropped)
-        t = Table(title=escape(title), caption=None if caption is None else escape(caption), caption_justify="left")
-        for c in kept:
-            t.add_column(escape(c.header), no_wrap=c.numeric, min_width=_natural(c) if c.numeric else None)
-        for row in zip(*(c.cells for c in kept), strict=True):
-            t.add_row(*(escape(x) for x in row))
-        con.print(t)
-
-
-def markdown_tables(tables: Sequence[tuple[str, list[Column]]]) -> list[str]:
-    """Titled tables as Markdown lines (every column)."""
-    out: list[str] = []
-    for title, columns in tables:
-        out += [f"### {title}", "", "| " + " | ".join(c.header for c in columns) + " |", "|" + "---|" * len(columns)]
-        out += [
-            "| " + " | ".join(x.replace("|", "\\|") for x in row) + " |"
-            for row in zip(*(c.cells for c in columns), strict=True)
-        ]
-        out.append("")
-    return out
-
-
-def _dropped(dropped: Sequence[Column]) -> str | None:
-    if not dropped:
-        return None
-    return "left out to fit the width: " + ", ".join(c.header for c in dropped) + " (see --format markdown/json)"
-
-
-_MD_SPECIAL = re.compile(r"([\\`*_\[\]()#!|~{}])")
-
-
-def md_escape(text: str) -> str:
-    """User text (a study or vehicle name, a path, a note) as inert Markdown: one line, no raw HTML
-    (``<script>`` becomes text), no link, emphasis or code syntax (``[x](javascript:...)`` stays text)."""
-    flat = "".join(c if c.isprintable() else " " for c in str(text))
-    return _MD_SPECIAL.sub(r"\\\1", html.escape(flat, quote=False))
-
-
 def to_markdown(report: StabilityReport) -> str:
     """A Markdown page that pastes into a pull request (every column); the study's own text is escaped."""
     st, d = report.study, report.design
@@ -499,76 +374,3 @@ def to_markdown(report: StabilityReport) -> str:
     lines = intro_lines(report)
     out += [*(f"{md_escape(line)}." for line in lines[2:]), ""] if len(lines) > 2 else []
     return "\n".join(out + markdown_tables(report_tables(report)))
-
-
-def _sweep_tables(res: Any) -> list[tuple[str, list[Column]]]:
-    d = res.to_dict()
-    rows: list[tuple[str, str, dict[str, Any]]] = []
-    for label, metrics in d["percentiles"].items():
-        for m, q in metrics.items():
-            rows.append((label, m, q))
-    units = {"settling_time": "s", "overshoot": "%", "final_error": "m/rad", "peak_tilt_deg": "deg",
-             "peak_thrust": "N", "saturation": "-"}  # fmt: skip
-    pct = [
-        Column("run", tuple(r[0] for r in rows)),
-        Column("metric", tuple(f"{r[1]} [{units[r[1]]}]" for r in rows)),
-        Column("p5", tuple(fmt(r[2]["p5"], 3) for r in rows)),
-        Column("p50", tuple(fmt(r[2]["p50"], 3) for r in rows)),
-        Column("p95", tuple(fmt(r[2]["p95"], 3) for r in rows)),
-        Column("max", tuple(fmt(r[2]["max"], 3) for r in rows)),
-        Column("n", tuple(str(r[2]["n"]) for r in rows), priority=1),
-    ]
-    wm = [(k, v) for k, v in d["worst_margins"].items() if isinstance(v, dict)]
-    worst = [
-        Column("linear figure (worst sample)", tuple(k for k, _ in wm)),
-        Column("value", tuple(signed(v["value"]) if k == "gain_margin_db" else fmt(v["value"], 4) for k, v in wm)),
-        Column("sample", tuple(fmt(v["index"]) for _, v in wm)),
-    ]
-    fails = d["failures"][:20]
-    failures = [
-        Column("sample", tuple(str(f["index"]) for f in fails)),
-        Column("status", tuple(f["status"] for f in fails)),
-        Column(
-            "values", tuple(", ".join(f"{k}={_short(v)}" for k, v in f["values"].items()) for f in fails), numeric=False
-        ),
-        Column("reason", tuple(f["reason"] for f in fails), priority=1, numeric=False),
-    ]
-    out = [("Percentiles over the samples", pct), ("Worst linear figures", worst)]
-    if fails:
-        out.append((f"Failures (first {len(fails)} of {d['failures_total']}; --only N reruns one)", failures))
-    return out
-
-
-def _short(v: Any) -> str:
-    return f"{v:.4g}" if isinstance(v, float) else json.dumps(v)
-
-
-def sweep_headline(res: Any) -> str:
-    lo, hi = res.success_rate_ci
-    verdict = "PASS" if res.passed else "FAIL"
-    need = "" if res.min_success_rate is None else f", required >= {res.min_success_rate:g} (lower bound)"
-    return (
-        f"{verdict}: {res.successes} of {res.n_samples} samples succeeded ({100 * res.success_rate:.1f} %, 95 % "
-        f"interval {100 * lo:.1f} .. {100 * hi:.1f} %{need})"
-    )
-
-
-def print_sweep(res: Any, console: Any = None) -> None:
-    """The sweep summary as fitted text tables."""
-    from rich.console import Console
-    from rich.markup import escape
-
-    con = console or Console(width=text_width())
-    con.print(f"[bold {'green' if res.passed else 'red'}]{escape(sweep_headline(res))}[/]")
-    t = res.timing
-    con.print(
-        escape(f"executor {res.executor['kind']} ({res.executor['workers']} worker(s), chunks of "
-               f"{res.executor['chunk_size']}); {t['wall_s']:.2f} s, {t['samples_per_s']:.1f} samples/s"),
-        highlight=False,
-    )  # fmt: skip
-    print_tables(con, _sweep_tables(res))
-
-
-def sweep_markdown(res: Any) -> str:
-    out = [f"## quadctl sweep: {md_escape(res.study)}", "", f"**{md_escape(sweep_headline(res))}**", ""]
-    return "\n".join(out + markdown_tables(_sweep_tables(res)))
