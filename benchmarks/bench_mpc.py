@@ -167,7 +167,7 @@ def ours(mpc, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         t0 = time.perf_counter()
         mpc.compute(0.0, x)
         times.append(time.perf_counter() - t0)
-        moves.append(mpc._plan[0].copy() if mpc.info()["fallback"] == "none" else np.full(4, np.nan))
+        moves.append(mpc._plan[0].copy() if mpc.info().fallback == "none" else np.full(4, np.nan))
     return np.array(times), np.array(moves)
 
 
@@ -211,14 +211,14 @@ def main() -> None:
     spec = {"type": "mpc", "Q": Q12, "R": R4, "rate_hz": RATE, "horizon": N, "max_tilt_deg": TILT}
     mpc = build_controller(spec, plant, eq)
     run = simulate(plant, mpc, initial_state(eq, position=(-1.0, 0, 0)), 3.0)
-    iters = np.array([i["iterations"] for i in run.info])
+    iters = np.array([i.iterations for i in run.info])
     ctrl_states = run.x[:: int(1000 / RATE)][: len(run.info)]
     acc_states = accuracy_states(eq)
     v = plant.vehicle
     span = np.abs(v.mixer) @ (v.thrust_max - v.thrust_min)
     exact_run, exact_acc = exact_moves(mpc, ctrl_states), exact_moves(mpc, acc_states)
     n_infeasible = int((~np.isfinite(exact_acc).all(axis=1)).sum())
-    run_fallbacks = sum(i["fallback"] != "none" for i in run.info)
+    run_fallbacks = sum(i.fallback != "none" for i in run.info)
     solvers = [
         ("quadctl MPC (condensed, closed-loop form, OSQP)", lambda st: ours(mpc, st)),
         ("OSQP sparse formulation, warm start", lambda st: sparse_osqp(mpc, st)),
@@ -231,7 +231,7 @@ def main() -> None:
     )
     for col in ("solver", "median ms", "p95 ms", "max ms", "err 1 m step [%]", "err offsets [%]", "note"):
         table.add_column(col, justify="left" if col in ("solver", "note") else "right")
-    qp_steps = np.array([i["iterations"] > 0 for i in run.info])
+    qp_steps = np.array([i.iterations > 0 for i in run.info])
     peer_t: np.ndarray | None = None
     for name, solve in solvers:
         res_run, res_acc = solve(ctrl_states), solve(acc_states)

@@ -320,14 +320,13 @@ def simulate(
     typer.echo(f"status: {res.status} ({res.message})")
     typer.echo(f"final position [m]: {x[0]:.4f} {x[1]:.4f} {x[2]:.4f}; yaw {math.degrees(x[5]):.3f} deg")
     typer.echo(f"max tilt: {math.degrees(res.max_tilt):.2f} deg; rotor saturation: {res.saturation_fraction:.3f}")
-    from quadctl.analysis.verification import mpc_counts
+    from quadctl.controllers.info import MPCInfo
 
-    counts = mpc_counts(res.controller_info)
-    if counts is not None:
+    info = res.controller_info
+    if isinstance(info, MPCInfo):
         typer.echo(
-            f"mpc: {counts['solves']} solves, {counts['fallbacks']} fallbacks ({counts['fallbacks_shifted_plan']} "
-            f"shifted plan, {counts['fallbacks_lqr']} LQR), {counts['infeasible']} infeasible; worst solve "
-            f"{1e3 * res.controller_info['max_solve_time']:.3g} ms"
+            f"mpc: {info.solves} solves, {info.fallbacks} fallbacks ({info.fallbacks_shifted_plan} shifted plan, "
+            f"{info.fallbacks_lqr} LQR), {info.infeasible} infeasible; worst solve {1e3 * info.max_solve_time:.3g} ms"
         )
     raise typer.Exit(0 if res.ok else 1)
 

@@ -7,8 +7,13 @@ turn it into one clear line and exit code 2 instead of a traceback.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Literal
 
 __all__ = ["QuadctlError", "ConfigError", "DesignError", "SingularityError", "format_path"]
+
+
+#: What a :class:`ConfigError` says is wrong.
+ConfigErrorKind = Literal["invalid", "missing", "unknown"]
 
 
 class QuadctlError(Exception):
@@ -43,10 +48,14 @@ class ConfigError(QuadctlError, ValueError):
         What was expected, e.g. ``must be > 0``.
     value : object, optional
         The offending value, repeated in the message.
+    kind : {"invalid", "missing", "unknown"}
+        What is wrong, for callers that react to it (never to the message's text): a value that is
+        present but not allowed, a required field that is absent, or a key the schema does not know.
     """
 
-    def __init__(self, path: str, message: str, value: object = ...) -> None:
+    def __init__(self, path: str, message: str, value: object = ..., *, kind: ConfigErrorKind = "invalid") -> None:
         self.path = path
+        self.kind: ConfigErrorKind = kind
         #: Location of the field inside the record that raised it (set by the validation layer).
         self.loc: tuple[str | int, ...] | None = None
         self.message = message

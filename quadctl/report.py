@@ -17,6 +17,7 @@ import numpy as np
 from quadctl.analysis.modes import DEADBEAT, Mode, verdict
 from quadctl.analysis.stability import StabilityReport
 from quadctl.analysis.verification import StepResult
+from quadctl.controllers.info import ControllerInfo, MPCInfo
 from quadctl.states import STATE_NAMES, UNITS
 from quadctl.tables import Column, Table, fit_columns, fmt, markdown_tables, md_escape, print_tables, signed, text_width
 
@@ -192,7 +193,7 @@ def report_tables(report: StabilityReport) -> list[Table]:
                     Column("infeasible", tuple(str(s.mpc["infeasible"]) for s in runs if s.mpc)),
                     Column(
                         "worst solve [ms]",
-                        tuple(fmt(1e3 * s.sim.controller_info.get("max_solve_time", 0.0), 3) for s in runs),
+                        tuple(fmt(1e3 * _max_solve_time(s.sim.controller_info), 3) for s in runs),
                         priority=1,
                     ),
                 ],
@@ -260,6 +261,10 @@ def _gain_table(report: StabilityReport) -> Table:
     if folded:
         title += f"; {len(folded)} filter and hold registers folded into the last row (JSON: controller.gain)"
     return title, cols
+
+
+def _max_solve_time(info: ControllerInfo | None) -> float:
+    return info.max_solve_time if isinstance(info, MPCInfo) else 0.0
 
 
 def headline(report: StabilityReport) -> str:

@@ -335,7 +335,9 @@ def load_study(source: str | Path | Mapping[str, Any] | None = None, *, override
         params = read_params(ctrl["params"], None if path is None else path.parent)
         data["vehicle"] = vehicle_from_params(params) if params.given("SIH_MASS") else "px4-quadx"
     if "vehicle" not in data:
-        raise ConfigError("vehicle", "required field is missing (a preset name, a YAML path or a mapping)")
+        raise ConfigError(
+            "vehicle", "required field is missing (a preset name, a YAML path or a mapping)", kind="missing"
+        )
     if "controller" not in data:
-        raise ConfigError("controller", "required field is missing (a mapping with a 'type')")
+        raise ConfigError("controller", "required field is missing (a mapping with a 'type')", kind="missing")
     return Study(validate(StudySpec, data), path, data)

@@ -16,7 +16,7 @@ import yaml
 from pydantic import AfterValidator, BaseModel, ConfigDict, ValidationError, model_validator
 from pydantic_core import PydanticCustomError
 
-from quadctl.errors import ConfigError, format_path
+from quadctl.errors import ConfigError, ConfigErrorKind, format_path
 
 __all__ = ["StrictModel", "Record", "validate", "load_yaml", "parse_yaml", "MAX_YAML_NODES", "Matrix"]
 
@@ -100,7 +100,7 @@ class Record(StrictModel):
             inner = _first_error(exc, ())
             prefix = tuple(self._path.split(".")) if self._path else ()
             inside = inner.loc or ()
-            err = ConfigError(format_path(prefix + inside), inner.message, inner.value)
+            err = ConfigError(format_path(prefix + inside), inner.message, inner.value, kind=inner.kind)
             err.loc = inside
             raise err from None
 
@@ -190,7 +190,7 @@ def _first_error(exc: ValidationError, prefix: tuple[str | int, ...]) -> ConfigE
     if err["type"] == "value_error" and isinstance(nested, ConfigError) and nested.loc is not None:
         # A Record validated inside a document (see Record.__init__): its own location continues ours.
         loc = _strip_tags(loc) + nested.loc
-        return ConfigError(format_path(loc), nested.message, nested.value)
+        return ConfigError(format_path(loc), nested.message, nested.value, kind=nested.kind)
     # pydantic reports which union member failed as an extra loc item, e.g.
     # ``inertia.list[float][0]``; those tags are noise to a user.
     loc = _strip_tags(loc)
@@ -207,7 +207,12 @@ def _first_error(exc: ValidationError, prefix: tuple[str | int, ...]) -> ConfigE
     if err["type"] == "union_tag_invalid":
         loc = (*loc, err["ctx"]["discriminator"].strip("'"))
         value = err["ctx"]["tag"]
-    out = ConfigError(format_path(loc), _message(err), value)
+    kind: ConfigErrorKind = "invalid"
+    if err["type"] == "missing":
+        kind = "missing"
+    elif err["type"] == "unknown_key":
+        kind = "unknown"
+    out = ConfigError(format_path(loc), _message(err), value, kind=kind)
     out.loc = loc_inside
     return out
 

@@ -12,6 +12,7 @@ from scipy.optimize import minimize
 import quadctl
 from quadctl import ConfigError, DesignError
 from quadctl.controllers import build_controller
+from quadctl.controllers.info import IntegratorInfo
 from quadctl.sim import Mismatch, initial_state, simulate
 
 Q12 = [10, 10, 10, 1, 1, 1, 1, 1, 1, 0.1, 0.1, 0.1]
@@ -153,7 +154,7 @@ def test_mpc_unconstrained_equals_dlqr(cf: quadctl.Quadrotor) -> None:
     x = initial_state(eq, position=(0.01, -0.02, 0.01), attitude=(0.01, 0.0, 0.02))
     f_mpc, f_lqr = mpc.compute(0.0, x), lqr.compute(0.0, x)
     # Near hover no constraint binds: the unconstrained optimum is checked feasible and taken, no QP solved.
-    assert mpc.info()["unconstrained"] == 1 and mpc.info()["iterations"] == 0
+    assert mpc.info().unconstrained == 1 and mpc.info().iterations == 0
     np.testing.assert_allclose(f_mpc - eq.thrusts, f_lqr - eq.thrusts, rtol=1e-9)
     # It is the QP's own solution: OSQP from scratch to 1e-12 gives the same first move.
     z = mpc.qp.reference_solution(mpc.error(x))
@@ -259,7 +260,7 @@ def test_mpc_respects_limits_where_saturated_lqr_does_not(cf: quadctl.Quadrotor)
     assert math.degrees(rm.max_tilt) <= tilt + 0.1
     assert math.degrees(rl.max_tilt) > tilt + 2.0
     assert abs(rm.x[-1, 0]) < 0.05
-    assert all(i["fallback"] == "none" for i in rm.info)
+    assert rm.info and all(i.fallback == "none" for i in rm.info)
 
 
 def test_mpc_infeasible_step_falls_back_and_reports(cf: quadctl.Quadrotor) -> None:
@@ -268,11 +269,11 @@ def test_mpc_infeasible_step_falls_back_and_reports(cf: quadctl.Quadrotor) -> No
     x = initial_state(eq, attitude=(0.6, 0.0, 0.0), rates=(8.0, 0, 0))  # far outside the hard tilt bound
     f = mpc.compute(0.0, x)
     info = mpc.info()
-    assert info["fallback"] == "lqr" and info["fallbacks"] == 1 and info["status"] != "solved"
+    assert info.fallback == "lqr" and info.fallbacks == 1 and info.status != "solved"
     assert np.all(np.isfinite(f))
     soft = _mpc(cf, max_tilt_deg=5.0, soft={"weight": 1e3})
     soft.compute(0.0, x)
-    assert soft.info()["fallback"] == "none"
+    assert soft.info().fallback == "none"
 
 
 def test_mpc_fallback_uses_shifted_plan(cf: quadctl.Quadrotor) -> None:
@@ -281,7 +282,7 @@ def test_mpc_fallback_uses_shifted_plan(cf: quadctl.Quadrotor) -> None:
     mpc.compute(0.0, initial_state(eq, position=(0.3, 0, 0)))
     plan = mpc._plan.copy()
     mpc.compute(0.01, initial_state(eq, attitude=(0.9, 0, 0), rates=(10, 0, 0)))
-    assert mpc.info()["fallback"] == "shifted_plan"
+    assert mpc.info().fallback == "shifted_plan"
     assert mpc.fallbacks == 1 and plan.shape == (20, 4)
 
 
@@ -312,7 +313,8 @@ def test_lqi_continuous_and_anti_windup(cf: quadctl.Quadrotor) -> None:
         )
         run = simulate(cf, c, x0, 8.0)
         assert run.ok and run.saturation_fraction > 0
-        assert (run.controller_info["integrator_held"] > 0) == aw
+        assert isinstance(run.controller_info, IntegratorInfo)
+        assert (run.controller_info.integrator_held > 0) == aw
         overshoot[aw] = run.step_metrics("x", 0.0).overshoot
     assert overshoot[True] < 0.8 * overshoot[False]
 

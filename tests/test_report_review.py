@@ -15,6 +15,7 @@ import quadctl
 from quadctl.analysis.closed_loop import broken_loop
 from quadctl.analysis.margins import LoopResponse, disk_intervals
 from quadctl.cli import app
+from quadctl.controllers.info import MPCInfo
 from quadctl.study import load_study
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -384,10 +385,11 @@ def test_the_report_flies_the_initial_offset_back_to_hover_and_gates_it() -> Non
     st = quadctl.load_study(cfg, overrides=over)
     rep = st.report()
     flown = st.simulate().controller_info
+    assert isinstance(flown, MPCInfo)
     assert rep.recovery is not None and rep.recovery.status == "ok"
-    assert rep.recovery.mpc is not None and rep.recovery.mpc["fallbacks"] == flown["fallbacks"] > 0
+    assert rep.recovery.mpc is not None and rep.recovery.mpc["fallbacks"] == flown.fallbacks > 0
     gate = next(r for r in rep.requirements if r.name == "max_mpc_fallback_fraction")
     assert not gate.passed and gate.reason.startswith("recovery:")
-    assert rep.to_dict()["recovery"]["mpc"]["fallbacks"] == flown["fallbacks"]
+    assert rep.to_dict()["recovery"]["mpc"]["fallbacks"] == flown.fallbacks
     # No offset: no recovery run (the steps start at hover).
     assert quadctl.load_study(None).report().recovery is None

@@ -10,6 +10,7 @@ import numpy as np
 
 from quadctl.analysis.closed_loop import ClosedLoop, closed_loop
 from quadctl.analysis.setup import Setup, Step
+from quadctl.controllers.info import ControllerInfo, MPCInfo
 from quadctl.metrics import StepMetrics, limit_fraction, step_metrics
 from quadctl.sim import simulate
 from quadctl.sim.loop import record_stride
@@ -148,23 +149,14 @@ class StepResult:
         if counts is not None:
             out["mpc"] = counts
             # Wall-clock figures depend on the machine: kept apart from everything byte-identical.
-            out["timing"] = {"max_solve_time_s": self.sim.controller_info.get("max_solve_time")}
+            info = self.sim.controller_info
+            out["timing"] = {"max_solve_time_s": info.max_solve_time if isinstance(info, MPCInfo) else None}
         return out
 
 
-def mpc_counts(info: dict[str, Any]) -> dict[str, Any] | None:
+def mpc_counts(info: ControllerInfo | None) -> dict[str, Any] | None:
     """The deterministic counts of an MPC run's ``info()`` (None for other controllers)."""
-    if "solves" not in info:
-        return None
-    solves = int(info["solves"])
-    return {
-        "solves": solves,
-        "fallbacks": int(info["fallbacks"]),
-        "fallbacks_shifted_plan": int(info["fallbacks_shifted_plan"]),
-        "fallbacks_lqr": int(info["fallbacks_lqr"]),
-        "infeasible": int(info["infeasible"]),
-        "fallback_fraction": int(info["fallbacks"]) / solves if solves else 0.0,
-    }
+    return info.counts() if isinstance(info, MPCInfo) else None
 
 
 def design_loop(setup: Setup) -> ClosedLoop:

@@ -20,6 +20,7 @@ from typing import Any, Protocol, TypeVar, runtime_checkable
 import numpy as np
 
 from quadctl.controllers.compiled import LAW_FEEDBACK, CompiledLaw, integrator_mode
+from quadctl.controllers.info import ControllerInfo
 from quadctl.errors import ConfigError
 from quadctl.plant import Equilibrium, InputKind, Quadrotor, input_kind
 from quadctl.states import YAW, wrap_angle
@@ -57,8 +58,9 @@ class Controller(Protocol):
         """Forget internal state (integrators, warm starts) before a new run."""
         ...
 
-    def info(self) -> dict[str, Any]:
-        """What the controller did since :meth:`reset` (counts, last solve); {} when nothing to say."""
+    def info(self) -> ControllerInfo | None:
+        """What the controller did since :meth:`reset` (counts, last solve) as a record; None when nothing
+        to say."""
         ...
 
     def compiled_law(self) -> CompiledLaw | None:
@@ -99,8 +101,8 @@ class ControllerBase:
     def reset(self) -> None:
         return None
 
-    def info(self) -> dict[str, Any]:
-        return {}
+    def info(self) -> ControllerInfo | None:
+        return None
 
     def compiled_law(self) -> CompiledLaw | None:
         return None

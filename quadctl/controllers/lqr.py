@@ -13,12 +13,11 @@ integration anti-windup).
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from quadctl.controllers.base import Integrator, LinearController, StateFeedback
 from quadctl.controllers.compiled import CompiledLaw
+from quadctl.controllers.info import IntegratorInfo
 from quadctl.controllers.spec import LQISpec, LQRSpec, cross_weight, input_weight, state_weight
 from quadctl.errors import ConfigError, DesignError
 from quadctl.linearize import LinearModel, linearize
@@ -194,5 +193,5 @@ class LQI(StateFeedback):
         """``[Kx, Ki]`` (m x 16) over ``[dx, xi]``."""
         return self.linear_controller().gain
 
-    def info(self) -> dict[str, Any]:
-        return {"integrator_held": self._held}
+    def info(self) -> IntegratorInfo:
+        return IntegratorInfo(self._held)

@@ -27,6 +27,7 @@ import numpy as np
 
 from quadctl.controllers.base import LinearController, StateFeedback
 from quadctl.controllers.compiled import CompiledLaw
+from quadctl.controllers.info import MPCInfo
 from quadctl.controllers.lqr import design_lqr
 from quadctl.controllers.spec import MPCSpec, TerminalP, _square, cross_weight, input_weight, state_weight
 from quadctl.errors import ConfigError, DesignError, QuadctlError
@@ -490,7 +491,7 @@ class MPC(StateFeedback):
     def reset(self) -> None:
         self._plan: np.ndarray | None = None
         self._plan_age = 0
-        self._last: dict[str, Any] = {}
+        self._last: dict[str, Any] = {}  # the last step, for info()
         self.fallbacks = 0
         self.solves = 0
         self._by_kind = {"shifted_plan": 0, "lqr": 0}
@@ -579,25 +580,22 @@ class MPC(StateFeedback):
             "solve_time": float(res.info.solve_time),
             "step_time": time.perf_counter() - t0,
             "fallback": fallback,
-            "fallbacks": self.fallbacks,
         }
         return out
 
-    def info(self) -> dict[str, Any]:
-        """The last step (OSQP status, iterations, solve time [s], step time [s], fallback used) and the
-        counts since :meth:`reset`: solves, fallbacks (and by kind), primal/dual infeasible solves, the steps
-        whose unconstrained optimum was feasible (``unconstrained``: no QP solved), the
-        worst solve time [s]."""
-        return {
+    def info(self) -> MPCInfo:
+        """The last step (OSQP status, iterations, solve and step time [s], fallback used) and the counts
+        since :meth:`reset` (see :class:`~quadctl.controllers.info.MPCInfo`)."""
+        return MPCInfo(
             **self._last,
-            "solves": self.solves,
-            "fallbacks": self.fallbacks,
-            "fallbacks_shifted_plan": self._by_kind["shifted_plan"],
-            "fallbacks_lqr": self._by_kind["lqr"],
-            "infeasible": self._infeasible,
-            "max_solve_time": self._max_solve_time,
-            "unconstrained": self.unconstrained,
-        }
+            solves=self.solves,
+            fallbacks=self.fallbacks,
+            fallbacks_shifted_plan=self._by_kind["shifted_plan"],
+            fallbacks_lqr=self._by_kind["lqr"],
+            infeasible=self._infeasible,
+            max_solve_time=self._max_solve_time,
+            unconstrained=self.unconstrained,
+        )
 
     def linear_controller(self) -> LinearController:
         return LinearController.static(self.K, 1.0 / self.spec.rate_hz, self.input)

@@ -248,7 +248,7 @@ def _world_only(
                     t, x, quat, thrust = batch.t[:n], batch.x[j, :n], batch.quat[j, :n], batch.thrust[j, :n]
                     fmin, fmax = batch.thrust_min[j], batch.thrust_max[j]
                     # A batch's runs carry no controller info (BatchResult.run gives each an empty one).
-                    run_status[(i, k)] = (batch.status[j], batch.message[j], mpc_counts({}))
+                    run_status[(i, k)] = (batch.status[j], batch.message[j], None)
                 if step is None:
                     figures[(i, k)] = _recovery_figures(x, quat, thrust, fmin, fmax, pos)
                     fig_objs[(i, k)] = None

@@ -209,7 +209,7 @@ def _check_paths(study: Study, spec: SweepSpec, indices: Sequence[int]) -> None:
                 validate(StudySpec, doc)
         except ConfigError as exc:
             path = next((p for p in values if exc.path.startswith(p.split("[", 1)[0])), next(iter(values)))
-            if "unknown key" in exc.message or "required field" in exc.message:
+            if exc.kind in ("unknown", "missing"):
                 raise ConfigError(f"sweep.vary.{path}", f"names no study field ({exc})") from None
             hint = "; bound the distribution (normal: {mean, std, low, high})" if spec.vary[path].normal else ""
             raise ConfigError(

@@ -21,12 +21,13 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
-from typing import Any, cast
+from typing import cast
 
 import numpy as np
 
 from quadctl.controllers.base import Controller
 from quadctl.controllers.compiled import STATE_LEN
+from quadctl.controllers.info import ControllerInfo, IntegratorInfo
 from quadctl.errors import ConfigError
 from quadctl.metrics import saturated_fraction
 from quadctl.plant import Quadrotor, state_to_quat_state
@@ -138,11 +139,11 @@ class RawRun:
         Recording interval [s].
     fmin, fmax : ndarray, shape (N, n)
         Rotor limits of each flown vehicle [N].
-    info : list of dict
+    info : list of ControllerInfo
         ``controller.info()`` after each sample (Python path only).
     info_t : ndarray
         Times of those samples [s].
-    controller_info : list of dict
+    controller_info : list of ControllerInfo or None
         Per run: what the controller reports at the end (``info()``; the compiled path's counts).
     """
 
@@ -152,9 +153,9 @@ class RawRun:
     step_t: float
     fmin: np.ndarray
     fmax: np.ndarray
-    info: list[dict[str, Any]]
+    info: list[ControllerInfo]
     info_t: np.ndarray
-    controller_info: list[dict[str, Any]]
+    controller_info: list[ControllerInfo | None]
     duration: float = 0.0
     detail: str = ""
     saturation: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
@@ -273,10 +274,10 @@ def run(
     trim = _trim(plants, options)
     controller.reset()
     law = controller.compiled_law() if options.compiled and options.method == "rk4" else None
-    info: list[dict[str, Any]] = []
+    info: list[ControllerInfo] = []
     info_t: list[float] = []
     shape_error: list[str] = []
-    controller_info: list[dict[str, Any]]
+    controller_info: list[ControllerInfo | None]
     # Recorded samples with a rotor at or beyond a thrust limit, counted as the RK4 paths record them.
     sat = np.zeros(N)
     if law is not None:
@@ -290,7 +291,7 @@ def run(
                 trim, total,
             )  # fmt: skip
         held = cstate[:, -1]
-        controller_info = [{"integrator_held": int(h)} if law.counts_held else {} for h in held]
+        controller_info = [IntegratorInfo(int(h)) if law.counts_held else None for h in held]
     else:
         _python_loop(
             controller, S, W, X, P, D, limits, status, event_t, rec, sat, queue, delay, n_ctrl, sub, dt, stride,
@@ -353,7 +354,7 @@ def _python_loop(
     std: np.ndarray,
     options: SimOptions,
     batched: bool,
-    info: list[dict[str, Any]],
+    info: list[ControllerInfo],
     info_t: list[float],
     trim: np.ndarray,
     total: int,
@@ -382,7 +383,7 @@ def _python_loop(
             break
         cmd = cmd.reshape(N, n)
         step_info = controller.info()
-        if step_info:
+        if step_info is not None:
             info.append(step_info)
             info_t.append(t)
         if not np.isfinite(cmd).all():

@@ -5,10 +5,10 @@ from __future__ import annotations
 import dataclasses
 import io
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
+from quadctl.controllers.info import ControllerInfo
 from quadctl.files import write_text_atomic
 from quadctl.metrics import StepMetrics, saturated_fraction, step_metrics
 from quadctl.states import STATE_NAMES, signal, state_index
@@ -49,12 +49,13 @@ class SimResult:
     status : {"ok", "diverged", "crashed", "controller_error"}
     message : str
         What happened, and when.
-    info : tuple of dict
+    info : tuple of ControllerInfo
         The controller's ``info()`` after each of its samples (empty when it has none).
     info_t : ndarray
         Times of those samples [s].
-    controller_info : dict
-        What the controller reported at the end of the run (e.g. LQI's ``integrator_held``).
+    controller_info : ControllerInfo or None
+        What the controller reported at the end of the run (e.g. LQI's ``integrator_held``; None when
+        it reports nothing).
     """
 
     t: np.ndarray
@@ -68,9 +69,9 @@ class SimResult:
     thrust_max: np.ndarray
     status: str
     message: str
-    info: tuple[dict[str, Any], ...] = ()
+    info: tuple[ControllerInfo, ...] = ()
     info_t: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
-    controller_info: dict[str, Any] = dataclasses.field(default_factory=dict)
+    controller_info: ControllerInfo | None = None
 
     @property
     def ok(self) -> bool:

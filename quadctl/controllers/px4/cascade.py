@@ -279,9 +279,6 @@ class PX4Cascade(PositionYawSetPoint, ControllerBase):
     def _fresh(self) -> None:
         self.reset()
 
-    def info(self) -> dict[str, object]:
-        return {}
-
     def controller_state(self) -> dict[str, np.ndarray]:
         """The run-time state by name (copies; empty before the first sample): the velocity and rate
         integrators, the filters' registers, and the outer loops' held outputs (``hold_thr``: the
