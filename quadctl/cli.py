@@ -495,8 +495,7 @@ def sweep(
         s = res.samples[0]
         sets_text = " ".join(f"--set '{o}'" for o in overrides_for(s))
         if fmt is ReportFmt.json:
-            typer.echo(json.dumps({"index": s.index, "values": s.values, "success": s.success, "status": s.status,
-                                   "reason": s.reason, "runs": s.runs, "linear": s.linear}, indent=2))  # fmt: skip
+            typer.echo(json.dumps(s.to_dict(), indent=2))
         else:
             typer.echo(f"sample {s.index}: {'success' if s.success else 'FAIL'} ({s.status}) {s.reason}".rstrip())
             typer.echo(f"values: {json.dumps(s.values)}")

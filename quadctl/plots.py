@@ -318,7 +318,7 @@ def sweep_plots(res: Any, folder: Path) -> list[Path]:
         fig, axes = plt.subplots(1, 2, figsize=(10, 4))
         for ax, metric, unit in ((axes[0], "settling_time", "s"), (axes[1], "peak_tilt_deg", "deg")):
             for ok, colour, name in ((True, "C0", "success"), (False, "C3", "failure")):
-                vals = [s.runs[k][metric] for s in res.samples if s.success == ok and k < len(s.runs)]
+                vals = [getattr(s.runs[k], metric) for s in res.samples if s.success == ok and k < len(s.runs)]
                 vals = [v for v in vals if v is not None]
                 if vals:
                     ax.hist(vals, bins=30, color=colour, alpha=0.6, label=f"{name} ({len(vals)})")

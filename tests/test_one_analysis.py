@@ -50,13 +50,13 @@ def test_a_zero_spread_sweep_gives_the_reports_verdict_and_margins(path: Path | 
         "disk_margin": min(m.disk_margin for m in rep.margins) if rep.stable else None,
     }
     for s in res.samples:
-        assert s.linear["verdict"] == rep.verdict
-        assert s.linear["decay_rate_1_s"] == rep.decay_rate_1_s
+        assert s.linear.verdict == rep.verdict
+        assert s.linear.decay_rate_1_s == rep.decay_rate_1_s
         for key, ref in worst.items():
             if ref is None:
-                assert s.linear[key] is None
+                assert getattr(s.linear, key) is None
             else:
-                assert s.linear[key] == pytest.approx(ref, rel=1e-9, abs=1e-12), key
+                assert getattr(s.linear, key) == pytest.approx(ref, rel=1e-9, abs=1e-12), key
         # The sample's verdict is the report's: a sample of an unstable study cannot succeed.
         assert s.success == rep.passed or (not rep.stable and not s.success)
     if overrides == CONTINUOUS_QR:

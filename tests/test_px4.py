@@ -114,7 +114,8 @@ def test_linearisation_matches_finite_differences_of_the_flown_law(extra: list[s
     st = quadctl.load_study(data, overrides=extra)
     law = st.setup.design.controller
     assert isinstance(law, PX4Cascade)
-    Ac, Bc, Cc, Dc, *_ = law.linear_maps()
+    maps = law.linear_maps()
+    Ac, Bc, Cc, Dc = maps.Ac, maps.Bc, maps.Cc, maps.Dc
     k = law.live_states()
     z0 = law._trim.copy()
     x0 = st.setup.equilibrium.x.copy()

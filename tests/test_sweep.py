@@ -49,7 +49,7 @@ def test_zero_spread_reproduces_the_nominal_report_exactly() -> None:
         assert s.success
         run = s.runs[1]  # runs[0] is the recovery from the initial offset
         m = nominal.nonlinear.metrics
-        assert run["settling_time"] == m.settling_time
+        assert run.settling_time == m.settling_time
         refs = {
             "overshoot": m.overshoot,
             "final_error": m.steady_state_error,
@@ -58,8 +58,8 @@ def test_zero_spread_reproduces_the_nominal_report_exactly() -> None:
             "saturation": nominal.nonlinear.saturation,
         }
         for key, ref in refs.items():
-            assert abs(run[key] - ref) <= 1e-12, key
-        assert s.linear["phase_margin_deg"] == pytest.approx(min(c.phase_margin_deg for c in rep.margins), rel=1e-12)
+            assert abs(getattr(run, key) - ref) <= 1e-12, key
+        assert s.linear.phase_margin_deg == pytest.approx(min(c.phase_margin_deg for c in rep.margins), rel=1e-12)
 
 
 def test_success_rate_falls_as_the_mass_spread_grows() -> None:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
-from typing import Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -24,6 +24,9 @@ from quadctl.analysis.margins import ChannelMargins, loop_margins
 from quadctl.analysis.modes import verdict
 from quadctl.errors import DesignError
 from quadctl.linearize import LinearModel, zoh
+
+if TYPE_CHECKING:
+    from quadctl.controllers.px4.cascade import LawMaps
 
 __all__ = [
     "CascadeBreak",
@@ -81,8 +84,8 @@ class CascadeLaw(Protocol):
 
     def linear_maps(
         self, loops: Any = "all", inject: tuple[str, int] | None = None, phase: int | None = None
-    ) -> tuple[np.ndarray, ...]:
-        """``(Ac, Bc, Cc, Dc, Bw, Dw, Cy, Dy)``: the law's linearisation with ``inject = (signal, axis)``
+    ) -> LawMaps:
+        """The law's linearisation with ``inject = (signal, axis)``
         replaced by an input ``w`` and tapped as an output ``y``; at sample ``phase`` of a multi-rate
         schedule, or single-rate (None)."""
         ...
@@ -171,7 +174,7 @@ def loop_matrices(
 
 
 def _assemble(
-    maps: tuple[np.ndarray, ...],
+    maps: LawMaps,
     k: np.ndarray,
     idx: np.ndarray,
     Ap: np.ndarray,
@@ -182,11 +185,19 @@ def _assemble(
     """One sample of plant (states ``idx`` of the 12, + lag) x law (its states ``k``) x delay, as ``(A, B, C)``:
     the law's maps restricted to those states, assembled by :func:`~quadctl.analysis.closed_loop.assemble_loop`
     (rotor-thrust channel, broken inside the law when ``broken``)."""
-    Ac, Bc, Cc, Dc, Bw, Dw, Cy, Dy = maps
-    inject = (Bw[k], Dw, Cy[:, k], Dy[:, idx]) if broken else None
+    m = maps
+    inject = (m.Bw[k], m.Dw, m.Cy[:, k], m.Dy[:, idx]) if broken else None
     n = Bp.shape[1]
     return assemble_loop(
-        Ap, Bp, np.eye(n), Ac[np.ix_(k, k)], Bc[np.ix_(k, idx)], Cc[:, k], Dc[:, idx], delay_steps, inject=inject
+        Ap,
+        Bp,
+        np.eye(n),
+        m.Ac[np.ix_(k, k)],
+        m.Bc[np.ix_(k, idx)],
+        m.Cc[:, k],
+        m.Dc[:, idx],
+        delay_steps,
+        inject=inject,
     )
 
 

@@ -16,7 +16,7 @@ from quadctl.analysis.stability import json_safe
 from quadctl.analysis.verification import StepFigures
 from quadctl.files import write_text_atomic
 
-__all__ = ["SampleResult", "SweepResult", "RunOutcome", "wilson", "METRICS", "Executor"]
+__all__ = ["SampleResult", "SweepResult", "RunOutcome", "RunFigures", "LinearFigures", "wilson", "METRICS", "Executor"]
 
 Executor = Literal["local", "process", "dask"]
 #: Per-run figures summarised by the sweep (the step's, or a recovery's).
@@ -47,6 +47,67 @@ class RunOutcome:
 
 
 @dataclasses.dataclass(frozen=True)
+class RunFigures:
+    """One flown run's figures (a step's, or a recovery's): None where undefined (a recovery has no
+    settling time; a step that never settled has none either).
+
+    Attributes
+    ----------
+    settling_time : float or None
+        [s].
+    overshoot : float or None
+        [%] of the step.
+    final_error : float or None
+        Steady-state error of a step [m or rad]; a recovery's final distance to hover [m].
+    peak_tilt_deg : float or None
+        [deg].
+    peak_thrust : float or None
+        [N].
+    saturation : float or None
+        Fraction of the run's rotor samples at a limit.
+    """
+
+    settling_time: float | None = None
+    overshoot: float | None = None
+    final_error: float | None = None
+    peak_tilt_deg: float | None = None
+    peak_thrust: float | None = None
+    saturation: float | None = None
+
+    def to_dict(self) -> dict[str, float | None]:
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True)
+class LinearFigures:
+    """The one analysis's figures of a sample's loop, worst channel (all None for a sample that made no
+    vehicle).
+
+    Attributes
+    ----------
+    verdict : str or None
+        ``stable``, ``marginal`` or ``unstable``, as ``quadctl report`` judges the loop.
+    decay_rate_1_s : float or None
+        [1/s]; negative when unstable.
+    min_damping : float or None
+        Smallest damping ratio of the closed-loop modes.
+    phase_margin_deg, gain_margin_db, delay_margin_s, disk_margin : float or None
+        The worst channel's (the gain margin: the side nearest 0 dB, sign kept).
+    """
+
+    verdict: str | None = None
+    decay_rate_1_s: float | None = None
+    min_damping: float | None = None
+    phase_margin_deg: float | None = None
+    gain_margin_db: float | None = None
+    delay_margin_s: float | None = None
+    disk_margin: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True)
 class SampleResult:
     """One sample: its values, how its runs ended, its figures and its loop's margins.
 
@@ -61,11 +122,10 @@ class SampleResult:
         ``ok``, the first run status that was not, or ``invalid`` (the values make no vehicle).
     reason : str
         Why it failed ("" on success).
-    runs : tuple of dict
-        Per run (step, or recovery): ``METRICS`` values (None where undefined).
-    linear : dict
-        ``verdict, decay_rate_1_s, min_damping, phase_margin_deg, gain_margin_db, delay_margin_s,
-        disk_margin`` of the perturbed loop (worst channel).
+    runs : tuple of RunFigures
+        Per run: the recovery first, then each step (empty when the sample made no vehicle).
+    linear : LinearFigures
+        The perturbed loop's figures (worst channel).
     """
 
     index: int
@@ -73,8 +133,15 @@ class SampleResult:
     success: bool
     status: str
     reason: str
-    runs: tuple[dict[str, float | None], ...]
-    linear: dict[str, Any]
+    runs: tuple[RunFigures, ...]
+    linear: LinearFigures
+
+    def to_dict(self) -> dict[str, Any]:
+        """The sample as JSON (``quadctl sweep --only N --format json``)."""
+        return json_safe(
+            {"index": self.index, "values": self.values, "success": self.success, "status": self.status,
+             "reason": self.reason, "runs": [r.to_dict() for r in self.runs], "linear": self.linear.to_dict()}
+        )  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -136,7 +203,8 @@ class SweepResult:
             out[label] = {}
             for m in METRICS:
                 vals = np.array(
-                    [s.runs[k][m] for s in self.samples if k < len(s.runs) and s.runs[k][m] is not None], dtype=float
+                    [v for s in self.samples if k < len(s.runs) and (v := getattr(s.runs[k], m)) is not None],
+                    dtype=float,
                 )
                 if m == "final_error":
                     vals = np.abs(vals)
@@ -152,13 +220,13 @@ class SweepResult:
         out: dict[str, Any] = {}
         for key in ("decay_rate_1_s", "min_damping", "phase_margin_deg", "gain_margin_db", "delay_margin_s",
                     "disk_margin"):  # fmt: skip
-            cand = [(float(s.linear[key]), s.index) for s in self.samples if s.linear.get(key) is not None]
+            cand = [(float(v), s.index) for s in self.samples if (v := getattr(s.linear, key)) is not None]
             if not cand:
                 out[key] = {"value": None, "index": None}
                 continue
             value, index = min(cand, key=lambda c: abs(c[0]) if key == "gain_margin_db" else c[0])
             out[key] = {"value": value, "index": index}
-        unstable = [s.index for s in self.samples if s.linear.get("verdict") not in (None, "stable")]
+        unstable = [s.index for s in self.samples if s.linear.verdict not in (None, "stable")]
         out["unstable_samples"] = len(unstable)
         return out
 
@@ -195,17 +263,18 @@ class SweepResult:
     def to_csv(self, path: str | Path) -> None:
         """One row per sample: index, values, success, status, reason, per-run metrics, linear figures."""
         keys = list(self.samples[0].values) if self.samples else []
-        lin = ["verdict", "decay_rate_1_s", "min_damping", "phase_margin_deg", "gain_margin_db", "delay_margin_s",
-               "disk_margin"]  # fmt: skip
+        lin = [f.name for f in dataclasses.fields(LinearFigures)]
         runs = [f"{label}:{m}" for label in self.run_labels for m in METRICS]
         fh = io.StringIO(newline="")
         w = csv.writer(fh)
         w.writerow(["index", *keys, "success", "status", "reason", *runs, *lin])
         for s in self.samples:
-            cells = [s.runs[k][m] if k < len(s.runs) else None for k in range(len(self.run_labels)) for m in METRICS]
+            cells = [
+                getattr(s.runs[k], m) if k < len(s.runs) else None for k in range(len(self.run_labels)) for m in METRICS
+            ]
             w.writerow(
                 [s.index, *(s.values[k] for k in keys), s.success, s.status, s.reason, *cells,
-                 *(s.linear.get(k) for k in lin)]
+                 *(getattr(s.linear, k) for k in lin)]
             )  # fmt: skip
         write_text_atomic(path, fh.getvalue(), "--csv")
 

@@ -19,7 +19,7 @@ from quadctl.config import SimulationSpec, StudySpec, set_path
 from quadctl.controllers.mpc import MPC
 from quadctl.distributions import SweepSpec
 from quadctl.errors import QuadctlError
-from quadctl.explore.results import METRICS, RunOutcome, SampleResult
+from quadctl.explore.results import LinearFigures, RunFigures, RunOutcome, SampleResult
 from quadctl.metrics import limit_fraction
 from quadctl.plant import Quadrotor
 from quadctl.sim import simulate, simulate_batch
@@ -44,37 +44,35 @@ def run_label(step: Step | None) -> str:
     return f"{step.axis} {step.value:g} {'rad' if step.axis == 'yaw' else 'm'}"
 
 
-def _figures_dict(fig: StepFigures | None) -> dict[str, float | None]:
+def _run_figures(fig: StepFigures | None) -> RunFigures:
     if fig is None:
-        return dict.fromkeys(METRICS)
+        return RunFigures()
     m = fig.metrics
-    return {
-        "settling_time": m.settling_time,
-        "overshoot": m.overshoot,
-        "final_error": m.steady_state_error,
-        "peak_tilt_deg": fig.peak_tilt_deg,
-        "peak_thrust": fig.peak_thrust,
-        "saturation": fig.saturation,
-    }
+    return RunFigures(
+        settling_time=m.settling_time,
+        overshoot=m.overshoot,
+        final_error=m.steady_state_error,
+        peak_tilt_deg=fig.peak_tilt_deg,
+        peak_thrust=fig.peak_thrust,
+        saturation=fig.saturation,
+    )
 
 
-def _recovery_dict(run: Any, target: np.ndarray) -> dict[str, float | None]:
+def _recovery_run(run: Any, target: np.ndarray) -> RunFigures:
     """Figures of a recovery run: final distance to the target, peaks and saturation."""
     return _recovery_figures(run.x, run.quat, run.thrust, run.thrust_min, run.thrust_max, target)
 
 
 def _recovery_figures(
     x: np.ndarray, quat: np.ndarray, thrust: np.ndarray, fmin: np.ndarray, fmax: np.ndarray, target: np.ndarray
-) -> dict[str, float | None]:
-    """:func:`_recovery_dict` of a run's recordings (states (k, 12), quaternions (k, 4), thrusts (k, n))."""
-    figs: dict[str, float | None] = dict.fromkeys(METRICS)
-    figs.update(
+) -> RunFigures:
+    """:func:`_recovery_run` of a run's recordings (states (k, 12), quaternions (k, 4), thrusts (k, n))."""
+    return RunFigures(
         final_error=float(np.linalg.norm(x[-1, 0:3] - target)),
         peak_tilt_deg=float(np.degrees(float(tilt_angle(quat).max()))),
         peak_thrust=float(thrust.max()),
         saturation=limit_fraction(thrust, fmin, fmax),
     )
-    return figs
 
 
 def _worst(margins: Sequence[ChannelMargins], attr: str) -> float | None:
@@ -84,16 +82,16 @@ def _worst(margins: Sequence[ChannelMargins], attr: str) -> float | None:
     return min(vals, key=abs) if attr == "gain_margin_db" else min(vals)
 
 
-def _linear_summary(v: str, rate: float, damping: float | None, margins: Sequence[ChannelMargins]) -> dict[str, Any]:
-    return {
-        "verdict": v,
-        "decay_rate_1_s": rate,
-        "min_damping": damping,
-        "phase_margin_deg": _worst(margins, "phase_margin_deg"),
-        "gain_margin_db": _worst(margins, "gain_margin_db"),
-        "delay_margin_s": _worst(margins, "delay_margin_s"),
-        "disk_margin": _worst(margins, "disk_margin"),
-    }
+def _linear_figures(v: str, rate: float, damping: float | None, margins: Sequence[ChannelMargins]) -> LinearFigures:
+    return LinearFigures(
+        verdict=v,
+        decay_rate_1_s=rate,
+        min_damping=damping,
+        phase_margin_deg=_worst(margins, "phase_margin_deg"),
+        gain_margin_db=_worst(margins, "gain_margin_db"),
+        delay_margin_s=_worst(margins, "delay_margin_s"),
+        disk_margin=_worst(margins, "disk_margin"),
+    )
 
 
 @lru_cache(maxsize=4)
@@ -147,11 +145,11 @@ def _redesigned(study: Study, base: dict[str, Any], spec: SweepSpec, index: int)
         sample = Study(validate(StudySpec, data), study.path)
         rep = sample.report()
     except QuadctlError as exc:
-        return SampleResult(index, values, False, "invalid", str(exc), (), {})
+        return SampleResult(index, values, False, "invalid", str(exc), (), LinearFigures())
     recovery = sample.simulate()
     runs = (
-        _recovery_dict(recovery, np.array(rep.study["hover"]["position"])),
-        *tuple(_figures_dict(s.nonlinear) for s in rep.steps),
+        _recovery_run(recovery, np.array(rep.study["hover"]["position"])),
+        *tuple(_run_figures(s.nonlinear) for s in rep.steps),
     )
     failed = [r.name for r in rep.requirements if not r.passed]
     bad_step = next((s for s in rep.steps if s.status != "ok"), None)
@@ -159,7 +157,7 @@ def _redesigned(study: Study, base: dict[str, Any], spec: SweepSpec, index: int)
     bad_message = recovery.message if recovery.status != "ok" else (bad_step.message if bad_step else "")
     reason = "; ".join(failed) if failed else ("" if status == "ok" else bad_message)
     damping = min((m.damping for m in rep.modes), default=None)
-    linear = _linear_summary(rep.verdict, rep.decay_rate_1_s, damping, rep.margins)
+    linear = _linear_figures(rep.verdict, rep.decay_rate_1_s, damping, rep.margins)
     return SampleResult(index, values, not failed and status == "ok", status, reason, runs, linear)
 
 
@@ -195,7 +193,7 @@ def _world_only(
     steps: list[Step | None] = [None, *setup.steps]
     one_at_a_time = isinstance(setup.design.controller, MPC)
     # Flown runs, batched per group of samples that share their simulation options.
-    figures: dict[tuple[int, int], dict[str, float | None]] = {}
+    figures: dict[tuple[int, int], RunFigures] = {}
     fig_objs: dict[tuple[int, int], StepFigures | None] = {}
     run_status: dict[tuple[int, int], tuple[str, str, dict[str, Any] | None]] = {}
     groups: dict[str, list[int]] = {}
@@ -256,13 +254,13 @@ def _world_only(
                     start = float(eq.x[idx])
                     final = size + float(summaries[i][1][idx])
                     _, fig_objs[(i, k)] = recorded_figures(t, x, quat, thrust, fmin, fmax, idx, start, size, final)
-                    figures[(i, k)] = _figures_dict(fig_objs[(i, k)])
+                    figures[(i, k)] = _run_figures(fig_objs[(i, k)])
     out = []
     for i in indices:
         w = worlds[i]
         values = drawn[i]
         if isinstance(w, str):
-            out.append(SampleResult(i, values, False, "invalid", w, (), {}))
+            out.append(SampleResult(i, values, False, "invalid", w, (), LinearFigures()))
             continue
         sim_spec, _ = w
         summary = summaries[i][0]
@@ -282,7 +280,7 @@ def _world_only(
         reason = "; ".join(failed) if failed else ("" if bad is None else run_status[(i, bad)][1])
         success = not failed and bad is None
         out.append(
-            SampleResult(i, values, success, status, reason, tuple(runs), _linear_summary(v, rate, damping, margins))
+            SampleResult(i, values, success, status, reason, tuple(runs), _linear_figures(v, rate, damping, margins))
         )
     return out
 

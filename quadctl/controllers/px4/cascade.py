@@ -54,7 +54,7 @@ from quadctl.errors import ConfigError, DesignError
 from quadctl.plant import Equilibrium, Quadrotor
 from quadctl.rotations import euler_to_rotmat, quat_multiply, rotmat_to_quat
 
-__all__ = ["PX4Cascade", "Loops", "Schedule", "MAX_PERIOD"]
+__all__ = ["PX4Cascade", "LawMaps", "Loops", "Schedule", "MAX_PERIOD"]
 
 
 Loops = Literal["rate", "attitude", "all"]
@@ -177,6 +177,27 @@ def _canonical(q: np.ndarray) -> np.ndarray:
 
 def _conj(q: np.ndarray) -> np.ndarray:
     return q * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class LawMaps:
+    """The cascade's linearisation at trim over its full state ``z`` (n_z registers), for one rate-loop
+    sample: ``z+ = Ac z + Bc dx + Bw w``, the thrust deviation ``dF = Cc z + Dc dx + Dw w`` (n rotors), and
+    the tap ``y = Cy z + Dy dx`` of the signal an injection ``w`` replaces (``Bw``, ``Dw``, ``Cy``, ``Dy``
+    are zero-width without one).
+
+    Shapes: ``Ac`` (n_z, n_z), ``Bc`` (n_z, 12), ``Cc`` (n, n_z), ``Dc`` (n, 12), ``Bw`` (n_z, 1 or 0),
+    ``Dw`` (n, 1 or 0), ``Cy`` (1 or 0, n_z), ``Dy`` (1 or 0, 12).
+    """
+
+    Ac: np.ndarray
+    Bc: np.ndarray
+    Cc: np.ndarray
+    Dc: np.ndarray
+    Bw: np.ndarray
+    Dw: np.ndarray
+    Cy: np.ndarray
+    Dy: np.ndarray
 
 
 class PX4Cascade(PositionYawSetPoint, ControllerBase):
@@ -501,14 +522,11 @@ class PX4Cascade(PositionYawSetPoint, ControllerBase):
 
     def linear_maps(
         self, loops: Loops = "all", inject: tuple[str, int] | None = None, phase: int | None = None
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The law's linearisation at trim: every loop at the rate-loop rate (``phase`` None), or the
-        multi-rate law's map at rate-loop sample ``phase`` of its period (outer loops run or hold, as PX4).
-
-        Returns ``(Ac, Bc, Cc, Dc, Bw, Dw, Cy, Dy)`` over the full controller state: ``z+ = Ac z + Bc dx
-        + Bw w``, ``dF = Cc z + Dc dx + Dw w``, tap ``y = Cy z + Dy dx`` (the injection ``w`` and tap
-        ``y`` are zero-width when ``inject`` is None). The law is affine in ``(z, dx, w)`` in this mode,
-        so probing it with unit vectors gives the exact matrices.
+    ) -> LawMaps:
+        """The law's linearisation at trim (:class:`LawMaps`): every loop at the rate-loop rate (``phase``
+        None), or the multi-rate law's map at rate-loop sample ``phase`` of its period (outer loops run or
+        hold, as PX4). The injection ``w`` and tap ``y`` are zero-width when ``inject`` is None. The law is
+        affine in ``(z, dx, w)`` in this mode, so probing it with unit vectors gives the exact matrices.
         """
         nz = _L.size
         n_in = nz + 12 + 1
@@ -533,7 +551,7 @@ class PX4Cascade(PositionYawSetPoint, ControllerBase):
             Cy, Dy = np.zeros((0, nz)), np.zeros((0, 12))
         else:
             Cy, Dy = tap[None, :nz], tap[None, nz : nz + 12]
-        return Ac, Bc, Cc, Dc, Bw, Dw, Cy, Dy
+        return LawMaps(Ac, Bc, Cc, Dc, Bw, Dw, Cy, Dy)
 
     def live_states(
         self, loops: Loops = "all", inject: tuple[str, int] | None = None, phase: int | str | None = None
@@ -550,7 +568,7 @@ class PX4Cascade(PositionYawSetPoint, ControllerBase):
             raise ValueError(f"phase must be a sample index, None or 'period', got {phase!r}")
         phases: list[int | None] = list(range(self.phases)) if isinstance(phase, str) else [phase]
         maps = [self.linear_maps(loops, inject, k) for k in phases]
-        nz = maps[0][0].shape[0]
+        nz = maps[0].Ac.shape[0]
         eye = np.eye(nz)
         keep = np.ones(nz, dtype=bool)
         changed = True
@@ -560,7 +578,8 @@ class PX4Cascade(PositionYawSetPoint, ControllerBase):
                 others = keep.copy()
                 others[i] = False
                 constant, feeds, moved = True, False, False
-                for Ac, Bc, Cc, _, Bw, _, Cy, _ in maps:
+                for m in maps:
+                    Ac, Bc, Cc, Bw, Cy = m.Ac, m.Bc, m.Cc, m.Bw, m.Cy
                     constant &= bool(np.all(Ac[i, keep] == eye[i, keep]) and not np.any(Bc[i]) and not np.any(Bw[i]))
                     feeds |= bool(np.any(Cc[:, i]) or np.any(Cy[:, i]) or np.any(Ac[others, i]))
                     moved |= bool(np.any(Ac[i, others]) or np.any(Bc[i]) or np.any(Bw[i]) or Ac[i, i] != 0)
@@ -571,10 +590,10 @@ class PX4Cascade(PositionYawSetPoint, ControllerBase):
 
     def linear_controller(self) -> LinearController:
         """Exact linearisation at hover, every loop at the rate-loop rate (see :attr:`analysis_note`)."""
-        Ac, Bc, Cc, Dc, *_ = self.linear_maps()
+        m = self.linear_maps()
         k = self.live_states()
         names = tuple(_STATE_NAMES[i] for i in k)
-        return LinearController(Ac[np.ix_(k, k)], Bc[k], Cc[:, k], Dc, self._dt, "thrusts", names)
+        return LinearController(m.Ac[np.ix_(k, k)], m.Bc[k], m.Cc[:, k], m.Dc, self._dt, "thrusts", names)
 
     def linear_gain(self) -> np.ndarray:
         """``[-Dc, -Cc]`` of :meth:`linear_controller` (rotor-thrust channel)."""
