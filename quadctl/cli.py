@@ -13,7 +13,7 @@ import sys
 from collections.abc import Sequence
 from enum import Enum
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 import typer
@@ -21,6 +21,10 @@ import typer.core
 from typer.core import TyperGroup
 
 from quadctl.errors import ConfigError, QuadctlError
+
+if TYPE_CHECKING:
+    from quadctl.study import Study
+
 from quadctl.files import not_an_input, output_file, output_folder, write_text_atomic
 
 
@@ -201,8 +205,9 @@ def linearize(
     """Hover equilibrium, A and B, open-loop eigenvalues and controllability of a vehicle."""
     from quadctl.linearize import linearize as _linearize
     from quadctl.plant import Quadrotor
+    from quadctl.vehicle import load_vehicle
 
-    plant = Quadrotor(vehicle)
+    plant = Quadrotor(load_vehicle(vehicle))
     model = _linearize(plant, plant.hover(position, yaw), inputs=inputs.value)
     if fmt is Fmt.json:
         data = model.to_dict()
@@ -233,7 +238,7 @@ StudyArg = Annotated[str | None, typer.Argument(help="Study YAML (default: the b
 SetOpt = Annotated[list[str] | None, typer.Option("--set", help="Override a field: key.path=value (repeatable).")]
 
 
-def _study(path: str | None, sets: list[str] | None) -> Any:
+def _study(path: str | None, sets: list[str] | None) -> Study:
     from quadctl.study import load_study
 
     return load_study(path, overrides=sets or ())
@@ -685,9 +690,12 @@ def export(
     if output:
         output_file(output, "--output", _EXPORT_SUFFIX[to.value], (_study_file(study), *((base,) if base else ())))
     st = _study(study, sets)
-    if output and getattr(st.spec.controller, "type", None) == "px4" and isinstance(st.spec.controller.params, str):
+    from quadctl.controllers.spec import PX4Spec
+
+    ctrl = st.spec.controller
+    if output and isinstance(ctrl, PX4Spec) and isinstance(ctrl.params, str):
         # The study's own PX4 parameter file is an input too.
-        source = Path(st.spec.controller.params)
+        source = Path(ctrl.params)
         not_an_input(
             Path(output), "--output", (source if source.is_absolute() else (st.base_dir or Path.cwd()) / source,)
         )

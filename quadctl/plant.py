@@ -17,6 +17,7 @@ Two state forms share these equations:
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from collections.abc import Sequence
 from typing import Literal, cast
 
@@ -32,7 +33,7 @@ from quadctl.rotations import (
     quat_to_rotmat,
 )
 from quadctl.states import STATE_NAMES, WRENCH_NAMES
-from quadctl.vehicle import Vehicle, load_vehicle
+from quadctl.vehicle import Vehicle
 
 __all__ = [
     "STATE_NAMES",
@@ -119,20 +120,37 @@ def quat_state_to_state(s: np.ndarray) -> np.ndarray:
     return np.concatenate([s[..., 0:3], quat_to_euler(s[..., 3:7]), s[..., 7:13]], axis=-1)
 
 
+def _as_vehicle(vehicle: object, model: str) -> Vehicle:
+    """The vehicle a physics model is given; the older forms (a preset name, a file, a mapping) loaded,
+    with a deprecation warning: loading a vehicle is :mod:`quadctl.vehicle`'s job, not the model's."""
+    if isinstance(vehicle, Vehicle):
+        return vehicle
+    warnings.warn(
+        f"{model}(<preset, file or mapping>) is deprecated and will be removed: pass a Vehicle, "
+        f"{model}(quadctl.load_vehicle(...))",
+        DeprecationWarning,
+        stacklevel=3,
+    )
+    from quadctl.vehicle import load_vehicle
+
+    return load_vehicle(vehicle)  # type: ignore[arg-type]
+
+
 class Quadrotor:
     """Rigid-body quadrotor (any number of rotors >= 4) with rotor thrust inputs.
 
     Parameters
     ----------
-    vehicle : Vehicle, str or mapping
-        The vehicle, or anything :func:`~quadctl.vehicle.load_vehicle` accepts.
+    vehicle : Vehicle
+        The vehicle (:func:`~quadctl.vehicle.load_vehicle` makes one of a preset name, a file or a
+        mapping; a name or mapping given here is still loaded, with a deprecation warning, for a release).
     """
 
     n_states = 12
     state_names = STATE_NAMES
 
-    def __init__(self, vehicle: Vehicle | str | dict) -> None:
-        self.vehicle = load_vehicle(vehicle)
+    def __init__(self, vehicle: Vehicle) -> None:
+        self.vehicle = _as_vehicle(vehicle, type(self).__name__)
         v = self.vehicle
         self._m, self._g = v.mass, v.gravity
         self._I, self._Iinv = v.inertia, v.inertia_inv
@@ -332,8 +350,8 @@ class PlanarQuadrotor:
     n_inputs = 2
     state_names = PLANAR_STATE_NAMES
 
-    def __init__(self, vehicle: Vehicle | str | dict) -> None:
-        self.vehicle = load_vehicle(vehicle)
+    def __init__(self, vehicle: Vehicle) -> None:
+        self.vehicle = _as_vehicle(vehicle, type(self).__name__)
         self._m, self._g = self.vehicle.mass, self.vehicle.gravity
         self._Ixx = float(self.vehicle.inertia[0, 0])
 

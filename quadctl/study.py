@@ -13,7 +13,7 @@ import math
 from collections.abc import Mapping, Sequence
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -33,7 +33,12 @@ from quadctl.sim.options import flown_plant
 from quadctl.validation import load_yaml, validate
 from quadctl.vehicle import Vehicle, load_vehicle, vehicle_mapping
 
-__all__ = ["Study", "load_study", "resolve", "design", "absolute_paths"]
+if TYPE_CHECKING:
+    from quadctl.analysis.stability import StabilityReport
+    from quadctl.controllers.base import Controller
+    from quadctl.sim.result import SimResult
+
+__all__ = ["Study", "load_study", "resolve", "design", "absolute_paths", "resolved_document"]
 
 _NOTES = {
     "mpc": (
@@ -154,8 +159,7 @@ def resolve(spec: StudySpec, base_dir: Path | None = None) -> Setup:
         )
     sim = spec.simulation
     flown = flown_plant(plant, sim.mismatch)
-    study = spec.model_dump(mode="json", exclude_none=True)
-    study["vehicle"] = vehicle.to_dict()
+    study = resolved_document(spec, vehicle)
     if sim.delay_steps and designed.linear.dt is None:
         raise ConfigError(
             "simulation.delay_steps",
@@ -226,7 +230,12 @@ class Study:
         """The study's designed controller (shared; fly it through :meth:`simulate`)."""
         return self.setup.design.controller
 
-    def build_controller(self) -> Any:
+    def document(self) -> dict[str, Any]:
+        """The resolved study as a fresh JSON document (:func:`resolved_document`) whose file references are
+        absolute, so it means the same from any folder (a sweep's workers, a tuning candidate)."""
+        return absolute_paths(resolved_document(self.spec, self.vehicle), self.base_dir)
+
+    def build_controller(self) -> SetPointController:
         """A fresh, independent design of the study's controller."""
         return build_controller(
             self.spec.controller,
@@ -240,7 +249,9 @@ class Study:
         """Hover plus the configured initial offset, shape (12,)."""
         return self.setup.initial_state.copy()
 
-    def simulate(self, controller: Any = None, x0: np.ndarray | None = None, duration: float | None = None) -> Any:
+    def simulate(
+        self, controller: Controller | None = None, x0: np.ndarray | None = None, duration: float | None = None
+    ) -> SimResult:
         """Fly the study's controller (or ``controller``) on the flown vehicle from the initial offset."""
         from quadctl.sim import simulate
 
@@ -259,11 +270,20 @@ class Study:
             reference=s.equilibrium.position,
         )
 
-    def report(self) -> Any:
+    def report(self) -> StabilityReport:
         """The full stability report (analysis, margins, nonlinear verification, requirements)."""
         from quadctl.analysis.stability import analyze
 
         return analyze(self.setup)
+
+
+def resolved_document(spec: StudySpec, vehicle: Vehicle) -> dict[str, Any]:
+    """The study as JSON with every default filled in and the vehicle as its resolved keys (not a preset
+    name or file): the report's ``study`` section, and what a sweep sample or a tuning candidate is
+    derived from. A fresh document each call."""
+    doc = spec.model_dump(mode="json", exclude_none=True)
+    doc["vehicle"] = vehicle.to_dict()
+    return doc
 
 
 def absolute_paths(data: dict[str, Any], base_dir: Path | None) -> dict[str, Any]:

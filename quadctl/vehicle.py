@@ -263,17 +263,25 @@ class Vehicle:
             Replacement motor time constant [s].
         """
         s = np.broadcast_to(np.asarray(inertia_scale, dtype=float), (3,))
-        inertia = self.inertia * np.sqrt(np.outer(s, s))
-        data = self.to_dict()
-        data["mass"] = self.mass * mass_scale
-        data["inertia"] = inertia.tolist()
-        data["k_thrust"] = self.k_thrust * k_thrust_scale
-        data["k_moment"] = self.k_moment * k_moment_scale
+        for name, value in (("mass_scale", mass_scale), ("k_thrust_scale", k_thrust_scale),
+                            ("k_moment_scale", k_moment_scale), *(("inertia_scale", float(v)) for v in s)):  # fmt: skip
+            if not (math.isfinite(value) and value > 0):
+                raise ConfigError(f"mismatch.{name}", "must be > 0 and finite", value)
+        if motor_time_constant is not None and not 0 <= motor_time_constant <= 10:
+            raise ConfigError("mismatch.motor_time_constant", "must be in [0, 10] s", motor_time_constant)
+        # Positive scales keep every field of the validated spec valid (S I S with S = diag(sqrt(s)) is
+        # congruent to I, so positive definite): the copy is not validated again, only its physics
+        # (hover within the rotor limits) by vehicle_from_spec.
+        update: dict[str, Any] = {
+            "name": f"{self.name} (perturbed)",
+            "mass": self.mass * mass_scale,
+            "inertia": (self.inertia * np.sqrt(np.outer(s, s))).tolist(),
+            "k_thrust": self.k_thrust * k_thrust_scale,
+            "k_moment": self.k_moment * k_moment_scale,
+        }
         if motor_time_constant is not None:
-            data["motor_time_constant"] = motor_time_constant
-        data["name"] = f"{self.name} (perturbed)"
-        spec = validate(VehicleSpec, data, prefix=("mismatch",))
-        return vehicle_from_spec(spec, path="mismatch", like=self)
+            update["motor_time_constant"] = float(motor_time_constant)
+        return vehicle_from_spec(self.spec.model_copy(update=update), path="mismatch", like=self)
 
 
 def build_vehicle(data: Mapping[str, Any], *, path: str = "vehicle") -> Vehicle:

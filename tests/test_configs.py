@@ -69,3 +69,30 @@ def test_numbers_read_as_numbers_under_yaml_1_1(study: str) -> None:
         except ValueError:
             continue
         pytest.fail(f"{study}: {path} = {text!r} reads as a string under YAML 1.1")
+
+
+@pytest.mark.parametrize(("change", "path", "kind"), [
+    ({"controller": {"type": "lqr", "Q": [1] * 12, "R": [1] * 4, "rate_hz": 100, "Qx": 1}}, "controller.Qx", "unknown"),
+    ({"simulation": {"duration": -1.0}}, "simulation.duration", "invalid"),
+    ({"simulation": {"mismatch": {"mass_scale": 0}}}, "simulation.mismatch.mass_scale", "invalid"),
+    ({"vehicle": "without mass"}, "vehicle.mass", "missing"),
+    ({"vehicle": None}, "vehicle", "missing"),
+])  # fmt: skip
+def test_a_config_error_says_what_kind_of_mistake_it_is(change: dict[str, Any], path: str, kind: str) -> None:
+    """Callers react to ``ConfigError.kind`` (the sweep tells a misspelt field from a bad draw by it), never
+    to the message's words; a record validated inside the document keeps its kind and gets the full path."""
+    import quadctl
+
+    data = yaml.safe_load((ROOT / "quadctl" / "studies" / "default.yaml").read_text())
+    for key, value in change.items():
+        if value is None:
+            data.pop(key)
+        elif value == "without mass":
+            data[key] = {k: v for k, v in quadctl.load_vehicle("crazyflie").to_dict().items() if k != "mass"}
+        elif isinstance(value, dict) and isinstance(data.get(key), dict) and key != "controller":
+            data[key] = {**data[key], **value}
+        else:
+            data[key] = value
+    with pytest.raises(quadctl.ConfigError) as info:
+        quadctl.load_study(data)
+    assert (info.value.path, info.value.kind) == (path, kind), str(info.value)

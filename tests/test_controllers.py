@@ -21,7 +21,7 @@ R4 = [10, 1e4, 1e4, 1e4]
 
 @pytest.fixture(scope="module")
 def cf() -> quadctl.Quadrotor:
-    return quadctl.Quadrotor("crazyflie_rotorpy")
+    return quadctl.Quadrotor(quadctl.load_vehicle("crazyflie_rotorpy"))
 
 
 def test_lqr_gain_equals_scipy_riccati(cf: quadctl.Quadrotor) -> None:
@@ -375,7 +375,7 @@ IGNORES_LAG = {("crazyflie", 0), ("crazyflie", 1), ("crazyflie", 2), ("crazyflie
 
 @pytest.mark.parametrize("idx", range(7))
 def test_every_controller_stabilises_every_preset(preset: str, idx: int) -> None:
-    plant = quadctl.Quadrotor(preset)
+    plant = quadctl.Quadrotor(quadctl.load_vehicle(preset))
     if idx == 6 and plant.vehicle.motor_time_constant == 0:
         pytest.skip("an ideal-motor vehicle has no lag to design for (the schema refuses it)")
     eq = plant.hover((0, 0, 2))

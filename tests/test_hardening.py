@@ -69,14 +69,14 @@ def test_position_bound_is_the_growth_of_the_error_from_the_reference() -> None:
     )  # fmt: skip
     assert res.exit_code == 0, res.stdout
     assert "status: ok" in res.stdout
-    cf = quadctl.Quadrotor("crazyflie_rotorpy")
+    cf = quadctl.Quadrotor(quadctl.load_vehicle("crazyflie_rotorpy"))
     eq = cf.hover((0, 0, 1))
     away = simulate(cf, quadctl.controllers.ConstantThrusts(np.zeros(4)), eq, 2.0, bounds=Bounds(position=1.0))
     assert away.status == "diverged"  # falling: the error grows from 0 past 1 m
 
 
 def test_batch_with_noise_equals_the_runs_flown_one_by_one() -> None:
-    cf = quadctl.Quadrotor("crazyflie_rotorpy")
+    cf = quadctl.Quadrotor(quadctl.load_vehicle("crazyflie_rotorpy"))
     eq = cf.hover((0, 0, 1))
     K = np.zeros((4, 12))
     K[0, 2], K[0, 8] = 0.5, 0.2
@@ -139,7 +139,7 @@ def test_duplicate_keys_and_alias_bombs_are_refused(tmp_path: Path) -> None:
 
 
 def test_a_malformed_controller_output_ends_controller_error() -> None:
-    cf = quadctl.Quadrotor("crazyflie_rotorpy")
+    cf = quadctl.Quadrotor(quadctl.load_vehicle("crazyflie_rotorpy"))
 
     class Square(ControllerBase):
         rate_hz = 100.0
@@ -152,7 +152,7 @@ def test_a_malformed_controller_output_ends_controller_error() -> None:
 
 
 def test_empty_batches_and_durations_are_exact() -> None:
-    cf = quadctl.Quadrotor("crazyflie_rotorpy")
+    cf = quadctl.Quadrotor(quadctl.load_vehicle("crazyflie_rotorpy"))
     with pytest.raises(quadctl.ConfigError, match="at least one run"):
         simulate_batch(cf, np.zeros((4, 12)), np.zeros((0, 12)), 1.0)
     ctrl = quadctl.controllers.HoverFeedforward(cf, rate_hz=100.0)

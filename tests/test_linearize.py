@@ -17,7 +17,7 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
 @pytest.mark.parametrize("yaw", [0.0, 0.8, -2.0])
 @pytest.mark.parametrize("inputs", ["thrusts", "wrench"])
 def test_analytic_equals_numeric_at_hover(preset: str, yaw: float, inputs: str) -> None:
-    plant = quadctl.Quadrotor(preset)
+    plant = quadctl.Quadrotor(quadctl.load_vehicle(preset))
     eq = plant.hover((0.3, -1.0, 2.0), yaw)
     a = quadctl.linearize(plant, eq, inputs=inputs)
     n = quadctl.linearize(plant, eq, inputs=inputs, method="numeric")
@@ -26,7 +26,7 @@ def test_analytic_equals_numeric_at_hover(preset: str, yaw: float, inputs: str) 
 
 
 def test_full_nonlinear_jacobian_away_from_hover(preset: str, rng: np.random.Generator) -> None:
-    plant = quadctl.Quadrotor(preset)
+    plant = quadctl.Quadrotor(quadctl.load_vehicle(preset))
     for _ in range(5):
         x = np.concatenate(
             [rng.normal(size=3), rng.uniform(-1.0, 1.0, 3), rng.normal(size=3), rng.normal(scale=3.0, size=3)]
@@ -43,7 +43,7 @@ def test_full_inertia_jacobian(rng: np.random.Generator) -> None:
     from tests.conftest import asymmetric_vehicle
 
     I = [[2e-3, 2e-4, -1e-4], [2e-4, 3e-3, 5e-5], [-1e-4, 5e-5, 4.5e-3]]
-    plant = quadctl.Quadrotor(asymmetric_vehicle(inertia=I))
+    plant = quadctl.Quadrotor(quadctl.load_vehicle(asymmetric_vehicle(inertia=I)))
     x = np.concatenate([rng.normal(size=3), rng.uniform(-1, 1, 3), rng.normal(size=6)])
     F = rng.uniform(0.5, 2.0, 4)
     A, B = plant.jacobian(x, F)
@@ -54,7 +54,7 @@ def test_full_inertia_jacobian(rng: np.random.Generator) -> None:
 def test_hand_derived_hover_matrices() -> None:
     # DESIGN.md / seeds: x_dd = g(theta c psi0 + phi s psi0), y_dd = g(theta s psi0 - phi c psi0),
     # z_dd = du1 / m, I w_dot = u2, Euler rates = body rates.
-    plant = quadctl.Quadrotor("hummingbird")
+    plant = quadctl.Quadrotor(quadctl.load_vehicle("hummingbird"))
     v = plant.vehicle
     g, m = v.gravity, v.mass
     for psi0 in (0.0, 0.6):
@@ -72,13 +72,13 @@ def test_hand_derived_hover_matrices() -> None:
 
 
 def test_hover_eigenvalues_zero_and_controllable(preset: str) -> None:
-    plant = quadctl.Quadrotor(preset)
+    plant = quadctl.Quadrotor(quadctl.load_vehicle(preset))
     for inputs in ("thrusts", "wrench"):
         lin = quadctl.linearize(plant, plant.hover(yaw=0.3), inputs=inputs)
         np.testing.assert_allclose(lin.eigenvalues(), 0.0, atol=1e-6)  # 12 integrators (nilpotent A)
         assert np.allclose(np.linalg.matrix_power(lin.A, 4), 0.0)
         assert lin.controllability_rank == 12
-    planar = quadctl.PlanarQuadrotor(preset)
+    planar = quadctl.PlanarQuadrotor(quadctl.load_vehicle(preset))
     lin2 = quadctl.linearize(planar)
     assert lin2.controllability_rank == 6
     np.testing.assert_allclose(lin2.eigenvalues(), 0.0, atol=1e-6)
@@ -94,7 +94,7 @@ def test_planar_linearisation_is_the_3d_restriction() -> None:
 
 
 def test_decoupled_subsystems() -> None:
-    plant = quadctl.Quadrotor("crazyflie")
+    plant = quadctl.Quadrotor(quadctl.load_vehicle("crazyflie"))
     subs = {s.name: s for s in quadctl.linearize(plant, inputs="wrench").subsystems()}
     assert set(subs) == {"x-theta", "y-phi", "z", "psi"}
     assert subs["x-theta"].states == ("x", "theta", "vx", "q") and subs["x-theta"].inputs == ("My",)
@@ -109,7 +109,7 @@ def test_decoupled_subsystems() -> None:
 def test_discretize_matches_expm_and_statespace() -> None:
     import control
 
-    lin = quadctl.linearize(quadctl.Quadrotor("crazyflie"))
+    lin = quadctl.linearize(quadctl.Quadrotor(quadctl.load_vehicle("crazyflie")))
     d = lin.discretize(500.0)
     ref = control.c2d(control.ss(lin.A, lin.B, np.eye(12), 0), 1 / 500, method="zoh")
     np.testing.assert_allclose(d.A, ref.A, atol=1e-12)
@@ -123,7 +123,7 @@ def test_nonlinear_step_agrees_with_linear_to_second_order() -> None:
 
     Halving eps must quarter the error (ratio ~4), while the response itself only halves.
     """
-    plant = quadctl.Quadrotor("crazyflie")
+    plant = quadctl.Quadrotor(quadctl.load_vehicle("crazyflie"))
     eq = plant.hover()
     lin = quadctl.linearize(plant, eq, inputs="wrench")
     T = 0.4

@@ -126,7 +126,7 @@ def test_schema_sections_are_the_simulators_records() -> None:
     ids=["lqr-500Hz", "lqr-cont", "lqi-250Hz", "lqi-cont", "pd", "pd-split-limits"],
 )
 def test_compiled_and_python_controller_paths_fly_the_same_trajectory(spec: dict) -> None:
-    cf = quadctl.Quadrotor("crazyflie_rotorpy")
+    cf = quadctl.Quadrotor(quadctl.load_vehicle("crazyflie_rotorpy"))
     eq = cf.hover((0, 0, 1))
     ctrl = build_controller(spec, cf, eq)
     assert ctrl.compiled_law() is not None
@@ -164,7 +164,7 @@ def test_scipy_riccati_gains_equal_python_control() -> None:
     control = pytest.importorskip("control")
     from quadctl.controllers.lqr import design_lqr
 
-    cf = quadctl.Quadrotor("crazyflie_rotorpy")
+    cf = quadctl.Quadrotor(quadctl.load_vehicle("crazyflie_rotorpy"))
     lin = quadctl.linearize(cf, cf.hover((0, 0, 1), yaw=0.4), inputs="wrench")
     Q, R = np.diag(Q12), np.diag(R4)
     N = np.zeros((12, 4))
@@ -195,7 +195,7 @@ def test_mpc_first_move_is_accurate_at_the_shipped_tolerance() -> None:
     solution, from offsets of 1e-3 to 1 (m, rad). Reference: the input-space QP solved from scratch by OSQP
     to 1e-12 (independent of the closed-loop form and the polish the MPC solves with)."""
     spec = yaml.safe_load((ROOT / "configs" / "crazyflie_mpc.yaml").read_text())["controller"]
-    cf = quadctl.Quadrotor("crazyflie_rotorpy")
+    cf = quadctl.Quadrotor(quadctl.load_vehicle("crazyflie_rotorpy"))
     eq = cf.hover((0, 0, 1))
     mpc = build_controller(spec, cf, eq)
     assert mpc.spec.eps_abs == 1e-4
@@ -224,7 +224,7 @@ def test_mpc_first_move_is_accurate_at_the_shipped_tolerance() -> None:
 
 
 def test_string_modes_fail_loudly() -> None:
-    cf = quadctl.Quadrotor("crazyflie_rotorpy")
+    cf = quadctl.Quadrotor(quadctl.load_vehicle("crazyflie_rotorpy"))
     eq = cf.hover()
     with pytest.raises(quadctl.ConfigError, match="'thrusts' or 'wrench'"):
         eq.inputs("thrust")  # type: ignore[arg-type]

@@ -18,7 +18,7 @@ YAWS = [0.0, 0.7, -2.5, np.pi]
 @pytest.mark.parametrize("position", POSITIONS)
 @pytest.mark.parametrize("yaw", YAWS)
 def test_hover_is_an_equilibrium(preset: str, position: tuple, yaw: float) -> None:
-    plant = quadctl.Quadrotor(preset)
+    plant = quadctl.Quadrotor(quadctl.load_vehicle(preset))
     eq = plant.hover(position, yaw)
     np.testing.assert_allclose(plant.dynamics(eq.x, eq.thrusts), 0.0, atol=1e-12)
     s = state_to_quat_state(eq.x)
@@ -27,7 +27,7 @@ def test_hover_is_an_equilibrium(preset: str, position: tuple, yaw: float) -> No
 
 
 def test_free_fall_is_exactly_minus_g(preset: str, rng: np.random.Generator) -> None:
-    plant = quadctl.Quadrotor(preset)
+    plant = quadctl.Quadrotor(quadctl.load_vehicle(preset))
     g = plant.vehicle.gravity
     x = np.zeros(12)
     x[0:3] = rng.normal(size=3)
@@ -47,7 +47,7 @@ def test_free_fall_is_exactly_minus_g(preset: str, rng: np.random.Generator) -> 
 
 
 def test_equal_thrusts_give_no_torque(preset: str) -> None:
-    plant = quadctl.Quadrotor(preset)
+    plant = quadctl.Quadrotor(quadctl.load_vehicle(preset))
     xd = plant.dynamics(np.zeros(12), np.full(4, 0.2 * plant.vehicle.thrust_max[0]))
     np.testing.assert_allclose(xd[9:12], 0.0, atol=1e-12)
 
@@ -71,7 +71,7 @@ def _torque_free(plant: quadctl.Quadrotor, omega0: np.ndarray, T: float) -> tupl
 
 def test_torque_free_body_conserves_momentum_and_energy() -> None:
     # Seeds 001, "football thrown poorly": w0 about all three axes of an asymmetric body.
-    plant = quadctl.Quadrotor(asymmetric_vehicle())
+    plant = quadctl.Quadrotor(quadctl.load_vehicle(asymmetric_vehicle()))
     I = plant.vehicle.inertia
     _, s = _torque_free(plant, np.array([3.0, -2.0, 5.0]), 10.0)
     R = quat_to_rotmat(s[:, 3:7] / np.linalg.norm(s[:, 3:7], axis=1, keepdims=True))
@@ -87,7 +87,7 @@ def test_torque_free_body_conserves_momentum_and_energy() -> None:
 def test_axisymmetric_body_rates_precess_at_closed_form_rate() -> None:
     # Euler's equations with I1 = I2: (w1 + i w2) rotates at Omega = (I3 - I1) / I1 * w3 (seeds 001).
     I1, I3 = 2.0e-3, 3.5e-3
-    plant = quadctl.Quadrotor(asymmetric_vehicle(inertia=[I1, I1, I3]))
+    plant = quadctl.Quadrotor(quadctl.load_vehicle(asymmetric_vehicle(inertia=[I1, I1, I3])))
     w0 = np.array([0.8, 0.0, 6.0])
     t, s = _torque_free(plant, w0, 5.0)
     Omega = (I3 - I1) / I1 * w0[2]
@@ -99,7 +99,7 @@ def test_axisymmetric_body_rates_precess_at_closed_form_rate() -> None:
 @pytest.mark.parametrize(("axis", "stable"), [(0, True), (1, False), (2, True)])
 def test_spin_about_intermediate_axis_is_unstable(axis: int, stable: bool) -> None:
     # Tennis-racket theorem: I = diag(2, 3, 4.5) e-3, axis 1 (y) is intermediate.
-    plant = quadctl.Quadrotor(asymmetric_vehicle())
+    plant = quadctl.Quadrotor(quadctl.load_vehicle(asymmetric_vehicle()))
     w0 = np.full(3, 1e-3)
     w0[axis] = 5.0
     _, s = _torque_free(plant, w0, 10.0)
@@ -110,7 +110,7 @@ def test_spin_about_intermediate_axis_is_unstable(axis: int, stable: bool) -> No
 
 def test_yaw_invariance(rng: np.random.Generator) -> None:
     # Rotating the whole scene about a3 by psi0 rotates positions/velocities and shifts yaw.
-    plant = quadctl.Quadrotor("hummingbird")
+    plant = quadctl.Quadrotor(quadctl.load_vehicle("hummingbird"))
     x = np.concatenate([rng.normal(size=3), rng.uniform(-0.5, 0.5, 3), rng.normal(size=6)])
     F = plant.vehicle.hover_thrusts * rng.uniform(0.8, 1.2, 4)
     d = 0.9
@@ -126,7 +126,7 @@ def test_yaw_invariance(rng: np.random.Generator) -> None:
 
 
 def test_euler_and_quaternion_forms_agree(rng: np.random.Generator) -> None:
-    plant = quadctl.Quadrotor("crazyflie")
+    plant = quadctl.Quadrotor(quadctl.load_vehicle("crazyflie"))
     for _ in range(10):
         x = np.concatenate([rng.normal(size=3), rng.uniform(-1.2, 1.2, 3), rng.normal(size=6)])
         F = rng.uniform(0, 0.14, 4)
@@ -141,7 +141,7 @@ def test_euler_and_quaternion_forms_agree(rng: np.random.Generator) -> None:
 
 
 def test_batch_axis(rng: np.random.Generator) -> None:
-    plant = quadctl.Quadrotor("px4-quadx")
+    plant = quadctl.Quadrotor(quadctl.load_vehicle("px4-quadx"))
     X = np.concatenate([rng.normal(size=(7, 3)), rng.uniform(-1, 1, (7, 3)), rng.normal(size=(7, 6))], axis=1)
     F = rng.uniform(0, 5, (7, 4))
     batch = plant.dynamics(X, F)
@@ -154,7 +154,7 @@ def test_batch_axis(rng: np.random.Generator) -> None:
 
 def test_full_inertia_tensor_gyroscopic_term() -> None:
     I = np.array([[2e-3, 2e-4, -1e-4], [2e-4, 3e-3, 5e-5], [-1e-4, 5e-5, 4.5e-3]])
-    plant = quadctl.Quadrotor(asymmetric_vehicle(inertia=I.tolist()))
+    plant = quadctl.Quadrotor(quadctl.load_vehicle(asymmetric_vehicle(inertia=I.tolist())))
     x = np.zeros(12)
     x[9:12] = [1.0, -2.0, 3.0]
     xd = plant.dynamics_wrench(x, np.array([0.0, 0.0, 0.0, 0.0]))

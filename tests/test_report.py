@@ -56,7 +56,7 @@ def test_json_has_no_nan_and_is_deterministic(default_report) -> None:
 def test_lqr_eigenvalues_equal_independent_eig() -> None:
     study = load_study({"vehicle": "crazyflie_rotorpy", "controller": {"type": "lqr", "Q": Q12, "R": R4}})
     rep = study.report()
-    plant = quadctl.Quadrotor("crazyflie_rotorpy")
+    plant = quadctl.Quadrotor(quadctl.load_vehicle("crazyflie_rotorpy"))
     lin = quadctl.linearize(plant, plant.hover((0, 0, 1)), inputs="wrench")
     K, _, _ = control.lqr(lin.A, lin.B, np.diag(Q12), np.diag(R4))
     expected = np.linalg.eigvals(lin.A - lin.B @ K)

@@ -16,7 +16,7 @@ from quadctl.sim.disturbances import encode, evaluate
 
 @pytest.fixture(scope="module")
 def cf() -> quadctl.Quadrotor:
-    return quadctl.Quadrotor("crazyflie_rotorpy")
+    return quadctl.Quadrotor(quadctl.load_vehicle("crazyflie_rotorpy"))
 
 
 def lqr_gain(plant: quadctl.Quadrotor, eq: quadctl.Equilibrium) -> np.ndarray:
@@ -126,7 +126,7 @@ class _Step(ControllerBase):
 
 
 def test_motor_lag_reaches_63_percent_in_one_time_constant() -> None:
-    plant = quadctl.Quadrotor("hummingbird")  # tau = 5 ms (RotorPy)
+    plant = quadctl.Quadrotor(quadctl.load_vehicle("hummingbird"))  # tau = 5 ms (RotorPy)
     v = plant.vehicle
     tau = v.motor_time_constant
     f0, f1 = v.hover_thrusts, v.hover_thrusts * 1.3

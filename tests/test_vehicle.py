@@ -215,3 +215,37 @@ def test_a_perturbed_vehicle_is_the_vehicle_built_from_its_numbers() -> None:
                 assert a == b, (kw, f.name)
     # The copy owns its arrays.
     assert not np.shares_memory(base.perturbed(mass_scale=1.1).mixer, base.mixer)
+
+
+def test_a_perturbed_vehicle_is_derived_without_validating_a_document_again(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The copy is the validated spec with its numbers scaled (no dict round trip, no schema pass); what
+    validation would have refused is refused by name here, and the hover check still runs."""
+    import quadctl.vehicle as vehicle_mod
+
+    base = quadctl.load_vehicle("crazyflie")
+
+    def no_validation(*args: object, **kwargs: object) -> None:
+        raise AssertionError("perturbed() validated a document again")
+
+    monkeypatch.setattr(vehicle_mod, "validate", no_validation)
+    got = base.perturbed(mass_scale=1.10375, motor_time_constant=0.0147)
+    assert got.mass == base.mass * 1.10375 and got.motor_time_constant == 0.0147
+    assert got.spec.rotors is base.spec.rotors and got.name == "crazyflie (perturbed)"
+    for kw, field in (({"mass_scale": 0.0}, "mass_scale"), ({"inertia_scale": (1.0, -1.0, 1.0)}, "inertia_scale"),
+                      ({"k_moment_scale": float("nan")}, "k_moment_scale"),
+                      ({"motor_time_constant": -0.01}, "motor_time_constant")):  # fmt: skip
+        with pytest.raises(ConfigError, match=f"mismatch.{field}"):
+            base.perturbed(**kw)
+    with pytest.raises(ConfigError, match=r"mismatch\.rotor_speed\.max: too low to hover"):
+        base.perturbed(mass_scale=3.0)
+
+
+def test_the_physics_model_takes_a_vehicle() -> None:
+    """Loading is the vehicle module's job: a preset name given to the model still loads for a release,
+    with a warning that says how to pass a Vehicle."""
+    v = quadctl.load_vehicle("crazyflie")
+    assert quadctl.Quadrotor(v).vehicle is v and quadctl.PlanarQuadrotor(v).vehicle is v
+    for model in (quadctl.Quadrotor, quadctl.PlanarQuadrotor):
+        with pytest.warns(DeprecationWarning, match=r"pass a Vehicle, \w+\(quadctl\.load_vehicle"):
+            old = model("crazyflie")  # type: ignore[arg-type]
+        assert old.vehicle.mass == v.mass

@@ -11,7 +11,14 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from quadctl.controllers.base import ConstantThrusts, Controller, HoverFeedforward, LinearController, StateFeedback
+from quadctl.controllers.base import (
+    ConstantThrusts,
+    Controller,
+    HoverFeedforward,
+    LinearController,
+    SetPointController,
+    StateFeedback,
+)
 from quadctl.controllers.spec import LQISpec, LQRSpec, MPCSpec, PDCascadeSpec, PX4Spec, StaticSpec
 from quadctl.errors import ConfigError
 from quadctl.plant import Equilibrium, Quadrotor
@@ -60,7 +67,7 @@ def build_controller(
     path: str = "controller",
     base_dir: Path | None = None,
     delay_steps: int = 0,
-) -> Any:
+) -> SetPointController:
     """Design the controller described by ``spec`` (a mapping or a parsed spec) for ``plant`` at ``equilibrium``.
 
     ``base_dir`` is the folder a relative file named by the spec (a PX4 parameter file) resolves against.
@@ -91,5 +98,11 @@ def build_controller(
         from quadctl.controllers.lag import LagAugmentedLQR
 
         return LagAugmentedLQR(plant, eq, s, delay_steps=delay_steps, path=path)
-    cls = {LQRSpec: LQR, LQISpec: LQI, PDCascadeSpec: PDCascade, MPCSpec: MPC}[type(s)]
-    return cls(plant, eq, s, path=path)
+    if isinstance(s, LQRSpec):
+        return LQR(plant, eq, s, path=path)
+    if isinstance(s, LQISpec):
+        return LQI(plant, eq, s, path=path)
+    if isinstance(s, PDCascadeSpec):
+        return PDCascade(plant, eq, s, path=path)
+    assert isinstance(s, MPCSpec), type(s)
+    return MPC(plant, eq, s, path=path)

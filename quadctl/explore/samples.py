@@ -109,8 +109,7 @@ def evaluate_chunk(payload: str, indices: Sequence[int], recordings: Recordings 
     chunk's batch runs record into (reused by a caller that evaluates many chunks; the results do not
     depend on them)."""
     study, spec = _nominal(payload)
-    base = study.spec.model_dump(mode="json", exclude_none=True)
-    base["vehicle"] = study.vehicle.to_dict()
+    base = study.document()
     redesign = any(p.split(".")[0].split("[")[0] in _DESIGN_PREFIXES for p in spec.vary)
     if redesign:
         return [_redesigned(study, base, spec, i) for i in indices]

@@ -39,7 +39,7 @@ from quadctl.explore.executors import run_dask, run_local, run_process
 from quadctl.explore.results import Executor, SampleResult, SweepResult
 from quadctl.explore.samples import copy_json, run_label
 from quadctl.sim.options import flown_plant
-from quadctl.study import Study, absolute_paths
+from quadctl.study import Study
 from quadctl.validation import validate
 
 __all__ = ["sweep", "overrides_for", "WORLD_FIELDS", "DESIGN_FIELDS", "MAX_WORKERS"]
@@ -96,8 +96,7 @@ def sweep(
         raise ConfigError("sweep.vary", "needs at least one field to vary (path: {normal|uniform|choice|grid: ...})")
     if executor not in ("local", "process", "dask"):
         raise ConfigError("--executor", "must be local, process or dask", executor)
-    data = absolute_paths(study.spec.model_dump(mode="json", exclude_none=True), study.base_dir)
-    data["vehicle"] = study.vehicle.to_dict()
+    data = study.document()
     data.pop("sweep", None)
     payload = json.dumps({"study": data, "sweep": spec.model_dump(mode="json")}, sort_keys=True)
     indices = list(range(spec.samples)) if only is None else sorted(set(only))
@@ -190,8 +189,7 @@ def _check_paths(study: Study, spec: SweepSpec, indices: Sequence[int]) -> None:
                 "noise, initial_offset, initial_rotor_thrusts) or a design field (vehicle, controller, hover); "
                 "requirements, steps and the run's settings are the test",
             )
-    base = study.spec.model_dump(mode="json", exclude_none=True)
-    base["vehicle"] = study.vehicle.to_dict()
+    base = study.document()
     base.pop("sweep", None)
     world_only = all(_field_kind(p) == "world" for p in spec.vary)
     defaults = schema_defaults()
