@@ -44,8 +44,12 @@ from quadctl.analysis.refine import (
     MAX_ITER,
     STATE,
     bracketed_max,
+    peak_asked,
+    peak_probes,
     peak_start,
     peak_update,
+    peak_value,
+    root_point,
     root_start,
     root_update,
 )
@@ -228,9 +232,9 @@ def _refine_root(kind: int, a: float, b: float, args: Any, st: np.ndarray) -> fl
     done = root_start(st, a, _objective(kind, a, args), b, _objective(kind, b, args), 1e-14, 1e-13)
     it = 0
     while not done and it < MAX_ITER:
-        done = root_update(st, _objective(kind, st[5], args))
+        done = root_update(st, _objective(kind, root_point(st), args))
         it += 1
-    return st[5]
+    return root_point(st)
 
 
 @compiled
@@ -291,11 +295,12 @@ def _search(
     if hi > lo:
         # Near its peak |S - T| is quadratic in w: locating w to 1e-7 puts the sup within ~1e-14.
         peak_start(st, lo, hi, 1e-7)
-        done = peak_update(st, _objective(_HALF_ST, st[2], args), _objective(_HALF_ST, st[3], args))
+        c, d = peak_probes(st)
+        done = peak_update(st, _objective(_HALF_ST, c, args), _objective(_HALF_ST, d, args))
         while not done:
-            fx = _objective(_HALF_ST, st[6], args)
+            fx = _objective(_HALF_ST, peak_asked(st), args)
             done = peak_update(st, fx, fx)
-        peak = max(st[4], st[5])
+        peak = peak_value(st)
         if math.isfinite(peak):
             best = max(best, peak)
     return wc[:nc], Lc[:nc], wp[:npc], Lp[:npc], Lr, best

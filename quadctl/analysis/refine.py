@@ -31,6 +31,10 @@ __all__ = [
     "root_update",
     "peak_start",
     "peak_update",
+    "root_point",
+    "peak_probes",
+    "peak_asked",
+    "peak_value",
     "bracketed_root",
     "bracketed_max",
     "MAX_ITER",
@@ -62,7 +66,7 @@ def root_start(st: np.ndarray, a: float, fa: float, b: float, fb: float, xtol: f
     """Start the search for a root in ``[a, b]`` from ``f(a)``, ``f(b)`` (Illinois regula falsi).
 
     Returns True when the answer is already known (an end is a root, or the signs agree: NaN), in
-    ``st[5]``; else the caller evaluates ``f`` at ``st[5]`` and calls :func:`root_update`.
+    :func:`root_point`; else the caller evaluates ``f`` at :func:`root_point` and calls :func:`root_update`.
     Stops when the bracket is below ``xtol + rtol |x|`` or ``f`` is exactly zero.
     """
     st[_A], st[_B], st[_FA], st[_FB], st[_SIDE], st[_XTOL], st[_RTOL] = a, b, fa, fb, 0.0, xtol, rtol
@@ -81,7 +85,7 @@ def root_start(st: np.ndarray, a: float, fa: float, b: float, fb: float, xtol: f
 
 @leaf
 def root_update(st: np.ndarray, fx: float) -> bool:
-    """Take ``f(st[5]) = fx``; True when ``st[5]`` is the root, else the next point is in ``st[5]``.
+    """Take ``fx``, the objective at :func:`root_point`; True when that point is the root, else it is the next one.
 
     The Illinois modification halves the weight of an end that is kept twice in a row, which gives
     superlinear convergence without regula falsi's stalling; the root stays bracketed throughout.
@@ -110,8 +114,8 @@ def root_update(st: np.ndarray, fx: float) -> bool:
 def peak_start(st: np.ndarray, a: float, b: float, xtol: float) -> None:
     """Start a golden-section search for the maximum of a unimodal ``f`` on ``[a, b]``.
 
-    The caller evaluates ``f`` at the two interior points ``st[2]`` and ``st[3]`` and passes the
-    values to :func:`peak_update` as ``(f(st[2]), f(st[3]))``, once.
+    The caller evaluates ``f`` at the two interior points :func:`peak_probes` and passes the values to
+    :func:`peak_update`, once.
     """
     st[_A], st[_B], st[_PTOL], st[_ASK] = a, b, xtol, math.nan
     st[_C] = b - _GOLDEN * (b - a)
@@ -121,8 +125,8 @@ def peak_start(st: np.ndarray, a: float, b: float, xtol: float) -> None:
 @leaf
 def peak_update(st: np.ndarray, fc: float, fd: float) -> bool:
     """Take the objective at the points asked for; True when the bracket is below ``xtol (1 + |x|)``
-    (the maximum is then ``(st[2], st[4])`` if ``st[4] >= st[5]``, else ``(st[3], st[5])``), else
-    the caller evaluates ``f`` at ``st[6]`` and calls again with that value as both arguments.
+    (the maximum is then :func:`peak_value`), else the caller evaluates ``f`` at :func:`peak_asked` and
+    calls again with that value as both arguments.
 
     The bracket shrinks by the golden ratio each step.
     """
@@ -146,6 +150,30 @@ def peak_update(st: np.ndarray, fc: float, fd: float) -> bool:
     return False
 
 
+@leaf
+def root_point(st: np.ndarray) -> float:
+    """Where a root search asks for the objective next; once done, the root (NaN: no sign change)."""
+    return st[_X]
+
+
+@leaf
+def peak_probes(st: np.ndarray) -> tuple[float, float]:
+    """The two interior points a peak search asks for first (after :func:`peak_start`)."""
+    return st[_C], st[_D]
+
+
+@leaf
+def peak_asked(st: np.ndarray) -> float:
+    """Where a peak search asks for the objective next."""
+    return st[_ASK]
+
+
+@leaf
+def peak_value(st: np.ndarray) -> float:
+    """The largest objective value a peak search has seen at its interior points."""
+    return max(st[_FC], st[_FD])
+
+
 def bracketed_root(
     f: Callable[[float], float], a: float, b: float, *, xtol: float = 1e-14, rtol: float = 1e-13
 ) -> float:
@@ -160,21 +188,22 @@ def bracketed_root(
     st = np.zeros(STATE)
     fa, fb = f(a), f(b)
     done = root_start(st, a, fa, b, fb, xtol, rtol)
-    if done and math.isnan(st[_X]):
+    if done and math.isnan(root_point(st)):
         raise ValueError("f(a) and f(b) must differ in sign")
     for _ in range(MAX_ITER):
         if done:
             break
-        done = root_update(st, f(float(st[_X])))
-    return float(st[_X])
+        done = root_update(st, f(float(root_point(st))))
+    return float(root_point(st))
 
 
 def bracketed_max(f: Callable[[float], float], a: float, b: float, *, xtol: float = 1e-12) -> tuple[float, float]:
     """``(x, f(x))`` at the maximum of a unimodal Python callable ``f`` on ``[a, b]`` (:func:`peak_start`)."""
     st = np.zeros(STATE)
     peak_start(st, a, b, xtol)
-    done = peak_update(st, f(float(st[_C])), f(float(st[_D])))
+    c, d = peak_probes(st)
+    done = peak_update(st, f(float(c)), f(float(d)))
     while not done:
-        fx = f(float(st[_ASK]))
+        fx = f(float(peak_asked(st)))
         done = peak_update(st, fx, fx)
     return (float(st[_C]), float(st[_FC])) if st[_FC] >= st[_FD] else (float(st[_D]), float(st[_FD]))
