@@ -1,4 +1,4 @@
-"""Identification from flight logs (issue: the vehicle that flies): the real Crazyflie logs, a synthetic
+"""Identification from flight logs: the real Crazyflie logs, a synthetic
 log written in the uSD format from quadctl's own simulator, and bad logs."""
 
 from __future__ import annotations

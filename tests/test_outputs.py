@@ -1,5 +1,5 @@
 """No input is lost: an output that is one of the command's inputs is refused, and a failed write leaves
-the old file intact (issue: hardening, round three, items 12 and 13)."""
+the old file intact."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Monte Carlo sweeps, region of attraction and tuning (issue: robustness and tuning)."""
+"""Monte Carlo sweeps, region of attraction and tuning."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""quadctl tune cannot pass by changing the test, and stays inside its bounds (issue: a design loop)."""
+"""quadctl tune: the global search finds designs, cannot pass by changing the test, stays inside its bounds."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
-"""One analysis on every path: report, sweep samples and the flown loop agree (issue: one analysis on
-every path), and the defects that the second copy hid (disk margin, unsettled steps, headlines)."""
+"""One analysis on every path: report, sweep samples and the flown loop agree, and the defects a second
+copy of the analysis hid (disk margin, unsettled steps, headlines)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""An adversarial user's reproducers (issue: hardening): no false PASS, no traceback, bounded resources."""
+"""An adversarial user's inputs: no false PASS, no traceback, bounded resources (and the fuzz of studies)."""
 
 from __future__ import annotations
 
