@@ -192,7 +192,7 @@ def euler_rate_matrix_inv(phi: np.ndarray, theta: np.ndarray, *, check: bool = T
         raise SingularityError(float(bad), SINGULARITY_TOL)
     tf = sf / cf
     if np.ndim(cf) == 0 and np.ndim(ct) == 0:
-        # One attitude (a linearisation): the same entries without the stacking, which took 50 us.
+        # One attitude (a linearisation): the same entries without the stacking, which costs more than them.
         return np.array([[ct, 0.0, st], [st * tf, 1.0, -ct * tf], [-st / cf, 0.0, ct / cf]], dtype=float)
     zero, one = np.zeros_like(cf * ct), np.ones_like(cf * ct)
     rows = [[ct, zero, st], [st * tf, one, -ct * tf], [-st / cf, zero, ct / cf]]

@@ -233,9 +233,8 @@ def modal_grid(poles: np.ndarray, res: np.ndarray, d: float, w: np.ndarray, dt: 
     The arithmetic of :func:`response_at`'s modal form, operation for operation and with each sum
     over the poles in the same order (so bit for bit), with what depends only on the frequency and
     the pole (the point on the unit circle, ``1 / |g|^2``) computed once for all channels. The inner
-    loops run over the frequencies, which are independent, so they compile to vector instructions:
-    twice as fast as a loop over the channels inside a loop over the frequencies (56 against 113 us
-    for the default study's 16 poles, 4 channels and 801 frequencies).
+    loops run over the frequencies, which are independent, so they compile to vector instructions,
+    which a loop over the channels inside a loop over the frequencies does not.
     """
     n, m, nw = poles.shape[1], res.shape[2], w.shape[0]
     sr, si = np.empty(nw), np.empty(nw)

@@ -2,10 +2,10 @@
 
 The margin sweep brackets every crossing and the disk-margin peak on a dense
 grid; these two refine them. They run compiled, inside the loop that evaluates
-the loop transfer: called from Python, each evaluation cost about 20 us of
-overhead around 1 us of arithmetic, which made the refinement a third of a
-sweep sample's time. (They are also why ``scipy.optimize`` is not imported:
-that alone costs about 0.2 s, more than the whole analysis of a study.)
+the loop transfer: called from Python, each evaluation's call overhead is many
+times its arithmetic, and the refinement became a large share of a sweep
+sample's time. (They are also why ``scipy.optimize`` is not imported: its
+import alone costs more than the whole analysis of a study.)
 
 Both use *reverse communication*, as ARPACK or MINPACK's ``hybrd`` do: the
 caller owns the objective and evaluates it where the solver asks, so the

@@ -229,9 +229,8 @@ class MPCSpec(_WeightsBase):
     def _horizon_bounded(cls, n: int) -> int:
         if n > MAX_HORIZON:
             raise ValueError(
-                f"must be <= {MAX_HORIZON}: each sample solves a dense QP of 4 x horizon inputs; measured on a "
-                "2-core machine about 55 ms per solve at 100 and 340 ms at 200 (a 5 s run at 100 Hz is 500 "
-                f"solves), got {n}"
+                f"must be <= {MAX_HORIZON}: each controller sample solves a dense QP of 4 x horizon inputs, "
+                f"whose solve time grows faster than the horizon (benchmarks/bench_mpc.py), got {n}"
             )
         return n
 

@@ -95,14 +95,14 @@ def run_dask(
     if scheduler is None:
         import dask
 
-        # No dashboard, so nothing reads the workers' statistical profiler, which samples every
-        # worker thread's stack each 10 ms: on this Python-heavy work it cost 25 % (13.7 s against
-        # 9.8 s for 3000 samples on 2 workers). The nannies hand the workers the config they start with.
+        # No dashboard, so nothing reads the workers' statistical profiler, which samples every worker
+        # thread's stack periodically: on this Python-heavy work it costs a quarter of the sweep
+        # (benchmarks/bench_sweep.py). The nannies hand the workers the config they start with.
         # The workers start as the process pool's do, with the platform's default start method
         # (fork on Linux before Python 3.14) rather than Dask's spawn: a forked worker has this
-        # process's imports and compiled kernels, so the cluster is up in 0.2 s against 1.2-2.2 s,
-        # closes in 0.05 s against 0.5-1.4 s, and its first task ends 0.5-1 s sooner (measured with
-        # 4000 samples on 2 workers; a worker spawned afresh also ran its tasks 5-20 % slower).
+        # process's imports and compiled kernels, so the cluster starts and closes several times
+        # faster and its first task ends sooner (a worker spawned afresh also runs its tasks slower;
+        # benchmarks/bench_sweep.py compares the executors).
         config = {
             "distributed.worker.profile.enabled": False,
             "distributed.worker.multiprocessing-method": multiprocessing.get_all_start_methods()[0],

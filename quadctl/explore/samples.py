@@ -126,7 +126,7 @@ def evaluate_chunks(payload: str, chunks: Sequence[Sequence[int]]) -> list[Sampl
 
 def copy_json(data: Any) -> Any:
     """A copy of a JSON document (a ``model_dump(mode="json")``): its dicts and lists copied, its scalars
-    (immutable) shared. ``copy.deepcopy`` does the same with a memo and per-object dispatch, at 3 to 5
+    (immutable) shared. ``copy.deepcopy`` does the same with a memo and per-object dispatch, at several
     times the cost, twice per sample."""
     if isinstance(data, dict):
         return {k: copy_json(v) for k, v in data.items()}

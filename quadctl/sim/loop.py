@@ -101,9 +101,9 @@ _RECORDED = (("x", 12), ("q", 4), ("w", 0), ("f", 0), ("cmd", 0))
 class Recordings:
     """Recording buffers that successive batch runs reuse, for callers that fly many batches.
 
-    A fresh buffer costs about as much again as writing it (the pages are faulted in and zeroed:
-    27 ms against 9 ms for 64 runs x 5 s at 1 kHz here), so a sweep that flies thousands of batches
-    of one size gives them all the same buffers.
+    A fresh buffer costs about as much again as writing it (its pages are faulted in and zeroed), so a
+    sweep that flies thousands of batches of one size gives them all the same buffers
+    (``benchmarks/bench_sweep.py`` measures the sweep).
 
     A :class:`~quadctl.sim.result.BatchResult` flown into these buffers is a view of them: it is valid
     until the next run that uses the same ``Recordings``. Every sample a run reaches is written, and
