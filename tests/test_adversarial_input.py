@@ -46,6 +46,7 @@ def one_line_exit_2(res: Any, words: str) -> None:
 # -- 1. no false PASS ----------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_a_continuous_design_too_fast_for_the_physics_rate_fails() -> None:
     study = {"vehicle": "crazyflie_rotorpy", "controller": {"type": "lqr", "Q": [1] * 12, "R": [1] * 4}}
     study["steps"] = [{"axis": "z", "size": 0.5}]
@@ -111,7 +112,10 @@ def test_batch_with_noise_equals_the_runs_flown_one_by_one() -> None:
         (["controller.Q={postion: [1, 1, 1]}"], "did you mean 'position'"),
         (["vehicle.inertia=[[1, 0, 0], [0, 1], [0, 0, 1]]"], "vehicle.inertia: must be 3 principal values or a 3x3"),
         (["controller.horizon=500", "controller.type=mpc"], "controller"),
-        (["simulation.physics_rate_hz=1000000", "simulation.duration=3600"], "simulation.duration"),
+        pytest.param(
+            ["simulation.physics_rate_hz=1000000", "simulation.duration=3600"], "simulation.duration",
+            marks=pytest.mark.slow,
+        ),
     ],
 )  # fmt: skip
 def test_bad_values_are_one_line_errors(overrides: list[str], words: str) -> None:
@@ -232,6 +236,7 @@ def test_mpc_fallbacks_are_reported_and_gate_the_report() -> None:
     assert "machine's speed" in timed.stdout
 
 
+@pytest.mark.slow
 def test_a_long_delay_is_analysed_in_bounded_time_and_memory() -> None:
     t0 = time.perf_counter()
     rep = quadctl.load_study(overrides=["simulation.delay_steps=100", "steps=[]"]).report()

@@ -248,6 +248,7 @@ def test_real_subprocess_one_line_and_debug(tmp_path: Path) -> None:
     assert dbg.returncode != 0 and "Traceback" in dbg.stderr
 
 
+@pytest.mark.slow
 def test_default_report_runs_from_any_folder(tmp_path: Path) -> None:
     # The bundled default study is package data: no checkout-relative paths.
     proc = subprocess.run(

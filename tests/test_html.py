@@ -85,6 +85,7 @@ def test_the_page_renders_in_headless_chromium(page: Path, tmp_path: Path) -> No
     assert shot.stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_the_px4_report_has_a_table_of_contents_and_folds_its_long_sections(tmp_path: Path) -> None:
     # The stock PX4 tune on the Gazebo Iris, straight from the SITL log: 16 Bode plots, 40 filter registers.
     root = Path(__file__).resolve().parents[1]

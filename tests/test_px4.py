@@ -337,6 +337,7 @@ def test_multi_rate_outer_loops_hold_between_their_samples() -> None:
     assert np.array_equal(held_rate[1], held_rate[0]) and not np.array_equal(held_rate[2], held_rate[1])
 
 
+@pytest.mark.slow
 def test_readme_commands_from_quadctl_to_your_vehicle(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import re
     import shlex
@@ -478,6 +479,7 @@ def test_the_multi_rate_check_fails_a_loop_the_single_rate_model_passes(tmp_path
     assert res.exit_code == 1 and "FAIL: unstable with the outer loops at their own rates" in res.output
 
 
+@pytest.mark.slow
 def test_tune_px4_gains_inline_and_export_the_result(tmp_path: Path) -> None:
     # PX4's stock x/y gains settle a 1 m x step in 4.6 s on this vehicle; ask for 3 s and let tune find the
     # velocity gain (measured: MPC_XY_VEL_P_ACC 1.8 -> 2.9, settling 2.1 s), then leave as a parameter file.

@@ -23,6 +23,7 @@ GATE = "requirements.cascade={attitude: {min_gain_margin_db: 6}}"
 runner = CliRunner()
 
 
+@pytest.mark.slow
 def test_a_gate_the_stock_yaw_attitude_loop_misses_fails_the_report_in_every_format(tmp_path: Path) -> None:
     rep = quadctl.load_study(STUDY, overrides=[GATE]).report()
     req = next(r for r in rep.requirements if r.name == "cascade.attitude.min_gain_margin_db")

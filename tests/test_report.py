@@ -205,3 +205,17 @@ def test_yaw_step_across_pi_is_measured_continuously() -> None:
     assert abs(s.nonlinear.metrics.steady_state_error) < 1e-3
     # The plotted signal (nonlinear_y) is the one measured: it ends at +30 deg, not at -330 deg.
     assert s.nonlinear_y[-1] == pytest.approx(math.radians(30), abs=1e-3)
+
+
+def test_the_report_comparison_ignores_only_wall_clock_timing(tmp_path: Path) -> None:
+    """``scripts/compare_reports.py`` (the check that a move of code changed no report) passes reports
+    that differ in an MPC's solve time alone, and names the first other difference."""
+    from scripts.compare_reports import compare
+
+    report = {"exit_code": 0, "report": {"steps": [{"settling_time": 1.19, "timing": {"max_solve_time_s": 0.004}}]}}
+    for name, settling, solve in (("before", 1.19, 0.004), ("same", 1.19, 0.009), ("moved", 1.2, 0.004)):
+        (tmp_path / name).mkdir()
+        report["report"]["steps"][0] = {"settling_time": settling, "timing": {"max_solve_time_s": solve}}
+        (tmp_path / name / "default.json").write_text(json.dumps(report))
+    assert compare(tmp_path / "before", tmp_path / "same") == 0
+    assert compare(tmp_path / "before", tmp_path / "moved") == 1

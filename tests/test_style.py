@@ -19,6 +19,7 @@ def test_ruff(args: list[str]) -> None:
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
+@pytest.mark.slow
 def test_mypy_holds_the_package() -> None:
     """Type checks on the package, as configured in pyproject.toml ([tool.mypy])."""
     mypy = shutil.which("mypy")

@@ -45,6 +45,7 @@ POS = "controller.bryson.max_state.position[0]"
 VEL = "controller.bryson.max_state.velocity[0]"
 
 
+@pytest.mark.slow
 def test_the_global_search_finds_the_design_a_local_search_missed(tmp_path: Path) -> None:
     # Issue: Powell from the nominal point ended at (0.1918, 0.9965), 1.13 s, FAIL. A 9 x 9 log grid over the
     # box has one passing cell on this study (0.141, 0.707: 1.083 s), so the feasible set is small.
