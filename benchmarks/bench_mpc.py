@@ -29,6 +29,7 @@ from rich.table import Table
 
 import quadctl
 from quadctl.controllers import build_controller
+from quadctl.controllers.mpc import reference_solution
 from quadctl.sim import initial_state, simulate
 
 Q12 = [10, 10, 10, 1, 1, 1, 1, 1, 1, 0.1, 0.1, 0.1]
@@ -176,7 +177,7 @@ def exact_moves(mpc, states: np.ndarray) -> np.ndarray:
     QP is infeasible: a hard tilt bound the state is already far beyond)."""
     out = []
     for x in states:
-        z = mpc.qp.reference_solution(mpc.error(x))
+        z = reference_solution(mpc.qp, mpc.error(x))
         out.append(np.full(4, np.nan) if z is None else z[:4])
     return np.array(out)
 

@@ -13,6 +13,7 @@ import quadctl
 from quadctl import ConfigError, DesignError
 from quadctl.controllers import build_controller
 from quadctl.controllers.info import IntegratorInfo
+from quadctl.controllers.mpc import reference_solution
 from quadctl.sim import Mismatch, initial_state, simulate
 
 Q12 = [10, 10, 10, 1, 1, 1, 1, 1, 1, 0.1, 0.1, 0.1]
@@ -157,7 +158,7 @@ def test_mpc_unconstrained_equals_dlqr(cf: quadctl.Quadrotor) -> None:
     assert mpc.info().unconstrained == 1 and mpc.info().iterations == 0
     np.testing.assert_allclose(f_mpc - eq.thrusts, f_lqr - eq.thrusts, rtol=1e-9)
     # It is the QP's own solution: OSQP from scratch to 1e-12 gives the same first move.
-    z = mpc.qp.reference_solution(mpc.error(x))
+    z = reference_solution(mpc.qp, mpc.error(x))
     assert z is not None
     np.testing.assert_allclose(mpc._plan[0], z[:4], rtol=1e-6, atol=1e-12)
 

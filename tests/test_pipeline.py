@@ -16,6 +16,7 @@ import quadctl
 from quadctl import validation
 from quadctl.analysis.refine import bracketed_max, bracketed_root
 from quadctl.controllers import build_controller
+from quadctl.controllers.mpc import reference_solution
 from quadctl.sim import SimOptions, initial_state, simulate
 from quadctl.study import load_study, resolve
 from quadctl.vehicle import VehicleSpec
@@ -211,7 +212,7 @@ def test_mpc_first_move_is_accurate_at_the_shipped_tolerance() -> None:
             mpc.reset()
             z, _ = mpc.solve(dx)
             assert z is not None
-            exact = qp.reference_solution(dx)
+            exact = reference_solution(qp, dx)
             assert exact is not None
             err = np.abs(z[:4] - exact[:4]) / np.maximum(np.abs(exact[:4]), 1e-3 * span)
             worst = max(worst, float(err.max()))

@@ -20,7 +20,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -29,319 +28,48 @@ from quadctl.controllers.base import LinearController, StateFeedback
 from quadctl.controllers.compiled import CompiledLaw
 from quadctl.controllers.info import MPCInfo
 from quadctl.controllers.lqr import design_lqr
+from quadctl.controllers.mpc_qp import (
+    ClosedLoopQP,
+    CondensedQP,
+    affine_optimum,
+    build_qp,
+    closed_loop_form,
+    polish_active_set,
+    prediction_matrices,
+)
 from quadctl.controllers.spec import MPCSpec, TerminalP, _square, cross_weight, input_weight, state_weight
 from quadctl.errors import ConfigError, DesignError, QuadctlError
 from quadctl.linearize import linearize
 from quadctl.plant import Equilibrium, Quadrotor
 
-__all__ = ["MPC", "CondensedQP", "ClosedLoopQP", "build_qp", "closed_loop_form", "prediction_matrices"]
+# The QP's names are re-exported: they were this module's before the QP got its own (mpc_qp).
+__all__ = [
+    "MPC", "CondensedQP", "ClosedLoopQP", "build_qp", "closed_loop_form", "prediction_matrices", "reference_solution",
+]  # fmt: skip
 
 
-@dataclasses.dataclass(frozen=True, eq=False)
-class CondensedQP:
-    """``min 1/2 z' H z + (G dx0 + h)' z`` s.t. ``l0 + L dx0 <= A z <= u0 + L dx0``, z = [U, slacks].
+def reference_solution(qp: CondensedQP, dx0: np.ndarray, eps: float = 1e-12) -> np.ndarray | None:
+    """This QP solved by OSQP to ``eps`` from scratch (no warm start, no transformation): the
+    reference the MPC's accuracy is measured against. None when OSQP does not report it solved."""
+    import osqp
+    import scipy.sparse as sp
 
-    Attributes
-    ----------
-    H : ndarray, shape (nz, nz)
-    G : ndarray, shape (nz, n)
-    h : ndarray, shape (nz,)
-    A : ndarray, shape (nc, nz)
-    l0, u0 : ndarray, shape (nc,)
-    L : ndarray, shape (nc, n)
-    n_inputs, horizon, n_slack : int
-    """
-
-    H: np.ndarray
-    G: np.ndarray
-    h: np.ndarray
-    A: np.ndarray
-    l0: np.ndarray
-    u0: np.ndarray
-    L: np.ndarray
-    n_inputs: int
-    horizon: int
-    n_slack: int
-
-    def bounds(self, dx0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        shift = self.L @ dx0
-        return self.l0 + shift, self.u0 + shift
-
-    def reference_solution(self, dx0: np.ndarray, eps: float = 1e-12) -> np.ndarray | None:
-        """This QP solved by OSQP to ``eps`` from scratch (no warm start, no transformation): the
-        reference the MPC's accuracy is measured against. None when OSQP does not report it solved."""
-        import osqp
-        import scipy.sparse as sp
-
-        lo, hi = self.bounds(dx0)
-        prob = osqp.OSQP()
-        prob.setup(
-            sp.triu(sp.csc_matrix(self.H), format="csc"),
-            self.G @ dx0 + self.h,
-            sp.csc_matrix(self.A),
-            lo,
-            hi,
-            verbose=False,
-            eps_abs=eps,
-            eps_rel=eps,
-            max_iter=1_000_000,
-            polishing=False,
-        )
-        res = prob.solve(raise_error=False)
-        return np.asarray(res.x) if res.info.status == "solved" else None
-
-    def unconstrained_gain(self) -> np.ndarray:
-        """K with ``du_0 = -K dx0`` when no constraint is active (m x n)."""
-        m, nu = self.n_inputs, self.n_inputs * self.horizon
-        return np.linalg.solve(self.H[:nu, :nu], self.G[:nu])[:m]
-
-
-def prediction_matrices(Ad: np.ndarray, Bd: np.ndarray, N: int) -> tuple[np.ndarray, np.ndarray]:
-    """``X = Phi dx0 + Gamma U`` with ``X = [dx_1 .. dx_N]``: Phi (N n, n), Gamma (N n, N m)."""
-    n, m = Bd.shape
-    Phi = np.zeros((N * n, n))
-    Gam = np.zeros((N * n, N * m))
-    Ak = np.eye(n)
-    powers = [np.eye(n)]
-    for k in range(N):
-        Ak = Ad @ Ak
-        Phi[k * n : (k + 1) * n] = Ak
-        powers.append(Ak)
-    for k in range(N):
-        for j in range(k + 1):
-            Gam[k * n : (k + 1) * n, j * m : (j + 1) * m] = powers[k - j] @ Bd
-    return Phi, Gam
-
-
-def build_qp(
-    Ad: np.ndarray,
-    Bd: np.ndarray,
-    Q: np.ndarray,
-    R: np.ndarray,
-    P: np.ndarray,
-    N: int,
-    *,
-    input_map: np.ndarray,
-    input_lower: np.ndarray,
-    input_upper: np.ndarray,
-    state_groups: Sequence[tuple[np.ndarray, float]] = (),
-    soft_weight: float | None = None,
-) -> CondensedQP:
-    """Condensed MPC QP (pure function).
-
-    Parameters
-    ----------
-    Ad, Bd : ndarray
-        Discrete model (n x n, n x m) in deviation coordinates.
-    Q, R, P : ndarray
-        Stage state, stage input and terminal weights.
-    N : int
-        Horizon.
-    input_map : ndarray, shape (r, m)
-        Rotor-thrust deviations ``dF = input_map @ du`` (mixer inverse for the wrench).
-    input_lower, input_upper : ndarray, shape (r,)
-        Bounds on ``dF`` (rotor limits minus hover thrusts) [N].
-    state_groups : list of (indices, limit)
-        ``|dx_k[i]| <= limit`` for k = 1..N and each i in indices.
-    soft_weight : float, optional
-        Soften the state bounds: one slack per group, cost ``w (s^2 + s)``.
-    """
-    n, m = Bd.shape
-    Phi, Gam = prediction_matrices(Ad, Bd, N)
-    Qbar = np.kron(np.eye(N), Q)
-    Qbar[-n:, -n:] = P
-    Rbar = np.kron(np.eye(N), R)
-    nu = N * m
-    ns = len(state_groups) if soft_weight is not None else 0
-    weight = 0.0 if soft_weight is None else soft_weight
-    H = np.zeros((nu + ns, nu + ns))
-    H[:nu, :nu] = 2.0 * (Gam.T @ Qbar @ Gam + Rbar)
-    H = 0.5 * (H + H.T)
-    G = np.zeros((nu + ns, n))
-    G[:nu] = 2.0 * Gam.T @ Qbar @ Phi
-    h = np.zeros(nu + ns)
-    if ns:
-        H[nu:, nu:] = 2.0 * weight * np.eye(ns)
-        h[nu:] = weight
-    rows, lo, up, Lrows = [], [], [], []
-    r = input_map.shape[0]
-    for k in range(N):
-        blk = np.zeros((r, nu + ns))
-        blk[:, k * m : (k + 1) * m] = input_map
-        rows.append(blk)
-        lo.append(input_lower)
-        up.append(input_upper)
-        Lrows.append(np.zeros((r, n)))
-    for gi, (idx, lim) in enumerate(state_groups):
-        idx = np.asarray(idx)
-        sel = np.concatenate([k * n + idx for k in range(N)])
-        SG, SP = Gam[sel], Phi[sel]
-        blk = np.zeros((len(sel), nu + ns))
-        blk[:, :nu] = SG
-        if ns:
-            # dx - s <= lim and dx + s >= -lim, each one-sided.
-            up_blk, lo_blk = blk.copy(), blk.copy()
-            up_blk[:, nu + gi] = -1.0
-            lo_blk[:, nu + gi] = 1.0
-            rows += [up_blk, lo_blk]
-            lo += [np.full(len(sel), -np.inf), np.full(len(sel), -lim)]
-            up += [np.full(len(sel), lim), np.full(len(sel), np.inf)]
-            Lrows += [-SP, -SP]
-        else:
-            rows.append(blk)
-            lo.append(np.full(len(sel), -lim))
-            up.append(np.full(len(sel), lim))
-            Lrows.append(-SP)
-    if ns:
-        blk = np.zeros((ns, nu + ns))
-        blk[:, nu:] = np.eye(ns)
-        rows.append(blk)
-        lo.append(np.zeros(ns))
-        up.append(np.full(ns, np.inf))
-        Lrows.append(np.zeros((ns, n)))
-    return CondensedQP(
-        H=H,
-        G=G,
-        h=h,
-        A=np.vstack(rows),
-        l0=np.concatenate(lo),
-        u0=np.concatenate(up),
-        L=np.vstack(Lrows),
-        n_inputs=m,
-        horizon=N,
-        n_slack=ns,
+    lo, hi = qp.bounds(dx0)
+    prob = osqp.OSQP()
+    prob.setup(
+        sp.triu(sp.csc_matrix(qp.H), format="csc"),
+        qp.G @ dx0 + qp.h,
+        sp.csc_matrix(qp.A),
+        lo,
+        hi,
+        verbose=False,
+        eps_abs=eps,
+        eps_rel=eps,
+        max_iter=1_000_000,
+        polishing=False,
     )
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class ClosedLoopQP:
-    """The condensed QP in the closed-loop paradigm: ``U = T (S w) + F dx0`` with ``w`` what OSQP solves for.
-
-    The inputs are written ``u_k = -K x_k + c_k`` along the prediction (K a stabilising LQR gain),
-    so ``c = 0`` is the LQR law. With K the gain of the DARE terminal cost the unconstrained optimum
-    is exactly ``c = 0`` and the Hessian is block-diagonal (Rossiter, *Model-Based Predictive
-    Control*, 2003, ch. 4; Kouvaritakis and Cannon 2016): near hover, where no constraint is active,
-    the first move is the exact LQR move whatever the solver tolerance, because OSQP only has to
-    return (close to) zero. ``S`` is a diagonal Jacobi scaling (unit Hessian diagonal).
-
-    Attributes
-    ----------
-    qp : CondensedQP
-        The QP in ``w`` (same constraint rows as the input-space QP).
-    T : ndarray, shape (nz, nz)
-        Block lower-triangular map of ``c`` (and slacks) to ``U`` (and slacks).
-    F : ndarray, shape (nz, n)
-        Map of ``dx0`` to ``U`` (zero on the slacks).
-    S : ndarray, shape (nz,)
-        Variable scaling, ``c = S w``.
-    """
-
-    qp: CondensedQP
-    T: np.ndarray
-    F: np.ndarray
-    S: np.ndarray
-
-    def to_input_space(self, w: np.ndarray, dx0: np.ndarray) -> np.ndarray:
-        """The input-space solution ``z = [U, slacks]`` of a solution ``w``."""
-        return self.T @ (self.S * w) + self.F @ dx0
-
-
-def closed_loop_form(qp: CondensedQP, Ad: np.ndarray, Bd: np.ndarray, K: np.ndarray) -> ClosedLoopQP:
-    """Rewrite an input-space condensed QP in the variables ``c_k = u_k + K x_k`` (pure function).
-
-    Along the prediction ``x_{k+1} = (A - B K) x_k + B c_k``, so ``u_k = -K Acl^k dx0 - K sum_{j<k}
-    Acl^(k-1-j) B c_j + c_k``: ``U = T c + F dx0``. Cost and constraints follow by substitution:
-    ``H_c = T' H T``, ``G_c = T' (H F + G)``, ``A_c = A T``, ``L_c = L - A F``.
-    """
-    n, m = Bd.shape
-    N = qp.horizon
-    nz = qp.H.shape[0]
-    Acl = Ad - Bd @ K
-    powers = [np.eye(n)]
-    for _ in range(N):
-        powers.append(Acl @ powers[-1])
-    T = np.eye(nz)
-    F = np.zeros((nz, n))
-    for k in range(N):
-        F[k * m : (k + 1) * m] = -K @ powers[k]
-        for j in range(k):
-            T[k * m : (k + 1) * m, j * m : (j + 1) * m] = -K @ powers[k - 1 - j] @ Bd
-    Hc = T.T @ qp.H @ T
-    Hc = 0.5 * (Hc + Hc.T)
-    S = 1.0 / np.sqrt(np.maximum(np.diag(Hc), 1e-300))
-    Hs = Hc * np.outer(S, S)
-    Gs = S[:, None] * (T.T @ (qp.H @ F + qp.G))
-    hs = S * (T.T @ qp.h)
-    As = (qp.A @ T) * S[None, :]
-    transformed = CondensedQP(
-        H=0.5 * (Hs + Hs.T),
-        G=Gs,
-        h=hs,
-        A=As,
-        l0=qp.l0,
-        u0=qp.u0,
-        L=qp.L - qp.A @ F,
-        n_inputs=m,
-        horizon=N,
-        n_slack=qp.n_slack,
-    )
-    return ClosedLoopQP(qp=transformed, T=T, F=F, S=S)
-
-
-def _affine_optimum(
-    cqp: ClosedLoopQP, Hinv: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The unconstrained optimum as affine maps of ``dx0``: ``w0 = W dx0 + w1``; the constraint rows
-    less their bounds' ``dx0`` shift, ``A w0 - L dx0 = D dx0 + d1`` (to compare with ``l0``, ``u0``);
-    the input-space solution ``z0 = Z dx0 + z1``."""
-    qp = cqp.qp
-    W, w1 = -Hinv @ qp.G, -Hinv @ qp.h
-    D, d1 = qp.A @ W - qp.L, qp.A @ w1
-    TS = cqp.T * cqp.S[None, :]
-    return W, w1, D, d1, TS @ W + cqp.F, TS @ w1
-
-
-def polish_active_set(
-    Hinv: np.ndarray, q: np.ndarray, A: np.ndarray, l: np.ndarray, u: np.ndarray, z: np.ndarray, y: np.ndarray
-) -> np.ndarray:
-    """Refine an ADMM solution of ``min 1/2 z'Hz + q'z, l <= Az <= u`` to the exact solution of its active set.
-
-    The active set is guessed as OSQP's polish does (Stellato et al., *OSQP*, Math. Prog. Comp. 2020,
-    sec. 5.2): row i is lower-active when ``A_i z - l_i < -y_i``, upper-active when
-    ``u_i - A_i z < y_i``. The equality-constrained QP on those rows is solved through the Schur
-    complement of the fixed Hessian (``Hinv`` = H^-1, computed once per MPC):
-    ``(A_a H^-1 A_a') nu = -A_a H^-1 q - b``, ``z = -H^-1 (q + A_a' nu)``. The refined point is kept
-    only if it is feasible (to 1e-9 of each bound's scale) and its multipliers have the active sides'
-    signs; otherwise ``z`` is returned unchanged.
-    """
-    Az = A @ z
-    lower = (Az - l) < -y
-    upper = (u - Az) < y
-    rows = np.nonzero(lower | upper)[0]
-    Hq = Hinv @ q
-    if rows.size == 0:
-        cand, nu = -Hq, np.zeros(0)
-    else:
-        Aa = A[rows]
-        b = np.where(lower[rows], l[rows], u[rows])
-        AH = Aa @ Hinv
-        try:
-            nu = np.linalg.solve(AH @ Aa.T, -(Aa @ Hq) - b)
-        except np.linalg.LinAlgError:
-            return z
-        cand = -(Hq + AH.T @ nu)
-    if not np.all(np.isfinite(cand)):
-        return z
-    Ac = A @ cand
-    tol = 1e-9 * np.maximum(
-        1.0, np.maximum(np.abs(np.nan_to_num(l, posinf=0, neginf=0)), np.abs(np.nan_to_num(u, posinf=0, neginf=0)))
-    )
-    if np.any(Ac < l - tol) or np.any(Ac > u + tol):
-        return z
-    # Multipliers: negative on a lower bound, positive on an upper bound (OSQP's sign convention).
-    if np.any(nu[lower[rows]] > 1e-12) or np.any(nu[upper[rows]] < -1e-12):
-        return z
-    return cand
+    res = prob.solve(raise_error=False)
+    return np.asarray(res.x) if res.info.status == "solved" else None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -444,7 +172,7 @@ class MPC(StateFeedback):
         self._lqr_Kt_T = (to_thrusts @ self.K_lqr).T.copy()
         self.cqp = closed_loop_form(self.qp, Ad, Bd, self.K_lqr)
         self._Hinv = np.linalg.inv(self.cqp.qp.H)
-        self._free = _affine_optimum(self.cqp, self._Hinv)
+        self._free = affine_optimum(self.cqp, self._Hinv)
         l, u = self.qp.bounds(np.zeros(12))
         if np.any(l > 1e-12) or np.any(u < -1e-12):
             raise DesignError(
@@ -516,14 +244,14 @@ class MPC(StateFeedback):
         qp = self.cqp.qp
         # Where no constraint binds, the unconstrained optimum (the LQR move, c = 0, plus any slack
         # penalty's pull) is the QP's solution exactly, by convexity: check it and skip the solver.
-        # Everything is affine in dx0, so the check is one product (precomputed in _affine_optimum).
-        W, w1, D, d1, Z, z1 = self._free
-        g = D @ dx0 + d1  # A w0 - L dx0: compared with the bounds' constant parts
+        # Everything is affine in dx0, so the check is one product (precomputed: affine_optimum).
+        free = self._free
+        g = free.D @ dx0 + free.d1  # A w0 - L dx0: compared with the bounds' constant parts
         tol = 1e-9 * (1.0 + np.abs(g))
         if np.all(g >= qp.l0 - tol) and np.all(g <= qp.u0 + tol):
-            self._w = W @ dx0 + w1
+            self._w = free.W @ dx0 + free.w1
             self.unconstrained += 1
-            return Z @ dx0 + z1, _NO_QP
+            return free.Z @ dx0 + free.z1, _NO_QP
         l, u = qp.bounds(dx0)
         q = qp.G @ dx0 + qp.h
         self._osqp.update(q=q, l=l, u=u)
