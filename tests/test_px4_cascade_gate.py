@@ -31,8 +31,8 @@ def test_a_gate_the_stock_yaw_attitude_loop_misses_fails_the_report_in_every_for
     assert all(r.passed for r in rep.requirements if r is not req)  # the gate alone fails the shipped study
     assert rep.exit_code == 1
     # Only roll and pitch gated: the same loop passes (+11.4 dB).
+    from quadctl.analysis.requirements import check_requirements
     from quadctl.analysis.setup import Requirements
-    from quadctl.analysis.stability import check_requirements
 
     lim = Requirements(cascade={"attitude": {"min_gain_margin_db": 6, "axes": ["roll", "pitch"]}})
     (rp,) = check_requirements(lim, None, rep.margins, (), rep.verdict, rep.cascade)

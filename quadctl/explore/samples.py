@@ -11,8 +11,8 @@ from typing import Any, cast
 import numpy as np
 
 from quadctl.analysis.margins import ChannelMargins
+from quadctl.analysis.requirements import check_requirements
 from quadctl.analysis.setup import Setup, Step
-from quadctl.analysis.stability import check_requirements
 from quadctl.analysis.summary import LoopSummary, loop_summary
 from quadctl.analysis.verification import StepFigures, mpc_counts, recorded_figures, step_reference
 from quadctl.config import SimulationSpec, StudySpec, set_path
