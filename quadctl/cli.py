@@ -777,20 +777,6 @@ def px4_import(
         typer.echo(text, nl=False)
 
 
-def _window(text: str) -> Any:
-    from quadctl.identify.fit import Window
-
-    log, _, rest = text.rpartition(":")
-    log, _, start = log.rpartition(":")
-    try:
-        a, b = float(start), float(rest)
-    except ValueError:
-        raise ConfigError("--window", "expected LOG:START:END with START and END in seconds", text) from None
-    if not (math.isfinite(a) and math.isfinite(b) and b > a >= 0):
-        raise ConfigError("--window", "needs 0 <= START < END [s]", text)
-    return Window(str(Path(log)), a, b)
-
-
 @app.command()
 def identify(
     logs: Annotated[list[str], typer.Argument(help="Flight logs: Crazyflie uSD binary logs or PX4 .ulg files.")],
@@ -817,7 +803,7 @@ def identify(
     no_progress: Annotated[bool, typer.Option("--no-progress", help="No progress display.")] = False,
 ) -> None:
     """Identify a vehicle from flight logs: motor lag, thrust curve, inertia, yaw moment, hover command."""
-    from quadctl.identify.fit import CRAZYFLIE_GEOMETRY, Geometry
+    from quadctl.identify.fit import CRAZYFLIE_GEOMETRY, Geometry, Window
     from quadctl.identify.fit import identify as _identify
     from quadctl.identify.logs import read_log
     from quadctl.identify.vehicle import vehicle_yaml
@@ -831,12 +817,9 @@ def identify(
         from quadctl.vehicle import load_vehicle
 
         v = load_vehicle(vehicle, path="--vehicle")
-        geometry = Geometry(
-            tuple((float(p[0]), float(p[1])) for p in v.rotor_positions), tuple(float(s) for s in v.yaw_signs)
-        )
-        base_mass = v.mass
+        geometry, base_mass = Geometry.of_vehicle(v), v.mass
     m = base_mass if mass is None else mass
-    wins = [_window(w) for w in window] if window else None
+    wins = [Window.parse(w) for w in window] if window else None
     from rich.console import Console as _Console
     from rich.progress import Progress
 
