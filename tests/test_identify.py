@@ -258,3 +258,19 @@ def test_the_lag_scan_has_its_minimum_at_the_identified_time_constant(real) -> N
     lo, hi = real.motor_time_constant.ci95
     # The grid's best point is a neighbour of the refined minimum (geometric grid, 7 % apart).
     assert lo / 1.08 <= best <= hi * 1.08
+
+
+def test_a_window_is_log_start_end_and_a_bad_one_is_exit_2_naming_it() -> None:
+    """``--window LOG:START:END`` (a path with a colon keeps it); malformed or empty stretches are refused
+    by name before any log is read, and a stretch of a log not given is refused too."""
+    w = Window.parse("/data/c:f/log10:2.5:7")
+    assert (w.log, w.start, w.end) == ("/data/c:f/log10", 2.5, 7.0)
+    assert Geometry.of_vehicle(quadctl.load_vehicle("crazyflie")).torque_maps().shape == (3, 4)
+    runner = CliRunner()
+    for text, words in (("log10:a:3", "START and END in seconds"), ("log10:3:2", "0 <= START < END"),
+                        ("log10:-1:2", "0 <= START < END")):  # fmt: skip
+        res = runner.invoke(app, ["identify", str(LOGS[0]), "--window", text, "--bootstrap", "10", "--no-progress"])
+        assert res.exit_code == 2 and "--window" in res.output and words in res.output, res.output
+    other = f"{LOGS[1]}:1:2"
+    res = runner.invoke(app, ["identify", str(LOGS[0]), "--window", other, "--bootstrap", "10", "--no-progress"])
+    assert res.exit_code == 2 and "is not one of the logs given" in res.output, res.output
