@@ -21,11 +21,11 @@ import typer.core
 from typer.core import TyperGroup
 
 from quadctl.errors import ConfigError, QuadctlError
+from quadctl.files import not_an_input, output_file, output_folder, write_text_atomic
 
 if TYPE_CHECKING:
+    from quadctl.bridge.px4 import PX4Export
     from quadctl.study import Study
-
-from quadctl.files import not_an_input, output_file, output_folder, write_text_atomic
 
 
 def _usage_error() -> type[Exception]:
@@ -658,7 +658,7 @@ class ExportTo(str, Enum):
 _EXPORT_SUFFIX = {"px4": (".params", ".txt"), "c-header": (".h",), "yaml": (".yaml", ".yml"), "json": (".json",)}
 
 
-def _print_comparison(ex: Any) -> None:
+def _print_comparison(ex: PX4Export) -> None:
     """The study's plant-input margins next to its nearest cascade's (stderr)."""
     from quadctl.summaries import export_comparison
 
