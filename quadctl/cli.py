@@ -6,6 +6,7 @@ and exit code 2; ``--debug`` shows the traceback instead.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -38,16 +39,35 @@ def _usage_error() -> type[Exception]:
     return click.exceptions.UsageError
 
 
+@dataclasses.dataclass
+class _Run:
+    """One invocation's state, kept on its click context (``ctx.obj``): the --debug flag, and the exit
+    code the command has decided before it prints (for a reader that closes stdout early)."""
+
+    debug: bool = False
+    exit: int = 0
+
+
+def _verdict(ctx: typer.Context, code: int) -> None:
+    """Record the command's exit code before it prints: a closed stdout then ends with it."""
+    ctx.ensure_object(_Run).exit = code
+
+
 class _OneLineErrors(TyperGroup):
     """Usage errors (unknown option, bad choice, missing argument) as one line on stderr, exit 2."""
 
+    _run: _Run | None = None
+
     def invoke(self, ctx: Any) -> Any:
+        run = ctx.ensure_object(_Run)
+        if self._run is None:
+            self._run = run  # read by main() after the context has closed
         try:
             return super().invoke(ctx)
         except QuadctlError as exc:
             # Every command's bad input, in one place: one line naming the field, exit 2 (--debug: raised,
             # and main() prints the traceback).
-            if _STATE["debug"]:
+            if run.debug:
                 raise
             typer.echo(f"error: {exc}", err=True)
             raise typer.Exit(2) from None
@@ -55,18 +75,19 @@ class _OneLineErrors(TyperGroup):
             # The reader closed stdout (`quadctl report | head`): the verdict, not the pipe, is the exit code
             # (click would make it 1, which a CI gate reads as "the design fails").
             _quiet_stdout()
-            raise typer.Exit(_STATE["exit"]) from None
+            raise typer.Exit(run.exit) from None
 
     def main(  # type: ignore[override]
         self, args: Any = None, prog_name: str | None = None, standalone_mode: bool = True, **kwargs: Any
     ) -> Any:
+        self._run = None
         try:
             rv = super().main(args, prog_name, standalone_mode=False, **kwargs)
             sys.stdout.flush()
         except BrokenPipeError:
             # The reader closed stdout (`quadctl report | head`): the verdict, not the pipe, is the exit code.
             _quiet_stdout()
-            raise SystemExit(_STATE["exit"]) from None
+            raise SystemExit(0 if self._run is None else self._run.exit) from None
         except QuadctlError:
             raise  # --debug: main() prints its traceback, exit 2
         except typer.Abort:
@@ -83,7 +104,7 @@ class _OneLineErrors(TyperGroup):
             raise SystemExit(2) from None
         except Exception as exc:
             # Not a verdict: CI gates read exit 1 as "the design fails", so a crash has its own code.
-            if _STATE["debug"] or os.environ.get("QUADCTL_DEBUG"):
+            if (self._run is not None and self._run.debug) or os.environ.get("QUADCTL_DEBUG"):
                 raise
             typer.echo(
                 f"internal error: {type(exc).__name__}: {' '.join(str(exc).split())[:300]} (a quadctl bug; "
@@ -106,10 +127,6 @@ app = typer.Typer(
     help="Control-design workbench for quadrotor hover stabilisation.",
 )
 
-# Per process: the --debug flag, and the exit code a command has decided before it prints (kept for a
-# reader that closes stdout early).
-_STATE = {"debug": False, "exit": 0}
-
 
 def _console(**kwargs: Any) -> Any:
     """A rich Console on stdout whose closed pipe ends the command with its verdict's exit code (rich's own
@@ -119,8 +136,8 @@ def _console(**kwargs: Any) -> Any:
     class _Pipe(Console):
         def on_broken_pipe(self) -> None:
             self.quiet = True
-            _quiet_stdout()
-            raise typer.Exit(_STATE["exit"])
+            # As any write to the closed pipe: the command's group ends it with the decided exit code.
+            raise BrokenPipeError
 
     return _Pipe(**kwargs)
 
@@ -154,12 +171,13 @@ def _version(value: bool) -> None:
 
 @app.callback()
 def _main(
+    ctx: typer.Context,
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks for errors.")] = False,
     version: Annotated[
         bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit.")
     ] = False,
 ) -> None:
-    _STATE["debug"] = debug
+    ctx.ensure_object(_Run).debug = debug
 
 
 def _write_output(path: str | Path, text: str, option: str, write: Any = None) -> None:
@@ -246,6 +264,7 @@ def _study(path: str | None, sets: list[str] | None) -> Study:
 
 @app.command()
 def report(
+    ctx: typer.Context,
     study: StudyArg = None,
     fmt: Annotated[ReportFmt, typer.Option("--format", help="Output format.")] = ReportFmt.text,
     plots: Annotated[str | None, typer.Option("--plots", help="Folder to write PNG figures into.")] = None,
@@ -265,7 +284,7 @@ def report(
         written = write_plots(rep, folder)
     from quadctl import report as render
 
-    _STATE["exit"] = rep.exit_code
+    _verdict(ctx, rep.exit_code)
     if fmt is ReportFmt.text and not output:
         render.print_text(rep, _console(width=render.text_width()))
     else:
@@ -296,6 +315,7 @@ def report(
 
 @app.command()
 def simulate(
+    ctx: typer.Context,
     study: Annotated[str, typer.Argument(help="Study YAML.")],
     csv: Annotated[str | None, typer.Option("--csv", help="Write the run as CSV.")] = None,
     npz: Annotated[str | None, typer.Option("--npz", help="Write the run as NumPy .npz.")] = None,
@@ -319,8 +339,8 @@ def simulate(
         from quadctl.plots import plot_simulation
 
         plot_simulation(res, plot)
-    import math
-
+    code = 0 if res.ok else 1
+    _verdict(ctx, code)
     x = res.x[-1]
     typer.echo(f"status: {res.status} ({res.message})")
     typer.echo(f"final position [m]: {x[0]:.4f} {x[1]:.4f} {x[2]:.4f}; yaw {math.degrees(x[5]):.3f} deg")
@@ -333,11 +353,12 @@ def simulate(
             f"mpc: {info.solves} solves, {info.fallbacks} fallbacks ({info.fallbacks_shifted_plan} shifted plan, "
             f"{info.fallbacks_lqr} LQR), {info.infeasible} infeasible; worst solve {1e3 * info.max_solve_time:.3g} ms"
         )
-    raise typer.Exit(0 if res.ok else 1)
+    raise typer.Exit(code)
 
 
 @app.command()
 def step(
+    ctx: typer.Context,
     study: Annotated[str, typer.Argument(help="Study YAML.")],
     axis: Annotated[Axis, typer.Option("--axis", help="Axis of the set-point step.")],
     size: Annotated[
@@ -362,17 +383,20 @@ def step(
     st = _study(study, [*(sets or []), f"steps=[{{axis: {axis.value}, {key}: {value!r}}}]"])
     rep = st.report()
     s = rep.to_dict()["steps"][0]
+    code = 0 if s["status"] == "ok" else 1
+    _verdict(ctx, code)
     if fmt is Fmt.json:
         typer.echo(json.dumps(s, indent=2))
     else:
         from quadctl.summaries import step_tables
 
         _print([], step_tables(rep))
-    raise typer.Exit(0 if s["status"] == "ok" else 1)
+    raise typer.Exit(code)
 
 
 @app.command()
 def compare(
+    ctx: typer.Context,
     studies: Annotated[list[str], typer.Argument(help="Two or more study YAMLs.")],
     fmt: Annotated[Fmt, typer.Option("--format", help="Output format.")] = Fmt.text,
     steps: Annotated[
@@ -395,11 +419,13 @@ def compare(
     flown = [*(sets or []), f"steps={json.dumps(common)}"]
 
     rows = compare_rows(studies, [_study(path, flown).report() for path in studies])
+    code = 0 if all(r["passed"] for r in rows) else 1
+    _verdict(ctx, code)
     if fmt is Fmt.json:
         typer.echo(json.dumps(rows, indent=2))
     else:
         _print([], [("quadctl compare", compare_columns(rows))])
-    raise typer.Exit(0 if all(r["passed"] for r in rows) else 1)
+    raise typer.Exit(code)
 
 
 def _step_option(text: str) -> dict[str, Any]:
@@ -440,6 +466,7 @@ def _progress(enabled: bool) -> Any:
 
 @app.command()
 def sweep(
+    ctx: typer.Context,
     study: Annotated[str, typer.Argument(help="Study YAML with a sweep section.")],
     samples: Annotated[
         int | None, typer.Option("--samples", help="Number of samples (overrides sweep.samples).")
@@ -488,7 +515,7 @@ def sweep(
     finally:
         if bar is not None:
             bar.stop()
-    _STATE["exit"] = res.exit_code
+    _verdict(ctx, res.exit_code)
     if csv_path:
         res.to_csv(csv_path)
     if folder is not None:
@@ -498,6 +525,7 @@ def sweep(
     d = res.to_dict()
     if only is not None:
         s = res.samples[0]
+        _verdict(ctx, 0 if s.success else 1)
         sets_text = " ".join(f"--set '{o}'" for o in overrides_for(s))
         if fmt is ReportFmt.json:
             typer.echo(json.dumps(s.to_dict(), indent=2))
@@ -587,6 +615,7 @@ class ObjectiveOpt(str, Enum):
 
 @app.command()
 def tune(
+    ctx: typer.Context,
     study: Annotated[str, typer.Argument(help="Study YAML.")],
     fields: Annotated[
         list[str],
@@ -638,7 +667,7 @@ def tune(
     finally:
         if bar is not None:
             bar.stop()
-    _STATE["exit"] = res.after.exit_code
+    _verdict(ctx, res.after.exit_code)
     from quadctl.summaries import tune_lines, tune_tables
 
     start = {path: float(current_value(st, path)) for fld in res.fields for path in fld.paths}
@@ -877,13 +906,10 @@ def main() -> None:
     """Console-script entry point."""
     try:
         app()
-    except QuadctlError as exc:  # raised again under --debug (see _OneLineErrors.invoke)
-        if _STATE["debug"]:
-            import traceback
+    except QuadctlError:  # only under --debug (see _OneLineErrors.invoke): the traceback, exit 2
+        import traceback
 
-            traceback.print_exc()
-        else:
-            typer.echo(f"error: {exc}", err=True)
+        traceback.print_exc()
         sys.exit(2)
 
 

@@ -32,6 +32,44 @@ def test_a_reader_that_closes_stdout_does_not_change_the_verdict(study: str | No
     assert b"Traceback" not in err
 
 
+def test_a_failing_step_read_by_a_reader_that_closes_early_is_still_exit_1() -> None:
+    """Every command decides its exit code before it prints: `quadctl step ... | head -1` on a step that
+    diverges is 1, as without the pipe."""
+    proc = subprocess.Popen(
+        [*QUADCTL, "step", "configs/failing/negative_kd.yaml", "--axis", "x", "--size", "0.5"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT,
+    )  # fmt: skip
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.readline()
+    proc.stdout.close()
+    err = proc.stderr.read()
+    assert proc.wait(timeout=300) == 1, err
+    assert b"Traceback" not in err
+
+
+def test_an_invocations_exit_code_and_debug_flag_do_not_leak_into_the_next(monkeypatch) -> None:
+    """The state of a run lives on its click context: after a failing report (exit 1) and a --debug run in
+    the same process, a command whose reader closes stdout exits 0, and a bad input is one line again."""
+    from typer.testing import CliRunner
+
+    import quadctl.cli as cli
+
+    runner = CliRunner()
+    assert runner.invoke(cli.app, ["report", "configs/tuning/slow_lqr.yaml", "--format", "json"]).exit_code == 1
+    assert runner.invoke(cli.app, ["--debug", "schema"]).exit_code == 0
+
+    def closed(*args: object, **kwargs: object) -> None:
+        raise BrokenPipeError
+
+    with monkeypatch.context() as m:
+        m.setattr(cli.typer, "echo", closed)
+        m.setattr(cli, "_quiet_stdout", lambda: None)  # the runner's stdout has no descriptor to redirect
+        assert runner.invoke(cli.app, ["linearize", "--format", "json"]).exit_code == 0
+    bad = runner.invoke(cli.app, ["report", "--set", "simulation.duration=-1"])
+    assert bad.exit_code == 2
+    assert bad.stderr.startswith("error: simulation.duration") and "Traceback" not in bad.output
+
+
 def test_an_internal_error_is_exit_3_in_one_line_and_its_traceback_behind_debug(monkeypatch) -> None:
     from typer.testing import CliRunner
 
