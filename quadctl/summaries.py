@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from quadctl.analysis.margins import worst_margin
 from quadctl.analysis.stability import StabilityReport, json_safe
 from quadctl.report import headline, step_label
 from quadctl.tables import Column, Table, fmt, markdown_tables, md_escape, print_tables, signed, text_width
@@ -79,14 +80,6 @@ def step_tables(report: StabilityReport) -> list[Table]:
     ]
 
 
-def _worst(report: StabilityReport, attr: str) -> float | None:
-    vals = [getattr(m, attr) for m in report.margins if getattr(m, attr) is not None]
-    if not vals:
-        return None
-    # The gain margin binds on either side: the smallest |dB|, its sign kept.
-    return min(vals, key=abs) if attr == "gain_margin_db" else min(vals)
-
-
 def compare_rows(studies: Sequence[str], reports: Sequence[StabilityReport]) -> list[dict[str, Any]]:
     """One row per study: verdict, slowest mode, damping, worst margins, each step's metrics, what failed."""
     rows = []
@@ -107,10 +100,10 @@ def compare_rows(studies: Sequence[str], reports: Sequence[StabilityReport]) -> 
                 "decay_rate_1_s": rep.decay_rate_1_s,
                 "slowest_mode_s": None if slow is None else slow.time_constant,
                 "min_damping": min((m.damping for m in rep.modes), default=None),
-                "min_phase_margin_deg": _worst(rep, "phase_margin_deg"),
-                "min_gain_margin_db": _worst(rep, "gain_margin_db"),
-                "min_delay_margin_s": _worst(rep, "delay_margin_s"),
-                "min_disk_margin": _worst(rep, "disk_margin"),
+                "min_phase_margin_deg": worst_margin(rep.margins, "phase_margin_deg"),
+                "min_gain_margin_db": worst_margin(rep.margins, "gain_margin_db"),
+                "min_delay_margin_s": worst_margin(rep.margins, "delay_margin_s"),
+                "min_disk_margin": worst_margin(rep.margins, "disk_margin"),
                 **per_step,
             }
         )

@@ -23,7 +23,7 @@ from __future__ import annotations
 import cmath
 import dataclasses
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -55,6 +55,7 @@ from quadctl.analysis.refine import (
 )
 
 __all__ = [
+    "worst_margin",
     "ChannelMargins",
     "Crossing",
     "disk_intervals",
@@ -578,6 +579,15 @@ def _response_margins(
         complementary_peak=peaks[1][0],
         complementary_peak_rad_s=peaks[1][1],
     )
+
+
+def worst_margin(margins: Sequence[ChannelMargins], attr: str) -> float | None:
+    """The worst channel's margin ``attr`` (``phase_margin_deg``, ``delay_margin_s``, ...; None when no
+    channel has one). The gain margin binds on either side: the one nearest 0 dB, its sign kept."""
+    vals = [getattr(m, attr) for m in margins if getattr(m, attr) is not None]
+    if not vals:
+        return None
+    return min(vals, key=abs) if attr == "gain_margin_db" else min(vals)
 
 
 def sensitivity_peaks(

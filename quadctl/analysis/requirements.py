@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from typing import Any, Protocol
 
 from quadctl.analysis.cascade import CascadeLoop
-from quadctl.analysis.margins import ChannelMargins
+from quadctl.analysis.margins import ChannelMargins, worst_margin
 from quadctl.analysis.setup import CASCADE_AXES, Requirements
 from quadctl.analysis.verification import StepFigures
 
@@ -64,22 +64,20 @@ def check_requirements(
     and the MPC's fallback fraction, as a sweep sample's does; it has no step metrics)."""
     out: list[Requirement] = []
 
-    def worst_margin(
+    def binding(
         attr: str, margins: Sequence[ChannelMargins] = margins, verdict_: str = verdict_
     ) -> tuple[float | None, str]:
         if verdict_ != "stable":
             return None, f"closed loop {verdict_}: no margins"
-        vals = [getattr(m, attr) for m in margins]
-        finite = [v for v in vals if v is not None]
-        if not finite:
+        worst = worst_margin(margins, attr)
+        if worst is None:
             return math.inf, "infinite on every channel"
         if attr == "gain_margin_db":
             # Both sides count: the binding margin is the smallest |dB| over every channel and side.
-            worst = min(finite, key=abs)
             ch = next(m.channel for m in margins if m.gain_margin_db == worst)
             side = "gain reduction" if worst < 0 else "gain increase"
             return worst, f"{ch}, {side}"
-        return min(finite), ""
+        return worst, ""
 
     def both_sides(margins: Sequence[ChannelMargins], limit: float) -> str:
         """``-a / +b dB`` (each side's closest channel), and whether each is beyond ``limit``."""
@@ -121,7 +119,7 @@ def check_requirements(
     ):
         limit = getattr(req, name)
         if limit is not None:
-            value, why = worst_margin(attr)
+            value, why = binding(attr)
             gm = attr == "gain_margin_db" and verdict_ == "stable" and value is not None and math.isfinite(value)
             check_min(name, limit, value, why, both_sides(margins, limit) if gm else None)
 
@@ -172,7 +170,7 @@ def check_requirements(
                     out.append(Requirement(full, limit, None, False, "the controller has no such loop"))
                     continue
                 picked = [m for m in c.margins if m.channel in axes]
-                value, why = worst_margin(attr, picked, c.verdict)
+                value, why = binding(attr, picked, c.verdict)
                 if why == "" and value is not None:
                     why = next(m.channel for m in picked if getattr(m, attr) == value)
                 gm = attr == "gain_margin_db" and c.verdict == "stable" and value is not None and math.isfinite(value)

@@ -10,7 +10,7 @@ from typing import Any, cast
 
 import numpy as np
 
-from quadctl.analysis.margins import ChannelMargins
+from quadctl.analysis.margins import ChannelMargins, worst_margin
 from quadctl.analysis.requirements import check_requirements
 from quadctl.analysis.setup import Setup, Step
 from quadctl.analysis.summary import LoopSummary, loop_summary
@@ -75,22 +75,15 @@ def _recovery_figures(
     )
 
 
-def _worst(margins: Sequence[ChannelMargins], attr: str) -> float | None:
-    vals = [getattr(m, attr) for m in margins if getattr(m, attr) is not None]
-    if not vals:
-        return None
-    return min(vals, key=abs) if attr == "gain_margin_db" else min(vals)
-
-
 def _linear_figures(v: str, rate: float, damping: float | None, margins: Sequence[ChannelMargins]) -> LinearFigures:
     return LinearFigures(
         verdict=v,
         decay_rate_1_s=rate,
         min_damping=damping,
-        phase_margin_deg=_worst(margins, "phase_margin_deg"),
-        gain_margin_db=_worst(margins, "gain_margin_db"),
-        delay_margin_s=_worst(margins, "delay_margin_s"),
-        disk_margin=_worst(margins, "disk_margin"),
+        phase_margin_deg=worst_margin(margins, "phase_margin_deg"),
+        gain_margin_db=worst_margin(margins, "gain_margin_db"),
+        delay_margin_s=worst_margin(margins, "delay_margin_s"),
+        disk_margin=worst_margin(margins, "disk_margin"),
     )
 
 
