@@ -47,7 +47,7 @@ def run_process(
     from concurrent.futures import ProcessPoolExecutor
 
     # Single-threaded BLAS in the workers: two workers each spinning two BLAS threads on two cores only
-    # get in each other's way (measured: 1.4x with, 1.0x without, on 2 cores).
+    # get in each other's way (oversubscribed, the pool is slower than one process).
     pool = ProcessPoolExecutor(max_workers=workers, initializer=_single_threaded_blas)
     work = split_tasks(chunks, workers)
     with pool:
