@@ -207,7 +207,7 @@ def accuracy_states(eq) -> np.ndarray:
 
 
 def main() -> None:
-    plant = quadctl.Quadrotor("crazyflie_rotorpy")
+    plant = quadctl.Quadrotor(quadctl.load_vehicle("crazyflie_rotorpy"))
     eq = plant.hover((0, 0, 1))
     spec = {"type": "mpc", "Q": Q12, "R": R4, "rate_hz": RATE, "horizon": N, "max_tilt_deg": TILT}
     mpc = build_controller(spec, plant, eq)

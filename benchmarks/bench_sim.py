@@ -73,7 +73,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
-    plant = quadctl.Quadrotor("crazyflie")
+    plant = quadctl.Quadrotor(quadctl.load_vehicle("crazyflie"))
     eq = plant.hover((0, 0, 1))
     ctrl = StateFeedback(plant, _lqr(plant, eq), eq, rate_hz=500.0)
     x0 = initial_state(eq, position=(0.5, 0, 0), attitude=(0.1, 0, 0))
