@@ -19,8 +19,6 @@ from quadctl.files import write_text_atomic
 __all__ = ["SampleResult", "SweepResult", "RunOutcome", "RunFigures", "LinearFigures", "wilson", "METRICS", "Executor"]
 
 Executor = Literal["local", "process", "dask"]
-#: Per-run figures summarised by the sweep (the step's, or a recovery's).
-METRICS = ("settling_time", "overshoot", "final_error", "peak_tilt_deg", "peak_thrust", "saturation")
 # Wilson score interval at 95 % (Wilson 1927): z = Phi^-1(0.975).
 _Z95 = 1.959963984540054
 
@@ -76,6 +74,10 @@ class RunFigures:
 
     def to_dict(self) -> dict[str, float | None]:
         return dataclasses.asdict(self)
+
+
+#: Per-run figures summarised by the sweep (the step's, or a recovery's): :class:`RunFigures`' fields.
+METRICS = tuple(f.name for f in dataclasses.fields(RunFigures))
 
 
 @dataclasses.dataclass(frozen=True)
