@@ -114,7 +114,7 @@ class Diagnostics:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Identification:
-    """What :func:`identify` found (see the module docstring for the method).
+    """What :func:`~quadctl.identify.fit.identify` found (that module's docstring gives the method).
 
     Attributes
     ----------
@@ -132,13 +132,13 @@ class Identification:
     hover_command : Estimate
         Measured normalised command in level hover.
     validation : dict
-        NRMSE on held-out data (see the module docstring).
+        NRMSE on held-out data (see :mod:`quadctl.identify.fit`).
     windows : tuple of Window
     warnings : tuple of str
     geometry : Geometry
     motor_scale : tuple of Estimate
         Each motor's thrust relative to the common curve, ``F_i(c) = s_i F(c)`` (see
-        :func:`_motor_scales`).
+        ``quadctl.identify.fit._motor_scales``).
     diagnostics : Diagnostics or None
         What the fit saw, for ``quadctl identify --plots``.
     """
