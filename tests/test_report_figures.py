@@ -99,6 +99,26 @@ def test_the_closed_loop_modal_form_is_the_hessenberg_solve(proven: quadctl.Stab
     assert LoopResponse.of(A, B, -C, np.full((1, 1), 0.1), loop.dt).poles is None
 
 
+def test_a_modal_form_that_fails_its_acceptance_test_falls_back_to_the_hessenberg_solve(
+    proven: quadctl.StabilityReport, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Where the modal form does not reproduce the Hessenberg solve (here: the check made to refuse
+    every loop), the channel is evaluated by the Hessenberg solve, and its margins are the same."""
+    from quadctl.analysis import freqresp
+    from quadctl.analysis.margins import _response_margins
+
+    loop = proven.loop
+    A, B, C = broken_loop(loop, 1)
+    accepted = LoopResponse.of(A, B, -C, np.zeros((1, 1)), loop.dt)
+    assert accepted.poles is not None
+    monkeypatch.setattr(freqresp, "agrees", lambda *args: False)
+    refused = LoopResponse.of(A, B, -C, np.zeros((1, 1)), loop.dt)
+    assert refused.poles is None and refused.residues is None
+    a, b = _response_margins("Mx", accepted, 2000), _response_margins("Mx", refused, 2000)
+    assert a.phase_margin_deg == pytest.approx(b.phase_margin_deg, rel=1e-9)
+    assert a.disk_margin == pytest.approx(b.disk_margin, rel=1e-9)
+
+
 @pytest.mark.parametrize(
     "path", [None, *sorted((ROOT / "configs").glob("*.yaml"))], ids=lambda p: getattr(p, "stem", "default")
 )
