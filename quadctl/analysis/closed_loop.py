@@ -190,7 +190,12 @@ def _assemble(
 
 
 def closed_loop(
-    lin: LinearModel, ctrl: LinearController, *, motor_time_constant: float = 0.0, delay_steps: int = 0
+    lin: LinearModel,
+    ctrl: LinearController,
+    *,
+    motor_time_constant: float = 0.0,
+    delay_steps: int = 0,
+    law_map: np.ndarray | None = None,
 ) -> ClosedLoop:
     """Closed-loop matrix of ``ctrl`` on the continuous thrust-input plant ``lin``.
 
@@ -204,6 +209,11 @@ def closed_loop(
         [s]; adds one first-order lag per rotor.
     delay_steps : int
         Computation delay in controller samples (sampled loops only).
+    law_map : ndarray, shape (n, 4), optional
+        How a wrench law turns its wrench into rotor thrusts: the mixer inverse of the vehicle it was
+        designed for. ``lin``'s own by default, which is right only when ``lin`` is the design model: a
+        flown vehicle whose mixer differs (another yaw moment per thrust) still receives the thrusts of
+        the design's mixer inverse, and the loop must carry that mismatch rather than cancel it.
     """
     if lin.inputs != "thrusts" or lin.dt is not None:
         raise ValueError("closed_loop needs the continuous thrust-input linearisation")
@@ -215,7 +225,14 @@ def closed_loop(
     n = lin.B.shape[1]
     if lin.mixer is None:
         raise ValueError("closed_loop needs the 3-D model's linearisation (with its mixer)")
-    T = lin.wrench_map() if ctrl.input == "wrench" else np.eye(n)
+    if ctrl.input != "wrench":
+        T = np.eye(n)
+    elif law_map is None:
+        T = lin.wrench_map()
+    else:
+        T = np.asarray(law_map, dtype=float)
+        if T.shape != (n, 4):
+            raise ValueError(f"law_map has shape {T.shape}; the vehicle's {n} rotors need ({n}, 4)")
     Ap, Bp, names = plant_with_lag(lin.A, lin.B, tuple(lin.state_names), motor_time_constant)
     if ctrl.dt is not None:
         Ap, Bp = zoh(Ap, Bp, ctrl.dt)

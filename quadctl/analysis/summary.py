@@ -206,7 +206,9 @@ def loop_summary(
     rate_hz = setup.options.physics_rate_hz if physics_rate_hz is None else physics_rate_hz
     tau = plant.vehicle.motor_time_constant
     lin = flown_linear_model(setup, plant)
-    loop = closed_loop(lin, setup.design.linear, motor_time_constant=tau, delay_steps=delay)
+    # The law turns its wrench into thrusts with the design vehicle's mixer inverse, whatever it flies.
+    law_map = setup.linear_model.wrench_map()
+    loop = closed_loop(lin, setup.design.linear, motor_time_constant=tau, delay_steps=delay, law_map=law_map)
     ev, V = loop.eigen()
     own, rate = verdict(ev, loop.dt)
     worst = own
@@ -215,7 +217,9 @@ def loop_summary(
         # The simulator applies a continuous design at the physics rate (zero-order hold): judge it
         # there too, and let the worse verdict stand (a 7e4 rad/s pole cannot be flown at 1 kHz).
         T = 1.0 / rate_hz
-        ev_f = np.linalg.eigvals(closed_loop(lin, setup.design.linear.sampled(T), motor_time_constant=tau).A)
+        ev_f = np.linalg.eigvals(
+            closed_loop(lin, setup.design.linear.sampled(T), motor_time_constant=tau, law_map=law_map).A
+        )
         v_f, rate_f = verdict(ev_f, T)
         flown = FlownLoop(rate_hz, v_f, rate_f, float(np.abs(ev_f).max()))
         worst = max(worst, v_f, key=SEVERITY.__getitem__)
