@@ -413,3 +413,55 @@ def test_the_report_flies_the_initial_offset_back_to_hover_and_gates_it() -> Non
     assert rep.to_dict()["recovery"]["mpc"]["fallbacks"] == flown.fallbacks
     # No offset: no recovery run (the steps start at hover).
     assert quadctl.load_study(None).report().recovery is None
+
+
+def _mz_loop() -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    from quadctl.analysis.closed_loop import broken_loop
+    from quadctl.analysis.summary import loop_summary
+
+    loop = loop_summary(quadctl.load_study(overrides=["steps=[]"]).setup).loop
+    A, B, C = broken_loop(loop, 3)
+    assert loop.dt is not None
+    return A, B, C, loop.dt
+
+
+def test_the_default_studys_yaw_loop_has_no_lower_gain_margin_on_the_design_or_the_flown_vehicle() -> None:
+    """Issue 30, item 2: a machine's round-off gave Mz ``gain_margin_lower_db`` -177.6 dB at 3.47e-4 rad/s,
+    where in 50-digit arithmetic the phase is -180 deg + 2.96e-3 deg and Im L < 0 over 1e-5..1 rad/s."""
+    rep = quadctl.load_study(overrides=["steps=[]", "simulation.mismatch.mass_scale=0.8"]).report()
+    assert rep.design_model is not None
+    for m in (rep.margins[3], rep.design_model.margins[3]):
+        assert m.gain_margin_lower_db is None
+        assert "no crossing below 0 dB" in m.reasons["gain_margin_lower_db"]
+    doc = json.loads(runner.invoke(app, ["report", "--format", "json"]).stdout)
+    assert doc["margins"]["Mz"]["gain_margin_lower_db"] is None
+    # The direct evaluation decides the sign the issue's 50-digit solve gives, across the band.
+    from quadctl.analysis.freqresp import direct_response
+
+    A, B, C, dt = _mz_loop()
+    L = direct_response(A, B, C, dt, np.geomspace(1e-5, 1.0, 400))
+    assert np.all(L.imag < 0) and np.all(L.real < 0)
+
+
+def test_a_crossing_the_fast_form_found_in_round_off_next_to_minus_180_deg_is_not_confirmed() -> None:
+    """The other machine's fast form reported a phase crossing of the default study's Mz loop at
+    3.47e-4 rad/s (|L| = 7.6e8: -177.6 dB); the direct evaluation refuses it and keeps the genuine
+    crossing at 280 rad/s (+28.3 dB)."""
+    from quadctl.analysis.freqresp import LoopResponse, direct_response, frequency_grid
+    from quadctl.analysis.margins import Margins, _analyse, _confirmed, _nyquist, _real_points
+
+    A, B, C, dt = _mz_loop()
+    L = LoopResponse.of(A, B, -C, np.zeros((1, 1)), dt)
+    w = frequency_grid(dt, 2000)
+    found, _ = _analyse(L, w, _nyquist(dt))
+    assert len(found.all_phase_crossovers) == 1
+    x, g = float(found.all_phase_crossovers[0]), float(found.all_gain_margins[0])
+    assert x == pytest.approx(280.26, abs=0.01)
+    spurious = 3.47e-4
+    g_spurious = 1.0 / abs(direct_response(A, B, C, dt, np.array([spurious]))[0])
+    assert 20 * math.log10(g_spurious) == pytest.approx(-177.6, abs=0.2)
+    fooled = Margins(g, 61.1, x, 1.0, 0.07, np.zeros(0), np.zeros(0), np.array([g_spurious, g]),
+                     np.array([spurious, x]))  # fmt: skip
+    direct = lambda f: direct_response(A, B, C, dt, f)  # noqa: E731
+    assert _confirmed(fooled, w, _real_points(L), direct) == [(x, g)]
+    assert _confirmed(fooled, w, _real_points(L), None) == [(spurious, g_spurious), (x, g)]

@@ -20,6 +20,7 @@ from quadctl._numba import compiled, leaf
 
 __all__ = [
     "LoopResponse",
+    "direct_response",
     "frequency_response",
     "closed_eigen",
     "closed_agrees",
@@ -308,6 +309,32 @@ def frequency_response(
 ) -> np.ndarray:
     """SISO frequency response at ``w`` [rad/s], shape (len(w),) (see :class:`LoopResponse`)."""
     return LoopResponse.of(A, B, C, D, dt)(w)
+
+
+def direct_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, dt: float | None, w: np.ndarray) -> np.ndarray:
+    """``L = -C (sI - A)^-1 B`` of a broken loop at the frequencies ``w`` [rad/s] (or in z), by a dense
+    LU solve in the loop's own coordinates, shape (len(w),) complex.
+
+    Slower than the modal and Hessenberg forms, and more accurate next to a multiple integrator: the
+    integrators' exact entries of ``A`` are kept (a similarity transform smears them, and a Jordan
+    block at s = 0 or z = 1 turns that round-off into its square root), and ``s - 1`` on the unit
+    circle is formed as ``expm1`` rather than as a difference of two numbers near 1.
+    """
+    A = np.asarray(A, dtype=float)
+    n = A.shape[0]
+    b = np.asarray(B, dtype=float)[:, 0]
+    c = np.asarray(C, dtype=float)[0]
+    out = np.empty(len(w), dtype=complex)
+    eye = np.eye(n)
+    for k, x in enumerate(np.asarray(w, dtype=float)):
+        if dt is None:
+            M = 1j * x * eye - A
+        else:
+            # z I - A = (z - 1) I + (I - A), with z - 1 = expm1(j w dt) to full relative accuracy.
+            zm1 = complex(np.expm1(1j * x * dt))
+            M = zm1 * eye + (eye - A)
+        out[k] = -(c @ np.linalg.solve(M, b.astype(complex)))
+    return out
 
 
 def frequency_grid(dt: float | None, n: int = 2000) -> np.ndarray:

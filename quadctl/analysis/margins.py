@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import cmath
 import dataclasses
+import functools
 import math
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -34,6 +35,7 @@ from quadctl.analysis.freqresp import (
     LoopResponse,
     closed_agrees,
     closed_eigen,
+    direct_response,
     frequency_grid,
     frequency_response,
     modal_grid,
@@ -474,7 +476,8 @@ def all_channel_margins(
         if ok[i] and finite[i]:
             empty = np.zeros((0, 0))
             L = LoopResponse(H=empty, b=bs[i], c=cs[i], d=0.0, dt=loop.dt, poles=lam, residues=residues[i])
-            out.append(_response_margins(n, L, grid_points, w, pre[i]))
+            direct = functools.partial(_direct_channel, loop, i)
+            out.append(_response_margins(n, L, grid_points, w, pre[i], direct=direct))
         else:
             out.append(channel_margins(loop, i, grid_points=grid_points, eigen=eigen))
     return tuple(out)
@@ -513,15 +516,63 @@ def loop_margins(
         )
         return ChannelMargins(name, None, None, None, None, None, None, dict.fromkeys(keys, _UNSTABLE))
     A, B, C, dt = broken
-    return _response_margins(name, LoopResponse.of(A, B, -C, np.zeros((1, 1)), dt, closed), grid_points)
+    L = LoopResponse.of(A, B, -C, np.zeros((1, 1)), dt, closed)
+    return _response_margins(name, L, grid_points, direct=lambda w: direct_response(A, B, C, dt, w))
+
+
+def _direct_channel(loop: ClosedLoop, channel: int, w: np.ndarray) -> np.ndarray:
+    """:func:`direct_response` of ``loop`` broken at ``channel`` (assembled only when asked)."""
+    A, B, C = broken_loop(loop, channel)
+    return direct_response(A, B, C, loop.dt, w)
+
+
+def _confirmed(
+    mg: Margins, grid: np.ndarray, real: Sequence[float], direct: Callable[[np.ndarray], np.ndarray] | None
+) -> list[tuple[float, float]]:
+    """The phase crossings ``(frequency, gain-margin factor)`` of ``mg`` that a direct evaluation confirms.
+
+    Next to a loop's multiple integrators the phase of L hugs -180 deg (a double integrator is exactly
+    -180 deg, and the rest of the loop adds a lead of 1e-5 rad or less at 1e-4 rad/s) while |L| reaches
+    1e9. There the fast forms' round-off in L (the modal form's ``L = T / (1 - T)`` with T = 1 - 1e-9,
+    or a Hessenberg transform that splits a Jordan block by the square root of its round-off) exceeds
+    the lead and flips the sign of Im L: a phase crossing that does not exist, reported as a gain
+    margin of -178 dB. Every crossing found between two grid points is therefore tested again with
+    :func:`direct_response`, which keeps the integrators exact: it stands if Im L changes sign, with
+    Re L < 0, between the grid points around it (or the next ones out, where it sits on a grid point).
+    A genuine crossing has |Im L| / |L| of about the grid step (1e-2) there, far above any form's
+    round-off; a round-off one has the sign the 50-digit solve gives, on both sides. The points where
+    L is real by symmetry (w = 0, the Nyquist frequency) have no sign change to test and stand.
+    """
+    pairs = list(zip(mg.all_phase_crossovers.tolist(), mg.all_gain_margins.tolist(), strict=True))
+    if direct is None or not pairs:
+        return pairs
+    kept = []
+    for x, g in pairs:
+        if x in real:
+            kept.append((x, g))
+            continue
+        k = int(np.clip(np.searchsorted(grid, x) - 1, 1, len(grid) - 3))
+        probe = direct(grid[[k - 1, k, k + 1, k + 2]])
+        inner = np.sign(probe[1].imag) != np.sign(probe[2].imag) and probe[1].real + probe[2].real < 0
+        outer = np.sign(probe[0].imag) != np.sign(probe[3].imag) and probe[0].real + probe[3].real < 0
+        if inner or outer:
+            kept.append((x, g))
+    return kept
 
 
 def _response_margins(
-    name: str, L: LoopResponse, grid_points: int, w: np.ndarray | None = None, pre: np.ndarray | None = None
+    name: str,
+    L: LoopResponse,
+    grid_points: int,
+    w: np.ndarray | None = None,
+    pre: np.ndarray | None = None,
+    *,
+    direct: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> ChannelMargins:
     """The :class:`ChannelMargins` of the loop transfer ``L`` (see :func:`loop_margins`); ``w``: the
     grid of ``grid_points`` frequencies, and ``pre``: L on it then at the Nyquist frequency, when the
-    caller has them."""
+    caller has them; ``direct``: L at given frequencies by :func:`direct_response`, which confirms each
+    phase crossing (:func:`_confirmed`)."""
     dt = L.dt
     grid = frequency_grid(dt, grid_points) if w is None else w
     # One pass serves both searches: the margins' grid, and for the disk margin the same grid up to the
@@ -529,8 +580,9 @@ def _response_margins(
     mg, peak = _analyse(L, grid, _nyquist(dt), pre)
     peaks = sensitivity_peaks(L, grid, pre)
     reasons: dict[str, str] = {}
-    dbs = [20 * math.log10(g) for g in mg.all_gain_margins if math.isfinite(g) and g > 0]
-    crossings = tuple(Crossing(float(w), d) for w, d in zip(mg.all_phase_crossovers, dbs, strict=True))
+    pairs = [(x, g) for x, g in _confirmed(mg, grid, _real_points(L), direct) if math.isfinite(g) and g > 0]
+    dbs = [20 * math.log10(g) for _, g in pairs]
+    crossings = tuple(Crossing(float(x), d) for (x, _), d in zip(pairs, dbs, strict=True))
     lower = max((d for d in dbs if d < 0), default=None)
     upper = min((d for d in dbs if d >= 0), default=None)
     if lower is None:
