@@ -7,7 +7,12 @@ closed loop (its DC gain, as ``step_info`` takes it from a system), which is
 the set-point for a loop that tracks it, and the rest point under a constant
 bias for one that does not (no integral action under a payload). A run that
 is still outside the band at its end has not settled: its settling time is
-``None`` with the reason. How far the last sample is from the commanded
+``None`` with the reason. Nor has one whose last samples are inside the band
+while the loop will still swing out of it (a lightly damped loop passing the
+band mid-swing as the run ends): the caller passes the loop's own prediction
+of the response after the run (``tail``), and a response that leaves the band
+there is not settled either. A response that never reached its final value has
+no overshoot to measure (``None``), unless it settled below it. How far the last sample is from the commanded
 set-point is the ``steady_state_error``, reported next to them. A figure that
 does not exist is ``None`` with its reason.
 """
@@ -76,6 +81,7 @@ def step_metrics(
     settling_band: float = 0.02,
     rise_limits: tuple[float, float] = (0.1, 0.9),
     final: float | None = None,
+    tail: np.ndarray | None = None,
 ) -> StepMetrics:
     """Metrics of a response ``y(t)`` that started at ``y[0]`` and was commanded to ``reference``.
 
@@ -89,6 +95,10 @@ def step_metrics(
     final : float, optional
         The loop's true steady state of ``y`` (same unit, absolute), when it is not ``reference``
         (a loop without integral action under a constant bias).
+    tail : ndarray, shape (j,), optional
+        ``y - final`` as the linear loop predicts it after the run's last sample, until its slowest mode
+        has died out (:func:`quadctl.analysis.verification.linear_tail`): the run has settled only if
+        that stays in the band too.
     """
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -115,14 +125,30 @@ def step_metrics(
             )
         outside = np.nonzero(np.abs(dy / final - 1.0) >= settling_band)[0]
         settled = 0 if outside.size == 0 else outside[-1] + 1
-        if settled < len(t):
-            settling = float(t[settled])
-        else:
+        later = None if tail is None else np.nonzero(np.abs(np.asarray(tail) / final) >= settling_band)[0]
+        if settled >= len(t):
             reasons["settling_time"] = (
                 f"not settled within the run: {100 * abs(float(dy[-1]) / final - 1.0):.3g} % from its final value "
                 f"at the end (t = {t[-1]:.4g} s), outside the {100 * settling_band:g} % band"
             )
-        overshoot = max(0.0, 100.0 * (float((s * dy).max()) - abs(final)) / abs(final))
+        elif later is not None and later.size:
+            assert tail is not None
+            swing = 100 * float(np.abs(tail).max() / abs(final))
+            reasons["settling_time"] = (
+                f"not settled: inside the {100 * settling_band:g} % band at the end of the run (t = {t[-1]:.4g} s) "
+                f"only in passing: the loop swings out of it again, up to {swing:.3g} % of the step after the run "
+                "(lengthen the run, or damp the slow mode)"
+            )
+        else:
+            settling = float(t[settled])
+        peak = float((s * dy).max())
+        if peak < abs(final) and settling is None:
+            reasons["overshoot"] = (
+                f"never reached its final value within the run (at most {100 * peak / abs(final):.3g} % of it) "
+                "and did not settle: its overshoot is not known"
+            )
+        else:
+            overshoot = max(0.0, 100.0 * (peak - abs(final)) / abs(final))
     return StepMetrics(
         rise_time=rise,
         settling_time=settling,

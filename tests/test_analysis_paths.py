@@ -228,3 +228,65 @@ def test_the_design_models_figures_stand_beside_the_flown_ones_in_text_and_markd
     assert "the flown vehicle is not the design model" in text.stdout and "design PM" in text.stdout
     plain = runner.invoke(app, ["report", IDEAL, "--format", "markdown"])
     assert "design PM" not in plain.stdout
+
+
+LIGHTLY_DAMPED = """
+name: lightly-damped-z
+vehicle: crazyflie_rotorpy
+hover: {position: [0, 0, 1]}
+controller:
+  type: pd_cascade
+  position: {wn: [2.0, 2.0, 2.0], zeta: [0.9, 0.9, 0.0415]}
+  attitude: {wn: [15.0, 15.0, 8.0], zeta: [0.8, 0.8, 0.8]}
+simulation: {duration: 3.94}
+steps:
+  - {axis: z, size: 0.5}
+requirements:
+  max_settling_time_s: 10.0
+"""
+
+
+@pytest.mark.parametrize("duration", [3.94, 20.0])
+def test_a_run_that_ends_mid_swing_through_the_band_is_not_settled(tmp_path: Path, duration: float) -> None:
+    """Issue 30, item 3: z wn 2 rad/s, zeta 0.0415 (87.9 % overshoot, decay 0.083 1/s). At 3.94 s the
+    run ends as the swing passes through the 2 % band (before: settling 3.937 s, PASS, exit 0); the
+    same study with a 20 s run is outside the band at its end. Both fail, each with its reason."""
+    path = tmp_path / "light.yaml"
+    path.write_text(LIGHTLY_DAMPED)
+    code, d = _json([str(path), "--set", f"simulation.duration={duration}"])
+    assert code == 1
+    assert d["closed_loop"]["decay_rate_1_s"] == pytest.approx(0.083, abs=1e-3)
+    step = d["steps"][0]
+    assert step["nonlinear"]["overshoot"] == pytest.approx(87.9, abs=0.1)
+    y = np.abs(np.asarray(quadctl.load_study(path, overrides=[f"simulation.duration={duration}"]).report()
+                          .steps[0].nonlinear_y)[-1] / 0.5 - 1)  # fmt: skip
+    assert bool(y < 0.02) is (duration < 10)  # the short run really ends inside the band
+    expected = "only in passing" if duration < 10 else "not settled within the run"
+    for fig in (step["nonlinear"], step["linear"]):
+        assert fig["settling_time"] is None and expected in fig["settling_time_reason"]
+    req = next(r for r in d["requirements"] if r["name"] == "max_settling_time_s")
+    assert not req["passed"] and req["value"] is None
+
+
+def test_a_step_that_reached_45_percent_of_its_size_has_no_overshoot_and_fails_the_limit() -> None:
+    """Issue 30, item 3: slow_lqr's z step flown for 0.8 s reaches 44.7 % of its size (before: overshoot
+    0.0, max_overshoot passed)."""
+    code, d = _json(
+        [str(ROOT / "configs" / "tuning" / "slow_lqr.yaml"), "--set", "simulation.duration=0.8",
+         "--set", "requirements.max_overshoot=10"]
+    )  # fmt: skip
+    assert code == 1
+    z = next(s for s in d["steps"] if s["axis"] == "z")["nonlinear"]
+    assert z["overshoot"] is None and "never reached its final value" in z["overshoot_reason"]
+    assert "44.7 %" in z["overshoot_reason"]
+    req = next(r for r in d["requirements"] if r["name"] == "max_overshoot")
+    assert not req["passed"] and req["value"] is None
+
+
+def test_a_settled_response_keeps_its_overshoot_and_settling_time() -> None:
+    """The tail changes nothing for a loop that has settled: the default study's steps still settle."""
+    rep = quadctl.load_study().report()
+    for s in rep.steps:
+        assert s.nonlinear is not None and s.nonlinear.metrics.settling_time is not None
+        assert s.nonlinear.metrics.overshoot is not None
+    assert rep.passed

@@ -21,6 +21,7 @@ __all__ = [
     "StepFigures",
     "StepResult",
     "linear_step",
+    "linear_tail",
     "verify_step",
     "design_loop",
     "mpc_counts",
@@ -61,11 +62,14 @@ class StepFigures:
         fmin: np.ndarray,
         fmax: np.ndarray,
         final: float | None = None,
+        tail: np.ndarray | None = None,
     ) -> StepFigures:
         """Figures of the response ``y(t)`` to a step of ``size``, with its tilt [rad] and thrusts [N],
-        measured against the loop's steady state ``final`` (``size`` by default)."""
+        measured against the loop's steady state ``final`` (``size`` by default); ``tail``: the linear
+        loop's ``y - final`` after the run (:func:`linear_tail`), which a settled response stays within
+        the band over."""
         return StepFigures(
-            metrics=step_metrics(t, y, size, final=final),
+            metrics=step_metrics(t, y, size, final=final, tail=tail),
             peak_tilt_deg=float(np.degrees(tilt.max())),
             peak_thrust=float(thrust.max()),
             saturation=limit_fraction(thrust, fmin, fmax),
@@ -197,6 +201,48 @@ def linear_step(
     return np.arange(k) * step, X
 
 
+#: How far past a run the linear loop is followed to see whether the response leaves the band again:
+#: until its slowest mode has decayed by e^-TAIL_DECAYS (1e-3), at most TAIL_MAX_S and at least one more run.
+TAIL_DECAYS, TAIL_MAX_S, TAIL_POINTS = 7.0, 600.0, 4000
+
+
+def linear_tail(loop: ClosedLoop, index: int, size: float, duration: float) -> np.ndarray:
+    """The linear loop's response on state ``index`` after a step of ``size`` started ``duration`` [s]
+    ago: ``y - final`` (j,) from the end of the run until the slowest mode has died out.
+
+    A lightly damped loop can pass through the settling band just as a run ends; the run's own samples
+    cannot tell, the loop's modes can. Sampled every ``stride`` periods (at most ``TAIL_POINTS``
+    points): a slow mode's swing is wider than a stride. Empty for a loop that is not stable.
+    """
+    import scipy.linalg
+
+    ev = np.linalg.eigvals(loop.A)
+    if loop.dt is None:
+        rates = -ev.real
+    else:
+        with np.errstate(divide="ignore"):
+            rates = -np.log(np.abs(ev)) / loop.dt
+    slowest = float(rates.min()) if rates.size else math.inf
+    if not slowest > 0.0:
+        return np.zeros(0)
+    horizon = min(max(TAIL_DECAYS / slowest, duration), TAIL_MAX_S)
+    period = loop.dt if loop.dt is not None else duration / TAIL_POINTS
+    stride = max(1, math.ceil(horizon / period / TAIL_POINTS))
+    X = np.zeros(loop.A.shape[0])
+    X[index] = -size
+    if loop.dt is None:
+        X = scipy.linalg.expm(loop.A * duration) @ X
+        E = scipy.linalg.expm(loop.A * period * stride)
+    else:
+        X = np.linalg.matrix_power(loop.A, math.floor(duration / loop.dt + 1e-9)) @ X
+        E = np.linalg.matrix_power(loop.A, stride)
+    out = np.empty(math.ceil(horizon / (period * stride)))
+    for k in range(out.size):
+        X = E @ X
+        out[k] = X[index]
+    return out
+
+
 def step_reference(setup: Setup, step: Step) -> tuple[np.ndarray, float, float]:
     """Where a step flies: ``(position [m], yaw [rad], flown size [m or rad])``; a yaw step is flown the
     short way (the laws act on the wrapped yaw error)."""
@@ -212,12 +258,18 @@ def step_reference(setup: Setup, step: Step) -> tuple[np.ndarray, float, float]:
 
 
 def nonlinear_figures(
-    sim: SimResult, index: int, start: float, size: float, final: float | None = None
+    sim: SimResult,
+    index: int,
+    start: float,
+    size: float,
+    final: float | None = None,
+    tail: np.ndarray | None = None,
 ) -> tuple[np.ndarray, StepFigures | None]:
     """The stepped signal of a run relative to ``start`` and its figures (None before a second sample),
-    measured against the loop's steady state ``final`` (relative to ``start``; ``size`` by default)."""
+    measured against the loop's steady state ``final`` (relative to ``start``; ``size`` by default), and
+    ``tail`` (:func:`linear_tail`)."""
     return recorded_figures(
-        sim.t, sim.x, sim.quat, sim.thrust, sim.thrust_min, sim.thrust_max, index, start, size, final
+        sim.t, sim.x, sim.quat, sim.thrust, sim.thrust_min, sim.thrust_max, index, start, size, final, tail
     )
 
 
@@ -232,6 +284,7 @@ def recorded_figures(
     start: float,
     size: float,
     final: float | None = None,
+    tail: np.ndarray | None = None,
 ) -> tuple[np.ndarray, StepFigures | None]:
     """:func:`nonlinear_figures` of a run's recordings: times ``t`` (k,) [s], states ``x`` (k, 12),
     quaternions (k, 4), thrusts (k, n) [N] and the rotor limits (n,) [N] (a sweep reads them from its
@@ -239,7 +292,7 @@ def recorded_figures(
     y = signal(x, index) - start
     if len(t) < 2:
         return y, None
-    return y, StepFigures.of(t, y, size, tilt_angle(quat), thrust, fmin, fmax, final)
+    return y, StepFigures.of(t, y, size, tilt_angle(quat), thrust, fmin, fmax, final, tail)
 
 
 def verify_step(
@@ -279,7 +332,8 @@ def verify_step(
     pos, yaw, size = step_reference(setup, step)
     ctrl = setup.design.with_reference(pos, yaw)
     sim = simulate(setup.flown_plant, ctrl, eq.x.copy(), setup.duration, setup.options, reference=pos)
-    y, nonlinear = nonlinear_figures(sim, idx, float(eq.x[idx]), size, size + offset)
+    tail = linear_tail(loop, idx, size, float(sim.t[-1])) if stable else None
+    y, nonlinear = nonlinear_figures(sim, idx, float(eq.x[idx]), size, size + offset, tail)
     opts = setup.options
     dt_out = record_stride(opts.physics_rate_hz, opts.output_rate_hz) / opts.physics_rate_hz
     lt, X = linear_step(loop, idx, size, setup.duration, dt_out)
@@ -287,7 +341,10 @@ def verify_step(
     lthrust = eq.thrusts + loop.applied(X) @ loop.T.T
     tilt_lin = np.hypot(X[:, 3], X[:, 4])  # small-angle tilt of the linear model
     v = setup.vehicle
-    linear = StepFigures.of(lt, ly, size, tilt_lin, lthrust, v.thrust_min, v.thrust_max) if stable else None
+    tail_lin = linear_tail(loop, idx, size, float(lt[-1])) if stable else None
+    linear = (
+        StepFigures.of(lt, ly, size, tilt_lin, lthrust, v.thrust_min, v.thrust_max, None, tail_lin) if stable else None
+    )
     return StepResult(
         step=step,
         flown_size=size,

@@ -14,7 +14,7 @@ from quadctl.analysis.margins import ChannelMargins, worst_margin
 from quadctl.analysis.requirements import check_requirements
 from quadctl.analysis.setup import Setup, Step
 from quadctl.analysis.summary import LoopSummary, loop_summary
-from quadctl.analysis.verification import StepFigures, mpc_counts, recorded_figures, step_reference
+from quadctl.analysis.verification import StepFigures, linear_tail, mpc_counts, recorded_figures, step_reference
 from quadctl.config import SimulationSpec, StudySpec, set_path
 from quadctl.controllers.mpc import MPC
 from quadctl.distributions import SweepSpec
@@ -245,7 +245,11 @@ def _world_only(
                 else:
                     start = float(eq.x[idx])
                     final = size + float(summaries[i][1][idx])
-                    _, fig_objs[(i, k)] = recorded_figures(t, x, quat, thrust, fmin, fmax, idx, start, size, final)
+                    loop_i = summaries[i][0]
+                    tail = linear_tail(loop_i.loop, idx, size, float(t[-1])) if loop_i.stable else None
+                    _, fig_objs[(i, k)] = recorded_figures(
+                        t, x, quat, thrust, fmin, fmax, idx, start, size, final, tail
+                    )
                     figures[(i, k)] = _run_figures(fig_objs[(i, k)])
     out = []
     for i in indices:
