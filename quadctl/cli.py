@@ -22,7 +22,7 @@ import typer.core
 from typer.core import TyperGroup
 
 from quadctl.errors import ConfigError, QuadctlError
-from quadctl.files import not_an_input, output_file, output_folder, write_text_atomic
+from quadctl.files import not_an_input, output_file, output_folder, vehicle_files, write_text_atomic
 
 if TYPE_CHECKING:
     from quadctl.bridge.px4 import PX4Export
@@ -277,11 +277,13 @@ def report(
         output_file(output, "--output", suffix[fmt.value], (_study_file(study),))
     folder = output_folder(plots, "--plots") if plots else None
     st = _study(study, sets)
+    if output:
+        not_an_input(Path(output), "--output", st.inputs)
     rep = st.report()
     if folder is not None:
         from quadctl.plots import write_plots
 
-        written = write_plots(rep, folder)
+        written = write_plots(rep, folder, keep=st.inputs)
     from quadctl import report as render
 
     _verdict(ctx, rep.exit_code)
@@ -330,6 +332,9 @@ def simulate(
     if plot:
         output_file(plot, "--plot", (".png", ".svg", ".pdf"))
     st = _study(study, sets)
+    for given, option in ((csv, "--csv"), (npz, "--npz"), (plot, "--plot")):
+        if given:
+            not_an_input(Path(given), option, st.inputs)
     res = st.simulate()
     if csv:
         res.to_csv(csv)
@@ -650,6 +655,8 @@ def tune(
     if seed < 0:
         raise ConfigError("--seed", "must be >= 0", seed)
     st = _study(study, sets)
+    if out:
+        not_an_input(Path(out), "--out", st.inputs)
     parsed = [parse_tune_field(f, st) for f in fields]
     options = {"executor": executor.value, "scheduler": scheduler, "workers": workers}
     update, bar = _progress(True)
@@ -719,15 +726,8 @@ def export(
     if output:
         output_file(output, "--output", _EXPORT_SUFFIX[to.value], (_study_file(study), *((base,) if base else ())))
     st = _study(study, sets)
-    from quadctl.controllers.spec import PX4Spec
-
-    ctrl = st.spec.controller
-    if output and isinstance(ctrl, PX4Spec) and isinstance(ctrl.params, str):
-        # The study's own PX4 parameter file is an input too.
-        source = Path(ctrl.params)
-        not_an_input(
-            Path(output), "--output", (source if source.is_absolute() else (st.base_dir or Path.cwd()) / source,)
-        )
+    if output:
+        not_an_input(Path(output), "--output", st.inputs)
     if to is ExportTo.px4:
         from quadctl.bridge.px4 import export_px4
         from quadctl.controllers.px4.params import read_params
@@ -784,7 +784,7 @@ def px4_import(
     from quadctl.bridge.px4 import CASCADE_GATE_SOURCE, import_study
 
     if output:
-        output_file(output, "--output", (".yaml", ".yml"), (params,))
+        output_file(output, "--output", (".yaml", ".yml"), (params, *vehicle_files(vehicle)))
     if rate_hz is not None and not (rate_hz > 0 and rate_hz < float("inf")):
         raise ConfigError("--rate-hz", "must be > 0 and finite", rate_hz)
     data, p = import_study(params, vehicle, rate_hz=rate_hz, out=output)
@@ -839,7 +839,7 @@ def identify(
 
     if not 10 <= bootstrap <= 10000:
         raise ConfigError("--bootstrap", "must be in [10, 10000]", bootstrap)
-    target = output_file(out, "-o", (".yaml", ".yml"), tuple(logs)) if out else None
+    target = output_file(out, "-o", (".yaml", ".yml"), (*logs, *vehicle_files(vehicle))) if out else None
     folder = output_folder(plots, "--plots") if plots else None
     geometry, base_mass = CRAZYFLIE_GEOMETRY, 0.027
     if vehicle is not None:
@@ -871,11 +871,14 @@ def identify(
                     raise ConfigError("--window", f"{w.log} is not one of the logs given", w.log)
         res = _identify(read, m, geometry, izz=izz, windows=wins, bootstrap=bootstrap, seed=seed, progress=stage)
     if target is not None:
+        import yaml
+
         from quadctl.vehicle import load_vehicle
 
         text = vehicle_yaml(res, name)
+        # The document must be a vehicle before it replaces anything: checked as it will read back.
+        load_vehicle(yaml.safe_load(text), path="-o")
         write_text_atomic(target, text, "-o")
-        load_vehicle(target, path="-o")  # the file must read back
     written = []
     if folder is not None:
         from quadctl.plots import identification_plots

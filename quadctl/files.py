@@ -10,7 +10,7 @@ from pathlib import Path
 
 from quadctl.errors import ConfigError
 
-__all__ = ["not_an_input", "output_file", "output_folder", "write_bytes_atomic", "write_text_atomic"]
+__all__ = ["vehicle_files", "not_an_input", "output_file", "output_folder", "write_bytes_atomic", "write_text_atomic"]
 
 
 def write_text_atomic(path: str | Path, text: str, where: str | None = None) -> Path:
@@ -101,7 +101,17 @@ def output_file(path: str, option: str, suffixes: tuple[str, ...], inputs: tuple
 
 
 def not_an_input(p: Path, option: str, inputs: tuple[str | Path | None, ...]) -> None:
-    """Refuse an output path that is one of ``inputs`` (a ``ConfigError`` naming ``option``)."""
+    """Refuse an output path that is one of ``inputs`` (a ``ConfigError`` naming ``option`` and both)."""
     for source in inputs:
         if source is not None and Path(source).resolve() == p.resolve():
-            raise ConfigError(option, "is one of this command's inputs, which writing it would destroy", str(p))
+            raise ConfigError(
+                option, f"is {source}, one of this command's inputs, which writing it would destroy", str(p)
+            )
+
+
+def vehicle_files(source: str | None) -> tuple[Path, ...]:
+    """The file a ``--vehicle`` option reads: a YAML path (empty for a preset name or None)."""
+    if source is None:
+        return ()
+    p = Path(source)
+    return (p,) if p.suffix.lower() in (".yaml", ".yml") or p.exists() else ()

@@ -12,7 +12,7 @@ import numpy as np
 
 from quadctl.analysis.modes import DEADBEAT
 from quadctl.analysis.stability import StabilityReport
-from quadctl.files import write_bytes_atomic
+from quadctl.files import not_an_input, write_bytes_atomic
 
 __all__ = ["write_plots", "plot_simulation"]
 
@@ -26,13 +26,17 @@ def _plt() -> Any:
     return plt
 
 
-def _save(fig: Any, path: Path) -> Path:
-    """A figure as a PNG, written atomically (a failed write leaves any old figure whole)."""
+def _save(fig: Any, path: Path, where: str = "--plots") -> Path:
+    """A figure in the format its name says (.png, .svg or .pdf), written atomically (a failed write
+    leaves any old figure whole)."""
     fig.tight_layout()
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
+    fmt = path.suffix.lower().lstrip(".") or "png"
+    if fmt not in ("png", "svg", "pdf"):
+        raise ValueError(f"{path}: a figure is written as .png, .svg or .pdf")
+    fig.savefig(buf, format=fmt, dpi=110, metadata={"Date": None} if fmt == "svg" else None)
     _plt().close(fig)
-    write_bytes_atomic(path, buf.getvalue(), "--plots")
+    write_bytes_atomic(path, buf.getvalue(), where)
     return path
 
 
@@ -284,11 +288,15 @@ def svg(fig: Any) -> str:
     return text[text.index("<svg") :]
 
 
-def write_plots(report: StabilityReport, folder: str | Path) -> list[Path]:
-    """Write the pole map, step responses with rotor thrusts, and one Bode plot per channel."""
+def write_plots(report: StabilityReport, folder: str | Path, keep: tuple[Path, ...] = ()) -> list[Path]:
+    """Write the pole map, step responses with rotor thrusts, and one Bode plot per channel; ``keep``:
+    files that must not be replaced (the command's inputs: refused, naming both, before any is written)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    return [_save(fig, folder / f"{name}.png") for name, fig in report_figures(report)]
+    figures = list(report_figures(report))
+    for name, _ in figures:
+        not_an_input(folder / f"{name}.png", "--plots", keep)
+    return [_save(fig, folder / f"{name}.png") for name, fig in figures]
 
 
 def plot_simulation(result: Any, path: str | Path) -> Path:
@@ -307,7 +315,7 @@ def plot_simulation(result: Any, path: str | Path) -> Path:
     for a in axes:
         a.legend(fontsize=8, ncol=5)
         a.grid(True, alpha=0.3)
-    return _save(fig, Path(path))
+    return _save(fig, Path(path), "--plot")
 
 
 def sweep_plots(res: Any, folder: Path) -> list[Path]:

@@ -193,9 +193,21 @@ class Study:
         The file it came from (relative paths resolve against its folder).
     """
 
-    def __init__(self, spec: StudySpec, path: Path | None = None, data: dict[str, Any] | None = None) -> None:
+    def __init__(
+        self,
+        spec: StudySpec,
+        path: Path | None = None,
+        data: dict[str, Any] | None = None,
+        inputs: tuple[Path, ...] = (),
+        overridden: tuple[str, ...] = (),
+    ) -> None:
         self.spec = spec
+        #: The ``key.path`` of each override the study was loaded with (``--set``).
+        self.overridden = overridden
         self.path = path
+        #: Every file the study reads (itself, a vehicle file, a PX4 parameter file or ULog, a gain file),
+        #: absolute: what no output of a command on it may replace.
+        self.inputs = tuple(dict.fromkeys([*((path.resolve(),) if path else ()), *inputs]))
         #: The study as read (overrides applied), before validation: what a tuned copy is written from.
         self.data = data if data is not None else spec.model_dump(mode="json", exclude_none=True)
 
@@ -286,6 +298,20 @@ def resolved_document(spec: StudySpec, vehicle: Vehicle) -> dict[str, Any]:
     return doc
 
 
+def files_read(data: Mapping[str, Any], base_dir: Path | None) -> tuple[Path, ...]:
+    """The files a study document names and reading it opens: a vehicle YAML, the controller's PX4
+    parameter file (or ULog) and gain file, absolute (relative ones against ``base_dir``)."""
+    folder = Path.cwd() if base_dir is None else base_dir
+    names: list[Any] = []
+    vehicle = data.get("vehicle")
+    if isinstance(vehicle, str) and (Path(vehicle).suffix.lower() in (".yaml", ".yml") or (folder / vehicle).exists()):
+        names.append(vehicle)
+    ctrl = data.get("controller")
+    if isinstance(ctrl, Mapping):
+        names += [ctrl[k] for k in ("params", "gain_file") if isinstance(ctrl.get(k), str)]
+    return tuple((folder / n).resolve() for n in names)
+
+
 def absolute_paths(data: dict[str, Any], base_dir: Path | None) -> dict[str, Any]:
     """A copy of study ``data`` whose file references (a vehicle YAML, a PX4 parameter file, a gain
     file) are absolute, so it means the same from any folder (sweep workers, tuning candidates)."""
@@ -341,6 +367,8 @@ def load_study(source: str | Path | Mapping[str, Any] | None = None, *, override
     else:
         path = Path(source)
         data = _check_top(load_yaml(path), str(path))
+    base_dir = None if path is None else path.parent
+    read = files_read(data, base_dir)
     if isinstance(data.get("vehicle"), str) and any(o.strip().startswith("vehicle.") for o in overrides):
         # An override of one vehicle field applies to the preset or file the study names.
         data["vehicle"] = vehicle_mapping(data["vehicle"], None if path is None else path.parent)
@@ -360,4 +388,6 @@ def load_study(source: str | Path | Mapping[str, Any] | None = None, *, override
         )
     if "controller" not in data:
         raise ConfigError("controller", "required field is missing (a mapping with a 'type')", kind="missing")
-    return Study(validate(StudySpec, data), path, data)
+    read += files_read(data, base_dir)
+    keys = tuple(dict.fromkeys(o.split("=", 1)[0].strip() for o in overrides))
+    return Study(validate(StudySpec, data), path, data, read, keys)

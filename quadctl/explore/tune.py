@@ -156,6 +156,9 @@ class TuneResult:
     converged: bool = True
     search: str = ""
     source: Path | None = None
+    #: The ``--set`` paths the study was loaded with: written into the tuned file too, so it reloads as
+    #: the study that was tuned (not the file as it was before the overrides).
+    overridden: tuple[str, ...] = ()
 
     def overrides(self) -> list[str]:
         return [f"{k}={v!r}" for k, v in self.values.items()]
@@ -171,7 +174,7 @@ class TuneResult:
 
         head = "# Tuned by quadctl tune: " + ", ".join(f"{k} = {v:.6g}" for k, v in self.values.items()) + "\n"
         if self.source is not None and self.source.is_file():
-            text = _round_trip(self.source, self.values, Path(path).resolve().parent, self.data)
+            text = _round_trip(self.source, self.values, Path(path).resolve().parent, self.data, self.overridden)
         else:
             import yaml
 
@@ -196,10 +199,14 @@ def _indentation(text: str) -> tuple[int, int]:
     return mapping or 2, offset or 0
 
 
-def _round_trip(source: Path, values: dict[str, float], out_dir: Path, data: dict[str, Any]) -> str:
+def _round_trip(
+    source: Path, values: dict[str, float], out_dir: Path, data: dict[str, Any], overridden: tuple[str, ...] = ()
+) -> str:
     """``source``'s YAML text with ``values`` set at their paths, comments and layout kept (ruamel.yaml).
 
-    A path the file leaves to a default gets the resolved study's section (``data``) written in.
+    A path the file leaves to a default gets the resolved study's section (``data``) written in; each
+    path of ``overridden`` (the study's ``--set`` keys) gets ``data``'s value there, or where the file's
+    value at that path is not a mapping to walk (a vehicle preset name given one field), the section.
     """
     import io
     import os
@@ -213,6 +220,21 @@ def _round_trip(source: Path, values: dict[str, float], out_dir: Path, data: dic
     rt.width = 4096  # never re-wrap a long line
     rt.indent(mapping=mapping, sequence=offset + 2, offset=offset)
     doc = rt.load(text)
+    for key in overridden:
+        parts = parse_path(key, "--set")
+        node, full = doc, cast(Any, data)
+        for part in parts[:-1]:
+            full = full[part]
+            if isinstance(node, dict):
+                child = node.get(part)
+            else:
+                child = node[part] if isinstance(part, int) and part < len(node) else None
+            if not isinstance(child, (dict, list)):
+                node[part] = copy.deepcopy(full)
+                break
+            node = child
+        else:
+            node[parts[-1]] = copy.deepcopy(full[parts[-1]])
     for path, value in values.items():
         parts = parse_path(path, "--tune")
         node, full = doc, cast(Any, data)
@@ -423,4 +445,5 @@ def tune(
         converged=converged,
         search=search,
         source=None if study.path is None else Path(study.path).resolve(),
+        overridden=study.overridden,
     )

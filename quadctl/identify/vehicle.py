@@ -68,9 +68,9 @@ def vehicle_yaml(ident: Identification, name: str, date: _dt.date | None = None)
 
     lines = [
         f"# Identified by quadctl identify on {day} from:",
-        *[f"#   {p}" for p in d["logs"]],
+        *[f"#   {_comment(p)}" for p in d["logs"]],
         "# Windows used [s]:",
-        *[f"#   {w['log']}: {w['start']:.2f} - {w['end']:.2f}" for w in d["windows"]],
+        *[f"#   {_comment(w['log'])}: {w['start']:.2f} - {w['end']:.2f}" for w in d["windows"]],
         "# Estimates with 95 % block-bootstrap intervals:",
         f"#   motor time constant [s] (measured, first order on the normalised command): "
         f"{iv(d['motor_time_constant'], d['motor_time_constant_ci95'])}",
@@ -94,3 +94,9 @@ def vehicle_yaml(ident: Identification, name: str, date: _dt.date | None = None)
         "# measured one; away from hover quadctl lags sqrt(F), the vehicle lags the command.",
     ]
     return "\n".join(lines) + "\n" + yaml.safe_dump(vehicle_document(ident, name), sort_keys=False)
+
+
+def _comment(text: str) -> str:
+    """``text`` safe inside one YAML comment line: a line break in a file name would end the comment and
+    make the rest live YAML (a log named "a\nmass: 5" would set the mass)."""
+    return text.encode("unicode_escape").decode("ascii")

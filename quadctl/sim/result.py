@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from quadctl.controllers.info import ControllerInfo
-from quadctl.files import write_text_atomic
+from quadctl.files import write_bytes_atomic, write_text_atomic
 from quadctl.metrics import StepMetrics, saturated_fraction, step_metrics
 from quadctl.states import STATE_NAMES, signal, state_index
 
@@ -101,9 +101,11 @@ class SimResult:
         return signal(self.x, idx)
 
     def to_npz(self, path: str | Path) -> None:
-        """Write every array (and status, message) to a NumPy ``.npz`` file."""
+        """Write every array (and status, message) to a NumPy ``.npz`` file, atomically (a full disk
+        leaves any old file whole, as every other writer does)."""
+        buf = io.BytesIO()
         np.savez(
-            path,
+            buf,
             t=self.t,
             x=self.x,
             quat=self.quat,
@@ -114,6 +116,7 @@ class SimResult:
             status=self.status,
             message=self.message,
         )
+        write_bytes_atomic(path, buf.getvalue(), "--npz")
 
     def __repr__(self) -> str:
         end = float(self.t[-1]) if len(self.t) else 0.0
