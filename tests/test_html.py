@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import re
 import shutil
-import time
 from pathlib import Path
 from typing import Any
 
@@ -19,10 +18,8 @@ runner = CliRunner()
 @pytest.fixture(scope="module")
 def page(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("html") / "report.html"
-    t0 = time.perf_counter()
     res = runner.invoke(app, ["report", "--format", "html", "-o", str(out)])
     assert res.exit_code == 0, res.output
-    assert time.perf_counter() - t0 < 30
     return out
 
 

@@ -28,6 +28,28 @@ def test_every_preset_states_its_sources_and_whether_its_motor_lag_is_measured(n
     assert any(w in header.lower() for w in ("motor lag", "motor response", "motor time constant", "t_tau")), name
 
 
+#: The identification is least squares over ~1e5 samples through BLAS, whose summation order differs
+#: between machines (another machine gave the inertia 2e-13 relative away): equal to 1e-9 relative,
+#: far above that round-off and far below any figure the preset's header quotes (4 digits).
+_ROUND_OFF = 1e-9
+
+
+def _same(fresh: object, shipped: object, key: str) -> None:
+    """Equal, numbers to ``_ROUND_OFF`` relative (strings, names and the structure exactly)."""
+    if isinstance(fresh, dict) and isinstance(shipped, dict):
+        assert fresh.keys() == shipped.keys(), key
+        for k in fresh:
+            _same(fresh[k], shipped[k], f"{key}.{k}")
+    elif isinstance(fresh, list) and isinstance(shipped, list):
+        assert len(fresh) == len(shipped), key
+        for i, (a, b) in enumerate(zip(fresh, shipped, strict=True)):
+            _same(a, b, f"{key}[{i}]")
+    elif isinstance(fresh, float) or isinstance(shipped, float):
+        assert fresh == pytest.approx(shipped, rel=_ROUND_OFF, abs=0.0), key
+    else:
+        assert fresh == shipped, key
+
+
 def test_the_crazyflie_preset_is_what_quadctl_identify_gives_on_the_real_logs(tmp_path: Path) -> None:
     """Re-derive the preset with the command its header quotes: every number equal to its file."""
     out = tmp_path / "crazyflie.yaml"
@@ -39,7 +61,7 @@ def test_the_crazyflie_preset_is_what_quadctl_identify_gives_on_the_real_logs(tm
     fresh = yaml.safe_load(out.read_text())
     shipped = yaml.safe_load((PRESETS / "crazyflie.yaml").read_text())
     for key in ("mass", "inertia", "k_thrust", "k_moment", "rotor_speed", "motor_time_constant", "rotors"):
-        assert fresh[key] == shipped[key], key
+        _same(fresh[key], shipped[key], key)
     v = quadctl.load_vehicle("crazyflie")
     # Eschmann et al. (2024) measure T_m = 0.072 s on these flights.
     assert v.motor_time_constant == pytest.approx(0.072, rel=0.05)

@@ -26,3 +26,23 @@ def test_mypy_holds_the_package() -> None:
     assert mypy, "mypy is part of the test extra"
     proc = subprocess.run([mypy], cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def test_no_test_or_notebook_asserts_on_wall_clock_time() -> None:
+    """Issue 30, item 6: speed is measured in benchmarks; .ci/run runs the same check as its own step."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("check_wall_clock", ROOT / "scripts" / "check_wall_clock.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.main([]) == 0
+    # The check sees each way a wall-clock assertion is written.
+    caught = [
+        "import time\nt0 = time.perf_counter()\nassert time.perf_counter() - t0 < 5\n",
+        "from time import perf_counter\nt0 = perf_counter()\nelapsed = perf_counter() - t0\nassert elapsed < 10\n",
+        "import time\nstart = time.time()\nx = 1\nassert time.time() - start < 1, 'slow'\n",
+    ]
+    for src in caught:
+        assert mod.offences(src, "t.py"), src
+    assert not mod.offences("import time\nt0 = time.perf_counter()\nassert 1 + 1 == 2\n", "t.py")
