@@ -57,7 +57,7 @@ _LAZY: dict[str, str] = {
     "tune": "quadctl.explore.tune",
     "TuneResult": "quadctl.explore.tune",
     "region_of_attraction": "quadctl.explore.roa",
-    "loops": "quadctl.analysis.interop",
+    "loops": "quadctl.study",
 }
 
 

@@ -907,6 +907,10 @@ def schema() -> None:
 
 def main() -> None:
     """Console-script entry point."""
+    if sys.stdout is None:
+        # Started with stdout closed (`quadctl report >&-`): the output goes nowhere, and the verdict's
+        # exit code stands, as it does when a reader closes the pipe early.
+        sys.stdout = open(os.devnull, "w")
     try:
         app()
     except QuadctlError:  # only under --debug (see _OneLineErrors.invoke): the traceback, exit 2

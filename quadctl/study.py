@@ -391,3 +391,21 @@ def load_study(source: str | Path | Mapping[str, Any] | None = None, *, override
     read += files_read(data, base_dir)
     keys = tuple(dict.fromkeys(o.split("=", 1)[0].strip() for o in overrides))
     return Study(validate(StudySpec, data), path, data, read, keys)
+
+
+def loops(source: StabilityReport | Study | str | Path | Mapping[str, Any] | None) -> tuple[dict[str, Any], Any]:
+    """Per plant input channel, the broken loop and its sensitivities as python-control systems, and the
+    closed loop (:func:`quadctl.analysis.interop.loops`).
+
+    Parameters
+    ----------
+    source : StabilityReport, Study, path, mapping or None
+        A report, a study (analysed first), or what :func:`load_study` takes (a YAML path, the study's
+        keys, None for the bundled default).
+    """
+    from quadctl.analysis.interop import loops as _loops
+    from quadctl.analysis.stability import StabilityReport
+
+    if not isinstance(source, (StabilityReport, Study)):
+        source = load_study(source)
+    return _loops(source)

@@ -270,3 +270,41 @@ def test_yaml_numbers_are_yaml_1_2s(value: str) -> None:
     from quadctl.validation import parse_yaml
 
     assert parse_yaml("a: 1e3\nb: 010\nc: 0x1F\nd: .inf", "x") == {"a": 1000.0, "b": 10, "c": 31, "d": math.inf}
+
+
+@pytest.mark.parametrize(("override", "code"), [([], 0), (["--set", "simulation.mismatch.k_moment_scale=15"], 1)])
+def test_the_verdict_survives_a_closed_stdout(override: list[str], code: int) -> None:
+    """Issue 30, item 5: ``quadctl report >&-`` made every verdict exit 3."""
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-c", "from quadctl.cli import main; main()", "report", "--format", "json", *override]
+    import os
+
+    # The child starts with its fd 1 closed, as a shell's ``>&-`` leaves it.
+    proc = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, timeout=600,
+                          preexec_fn=lambda: os.close(1))  # fmt: skip
+    assert proc.returncode == code, proc.stderr
+    assert "internal error" not in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_the_same_field_in_two_tune_options_is_refused() -> None:
+    from typer.testing import CliRunner
+
+    from quadctl.cli import app
+
+    res = CliRunner().invoke(app, [
+        "tune", str(ROOT / "configs" / "tuning" / "slow_lqr.yaml"),
+        "--tune", "controller.bryson.max_state.position[0]:0.1:1",
+        "--tune", "controller.bryson.max_state.position[0]:0.2:2", "--budget", "2",
+    ])  # fmt: skip
+    assert res.exit_code == 2
+    assert "the same field is given twice" in res.stderr and "position[0]" in res.stderr
+
+
+def test_loops_takes_a_study_path_as_load_study_does() -> None:
+    import quadctl
+
+    channels, closed = quadctl.loops(str(ROOT / "configs" / "hummingbird_lqr.yaml"))
+    assert list(channels) == ["u1", "Mx", "My", "Mz"]
+    assert closed.nstates > 0

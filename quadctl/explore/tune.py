@@ -335,6 +335,12 @@ def tune(
 
     if not fields:
         raise ConfigError("--tune", "give at least one field to tune")
+    seen: set[str] = set()
+    for f in fields:
+        for path in f.paths:
+            if path in seen:
+                raise ConfigError("--tune", "the same field is given twice (one --tune per field)", path)
+            seen.add(path)
     if objective not in OBJECTIVES:
         raise ConfigError("--objective", f"must be one of {', '.join(OBJECTIVES)}", objective)
     if not 1 <= budget <= 100_000:
