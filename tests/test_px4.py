@@ -515,3 +515,32 @@ def test_px4_import_of_a_bad_file_exits_2_naming_the_parameter(tmp_path: Path) -
     assert res.exit_code == 2 and res.output.count("\n") == 1 and "MPC_Z_P" in res.output, res.output
     res = runner.invoke(app, ["px4", "import", str(DEFAULT_PARAMS), "--vehicle", "crazyflie", "--rate-hz", "-5"])
     assert res.exit_code == 2 and "--rate-hz" in res.output
+
+
+_SIH = {"SIH_MASS": 1.0, "SIH_IXX": 0.025, "SIH_IYY": 0.025, "SIH_IZZ": 0.03, "SIH_L_ROLL": 0.2, "SIH_L_PITCH": 0.2}
+
+
+@pytest.mark.parametrize(
+    ("changes", "named"),
+    [
+        ({"MPC_THR_HOVER": 0}, "MPC_THR_HOVER: must be > 0"),
+        ({"CA_ROTOR_COUNT": 0}, "CA_ROTOR_COUNT: must be a whole number of rotors in [1, 12]"),
+        ({"SIH_T_MAX": 0}, "SIH_T_MAX: must be > 0"),
+        ({"CA_ROTOR_COUNT": 2e9}, "CA_ROTOR_COUNT: must be a whole number of rotors in [1, 12]"),
+        ({"SIH_MASS": -1}, "SIH_MASS: must be > 0"),
+    ],
+    ids=["thr-hover-0", "rotor-count-0", "sih-t-max-0", "rotor-count-2e9", "negative-mass"],
+)
+def test_an_sih_tune_that_describes_no_vehicle_is_refused_by_name(
+    tmp_path: Path, changes: dict[str, float], named: str
+) -> None:
+    """Issue 30, item 5: these were ZeroDivisionError (exit 3), and a count of 2e9 ran on past 1 GB."""
+    lines = [ln for ln in (ROOT / "configs" / "px4" / "px4_default.params").read_text().splitlines()]
+    values = {**_SIH, **changes}
+    kept = [ln for ln in lines if ln.startswith("#") or ln.split("\t")[2] not in values]
+    params = tmp_path / "sih.params"
+    params.write_text("\n".join([*kept, *(f"1\t1\t{k}\t{v:g}\t9" for k, v in values.items())]) + "\n")
+    res = CliRunner().invoke(app, ["px4", "import", str(params)])
+    assert res.exit_code == 2, res.output
+    err = res.stderr.strip()
+    assert named in err and "\n" not in err and "Traceback" not in err

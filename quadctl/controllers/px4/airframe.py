@@ -14,6 +14,14 @@ from quadctl.vehicle import preset_names
 __all__ = ["vehicle_from_params"]
 
 
+def _positive(p: PX4Params, name: str, why: str = "") -> float:
+    """The value of ``name``, refused by name unless it is a positive finite number."""
+    value = p.get(name)
+    if not (math.isfinite(value) and value > 0):
+        raise ConfigError(p.where(name), "must be > 0" + (f": {why}" if why else ""), value)
+    return float(value)
+
+
 def vehicle_from_params(p: PX4Params, how: str = "name the study's vehicle") -> dict[str, Any]:
     """A vehicle mapping derived from a tune (for ``px4 import`` without a vehicle).
 
@@ -40,8 +48,14 @@ def vehicle_from_params(p: PX4Params, how: str = "name the study's vehicle") -> 
                 "`quadctl identify LOG --mass M -o vehicle.yaml` on a log with gyro and motor topics at >= 200 Hz)",
             )
     mass = p.get("SIH_MASS")
+    for name in ("SIH_MASS", "SIH_IXX", "SIH_IYY", "SIH_IZZ"):
+        _positive(p, name)
     if p.given("CA_ROTOR_COUNT"):
-        n = int(p.get("CA_ROTOR_COUNT"))
+        # Checked before a rotor is read: a count of 2e9 would otherwise read 2e9 rotors' parameters.
+        count = p.get("CA_ROTOR_COUNT")
+        if not (float(count).is_integer() and 1 <= count <= 12):
+            raise ConfigError(p.where("CA_ROTOR_COUNT"), "must be a whole number of rotors in [1, 12]", count)
+        n = int(count)
         pos = [[p.get(f"CA_ROTOR{i}_PX"), -p.get(f"CA_ROTOR{i}_PY"), -p.get(f"CA_ROTOR{i}_PZ")] for i in range(n)]
         signs = [-1 if p.get(f"CA_ROTOR{i}_KM") > 0 else 1 for i in range(n)]
         rotors: dict[str, Any] = {"layout": "custom", "positions": pos, "yaw_signs": signs}
@@ -50,8 +64,9 @@ def vehicle_from_params(p: PX4Params, how: str = "name the study's vehicle") -> 
         rotors = {"layout": "x", "arm_length": math.hypot(p.get("SIH_L_ROLL"), p.get("SIH_L_PITCH"))}
     derived = []
     if p.given("SIH_T_MAX"):
-        t_max = p.get("SIH_T_MAX")
+        t_max = _positive(p, "SIH_T_MAX")
     else:
+        _positive(p, "MPC_THR_HOVER", "the maximum rotor thrust is derived from it (or give SIH_T_MAX)")
         s = float(thrust_signal(p.get("MPC_THR_HOVER"), p.get("THR_MDL_FAC")))
         t_max = mass * 9.81 / (n * s * s)
         derived.append(f"maximum thrust {t_max:.4g} N from MPC_THR_HOVER")
