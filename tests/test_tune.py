@@ -105,3 +105,18 @@ def test_tune_reports_progress_and_sweeps_on_the_process_pool() -> None:
     )
     assert seen and seen[-1] == (res.evaluations, 3)
     assert 0.1 <= res.values[POS] <= 0.3
+
+
+def test_a_box_where_no_candidate_can_be_analysed_is_exit_2_naming_the_field() -> None:
+    """Issue 30, item 5: ``--tune 'controller.rate_hz:-100:-10'`` was a TypeError, exit 3."""
+    from pathlib import Path
+
+    from typer.testing import CliRunner
+
+    from quadctl.cli import app
+
+    study = Path(__file__).resolve().parents[1] / "configs" / "tuning" / "slow_lqr.yaml"
+    res = CliRunner().invoke(app, ["tune", str(study), "--tune", "controller.rate_hz:-100:-10", "--budget", "3"])
+    assert res.exit_code == 2, res.output
+    err = res.stderr.strip()
+    assert "no candidate could be analysed" in err and "controller.rate_hz in [-100, -10]" in err and "\n" not in err

@@ -432,6 +432,13 @@ def tune(
     best_cost, best_u = min(tried, key=lambda cu: cu[0]) if tried else (math.inf, None)
     values = current if best_u is None or (inside and cost0 <= best_cost) else values_of(best_u)
     cost1, found1 = evaluate(values)
+    if found1 is None:
+        boxes = ", ".join(f"{f.path} in [{f.low:g}, {f.high:g}]" for f in fields)
+        raise ConfigError(
+            "--tune",
+            f"no candidate could be analysed ({evaluations[0]} tried, each refused by the study's checks)",
+            boxes,
+        )
     data1, rep1 = found1
     search = (
         f"{n_global} space-filling points (scrambled Halton, seed {seed}), then Powell from the best "
