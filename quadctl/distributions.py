@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 from pydantic import Field, model_validator
 
+from quadctl.errors import ConfigError
 from quadctl.validation import StrictModel
 
 __all__ = ["Normal", "Uniform", "Grid", "Distribution", "SweepSpec", "MAX_SAMPLES", "positive_field"]
@@ -113,11 +114,30 @@ class Distribution(StrictModel):
             n = self.normal
             low = n.low if n.low is not None else (0.0 if positive_field(path) else -math.inf)
             high = n.high if n.high is not None else math.inf
+            if n.std == 0:
+                if not low <= n.mean <= high:
+                    raise ConfigError(
+                        f"{path}.normal", f"std 0 puts every draw at {n.mean:g}, outside [{low:g}, {high:g}]"
+                    )
+                return float(n.mean)
+            # The probability inside the bounds: a truncation that keeps (almost) nothing is a mistake
+            # in the study, not a constant (redrawing would never land, and clamping hides it).
+            a, b = (low - n.mean) / n.std, (high - n.mean) / n.std
+            inside = 0.5 * (math.erfc(-b / math.sqrt(2)) - math.erfc(-a / math.sqrt(2)))
+            if not inside >= 1e-6:
+                raise ConfigError(
+                    f"{path}.normal",
+                    f"normal(mean {n.mean:g}, std {n.std:g}) has probability {inside:.2g} inside [{low:g}, {high:g}]: "
+                    "move the bounds or the mean",
+                )
             for _ in range(1000):
                 v = float(n.mean + n.std * rng.standard_normal())
-                if low < v < high or (n.std == 0 and low <= v <= high):
+                if low < v < high:
                     return v
-            return float(min(max(n.mean, low), high))
+            # A thin slice of the distribution: draw it by the inverse CDF (same law, no redraws).
+            from scipy.special import ndtr, ndtri
+
+            return float(n.mean + n.std * ndtri(rng.uniform(ndtr(a), ndtr(b))))
         if self.uniform is not None:
             return float(rng.uniform(self.uniform.low, self.uniform.high))
         if self.choice is not None:

@@ -92,3 +92,35 @@ def test_only_prints_commands_that_reproduce_the_samples_verdict(tmp_path: Path)
     pm = min(m["phase_margin_deg"] for m in report["margins"].values())
     assert pm == pytest.approx(sample["linear"]["phase_margin_deg"], abs=1e-6)
     assert report["passed"] == sample["success"]  # this sample's recovery is fine, so the two agree
+
+
+def test_a_truncated_normal_with_no_mass_inside_its_bounds_is_refused_not_a_constant() -> None:
+    """Issue 30, item 5: it silently became the clamped mean on every sample."""
+    from typer.testing import CliRunner
+
+    from quadctl.cli import app
+
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    vary = "{simulation.mismatch.mass_scale: {normal: {mean: 1.0, std: 0.01, low: 2.0, high: 3.0}}}"
+    res = CliRunner().invoke(app, ["sweep", str(root / "configs" / "hummingbird_lqr.yaml"),
+                                   "--set", f"sweep={{samples: 4, seed: 1, vary: {vary}}}"])  # fmt: skip
+    assert res.exit_code == 2, res.output
+    assert "simulation.mismatch.mass_scale.normal" in res.stderr and "probability 0 inside [2, 3]" in res.stderr
+
+
+def test_a_thin_truncation_draws_inside_its_bounds_by_the_inverse_cdf() -> None:
+    """Probability 3e-5 inside [1.4, 1.5] for N(1, 0.1): redrawing would almost never land; every draw
+    is inside the bounds, from the same law (its mean is the truncated normal's)."""
+    import numpy as np
+    from scipy.stats import truncnorm
+
+    from quadctl.distributions import Distribution
+
+    d = Distribution.model_validate({"normal": {"mean": 1.0, "std": 0.1, "low": 1.4, "high": 1.5}})
+    rng = np.random.default_rng(5)
+    draws = np.array([d.draw(rng, "simulation.mismatch.mass_scale", 0) for _ in range(400)])
+    assert draws.min() > 1.4 and draws.max() < 1.5
+    expected = truncnorm.mean(4.0, 5.0, loc=1.0, scale=0.1)
+    assert abs(draws.mean() - expected) < 4 * draws.std() / np.sqrt(len(draws))
