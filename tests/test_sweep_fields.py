@@ -96,11 +96,11 @@ def test_only_prints_commands_that_reproduce_the_samples_verdict(tmp_path: Path)
 
 def test_a_truncated_normal_with_no_mass_inside_its_bounds_is_refused_not_a_constant() -> None:
     """Issue 30, item 5: it silently became the clamped mean on every sample."""
+    from pathlib import Path
+
     from typer.testing import CliRunner
 
     from quadctl.cli import app
-
-    from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
     vary = "{simulation.mismatch.mass_scale: {normal: {mean: 1.0, std: 0.01, low: 2.0, high: 3.0}}}"
