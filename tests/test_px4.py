@@ -544,3 +544,16 @@ def test_an_sih_tune_that_describes_no_vehicle_is_refused_by_name(
     assert res.exit_code == 2, res.output
     err = res.stderr.strip()
     assert named in err and "\n" not in err and "Traceback" not in err
+
+
+def test_a_boolean_in_inline_px4_parameters_is_not_a_gain(tmp_path: Path) -> None:
+    """Issue 30, item 5: ``MC_ROLLRATE_P: true`` was read as 1.0 (and analysed, exit 1)."""
+    lines = [ln.split("\t") for ln in (ROOT / "configs" / "px4" / "px4_default.params").read_text().splitlines()
+             if ln.strip() and not ln.startswith("#")]  # fmt: skip
+    params: dict[str, object] = {ln[2]: float(ln[3]) for ln in lines}
+    params["MC_ROLLRATE_P"] = True
+    study = tmp_path / "bool.yaml"
+    study.write_text(yaml.safe_dump({"vehicle": "px4-quadx", "controller": {"type": "px4", "params": params}}))
+    res = CliRunner().invoke(app, ["report", str(study)])
+    assert res.exit_code == 2, res.output
+    assert "controller.params: MC_ROLLRATE_P: must be a number, not a boolean" in res.stderr

@@ -13,7 +13,7 @@ Rates are in Hz, angles in radians unless the key ends in ``_deg``.
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import Field, field_validator, model_validator
@@ -261,6 +261,16 @@ class PX4Spec(StrictModel):
     params: str | dict[str, float | int | str] = Field(description="a PX4 parameter file or a NAME: VALUE mapping")
     rate_hz: float | None = Field(default=None, gt=0, description="one rate for every loop [Hz]; omit for PX4's")
     input: Literal["thrusts"] = "thrusts"
+
+    @field_validator("params", mode="before")
+    @classmethod
+    def _no_booleans(cls, value: Any) -> Any:
+        # The schema's number types would take ``true`` as 1 (a gain of 1.0): a boolean is not a gain.
+        if isinstance(value, dict):
+            for name, v in value.items():
+                if isinstance(v, bool):
+                    raise ValueError(f"{name}: must be a number, not a boolean (got {v})")
+        return value
 
 
 class StaticSpec(StrictModel):
