@@ -196,3 +196,24 @@ def test_the_px4_report_groups_deadbeat_poles_folds_registers_and_scales_the_pol
     import matplotlib.pyplot as plt
 
     plt.close(fig)
+
+
+def test_an_unchanged_value_logged_again_is_no_change_in_flight_and_a_change_is_said_once() -> None:
+    """Issue 30, item 5: "changed in flight: MPC_Z_VEL_MAX_DN 1 -> 1 at 0.0 s, MPC_Z_VEL_MAX_DN 1 -> 1 at
+    0.0 s" listed an unchanged value, twice."""
+    from types import SimpleNamespace
+
+    from quadctl.controllers.px4.params import _changes
+
+    log = SimpleNamespace(
+        start_timestamp=1_000_000,
+        changed_parameters=[
+            (1_000_000, "MPC_Z_VEL_MAX_DN", 1.0), (1_000_000, "MPC_Z_VEL_MAX_DN", 1.0),
+            (3_000_000, "MC_ROLL_P", 7.0), (3_000_000, "MC_ROLL_P", 7.0), (5_000_000, "MC_ROLL_P", 6.5),
+            (5_000_000, "NOT_A_PX4_GAIN", 3.0),
+        ],
+    )  # fmt: skip
+    assert _changes({"MPC_Z_VEL_MAX_DN": 1.0, "MC_ROLL_P": 6.5}, log) == (
+        "MC_ROLL_P 6.5 -> 7 at 2.0 s",
+        "MC_ROLL_P 7 -> 6.5 at 4.0 s",
+    )

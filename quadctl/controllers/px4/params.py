@@ -383,13 +383,24 @@ def _read_ulog(path: Path) -> PX4Params:
     params = dict(log.initial_parameters)
     if not params:
         raise ConfigError(str(path), "the log holds no parameters (truncated, or logged without them)")
+    return parse_params(params, str(path), origin="log", changed_in_flight=_changes(params, log))
+
+
+def _changes(initial: Mapping[str, Any], log: Any) -> tuple[str, ...]:
+    """The changes in flight of the parameters quadctl reads, in time order: a value that a logged
+    change sets to what it already was is no change (PX4 logs a parameter again on every save), and a
+    change logged twice is said once."""
     t0 = log.start_timestamp
-    changed = tuple(
-        f"{name} {params.get(name, float('nan')):g} -> {value:g} at {(t - t0) * 1e-6:.1f} s"
-        for t, name, value in log.changed_parameters
-        if _known(name) or name in LEGACY
-    )
-    return parse_params(params, str(path), origin="log", changed_in_flight=changed)
+    value_now = dict(initial)
+    out: list[str] = []
+    for t, name, value in sorted(log.changed_parameters, key=lambda c: c[0]):
+        if not (_known(name) or name in LEGACY) or value_now.get(name) == value:
+            continue
+        line = f"{name} {value_now.get(name, float('nan')):g} -> {value:g} at {(t - t0) * 1e-6:.1f} s"
+        value_now[name] = value
+        if line not in out:
+            out.append(line)
+    return tuple(out)
 
 
 def read_params(source: str | Path | Mapping[str, Any], base_dir: Path | None = None) -> PX4Params:
