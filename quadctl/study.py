@@ -9,6 +9,7 @@ paths resolve against the study file's folder.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from functools import cached_property
@@ -218,7 +219,20 @@ class Study:
     @cached_property
     def setup(self) -> Setup:
         """The resolved study (:func:`resolve`), built on first use."""
-        return resolve(self.spec, self.base_dir)
+        setup = resolve(self.spec, self.base_dir)
+        changed = [k for k in self.overridden if k == "vehicle" or k.startswith("vehicle.")]
+        if changed and isinstance(setup.design.controller, PX4Cascade):
+            # PX4's gains are normalised by the vehicle's thrust and torque: the same parameters are other
+            # physical gains on another vehicle, which the header must say.
+            v = setup.vehicle
+            said = (
+                f"--set {', '.join(changed)} changes the vehicle under PX4 gains that are normalised by its thrust "
+                f"and torque: the same parameters are other physical gains on '{v.name}' "
+                f"(max thrust {v.thrust_max.max():.4g} N per rotor)"
+            )
+            note = said if setup.design.note is None else f"{setup.design.note}; {said}"
+            setup = dataclasses.replace(setup, design=dataclasses.replace(setup.design, note=note))
+        return setup
 
     @property
     def vehicle(self) -> Vehicle:

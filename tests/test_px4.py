@@ -557,3 +557,14 @@ def test_a_boolean_in_inline_px4_parameters_is_not_a_gain(tmp_path: Path) -> Non
     res = CliRunner().invoke(app, ["report", str(study)])
     assert res.exit_code == 2, res.output
     assert "controller.params: MC_ROLLRATE_P: must be a number, not a boolean" in res.stderr
+
+
+def test_a_vehicle_set_under_a_px4_tune_is_said_in_the_report_header() -> None:
+    """Issue 30, item 5: ``--set vehicle=...`` on a ``type: px4`` study silently changed the physical gains."""
+    study = str(ROOT / "configs" / "px4" / "px4_default.yaml")
+    res = CliRunner().invoke(app, ["report", study, "--set", "vehicle=iris"], env={"COLUMNS": "400"})
+    text = " ".join(res.stdout.split())
+    assert "--set vehicle changes the vehicle under PX4 gains that are normalised by its thrust and torque" in text
+    assert "'iris'" in text
+    plain = CliRunner().invoke(app, ["report", study], env={"COLUMNS": "400"})
+    assert "changes the vehicle under PX4 gains" not in plain.stdout
