@@ -523,13 +523,23 @@ _SIH = {"SIH_MASS": 1.0, "SIH_IXX": 0.025, "SIH_IYY": 0.025, "SIH_IZZ": 0.03, "S
 @pytest.mark.parametrize(
     ("changes", "named"),
     [
-        ({"MPC_THR_HOVER": 0}, "MPC_THR_HOVER: must be > 0"),
+        ({"MPC_THR_HOVER": 0}, "MPC_THR_HOVER: must be a normalised hover thrust in (0, 1)"),
+        ({"MPC_THR_HOVER": 1e300}, "MPC_THR_HOVER: must be a normalised hover thrust in (0, 1)"),
+        ({"MPC_THR_HOVER": 1e-300}, "MPC_THR_HOVER: must be a normalised hover thrust in (0, 1)"),
         ({"CA_ROTOR_COUNT": 0}, "CA_ROTOR_COUNT: must be a whole number of rotors in [1, 12]"),
         ({"SIH_T_MAX": 0}, "SIH_T_MAX: must be > 0"),
         ({"CA_ROTOR_COUNT": 2e9}, "CA_ROTOR_COUNT: must be a whole number of rotors in [1, 12]"),
         ({"SIH_MASS": -1}, "SIH_MASS: must be > 0"),
     ],
-    ids=["thr-hover-0", "rotor-count-0", "sih-t-max-0", "rotor-count-2e9", "negative-mass"],
+    ids=[
+        "thr-hover-0",
+        "thr-hover-1e300",
+        "thr-hover-1e-300",
+        "rotor-count-0",
+        "sih-t-max-0",
+        "rotor-count-2e9",
+        "negative-mass",
+    ],
 )
 def test_an_sih_tune_that_describes_no_vehicle_is_refused_by_name(
     tmp_path: Path, changes: dict[str, float], named: str

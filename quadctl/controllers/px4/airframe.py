@@ -66,9 +66,17 @@ def vehicle_from_params(p: PX4Params, how: str = "name the study's vehicle") -> 
     if p.given("SIH_T_MAX"):
         t_max = _positive(p, "SIH_T_MAX")
     else:
-        _positive(p, "MPC_THR_HOVER", "the maximum rotor thrust is derived from it (or give SIH_T_MAX)")
-        s = float(thrust_signal(p.get("MPC_THR_HOVER"), p.get("THR_MDL_FAC")))
-        t_max = mass * 9.81 / (n * s * s)
+        hover = p.get("MPC_THR_HOVER")
+        s = float(thrust_signal(hover, p.get("THR_MDL_FAC"))) if 0 < hover < 1 else 0.0
+        t_max = mass * 9.81 / (n * s * s) if s * s > 0 else math.inf
+        if not (0 < hover < 1 and math.isfinite(t_max)):
+            # A normalised thrust: at 1 or beyond the vehicle cannot hover, at 0 its rotors are infinitely strong.
+            raise ConfigError(
+                p.where("MPC_THR_HOVER"),
+                "must be a normalised hover thrust in (0, 1): the maximum rotor thrust is derived from it "
+                "(or give SIH_T_MAX)",
+                hover,
+            )
         derived.append(f"maximum thrust {t_max:.4g} N from MPC_THR_HOVER")
     if p.given("SIH_Q_MAX"):
         gamma = p.get("SIH_Q_MAX") / t_max
