@@ -37,7 +37,7 @@ class RotorSpeedSpec(StrictModel):
     """Rotor speed limits [rad/s]."""
 
     min: float = Field(ge=0.0, description="minimum rotor speed [rad/s]")
-    max: float = Field(gt=0.0, description="maximum rotor speed [rad/s]")
+    max: float = Field(gt=0.0, le=1e5, description="maximum rotor speed [rad/s], at most 1e5")
 
     @model_validator(mode="after")
     def _ordered(self) -> RotorSpeedSpec:
@@ -50,7 +50,7 @@ class RotorsSpec(StrictModel):
     """Rotor geometry: ``plus`` and ``x`` from ``arm_length``; ``custom`` from positions and signs."""
 
     layout: Literal["plus", "x", "custom"]
-    arm_length: float | None = Field(default=None, gt=0.0, description="[m], plus and x layouts")
+    arm_length: float | None = Field(default=None, gt=0.0, le=100.0, description="[m], plus and x layouts, at most 100")
     positions: list[tuple[float, float, float]] | None = Field(
         default=None, description="[m] body-frame rotor positions, custom layout"
     )
@@ -80,16 +80,25 @@ class VehicleSpec(StrictModel):
 
     name: str = Field(min_length=1)
     source: str | None = Field(default=None, description="where the numbers come from")
-    mass: float = Field(gt=0.0, description="[kg]")
+    # The ranges span every rotorcraft from a 1 g micro to a 1 t cargo lifter; beyond them the hover
+    # linearisation's entries overflow in products (1e300 kg) or underflow to zero (1e-300 kg m^2).
+    mass: float = Field(gt=0.0, le=1e4, description="[kg], in [1e-4, 1e4]")
     inertia: list[float] | list[list[float]] = Field(
         description="[kg m^2] principal values [Ixx, Iyy, Izz] or a full symmetric 3x3 tensor"
     )
     gravity: float = Field(default=9.81, gt=0.0, description="[m/s^2]")
-    k_thrust: float = Field(gt=0.0, description="[N/(rad/s)^2], F_i = k_thrust w_i^2")
-    k_moment: float = Field(ge=0.0, description="[N m/(rad/s)^2], M_i = k_moment w_i^2")
+    k_thrust: float = Field(gt=0.0, le=1.0, description="[N/(rad/s)^2], F_i = k_thrust w_i^2, in (0, 1]")
+    k_moment: float = Field(ge=0.0, le=1.0, description="[N m/(rad/s)^2], M_i = k_moment w_i^2, in [0, 1]")
     rotor_speed: RotorSpeedSpec
     motor_time_constant: float = Field(default=0.0, ge=0.0, le=10.0, description="[s], 0 = ideal motors")
     rotors: RotorsSpec
+
+    @field_validator("mass")
+    @classmethod
+    def _mass_range(cls, v: float) -> float:
+        if v < 1e-4:
+            raise ValueError(f"must be >= 1e-4 kg (0.1 g), got {v}")
+        return v
 
     @field_validator("inertia")
     @classmethod
@@ -100,6 +109,8 @@ class VehicleSpec(StrictModel):
         if arr.shape == (3,):
             if np.any(arr <= 0):
                 raise ValueError(f"principal moments must all be > 0, got {arr.tolist()}")
+            if np.any(arr < 1e-10) or np.any(arr > 1e5):
+                raise ValueError(f"principal moments must lie in [1e-10, 1e5] kg m^2, got {arr.tolist()}")
             return v
         if arr.shape != (3, 3):
             raise ValueError(f"must be 3 principal values or a 3x3 matrix, got shape {arr.shape}")
@@ -108,6 +119,8 @@ class VehicleSpec(StrictModel):
         eig = np.linalg.eigvalsh(arr)
         if eig[0] <= 0:
             raise ValueError(f"inertia tensor must be positive definite, eigenvalues {np.round(eig, 12).tolist()}")
+        if eig[0] < 1e-10 or eig[-1] > 1e5:
+            raise ValueError(f"inertia tensor's principal moments must lie in [1e-10, 1e5] kg m^2, got {eig.tolist()}")
         return v
 
 

@@ -530,6 +530,12 @@ _SIH = {"SIH_MASS": 1.0, "SIH_IXX": 0.025, "SIH_IYY": 0.025, "SIH_IZZ": 0.03, "S
         ({"SIH_T_MAX": 0}, "SIH_T_MAX: must be > 0"),
         ({"CA_ROTOR_COUNT": 2e9}, "CA_ROTOR_COUNT: must be a whole number of rotors in [1, 12]"),
         ({"SIH_MASS": -1}, "SIH_MASS: must be > 0"),
+        # Before: accepted, and the report crashed (LinAlgError, exit 3) on the overflowing loop.
+        ({"SIH_T_MAX": 1e300}, "SIH_T_MAX: gives a vehicle that is not one: vehicle.k_thrust: must be <= 1.0"),
+        ({"SIH_IXX": 1e-300}, "SIH_IXX, SIH_IYY, SIH_IZZ: gives a vehicle that is not one"),
+        ({"SIH_MASS": 1e300}, "SIH_MASS: gives a vehicle that is not one: vehicle.mass: must be <= 10000.0"),
+        # Before: blamed vehicle.k_thrust, a field the user never wrote.
+        ({"MPC_THR_HOVER": 1e-9}, "MPC_THR_HOVER: gives a vehicle that is not one"),
     ],
     ids=[
         "thr-hover-0",
@@ -539,6 +545,10 @@ _SIH = {"SIH_MASS": 1.0, "SIH_IXX": 0.025, "SIH_IYY": 0.025, "SIH_IZZ": 0.03, "S
         "sih-t-max-0",
         "rotor-count-2e9",
         "negative-mass",
+        "sih-t-max-1e300",
+        "sih-ixx-1e-300",
+        "sih-mass-1e300",
+        "thr-hover-1e-9",
     ],
 )
 def test_an_sih_tune_that_describes_no_vehicle_is_refused_by_name(

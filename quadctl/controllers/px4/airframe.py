@@ -85,7 +85,16 @@ def vehicle_from_params(p: PX4Params, how: str = "name the study's vehicle") -> 
         derived.append(f"moment ratio {gamma:g} m from CA_ROTOR0_KM")
     w_max = 1000.0  # SIH gives thrust, not speed; as the px4-quadx preset, the speed scale is a free choice.
     source = f"derived from the PX4 parameters in {p.source} (rotor speed scale {w_max:g} rad/s assumed"
-    return {
+    sources = {
+        "mass": "SIH_MASS",
+        "inertia": "SIH_IXX, SIH_IYY, SIH_IZZ",
+        "k_thrust": "SIH_T_MAX" if p.given("SIH_T_MAX") else "MPC_THR_HOVER",
+        "k_moment": "SIH_Q_MAX" if p.given("SIH_Q_MAX") else "CA_ROTOR0_KM",
+        "rotor_speed": "SIH_T_MAX" if p.given("SIH_T_MAX") else "MPC_THR_HOVER",
+        "motor_time_constant": "SIH_T_TAU",
+        "rotors": "CA_ROTOR*" if p.given("CA_ROTOR_COUNT") else "SIH_L_ROLL, SIH_L_PITCH",
+    }
+    vehicle = {
         "name": "px4-sih",
         "source": source + "".join(f"; {d}" for d in derived) + ")",
         "mass": mass,
@@ -96,3 +105,19 @@ def vehicle_from_params(p: PX4Params, how: str = "name the study's vehicle") -> 
         "motor_time_constant": p.get("SIH_T_TAU") if p.given("SIH_T_TAU") else 0.0,
         "rotors": rotors,
     }
+    _check_derived(vehicle, sources, p)
+    return vehicle
+
+
+def _check_derived(vehicle: dict[str, Any], sources: dict[str, str], p: PX4Params) -> None:
+    """Validate the derived vehicle here, so a fault is named by the parameter it comes from (not by
+    ``vehicle.k_thrust``, a field the user never wrote)."""
+    from quadctl.vehicle import load_vehicle
+
+    try:
+        load_vehicle(vehicle, path="vehicle")
+    except ConfigError as exc:
+        field = exc.path.removeprefix("vehicle.").split(".")[0].split("[")[0]
+        if field not in sources:
+            raise
+        raise ConfigError(p.where(sources[field]), f"gives a vehicle that is not one: {exc}") from None
