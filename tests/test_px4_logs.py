@@ -217,3 +217,21 @@ def test_an_unchanged_value_logged_again_is_no_change_in_flight_and_a_change_is_
         "MC_ROLL_P 6.5 -> 7 at 2.0 s",
         "MC_ROLL_P 7 -> 6.5 at 4.0 s",
     )
+
+
+def test_a_few_corrupted_bytes_in_unused_motor_slots_do_not_make_a_quad_twelve_motors() -> None:
+    """Issue 30, item 5: one finite sample in an unused (NaN) slot counted it as a motor."""
+    import numpy as np
+
+    from quadctl.identify.logs import motor_count
+
+    k = 5000
+    data = {f"control[{i}]": np.full(k, 0.4) for i in range(4)}
+    for i in range(4, 12):
+        col = np.full(k, np.nan)
+        col[[17, 900, 4321]] = 3.7e-12  # bytes that decode as numbers
+        data[f"control[{i}]"] = col
+    assert motor_count(data) == 4
+    data["control[2]"][:100] = np.nan  # a motor that starts late is still a motor
+    assert motor_count(data) == 4
+    assert motor_count({f"control[{i}]": np.full(k, 0.5) for i in range(12)}) == 12

@@ -212,6 +212,20 @@ def _records(
     return {name: arr[:, j] for j, name in enumerate(names)}, np.asarray(ts, dtype=float)
 
 
+def motor_count(data: dict[str, np.ndarray]) -> int:
+    """How many of ``actuator_motors``' 12 ``control[i]`` slots the vehicle uses.
+
+    PX4 fills an unused slot with NaN. A slot is a motor where it is finite in most samples: a few
+    corrupted bytes that decode as numbers in an unused slot do not make a quad a 12-rotor vehicle
+    (one finite sample anywhere did). The motors are the first slots, without a gap.
+    """
+    used = []
+    for i in range(12):
+        col = data.get(f"control[{i}]")
+        used.append(col is not None and len(col) > 0 and float(np.mean(np.isfinite(col))) >= 0.5)
+    return used.index(False) if False in used else 12
+
+
 def read_ulog(path: str | Path) -> FlightLog:
     """Read a PX4 ULog: ``vehicle_angular_velocity`` (or ``sensor_combined``), ``vehicle_acceleration`` (or
     ``sensor_combined``) and ``actuator_motors``, resampled onto the rate topic's clock.
@@ -264,9 +278,7 @@ def read_ulog(path: str | Path) -> FlightLog:
         raise LogError(p, "no actuator_motors topic in the log: the motors cannot be identified")
     tm = motors.data["timestamp"] * 1e-6
     check_rate(tm, "actuator_motors")
-    n = sum(
-        1 for i in range(12) if f"control[{i}]" in motors.data and np.any(np.isfinite(motors.data[f"control[{i}]"]))
-    )
+    n = motor_count(motors.data)
     cmd = np.column_stack([np.interp(tg, tm, np.nan_to_num(motors.data[f"control[{i}]"])) for i in range(n)])
     # PX4's ULog body frame is FRD (x forward, y right, z down): to quadctl's FLU by flipping y and z.
     flip = np.array([1.0, -1.0, -1.0])
