@@ -235,3 +235,33 @@ def test_a_few_corrupted_bytes_in_unused_motor_slots_do_not_make_a_quad_twelve_m
     data["control[2]"][:100] = np.nan  # a motor that starts late is still a motor
     assert motor_count(data) == 4
     assert motor_count({f"control[{i}]": np.full(k, 0.5) for i in range(12)}) == 12
+
+
+def _with_a_repeated_parameter(src: Path, dst: Path) -> str:
+    """A copy of the ULog ``src`` whose first initial parameter is set twice; returns its name."""
+    data = src.read_bytes()
+    off = 16
+    while True:
+        size, kind = int.from_bytes(data[off : off + 2], "little"), data[off + 2]
+        if kind == ord("P"):
+            msg = data[off : off + 3 + size]
+            dst.write_bytes(data[: off + 3 + size] + msg + data[off + 3 + size :])
+            body = msg[3:]
+            return body[1 : 1 + body[0]].decode().split(" ", 1)[1]
+        off += 3 + size
+
+
+def test_a_ulog_that_repeats_an_initial_parameter_is_refused_naming_it(tmp_path: Path) -> None:
+    """Issue 30, item 5: pyulog keeps the last value silently; a .params file refuses a repeat."""
+    from typer.testing import CliRunner
+
+    from quadctl.cli import app
+
+    log = tmp_path / "repeat.ulg"
+    name = _with_a_repeated_parameter(
+        Path(__file__).resolve().parent / "data" / "px4-logs" / "sample_px4_events.ulg", log
+    )
+    res = CliRunner().invoke(app, ["px4", "import", str(log), "--vehicle", "px4-quadx"])
+    assert res.exit_code == 2, res.output
+    err = res.stderr.strip()
+    assert f"the log's initial parameters repeat {name}" in err and "\n" not in err

@@ -369,6 +369,30 @@ def _is_ulog(path: Path) -> bool:
 _ULOG_MAGIC = b"ULog\x01\x12\x35"
 
 
+def _repeated_initial(path: Path) -> list[str]:
+    """Names that the ULog's definitions section sets more than once (``P`` messages before the first
+    subscription, ``A``: the initial parameters; later ``P`` messages are changes in flight).
+
+    ULog layout (PX4's ulog_file_format): a 16-byte header, then messages of ``uint16 size, uint8 type``
+    and ``size`` bytes; a parameter's body is ``uint8 key length``, the key ``"<type> <name>"``, the value.
+    """
+    data = path.read_bytes()
+    off, seen, repeated = 16, set(), []
+    while off + 3 <= len(data):
+        size, kind = int.from_bytes(data[off : off + 2], "little"), data[off + 2]
+        body = data[off + 3 : off + 3 + size]
+        off += 3 + size
+        if kind == ord("A") or len(body) < size:
+            break
+        if kind == ord("P") and body:
+            key = body[1 : 1 + body[0]].decode("ascii", "replace")
+            name = key.split(" ", 1)[-1]
+            if name in seen and name not in repeated:
+                repeated.append(name)
+            seen.add(name)
+    return repeated
+
+
 def _read_ulog(path: Path) -> PX4Params:
     """The initial parameters of a ULog (and the ones changed in flight, listed)."""
     try:
@@ -380,6 +404,11 @@ def _read_ulog(path: Path) -> PX4Params:
     except Exception as exc:  # pyulog raises bare exceptions of many kinds on a corrupt file
         why = " ".join(str(exc).split())[:160]
         raise ConfigError(str(path), f"not a readable ULog ({type(exc).__name__}: {why})") from None
+    repeated = _repeated_initial(path)
+    if repeated:
+        # pyulog keeps the last of each; a parameter file refuses a repeat, and so does a log.
+        shown = ", ".join(repeated[:8]) + (f", +{len(repeated) - 8} more" if len(repeated) > 8 else "")
+        raise ConfigError(str(path), f"the log's initial parameters repeat {shown}: which value was flown is unknown")
     params = dict(log.initial_parameters)
     if not params:
         raise ConfigError(str(path), "the log holds no parameters (truncated, or logged without them)")
