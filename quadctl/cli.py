@@ -911,6 +911,22 @@ def main() -> None:
         # Started with stdout closed (`quadctl report >&-`): the output goes nowhere, and the verdict's
         # exit code stands, as it does when a reader closes the pipe early.
         sys.stdout = open(os.devnull, "w")
+    import warnings
+
+    def one_line(message: Warning | str, category: type[Warning], *_: object, **__: object) -> None:
+        # A user reads "warning: ..." on one line, never a source path into quadctl's internals (--debug or
+        # QUADCTL_DEBUG=1 keeps Python's own format for a developer).
+        text = " ".join(str(message).split())
+        typer.echo(f"warning: {category.__name__}: {text}", err=True)
+
+    debug = "--debug" in sys.argv or bool(os.environ.get("QUADCTL_DEBUG"))
+    with warnings.catch_warnings():
+        if not debug:
+            warnings.showwarning = one_line
+        _run_app()
+
+
+def _run_app() -> None:
     try:
         app()
     except QuadctlError:  # only under --debug (see _OneLineErrors.invoke): the traceback, exit 2

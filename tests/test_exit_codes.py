@@ -308,3 +308,28 @@ def test_loops_takes_a_study_path_as_load_study_does() -> None:
     channels, closed = quadctl.loops(str(ROOT / "configs" / "hummingbird_lqr.yaml"))
     assert list(channels) == ["u1", "Mx", "My", "Mz"]
     assert closed.nstates > 0
+
+
+def test_a_runtime_warning_reaches_the_user_as_one_line_without_a_source_path(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 30, item 5: numpy's RuntimeWarnings reached stderr with quadctl's source paths."""
+    import sys
+    import warnings
+
+    import quadctl.study
+    from quadctl.cli import main
+
+    original = quadctl.study.Study.report
+
+    def report(self: quadctl.study.Study) -> object:
+        warnings.warn("overflow encountered\n in matmul", RuntimeWarning, stacklevel=1)
+        return original(self)
+
+    monkeypatch.setattr(quadctl.study.Study, "report", report)
+    monkeypatch.setattr(sys, "argv", ["quadctl", "report", "--set", "steps=[]", "--format", "json"])
+    with pytest.raises(SystemExit):
+        main()
+    err = capsys.readouterr().err
+    assert "warning: RuntimeWarning: overflow encountered in matmul" in err
+    assert "quadctl/" not in err and ".py" not in err
