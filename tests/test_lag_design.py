@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from typer.testing import CliRunner
@@ -12,6 +14,7 @@ from quadctl.cli import app
 from quadctl.controllers.lag import LagAugmentedLQR
 
 runner = CliRunner()
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _match(found: np.ndarray, expected: np.ndarray, tol: float, repeated: tuple[float, ...], rtol: float) -> None:
@@ -157,3 +160,52 @@ def test_a_law_with_more_states_than_the_compiled_loop_holds_runs_from_python() 
     assert law.compiled_law() is None  # 4 + 5 x 4 = 24 states > OBSERVER_STATES
     rep = quadctl.load_study(overrides=["simulation.delay_steps=5"]).report()
     assert all(s.status == "ok" for s in rep.steps)
+
+
+LAG_LQI = [
+    "vehicle=crazyflie",
+    "controller.design_model=lag_augmented",
+    "simulation.mismatch=null",
+    "steps=[]",
+]
+
+
+@pytest.mark.parametrize("delay", [0, 1, 2])
+def test_the_lag_aware_lqi_loop_is_its_design_plus_the_observer_pole_separation(delay: int) -> None:
+    """The lag-aware LQI flown on the vehicle it was designed for: the report's loop has the eigenvalues of
+    the lag-, delay- and integrator-augmented design model under its gain, and the observer pole four
+    times (the separation principle, as for the LQR)."""
+    from quadctl.controllers.lag import _augmented_model
+
+    study = quadctl.load_study(
+        ROOT / "configs" / "crazyflie_lqi.yaml", overrides=[*LAG_LQI, f"simulation.delay_steps={delay}"]
+    )
+    law = study.controller
+    assert isinstance(law, LagAugmentedLQR) and law.design.Ki is not None
+    D = law.design
+    lin = quadctl.linearize(study.plant, study.equilibrium, inputs="wrench")
+    A, B, _, _ = _augmented_model(lin.A, lin.B, study.vehicle.motor_time_constant, D.dt, delay, 4)
+    K = np.hstack([D.Kx, D.Kw, D.Kq, D.Ki])
+    expected = np.concatenate([np.linalg.eigvals(A - B @ K), np.full(4, D.pole)])
+    rep = study.report()
+    assert len(rep.eigenvalues) == len(expected)
+    _match(rep.eigenvalues, expected, 1e-9, (D.pole, 0.0), 1e-4)
+
+
+def test_the_lag_aware_lqi_holds_its_integrators_while_a_rotor_saturates_compiled_and_in_python() -> None:
+    """Anti-windup in the compiled loop and in the Python law: the same flight, the same held count."""
+    study = quadctl.load_study(
+        ROOT / "configs" / "crazyflie_lqi.yaml",
+        overrides=[*LAG_LQI[:3], "simulation.delay_steps=1", "simulation.initial_offset={position: [0, 0, -0.8]}"],
+    )
+    law = study.controller
+    assert law.compiled_law() is not None
+    compiled = study.simulate()
+    slow = study.build_controller()
+    slow.compiled_law = lambda: None  # type: ignore[method-assign]
+    from quadctl.sim.simulate import simulate
+
+    python = simulate(study.flown_plant, slow, study.initial_state(), study.setup.duration, study.setup.options)
+    held_c, held_p = compiled.controller_info, python.controller_info
+    assert held_c is not None and held_p is not None and held_c.integrator_held == held_p.integrator_held > 0
+    np.testing.assert_allclose(compiled.x, python.x, rtol=0, atol=1e-9)

@@ -94,7 +94,7 @@ def build_controller(
         from quadctl.controllers.static import StaticLaw, read_gain_file
 
         return StaticLaw(plant, read_gain_file(s.gain_file, base_dir, f"{path}.gain_file"), path=f"{path}.gain_file")
-    if isinstance(s, LQRSpec) and s.design_model == "lag_augmented":
+    if isinstance(s, (LQRSpec, LQISpec)) and s.design_model == "lag_augmented":
         from quadctl.controllers.lag import LagAugmentedLQR
 
         return LagAugmentedLQR(plant, eq, s, delay_steps=delay_steps, path=path)

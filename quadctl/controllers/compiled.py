@@ -12,11 +12,12 @@ Layouts (``n`` rotors):
     ``[n, n_int, integ_mode, rate_hz, anti_windup, x_ref (12), f_ref (n), fmin (n), fmax (n),
     Kt (n x 12), Ki (n x 4)]``; ``F = f_ref - Kt e - Ki xi`` with ``e = x - x_ref`` (yaw wrapped)
     and ``xi`` the integrals of the x, y, z, yaw errors.
-``LAW_OBSERVER`` (lag-augmented LQR, :mod:`quadctl.controllers.lag`)
-    ``[n, m, q, x_ref (12), f_ref (n), fmin (n), fmax (n), T (n x m), M (m x n), Cc (m x q), Dc (m x 12),
-    As (q x q), Bs (q x 12), Es (q x m)]``; ``du = Cc s + Dc e``, ``F = clip(f_ref + T du)``, then
-    ``s <- As s + Bs e + Es M (F - f_ref)``: the law's q states (observer and commands in flight) at
-    the head of the state vector.
+``LAW_OBSERVER`` (lag-augmented LQR and LQI, :mod:`quadctl.controllers.lag`)
+    ``[n, m, q, h0, h, x_ref (12), f_ref (n), fmin (n), fmax (n), T (n x m), M (m x n), Cc (m x q),
+    Dc (m x 12), As (q x q), Bs (q x 12), Es (q x m)]``; ``du = Cc s + Dc e``, ``F = clip(f_ref + T du)``,
+    then ``s <- As s + Bs e + Es M (F - f_ref)``: the law's q states (observer, integrators, commands in
+    flight) at the head of the state vector. States ``h0 .. h0 + h`` are integrators that hold while a
+    rotor is clipped (anti-windup; ``h = 0``: none), the held samples counted at ``_HELD``.
 ``LAW_CASCADE`` (PD cascade)
     ``[n, integ_mode, rate_hz, split, tilt_comp, gyro, max_tilt, max_acc, m, g, ref (4),
     kp_pos, kd_pos, ki_pos, kp_att, kd_att, rate_p, rate_i (3 each), I (9), Minv (n x 4), fmin (n),
@@ -241,8 +242,8 @@ def _cascade(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.nda
 
 @leaf
 def _observer(p: np.ndarray, st: np.ndarray, x: np.ndarray, out: np.ndarray, work: np.ndarray) -> None:
-    n, m, q = int(p[0]), int(p[1]), int(p[2])
-    o_x = 3
+    n, m, q, h0, h = int(p[0]), int(p[1]), int(p[2]), int(p[3]), int(p[4])
+    o_x = 5
     o_f = o_x + 12
     o_lo, o_hi = o_f + n, o_f + 2 * n
     o_t = o_f + 3 * n
@@ -268,7 +269,7 @@ def _observer(p: np.ndarray, st: np.ndarray, x: np.ndarray, out: np.ndarray, wor
         for k in range(m):
             acc += p[o_t + i * m + k] * work[12 + k]
         work[LAW_WORK + i] = p[o_f + i] + acc
-    _clip_into(work, LAW_WORK, p, o_lo, o_hi, out)
+    free = _clip_into(work, LAW_WORK, p, o_lo, o_hi, out)
     g = 12 + m
     for i in range(m):
         acc = 0.0
@@ -286,8 +287,12 @@ def _observer(p: np.ndarray, st: np.ndarray, x: np.ndarray, out: np.ndarray, wor
         for k in range(m):
             acc += p[o_es + i * m + k] * work[g + k]
         work[o_new + i] = acc
+    hold = h > 0 and not free
     for i in range(q):
-        st[i] = work[o_new + i]
+        if not (hold and h0 <= i < h0 + h):
+            st[i] = work[o_new + i]
+    if hold:
+        st[_HELD] += 1.0
 
 
 @leaf

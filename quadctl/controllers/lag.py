@@ -33,13 +33,14 @@ import numpy as np
 
 from quadctl.controllers.base import LinearController, StateFeedback
 from quadctl.controllers.compiled import LAW_OBSERVER, OBSERVER_STATES, CompiledLaw
-from quadctl.controllers.lqr import design_lqr
-from quadctl.controllers.spec import LQRSpec, cross_weight, input_weight, state_weight
+from quadctl.controllers.info import IntegratorInfo
+from quadctl.controllers.lqr import INTEGRATED, design_lqr
+from quadctl.controllers.spec import LQISpec, LQRSpec, cross_weight, input_weight, integral_weights, state_weight
 from quadctl.errors import ConfigError
 from quadctl.linearize import linearize, zoh
 from quadctl.plant import Equilibrium, Quadrotor
 
-__all__ = ["LagAugmentedLQR", "LagDesign", "lag_design", "DEFAULT_OBSERVER_HZ"]
+__all__ = ["LagAugmentedLQI", "LagAugmentedLQR", "LagDesign", "lag_design", "DEFAULT_OBSERVER_HZ"]
 
 # States the observer reads: roll, pitch, the velocities and the body rates.
 _OBSERVED = [3, 4, 6, 7, 8, 9, 10, 11]
@@ -73,6 +74,9 @@ class LagDesign:
         Observer error pole, ``exp(-2 pi f_o dt)``.
     Ad, Aw, Bx : ndarray
         The zero-order-hold model's rows for the 12-state: ``x[k+1] = Ad x + Aw w + Bx u_a``.
+    Ki : ndarray, shape (m, 4), optional
+        Gain on the integrals of the x, y, z and yaw errors (the lag-aware LQI), ``xi[k+1] = xi[k] + dt
+        C dx[k]``; None for the LQR.
     """
 
     dt: float
@@ -86,24 +90,33 @@ class LagDesign:
     Ad: np.ndarray
     Aw: np.ndarray
     Bx: np.ndarray
+    Ki: np.ndarray | None = None
 
     @property
     def m(self) -> int:
         return self.Kx.shape[0]
 
+    @property
+    def n_integrals(self) -> int:
+        """Error integrators at the end of the law's state (4 for the LQI, 0 for the LQR)."""
+        return 0 if self.Ki is None else self.Ki.shape[1]
+
     def law_matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(As, Bs, Es, Cc, Dc)`` of the flown law over its states ``s = [z, u in flight]``.
+        """``(As, Bs, Es, Cc, Dc)`` of the flown law over its states ``s = [z, xi, u in flight]``.
 
         ``du = Cc s + Dc dx``; after the rotors' limits, ``s <- As s + Bs dx + Es g`` with ``g`` the
         command the rotors were given. ``z = w^ - L dx`` is the observer's reduced state:
         ``z[k+1] = F w^ + G u_a - L Ad dx``, ``F = a I - L Aw``, ``G = (1 - a) I - L Bx``, ``u_a`` the
-        applied command (the oldest in flight, or ``g`` itself without delay). The state starts at 0.
+        applied command (the oldest in flight, or ``g`` itself without delay); ``xi`` the LQI's error
+        integrals (``xi[k+1] = xi[k] + dt C dx[k]``, none for the LQR), at :attr:`integral_slice`. The
+        commands in flight are last, oldest first. The state starts at 0.
         """
-        m, d = self.m, self.delay
+        m, d, h = self.m, self.delay, self.n_integrals
         eye = np.eye(m)
         F = self.a * eye - self.L @ self.Aw
         G = (1.0 - self.a) * eye - self.L @ self.Bx
-        q = m * (1 + d)
+        q = m * (1 + d) + h
+        o = m + h  # the first command in flight
         As = np.zeros((q, q))
         Bs = np.zeros((q, 12))
         Es = np.zeros((q, m))
@@ -112,22 +125,35 @@ class LagDesign:
         if d == 0:
             Es[:m] = G
         else:
-            As[:m, m : 2 * m] = G
+            As[:m, o : o + m] = G
             for j in range(d - 1):
-                As[m * (1 + j) : m * (2 + j), m * (2 + j) : m * (3 + j)] = eye
-            Es[m * d :] = eye
-        Cc = np.hstack([-self.Kw, -self.Kq])
+                As[o + m * j : o + m * (j + 1), o + m * (j + 1) : o + m * (j + 2)] = eye
+            Es[o + m * (d - 1) :] = eye
+        Cc = np.zeros((m, q))
+        Cc[:, :m] = -self.Kw
+        Cc[:, o:] = -self.Kq
+        if self.Ki is not None:
+            As[m:o, m:o] = np.eye(h)
+            Bs[m:o, list(INTEGRATED)] = self.dt * np.eye(h)
+            Cc[:, m:o] = -self.Ki
         Dc = -self.Kx - self.Kw @ self.L
         return As, Bs, Es, Cc, Dc
 
+    @property
+    def integral_slice(self) -> slice:
+        """Where the error integrals sit in the law's state (empty for the LQR)."""
+        return slice(self.m, self.m + self.n_integrals)
+
     def linear_controller(self, input: Any) -> LinearController:
-        """The law with its observer as a :class:`LinearController` over ``[z, u in flight]`` (the flown
-        law with the rotors inside their limits: ``g = du``)."""
+        """The law with its observer as a :class:`LinearController` over ``[z, xi, u in flight]`` (the
+        flown law with the rotors inside their limits: ``g = du``)."""
         As, Bs, Es, Cc, Dc = self.law_matrices()
         m, d = self.m, self.delay
         # Named so the modes table groups them as actuator (the estimates) and delay (the commands).
-        names = tuple(f"motor_estimate{i + 1}" for i in range(m)) + tuple(
-            f"delay_command{j + 1}_{i + 1}" for j in range(d) for i in range(m)
+        names = (
+            tuple(f"motor_estimate{i + 1}" for i in range(m))
+            + ("int_x", "int_y", "int_z", "int_psi")[: self.n_integrals]
+            + tuple(f"delay_command{j + 1}_{i + 1}" for j in range(d) for i in range(m))
         )
         return LinearController(As + Es @ Cc, Bs + Es @ Dc, Cc, Dc, self.dt, input, names, in_flight=d)
 
@@ -135,12 +161,13 @@ class LagDesign:
 def lag_design(
     plant: Quadrotor,
     equilibrium: Equilibrium,
-    spec: LQRSpec,
+    spec: LQRSpec | LQISpec,
     *,
     delay_steps: int = 0,
     path: str = "controller",
 ) -> LagDesign:
-    """Design the discrete LQR on the lag- and delay-augmented hover model, and its motor observer.
+    """Design the discrete LQR (or, for an :class:`LQISpec`, the LQI) on the lag- and delay-augmented
+    hover model, and its motor observer.
 
     Raises
     ------
@@ -161,37 +188,9 @@ def lag_design(
     dt = 1.0 / spec.rate_hz
     lin = linearize(plant, equilibrium, inputs=spec.input)
     m = lin.B.shape[1]
-    Q = state_weight(spec, path)
-    R = input_weight(spec, m, path)
-    N = cross_weight(spec, m, path)
-    # Continuous model over [dx, w]: the rigid body driven by the lagged input w.
-    Ac = np.zeros((12 + m, 12 + m))
-    Ac[:12, :12] = lin.A
-    Ac[:12, 12:] = lin.B
-    Ac[12:, 12:] = -np.eye(m) / tau
-    Bc = np.zeros((12 + m, m))
-    Bc[12:] = np.eye(m) / tau
-    Ad, Bd = zoh(Ac, Bc, dt)
-    d = int(delay_steps)
-    # The commands in flight: state [dx, w, u[k-d], ..., u[k-1]], the oldest applied now.
-    n = 12 + m + d * m
-    A = np.zeros((n, n))
-    B = np.zeros((n, m))
-    A[: 12 + m, : 12 + m] = Ad
-    if d == 0:
-        B[: 12 + m] = Bd
-    else:
-        A[: 12 + m, 12 + m : 12 + 2 * m] = Bd
-        for j in range(d - 1):
-            A[12 + m * (1 + j) : 12 + m * (2 + j), 12 + m * (2 + j) : 12 + m * (3 + j)] = np.eye(m)
-        B[12 + m * d :] = np.eye(m)
-    Qa = np.zeros((n, n))
-    Qa[:12, :12] = Q
-    Na = None
-    if N is not None:
-        Na = np.zeros((n, m))
-        Na[:12] = N
-    K = design_lqr(A, B, Qa, R, Na, dt)
+    qi = integral_weights(spec, path) if isinstance(spec, LQISpec) else None
+    A, B, Ad, Bd = _augmented_model(lin.A, lin.B, tau, dt, int(delay_steps), 0 if qi is None else len(qi))
+    K = design_lqr(A, B, *_augmented_weights(spec, m, A.shape[0], qi, path), dt)
     a = math.exp(-dt / tau)
     f_o = DEFAULT_OBSERVER_HZ if spec.observer_bandwidth_hz is None else spec.observer_bandwidth_hz
     pole = math.exp(-2.0 * math.pi * f_o * dt)
@@ -200,19 +199,70 @@ def lag_design(
     # a moved set-point never enters the estimate, in the flown law and in its linearisation alike.
     L = np.zeros((m, 12))
     L[:, _OBSERVED] = (a - pole) * np.linalg.pinv(Aw[_OBSERVED])
+    end = 12 + m + m * int(delay_steps)
     return LagDesign(
         dt=dt,
-        delay=d,
+        delay=int(delay_steps),
         Kx=K[:, :12],
         Kw=K[:, 12 : 12 + m],
-        Kq=K[:, 12 + m :],
+        Kq=K[:, 12 + m : end],
         L=L,
         a=a,
         pole=pole,
         Ad=Ad[:12, :12],
         Aw=Aw,
         Bx=Bd[:12],
+        Ki=None if qi is None else K[:, end:],
     )
+
+
+def _augmented_model(
+    A: np.ndarray, B: np.ndarray, tau: float, dt: float, d: int, h: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The design model over ``[dx, w, u[k-d], ..., u[k-1], xi]`` and the ZOH model ``(Ad, Bd)`` over
+    ``[dx, w]``: the rigid body ``(A, B)`` driven by the lagged input ``w`` (``w' = (u - w) / tau``), the
+    oldest of ``d`` commands in flight applied now, and ``h`` error integrators ``xi[k+1] = xi[k] + dt
+    C dx[k]`` (x, y, z, yaw) for the LQI."""
+    m = B.shape[1]
+    Ac = np.zeros((12 + m, 12 + m))
+    Ac[:12, :12] = A
+    Ac[:12, 12:] = B
+    Ac[12:, 12:] = -np.eye(m) / tau
+    Bc = np.zeros((12 + m, m))
+    Bc[12:] = np.eye(m) / tau
+    Ad, Bd = zoh(Ac, Bc, dt)
+    n = 12 + m + d * m + h
+    Aa = np.zeros((n, n))
+    Ba = np.zeros((n, m))
+    Aa[: 12 + m, : 12 + m] = Ad
+    if d == 0:
+        Ba[: 12 + m] = Bd
+    else:
+        Aa[: 12 + m, 12 + m : 12 + 2 * m] = Bd
+        for j in range(d - 1):
+            Aa[12 + m * (1 + j) : 12 + m * (2 + j), 12 + m * (2 + j) : 12 + m * (3 + j)] = np.eye(m)
+        Ba[12 + m * d : 12 + m * (d + 1)] = np.eye(m)
+    if h:
+        Aa[n - h :, n - h :] = np.eye(h)
+        Aa[n - h :, list(INTEGRATED)] = dt * np.eye(h)
+    return Aa, Ba, Ad, Bd
+
+
+def _augmented_weights(
+    spec: LQRSpec | LQISpec, m: int, n: int, qi: np.ndarray | None, path: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """``(Q, R, N)`` over the augmented state: the study's weights on ``dx`` (and ``qi`` on the
+    integrals, last), nothing on the motor state or the commands in flight."""
+    Q = np.zeros((n, n))
+    Q[:12, :12] = state_weight(spec, path)
+    if qi is not None:
+        Q[n - len(qi) :, n - len(qi) :] = np.diag(qi)
+    N = cross_weight(spec, m, path)
+    Na = None
+    if N is not None:
+        Na = np.zeros((n, m))
+        Na[:12] = N
+    return Q, input_weight(spec, m, path), Na
 
 
 def _rows(a: np.ndarray, M: np.ndarray) -> np.ndarray:
@@ -223,19 +273,20 @@ def _rows(a: np.ndarray, M: np.ndarray) -> np.ndarray:
 
 
 class LagAugmentedLQR(StateFeedback):
-    """The lag-augmented LQR with its motor-state observer (module docstring), saturated at the rotors.
+    """The lag-augmented LQR (or LQI) with its motor-state observer (module docstring), saturated at the rotors.
 
     Works on a single state (12,) or a batch (N, 12), and runs in the simulator's compiled loop
     (``LAW_OBSERVER``, the same matrices: :meth:`LagDesign.law_matrices`) while its states fit there.
     ``linear_controller`` is its exact linearisation, observer and commands in flight included, so the
-    report's loop is the loop that is flown.
+    report's loop is the loop that is flown. An LQI's integrators hold while a rotor saturates
+    (conditional integration, ``anti_windup``), as the rigid-body LQI's do.
 
     Parameters
     ----------
     plant : Quadrotor
         Design model; its ``motor_time_constant`` is the lag designed for.
     equilibrium : Equilibrium
-    spec : LQRSpec
+    spec : LQRSpec or LQISpec
         ``design_model: lag_augmented`` with a ``rate_hz``.
     delay_steps : int
         Computation delay the design expects [samples] (the study's ``simulation.delay_steps``).
@@ -245,7 +296,7 @@ class LagAugmentedLQR(StateFeedback):
         self,
         plant: Quadrotor,
         equilibrium: Equilibrium,
-        spec: LQRSpec,
+        spec: LQRSpec | LQISpec,
         *,
         delay_steps: int = 0,
         path: str = "controller",
@@ -253,6 +304,7 @@ class LagAugmentedLQR(StateFeedback):
         self.design = lag_design(plant, equilibrium, spec, delay_steps=delay_steps, path=path)
         super().__init__(plant, self.design.Kx, equilibrium, input=spec.input, rate_hz=spec.rate_hz)
         self.spec = spec
+        self.anti_windup = isinstance(spec, LQISpec) and spec.anti_windup
         v = plant.vehicle
         # Back from rotor thrusts to the input channel, for the command the rotors were given.
         self._from_thrusts = v.mixer if spec.input == "wrench" else np.eye(v.n_rotors)
@@ -264,6 +316,11 @@ class LagAugmentedLQR(StateFeedback):
 
     def reset(self) -> None:
         self._s: np.ndarray | None = None
+        self._held = 0
+
+    def info(self) -> IntegratorInfo | None:
+        """How many samples the LQI's integrators were held (None for the LQR)."""
+        return IntegratorInfo(self._held) if self.design.Ki is not None else None
 
     def compiled_law(self) -> CompiledLaw | None:
         """The law for the simulator's compiled loop (``LAW_OBSERVER``), when its states fit there."""
@@ -272,16 +329,19 @@ class LagAugmentedLQR(StateFeedback):
         if q > OBSERVER_STATES:
             return None
         n, m = self._to_thrusts.shape
-        head = [n, m, q]
+        held = self.design.integral_slice
+        h = held.stop - held.start if self.anti_windup else 0
+        head = [n, m, q, held.start, h]
         parts = [head, self._x_ref, self._f_ref, self._fmin, self._fmax, self._to_thrusts.ravel(),
                  self._from_thrusts.ravel(), Cc.ravel(), Dc.ravel(), As.ravel(), Bs.ravel(), Es.ravel()]  # fmt: skip
-        return CompiledLaw(LAW_OBSERVER, np.concatenate([np.asarray(a, dtype=float).ravel() for a in parts]))
+        params = np.concatenate([np.asarray(a, dtype=float).ravel() for a in parts])
+        return CompiledLaw(LAW_OBSERVER, params, counts_held=self.design.Ki is not None)
 
     def linear_controller(self) -> LinearController:
         return self.design.linear_controller(self.input)
 
     def linear_gain(self) -> np.ndarray:
-        """The gain over ``[dx, z, u in flight]`` (see :meth:`LagDesign.linear_controller`)."""
+        """The gain over ``[dx, z, xi, u in flight]`` (see :meth:`LagDesign.linear_controller`)."""
         return self.linear_controller().gain
 
     def compute(self, t: float, x: np.ndarray) -> np.ndarray:
@@ -292,5 +352,15 @@ class LagAugmentedLQR(StateFeedback):
         f = self._f_ref + _rows(du, self._to_thrusts.T)
         sat = np.minimum(np.maximum(f, self._fmin), self._fmax)
         given = _rows(sat - self._f_ref, self._from_thrusts.T)
-        self._s = _rows(self._s, self._As_T) + _rows(e, self._Bs_T) + _rows(given, self._Es_T)
+        new = _rows(self._s, self._As_T) + _rows(e, self._Bs_T) + _rows(given, self._Es_T)
+        if self.anti_windup:
+            clipped = np.any(sat != f, axis=-1)
+            held = self.design.integral_slice
+            new[..., held] = np.where(clipped[..., None], self._s[..., held], new[..., held])
+            self._held += int(np.sum(clipped))
+        self._s = new
         return sat
+
+
+#: The lag-aware LQI is the same law with the error integrators in its design (``type: lqi``).
+LagAugmentedLQI = LagAugmentedLQR

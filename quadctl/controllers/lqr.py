@@ -18,8 +18,8 @@ import numpy as np
 from quadctl.controllers.base import Integrator, LinearController, StateFeedback
 from quadctl.controllers.compiled import CompiledLaw
 from quadctl.controllers.info import IntegratorInfo
-from quadctl.controllers.spec import LQISpec, LQRSpec, cross_weight, input_weight, state_weight
-from quadctl.errors import ConfigError, DesignError
+from quadctl.controllers.spec import LQISpec, LQRSpec, cross_weight, input_weight, integral_weights, state_weight
+from quadctl.errors import DesignError
 from quadctl.linearize import LinearModel, linearize
 from quadctl.plant import Equilibrium, InputKind, Quadrotor
 
@@ -117,13 +117,7 @@ class LQI(StateFeedback):
     def __init__(self, plant: Quadrotor, equilibrium: Equilibrium, spec: LQISpec, *, path: str = "controller") -> None:
         m = 4 if spec.input == "wrench" else plant.n_inputs
         Q = state_weight(spec, path)
-        if spec.bryson is not None:
-            mi = np.asarray(spec.bryson.max_integral, dtype=float)
-            if mi.shape != (4,):
-                raise ConfigError(f"{path}.bryson.max_integral", "needs 4 numbers (x, y, z, yaw)", len(mi))
-            qi = 1.0 / mi**2
-        else:
-            qi = np.asarray(spec.Qi, dtype=float)
+        qi = integral_weights(spec, path)
         self.Q = np.zeros((16, 16))
         self.Q[:12, :12] = Q
         self.Q[12:, 12:] = np.diag(qi)

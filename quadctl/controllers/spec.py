@@ -89,22 +89,18 @@ class _WeightsBase(StrictModel):
         return self
 
 
-class LQRSpec(_WeightsBase):
-    """Linear-quadratic regulator (``control.lqr`` or ``control.dlqr`` at ``rate_hz``).
-
-    ``design_model: lag_augmented`` designs on the hover model with the vehicle's first-order motor
+class _LagOption(_WeightsBase):
+    """``design_model: lag_augmented`` designs on the hover model with the vehicle's first-order motor
     lag and the study's computation delay in it, and flies the law with an observer of the motor
-    state (:mod:`quadctl.controllers.lag`); ``observer_bandwidth_hz`` places that observer's poles.
-    """
+    state (:mod:`quadctl.controllers.lag`); ``observer_bandwidth_hz`` places that observer's poles."""
 
-    type: Literal["lqr"]
     design_model: Literal["rigid_body", "lag_augmented"] = "rigid_body"
     observer_bandwidth_hz: float | None = Field(
         default=None, gt=0, description="[Hz] motor-state observer (lag_augmented); default 50 Hz"
     )
 
     @model_validator(mode="after")
-    def _lag_needs(self) -> LQRSpec:
+    def _lag_needs(self) -> _LagOption:
         if self.design_model == "lag_augmented":
             if self.rate_hz is None:
                 raise ValueError("design_model lag_augmented is a discrete design: give rate_hz")
@@ -118,8 +114,16 @@ class LQRSpec(_WeightsBase):
         return self
 
 
-class LQISpec(_WeightsBase):
-    """LQR with integral action on the x, y, z and yaw errors (16-state augmented design)."""
+class LQRSpec(_LagOption):
+    """Linear-quadratic regulator (``control.lqr`` or ``control.dlqr`` at ``rate_hz``); ``design_model:
+    lag_augmented`` puts the motors and the computation delay in the design (:class:`_LagOption`)."""
+
+    type: Literal["lqr"]
+
+
+class LQISpec(_LagOption):
+    """LQR with integral action on the x, y, z and yaw errors (16-state augmented design); ``design_model:
+    lag_augmented`` puts the motors and the computation delay in the design too (:class:`_LagOption`)."""
 
     type: Literal["lqi"]
     Qi: (
@@ -306,6 +310,17 @@ def _square(path: str, value: list[float] | Matrix, n: int, *, psd: bool, pd: bo
     if psd and ev[0] < -tol:
         raise ConfigError(path, f"must be positive semidefinite (smallest eigenvalue {ev[0]:.3g})")
     return 0.5 * (arr + arr.T)
+
+
+def integral_weights(spec: LQISpec, path: str = "controller") -> np.ndarray:
+    """The LQI's weights on the x, y, z and yaw error integrals (4,): ``Qi``, or Bryson's ``1 /
+    max_integral^2``."""
+    if spec.bryson is not None:
+        mi = np.asarray(spec.bryson.max_integral, dtype=float)
+        if mi.shape != (4,):
+            raise ConfigError(f"{path}.bryson.max_integral", "needs 4 numbers (x, y, z, yaw)", len(mi))
+        return 1.0 / mi**2
+    return np.asarray(spec.Qi, dtype=float)
 
 
 def state_weight(spec: _WeightsBase, path: str = "controller") -> np.ndarray:
