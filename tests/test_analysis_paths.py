@@ -181,7 +181,7 @@ MISMATCHES = [
     (str(ROOT / "configs" / "hummingbird_lqr.yaml"), "simulation.mismatch.motor_time_constant=0.03",
      "vehicle.motor_time_constant=0.03", 38.9, 59.5, None),
     (str(ROOT / "configs" / "crazyflie_lqi.yaml"), "simulation.mismatch.mass_scale=1.3",
-     "vehicle.mass=0.039", None, None, None),
+     "vehicle.mass=0.0351", None, None, None),
 ]  # fmt: skip
 
 

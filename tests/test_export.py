@@ -97,6 +97,10 @@ def test_continuous_design_with_integrators_has_no_c_header() -> None:
             "c-header",
             "--set",
             "controller.rate_hz=null",
+            "--set",
+            "controller.design_model=rigid_body",
+            "--set",
+            "simulation.delay_steps=0",
         ],
     )
     assert res.exit_code == 2 and "controller.rate_hz" in res.output
@@ -150,9 +154,9 @@ def test_c_header_compiles_and_computes_quadctls_thrusts(tmp_path: Path, study: 
     eq = st.setup.equilibrium
     # 100 states near hover (inside the rotor limits, so the comparison is of the law, not of a clip).
     dx = rng.normal(0.0, 1.0, (100, 12)) * np.array([0.02] * 3 + [0.02] * 3 + [0.05] * 3 + [0.1] * 3)
-    if study is None:
-        # The default law observes its motors from the change of the state over a sample: give it a
-        # flight (from a small offset), not states that jump at random between samples.
+    if st.setup.design.linear.n_states and "motor_estimate1" in st.setup.design.linear.state_names:
+        # A lag-aware law (the default, the LQI) observes its motors from the change of the state over a
+        # sample: give it a flight (from a small offset), not states that jump at random between samples.
         run = st.simulate(x0=eq.x + 0.1 * dx[0], duration=0.2)
         dx = run.x[:: int(1000 / 500)][:100] - eq.x
     X = (eq.x + dx).astype(np.float32).astype(float)

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from quadctl.analysis.stability import StabilityReport
+from quadctl.controllers.lag import LagAugmentedLQR
 from quadctl.controllers.static import gain_record
 from quadctl.errors import ConfigError
 from quadctl.states import STATE_NAMES, UNITS
@@ -44,6 +45,12 @@ def gain_data(study: Study, report: StabilityReport | None = None) -> dict[str, 
 
     s = study.setup
     rep = study.report() if report is None else report
+    feedback, held = None, None
+    law = s.design.controller
+    if isinstance(law, LagAugmentedLQR):
+        # The observer is fed what the rotors gave; only the LQI's integrators hold at a limit.
+        feedback = law.design.law_matrices()[2]
+        held = list(range(law.design.integral_slice.start, law.design.integral_slice.stop))
     return gain_record(
         study=s.name,
         version=__version__,
@@ -55,6 +62,8 @@ def gain_data(study: Study, report: StabilityReport | None = None) -> dict[str, 
         verdict=("PASS" if rep.passed else "FAIL") + f": {rep.verdict}",
         margins=margin_summary(rep),
         note=s.design.note,
+        feedback=feedback,
+        held=held,
     )
 
 
@@ -106,6 +115,9 @@ def _c_comment(text: str) -> str:
     return out
 
 
+_C_FEEDBACK = "            for (int j = 0; j < QUADCTL_N_INPUTS; j++) acc += QUADCTL_E[i][j] * g[j];"
+
+
 def c_header(data: dict[str, Any], guard: str = "QUADCTL_GAINS_H") -> str:
     """A C99 header with the law as ``static const float`` arrays and a ``static inline`` step function.
 
@@ -126,6 +138,9 @@ def c_header(data: dict[str, Any], guard: str = "QUADCTL_GAINS_H") -> str:
             "a continuous-time design with integrator states cannot be exported to C; design it at a rate",
         )
     Minv = np.asarray(data["mixer_inverse"], dtype=float) if data["input"] == "wrench" else np.eye(n)
+    M = np.asarray(data["mixer"], dtype=float) if data["input"] == "wrench" else np.eye(n)
+    E = None if integ is None or integ.get("E") is None else np.asarray(integ["E"], dtype=float)
+    held = [True] * q if integ is None or integ.get("held") is None else [i in integ["held"] for i in range(q)]
     x_ref = np.zeros(12)
     x_ref[0:3] = data["equilibrium"]["position"]
     x_ref[5] = data["equilibrium"]["yaw"]
@@ -202,7 +217,15 @@ def c_header(data: dict[str, Any], guard: str = "QUADCTL_GAINS_H") -> str:
             f"static const float QUADCTL_A[{q}][{q}] = {_c_array(np.asarray(integ['A'], dtype=float))};",
             f"static const float QUADCTL_B[{q}][12] = {_c_array(np.asarray(integ['B'], dtype=float))};",
             f"static const float QUADCTL_C[{m}][{q}] = {_c_array(np.asarray(integ['C'], dtype=float))};",
+            "/* The states anti-windup holds while a rotor saturates (1), and those it never holds (0). */",
+            f"static const int QUADCTL_HELD[{q}] = {{{', '.join('1' if h else '0' for h in held)}}};",
         ]
+        if E is not None:
+            lines += [
+                "/* What the rotors gave, fed back: xi += E M (F_clipped - F); 0 inside the limits. */",
+                f"static const float QUADCTL_E[{q}][{m}] = {_c_array(E)};",
+                f"static const float QUADCTL_MIXER[{m}][{n}] = {_c_array(M)};",
+            ]
     lines += [
         "",
         f"typedef struct {{ float xi[{max(q, 1)}]; }} quadctl_state_t;",
@@ -216,7 +239,7 @@ def c_header(data: dict[str, Any], guard: str = "QUADCTL_GAINS_H") -> str:
         "static inline void quadctl_step(quadctl_state_t *s, const float x[12], const float pos_ref[3],",
         "                                float yaw_ref, float f[QUADCTL_N_ROTORS])",
         "{",
-        "    float e[12], u[QUADCTL_N_INPUTS];",
+        "    float e[12], u[QUADCTL_N_INPUTS], fu[QUADCTL_N_ROTORS];",
         "    int saturated = 0;",
         "    for (int i = 0; i < 12; i++) e[i] = x[i] - QUADCTL_X_REF[i];",
         "    for (int i = 0; i < 3; i++) e[i] = x[i] - pos_ref[i];",
@@ -234,27 +257,44 @@ def c_header(data: dict[str, Any], guard: str = "QUADCTL_GAINS_H") -> str:
         "    for (int k = 0; k < QUADCTL_N_ROTORS; k++) {",
         "        float fk = 0.0f;",
         "        for (int j = 0; j < QUADCTL_N_INPUTS; j++) fk += QUADCTL_MIXER_INV[k][j] * u[j];",
+        "        fu[k] = fk;",
         "        if (fk < QUADCTL_THRUST_MIN[k]) { fk = QUADCTL_THRUST_MIN[k]; saturated = 1; }",
         "        if (fk > QUADCTL_THRUST_MAX[k]) { fk = QUADCTL_THRUST_MAX[k]; saturated = 1; }",
         "        f[k] = fk;",
         "    }",
     ]
     if q:
-        hold = "saturated" if data["anti_windup"] else "0"
+        hold = "saturated && QUADCTL_HELD[i]" if data["anti_windup"] else "0"
         lines += [
-            f"    if (!({hold})) {{",
+            "    {",
             "        float nxt[QUADCTL_N_INTEGRATORS];",
+        ]
+        if E is not None:
+            lines += [
+                "        float g[QUADCTL_N_INPUTS];",
+                "        for (int j = 0; j < QUADCTL_N_INPUTS; j++) {",
+                "            float acc = 0.0f;",
+                "            for (int k = 0; k < QUADCTL_N_ROTORS; k++) acc += QUADCTL_MIXER[j][k] * (f[k] - fu[k]);",
+                "            g[j] = acc;",
+                "        }",
+            ]
+        lines += [
             "        for (int i = 0; i < QUADCTL_N_INTEGRATORS; i++) {",
             "            float acc = 0.0f;",
             "            for (int l = 0; l < QUADCTL_N_INTEGRATORS; l++) acc += QUADCTL_A[i][l] * s->xi[l];",
             "            for (int l = 0; l < 12; l++) acc += QUADCTL_B[i][l] * e[l];",
-            "            nxt[i] = acc;",
+            *(
+                ["            for (int j = 0; j < QUADCTL_N_INPUTS; j++) acc += QUADCTL_E[i][j] * g[j];"]
+                if E is not None
+                else []
+            ),
+            f"            nxt[i] = ({hold}) ? s->xi[i] : acc;",
             "        }",
             "        for (int i = 0; i < QUADCTL_N_INTEGRATORS; i++) s->xi[i] = nxt[i];",
             "    }",
         ]
     else:
         lines += ["    (void)s;"]
-    lines += ["    (void)saturated;"]
+    lines += ["    (void)saturated;", "    (void)fu;"]
     lines += ["}", "", f"#endif /* {guard} */", ""]
     return "\n".join(lines)

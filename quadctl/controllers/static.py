@@ -56,6 +56,14 @@ class GainIntegrators(StrictModel):
     in_flight: int = Field(
         default=0, ge=0, le=100, description="the last in_flight x m states are the law's commands in flight"
     )
+    E: Matrix | None = Field(
+        default=None,
+        description="q x m: the states also take E (g - du), g the command the rotors gave (after their limits) "
+        "in the law's channel: an observer fed with what the rotors did (0 inside the limits)",
+    )
+    held: list[int] | None = Field(
+        default=None, description="the states anti-windup holds while a rotor saturates (default: all)"
+    )
 
 
 class GainFile(StrictModel):
@@ -162,8 +170,20 @@ class StaticLaw(StateFeedback):
             # Analysed in rotor thrusts, the law's commands in flight stay in its own channel: they are not
             # the thrusts the delay line carries, so the loop keeps the simulator's copy.
             self._in_flight = gains.integrators.in_flight if channel == gains.input else 0
+            # What the rotors gave, fed back: E (g - du) with g - du = M (F_sat - F) in the file's channel.
+            E = gains.integrators.E
+            self._E_thr: np.ndarray | None = None
+            M = _matrix(gains.mixer, (4, n), f"{path}: mixer") if gains.input == "wrench" else np.eye(n)
+            if E is not None:
+                self._E_thr = _matrix(E, (q, len(gains.K)), f"{wq}.E") @ M
+            held = list(range(q)) if gains.integrators.held is None else gains.integrators.held
+            if any(not 0 <= i < q for i in held):
+                raise ConfigError(f"{wq}.held", f"state indices must lie in [0, {q})", held)
+            self._held = np.zeros(q, dtype=bool)
+            self._held[held] = True
         else:
             self._in_flight = 0
+            self._E_thr, self._held = None, np.zeros(0, dtype=bool)
             self._Ac, self._Bc, self._names = np.zeros((0, 0)), np.zeros((0, 12)), ()
             self._Cc = np.zeros((self.K.shape[0], 0))  # in the channel analysed (thrusts if converted)
         self.n_integrators = q
@@ -198,11 +218,14 @@ class StaticLaw(StateFeedback):
         sat = np.minimum(np.maximum(f, self._fmin), self._fmax)
         active = ~np.any(sat != f, axis=-1) if self.anti_windup else np.ones(x.shape[:-1], dtype=bool)
         step = self._xi @ self._Ac.T + e @ self._Bc.T
+        if self._E_thr is not None:
+            step = step + (sat - f) @ self._E_thr.T
+        hold = ~active[..., None] & self._held
         if self.rate_hz is None:
-            self._pending = np.where(active[..., None], step, 0.0)
+            self._pending = np.where(hold, 0.0, step)
             self._t_prev = t
         else:
-            self._xi = np.where(active[..., None], step, self._xi)
+            self._xi = np.where(hold, self._xi, step)
         return sat
 
     def linear_controller(self) -> LinearController:
@@ -228,8 +251,12 @@ def gain_record(
     verdict: str | None = None,
     margins: dict[str, Any] | None = None,
     note: str | None = None,
+    feedback: np.ndarray | None = None,
+    held: list[int] | None = None,
 ) -> dict[str, Any]:
-    """The gain file's content for a designed law (plain data, in :class:`GainFile`'s layout)."""
+    """The gain file's content for a designed law (plain data, in :class:`GainFile`'s layout);
+    ``feedback`` and ``held``: the law's ``E`` and the states its anti-windup holds (see
+    :class:`GainIntegrators`), when it has them."""
     from quadctl.states import UNITS
 
     v = plant.vehicle
@@ -259,6 +286,8 @@ def gain_record(
             "B": linear.Bc.tolist(),
             "C": linear.Cc.tolist(),
             "in_flight": linear.in_flight,
+            **({} if feedback is None else {"E": np.asarray(feedback, dtype=float).tolist()}),
+            **({} if held is None else {"held": list(held)}),
         },
         "anti_windup": anti_windup,
         "mixer": v.mixer.tolist(),
