@@ -105,4 +105,8 @@ def build_controller(
     if isinstance(s, PDCascadeSpec):
         return PDCascade(plant, eq, s, path=path)
     assert isinstance(s, MPCSpec), type(s)
+    if s.design_model == "lag_augmented":
+        from quadctl.controllers.mpc_lag import LagAugmentedMPC
+
+        return LagAugmentedMPC(plant, eq, s, delay_steps=delay_steps, path=path)
     return MPC(plant, eq, s, path=path)

@@ -35,7 +35,15 @@ from quadctl.controllers.base import LinearController, StateFeedback
 from quadctl.controllers.compiled import LAW_OBSERVER, OBSERVER_STATES, CompiledLaw
 from quadctl.controllers.info import IntegratorInfo
 from quadctl.controllers.lqr import INTEGRATED, design_lqr
-from quadctl.controllers.spec import LQISpec, LQRSpec, cross_weight, input_weight, integral_weights, state_weight
+from quadctl.controllers.spec import (
+    LQISpec,
+    LQRSpec,
+    MPCSpec,
+    cross_weight,
+    input_weight,
+    integral_weights,
+    state_weight,
+)
 from quadctl.errors import ConfigError
 from quadctl.linearize import linearize, zoh
 from quadctl.plant import Equilibrium, Quadrotor
@@ -161,7 +169,7 @@ class LagDesign:
 def lag_design(
     plant: Quadrotor,
     equilibrium: Equilibrium,
-    spec: LQRSpec | LQISpec,
+    spec: LQRSpec | LQISpec | MPCSpec,
     *,
     delay_steps: int = 0,
     path: str = "controller",
@@ -249,7 +257,7 @@ def _augmented_model(
 
 
 def _augmented_weights(
-    spec: LQRSpec | LQISpec, m: int, n: int, qi: np.ndarray | None, path: str
+    spec: LQRSpec | LQISpec | MPCSpec, m: int, n: int, qi: np.ndarray | None, path: str
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """``(Q, R, N)`` over the augmented state: the study's weights on ``dx`` (and ``qi`` on the
     integrals, last), nothing on the motor state or the commands in flight."""

@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -92,6 +93,64 @@ class _NoQP:
 _NO_QP = _NoQP()
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class PredictionModel:
+    """What the MPC predicts with: ``x[k+1] = Ad x[k] + Bd du[k]`` over its state (the 12-state first),
+    the stage weight ``Q`` on that state, the 12-state linearisation, and for a model that carries the
+    motors the map from its state to the motor thrusts' deviations, given the input map (None: none)."""
+
+    Ad: np.ndarray
+    Bd: np.ndarray
+    Q: np.ndarray
+    lin: Any
+    motors: Callable[[np.ndarray], np.ndarray] | None = None
+
+
+def _terminal_cost(
+    spec: MPCSpec, Ad: np.ndarray, Bd: np.ndarray, Q: np.ndarray, R: np.ndarray, path: str
+) -> np.ndarray:
+    """The terminal weight: the DARE's solution (``dare``: then the unconstrained MPC is the DLQR), none,
+    or the study's matrix."""
+    import scipy.linalg
+
+    n = Ad.shape[0]
+    if spec.terminal == "dare":
+        try:
+            return np.asarray(scipy.linalg.solve_discrete_are(Ad, Bd, Q, R))
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            raise DesignError("mpc_terminal_cost", f"DARE for the MPC terminal cost failed: {exc}") from exc
+    if spec.terminal == "none":
+        return np.zeros((n, n))
+    if isinstance(spec.terminal, TerminalP):
+        if n != 12:
+            raise ConfigError(f"{path}.terminal", "a given P is 12 x 12: a lag_augmented MPC takes 'dare' or 'none'")
+        return _square(f"{path}.terminal.P", spec.terminal.P, 12, psd=True, pd=False)
+    raise ConfigError(f"{path}.terminal", "must be 'dare', 'none' or {P: matrix}", spec.terminal)  # pragma: no cover
+
+
+def _thrust_bounds(
+    spec: MPCSpec, vmin: np.ndarray, vmax: np.ndarray, hover: np.ndarray, path: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """The rotor-thrust bounds the MPC plans within [N]: the vehicle's, or the study's inside them."""
+    fmin, fmax = vmin.copy(), vmax.copy()
+    if spec.thrust_limits is not None:
+        lo, hi = spec.thrust_limits
+        if not (vmin[0] <= lo < hi <= vmax[0]):
+            raise ConfigError(
+                f"{path}.thrust_limits",
+                f"must satisfy {vmin[0]:.4g} <= min < max <= {vmax[0]:.4g} N (the rotor limits)",
+                list(spec.thrust_limits),
+            )
+        fmin, fmax = np.full_like(fmin, lo), np.full_like(fmax, hi)
+    if np.any(hover <= fmin) or np.any(hover >= fmax):
+        raise ConfigError(
+            f"{path}.thrust_limits",
+            f"exclude the hover thrust {hover.max():.4g} N: hover would be infeasible",
+            list(spec.thrust_limits or ()),
+        )
+    return fmin, fmax
+
+
 class MPC(StateFeedback):
     """Linear MPC at ``rate_hz`` on the ZOH hover model (single state only; no batch).
 
@@ -101,46 +160,18 @@ class MPC(StateFeedback):
 
     def __init__(self, plant: Quadrotor, equilibrium: Equilibrium, spec: MPCSpec, *, path: str = "controller") -> None:
         import osqp
-        import scipy.linalg
 
         v = plant.vehicle
         m = 4 if spec.input == "wrench" else plant.n_inputs
-        Q = state_weight(spec, path)
         R = input_weight(spec, m, path)
-        Ncross = cross_weight(spec, m, path)
-        if Ncross is not None:
+        if cross_weight(spec, m, path) is not None:
             raise ConfigError(f"{path}.N", "cross weights are not supported by the MPC (use lqr)")
-        lin = linearize(plant, equilibrium, inputs=spec.input).discretize(spec.rate_hz)
-        Ad, Bd = lin.A, lin.B
-        if spec.terminal == "dare":
-            try:
-                P = scipy.linalg.solve_discrete_are(Ad, Bd, Q, R)
-            except (np.linalg.LinAlgError, ValueError) as exc:
-                raise DesignError("mpc_terminal_cost", f"DARE for the MPC terminal cost failed: {exc}") from exc
-        elif spec.terminal == "none":
-            P = np.zeros((12, 12))
-        elif isinstance(spec.terminal, TerminalP):
-            P = _square(f"{path}.terminal.P", spec.terminal.P, 12, psd=True, pd=False)
-        else:  # pragma: no cover - the schema admits nothing else
-            raise ConfigError(f"{path}.terminal", "must be 'dare', 'none' or {P: matrix}", spec.terminal)
+        model = self._prediction_model(plant, equilibrium, spec, path)
+        Ad, Bd, Q = model.Ad, model.Bd, model.Q
+        P = _terminal_cost(spec, Ad, Bd, Q, R, path)
         to_thrusts = v.mixer_inv if spec.input == "wrench" else np.eye(v.n_rotors)
-        fmin, fmax = v.thrust_min.copy(), v.thrust_max.copy()
-        if spec.thrust_limits is not None:
-            lo, hi = spec.thrust_limits
-            if not (v.thrust_min[0] <= lo < hi <= v.thrust_max[0]):
-                raise ConfigError(
-                    f"{path}.thrust_limits",
-                    f"must satisfy {v.thrust_min[0]:.4g} <= min < max <= {v.thrust_max[0]:.4g} N (the rotor limits)",
-                    list(spec.thrust_limits),
-                )
-            fmin, fmax = np.full_like(fmin, lo), np.full_like(fmax, hi)
+        fmin, fmax = _thrust_bounds(spec, v.thrust_min, v.thrust_max, equilibrium.thrusts, path)
         Fe = equilibrium.thrusts
-        if np.any(Fe <= fmin) or np.any(Fe >= fmax):
-            raise ConfigError(
-                f"{path}.thrust_limits",
-                f"exclude the hover thrust {Fe.max():.4g} N: hover would be infeasible",
-                list(spec.thrust_limits or ()),
-            )
         groups: list[tuple[np.ndarray, float]] = []
         if spec.max_tilt_deg is not None:
             groups.append((np.array([3, 4]), math.radians(spec.max_tilt_deg)))
@@ -148,6 +179,7 @@ class MPC(StateFeedback):
             groups.append((np.array([6, 7, 8]), spec.max_velocity))
         if spec.max_body_rate is not None:
             groups.append((np.array([9, 10, 11]), spec.max_body_rate))
+        outputs = [(model.motors(to_thrusts), fmin - Fe, fmax - Fe)] if model.motors is not None else []
         self.qp = build_qp(
             Ad,
             Bd,
@@ -160,26 +192,42 @@ class MPC(StateFeedback):
             input_upper=fmax - Fe,
             state_groups=groups,
             soft_weight=None if spec.soft is None else spec.soft.weight,
+            output_bounds=outputs,
         )
         K_mpc = self.qp.unconstrained_gain()
-        super().__init__(plant, K_mpc, equilibrium, input=spec.input, rate_hz=spec.rate_hz)
-        self.spec, self.Q, self.R, self.P, self.model = spec, Q, R, P, lin
+        super().__init__(plant, K_mpc[:, :12], equilibrium, input=spec.input, rate_hz=spec.rate_hz)
+        self.K_full = K_mpc
+        self.spec, self.Q, self.R, self.P, self.model = spec, Q, R, P, model.lin
         self._solved = int(osqp.SolverStatus.OSQP_SOLVED)
         self._fmin, self._fmax = fmin, fmax
         # LQR fallback with the same weights (its gain equals K_mpc when P is the DARE solution); it is
         # also the gain of the closed-loop paradigm OSQP solves in.
-        self.K_lqr = design_lqr(Ad, Bd, Q, R, None, lin.dt)
+        self.K_lqr = design_lqr(Ad, Bd, Q, R, None, 1.0 / spec.rate_hz)
         self._lqr_Kt_T = (to_thrusts @ self.K_lqr).T.copy()
         self.cqp = closed_loop_form(self.qp, Ad, Bd, self.K_lqr)
         self._Hinv = np.linalg.inv(self.cqp.qp.H)
         self._free = affine_optimum(self.cqp, self._Hinv)
-        l, u = self.qp.bounds(np.zeros(12))
+        l, u = self.qp.bounds(np.zeros(Ad.shape[0]))
         if np.any(l > 1e-12) or np.any(u < -1e-12):
             raise DesignError(
                 "mpc_feasibility", "the MPC constraints exclude the equilibrium itself (infeasible at x_e)"
             )
         self._new_solver()
         self.reset()
+
+    def _prediction_model(
+        self, plant: Quadrotor, equilibrium: Equilibrium, spec: MPCSpec, path: str
+    ) -> PredictionModel:
+        """The model the MPC predicts with: the rigid-body ZOH hover model (a subclass adds the motors)."""
+        lin = linearize(plant, equilibrium, inputs=spec.input).discretize(spec.rate_hz)
+        return PredictionModel(lin.A, lin.B, state_weight(spec, path), lin)
+
+    def _prediction_state(self, e: np.ndarray) -> np.ndarray:
+        """The predicted model's initial state from the 12-state error ``e`` (here ``e`` itself)."""
+        return e
+
+    def _given(self, e: np.ndarray, thrusts: np.ndarray) -> None:
+        """What the law keeps of the rotor thrusts it gave [N] (nothing here; an observer's update)."""
 
     def _new_solver(self) -> None:
         """Set OSQP up once for this QP (each step only updates it)."""
@@ -188,7 +236,7 @@ class MPC(StateFeedback):
 
         spec = self.spec
         qp = self.cqp.qp
-        l, u = qp.bounds(np.zeros(12))
+        l, u = qp.bounds(np.zeros(qp.G.shape[1]))
         self._osqp = osqp.OSQP()
         self._osqp.setup(
             sp.triu(sp.csc_matrix(qp.H), format="csc"),
@@ -271,7 +319,8 @@ class MPC(StateFeedback):
         if x.ndim != 1:
             raise QuadctlError("the MPC runs one vehicle at a time: use simulate(), not simulate_batch()")
         t0 = time.perf_counter()
-        dx0 = self.error(x)
+        e = self.error(x)
+        dx0 = self._prediction_state(e)
         z, res = self.solve(dx0)
         m, N = self.qp.n_inputs, self.qp.horizon
         self.solves += 1
@@ -299,6 +348,7 @@ class MPC(StateFeedback):
                 fallback = "lqr"
                 f = self._f_ref - dx0 @ self._lqr_Kt_T
         out = np.minimum(np.maximum(f, self._fmin), self._fmax)
+        self._given(e, out)
         if fallback != "none":
             self._by_kind[fallback] += 1
         self._max_solve_time = max(self._max_solve_time, float(res.info.solve_time))

@@ -84,6 +84,7 @@ def build_qp(
     input_upper: np.ndarray,
     state_groups: Sequence[tuple[np.ndarray, float]] = (),
     soft_weight: float | None = None,
+    output_bounds: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]] = (),
 ) -> CondensedQP:
     """Condensed MPC QP (pure function).
 
@@ -103,6 +104,9 @@ def build_qp(
         ``|dx_k[i]| <= limit`` for k = 1..N and each i in indices.
     soft_weight : float, optional
         Soften the state bounds: one slack per group, cost ``w (s^2 + s)``.
+    output_bounds : list of (C, lower, upper)
+        Hard bounds ``lower <= C x_k <= upper`` for k = 1..N, ``C`` (r, n): e.g. the predicted motor
+        thrusts of a model that carries the motor lag.
     """
     n, m = Bd.shape
     Phi, Gam = prediction_matrices(Ad, Bd, N)
@@ -150,6 +154,16 @@ def build_qp(
             lo.append(np.full(len(sel), -lim))
             up.append(np.full(len(sel), lim))
             Lrows.append(-SP)
+    for C, lo_c, up_c in output_bounds:
+        C = np.asarray(C, dtype=float)
+        for k in range(N):
+            rows_k = slice(k * n, (k + 1) * n)
+            blk = np.zeros((C.shape[0], nu + ns))
+            blk[:, :nu] = C @ Gam[rows_k]
+            rows.append(blk)
+            lo.append(np.asarray(lo_c, dtype=float))
+            up.append(np.asarray(up_c, dtype=float))
+            Lrows.append(-C @ Phi[rows_k])
     if ns:
         blk = np.zeros((ns, nu + ns))
         blk[:, nu:] = np.eye(ns)
@@ -270,9 +284,19 @@ class AffineOptimum:
 
 
 def affine_optimum(cqp: ClosedLoopQP, Hinv: np.ndarray) -> AffineOptimum:
-    """The unconstrained optimum of ``cqp`` (``Hinv``: the inverse of its Hessian) as affine maps of ``dx0``."""
+    """The unconstrained optimum of ``cqp`` (``Hinv``: the inverse of its Hessian) as affine maps of ``dx0``,
+    with its slacks at 0.
+
+    A soft constraint's slack costs ``w (s^2 + s)`` and is bounded ``s >= 0``; it is decoupled from the
+    inputs in the Hessian (the closed-loop transform leaves the slacks alone). Its own minimum, s = -1/2,
+    is infeasible, so the optimum over ``s >= 0`` is s = 0: with the slacks there, the inputs' free optimum
+    is the QP's solution whenever it meets every constraint (before, a negative slack failed every check
+    and a soft MPC always called the solver).
+    """
     qp = cqp.qp
     W, w1 = -Hinv @ qp.G, -Hinv @ qp.h
+    nu = qp.n_inputs * qp.horizon
+    W[nu:], w1[nu:] = 0.0, 0.0
     D, d1 = qp.A @ W - qp.L, qp.A @ w1
     TS = cqp.T * cqp.S[None, :]
     return AffineOptimum(W, w1, D, d1, TS @ W + cqp.F, TS @ w1)

@@ -225,8 +225,10 @@ class TerminalP(StrictModel):
     P: Matrix
 
 
-class MPCSpec(_WeightsBase):
-    """Linear MPC on OSQP (condensed QP, warm-started)."""
+class MPCSpec(_LagOption):
+    """Linear MPC on OSQP (condensed QP, warm-started); ``design_model: lag_augmented`` predicts with the
+    motors and the commands in flight in the model and takes the motor state from the LQR's observer
+    (:class:`_LagOption`, :mod:`quadctl.controllers.mpc_lag`)."""
 
     @field_validator("horizon")
     @classmethod
