@@ -196,10 +196,10 @@ def test_mpc_first_move_is_accurate_at_the_shipped_tolerance() -> None:
     solution, from offsets of 1e-3 to 1 (m, rad). Reference: the input-space QP solved from scratch by OSQP
     to 1e-12 (independent of the closed-loop form and the polish the MPC solves with)."""
     spec = yaml.safe_load((ROOT / "configs" / "crazyflie_mpc.yaml").read_text())["controller"]
-    cf = quadctl.Quadrotor(quadctl.load_vehicle("crazyflie_rotorpy"))
+    cf = quadctl.Quadrotor(quadctl.load_vehicle("crazyflie"))
     eq = cf.hover((0, 0, 1))
     mpc = build_controller(spec, cf, eq)
-    assert mpc.spec.eps_abs == 1e-4
+    assert mpc.spec.eps_abs == 1e-4 and mpc.spec.design_model == "lag_augmented"
     v = cf.vehicle
     span = np.abs(v.mixer) @ (v.thrust_max - v.thrust_min)  # each wrench channel's authority
     qp = mpc.qp
@@ -208,8 +208,8 @@ def test_mpc_first_move_is_accurate_at_the_shipped_tolerance() -> None:
         for d in ((1, 0, 0, 0, 0, 0), (0, 0, 1, 0, 0, 0), (0, 0, 0, 1, 0, 0), (1, -1, 1, 0.5, -0.5, 1)):
             x = eq.x.copy()
             x[:6] += off * np.asarray(d)
-            dx = mpc.error(x)
             mpc.reset()
+            dx = mpc._prediction_state(mpc.error(x))  # the 12-state, the motor estimate, the commands in flight
             z, _ = mpc.solve(dx)
             assert z is not None
             exact = reference_solution(qp, dx)
@@ -220,8 +220,9 @@ def test_mpc_first_move_is_accurate_at_the_shipped_tolerance() -> None:
     # Near hover no constraint is active: the move is the dlqr move to round-off.
     x = initial_state(eq, position=(1e-3, 0, 0))
     mpc.reset()
-    z, _ = mpc.solve(mpc.error(x))
-    np.testing.assert_allclose(z[:4], -mpc.K_lqr @ mpc.error(x), rtol=1e-9, atol=1e-15)
+    dx = mpc._prediction_state(mpc.error(x))
+    z, _ = mpc.solve(dx)
+    np.testing.assert_allclose(z[:4], -mpc.K_lqr @ dx, rtol=1e-9, atol=1e-15)
 
 
 def test_string_modes_fail_loudly() -> None:

@@ -24,9 +24,12 @@ IDEAL = ROOT / "configs" / "teaching" / "ideal_motor_lqr.yaml"
 PROVEN = [IDEAL, ROOT / "configs" / "crazyflie_mpc.yaml", ROOT / "configs" / "crazyflie_lqi.yaml"]
 
 
-def _unstable(A: np.ndarray, dt: float | None) -> bool:
+def _unstable(A: np.ndarray, dt: float | None) -> int:
+    """How many closed-loop eigenvalues are unstable: a gain crossing moves one (a pair) across the
+    boundary, whether or not the loop was stable before (a crossing beyond the binding margin, at the
+    Nyquist frequency, adds a second unstable pole to an already unstable loop)."""
     ev = np.linalg.eigvals(A)
-    return bool(ev.real.max() >= 0) if dt is None else bool(np.abs(ev).max() >= 1)
+    return int(np.sum(ev.real >= 0)) if dt is None else int(np.sum(np.abs(ev) >= 1))
 
 
 @pytest.fixture(scope="module", params=PROVEN, ids=["ideal_motor_lqr", "mpc", "lqi"])
