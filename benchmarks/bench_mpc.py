@@ -1,8 +1,11 @@
 """MPC step-time benchmark (issue: controllers).
 
-The problem: Crazyflie (the RotorPy model, ideal motors: the MPC's design model, as in
-configs/crazyflie_mpc.yaml), 12 states, 4 inputs, horizon N = 20 at 100 Hz, rotor-thrust and
-10 deg tilt constraints, OSQP eps 1e-4. Where no constraint binds the MPC checks its unconstrained
+Two problems, each against its peers in the same run. The rigid-body one: Crazyflie (the RotorPy
+model, ideal motors), 12 states, 4 inputs, horizon N = 20 at 100 Hz, rotor-thrust and 10 deg tilt
+constraints, OSQP eps 1e-4. The lag-aware one (``design_model: lag_augmented``, as in
+configs/crazyflie_mpc.yaml): the measured Crazyflie (71 ms motor lag), the prediction model carrying
+the four motor states (16 states), the commanded and the predicted motor thrusts bounded, the
+motor state from the observer. Where no constraint binds the MPC checks its unconstrained
 optimum and solves no QP; the table gives both regimes (steps with and without a QP) and the
 fraction that needed one. quadctl's MPC flies a 1 m step in the simulator and
 records the time of each ``compute()`` (bound/linear-term update + solve + mapping to thrusts).
@@ -38,34 +41,54 @@ N, RATE, TILT = 20, 100.0, 10.0
 
 
 def _problem(mpc):
-    """The MPC's model, weights, thrust map and deviation bounds (shared by the peers)."""
+    """The MPC's prediction model, weights, thrust map and deviation bounds (shared by the peers)."""
     eq = mpc.equilibrium
     lo, hi = mpc._fmin - eq.thrusts, mpc._fmax - eq.thrusts
-    return mpc.model.A, mpc.model.B, mpc.Q, mpc.R, mpc.P, mpc._to_thrusts, lo, hi
+    pm = mpc.prediction
+    return pm.Ad, pm.Bd, mpc.Q, mpc.R, mpc.P, mpc._to_thrusts, lo, hi
 
 
-def sparse_osqp(mpc, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-step times of OSQP on the sparse (non-condensed) formulation of the same MPC."""
+def deviations(mpc, states: np.ndarray) -> np.ndarray:
+    """The initial state of each QP, as the MPC forms it flying ``states`` one after the other (the
+    12-state error; with the motors in the model, also the observer's motor estimate and the commands
+    in flight): what the peers are given, so that every solver solves the same QPs."""
+    mpc.reset()
+    out = []
+    for x in states:
+        out.append(mpc._prediction_state(mpc.error(x)))
+        mpc.compute(0.0, x)
+    return np.array(out)
+
+
+def sparse_osqp(mpc, dxs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-step times of OSQP on the sparse (non-condensed) formulation of the same MPC, at the QPs'
+    initial states ``dxs`` (:func:`deviations`)."""
     import osqp
 
     Ad, Bd, Q, R, P, Minv, lo, hi = _problem(mpc)
     n, m = Bd.shape
     tilt = math.radians(TILT)
+    motors = mpc.prediction.motors
     Hx = sp.block_diag([sp.kron(sp.eye(N - 1), Q), P])
     H = 2 * sp.block_diag([Hx, sp.kron(sp.eye(N), R)], format="csc")
     Ax = sp.kron(sp.eye(N), -sp.eye(n)) + sp.kron(sp.eye(N, k=-1), Ad)
     Aeq = sp.hstack([Ax, sp.kron(sp.eye(N), Bd)])
     sel = np.zeros((2, n))
     sel[0, 3] = sel[1, 4] = 1
-    Ain = sp.vstack(
-        [
-            sp.hstack([sp.csc_matrix((N * Minv.shape[0], N * n)), sp.kron(sp.eye(N), Minv)]),
-            sp.hstack([sp.kron(sp.eye(N), sel), sp.csc_matrix((2 * N, N * m))]),
-        ]
-    )
-    A = sp.vstack([Aeq, Ain], format="csc")
-    lin = np.concatenate([np.tile(lo, N), np.full(2 * N, -tilt)])
-    uin = np.concatenate([np.tile(hi, N), np.full(2 * N, tilt)])
+    blocks = [
+        sp.hstack([sp.csc_matrix((N * Minv.shape[0], N * n)), sp.kron(sp.eye(N), Minv)]),
+        sp.hstack([sp.kron(sp.eye(N), sel), sp.csc_matrix((2 * N, N * m))]),
+    ]
+    lin = [np.tile(lo, N), np.full(2 * N, -tilt)]
+    uin = [np.tile(hi, N), np.full(2 * N, tilt)]
+    if motors is not None:
+        # The predicted motor thrusts, x_1 .. x_N, within the rotor limits too.
+        C = motors(Minv)
+        blocks.append(sp.hstack([sp.kron(sp.eye(N), C), sp.csc_matrix((N * C.shape[0], N * m))]))
+        lin.append(np.tile(lo, N))
+        uin.append(np.tile(hi, N))
+    A = sp.vstack([Aeq, *blocks], format="csc")
+    lin, uin = np.concatenate(lin), np.concatenate(uin)
 
     def bounds(dx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         beq = np.zeros(N * n)
@@ -88,9 +111,8 @@ def sparse_osqp(mpc, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         check_termination=5,
     )
     times, moves = [], []
-    for x in states:
+    for dx in dxs:
         t0 = time.perf_counter()
-        dx = mpc.error(x)
         lb, ub = bounds(dx)
         prob.update(l=lb, u=ub)
         res = prob.solve(raise_error=False)
@@ -101,7 +123,7 @@ def sparse_osqp(mpc, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.array(times), np.array(moves)
 
 
-def cvxpy_times(mpc, states: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+def cvxpy_times(mpc, dxs: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     try:
         import cvxpy as cp
     except ImportError:
@@ -119,9 +141,9 @@ def cvxpy_times(mpc, states: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None
         cons += [X[k + 1] == Ad @ X[k] + Bd @ U[k], Minv @ U[k] >= lo, Minv @ U[k] <= hi, cp.abs(X[k + 1, 3:5]) <= tilt]
     prob = cp.Problem(cp.Minimize(cost), cons)
     times, moves = [], []
-    for x in states:
+    for dx in dxs:
         t0 = time.perf_counter()
-        x0.value = mpc.error(x)
+        x0.value = dx
         prob.solve(solver=cp.OSQP, warm_start=True, eps_abs=1e-4, eps_rel=1e-4)
         if U.value is None:  # infeasible: no move
             times.append(time.perf_counter() - t0)
@@ -133,7 +155,7 @@ def cvxpy_times(mpc, states: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None
     return np.array(times), np.array(moves)
 
 
-def control_optimal_times(mpc, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def control_optimal_times(mpc, dxs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     import control
     import control.optimal as opt
 
@@ -151,10 +173,10 @@ def control_optimal_times(mpc, states: np.ndarray) -> tuple[np.ndarray, np.ndarr
     ]
     timepts = np.arange(N + 1) * mpc.model.dt
     times, moves = [], []
-    for x in states:
+    for dx in dxs:
         t0 = time.perf_counter()
         with contextlib.redirect_stdout(io.StringIO()):  # it prints a summary per solve
-            res = opt.solve_optimal_trajectory(sys, timepts, mpc.error(x), cost, cons, terminal_cost=term)
+            res = opt.solve_optimal_trajectory(sys, timepts, dx, cost, cons, terminal_cost=term)
         times.append(time.perf_counter() - t0)
         moves.append(np.asarray(res.inputs)[:, 0])
     return np.array(times), np.array(moves)
@@ -172,12 +194,12 @@ def ours(mpc, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.array(times), np.array(moves)
 
 
-def exact_moves(mpc, states: np.ndarray) -> np.ndarray:
+def exact_moves(mpc, dxs: np.ndarray) -> np.ndarray:
     """Reference first moves: the input-space QP solved from scratch by OSQP to 1e-12 (NaN where the
     QP is infeasible: a hard tilt bound the state is already far beyond)."""
     out = []
-    for x in states:
-        z = reference_solution(mpc.qp, mpc.error(x))
+    for dx in dxs:
+        z = reference_solution(mpc.qp, dx)
         out.append(np.full(4, np.nan) if z is None else z[:4])
     return np.array(out)
 
@@ -206,27 +228,30 @@ def accuracy_states(eq) -> np.ndarray:
     return np.array(out)
 
 
-def main() -> None:
-    plant = quadctl.Quadrotor(quadctl.load_vehicle("crazyflie_rotorpy"))
+def problem(title: str, vehicle: str, extra: dict, peers: bool) -> float | None:
+    """One problem's table and regime lines; returns quadctl's median step time over sparse OSQP's."""
+    plant = quadctl.Quadrotor(quadctl.load_vehicle(vehicle))
     eq = plant.hover((0, 0, 1))
-    spec = {"type": "mpc", "Q": Q12, "R": R4, "rate_hz": RATE, "horizon": N, "max_tilt_deg": TILT}
+    spec = {"type": "mpc", "Q": Q12, "R": R4, "rate_hz": RATE, "horizon": N, "max_tilt_deg": TILT, **extra}
     mpc = build_controller(spec, plant, eq)
     run = simulate(plant, mpc, initial_state(eq, position=(-1.0, 0, 0)), 3.0)
     iters = np.array([i.iterations for i in run.info])
     ctrl_states = run.x[:: int(1000 / RATE)][: len(run.info)]
     acc_states = accuracy_states(eq)
+    run_dx, acc_dx = deviations(mpc, ctrl_states), deviations(mpc, acc_states)
     v = plant.vehicle
     span = np.abs(v.mixer) @ (v.thrust_max - v.thrust_min)
-    exact_run, exact_acc = exact_moves(mpc, ctrl_states), exact_moves(mpc, acc_states)
+    exact_run, exact_acc = exact_moves(mpc, run_dx), exact_moves(mpc, acc_dx)
     n_infeasible = int((~np.isfinite(exact_acc).all(axis=1)).sum())
     run_fallbacks = sum(i.fallback != "none" for i in run.info)
     solvers = [
-        ("quadctl MPC (condensed, closed-loop form, OSQP)", lambda st: ours(mpc, st)),
-        ("OSQP sparse formulation, warm start", lambda st: sparse_osqp(mpc, st)),
-        ("cvxpy with parameters (OSQP)", lambda st: cvxpy_times(mpc, st)),
+        ("quadctl MPC (condensed, closed-loop form, OSQP)", lambda st, dx: ours(mpc, st)),
+        ("OSQP sparse formulation, warm start", lambda st, dx: sparse_osqp(mpc, dx)),
     ]
+    if peers:
+        solvers.append(("cvxpy with parameters (OSQP)", lambda st, dx: cvxpy_times(mpc, dx)))
     table = Table(
-        title=f"MPC step: Crazyflie, N = {N}, thrust + {TILT:g} deg tilt constraints, eps 1e-4; times on the "
+        title=f"{title}: N = {N}, thrust + {TILT:g} deg tilt constraints, eps 1e-4; times on the "
         f"{len(ctrl_states)} states of a 1 m step, first-move error on those and on {len(acc_states)} offsets "
         f"1e-3 .. 1 (m, rad) ({n_infeasible} infeasible under the hard tilt bound, left out)"
     )
@@ -235,14 +260,16 @@ def main() -> None:
     qp_steps = np.array([i.iterations > 0 for i in run.info])
     peer_t: np.ndarray | None = None
     for name, solve in solvers:
-        res_run, res_acc = solve(ctrl_states), solve(acc_states)
+        res_run, res_acc = solve(ctrl_states, run_dx), solve(acc_states, acc_dx)
         if res_run is None or res_acc is None:
             table.add_row(name, "-", "-", "-", "-", "-", "not installed")
             continue
         (t, mv), (_, mv_acc) = res_run, res_acc
         note = ""
         if name.startswith("quadctl"):
-            note = f"QP on {100 * qp_steps.mean():.0f} % of steps, {int(np.median(iters[qp_steps]))} median iterations"
+            note = f"QP on {100 * qp_steps.mean():.0f} % of steps"
+            if qp_steps.any():
+                note += f", {int(np.median(iters[qp_steps]))} median iterations"
             ours_t = t
         elif name.startswith("OSQP sparse"):
             peer_t = t
@@ -255,17 +282,19 @@ def main() -> None:
             f"{first_move_error(mv_acc, exact_acc, span):.3g}",
             note,
         )
-    t, mv = control_optimal_times(mpc, ctrl_states[:3])
-    table.add_row(
-        "control.optimal.solve_optimal_trajectory",
-        f"{np.median(t) * 1e3:.3f}",
-        f"{np.percentile(t, 95) * 1e3:.3f}",
-        f"{t.max() * 1e3:.3f}",
-        f"{first_move_error(mv, exact_run[:3], span):.3g}",
-        "-",
-        "3 steps",
-    )
+    if peers:
+        t, mv = control_optimal_times(mpc, run_dx[:3])
+        table.add_row(
+            "control.optimal.solve_optimal_trajectory",
+            f"{np.median(t) * 1e3:.3f}",
+            f"{np.percentile(t, 95) * 1e3:.3f}",
+            f"{t.max() * 1e3:.3f}",
+            f"{first_move_error(mv, exact_run[:3], span):.3g}",
+            "-",
+            "3 steps",
+        )
     Console(width=170).print(table)
+    ratio_all = None
     if peer_t is not None:
         # The same states in each regime: where quadctl solved no QP (no constraint binds) and where it did.
         for label, sel in (("no constraint binds", ~qp_steps), ("a constraint binds", qp_steps)):
@@ -275,12 +304,27 @@ def main() -> None:
                     f"{label} ({int(sel.sum())} steps): quadctl median {np.median(ours_t[sel]) * 1e3:.3f} ms, "
                     f"sparse OSQP {np.median(peer_t[sel]) * 1e3:.3f} ms: {ratio:.3f}x"
                 )
-        print(f"all steps: {np.median(ours_t) / np.median(peer_t):.3f}x sparse OSQP (median step time)")
+        ratio_all = float(np.median(ours_t) / np.median(peer_t))
+        print(f"all steps: {ratio_all:.3f}x sparse OSQP (median step time)")
     print(
         f"quadctl run: status {run.status}, max tilt {math.degrees(run.max_tilt):.3f} deg, "
         f"fallbacks {run_fallbacks}; target: first-move error <= 0.5 % on the offsets. Error = "
         "|du - du*| / max(|du*|, 1e-3 x channel authority), worst channel and state."
     )
+    return ratio_all
+
+
+def main() -> None:
+    problem("MPC step, rigid body: Crazyflie (RotorPy, ideal motors)", "crazyflie_rotorpy", {}, peers=True)
+    print()
+    ratio = problem(
+        "MPC step, lag-aware: the measured Crazyflie (71 ms motor lag, 16 prediction states, motor thrusts bounded)",
+        "crazyflie",
+        {"design_model": "lag_augmented", "R": [10, 3.0e5, 3.0e5, 1.0e5]},
+        peers=False,
+    )
+    if ratio is not None:
+        print(f"lag-aware problem: {ratio:.3f}x sparse OSQP overall (goal <= 0.15x)")
 
 
 if __name__ == "__main__":

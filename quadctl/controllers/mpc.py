@@ -198,6 +198,8 @@ class MPC(StateFeedback):
         super().__init__(plant, K_mpc[:, :12], equilibrium, input=spec.input, rate_hz=spec.rate_hz)
         self.K_full = K_mpc
         self.spec, self.Q, self.R, self.P, self.model = spec, Q, R, P, model.lin
+        #: The model the MPC predicts with (the 12-state ZOH model, or one that carries the motors).
+        self.prediction = model
         self._solved = int(osqp.SolverStatus.OSQP_SOLVED)
         self._fmin, self._fmax = fmin, fmax
         # LQR fallback with the same weights (its gain equals K_mpc when P is the DARE solution); it is
