@@ -241,16 +241,20 @@ def test_mpc_fallbacks_are_reported_and_gate_the_report() -> None:
 @pytest.mark.slow
 def test_a_long_delay_is_analysed_in_bounded_memory() -> None:
     """Work is bounded, not wall time (a loaded machine took 76 s where this one takes 10): the 420-state
-    loop's analysis peaks at 102 MB of traced allocations here; a dense array per frequency of the
-    grid, or one of N^3, would exceed the bound many times over."""
-    tracemalloc.start()
-    rep = quadctl.load_study(overrides=["simulation.delay_steps=100", "steps=[]"]).report()
-    peak = tracemalloc.get_traced_memory()[1]
-    tracemalloc.stop()
-    assert peak < 400e6, peak
+    loop's report peaks at about 0.21 GB resident in its own process here, imports included; a dense array
+    per frequency of the grid, or one of N^3, would exceed the bound many times over."""
+    code = (
+        "import resource, quadctl\n"
+        "rep = quadctl.load_study(overrides=['simulation.delay_steps=100', 'steps=[]']).report()\n"
+        "print(len(rep.eigenvalues), resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=1800)
+    assert proc.returncode == 0, proc.stderr
+    n, peak_kb = (int(v) for v in proc.stdout.split())
     # 12 rigid-body + 4 motor lags, and the lag-augmented law's 4 motor estimates and 100 x 4 commands in
     # flight (which are the loop's delay line: the simulator's copy of them is not held twice).
-    assert len(rep.eigenvalues) == 12 + 4 + 4 + 4 * 100
+    assert n == 12 + 4 + 4 + 4 * 100
+    assert peak_kb < 1_500_000, peak_kb
 
 
 # -- property: generated and mutated studies -----------------------------------------------------------------
