@@ -17,17 +17,22 @@ ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
 runner = CliRunner()
 _ROW = re.compile(
-    r"^\| `(?P<path>[^`]+)` \| (?P<what>.+?) \| (?P<verdict>stable|marginal|unstable) \| (?P<exit>[012]) \|$"
+    r"^\| `(?P<path>[^`]+)` \| `(?P<vehicle>[^`]+)` \| (?P<lag>[0-9.]+)(?: \(flown (?P<flown>[0-9.]+)\))? \| "
+    r"(?P<what>.+?) \| (?P<verdict>stable|marginal|unstable) \| (?P<exit>[012]) \|$"
 )
 
 
-def _table() -> dict[str, tuple[str, int]]:
+def _rows() -> dict[str, re.Match[str]]:
     rows = {}
     for line in (CONFIGS / "README.md").read_text(encoding="utf-8").splitlines():
         m = _ROW.match(line.strip())
         if m:
-            rows[m["path"]] = (m["verdict"], int(m["exit"]))
+            rows[m["path"]] = m
     return rows
+
+
+def _table() -> dict[str, tuple[str, int]]:
+    return {path: (m["verdict"], int(m["exit"])) for path, m in _rows().items()}
 
 
 TABLE = _table()
@@ -41,6 +46,26 @@ STUDIES = sorted(
 
 def test_the_table_lists_every_shipped_study() -> None:
     assert set(TABLE) == set(STUDIES)
+
+
+@pytest.mark.parametrize("study", STUDIES)
+def test_the_table_says_the_vehicle_each_study_flies_and_its_motor_lag(study: str) -> None:
+    """configs/README.md's vehicle and motor-lag columns are the study's own (and the flown lag where the
+    study's mismatch changes it)."""
+    import quadctl
+    from quadctl.vehicle import load_vehicle
+
+    row = _rows()[study]
+    st = quadctl.load_study(CONFIGS / study)
+    v = load_vehicle(st.spec.vehicle, base_dir=st.base_dir)
+    assert row["vehicle"] == v.name
+    assert float(row["lag"]) == pytest.approx(1e3 * v.motor_time_constant, abs=0.05)
+    mm = st.spec.simulation.mismatch
+    flown = None if mm is None else mm.motor_time_constant
+    if row["flown"] is None:
+        assert flown is None or flown == v.motor_time_constant
+    else:
+        assert flown is not None and float(row["flown"]) == pytest.approx(1e3 * flown, abs=0.05)
 
 
 @pytest.mark.parametrize("study", STUDIES)
