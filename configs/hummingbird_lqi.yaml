@@ -1,4 +1,6 @@
 # LQI on the Hummingbird at 200 Hz, flown 15 % heavier: the integrators hold altitude.
+# Motor lag flown: 5 ms (hummingbird), in the analysis and the simulation; the rigid-body LQI does not model it
+# (worst input phase margin 56.6 deg with it).
 name: hummingbird-lqi
 vehicle: hummingbird
 hover: {position: [0, 0, 2]}

@@ -1,4 +1,6 @@
 # Continuous-time LQR on the 0.5 kg Hummingbird (5 ms motor lag in the analysis and the simulation).
+# Motor lag flown: 5 ms (hummingbird), in the analysis and the simulation; the rigid-body LQR does not model it
+# (worst input phase margin 59.5 deg with it).
 name: hummingbird-lqr
 vehicle: hummingbird
 hover: {position: [0, 0, 2], yaw_deg: 30}

@@ -1,4 +1,6 @@
 # Linear MPC on the Hummingbird at 50 Hz with a soft 20 deg tilt limit.
+# Motor lag flown: 5 ms (hummingbird), in the analysis and the simulation; the rigid-body MPC does not model it
+# (worst input phase margin 50.5 deg with it).
 name: hummingbird-mpc
 vehicle: hummingbird
 hover: {position: [0, 0, 2]}

@@ -1,4 +1,6 @@
 # The near-hover PD cascade on the Hummingbird, sampled at 500 Hz.
+# Motor lag flown: 5 ms (hummingbird), in the analysis and the simulation; the PD cascade is placed on the rigid body
+# (worst input phase margin 59.8 deg with it).
 name: hummingbird-pd-cascade
 vehicle: hummingbird
 hover: {position: [0, 0, 2]}

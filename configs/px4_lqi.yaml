@@ -1,4 +1,7 @@
 # LQI on the PX4 SIH quad at 250 Hz, flown with a 0.3 N downward payload force from t = 2 s.
+# Motor lag flown: 50 ms (px4-quadx), in the analysis and the simulation; the rigid-body LQI does not model it,
+# and it leaves a worst input phase margin of 28.8 deg (below a reviewer's 45: design_model:
+# lag_augmented is the design that models the lag).
 name: px4-lqi
 vehicle: px4-quadx
 hover: {position: [0, 0, 5]}

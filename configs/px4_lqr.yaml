@@ -1,4 +1,7 @@
 # Discrete LQR on the 1 kg PX4 SIH quad at 250 Hz with its 50 ms motor lag in the sampled loop.
+# Motor lag flown: 50 ms (px4-quadx), in the analysis and the simulation; the rigid-body LQR does not model it,
+# and it leaves a worst input phase margin of 34.9 deg (below a reviewer's 45: design_model:
+# lag_augmented is the design that models the lag).
 name: px4-lqr
 vehicle: px4-quadx
 hover: {position: [0, 0, 5]}

@@ -1,5 +1,8 @@
 # Linear MPC on the PX4 SIH quad at 50 Hz with a soft 25 deg tilt limit. Its prediction model has no
 # motor lag (50 ms on this vehicle), so the flown tilt overshoots the limit: the report shows about 30 deg.
+# Motor lag flown: 50 ms (px4-quadx), in the analysis and the simulation; the rigid-body MPC does not model it,
+# and it leaves a worst input phase margin of 22.5 deg (below a reviewer's 45: design_model:
+# lag_augmented is the design that models the lag).
 name: px4-mpc
 vehicle: px4-quadx
 hover: {position: [0, 0, 5]}

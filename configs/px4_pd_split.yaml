@@ -1,4 +1,7 @@
 # PX4-style cascade on the 1 kg SIH quad: attitude P -> body-rate PI at 250 Hz, 50 ms motor lag.
+# Motor lag flown: 50 ms (px4-quadx), in the analysis and the simulation; the split PD cascade is placed on the rigid body,
+# and it leaves a worst input phase margin of 37.7 deg (below a reviewer's 45: design_model:
+# lag_augmented is the design that models the lag).
 name: px4-cascade-split
 vehicle: px4-quadx
 hover: {position: [0, 0, 5]}

@@ -1,3 +1,5 @@
+# Motor lag flown: 50 ms (px4-quadx), in the analysis and the simulation; PX4's default tune is a hand tune, not a model of it
+# (worst input phase margin 56.7 deg with it).
 name: px4-default-tune
 description: >
   PX4's default multicopter tune (rate, attitude, velocity and position loops at PX4's own rates)
