@@ -21,7 +21,22 @@ from quadctl.study import load_study
 ROOT = Path(__file__).resolve().parents[1]
 runner = CliRunner()
 IDEAL = ROOT / "configs" / "teaching" / "ideal_motor_lqr.yaml"
-PROVEN = [IDEAL, ROOT / "configs" / "crazyflie_mpc.yaml", ROOT / "configs" / "crazyflie_lqi.yaml"]
+# The MPC and LQI studies as they were on ideal motors, when the figures below were measured (the shipped
+# studies now fly the measured vehicle with the motors in their design: configs/README.md).
+RIGID_MPC = [
+    "vehicle=crazyflie_rotorpy", "controller.design_model=rigid_body", "controller.R=[10, 1.0e+4, 1.0e+4, 1.0e+4]",
+    "controller.Q=[10, 10, 10, 1, 1, 1, 1, 1, 1, 0.1, 0.1, 0.1]",
+]  # fmt: skip
+RIGID_LQI = [
+    "vehicle=crazyflie_rotorpy", "simulation.delay_steps=0",
+    "controller={type: lqi, rate_hz: 500, Q: {position: [10, 10, 10], attitude: [1, 1, 1], velocity: [1, 1, 1], "
+    "body_rates: [0.1, 0.1, 0.1]}, R: [10, 1.0e+4, 1.0e+4, 1.0e+4], Qi: [5, 5, 20, 1]}",
+]  # fmt: skip
+PROVEN = [
+    (IDEAL, []),
+    (ROOT / "configs" / "crazyflie_mpc.yaml", []),
+    (ROOT / "configs" / "crazyflie_lqi.yaml", RIGID_LQI),
+]
 
 
 def _unstable(A: np.ndarray, dt: float | None) -> int:
@@ -32,9 +47,10 @@ def _unstable(A: np.ndarray, dt: float | None) -> int:
     return int(np.sum(ev.real >= 0)) if dt is None else int(np.sum(np.abs(ev) >= 1))
 
 
-@pytest.fixture(scope="module", params=PROVEN, ids=["ideal_motor_lqr", "mpc", "lqi"])
+@pytest.fixture(scope="module", params=PROVEN, ids=["ideal_motor_lqr", "lag_aware_mpc", "lqi"])
 def proven(request: pytest.FixtureRequest) -> quadctl.StabilityReport:
-    return load_study(request.param).report()
+    path, overrides = request.param
+    return load_study(path, overrides=overrides).report()
 
 
 def test_every_gain_margin_is_proven_by_the_eigenvalues(proven: quadctl.StabilityReport) -> None:
@@ -64,6 +80,11 @@ def test_every_gain_margin_is_proven_by_the_eigenvalues(proven: quadctl.Stabilit
         for d in sides:
             k = 10 ** (0.999 * d / 20)
             assert not _unstable(A + k * B @ C, loop.dt)
+
+
+def test_every_gain_margin_of_the_lag_aware_lqi_is_proven_by_the_eigenvalues() -> None:
+    """The shipped LQI (observer and integrators in a 24-state loop), where the modal form is not used."""
+    test_every_gain_margin_is_proven_by_the_eigenvalues(load_study(ROOT / "configs" / "crazyflie_lqi.yaml").report())
 
 
 def test_the_closed_loop_modal_form_is_the_hessenberg_solve(proven: quadctl.StabilityReport) -> None:
@@ -200,7 +221,9 @@ def test_every_phase_crossing_in_range_is_found(proven: quadctl.StabilityReport)
 
 def test_the_crossings_the_issue_measured() -> None:
     # Numbers measured when the issue was filed (issue: a report a control engineer can sign, items 1-2).
-    mpc = {m.channel: m for m in load_study(ROOT / "configs" / "crazyflie_mpc.yaml").report().margins}
+    mpc = {
+        m.channel: m for m in load_study(ROOT / "configs" / "crazyflie_mpc.yaml", overrides=RIGID_MPC).report().margins
+    }
     assert mpc["u1"].gain_margin_upper_db == pytest.approx(24.0, abs=0.05)  # at the Nyquist frequency
     assert mpc["u1"].crossings[-1].frequency_rad_s == pytest.approx(math.pi * 100)
     assert mpc["Mz"].gain_margin_upper_db == pytest.approx(9.5, abs=0.05)
@@ -208,7 +231,7 @@ def test_the_crossings_the_issue_measured() -> None:
     assert mpc["Mx"].gain_margin_lower_db == pytest.approx(-23.6, abs=0.05)
     # The LQI study flies a 1.2x heavier vehicle: these are its design model's figures (the report's
     # margins are the flown loop's, its design model's beside them).
-    lqi_rep = load_study(ROOT / "configs" / "crazyflie_lqi.yaml").report()
+    lqi_rep = load_study(ROOT / "configs" / "crazyflie_lqi.yaml", overrides=RIGID_LQI).report()
     assert lqi_rep.design_model is not None
     lqi = {m.channel: m for m in lqi_rep.design_model.margins}
     for ch, up in (("u1", 36.9), ("Mx", 14.6), ("My", 14.6), ("Mz", 19.9)):
@@ -220,7 +243,7 @@ def test_the_crossings_the_issue_measured() -> None:
     res = runner.invoke(
         app,
         ["report", str(ROOT / "configs" / "crazyflie_mpc.yaml"), "--format", "json", "--set",
-         "requirements.min_gain_margin_db=10"],
+         "requirements.min_gain_margin_db=10", *(a for o in RIGID_MPC for a in ("--set", o))],
     )  # fmt: skip
     assert res.exit_code == 1
     req = next(r for r in json.loads(res.stdout)["requirements"] if r["name"] == "min_gain_margin_db")
