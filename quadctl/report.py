@@ -324,8 +324,9 @@ def intro_lines(report: StabilityReport) -> list[str]:
     elif d.note is not None:
         lines.append(d.note)
     params_line = getattr(d.controller, "params_line", None)
-    if callable(params_line):
-        lines.append(params_line())
+    line = params_line() if callable(params_line) else None
+    if line is not None:
+        lines.append(line)
     rc = report.recovery
     if rc is not None:
         counts = "" if rc.mpc is None else f"; MPC: {rc.mpc['fallbacks']} of {rc.mpc['solves']} solves fell back"

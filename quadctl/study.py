@@ -68,6 +68,8 @@ def design(
     if isinstance(ctrl, PX4Cascade):
         note = ctrl.analysis_note
         details = ctrl.details()
+    if isinstance(ctrl, PDCascade):
+        details = ctrl.details()
     if isinstance(ctrl, StaticLaw):
         g = ctrl.gains
         note = "; ".join(

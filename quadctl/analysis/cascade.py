@@ -26,7 +26,7 @@ from quadctl.errors import DesignError
 from quadctl.linearize import LinearModel, zoh
 
 if TYPE_CHECKING:
-    from quadctl.controllers.px4.cascade import LawMaps
+    from quadctl.controllers.base import LawMaps
 
 __all__ = [
     "CascadeBreak",

@@ -83,7 +83,7 @@ def build_controller(
     """
     from quadctl.controllers.lqr import LQI, LQR
     from quadctl.controllers.mpc import MPC
-    from quadctl.controllers.pd_cascade import PDCascade
+    from quadctl.controllers.pd_cascade import build_cascade
     from quadctl.controllers.px4 import PX4Cascade
 
     s = parse_controller_spec(spec, path)
@@ -103,7 +103,7 @@ def build_controller(
     if isinstance(s, LQISpec):
         return LQI(plant, eq, s, path=path)
     if isinstance(s, PDCascadeSpec):
-        return PDCascade(plant, eq, s, path=path)
+        return build_cascade(plant, eq, s, path=path, delay_steps=delay_steps)
     assert isinstance(s, MPCSpec), type(s)
     if s.design_model == "lag_augmented":
         from quadctl.controllers.mpc_lag import LagAugmentedMPC

@@ -15,7 +15,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 from collections.abc import Sequence
-from typing import Any, Protocol, TypeVar, runtime_checkable
+from typing import Any, Literal, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 
@@ -32,7 +32,9 @@ __all__ = [
     "SetPointController",
     "ConstantThrusts",
     "HoverFeedforward",
+    "LawMaps",
     "LinearController",
+    "Loops",
     "StateFeedback",
     "as_controller",
 ]
@@ -279,6 +281,31 @@ class StateFeedback(ControllerBase):
     def compiled_law(self) -> CompiledLaw | None:
         """``F = f_ref - Kt (x - x_ref)``, saturated (see :mod:`quadctl.controllers.compiled`)."""
         return self._feedback_law(None, False)
+
+
+#: Which loops of a cascade are closed: the rate loop only, rate and attitude, or every loop.
+Loops = Literal["rate", "attitude", "all"]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class LawMaps:
+    """The cascade's linearisation at trim over its full state ``z`` (n_z registers), for one rate-loop
+    sample: ``z+ = Ac z + Bc dx + Bw w``, the thrust deviation ``dF = Cc z + Dc dx + Dw w`` (n rotors), and
+    the tap ``y = Cy z + Dy dx`` of the signal an injection ``w`` replaces (``Bw``, ``Dw``, ``Cy``, ``Dy``
+    are zero-width without one).
+
+    Shapes: ``Ac`` (n_z, n_z), ``Bc`` (n_z, 12), ``Cc`` (n, n_z), ``Dc`` (n, 12), ``Bw`` (n_z, 1 or 0),
+    ``Dw`` (n, 1 or 0), ``Cy`` (1 or 0, n_z), ``Dy`` (1 or 0, 12).
+    """
+
+    Ac: np.ndarray
+    Bc: np.ndarray
+    Cc: np.ndarray
+    Dc: np.ndarray
+    Bw: np.ndarray
+    Dw: np.ndarray
+    Cy: np.ndarray
+    Dy: np.ndarray
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

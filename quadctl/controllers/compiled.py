@@ -17,11 +17,12 @@ Layouts (``n`` rotors):
     Dc (m x 12), As (q x q), Bs (q x 12), Es (q x m)]``; ``du = Cc s + Dc e``, ``F = clip(f_ref + T du)``,
     then ``s <- As s + Bs e + Es M (F - f_ref)``: the law's q states (observer, integrators, commands in
     flight) at the head of the state vector. States ``h0 .. h0 + h`` are integrators that hold while a
-    rotor is clipped (anti-windup; ``h = 0``: none), the held samples counted at ``_HELD``.
+    rotor is clipped (anti-windup; ``h = 0``: none), the held samples counted at ``HELD``.
 ``LAW_CASCADE`` (PD cascade)
     ``[n, integ_mode, rate_hz, split, tilt_comp, gyro, max_tilt, max_acc, m, g, ref (4),
     kp_pos, kd_pos, ki_pos, kp_att, kd_att, rate_p, rate_i (3 each), I (9), Minv (n x 4), fmin (n),
-    fmax (n)]``.
+    fmax (n), gyro low-pass (on, b0, b1, b2, a1, a2), rate_d (3)]``; the filter's delays and the last
+    filtered rate are states ``_RATE_MEMORY .. _RATE_MEMORY + 9``.
 
 Integrator modes follow :class:`~quadctl.controllers.base.Integrator`: 1 = discrete (add ``e / rate``
 after each sample), 2 = continuous (integrate the previous sample's error over the elapsed time).
@@ -45,17 +46,20 @@ __all__ = [
     "OBSERVER_STATES",
     "law_step",
     "STATE_LEN",
+    "HELD",
     "integrator_mode",
 ]
 
 LAW_FEEDBACK, LAW_CASCADE, LAW_OBSERVER = 1, 2, 3
 #: Controller-state vector: two integrator blocks of 10 (values 4, pending errors 4, previous
-#: time, has-previous flag) at 0 and 10, then the count of samples anti-windup held, at 20.
-STATE_LEN = 21
-_HELD = 20
+#: time, has-previous flag) at 0 and 10, the count of samples anti-windup held at 20, then the
+#: cascade's gyro filter delays (3 + 3) and last filtered rate (3) at 21.
+STATE_LEN = 30
+HELD = 20
+_RATE_MEMORY = 21
 #: Scratch floats a law needs besides ``n`` for its rotor thrusts (see :func:`law_step`).
 LAW_WORK = 32
-#: Most states a ``LAW_OBSERVER`` law may have to run compiled (they share the state vector, before _HELD).
+#: Most states a ``LAW_OBSERVER`` law may have to run compiled (they share the state vector, before HELD).
 OBSERVER_STATES = 20
 _TWO_PI = 2.0 * math.pi
 
@@ -168,8 +172,28 @@ def _feedback(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.nd
     if n_int:
         clipped = aw and not active
         if clipped:
-            st[_HELD] += 1.0
+            st[HELD] += 1.0
         _after(st, 0, 4, mode, rate, t, work, 12, not clipped)
+
+
+@leaf
+def _measured_rate(p: np.ndarray, o_lp: int, st: np.ndarray, x: np.ndarray, rate: float, work: np.ndarray) -> None:
+    """The cascade's filtered rate into ``work[19:22]`` and ``(y - y_last) rate`` into ``work[22:25]``, as
+    :meth:`~quadctl.controllers.pd_cascade.PDCascade._measured_rate` (direct form II, one sample)."""
+    on = p[o_lp] != 0.0
+    b0, b1, b2, a1, a2 = p[o_lp + 1], p[o_lp + 2], p[o_lp + 3], p[o_lp + 4], p[o_lp + 5]
+    r = _RATE_MEMORY
+    for i in range(3):
+        y = x[9 + i]
+        if on:
+            z1, z2 = st[r + i], st[r + 3 + i]
+            d0 = y - z1 * a1 - z2 * a2
+            st[r + 3 + i] = z1
+            st[r + i] = d0
+            y = d0 * b0 + z1 * b1 + z2 * b2
+        work[19 + i] = y
+        work[22 + i] = (y - st[r + 6 + i]) * rate
+        st[r + 6 + i] = y
 
 
 @leaf
@@ -185,7 +209,8 @@ def _cascade(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.nda
     o_ref, o_kp, o_kd, o_ki, o_kpa, o_kda, o_rp, o_ri, o_I = 10, 14, 17, 20, 23, 26, 29, 32, 35
     o_m = 44
     o_lo, o_hi = o_m + 4 * n, o_m + 5 * n
-    # work: e_pos at 0, a at 3, e_ang at 6, alpha at 9, e_rate at 12, the wrench at 15, thrusts at LAW_WORK.
+    # work: e_pos at 0, a at 3, e_ang at 6, alpha at 9, e_rate at 12, the wrench at 15, the filtered rate
+    # at 19 and its scaled difference at 22, thrusts at LAW_WORK.
     for i in range(3):
         work[i] = p[o_ref + i] - x[i]
     _before(st, 0, 3, mode, t)
@@ -209,11 +234,13 @@ def _cascade(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.nda
     e_yaw = _wrap(p[o_ref + 3] - psi)
     work[6], work[7], work[8] = phi_d - x[3], theta_d - x[4], e_yaw
     if split:
+        o_rd = o_m + 6 * n + 6
+        _measured_rate(p, o_m + 6 * n, st, x, rate, work)
         for i in range(3):
-            work[12 + i] = p[o_kpa + i] * work[6 + i] - x[9 + i]
+            work[12 + i] = p[o_kpa + i] * work[6 + i] - work[19 + i]
         _before(st, 10, 3, mode, t)
         for i in range(3):
-            work[9 + i] = p[o_rp + i] * work[12 + i] + p[o_ri + i] * st[10 + i]
+            work[9 + i] = p[o_rp + i] * work[12 + i] + p[o_ri + i] * st[10 + i] - p[o_rd + i] * work[22 + i]
     else:
         for i in range(3):
             work[9 + i] = p[o_kpa + i] * work[6 + i] - p[o_kda + i] * x[9 + i]
@@ -292,7 +319,7 @@ def _observer(p: np.ndarray, st: np.ndarray, x: np.ndarray, out: np.ndarray, wor
         if not (hold and h0 <= i < h0 + h):
             st[i] = work[o_new + i]
     if hold:
-        st[_HELD] += 1.0
+        st[HELD] += 1.0
 
 
 @leaf

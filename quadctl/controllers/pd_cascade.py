@@ -7,23 +7,37 @@ Outer loop, world frame, gains in acceleration units (vehicle-independent):
 
 Inner loop: ``u2 = I (kp (angle_des - angle) - kd w)`` (+ ``w x I w`` with
 ``gyroscopic_compensation``), or in ``split`` mode the PX4/Crazyflie form
-``w_des = kp (angle_des - angle)``, ``u2 = I (rate_p (w_des - w) + rate_i int(w_des - w))``.
+``w_des = kp (angle_des - angle)``,
+``u2 = I (rate_p (w_des - y) + rate_i int(w_des - y) - rate_d (y[k] - y[k-1]) rate_hz)``, with ``y`` the
+gyro (``w``) through the 2nd-order Butterworth ``gyro_cutoff_hz`` when set: the rate D acts on the
+measured rate, as flight stacks run it, so a set-point change does not kick the motors.
+
+A ``design:`` spec places the gains for per-loop targets (:mod:`quadctl.controllers.cascade_design`).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
-from quadctl.controllers.base import ControllerBase, Integrator, LinearController, PositionYawSetPoint
+from quadctl.controllers.base import (
+    ControllerBase,
+    Integrator,
+    LawMaps,
+    LinearController,
+    Loops,
+    PositionYawSetPoint,
+)
+from quadctl.controllers.cascade_design import CascadePlacement, place_cascade
 from quadctl.controllers.compiled import LAW_CASCADE, CompiledLaw, integrator_mode
+from quadctl.controllers.filters import lowpass2, lowpass2_coefficients
 from quadctl.controllers.spec import PDCascadeSpec
 from quadctl.errors import ConfigError
 from quadctl.plant import Equilibrium, Quadrotor
 
-__all__ = ["PDCascade"]
+__all__ = ["PDCascade", "RateLoopCascade", "build_cascade"]
 
 
 class PDCascade(PositionYawSetPoint, ControllerBase):
@@ -36,13 +50,25 @@ class PDCascade(PositionYawSetPoint, ControllerBase):
     equilibrium : Equilibrium
         Hover point; its position and yaw are the initial set-point.
     spec : PDCascadeSpec
+        With its gains (a ``design`` is resolved by :func:`build_cascade`).
+    placement : CascadePlacement, optional
+        The loop placement the gains came from (:attr:`design`; the report shows it).
     """
 
     input: Literal["wrench"] = "wrench"
 
     def __init__(
-        self, plant: Quadrotor, equilibrium: Equilibrium, spec: PDCascadeSpec, *, path: str = "controller"
+        self,
+        plant: Quadrotor,
+        equilibrium: Equilibrium,
+        spec: PDCascadeSpec,
+        *,
+        path: str = "controller",
+        placement: CascadePlacement | None = None,
     ) -> None:
+        if spec.position is None or spec.attitude is None:
+            raise ConfigError(f"{path}.design", "a designed cascade is built by build_controller (it needs the delay)")
+        self.design = placement
         self.plant, self.spec, self.equilibrium = plant, spec, equilibrium
         self.rate_hz = spec.rate_hz
         self.kp_pos, self.kd_pos = spec.position.pd()
@@ -51,6 +77,11 @@ class PDCascade(PositionYawSetPoint, ControllerBase):
         self.split = spec.attitude.mode == "split"
         self.rate_p = np.asarray(spec.attitude.rate_p if self.split else (0.0, 0.0, 0.0), dtype=float)
         self.rate_i = np.asarray(spec.attitude.rate_i, dtype=float)
+        self.rate_d = np.asarray(spec.attitude.rate_d, dtype=float)
+        self._lp = (
+            None if spec.gyro_cutoff_hz is None else lowpass2_coefficients(self.rate_hz or 0.0, spec.gyro_cutoff_hz)
+        )
+        self._rate_memory: np.ndarray | None = None  # gyro filter delays (6) and the last filtered rate (3)
         if not self.split and np.any(self.rate_i > 0):
             raise ConfigError(f"{path}.attitude.rate_i", "only used with mode: split")
         v = plant.vehicle
@@ -66,10 +97,26 @@ class PDCascade(PositionYawSetPoint, ControllerBase):
         # The copy's integrators are new objects: resetting shared ones would reset the original's too.
         self._int_pos = Integrator(self.rate_hz)
         self._int_rate = Integrator(self.rate_hz)
+        self._rate_memory = None
 
     def reset(self) -> None:
         self._int_pos.reset()
         self._int_rate.reset()
+        self._rate_memory = None
+
+    def _measured_rate(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The rate loop's measurement ``y`` (the gyro through the low-pass) and ``(y[k] - y[k-1]) rate_hz``.
+
+        One call is one sample; the memory starts at hover (zero rates), as the linearisation's states do.
+        """
+        mem = self._rate_memory
+        if mem is None or mem.shape[:-1] != w.shape[:-1]:
+            mem = np.zeros((*w.shape[:-1], 9))
+        new = mem.copy()
+        y = lowpass2(self._lp, w, mem, new, slice(0, 3), slice(3, 6))
+        new[..., 6:9] = y
+        self._rate_memory = new
+        return y, (y - mem[..., 6:9]) * (self.rate_hz or 0.0)
 
     def compiled_law(self) -> CompiledLaw | None:
         """The cascade as data for the compiled loop (see :mod:`quadctl.controllers.compiled`)."""
@@ -87,8 +134,9 @@ class PDCascade(PositionYawSetPoint, ControllerBase):
             self._g,
         ]
         gains = [self.kp_pos, self.kd_pos, self.ki_pos, self.kp_att, self.kd_att, self.rate_p, self.rate_i]
+        lp = [0.0] * 6 if self._lp is None else [1.0, *self._lp]
         params = np.concatenate(
-            [head, self._ref, *gains, self._I.ravel(), self._Minv.ravel(), self._fmin, self._fmax]
+            [head, self._ref, *gains, self._I.ravel(), self._Minv.ravel(), self._fmin, self._fmax, lp, self.rate_d]
         ).astype(float)
         return CompiledLaw(LAW_CASCADE, params)
 
@@ -121,9 +169,10 @@ class PDCascade(PositionYawSetPoint, ControllerBase):
         e_ang = np.stack([phi_d - x[..., 3], theta_d - x[..., 4], e_yaw], axis=-1)
         w = x[..., 9:12]
         if self.split:
-            e_rate = self.kp_att * e_ang - w
+            y, dy = self._measured_rate(w)
+            e_rate = self.kp_att * e_ang - y
             xr = self._int_rate.before(t, e_rate.shape)
-            alpha = self.rate_p * e_rate + self.rate_i * xr
+            alpha = self.rate_p * e_rate + self.rate_i * xr - self.rate_d * dy
         else:
             alpha = self.kp_att * e_ang - self.kd_att * w
         u2 = alpha @ self._I.T
@@ -138,54 +187,143 @@ class PDCascade(PositionYawSetPoint, ControllerBase):
             self._int_rate.after(t, e_rate, active)
         return sat
 
-    def _maps(self) -> tuple[np.ndarray, ...]:
-        """Linear maps of the cascade at hover (see :meth:`linear_controller`)."""
-        psi0 = self.equilibrium.yaw
-        c, s, g = math.cos(psi0), math.sin(psi0), self._g
-        Ma = np.zeros((3, 12))  # d a_des / d dx
-        Ma[:, 0:3] = -np.diag(self.kp_pos)
-        Ma[:, 6:9] = -np.diag(self.kd_pos)
-        T = np.array([[s / g, -c / g, 0.0], [c / g, s / g, 0.0], [0.0, 0.0, 0.0]])  # a -> (phi_d, theta_d, 0)
-        S_ang = np.zeros((3, 12))
-        S_ang[:, 3:6] = np.eye(3)
-        S_w = np.zeros((3, 12))
-        S_w[:, 9:12] = np.eye(3)
-        return Ma, T, S_ang, S_w
+    def _linear_law(
+        self, S: np.ndarray, X: np.ndarray, W: np.ndarray, loops: Loops, inject: tuple[str, int] | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The law at hover, linear in probes of its states ``S`` (k, 15), the deviation ``X`` (k, 12) and an
+        injection ``W`` (k,): ``(sdot_or_next, wrench, tap)`` and the integrators' errors.
+
+        States ``[xi_pos, xi_rate, gyro filter d1, d2, last filtered rate]`` (3 each). Returns the next
+        filter states (columns 6:15 of the first array; its integrator columns are left 0), the wrench
+        deviation (k, 4), the tap (k,) of the injected signal (zeros without one) and the integrators'
+        errors (k, 6): ``[r_ref - r, e_rate]``. Outer loops ``loops`` leaves open give zero set-points.
+        """
+        k = X.shape[0]
+        tap = np.zeros(k)
+
+        def cut(name: str, value: np.ndarray) -> np.ndarray:
+            nonlocal tap
+            if inject is not None and inject[0] == name:
+                tap = value[:, inject[1]].copy()
+                value = value.copy()
+                value[:, inject[1]] = W
+            return value
+
+        e_pos = -X[:, 0:3]
+        a = self.kp_pos * e_pos - self.kd_pos * X[:, 6:9] + self.ki_pos * S[:, 0:3]
+        a = cut("acc_sp", a if loops == "all" else np.zeros_like(a))
+        c, s_, g = math.cos(self.equilibrium.yaw), math.sin(self.equilibrium.yaw), self._g
+        ang_d = np.stack([(a[:, 0] * s_ - a[:, 1] * c) / g, (a[:, 0] * c + a[:, 1] * s_) / g, 0 * a[:, 0]], axis=1)
+        e_ang = ang_d - X[:, 3:6]
+        nxt = np.zeros((k, 15))
+        w = X[:, 9:12]
+        if self.split:
+            w_des = cut("rate_sp", self.kp_att * e_ang if loops != "rate" else np.zeros_like(e_ang))
+            y = w
+            if self._lp is not None:
+                b0, b1, b2, a1, a2 = self._lp
+                d0 = w - S[:, 6:9] * a1 - S[:, 9:12] * a2
+                nxt[:, 6:9], nxt[:, 9:12] = d0, S[:, 6:9]
+                y = d0 * b0 + S[:, 6:9] * b1 + S[:, 9:12] * b2
+            nxt[:, 12:15] = y
+            e_rate = w_des - y
+            alpha = (
+                self.rate_p * e_rate + self.rate_i * S[:, 3:6] - self.rate_d * (y - S[:, 12:15]) * (self.rate_hz or 0.0)
+            )
+        else:
+            e_rate = np.zeros_like(e_ang)
+            alpha = self.kp_att * e_ang - self.kd_att * w
+        torque = cut("torque", alpha @ self._I.T)
+        wrench = np.concatenate([self._m * a[:, 2:3], torque], axis=1)
+        return nxt, wrench, tap, np.concatenate([e_pos, e_rate], axis=1)
+
+    def _probe(
+        self, loops: Loops = "all", inject: tuple[str, int] | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The law's matrices over all 15 states (wrench channel), by unit probes of the linear law:
+        ``(A, B, Bw, C, D, Dw, Cy, Dy)``; ``A`` is sampled (``dt`` set) or the integrators' derivative."""
+        n_in = 15 + 12 + 1
+        P = np.eye(n_in)
+        nxt, wrench, tap, err = self._linear_law(P[:, :15], P[:, 15:27], P[:, 27], loops, inject)
+        dt = None if self.rate_hz is None else 1.0 / self.rate_hz
+        if dt is None:
+            nxt[:, 0:6] = err
+        else:
+            nxt[:, 0:6] = P[:, 0:6] + dt * err
+        M, F = nxt.T, wrench.T
+        return M[:, :15], M[:, 15:27], M[:, 27:], F[:, :15], F[:, 15:27], F[:, 27:], tap[None, :15], tap[None, 15:27]
+
+    def live_states(
+        self, loops: Loops = "all", inject: tuple[str, int] | None = None, phase: int | str | None = None
+    ) -> np.ndarray:
+        """Indices (of the 15) of the states the law has: integrators of the axes with an integral gain (the
+        position ones only with every loop closed), the gyro filter's delays, the last filtered rate."""
+        keep = np.zeros(15, dtype=bool)
+        keep[0:3] = (self.ki_pos > 0) & (loops == "all")
+        if self.split:
+            keep[3:6] = self.rate_i > 0
+            keep[6:12] = self._lp is not None
+            keep[12:15] = bool(np.any(self.rate_d > 0))
+        return np.nonzero(keep)[0]
 
     def linear_controller(self) -> LinearController:
-        """Exact linearisation at hover: ``du = Cc xi + Dc dx`` (only axes with integral gain get a state)."""
-        Ma, T, S_ang, S_w = self._maps()
-        ip = np.nonzero(self.ki_pos > 0)[0]
-        ir = np.nonzero(self.rate_i > 0)[0] if self.split else np.zeros(0, dtype=int)
-        q = len(ip) + len(ir)
-        # Integrator states z = [xi_pos[ip], xi_rate[ir]]; a_des = Ma dx + Ka z.
-        Ka = np.zeros((3, q))
-        Ka[ip, np.arange(len(ip))] = self.ki_pos[ip]
-        # Angle error e_ang = T a_des - S_ang dx  (the yaw set-point is fixed).
-        Eang_x, Eang_z = T @ Ma - S_ang, T @ Ka
-        if self.split:
-            Erate_x, Erate_z = np.diag(self.kp_att) @ Eang_x - S_w, np.diag(self.kp_att) @ Eang_z
-            Kr = np.zeros((3, q))
-            Kr[ir, len(ip) + np.arange(len(ir))] = self.rate_i[ir]
-            alpha_x, alpha_z = np.diag(self.rate_p) @ Erate_x, np.diag(self.rate_p) @ Erate_z + Kr
-        else:
-            alpha_x = np.diag(self.kp_att) @ Eang_x - np.diag(self.kd_att) @ S_w
-            alpha_z = np.diag(self.kp_att) @ Eang_z
-        Dc = np.vstack([self._m * Ma[2:3], self._I @ alpha_x])
-        Cc = np.vstack([self._m * Ka[2:3], self._I @ alpha_z])
-        # Integrator inputs: xi_pos' = r_ref - r = -dx[ip]; xi_rate' = e_rate.
-        Bz = np.zeros((q, 12))
-        Az = np.zeros((q, q))
-        Bz[np.arange(len(ip)), ip] = -1.0
-        if self.split and len(ir):
-            Bz[len(ip) :] = Erate_x[ir]
-            Az[len(ip) :] = Erate_z[ir]
+        """Exact linearisation at hover: ``du = Cc s + Dc dx``, ``s' = Ac s + Bc dx`` (wrench channel; s the
+        law's states, :meth:`live_states`)."""
+        A, B, _, C, D, _, _, _ = self._probe()
+        k = self.live_states()
+        pqr = ("p", "q", "r")
+        all_names = (
+            *(f"int_{a}" for a in "xyz"),
+            *(f"int_{a}" for a in pqr),
+            *(f"gyro_lp{j}_{a}" for j in (1, 2) for a in pqr),
+            *(f"rate_last_{a}" for a in pqr),
+        )
         dt = None if self.rate_hz is None else 1.0 / self.rate_hz
-        if dt is not None:  # forward-Euler accumulation, as in compute()
-            Az, Bz = np.eye(q) + dt * Az, dt * Bz
-        names = tuple(f"int_{'xyz'[i]}" for i in ip) + tuple(f"int_{('p', 'q', 'r')[i]}" for i in ir)
-        return LinearController(Az, Bz, Cc, Dc, dt, "wrench", names)
+        names = tuple(all_names[i] for i in k)
+        return LinearController(A[np.ix_(k, k)], B[k], C[:, k], D, dt, "wrench", names)
 
     def linear_gain(self) -> np.ndarray:
         """The cascade's static gain at hover, K (4 x 12) with ``du = -K dx`` (integrators excluded)."""
         return -self.linear_controller().Dc
+
+    def details(self) -> dict[str, Any]:
+        """The loop placement, for the report's ``controller`` section (empty for given gains)."""
+        return {} if self.design is None else {"placement": self.design.to_dict()}
+
+    def params_line(self) -> str | None:
+        """One line on the placed loops (None for given gains)."""
+        return None if self.design is None else self.design.line()
+
+
+class RateLoopCascade(PDCascade):
+    """The sampled split-mode cascade: a rate loop inside the attitude loop, each loop breakable for its own
+    margins (:class:`~quadctl.analysis.cascade.CascadeLaw`)."""
+
+    @property
+    def phases(self) -> int:
+        """Every loop runs at the one rate: 1 sample per period."""
+        return 1
+
+    def linear_maps(
+        self, loops: Loops = "all", inject: tuple[str, int] | None = None, phase: int | None = None
+    ) -> LawMaps:
+        """The law's linearisation at hover in the rotor-thrust channel (:class:`LawMaps`, the cascade
+        analysis's form), with the loops outside ``loops`` open and ``inject`` replaced by an input."""
+        A, B, Bw, C, D, Dw, Cy, Dy = self._probe(loops, inject)
+        Mi = self._Minv
+        if inject is None:
+            Bw, Dw, Cy, Dy = np.zeros((15, 0)), np.zeros((4, 0)), np.zeros((0, 15)), np.zeros((0, 12))
+        return LawMaps(A, B, Mi @ C, Mi @ D, Bw, Mi @ Dw, Cy, Dy)
+
+
+def build_cascade(
+    plant: Quadrotor, equilibrium: Equilibrium, spec: PDCascadeSpec, *, path: str = "controller", delay_steps: int = 0
+) -> PDCascade:
+    """The cascade of ``spec``: its loops placed first when it gives a ``design`` (with ``delay_steps``)."""
+    placement = None
+    if spec.design is not None:
+        placement = place_cascade(plant, spec, delay_steps, path=f"{path}.design")
+        spec = placement.spec
+    assert spec.attitude is not None  # the spec's validator
+    split = spec.attitude.mode == "split" and spec.rate_hz is not None
+    return (RateLoopCascade if split else PDCascade)(plant, equilibrium, spec, path=path, placement=placement)

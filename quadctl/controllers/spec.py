@@ -28,6 +28,8 @@ __all__ = [
     "LQRSpec",
     "LQISpec",
     "PDCascadeSpec",
+    "CascadeDesign",
+    "LoopTarget",
     "MPCSpec",
     "PX4Spec",
     "StaticSpec",
@@ -186,31 +188,78 @@ class AttitudeGains(LoopGains):
     mode: Literal["pd", "split"] = "pd"
     rate_p: Pos3 | None = Field(default=None, description="[1/s] body-rate P (split mode)")
     rate_i: NonNeg3 = (0.0, 0.0, 0.0)
+    rate_d: NonNeg3 = Field(default=(0.0, 0.0, 0.0), description="[-] D on the measured rate (split, sampled)")
 
     @model_validator(mode="before")
     @classmethod
     def _split_needs(cls, data: object) -> object:
         if isinstance(data, dict) and data.get("mode") == "split":
             if "kd" in data or "wn" in data or "zeta" in data:
-                raise ValueError("split mode takes kp (attitude P, 1/s) and rate_p, rate_i; not kd, wn or zeta")
+                raise ValueError("split mode takes kp (attitude P, 1/s) and rate_p, rate_i, rate_d; not kd, wn or zeta")
             data = {**data, "kd": (0.0, 0.0, 0.0)}
             if "rate_p" not in data:
                 raise ValueError("split mode needs rate_p (body-rate P gains, 1/s)")
         return data
 
 
+class LoopTarget(StrictModel):
+    """What one loop of a designed cascade is placed for, per axis (roll, pitch, yaw or x, y, z).
+
+    ``crossover`` [rad/s] is where the loop gain crosses 1; ``phase_margin_deg`` the phase margin there.
+    ``integral`` puts the integral corner at that fraction of the crossover (0: no integrator).
+    """
+
+    crossover: Pos3
+    phase_margin_deg: float = Field(gt=0, lt=90)
+    integral: Annotated[float, Field(ge=0, lt=1)] = 0.0
+
+
+class CascadeDesign(StrictModel):
+    """Targets of :mod:`quadctl.controllers.cascade_design`: each loop placed on the design vehicle with its
+    motor lag, the study's computation delay, the zero-order hold and the gyro filter in the loop."""
+
+    rate: LoopTarget
+    attitude: LoopTarget
+    position: LoopTarget
+    min_gain_margin_db: float = Field(default=6.0, gt=0, description="[dB] each loop's, both sides")
+
+
 class PDCascadeSpec(StrictModel):
-    """Near-hover PD cascade: position PD(+I) -> desired accelerations -> roll/pitch/thrust; attitude PD."""
+    """Near-hover PD cascade: position PD(+I) -> desired accelerations -> roll/pitch/thrust; attitude PD.
+
+    ``design`` replaces ``position`` and ``attitude``: the gains (split mode, rate D on the measured
+    rate) are placed for per-loop crossovers and phase margins (:mod:`quadctl.controllers.cascade_design`).
+    ``gyro_cutoff_hz`` runs the rate loop on the gyro through a 2nd-order Butterworth low-pass at ``rate_hz``.
+    """
 
     type: Literal["pd_cascade"]
     rate_hz: float | None = Field(default=None, gt=0)
     input: Literal["wrench"] = "wrench"
-    position: LoopGains
-    attitude: AttitudeGains
+    position: LoopGains | None = None
+    attitude: AttitudeGains | None = None
+    design: CascadeDesign | None = None
+    gyro_cutoff_hz: float | None = Field(default=None, gt=0, description="[Hz] below rate_hz / 2")
     gyroscopic_compensation: bool = False
     tilt_compensation: bool = False
     max_tilt_deg: float | None = Field(default=None, gt=0, lt=90)
     max_acceleration: float | None = Field(default=None, gt=0, description="[m/s^2] horizontal")
+
+    @model_validator(mode="after")
+    def _gains_or_design(self) -> PDCascadeSpec:
+        if self.design is None and (self.position is None or self.attitude is None):
+            raise ValueError("give position and attitude gains, or design (loop targets)")
+        if self.design is not None and (self.position is not None or self.attitude is not None):
+            raise ValueError("design places the position and attitude gains: give design or the gains, not both")
+        sampled = self.design is not None or self.gyro_cutoff_hz is not None
+        if self.attitude is not None and any(d > 0 for d in self.attitude.rate_d):
+            if self.attitude.mode != "split":
+                raise ValueError("attitude.rate_d is the split mode's rate D")
+            sampled = True
+        if sampled and self.rate_hz is None:
+            raise ValueError("rate_hz is needed: the rate D, the gyro filter and a design are sampled")
+        if self.gyro_cutoff_hz is not None and self.rate_hz is not None and self.gyro_cutoff_hz >= self.rate_hz / 2:
+            raise ValueError(f"gyro_cutoff_hz must be below rate_hz / 2 = {self.rate_hz / 2:g} Hz")
+        return self
 
 
 class MPCSoft(StrictModel):

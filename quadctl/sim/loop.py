@@ -26,7 +26,7 @@ from typing import cast
 import numpy as np
 
 from quadctl.controllers.base import Controller
-from quadctl.controllers.compiled import STATE_LEN
+from quadctl.controllers.compiled import HELD, STATE_LEN
 from quadctl.controllers.info import ControllerInfo, IntegratorInfo
 from quadctl.errors import ConfigError
 from quadctl.metrics import saturated_fraction
@@ -290,7 +290,7 @@ def run(
                 law.kind, law.params, cstate, queue, delay, c0, c1, sub, dt, stride, noise.reshape(N, -1, 12),
                 trim, total,
             )  # fmt: skip
-        held = cstate[:, -1]
+        held = cstate[:, HELD]
         controller_info = [IntegratorInfo(int(h)) if law.counts_held else None for h in held]
     else:
         _python_loop(

@@ -44,8 +44,8 @@ from typing import Any, Literal
 
 import numpy as np
 
-from quadctl.controllers.base import ControllerBase, LinearController, PositionYawSetPoint
-from quadctl.controllers.px4.filters import alpha, lowpass2, lowpass2_coefficients
+from quadctl.controllers.base import ControllerBase, LawMaps, LinearController, Loops, PositionYawSetPoint
+from quadctl.controllers.filters import alpha, lowpass2, lowpass2_coefficients
 from quadctl.controllers.px4.params import read_params
 from quadctl.controllers.px4.schedule import MAX_PERIOD, Schedule
 from quadctl.controllers.px4.tune import PX4Tune, sih_differences, thrust_curve_at, thrust_signal
@@ -54,11 +54,8 @@ from quadctl.errors import ConfigError, DesignError
 from quadctl.plant import Equilibrium, Quadrotor
 from quadctl.rotations import euler_to_rotmat, quat_multiply, rotmat_to_quat
 
-# Schedule and MAX_PERIOD are schedule.py's, re-exported where they were first.
+# Schedule and MAX_PERIOD (schedule.py), LawMaps and Loops (base.py) are re-exported where they were first.
 __all__ = ["PX4Cascade", "LawMaps", "Loops", "Schedule", "MAX_PERIOD"]
-
-
-Loops = Literal["rate", "attitude", "all"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,27 +117,6 @@ def _canonical(q: np.ndarray) -> np.ndarray:
 
 def _conj(q: np.ndarray) -> np.ndarray:
     return q * np.array([1.0, -1.0, -1.0, -1.0])
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class LawMaps:
-    """The cascade's linearisation at trim over its full state ``z`` (n_z registers), for one rate-loop
-    sample: ``z+ = Ac z + Bc dx + Bw w``, the thrust deviation ``dF = Cc z + Dc dx + Dw w`` (n rotors), and
-    the tap ``y = Cy z + Dy dx`` of the signal an injection ``w`` replaces (``Bw``, ``Dw``, ``Cy``, ``Dy``
-    are zero-width without one).
-
-    Shapes: ``Ac`` (n_z, n_z), ``Bc`` (n_z, 12), ``Cc`` (n, n_z), ``Dc`` (n, 12), ``Bw`` (n_z, 1 or 0),
-    ``Dw`` (n, 1 or 0), ``Cy`` (1 or 0, n_z), ``Dy`` (1 or 0, 12).
-    """
-
-    Ac: np.ndarray
-    Bc: np.ndarray
-    Cc: np.ndarray
-    Dc: np.ndarray
-    Bw: np.ndarray
-    Dw: np.ndarray
-    Cy: np.ndarray
-    Dy: np.ndarray
 
 
 class PX4Cascade(PositionYawSetPoint, ControllerBase):

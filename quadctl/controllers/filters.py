@@ -1,5 +1,5 @@
-"""PX4's filters as the cascade runs them: ``LowPassFilter2p`` (direct form II) and ``AlphaFilter``
-(``src/lib/mathlib/math/filter``)."""
+"""Sampled filters as flight stacks run them: PX4's ``LowPassFilter2p`` (a 2nd-order Butterworth in direct
+form II, also the PD cascade's gyro low-pass) and ``AlphaFilter`` (PX4 ``src/lib/mathlib/math/filter``)."""
 
 from __future__ import annotations
 
