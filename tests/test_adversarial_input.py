@@ -64,7 +64,7 @@ def test_a_continuous_design_too_fast_for_the_physics_rate_fails() -> None:
 
 def test_position_bound_is_the_growth_of_the_error_from_the_reference() -> None:
     res = cli(
-        "simulate", str(ROOT / "configs" / "crazyflie_pd_cascade.yaml"), "--set",
+        "simulate", str(ROOT / "configs" / "teaching" / "ideal_motor_cascade.yaml"), "--set",
         "simulation.initial_offset.position=[110,0,0]", "--set", "simulation.duration=30",
     )  # fmt: skip
     assert res.exit_code == 0, res.stdout

@@ -315,7 +315,7 @@ def test_step_metrics_follow_control_step_info() -> None:
 
 def test_a_yaw_step_larger_than_pi_is_flown_and_measured_the_short_way() -> None:
     rep = load_study(
-        ROOT / "configs" / "crazyflie_pd_cascade.yaml", overrides=["steps=[{axis: yaw, size: 4}]"]
+        ROOT / "configs" / "teaching" / "ideal_motor_cascade.yaml", overrides=["steps=[{axis: yaw, size: 4}]"]
     ).report()
     s = rep.steps[0]
     assert s.flown_size == pytest.approx(4 - 2 * math.pi)
@@ -327,7 +327,7 @@ def test_a_yaw_step_larger_than_pi_is_flown_and_measured_the_short_way() -> None
 
 
 def test_decay_rate_is_one_definition_in_both_domains() -> None:
-    cont = load_study(ROOT / "configs" / "crazyflie_pd_cascade.yaml").report()
+    cont = load_study(ROOT / "configs" / "teaching" / "ideal_motor_cascade.yaml").report()
     assert cont.decay_rate_1_s == pytest.approx(-cont.eigenvalues.real.max())
     assert cont.spectral_abscissa == pytest.approx(-cont.decay_rate_1_s) and cont.spectral_radius is None
     disc = load_study().report()

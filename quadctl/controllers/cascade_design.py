@@ -280,6 +280,9 @@ def _responses(model: AxisModel, g: AxisGains, stage: Stage, w: np.ndarray) -> n
 def _stable(model: AxisModel, g: AxisGains, stage: Stage) -> bool:
     A, _, _, ix = axis_loop(model, g, None)
     k = _stage_states(ix, stage, model.vertical)
+    # An integrator with no gain feeds nothing back: its mode at z = 1 is not the loop's.
+    unused = {ix[n] for n, gain in (("xr", g.rate_i), ("xp", g.ki)) if n in ix and gain == 0}
+    k = np.array([i for i in k if i not in unused])
     return bool(np.abs(np.linalg.eigvals(A[np.ix_(k, k)])).max() < 1.0 - 1e-9)
 
 
