@@ -123,8 +123,23 @@ def test_schema_sections_are_the_simulators_records() -> None:
             "tilt_compensation": True,
             "gyroscopic_compensation": True,
         },
+        {
+            "type": "pd_cascade",
+            "rate_hz": 500,
+            "gyro_cutoff_hz": 80,
+            "position": {"wn": [2, 2, 3], "zeta": [1, 1, 1], "ki": [0.5, 0.5, 1.0]},
+            "attitude": {
+                "mode": "split",
+                "kp": [6, 6, 3],
+                "rate_p": [30, 30, 15],
+                "rate_i": [5, 5, 1],
+                "rate_d": [0.8, 0.8, 0.2],
+            },
+            "max_tilt_deg": 20,
+            "tilt_compensation": True,
+        },
     ],
-    ids=["lqr-500Hz", "lqr-cont", "lqi-250Hz", "lqi-cont", "pd", "pd-split-limits"],
+    ids=["lqr-500Hz", "lqr-cont", "lqi-250Hz", "lqi-cont", "pd", "pd-split-limits", "pd-rate-d-gyro-filter"],
 )
 def test_compiled_and_python_controller_paths_fly_the_same_trajectory(spec: dict) -> None:
     cf = quadctl.Quadrotor(quadctl.load_vehicle("crazyflie_rotorpy"))

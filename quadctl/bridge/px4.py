@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from quadctl.analysis.stability import StabilityReport
+from quadctl.controllers.pd_cascade import PDCascade
 from quadctl.controllers.px4 import PX4Cascade, allocation_matrix, thrust_curve_at, vehicle_allocator
 from quadctl.controllers.px4.airframe import vehicle_from_params
 from quadctl.controllers.px4.params import DEFAULTS, PX4Params, format_qgc, read_params
@@ -177,6 +178,8 @@ def cascade_params(
     """
     notes: list[str] = []
     inexact: list[str] = []
+    if spec.position is None or spec.attitude is None:
+        raise ConfigError("controller.design", "export the built cascade's spec (its placed gains), not the design")
     kp, kd = spec.position.pd()
     ki = np.asarray(spec.position.ki, dtype=float)
     if np.any(kd <= 0):
@@ -211,10 +214,17 @@ def cascade_params(
         att_p = np.asarray(att.kp, dtype=float)
         rate_p = np.asarray(att.rate_p, dtype=float)
         rate_i = np.asarray(att.rate_i, dtype=float)
+        rate_d = np.asarray(att.rate_d, dtype=float)
+        if np.any(rate_d > 0):
+            inexact.append(
+                "PX4 takes its rate D from the gyro's derivative low-passed by IMU_DGYRO_CUTOFF; the study "
+                "differentiates the low-passed gyro"
+            )
     else:
         if np.any(kd_att <= 0):
             raise ConfigError("controller.attitude.kd", "PX4's rate loop needs kd > 0 on every axis", kd_att.tolist())
         att_p, rate_p, rate_i = kp_att / kd_att, kd_att, np.zeros(3)
+        rate_d = np.zeros(3)
     G = _allocator_gain(vehicle, thrusts)
     off = G - np.diag(np.diag(G))
     if np.max(np.abs(off)) > 1e-9 * np.max(np.abs(G)):
@@ -244,12 +254,14 @@ def cascade_params(
     for i, ax in enumerate(rpy):
         p[f"MC_{ax}RATE_P"] = float(I_d[i] * rate_p[i] / G[1 + i, 1 + i])
         p[f"MC_{ax}RATE_I"] = float(I_d[i] * rate_i[i] / G[1 + i, 1 + i])
-        p[f"MC_{ax}RATE_D"] = 0.0
+        p[f"MC_{ax}RATE_D"] = float(I_d[i] * rate_d[i] / G[1 + i, 1 + i])
         p[f"MC_{ax}RATE_FF"] = 0.0
         p[f"MC_{ax}RATE_K"] = 1.0
     kept = {name: (base.get(name) if base is not None else DEFAULTS[name][0]) for name in KEPT}
     if filters == "off":
         kept.update({name: 0.0 for name in _FILTERS})
+    if spec.gyro_cutoff_hz is not None:  # the study's own gyro filter is PX4's LowPassFilter2p
+        kept["IMU_GYRO_CUTOFF"] = float(spec.gyro_cutoff_hz)
     p.update({name: kept[name] for name in ("MC_RR_INT_LIM", "MC_PR_INT_LIM", "MC_YR_INT_LIM", "MC_YAW_TQ_CUTOFF")})
     p.update({"MC_ROLL_P": float(att_p[0]), "MC_PITCH_P": float(att_p[1]), "MC_YAW_P": float(att_p[2])})
     p["MC_YAW_WEIGHT"] = kept["MC_YAW_WEIGHT"]
@@ -269,7 +281,12 @@ def cascade_params(
         p[f"CA_ROTOR{i}_PX"], p[f"CA_ROTOR{i}_PY"], p[f"CA_ROTOR{i}_PZ"] = (float(c) for c in pos[i])
         p[f"CA_ROTOR{i}_CT"], p[f"CA_ROTOR{i}_KM"] = float(ct[i]), float(km[i])
     origin = f"from the base tune {base.source}" if base is not None else "at PX4's defaults"
-    on = [f"{n} {kept[n]:g} Hz" for n in ("IMU_GYRO_CUTOFF", "IMU_DGYRO_CUTOFF", "MC_YAW_TQ_CUTOFF") if kept[n] > 0]
+    own = ("IMU_GYRO_CUTOFF",) if spec.gyro_cutoff_hz is not None else ()  # the study's, not a difference
+    on = [
+        f"{n} {kept[n]:g} Hz"
+        for n in ("IMU_GYRO_CUTOFF", "IMU_DGYRO_CUTOFF", "MC_YAW_TQ_CUTOFF")
+        if kept[n] > 0 and n not in own
+    ]
     if on:
         inexact.append(
             f"filters kept {origin} ({', '.join(on)}): the study has none, so PX4's loop differs from it (the "
@@ -374,13 +391,12 @@ def export_px4(study: Study, *, base: PX4Params | None = None, filters: str = "k
     if filters not in ("keep", "off"):
         raise ConfigError("--filters", "must be keep or off", filters)
     s = study.setup
-    spec = study.spec.controller
     law = s.design.controller
     if isinstance(law, PX4Cascade):
         # Already a PX4 tune (a file, or an inline mapping a `quadctl tune` run has changed): write it out.
         return PX4Export(dict(law.params.values), True, (f"the study's own PX4 parameters ({law.params.source})",))
-    if isinstance(spec, PDCascadeSpec):
-        params, inexact, notes = cascade_params(spec, s.vehicle, s.equilibrium.thrusts, base=base, filters=filters)
+    if isinstance(law, PDCascade):  # its spec with the gains (a design's placed ones)
+        params, inexact, notes = cascade_params(law.spec, s.vehicle, s.equilibrium.thrusts, base=base, filters=filters)
         ex = PX4Export(params, not inexact, tuple(inexact + notes))
     else:
         cascade, notes, same = nearest_cascade(study)

@@ -32,7 +32,6 @@ import math
 from typing import Literal
 
 import numpy as np
-from scipy.optimize import brentq
 
 from quadctl.controllers.filters import lowpass2_coefficients
 from quadctl.controllers.spec import AttitudeGains, CascadeDesign, LoopGains, LoopTarget, PDCascadeSpec
@@ -314,6 +313,8 @@ def _figures(
     at = int(np.argmin([abs(math.log(c / wc_target)) for c in wcs])) if wcs else -1
     wc = wcs[at] if wcs else math.nan
     if wcs:  # the crossover itself, to round-off: a root of log|L| inside its grid bracket
+        from scipy.optimize import brentq  # only for a design (import time: tests/test_pipeline.py)
+
         lo, hi = w[w <= wc].max(initial=w[0]), w[w >= wc].min(initial=w[-1])
 
         def log_gain(x: float) -> float:
