@@ -34,7 +34,8 @@ requirements:
   min_delay_margin_s: 0.01
   min_damping: 0.5
   # What the integrators reach with these margins (measured: z 1.8 s / 19 %, x 4.0 s / 34 %, tilt 15 deg):
-  # the x integral winds up during the step, the price of removing the payload's droop.
+  # the x integral winds up during the step, the price of removing the payload's droop. No LQI in the family
+  # swept by notebook 02 settles the x step within 2 s with these margins; the fastest overshoots past 40 %.
   max_settling_time_s: 4.5
   max_overshoot: 40
   max_tilt_deg: 25

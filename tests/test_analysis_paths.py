@@ -113,7 +113,8 @@ def _json(args: list[str]) -> tuple[int, dict]:
 
 
 def test_a_step_that_never_settled_fails_with_not_settled() -> None:
-    # Issue reproducer 1: the 0.5 m step of the slow LQR cut to 0.5 s moves 0.055 m.
+    # Issue reproducer 1: the 0.5 m step of the slow LQR cut to 0.5 s moves 0.046 m (measured on the lag-aware
+    # LQR on the measured Crazyflie; 0.055 m on the former ideal-motor study).
     code, d = _json([str(ROOT / "configs" / "tuning" / "slow_lqr.yaml"), "--set", "simulation.duration=0.5"])
     assert code == 1
     req = next(r for r in d["requirements"] if r["name"] == "max_settling_time_s")
@@ -269,8 +270,8 @@ def test_a_run_that_ends_mid_swing_through_the_band_is_not_settled(tmp_path: Pat
 
 
 def test_a_step_that_reached_45_percent_of_its_size_has_no_overshoot_and_fails_the_limit() -> None:
-    """Issue 30, item 3: slow_lqr's z step flown for 0.8 s reaches 44.7 % of its size (before: overshoot
-    0.0, max_overshoot passed)."""
+    """Issue 30, item 3: slow_lqr's z step flown for 0.8 s reaches 42.2 % of its size (44.7 % when the study
+    flew ideal motors; before the fix: overshoot 0.0, max_overshoot passed)."""
     code, d = _json(
         [str(ROOT / "configs" / "tuning" / "slow_lqr.yaml"), "--set", "simulation.duration=0.8",
          "--set", "requirements.max_overshoot=10"]
@@ -278,7 +279,7 @@ def test_a_step_that_reached_45_percent_of_its_size_has_no_overshoot_and_fails_t
     assert code == 1
     z = next(s for s in d["steps"] if s["axis"] == "z")["nonlinear"]
     assert z["overshoot"] is None and "never reached its final value" in z["overshoot_reason"]
-    assert "44.7 %" in z["overshoot_reason"]
+    assert "42.2 %" in z["overshoot_reason"]
     req = next(r for r in d["requirements"] if r["name"] == "max_overshoot")
     assert not req["passed"] and req["value"] is None
 

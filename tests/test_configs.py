@@ -69,6 +69,18 @@ def test_the_table_says_the_vehicle_each_study_flies_and_its_motor_lag(study: st
 
 
 @pytest.mark.parametrize("study", STUDIES)
+def test_a_study_on_ideal_motors_says_so_in_its_first_line(study: str) -> None:
+    """Ideal motors are no real Crazyflie: a study that flies them is about them, and its first line says so."""
+    import quadctl
+
+    st = quadctl.load_study(CONFIGS / study)
+    if st.spec.vehicle != "crazyflie_rotorpy":
+        return
+    first = (CONFIGS / study).read_text().splitlines()[0].lower()
+    assert first.startswith("#") and ("ideal motors" in first or "ideal-motor" in first), first
+
+
+@pytest.mark.parametrize("study", STUDIES)
 def test_shipped_study_verdict_and_exit_code(study: str) -> None:
     verdict, code = TABLE[study]
     res = runner.invoke(app, ["report", str(CONFIGS / study), "--format", "json"])

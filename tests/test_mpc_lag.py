@@ -62,14 +62,31 @@ def test_the_shipped_mpc_study_flies_the_measured_vehicle_with_a_constraint_bind
     assert x.sim.controller_info.solves > x.sim.controller_info.unconstrained
 
 
-def test_the_motor_thrusts_the_mpc_predicts_are_bounded() -> None:
+def test_the_motor_thrusts_the_mpc_predicts_are_bounded(rng: np.random.Generator) -> None:
     """A rotor reaches its limit after the lag: the QP bounds the predicted motor thrusts as well as the
-    commanded ones (two blocks of rotor rows per horizon step)."""
-    mpc = quadctl.load_study(MPC).build_controller()
+    commanded ones. Its motor rows, for any start and move sequence, are the motor thrusts the prediction
+    model flies (the lagged motor state through the mixer inverse), bounded by the rotors' range."""
+    study = quadctl.load_study(MPC)
+    mpc = study.build_controller()
     assert isinstance(mpc, LagAugmentedMPC)
-    N, n = mpc.qp.horizon, 4
+    qp, model = mpc.qp, mpc.prediction
+    N, m, r = qp.horizon, qp.n_inputs, 4
     tilt_rows = 2 * 2 * N  # two angles per step, upper and lower rows with the soft slack
-    assert mpc.qp.A.shape[0] == n * N + n * N + tilt_rows + 1
+    assert qp.A.shape[0] == r * N + tilt_rows + r * N + qp.n_slack
+    to_thrusts = study.plant.vehicle.mixer_inv
+    rows = slice(r * N + tilt_rows, 2 * r * N + tilt_rows)
+    for _ in range(3):
+        dx0 = 1e-2 * rng.normal(size=model.Ad.shape[0])
+        U = 1e-2 * rng.normal(size=N * m)
+        x, flown = dx0, []
+        for k in range(N):
+            x = model.Ad @ x + model.Bd @ U[k * m : (k + 1) * m]
+            flown.append(to_thrusts @ x[12 : 12 + m])
+        z = np.concatenate([U, np.zeros(qp.n_slack)])
+        np.testing.assert_allclose(qp.A[rows] @ z - qp.L[rows] @ dx0, np.concatenate(flown), rtol=1e-9, atol=1e-14)
+    v, f_hover = study.plant.vehicle, study.equilibrium.thrusts
+    np.testing.assert_allclose(qp.l0[rows], np.tile(v.thrust_min - f_hover, N), atol=1e-15)
+    np.testing.assert_allclose(qp.u0[rows], np.tile(v.thrust_max - f_hover, N), atol=1e-15)
 
 
 def test_the_rigid_body_mpc_fails_on_the_measured_vehicle() -> None:

@@ -1,6 +1,7 @@
-# Expected to FAIL (exit 1): pure proportional attitude control (kd = 0) has no attitude damping.
+# Expected to FAIL (exit 1), on ideal motors (crazyflie_rotorpy, the gain alone): pure proportional
+# attitude control (kd = 0) has no attitude damping.
 name: attitude-p-only
-vehicle: crazyflie_rotorpy   # ideal motors: one effect at a time (configs/README.md)
+vehicle: crazyflie_rotorpy
 hover: {position: [0, 0, 2]}
 controller:
   type: pd_cascade

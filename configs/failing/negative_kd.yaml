@@ -1,6 +1,7 @@
-# Expected to FAIL (exit 1): a negative attitude derivative gain destabilises the cascade.
+# Expected to FAIL (exit 1), on ideal motors (crazyflie_rotorpy, the gain alone): a negative attitude
+# derivative gain destabilises the cascade.
 name: negative-attitude-kd
-vehicle: crazyflie_rotorpy   # ideal motors: one effect at a time (configs/README.md)
+vehicle: crazyflie_rotorpy
 hover: {position: [0, 0, 2]}
 controller:
   type: pd_cascade

@@ -1,7 +1,7 @@
-# Expected to FAIL (exit 1): aggressive LQR weights sampled at 25 Hz with a one-sample
-# computation delay the design does not know about.
+# Expected to FAIL (exit 1), on ideal motors (crazyflie_rotorpy, the sampling alone): aggressive LQR
+# weights sampled at 25 Hz with a one-sample computation delay the design does not know about.
 name: lqr-too-slow
-vehicle: crazyflie_rotorpy   # ideal motors: one effect at a time (configs/README.md)
+vehicle: crazyflie_rotorpy
 hover: {position: [0, 0, 2]}
 controller:
   type: lqr

@@ -1,13 +1,16 @@
-# A teaching case for `quadctl tune`: a Crazyflie LQR whose input weights are too cautious, so its
-# steps settle in about 2.8 s against a 1.5 s requirement (the report fails max_settling_time_s).
+# A teaching case for `quadctl tune`: the measured Crazyflie's lag-aware LQR with position weights too
+# cautious, so its steps settle in 4.3 s against a 1.5 s requirement (the report fails
+# max_settling_time_s), with the reviewer's margins met.
 #   quadctl tune configs/tuning/slow_lqr.yaml --tune controller.bryson.max_state.position[0] \
 #       --tune controller.bryson.max_state.position[2] --out tuned.yaml
 name: crazyflie-lqr-slow
-vehicle: crazyflie_rotorpy   # ideal motors: one effect at a time (configs/README.md)
+vehicle: crazyflie
 hover: {position: [0, 0, 1]}
 controller:
   type: lqr
   rate_hz: 500
+  input: wrench
+  design_model: lag_augmented
   bryson:
     max_state:
       position: [1.0, 1.0, 1.0]        # m: lenient, hence slow
@@ -22,6 +25,8 @@ steps:
 requirements:
   min_damping: 0.5
   min_phase_margin_deg: 45
+  min_gain_margin_db: 6
+  min_delay_margin_s: 0.01
   max_settling_time_s: 1.5
   max_tilt_deg: 25
   max_rotor_saturation: 0.05
