@@ -209,3 +209,13 @@ def test_the_lag_aware_lqi_holds_its_integrators_while_a_rotor_saturates_compile
     held_c, held_p = compiled.controller_info, python.controller_info
     assert held_c is not None and held_p is not None and held_c.integrator_held == held_p.integrator_held > 0
     np.testing.assert_allclose(compiled.x, python.x, rtol=0, atol=1e-9)
+
+
+def test_the_rigid_body_lqi_does_not_fly_the_measured_vehicle() -> None:
+    """The teaching contrast the LQI study's header states: its weights designed on the rigid body (ideal
+    motors) are unstable on the measured Crazyflie; the lag-aware design of the same weights passes."""
+    study = ROOT / "configs" / "crazyflie_lqi.yaml"
+    rigid = quadctl.load_study(study, overrides=["controller.design_model=rigid_body", "steps=[]"]).report()
+    assert rigid.verdict == "unstable" and not rigid.passed
+    res = runner.invoke(app, ["report", str(study), "--set", "controller.design_model=rigid_body", "--format", "json"])
+    assert res.exit_code == 1
