@@ -103,8 +103,9 @@ def test_the_cascade_placed_on_ideal_motors_fails_on_the_measured_vehicle() -> N
     assert not req["min_damping"]["passed"] and req["min_damping"]["value"] == pytest.approx(0.08, abs=0.005)
 
 
-def _sampled_cascade(cf: quadctl.Quadrotor) -> RateLoopCascade:
+def _sampled_cascade(cf: quadctl.Quadrotor, **extra: object) -> RateLoopCascade:
     spec = {
+        **extra,
         "type": "pd_cascade",
         "rate_hz": 500,
         "gyro_cutoff_hz": 60,
@@ -160,3 +161,29 @@ def test_a_set_point_step_does_not_kick_the_motors_through_the_rate_d() -> None:
     plain.compute(0.0, x)
     plain.set_reference(yaw=0.9)
     np.testing.assert_allclose(f, plain.compute(0.002, x), rtol=1e-12)
+
+
+def test_a_slower_position_loop_is_flown_as_its_per_sample_maps_and_judged_over_its_period(
+    rng: np.random.Generator,
+) -> None:
+    """position_hz 100 at a 500 Hz rate loop: the set-point is computed every fifth sample and held between.
+    compute() equals the law's per-sample linear maps (thrust channel) stepped over the period, and the
+    report judges the periodic loop (its monodromy) beside the single-rate model."""
+    cf = quadctl.Quadrotor(quadctl.load_vehicle("crazyflie"))
+    law = _sampled_cascade(cf, position_hz=100)
+    assert law.phases == 5
+    keep = law.live_states("all", None, "period")
+    maps = [law.linear_maps("all", None, k) for k in range(5)]
+    eq = law.equilibrium
+    s = np.zeros(len(keep))
+    for k in range(40):
+        dx = 1e-6 * rng.normal(size=12)
+        m = maps[k % 5]
+        df = m.Cc[:, keep] @ s + m.Dc @ dx
+        np.testing.assert_allclose(law.compute(k / 500, eq.x + dx) - eq.thrusts, df, rtol=1e-6, atol=1e-13)
+        s = m.Ac[np.ix_(keep, keep)] @ s + m.Bc[keep] @ dx
+    rep = quadctl.load_study(STUDY, overrides=["controller.position_hz=100", "steps=[]"]).report()
+    assert rep.multirate is not None and rep.multirate.samples == 5 and rep.multirate.verdict == "stable"
+    one = quadctl.load_study(STUDY, overrides=["controller.position_hz=500", "steps=[]"]).report()
+    assert one.multirate is None
+    np.testing.assert_allclose(np.sort_complex(one.eigenvalues), np.sort_complex(rep.eigenvalues), atol=1e-12)

@@ -127,6 +127,7 @@ def test_schema_sections_are_the_simulators_records() -> None:
             "type": "pd_cascade",
             "rate_hz": 500,
             "gyro_cutoff_hz": 80,
+            "position_hz": 100,
             "position": {"wn": [2, 2, 3], "zeta": [1, 1, 1], "ki": [0.5, 0.5, 1.0]},
             "attitude": {
                 "mode": "split",
@@ -139,7 +140,15 @@ def test_schema_sections_are_the_simulators_records() -> None:
             "tilt_compensation": True,
         },
     ],
-    ids=["lqr-500Hz", "lqr-cont", "lqi-250Hz", "lqi-cont", "pd", "pd-split-limits", "pd-rate-d-gyro-filter"],
+    ids=[
+        "lqr-500Hz",
+        "lqr-cont",
+        "lqi-250Hz",
+        "lqi-cont",
+        "pd",
+        "pd-split-limits",
+        "pd-rate-d-gyro-filter-100Hz-position",
+    ],
 )
 def test_compiled_and_python_controller_paths_fly_the_same_trajectory(spec: dict) -> None:
     cf = quadctl.Quadrotor(quadctl.load_vehicle("crazyflie_rotorpy"))

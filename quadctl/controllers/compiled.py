@@ -21,8 +21,9 @@ Layouts (``n`` rotors):
 ``LAW_CASCADE`` (PD cascade)
     ``[n, integ_mode, rate_hz, split, tilt_comp, gyro, max_tilt, max_acc, m, g, ref (4),
     kp_pos, kd_pos, ki_pos, kp_att, kd_att, rate_p, rate_i (3 each), I (9), Minv (n x 4), fmin (n),
-    fmax (n), gyro low-pass (on, b0, b1, b2, a1, a2), rate_d (3)]``; the filter's delays and the last
-    filtered rate are states ``_RATE_MEMORY .. _RATE_MEMORY + 9``.
+    fmax (n), gyro low-pass (on, b0, b1, b2, a1, a2), rate_d (3), decimation]``; the filter's delays and
+    the last filtered rate are states ``_RATE_MEMORY .. _RATE_MEMORY + 9``, then the position loop's phase
+    and its held acceleration set-point (3): it runs every ``decimation``-th sample.
 
 Integrator modes follow :class:`~quadctl.controllers.base.Integrator`: 1 = discrete (add ``e / rate``
 after each sample), 2 = continuous (integrate the previous sample's error over the elapsed time).
@@ -53,10 +54,12 @@ __all__ = [
 LAW_FEEDBACK, LAW_CASCADE, LAW_OBSERVER = 1, 2, 3
 #: Controller-state vector: two integrator blocks of 10 (values 4, pending errors 4, previous
 #: time, has-previous flag) at 0 and 10, the count of samples anti-windup held at 20, then the
-#: cascade's gyro filter delays (3 + 3) and last filtered rate (3) at 21.
-STATE_LEN = 30
+#: cascade's gyro filter delays (3 + 3) and last filtered rate (3) at 21, its position-loop phase at 30
+#: and held acceleration set-point (3) at 31.
+STATE_LEN = 34
 HELD = 20
 _RATE_MEMORY = 21
+_PHASE = 30
 #: Scratch floats a law needs besides ``n`` for its rotor thrusts (see :func:`law_step`).
 LAW_WORK = 32
 #: Most states a ``LAW_OBSERVER`` law may have to run compiled (they share the state vector, before HELD).
@@ -211,16 +214,24 @@ def _cascade(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.nda
     o_lo, o_hi = o_m + 4 * n, o_m + 5 * n
     # work: e_pos at 0, a at 3, e_ang at 6, alpha at 9, e_rate at 12, the wrench at 15, the filtered rate
     # at 19 and its scaled difference at 22, thrusts at LAW_WORK.
-    for i in range(3):
-        work[i] = p[o_ref + i] - x[i]
-    _before(st, 0, 3, mode, t)
-    for i in range(3):
-        work[3 + i] = p[o_kp + i] * work[i] - p[o_kd + i] * x[6 + i] + p[o_ki + i] * st[i]
-    if max_acc > 0.0:
-        h = math.hypot(work[3], work[4])
-        scale = min(1.0, max_acc / max(h, 1e-300))
-        work[3] = work[3] * scale
-        work[4] = work[4] * scale
+    dec = int(p[o_m + 6 * n + 9])
+    fresh = st[_PHASE] == 0.0
+    if fresh:
+        for i in range(3):
+            work[i] = p[o_ref + i] - x[i]
+        _before(st, 0, 3, mode, t)
+        for i in range(3):
+            work[3 + i] = p[o_kp + i] * work[i] - p[o_kd + i] * x[6 + i] + p[o_ki + i] * st[i]
+        if max_acc > 0.0:
+            h = math.hypot(work[3], work[4])
+            scale = min(1.0, max_acc / max(h, 1e-300))
+            work[3] = work[3] * scale
+            work[4] = work[4] * scale
+        for i in range(3):
+            st[_PHASE + 1 + i] = work[3 + i]
+    else:
+        for i in range(3):
+            work[3 + i] = st[_PHASE + 1 + i]
     psi = x[5]
     c, s = math.cos(psi), math.sin(psi)
     phi_d = (work[3] * s - work[4] * c) / g
@@ -262,7 +273,9 @@ def _cascade(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.nda
             acc += work[15 + k] * p[o_m + i * 4 + k]
         work[LAW_WORK + i] = acc
     active = _clip_into(work, LAW_WORK, p, o_lo, o_hi, out)
-    _after(st, 0, 3, mode, rate, t, work, 0, active)
+    if fresh:
+        _after(st, 0, 3, mode, rate / dec, t, work, 0, active)
+    st[_PHASE] = float((int(st[_PHASE]) + 1) % dec)
     if split:
         _after(st, 10, 3, mode, rate, t, work, 12, active)
 

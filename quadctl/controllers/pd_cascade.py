@@ -90,19 +90,38 @@ class PDCascade(PositionYawSetPoint, ControllerBase):
         self._max_tilt = None if spec.max_tilt_deg is None else math.radians(spec.max_tilt_deg)
         self._max_acc = spec.max_acceleration
         self._init_reference(equilibrium)
-        self._int_pos = Integrator(self.rate_hz)
-        self._int_rate = Integrator(self.rate_hz)
+        #: Rate-loop samples per position-loop sample (``position_hz``; 1: every loop at ``rate_hz``).
+        self.decimation = 1 if spec.position_hz is None else round((spec.rate_hz or 0.0) / spec.position_hz)
+        self._fresh()
 
     def _fresh(self) -> None:
         # The copy's integrators are new objects: resetting shared ones would reset the original's too.
-        self._int_pos = Integrator(self.rate_hz)
+        slow = None if self.rate_hz is None else self.rate_hz / self.decimation
+        self._int_pos = Integrator(slow)
         self._int_rate = Integrator(self.rate_hz)
         self._rate_memory = None
+        self._phase, self._a_held = 0, np.zeros(3)
 
     def reset(self) -> None:
         self._int_pos.reset()
         self._int_rate.reset()
         self._rate_memory = None
+        self._phase, self._a_held = 0, np.zeros(3)
+
+    def _position_loop(self, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """The acceleration set-point [m/s^2] and the position error to integrate (None between the position
+        loop's samples, where the last set-point is held, as a flight stack's slower outer loop does)."""
+        if self._phase != 0:
+            return np.broadcast_to(self._a_held, (*x.shape[:-1], 3)), None
+        e_pos = self._ref[0:3] - x[..., 0:3]
+        xi = self._int_pos.before(t, e_pos.shape)
+        a = self.kp_pos * e_pos - self.kd_pos * x[..., 6:9] + self.ki_pos * xi
+        if self._max_acc is not None:
+            h = np.hypot(a[..., 0], a[..., 1])
+            scale = np.minimum(1.0, self._max_acc / np.maximum(h, 1e-300))
+            a = np.concatenate([a[..., 0:2] * scale[..., None], a[..., 2:3]], axis=-1)
+        self._a_held = a
+        return a, e_pos
 
     def _measured_rate(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The rate loop's measurement ``y`` (the gyro through the low-pass) and ``(y[k] - y[k-1]) rate_hz``.
@@ -135,8 +154,9 @@ class PDCascade(PositionYawSetPoint, ControllerBase):
         ]
         gains = [self.kp_pos, self.kd_pos, self.ki_pos, self.kp_att, self.kd_att, self.rate_p, self.rate_i]
         lp = [0.0] * 6 if self._lp is None else [1.0, *self._lp]
+        tail = [*lp, *self.rate_d, float(self.decimation)]
         params = np.concatenate(
-            [head, self._ref, *gains, self._I.ravel(), self._Minv.ravel(), self._fmin, self._fmax, lp, self.rate_d]
+            [head, self._ref, *gains, self._I.ravel(), self._Minv.ravel(), self._fmin, self._fmax, tail]
         ).astype(float)
         return CompiledLaw(LAW_CASCADE, params)
 
@@ -148,13 +168,7 @@ class PDCascade(PositionYawSetPoint, ControllerBase):
 
     def compute(self, t: float, x: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=float)
-        e_pos = self._ref[0:3] - x[..., 0:3]
-        xi = self._int_pos.before(t, e_pos.shape)
-        a = self.kp_pos * e_pos - self.kd_pos * x[..., 6:9] + self.ki_pos * xi
-        if self._max_acc is not None:
-            h = np.hypot(a[..., 0], a[..., 1])
-            scale = np.minimum(1.0, self._max_acc / np.maximum(h, 1e-300))
-            a = np.concatenate([a[..., 0:2] * scale[..., None], a[..., 2:3]], axis=-1)
+        a, e_pos = self._position_loop(t, x)
         psi = x[..., 5]
         c, s = np.cos(psi), np.sin(psi)
         phi_d = (a[..., 0] * s - a[..., 1] * c) / self._g
@@ -182,21 +196,31 @@ class PDCascade(PositionYawSetPoint, ControllerBase):
         f = wrench @ self._Minv.T
         sat = np.minimum(np.maximum(f, self._fmin), self._fmax)
         active = ~np.any(sat != f, axis=-1)  # anti-windup: hold integrators while saturated
-        self._int_pos.after(t, e_pos, active)
+        if e_pos is not None:
+            self._int_pos.after(t, e_pos, active)
+        self._phase = (self._phase + 1) % self.decimation
         if self.split:
             self._int_rate.after(t, e_rate, active)
         return sat
 
     def _linear_law(
-        self, S: np.ndarray, X: np.ndarray, W: np.ndarray, loops: Loops, inject: tuple[str, int] | None
+        self,
+        S: np.ndarray,
+        X: np.ndarray,
+        W: np.ndarray,
+        loops: Loops,
+        inject: tuple[str, int] | None,
+        phase: int | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The law at hover, linear in probes of its states ``S`` (k, 15), the deviation ``X`` (k, 12) and an
+        """The law at hover, linear in probes of its states ``S`` (k, 18), the deviation ``X`` (k, 12) and an
         injection ``W`` (k,): ``(sdot_or_next, wrench, tap)`` and the integrators' errors.
 
-        States ``[xi_pos, xi_rate, gyro filter d1, d2, last filtered rate]`` (3 each). Returns the next
-        filter states (columns 6:15 of the first array; its integrator columns are left 0), the wrench
-        deviation (k, 4), the tap (k,) of the injected signal (zeros without one) and the integrators'
-        errors (k, 6): ``[r_ref - r, e_rate]``. Outer loops ``loops`` leaves open give zero set-points.
+        States ``[xi_pos, xi_rate, gyro filter d1, d2, last filtered rate, held a_des]`` (3 each). Returns
+        the next filter and hold states (columns 6:18 of the first array; its integrator columns are left
+        0), the wrench deviation (k, 4), the tap (k,) of the injected signal (zeros without one) and the
+        integrators' errors (k, 6): ``[r_ref - r, e_rate]``. Outer loops ``loops`` leaves open give zero
+        set-points. At rate-loop sample ``phase`` of the position loop's period the set-point is computed
+        (phase 0) or held; ``phase`` None: every loop at ``rate_hz``.
         """
         k = X.shape[0]
         tap = np.zeros(k)
@@ -210,12 +234,16 @@ class PDCascade(PositionYawSetPoint, ControllerBase):
             return value
 
         e_pos = -X[:, 0:3]
-        a = self.kp_pos * e_pos - self.kd_pos * X[:, 6:9] + self.ki_pos * S[:, 0:3]
+        if phase is None or phase % self.decimation == 0:
+            a = self.kp_pos * e_pos - self.kd_pos * X[:, 6:9] + self.ki_pos * S[:, 0:3]
+        else:
+            a = S[:, 15:18]
         a = cut("acc_sp", a if loops == "all" else np.zeros_like(a))
         c, s_, g = math.cos(self.equilibrium.yaw), math.sin(self.equilibrium.yaw), self._g
         ang_d = np.stack([(a[:, 0] * s_ - a[:, 1] * c) / g, (a[:, 0] * c + a[:, 1] * s_) / g, 0 * a[:, 0]], axis=1)
         e_ang = ang_d - X[:, 3:6]
-        nxt = np.zeros((k, 15))
+        nxt = np.zeros((k, 18))
+        nxt[:, 15:18] = a
         w = X[:, 9:12]
         if self.split:
             w_des = cut("rate_sp", self.kp_att * e_ang if loops != "rate" else np.zeros_like(e_ang))
@@ -238,32 +266,38 @@ class PDCascade(PositionYawSetPoint, ControllerBase):
         return nxt, wrench, tap, np.concatenate([e_pos, e_rate], axis=1)
 
     def _probe(
-        self, loops: Loops = "all", inject: tuple[str, int] | None = None
+        self, loops: Loops = "all", inject: tuple[str, int] | None = None, phase: int | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The law's matrices over all 15 states (wrench channel), by unit probes of the linear law:
+        """The law's matrices over all 18 states (wrench channel), by unit probes of the linear law:
         ``(A, B, Bw, C, D, Dw, Cy, Dy)``; ``A`` is sampled (``dt`` set) or the integrators' derivative."""
-        n_in = 15 + 12 + 1
-        P = np.eye(n_in)
-        nxt, wrench, tap, err = self._linear_law(P[:, :15], P[:, 15:27], P[:, 27], loops, inject)
+        ns = 18
+        P = np.eye(ns + 12 + 1)
+        nxt, wrench, tap, err = self._linear_law(P[:, :ns], P[:, ns : ns + 12], P[:, -1], loops, inject, phase)
         dt = None if self.rate_hz is None else 1.0 / self.rate_hz
         if dt is None:
             nxt[:, 0:6] = err
         else:
-            nxt[:, 0:6] = P[:, 0:6] + dt * err
+            # The position integrator adds its error once per position-loop sample, over that period.
+            slow = dt if phase is None else (dt * self.decimation if phase % self.decimation == 0 else 0.0)
+            nxt[:, 0:3] = P[:, 0:3] + slow * err[:, 0:3]
+            nxt[:, 3:6] = P[:, 3:6] + dt * err[:, 3:6]
         M, F = nxt.T, wrench.T
-        return M[:, :15], M[:, 15:27], M[:, 27:], F[:, :15], F[:, 15:27], F[:, 27:], tap[None, :15], tap[None, 15:27]
+        x0, w0 = ns, ns + 12
+        return (M[:, :x0], M[:, x0:w0], M[:, w0:], F[:, :x0], F[:, x0:w0], F[:, w0:], tap[None, :x0], tap[None, x0:w0])
 
     def live_states(
         self, loops: Loops = "all", inject: tuple[str, int] | None = None, phase: int | str | None = None
     ) -> np.ndarray:
-        """Indices (of the 15) of the states the law has: integrators of the axes with an integral gain (the
-        position ones only with every loop closed), the gyro filter's delays, the last filtered rate."""
-        keep = np.zeros(15, dtype=bool)
+        """Indices (of the 18) of the states the law has: integrators of the axes with an integral gain (the
+        position ones only with every loop closed), the gyro filter's delays, the last filtered rate, and the
+        held set-point of a slower position loop (in a multi-rate ``phase`` only)."""
+        keep = np.zeros(18, dtype=bool)
         keep[0:3] = (self.ki_pos > 0) & (loops == "all")
         if self.split:
             keep[3:6] = self.rate_i > 0
             keep[6:12] = self._lp is not None
             keep[12:15] = bool(np.any(self.rate_d > 0))
+        keep[15:18] = phase is not None and self.decimation > 1 and loops == "all"
         return np.nonzero(keep)[0]
 
     def linear_controller(self) -> LinearController:
@@ -277,6 +311,7 @@ class PDCascade(PositionYawSetPoint, ControllerBase):
             *(f"int_{a}" for a in pqr),
             *(f"gyro_lp{j}_{a}" for j in (1, 2) for a in pqr),
             *(f"rate_last_{a}" for a in pqr),
+            *(f"acc_held_{a}" for a in "xyz"),
         )
         dt = None if self.rate_hz is None else 1.0 / self.rate_hz
         names = tuple(all_names[i] for i in k)
@@ -301,18 +336,20 @@ class RateLoopCascade(PDCascade):
 
     @property
     def phases(self) -> int:
-        """Every loop runs at the one rate: 1 sample per period."""
-        return 1
+        """Rate-loop samples per position-loop sample (1: every loop at one rate)."""
+        return self.decimation
 
     def linear_maps(
         self, loops: Loops = "all", inject: tuple[str, int] | None = None, phase: int | None = None
     ) -> LawMaps:
         """The law's linearisation at hover in the rotor-thrust channel (:class:`LawMaps`, the cascade
-        analysis's form), with the loops outside ``loops`` open and ``inject`` replaced by an input."""
-        A, B, Bw, C, D, Dw, Cy, Dy = self._probe(loops, inject)
+        analysis's form), with the loops outside ``loops`` open and ``inject`` replaced by an input; at
+        rate-loop sample ``phase`` of the position loop's period, or every loop at ``rate_hz`` (None)."""
+        A, B, Bw, C, D, Dw, Cy, Dy = self._probe(loops, inject, phase)
         Mi = self._Minv
         if inject is None:
-            Bw, Dw, Cy, Dy = np.zeros((15, 0)), np.zeros((4, 0)), np.zeros((0, 15)), np.zeros((0, 12))
+            n = A.shape[0]
+            Bw, Dw, Cy, Dy = np.zeros((n, 0)), np.zeros((4, 0)), np.zeros((0, n)), np.zeros((0, 12))
         return LawMaps(A, B, Mi @ C, Mi @ D, Bw, Mi @ Dw, Cy, Dy)
 
 

@@ -229,7 +229,8 @@ class PDCascadeSpec(StrictModel):
 
     ``design`` replaces ``position`` and ``attitude``: the gains (split mode, rate D on the measured
     rate) are placed for per-loop crossovers and phase margins (:mod:`quadctl.controllers.cascade_design`).
-    ``gyro_cutoff_hz`` runs the rate loop on the gyro through a 2nd-order Butterworth low-pass at ``rate_hz``.
+    ``gyro_cutoff_hz`` runs the rate loop on the gyro through a 2nd-order Butterworth low-pass at ``rate_hz``;
+    ``position_hz`` runs the position loop slower (holding its set-point between samples), as flight stacks do.
     """
 
     type: Literal["pd_cascade"]
@@ -239,6 +240,7 @@ class PDCascadeSpec(StrictModel):
     attitude: AttitudeGains | None = None
     design: CascadeDesign | None = None
     gyro_cutoff_hz: float | None = Field(default=None, gt=0, description="[Hz] below rate_hz / 2")
+    position_hz: float | None = Field(default=None, gt=0, description="[Hz] the position loop's; divides rate_hz")
     gyroscopic_compensation: bool = False
     tilt_compensation: bool = False
     max_tilt_deg: float | None = Field(default=None, gt=0, lt=90)
@@ -250,7 +252,7 @@ class PDCascadeSpec(StrictModel):
             raise ValueError("give position and attitude gains, or design (loop targets)")
         if self.design is not None and (self.position is not None or self.attitude is not None):
             raise ValueError("design places the position and attitude gains: give design or the gains, not both")
-        sampled = self.design is not None or self.gyro_cutoff_hz is not None
+        sampled = self.design is not None or self.gyro_cutoff_hz is not None or self.position_hz is not None
         if self.attitude is not None and any(d > 0 for d in self.attitude.rate_d):
             if self.attitude.mode != "split":
                 raise ValueError("attitude.rate_d is the split mode's rate D")
@@ -259,6 +261,13 @@ class PDCascadeSpec(StrictModel):
             raise ValueError("rate_hz is needed: the rate D, the gyro filter and a design are sampled")
         if self.gyro_cutoff_hz is not None and self.rate_hz is not None and self.gyro_cutoff_hz >= self.rate_hz / 2:
             raise ValueError(f"gyro_cutoff_hz must be below rate_hz / 2 = {self.rate_hz / 2:g} Hz")
+        if self.position_hz is not None and self.rate_hz is not None:
+            ratio = self.rate_hz / self.position_hz
+            if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-9:
+                raise ValueError(
+                    f"position_hz must divide rate_hz ({self.rate_hz:g} Hz) a whole number of times, got "
+                    f"{self.position_hz:g} Hz"
+                )
         return self
 
 
