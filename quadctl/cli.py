@@ -869,7 +869,10 @@ def identify(
             for w in wins:
                 if w.log not in known:
                     raise ConfigError("--window", f"{w.log} is not one of the logs given", w.log)
-        res = _identify(read, m, geometry, izz=izz, windows=wins, bootstrap=bootstrap, seed=seed, progress=stage)
+        res = _identify(
+            read, m, geometry, izz=izz, windows=wins, bootstrap=bootstrap, seed=seed, progress=stage,
+            geometry_option=None if vehicle is None else "--vehicle",
+        )  # fmt: skip
     if target is not None:
         import yaml
 

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from quadctl.errors import ConfigError
+from quadctl.identify.checks import check_logs
 from quadctl.identify.logs import G0, FlightLog
 from quadctl.identify.result import CRAZYFLIE_GEOMETRY, Diagnostics, Estimate, Geometry, Identification, Window
 
@@ -168,6 +169,95 @@ def _parabola_min(x: np.ndarray, y: np.ndarray) -> float:
     return float(-b / (2 * a)) if a > 0 else float(x1)
 
 
+def _check_arguments(logs: Sequence[FlightLog], mass: float, geometry: Geometry, izz: float | None, seed: int) -> None:
+    """The fit's arguments, before any work: each bad one a ConfigError naming its option."""
+    if not (math.isfinite(mass) and 0 < mass <= 1000):
+        raise ConfigError("--mass", "must be in (0, 1000] kg", mass)
+    if izz is not None and not (math.isfinite(izz) and 0 < izz < 1.0):
+        raise ConfigError("--izz", "must be in (0, 1) kg m^2", izz)
+    if seed < 0:
+        raise ConfigError("--seed", "must be >= 0", seed)
+    if not logs:
+        raise ConfigError("LOG", "give at least one flight log")
+    n_mot = len(geometry.yaw_signs)
+    for lg in logs:
+        if lg.n_motors != n_mot:
+            raise ConfigError(lg.path, f"logs {lg.n_motors} motors; the geometry has {n_mot}")
+
+
+def _check_signs(
+    logs: Sequence[FlightLog],
+    geometry: Geometry,
+    option: str | None,
+    points: Sequence[float],
+    replicates: Sequence[np.ndarray],
+) -> None:
+    """Refuse a fit whose torques and angular accelerations disagree in sign (a point estimate <= 0) or whose
+    interval reaches zero: the geometry does not number its rotors (or sign their drag) as the logs number
+    their motors, and the vehicle it would write is wrong by orders of magnitude."""
+    for axis, point, boot in zip(("roll", "pitch", "yaw"), points, replicates, strict=True):
+        finite = boot[np.isfinite(boot)]  # a replicate without excitation on an axis has no slope there
+        lo = float(np.percentile(finite, 2.5)) if finite.size else math.inf
+        if point > 0 and lo > 0:
+            continue
+        what = "of the wrong sign" if point <= 0 else f"whose 95 % interval reaches zero ({lo:.3g})"
+        source = (
+            "its rotor geometry"
+            if option is not None
+            else "the default Crazyflie 2.1 geometry (give --vehicle for another)"
+        )
+        raise ConfigError(
+            option or ", ".join(lg.path for lg in logs),
+            f"{source} turns the logged commands into {axis} torque {what} against the logged rates: likely a "
+            "motor numbering fault; rotor i of the base vehicle must be motor i of the logs, with the logs' body "
+            "frame (x forward, y left) and drag-moment signs; rotor positions",
+            [list(p) for p in geometry.positions],
+        )
+
+
+def _window_span(lg: FlightLog, w: Window) -> tuple[float, float]:
+    """The user's window on ``lg``, if it lies inside the log and is airborne."""
+    t0, t1 = float(lg.t[0]), float(lg.t[-1])
+    text = f"{w.log}:{w.start:g}:{w.end:g}"
+    if w.start < t0 or w.end > t1:
+        where = "outside" if w.end <= t0 or w.start >= t1 else "partly outside"
+        raise ConfigError("--window", f"{text} lies {where} the log, which runs from {t0:.6g} to {t1:.6g} s")
+    off = float(np.mean(lg.window(w.start, w.end).commands.mean(axis=1) <= AIRBORNE_COMMAND))
+    if off > 0.1:
+        raise ConfigError(
+            "--window",
+            f"{text}: the motors are off (mean command at most {AIRBORNE_COMMAND:g}) in {100 * off:.0f} % of it; "
+            "a window must be airborne",
+        )
+    return w.start, w.end
+
+
+def _segments(logs: Sequence[FlightLog], windows: Sequence[Window] | None) -> tuple[list[_Segment], list[Window], int]:
+    """The stretches the fit uses (the airborne ones, or the user's windows, each checked) with their
+    bootstrap blocks; and the number of blocks."""
+    segs: list[_Segment] = []
+    used: list[Window] = []
+    next_block = 0
+    for lg in logs:
+        spans = _airborne(lg) if windows is None else [_window_span(lg, w) for w in windows if w.log == lg.path]
+        for a, b in spans:
+            i0, i1 = int(np.searchsorted(lg.t, a)), int(np.searchsorted(lg.t, b))
+            if i1 - i0 < int(2 * lg.rate_hz):
+                if windows is not None:
+                    raise ConfigError("--window", f"{lg.path}:{a:g}:{b:g} is shorter than the 2 s a window needs")
+                continue
+            blk = next_block + ((lg.t[i0:i1] - lg.t[i0]) // BLOCK_S).astype(int)
+            next_block = int(blk[-1]) + 1
+            segs.append(_Segment(lg, i0, i1, blk))
+            used.append(Window(lg.path, float(lg.t[i0]), float(lg.t[i1 - 1])))
+    if not segs:
+        raise ConfigError(
+            ", ".join(lg.path for lg in logs),
+            f"no airborne stretch of >= 2 s (mean motor command above {AIRBORNE_COMMAND:g}): nothing to identify",
+        )
+    return segs, used, next_block
+
+
 def identify(
     logs: Sequence[FlightLog],
     mass: float,
@@ -179,6 +269,7 @@ def identify(
     bootstrap: int = 200,
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
+    geometry_option: str | None = None,
 ) -> Identification:
     """Identify the vehicle flown in ``logs`` (see the module docstring).
 
@@ -199,6 +290,9 @@ def identify(
         Seeds the bootstrap.
     progress : callable, optional
         Called with a stage name as each stage starts.
+    geometry_option : str, optional
+        Where ``geometry`` came from (the CLI's ``--vehicle``), named when it does not fit the logs; None:
+        the default Crazyflie geometry.
 
     Raises
     ------
@@ -206,33 +300,12 @@ def identify(
         Bad arguments, or logs without enough airborne, excited data (naming what is missing).
     """
     say = progress or (lambda _s: None)
-    if not (math.isfinite(mass) and 0 < mass <= 1000):
-        raise ConfigError("--mass", "must be in (0, 1000] kg", mass)
-    if not logs:
-        raise ConfigError("LOG", "give at least one flight log")
-    n_mot = len(geometry.yaw_signs)
-    for lg in logs:
-        if lg.n_motors != n_mot:
-            raise ConfigError(lg.path, f"logs {lg.n_motors} motors; the geometry has {n_mot}")
+    _check_arguments(logs, mass, geometry, izz, seed)
+    for w in windows or ():
+        _window_span(next(lg for lg in logs if lg.path == w.log), w)
+    check_logs(logs, None if windows is None else [(w.log, w.start, w.end) for w in windows])
     say("windows")
-    segs: list[_Segment] = []
-    used: list[Window] = []
-    next_block = 0
-    for lg in logs:
-        spans = _airborne(lg) if windows is None else [(w.start, w.end) for w in windows if w.log == lg.path]
-        for a, b in spans:
-            i0, i1 = int(np.searchsorted(lg.t, a)), int(np.searchsorted(lg.t, b))
-            if i1 - i0 < int(2 * lg.rate_hz):
-                continue
-            blk = next_block + ((lg.t[i0:i1] - lg.t[i0]) // BLOCK_S).astype(int)
-            next_block = int(blk[-1]) + 1
-            segs.append(_Segment(lg, i0, i1, blk))
-            used.append(Window(lg.path, float(lg.t[i0]), float(lg.t[i1 - 1])))
-    if not segs:
-        raise ConfigError(
-            ", ".join(lg.path for lg in logs),
-            f"no airborne stretch of >= 2 s (mean motor command above {AIRBORNE_COMMAND:g}): nothing to identify",
-        )
+    segs, used, next_block = _segments(logs, windows)
     n_blocks = next_block
     held = np.arange(n_blocks) % HOLDOUT_EVERY == HOLDOUT_EVERY - 1
     if held.all() or not held.any():
@@ -244,7 +317,6 @@ def identify(
     gyro_f = [_filter(s.gyro, f) for s, f in zip(segs, fs, strict=True)]
     wdot = np.concatenate([np.gradient(g, s.t, axis=0) for g, s in zip(gyro_f, segs, strict=True)])
     rates = np.concatenate(gyro_f)
-    ~held[blk]
     say("motor lag and thrust curve")
 
     def basis(tau: float) -> list[np.ndarray]:
@@ -352,17 +424,7 @@ def identify(
         tq_c, d_c = tq - tq.mean(), d - d.mean()
         bracket.append((float((tq_c @ tq_c) / (tq_c @ d_c)), float(np.corrcoef(tq, d)[0, 1] ** 2)))
     ixx, iyy, yaw_slope = inertia_point  # yaw: Izz / kappa
-    if min(ixx, iyy, yaw_slope) <= 0:
-        # Torque and angular acceleration of opposite sign: the geometry does not number its rotors
-        # (or sign their drag) as the logs number their motors.
-        axis = next(a for a, v in zip(("roll", "pitch", "yaw"), (ixx, iyy, yaw_slope), strict=True) if v <= 0)
-        raise ConfigError(
-            "--vehicle",
-            f"its rotor geometry turns the logged commands into {axis} torque of the wrong sign against the "
-            "logged rates: rotor i of the base vehicle must be motor i of the logs, with the logs' body frame "
-            "(x forward, y left) and drag-moment signs; rotor positions",
-            [list(p) for p in geometry.positions],
-        )
+    _check_signs(logs, geometry, geometry_option, inertia_point, inertia_boot)
     if izz is None:
         izz_v = izz_ratio * 0.5 * (ixx + iyy)
         izz_boot = izz_ratio * 0.5 * (inertia_boot[0] + inertia_boot[1])

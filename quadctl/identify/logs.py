@@ -22,7 +22,16 @@ import numpy as np
 
 from quadctl.errors import ConfigError
 
-__all__ = ["FlightLog", "LogError", "read_log", "read_usd", "read_ulog", "G0", "CRAZYFLIE_COMMAND_FULL_SCALE"]
+__all__ = [
+    "FlightLog",
+    "LogError",
+    "check_clock",
+    "read_log",
+    "read_usd",
+    "read_ulog",
+    "G0",
+    "CRAZYFLIE_COMMAND_FULL_SCALE",
+]
 
 #: Standard gravity [m/s^2]: the Crazyflie logs its accelerometer in g.
 G0 = 9.80665
@@ -84,6 +93,20 @@ class FlightLog:
         )  # fmt: skip
 
 
+def check_clock(path: str | Path, t: np.ndarray) -> None:
+    """Refuse a clock ``t`` [s] that repeats or steps back (a reordered or corrupt log), naming where."""
+    dt = np.diff(t)
+    back = np.flatnonzero(~(dt > 0))
+    if back.size:
+        i = int(back[0])
+        what = "repeats" if dt[i] == 0 else "steps back"
+        raise LogError(
+            path,
+            f"its clock {what} at sample {i + 1} ({t[i]:.6g} s -> {t[i + 1]:.6g} s; {back.size} such "
+            "samples): the log is reordered or corrupt",
+        )
+
+
 def read_log(path: str | Path) -> FlightLog:
     """Read a Crazyflie uSD log or a PX4 ULog, told apart by their first bytes."""
     p = Path(path)
@@ -99,7 +122,7 @@ def read_log(path: str | Path) -> FlightLog:
 
 
 def _cstring(buf: bytes, off: int, p: Path) -> tuple[str, int]:
-    end = buf.find(b"\0", off)
+    end = buf.find(b"\0", off, len(buf) - 4)  # the last 4 bytes are the CRC, never part of a name
     if end < 0:
         raise LogError(p, f"truncated header (an unterminated name at byte {off})")
     try:
@@ -141,6 +164,8 @@ def read_usd(path: str | Path) -> FlightLog:
             var, off = _cstring(buf, off, p)
             if len(var) < 4 or var[-3] != "(" or var[-1] != ")" or var[-2] not in "bBhHiIqQfd":
                 raise LogError(p, f"event {name!r}: variable {var!r} is not name(type)")
+            if var[:-3] in names:
+                raise LogError(p, f"event {name!r} logs the variable {var[:-3]!r} twice")
             names.append(var[:-3])
             codes += var[-2]
         types[tid] = (name, names, struct.Struct("<" + codes))
@@ -168,6 +193,7 @@ def read_usd(path: str | Path) -> FlightLog:
     if k < 100:
         raise LogError(p, f"only {k} samples of {ev_name!r}")
     t = ts * 1e-6
+    check_clock(p, t)
     rate = 1.0 / float(np.median(np.diff(t)))
     if rate < MIN_RATE_HZ:
         raise LogError(p, f"{ev_name!r} is logged at {rate:.3g} Hz; identification needs >= {MIN_RATE_HZ:g} Hz")
@@ -261,6 +287,7 @@ def read_ulog(path: str | Path) -> FlightLog:
     def check_rate(t: np.ndarray, topic: str) -> None:
         if len(t) < 100:
             raise LogError(p, f"{topic}: only {len(t)} samples")
+        check_clock(p, t)
         rate = 1.0 / float(np.median(np.diff(t)))
         if rate < MIN_RATE_HZ:
             raise LogError(
@@ -279,6 +306,8 @@ def read_ulog(path: str | Path) -> FlightLog:
     tm = motors.data["timestamp"] * 1e-6
     check_rate(tm, "actuator_motors")
     n = motor_count(motors.data)
+    if n == 0:
+        raise LogError(p, "actuator_motors holds no motor with finite commands: the motors cannot be identified")
     cmd = np.column_stack([np.interp(tg, tm, np.nan_to_num(motors.data[f"control[{i}]"])) for i in range(n)])
     # PX4's ULog body frame is FRD (x forward, y right, z down): to quadctl's FLU by flipping y and z.
     flip = np.array([1.0, -1.0, -1.0])
