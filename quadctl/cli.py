@@ -830,6 +830,9 @@ def identify(
     bootstrap: Annotated[int, typer.Option(help="Block-bootstrap replicates for the 95 % intervals.")] = 200,
     seed: Annotated[int, typer.Option(help="Seed of the bootstrap.")] = 0,
     no_progress: Annotated[bool, typer.Option("--no-progress", help="No progress display.")] = False,
+    strict: Annotated[
+        bool, typer.Option("--strict", help="Exit 1 when the held-out validation does not beat its baseline.")
+    ] = False,
 ) -> None:
     """Identify a vehicle from flight logs: motor lag, thrust curve, inertia, yaw moment, hover command."""
     from quadctl.identify.fit import CRAZYFLIE_GEOMETRY, Geometry, Window
@@ -890,14 +893,19 @@ def identify(
     if written:
         typer.echo(f"wrote {len(written)} figures to {plots}", err=True)
     d = res.to_dict()
+    from quadctl.identify.fit import baseline_warnings
+
+    beaten = not baseline_warnings(res.validation)
     if fmt is Fmt.json:
         typer.echo(json.dumps(d, indent=2))
-        return
-    from quadctl.summaries import identify_lines, identify_tables
+    else:
+        from quadctl.summaries import identify_lines, identify_tables
 
-    _print([], identify_tables(d), identify_lines(d))
-    if target is not None:
-        typer.echo(f"wrote {target}")
+        _print([], identify_tables(d), identify_lines(d))
+        if target is not None:
+            typer.echo(f"wrote {target}")
+    if strict and not beaten:
+        raise typer.Exit(1)
 
 
 @app.command()

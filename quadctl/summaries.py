@@ -281,10 +281,14 @@ def _g3(v: Any) -> str:
 def identify_lines(d: dict[str, Any]) -> list[str]:
     """Held-out validation, where Izz came from, the windows used, and the notes."""
     val = d["validation"]
+    base = val.get("baseline", {})
     return [
         f"held-out validation ({val.get('held_out_s', 0):.1f} s): thrust NRMSE {_g3(val.get('thrust_nrmse'))}, "
         f"angular acceleration NRMSE (roll, pitch, yaw) {_g3(val.get('angular_acceleration_nrmse'))}, "
         f"{val.get('replay_horizon_s', 0):g} s rate replay NRMSE {_g3(val.get('replay_rate_nrmse'))}",
+        "baseline that knows nothing of the commands (thrust at its mean, zero angular acceleration, the rate "
+        f"held): thrust NRMSE {_g3(base.get('thrust_nrmse'))}, angular acceleration "
+        f"{_g3(base.get('angular_acceleration_nrmse'))}, rate replay {_g3(base.get('replay_rate_nrmse'))}",
         f"Izz: {d['izz_source']}",
         "windows: " + "; ".join(f"{Path(w['log']).name} {w['start']:.2f}-{w['end']:.2f} s" for w in d["windows"]),
         *(f"note: {w}" for w in d["warnings"]),

@@ -162,6 +162,28 @@ def test_a_synthetic_log_of_known_parameters_is_recovered(tmp_path: Path) -> Non
     # k w_max^2 c^2; the three coefficients alone are not identified by it (correlated: see their intervals).
     c = np.linspace(0.85 * c_h, 1.15 * c_h, 5)
     np.testing.assert_allclose(c0 + c1 * c + c2 * c**2, k * w_max**2 * c**2, rtol=0.10)
+    # The right model beats the baseline that knows nothing of the commands on every held-out figure.
+    val = d["validation"]
+    assert set(val["baseline"]) == {"thrust_nrmse", "angular_acceleration_nrmse", "replay_rate_nrmse"}
+    assert val["thrust_nrmse"] < val["baseline"]["thrust_nrmse"]
+    assert all(m < b for m, b in zip(val["replay_rate_nrmse"], val["baseline"]["replay_rate_nrmse"], strict=True))
+    assert not [w for w in d["warnings"] if w.startswith("validation:")]
+
+
+def test_a_model_that_does_not_beat_its_baseline_says_so_and_strict_fails(real: object) -> None:
+    """The real flights' 0.25 s roll and pitch replays (NRMSE 2.53 / 1.46) are worse than holding the rate
+    (0.65 / 1.23): the JSON's baseline has the same keys, the warnings say it, --strict exits 1."""
+    val = real.validation
+    base = val["baseline"]
+    assert set(base) == {k for k in val if k.endswith("_nrmse")}
+    assert val["replay_rate_nrmse"][0] == pytest.approx(2.53, abs=0.01)
+    assert base["replay_rate_nrmse"][0] == pytest.approx(0.648, abs=0.01)
+    assert base["replay_rate_nrmse"][1] == pytest.approx(1.23, abs=0.01)
+    said = [w for w in real.warnings if w.startswith("validation:")]
+    assert any("roll replayed rate" in w for w in said) and any("pitch replayed rate" in w for w in said)
+    logs = [str(p) for p in LOGS]
+    assert runner.invoke(app, ["identify", *logs, "--no-progress", "--bootstrap", "10"]).exit_code == 0
+    assert runner.invoke(app, ["identify", *logs, "--no-progress", "--bootstrap", "10", "--strict"]).exit_code == 1
 
 
 def _write_vehicle(folder: Path, vehicle: dict) -> Path:

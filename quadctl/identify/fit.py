@@ -52,6 +52,7 @@ __all__ = [
     "CRAZYFLIE_GEOMETRY",
     "lagged",
     "Window",
+    "baseline_warnings",
 ]
 
 AIRBORNE_COMMAND = 0.2
@@ -462,6 +463,7 @@ def identify(
     validation, replay = _validate(
         held, blk, y, tb, wdot, rates, theta, (ixx, iyy, izz_v / kappa), np.asarray(intercepts), segs, B, fs
     )
+    warnings += baseline_warnings(validation)
     fit_rows = ~held[blk]
     thrust_all = np.concatenate([b.sum(axis=2) for b in B]) @ theta
     torque, accel = [], []
@@ -598,7 +600,11 @@ def _validate(
     fs: np.ndarray,
 ) -> tuple[dict[str, Any], tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """NRMSE on the held-out blocks: thrust, angular acceleration per axis, and a short replay of rates;
-    with the replay of the held-out stretch whose rates vary most ``(t, logged, replayed)``, for plots."""
+    with the replay of the held-out stretch whose rates vary most ``(t, logged, replayed)``, for plots.
+
+    ``baseline`` holds the same figures for a model that knows nothing of the commands: the thrust at its
+    mean over the fitted blocks, zero angular acceleration, the rate held at its value where the replay
+    starts. A model worth its parameters beats it (:func:`baseline_warnings`)."""
     sel = held[blk]
     none = (np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)))
     if not sel.any():
@@ -609,6 +615,7 @@ def _validate(
     # Replay: from each held-out block's start, integrate the model's angular acceleration and compare
     # with the logged rates over REPLAY_S.
     errs: list[np.ndarray] = []
+    held_errs: list[np.ndarray] = []
     example, spread = none, -1.0
     off = 0
     for s, f in zip(segs, fs, strict=True):
@@ -623,6 +630,7 @@ def _validate(
             acc = wdot_pred[ii]
             w = rates[ii[0]] + np.concatenate([np.zeros((1, 3)), np.cumsum(acc[:-1], axis=0) / f])
             errs.append(w - rates[ii])
+            held_errs.append(rates[ii[0]] - rates[ii])
             if float(np.std(rates[ii])) > spread:
                 spread = float(np.std(rates[ii]))
                 example = (np.arange(n) / f, rates[ii].copy(), w)
@@ -632,9 +640,45 @@ def _validate(
         "thrust_nrmse": _nrmse(thrust_pred[sel], y[sel]),
         "angular_acceleration_nrmse": [_nrmse(wdot_pred[sel, a], wdot[sel, a]) for a in range(3)],
     }
+    base: dict[str, Any] = {
+        "thrust_nrmse": _nrmse(np.full(int(sel.sum()), float(np.mean(y[~sel]))), y[sel]),
+        "angular_acceleration_nrmse": [_nrmse(np.zeros(int(sel.sum())), wdot[sel, a]) for a in range(3)],
+    }
     if errs:
         # Normalised by the rates' spread over all held-out data (a 0.25 s stretch of hover has almost none).
-        e, sd = np.concatenate(errs), np.std(rates[sel], axis=0)
-        out["replay_rate_nrmse"] = [float(np.sqrt(np.mean(e[:, a] ** 2)) / max(sd[a], 1e-12)) for a in range(3)]
+        sd = np.std(rates[sel], axis=0)
+
+        def replay_nrmse(e: np.ndarray) -> list[float]:
+            return [float(np.sqrt(np.mean(e[:, a] ** 2)) / max(sd[a], 1e-12)) for a in range(3)]
+
+        out["replay_rate_nrmse"] = replay_nrmse(np.concatenate(errs))
         out["replay_horizon_s"] = REPLAY_S
+        base["replay_rate_nrmse"] = replay_nrmse(np.concatenate(held_errs))
+    out["baseline"] = base
     return out, example
+
+
+_FIGURES = {
+    "thrust_nrmse": ("thrust", "its mean"),
+    "angular_acceleration_nrmse": ("angular acceleration", "zero"),
+    "replay_rate_nrmse": ("replayed rate", "holding the rate where the replay starts"),
+}
+
+
+def baseline_warnings(validation: dict[str, Any]) -> list[str]:
+    """One line per held-out figure the model does not beat its baseline on (``validation["baseline"]``)."""
+    base = validation.get("baseline", {})
+    out = []
+    for key, (what, naive) in _FIGURES.items():
+        model, ref = validation.get(key), base.get(key)
+        if model is None or ref is None:
+            continue
+        axes = ("roll ", "pitch ", "yaw ")
+        pairs = [("", model, ref)] if not isinstance(model, list) else list(zip(axes, model, ref, strict=True))
+        for axis, m, r in pairs:
+            if m is not None and r is not None and m >= r:
+                out.append(
+                    f"validation: the held-out {axis}{what} (NRMSE {m:.3g}) is no better than {naive} ({r:.3g}): "
+                    "the model does not beat a baseline that knows nothing of the commands there"
+                )
+    return out
