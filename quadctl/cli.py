@@ -833,6 +833,10 @@ def identify(
     strict: Annotated[
         bool, typer.Option("--strict", help="Exit 1 when the held-out validation does not beat its baseline.")
     ] = False,
+    validate: Annotated[
+        list[str] | None,
+        typer.Option("--validate", help="A flight log to validate on instead of held-out blocks (repeatable)."),
+    ] = None,
 ) -> None:
     """Identify a vehicle from flight logs: motor lag, thrust curve, inertia, yaw moment, hover command."""
     from quadctl.identify.fit import CRAZYFLIE_GEOMETRY, Geometry, Window
@@ -842,7 +846,8 @@ def identify(
 
     if not 10 <= bootstrap <= 10000:
         raise ConfigError("--bootstrap", "must be in [10, 10000]", bootstrap)
-    target = output_file(out, "-o", (".yaml", ".yml"), (*logs, *vehicle_files(vehicle))) if out else None
+    inputs = (*logs, *(validate or ()), *vehicle_files(vehicle))
+    target = output_file(out, "-o", (".yaml", ".yml"), inputs) if out else None
     folder = output_folder(plots, "--plots") if plots else None
     geometry, base_mass = CRAZYFLIE_GEOMETRY, 0.027
     if vehicle is not None:
@@ -862,6 +867,7 @@ def identify(
         for lg in logs:
             read.append(read_log(lg))
             bar.advance(task)
+        unseen = [read_log(lg) for lg in validate or ()]
 
         def stage(what: str) -> None:
             bar.update(task, description=what)
@@ -874,7 +880,7 @@ def identify(
                     raise ConfigError("--window", f"{w.log} is not one of the logs given", w.log)
         res = _identify(
             read, m, geometry, izz=izz, windows=wins, bootstrap=bootstrap, seed=seed, progress=stage,
-            geometry_option=None if vehicle is None else "--vehicle",
+            geometry_option=None if vehicle is None else "--vehicle", validate=unseen,
         )  # fmt: skip
     if target is not None:
         import yaml

@@ -282,8 +282,9 @@ def identify_lines(d: dict[str, Any]) -> list[str]:
     """Held-out validation, where Izz came from, the windows used, and the notes."""
     val = d["validation"]
     base = val.get("baseline", {})
+    where = "held-out" if "logs" not in val else "on " + ", ".join(Path(lg).name for lg in val["logs"])
     return [
-        f"held-out validation ({val.get('held_out_s', 0):.1f} s): thrust NRMSE {_g3(val.get('thrust_nrmse'))}, "
+        f"{where} validation ({val.get('held_out_s', 0):.1f} s): thrust NRMSE {_g3(val.get('thrust_nrmse'))}, "
         f"angular acceleration NRMSE (roll, pitch, yaw) {_g3(val.get('angular_acceleration_nrmse'))}, "
         f"{val.get('replay_horizon_s', 0):g} s rate replay NRMSE {_g3(val.get('replay_rate_nrmse'))}",
         "baseline that knows nothing of the commands (thrust at its mean, zero angular acceleration, the rate "

@@ -296,3 +296,25 @@ def test_a_window_is_log_start_end_and_a_bad_one_is_exit_2_naming_it() -> None:
     other = f"{LOGS[1]}:1:2"
     res = runner.invoke(app, ["identify", str(LOGS[0]), "--window", other, "--bootstrap", "10", "--no-progress"])
     assert res.exit_code == 2 and "is not one of the logs given" in res.output, res.output
+
+
+def test_validate_on_a_flight_the_fit_never_saw(tmp_path: Path) -> None:
+    """--validate: the fit uses every block of log10 and log16, the validation is the roll flight log15,
+    named in validation.logs, with its baseline; a validation flight that is a fitted one is refused."""
+    fit = [str(LOGS[0]), str(LOGS[2])]
+    res = runner.invoke(
+        app,
+        ["identify", *fit, "--validate", str(LOGS[1]), "--format", "json", "--no-progress", "--bootstrap", "10"],
+    )
+    assert res.exit_code == 0, res.output
+    d = json.loads(res.stdout)
+    val = d["validation"]
+    assert val["logs"] == [str(LOGS[1])] and d["logs"] == fit
+    assert {w["log"] for w in d["windows"]} == set(fit)
+    assert val["held_out_s"] > 30 and set(val["baseline"]) == {"thrust_nrmse", "angular_acceleration_nrmse",
+                                                                 "replay_rate_nrmse"}  # fmt: skip
+    assert val["thrust_nrmse"] < val["baseline"]["thrust_nrmse"]  # log15's thrust is predicted from log10, log16
+    copy = tmp_path / "log10-again"
+    copy.write_bytes(LOGS[0].read_bytes())
+    again = runner.invoke(app, ["identify", *fit, "--validate", str(copy), "--no-progress", "--bootstrap", "10"])
+    assert again.exit_code == 2 and "the same flight as" in again.output and str(copy) in again.output

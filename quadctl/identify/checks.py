@@ -95,20 +95,24 @@ def check_log(log: FlightLog, spans: Sequence[tuple[float, float]] | None = None
 
 
 def check_logs(
-    logs: Sequence[FlightLog], windows: Sequence[tuple[str, float, float]] | None = None
+    logs: Sequence[FlightLog],
+    windows: Sequence[tuple[str, float, float]] | None = None,
+    against: Sequence[FlightLog] = (),
 ) -> Sequence[FlightLog]:
-    """Every log checked (:func:`check_log`, within the ``(log, start, end)`` windows when given), and none
-    given twice.
+    """Every log checked (:func:`check_log`, within the ``(log, start, end)`` windows when given), none given
+    twice, and none the same flight as one of ``against`` (logs checked already: the fitted ones, when these
+    validate them).
 
     Raises
     ------
     LogError
-        Naming both files when two are the same flight: counted twice, its data would halve the intervals.
+        Naming both files when two are the same flight: counted twice, its data would halve the intervals
+        (or validate the fit on its own data).
     """
     for lg in logs:
         check_log(lg, None if windows is None else [(a, b) for name, a, b in windows if name == lg.path])
     for i, a in enumerate(logs):
-        for b in logs[:i]:
+        for b in [*against, *logs[:i]]:
             same = a.t.shape == b.t.shape and np.array_equal(a.t, b.t) and np.array_equal(a.commands, b.commands)
             if same:
                 raise LogError(

@@ -271,6 +271,7 @@ def identify(
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
     geometry_option: str | None = None,
+    validate: Sequence[FlightLog] = (),
 ) -> Identification:
     """Identify the vehicle flown in ``logs`` (see the module docstring).
 
@@ -294,6 +295,9 @@ def identify(
     geometry_option : str, optional
         Where ``geometry`` came from (the CLI's ``--vehicle``), named when it does not fit the logs; None:
         the default Crazyflie geometry.
+    validate : sequence of FlightLog
+        Flights to validate on instead of held-out blocks (the fit then uses every block of ``logs``);
+        named in ``validation["logs"]``.
 
     Raises
     ------
@@ -305,29 +309,18 @@ def identify(
     for w in windows or ():
         _window_span(next(lg for lg in logs if lg.path == w.log), w)
     check_logs(logs, None if windows is None else [(w.log, w.start, w.end) for w in windows])
+    check_logs(validate, against=logs)  # a validation flight is checked, and is none of the fitted ones
     say("windows")
     segs, used, next_block = _segments(logs, windows)
     n_blocks = next_block
     held = np.arange(n_blocks) % HOLDOUT_EVERY == HOLDOUT_EVERY - 1
-    if held.all() or not held.any():
+    if held.all() or not held.any() or validate:  # flights the fit never saw validate it instead
         held = np.zeros(n_blocks, dtype=bool)
-    # Per sample of all segments: block id, thrust target, filtered rates and their derivative.
-    blk = np.concatenate([s.blocks for s in segs])
-    fs = np.array([s.log.rate_hz for s in segs])
-    y = np.concatenate([_filter(mass * s.acc[:, 2], f) for s, f in zip(segs, fs, strict=True)])
-    gyro_f = [_filter(s.gyro, f) for s, f in zip(segs, fs, strict=True)]
-    wdot = np.concatenate([np.gradient(g, s.t, axis=0) for g, s in zip(gyro_f, segs, strict=True)])
-    rates = np.concatenate(gyro_f)
+    blk, fs, y, rates, wdot = _signals(segs, mass)
     say("motor lag and thrust curve")
 
     def basis(tau: float) -> list[np.ndarray]:
-        """Per segment (k, 3, n): [1, c_f, c_f^2] per motor, filtered like the targets."""
-        out = []
-        for s, f in zip(segs, fs, strict=True):
-            cf = lagged(s.commands, tau, 1.0 / f)
-            stack = np.stack([np.ones_like(cf), cf, cf * cf], axis=1)  # (k, 3, n)
-            out.append(_filter(stack.reshape(len(cf), -1), f).reshape(stack.shape))
-        return out
+        return _basis(segs, fs, tau)
 
     # Normal equations of the thrust fit per block and per grid T_m: X = sum over motors of the basis.
     nb = n_blocks
@@ -371,8 +364,7 @@ def identify(
     say("inertia and yaw moment")
     # Torque basis at the point T_m: per axis (k, 3) so that torque = basis @ theta.
     B = basis(tau)
-    maps = geometry.torque_maps()
-    tb = np.concatenate([np.einsum("kjn,an->kaj", b, maps) for b in B])  # (k, 3 axes, 3 coefficients)
+    tb = _torque_basis(B, geometry)
     excited = np.zeros((3, nb), dtype=bool)
     for ax in range(3):
         ss = np.bincount(blk, weights=rates[:, ax] ** 2, minlength=nb)
@@ -460,9 +452,11 @@ def identify(
     med = np.array([np.median(cmd_mean[level & (blk == b)]) for b in hov_blocks])
     hov_boot = np.array([np.median(rng.choice(med, size=len(med))) for _ in range(bootstrap)])
     say("validation")
-    validation, replay = _validate(
-        held, blk, y, tb, wdot, rates, theta, (ixx, iyy, izz_v / kappa), np.asarray(intercepts), segs, B, fs
-    )
+    model = (theta, (ixx, iyy, izz_v / kappa), np.asarray(intercepts), float(np.mean(y[~held[blk]])))
+    if validate:
+        validation, replay = _validate_on(validate, mass, tau, geometry, model)
+    else:
+        validation, replay = _validate(held, blk, y, tb, wdot, rates, model, segs, B, fs)
     warnings += baseline_warnings(validation)
     fit_rows = ~held[blk]
     thrust_all = np.concatenate([b.sum(axis=2) for b in B]) @ theta
@@ -585,6 +579,52 @@ def _nrmse(pred: np.ndarray, meas: np.ndarray) -> float | None:
     return None if sd == 0 or meas.size == 0 else float(np.sqrt(np.mean((pred - meas) ** 2)) / sd)
 
 
+#: What the validation replays: the thrust curve, (Ixx, Iyy, Izz / kappa), the torque intercepts, and the mean
+#: thrust over the fitted data (the baseline's prediction).
+Model = tuple[np.ndarray, tuple[float, float, float], np.ndarray, float]
+
+
+def _signals(segs: list[_Segment], mass: float) -> tuple[np.ndarray, ...]:
+    """Per sample of all segments: block id, each segment's rate [Hz], the thrust target ``m a_z`` [N], the
+    filtered rates [rad/s] and their derivative [rad/s^2]."""
+    blk = np.concatenate([s.blocks for s in segs])
+    fs = np.array([s.log.rate_hz for s in segs])
+    y = np.concatenate([_filter(mass * s.acc[:, 2], f) for s, f in zip(segs, fs, strict=True)])
+    gyro_f = [_filter(s.gyro, f) for s, f in zip(segs, fs, strict=True)]
+    wdot = np.concatenate([np.gradient(g, s.t, axis=0) for g, s in zip(gyro_f, segs, strict=True)])
+    return blk, fs, y, np.concatenate(gyro_f), wdot
+
+
+def _basis(segs: list[_Segment], fs: np.ndarray, tau: float) -> list[np.ndarray]:
+    """Per segment (k, 3, n): [1, c_f, c_f^2] per motor with the commands through the lag ``tau`` [s],
+    filtered like the targets."""
+    out = []
+    for s, f in zip(segs, fs, strict=True):
+        cf = lagged(s.commands, tau, 1.0 / f)
+        stack = np.stack([np.ones_like(cf), cf, cf * cf], axis=1)  # (k, 3, n)
+        out.append(_filter(stack.reshape(len(cf), -1), f).reshape(stack.shape))
+    return out
+
+
+def _torque_basis(B: list[np.ndarray], geometry: Geometry) -> np.ndarray:
+    """(k, 3 axes, 3 coefficients): body torque = basis @ thrust-curve coefficients."""
+    maps = geometry.torque_maps()
+    return np.concatenate([np.einsum("kjn,an->kaj", b, maps) for b in B])
+
+
+def _validate_on(
+    flights: Sequence[FlightLog], mass: float, tau: float, geometry: Geometry, model: Model
+) -> tuple[dict[str, Any], tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The validation of :func:`_validate` on whole flights the fit never saw (their airborne stretches)."""
+    segs, _, n_blocks = _segments(flights, None)
+    blk, fs, y, rates, wdot = _signals(segs, mass)
+    B = _basis(segs, fs, tau)
+    out, example = _validate(np.ones(n_blocks, dtype=bool), blk, y, _torque_basis(B, geometry), wdot, rates, model,
+                             segs, B, fs)  # fmt: skip
+    out["logs"] = [lg.path for lg in flights]
+    return out, example
+
+
 def _validate(
     held: np.ndarray,
     blk: np.ndarray,
@@ -592,9 +632,7 @@ def _validate(
     tb: np.ndarray,
     wdot: np.ndarray,
     rates: np.ndarray,
-    theta: np.ndarray,
-    inertia: tuple[float, float, float],
-    intercepts: np.ndarray,
+    model: Model,
     segs: list[_Segment],
     B: list[np.ndarray],
     fs: np.ndarray,
@@ -609,6 +647,7 @@ def _validate(
     none = (np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)))
     if not sel.any():
         return {"held_out_s": 0.0, "reason": "too little data to hold any out"}, none
+    theta, inertia, intercepts, thrust_mean = model
     thrust_pred = np.concatenate([b.sum(axis=2) for b in B]) @ theta
     I = np.asarray(inertia)
     wdot_pred = (tb @ theta - intercepts) / I  # (k, 3)
@@ -641,7 +680,7 @@ def _validate(
         "angular_acceleration_nrmse": [_nrmse(wdot_pred[sel, a], wdot[sel, a]) for a in range(3)],
     }
     base: dict[str, Any] = {
-        "thrust_nrmse": _nrmse(np.full(int(sel.sum()), float(np.mean(y[~sel]))), y[sel]),
+        "thrust_nrmse": _nrmse(np.full(int(sel.sum()), thrust_mean), y[sel]),
         "angular_acceleration_nrmse": [_nrmse(np.zeros(int(sel.sum())), wdot[sel, a]) for a in range(3)],
     }
     if errs:
