@@ -937,7 +937,15 @@ def main() -> None:
         typer.echo(f"warning: {category.__name__}: {text}", err=True)
 
     debug = "--debug" in sys.argv or bool(os.environ.get("QUADCTL_DEBUG"))
-    with warnings.catch_warnings():
+    from quadctl._numba import compile_notice
+
+    def compiling() -> None:
+        typer.echo(
+            "compiling quadctl's numba kernels: once for this environment (about half a minute), cached after",
+            err=True,
+        )
+
+    with warnings.catch_warnings(), compile_notice(compiling):
         if not debug:
             warnings.showwarning = one_line
         _run_app()

@@ -298,3 +298,20 @@ def test_compare_flies_the_same_steps_on_every_study_and_names_what_failed() -> 
     assert all("max_settling_time_s" in r["failed"] for r in json.loads(strict.stdout))
     bad = cli("compare", *studies, "--step", "q:1")
     assert bad.exit_code == 2 and "--step" in bad.stderr
+
+
+@pytest.mark.slow
+def test_the_first_run_says_it_is_compiling_and_a_warm_run_says_nothing(tmp_path: Path) -> None:
+    """Issue 34: a fresh environment's first `quadctl report` compiled for 27-35 s in silence. With an empty
+    numba cache it now says so on stderr in one line; the next run, from the cache, prints nothing there."""
+    import os
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba-cache")}
+    cmd = [sys.executable, "-c", "from quadctl.cli import main; main()", "report", "--format", "json"]
+    cold = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+    assert cold.returncode == 0, cold.stderr
+    lines = [ln for ln in cold.stderr.splitlines() if ln.strip()]
+    assert lines == ["compiling quadctl's numba kernels: once for this environment (about half a minute), cached after"]
+    assert json.loads(cold.stdout)["closed_loop"]
+    warm = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+    assert warm.returncode == 0 and warm.stderr == "", warm.stderr
