@@ -24,6 +24,7 @@ from quadctl.analysis.requirements import Requirement, StepOutcome, check_requir
 from quadctl.analysis.setup import DesignedController, Setup
 from quadctl.analysis.summary import FlownLoop, LoopSummary, loop_summary
 from quadctl.analysis.verification import StepResult, mpc_counts, verify_step
+from quadctl.named import Named
 from quadctl.sim.loop import budget_runs
 
 # Requirement, StepOutcome and check_requirements are requirements.py's, re-exported where they were first.
@@ -74,7 +75,9 @@ class StabilityReport:
     loop: ClosedLoop
     eigenvalues: np.ndarray
     modes: tuple[Mode, ...]
+    #: By position, or by channel as the JSON keys them (``rep.margins["Mx"]``; :class:`~quadctl.named.Named`).
     margins: tuple[ChannelMargins, ...]
+    #: By position, or by axis (``rep.steps["x"]``; a name two steps share by position only).
     steps: tuple[StepResult, ...]
     requirements: tuple[Requirement, ...]
     design: DesignedController
@@ -293,8 +296,8 @@ def analyze(setup: Setup) -> StabilityReport:
         loop=loop,
         eigenvalues=ev,
         modes=mds,
-        margins=flown.margins,
-        steps=steps,
+        margins=Named(flown.margins, "channel"),
+        steps=Named(steps, "axis"),
         requirements=tuple(
             check_requirements(setup.requirements, flown.min_damping, flown.margins, steps, verdict_, cascade, recovery)
         ),
