@@ -29,6 +29,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+from collections.abc import Callable
 from typing import Literal
 
 import numpy as np
@@ -200,7 +201,7 @@ def axis_loop(
         u = a_des
         nxt_extra: dict[str, np.ndarray] = {}
     else:
-        u, nxt_extra, terms = _rotational(model, g, broken, ix, unit, row, a_des, terms)
+        u, nxt_extra, terms = _rotational(model, g, broken, ix, unit, a_des, terms)
     return _assemble(model, Ad, Bd, ix, N, u, nxt_extra, terms, broken)
 
 
@@ -210,7 +211,15 @@ def _w(N: int) -> np.ndarray:
     return r
 
 
-def _rotational(model, g, broken, ix, unit, row, a_des, terms):  # type: ignore[no-untyped-def]
+def _rotational(
+    model: AxisModel,
+    g: AxisGains,
+    broken: Stage | None,
+    ix: dict[str, int],
+    unit: Callable[[str], np.ndarray],
+    a_des: np.ndarray,
+    terms: list[np.ndarray],
+) -> tuple[np.ndarray, dict[str, np.ndarray], list[np.ndarray]]:
     """The attitude and rate loops of a rotational axis: its command and its filter and integrator updates."""
     e_ang = a_des - unit("th")
     w_des = g.kp_att * e_ang
@@ -233,7 +242,17 @@ def _rotational(model, g, broken, ix, unit, row, a_des, terms):  # type: ignore[
     return alpha, nxt, terms
 
 
-def _assemble(model, Ad, Bd, ix, N, u, nxt_extra, terms, broken):  # type: ignore[no-untyped-def]
+def _assemble(
+    model: AxisModel,
+    Ad: np.ndarray,
+    Bd: np.ndarray,
+    ix: dict[str, int],
+    N: int,
+    u: np.ndarray,
+    nxt_extra: dict[str, np.ndarray],
+    terms: list[np.ndarray],
+    broken: Stage | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, int]]:
     """``(A, B, T)`` of one sample from the command ``u`` and the law's state updates (rows over x and w)."""
     M = np.zeros((N, N + 1))
     n = Ad.shape[0]
