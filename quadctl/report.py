@@ -126,6 +126,23 @@ def report_tables(report: StabilityReport) -> list[Table]:
             ],
         )
     )
+    ax = report.axis_margins
+    if ax:
+        out.append(
+            (
+                "Margins at the axis channels (the rotor commands as the wrench they make; the requirements "
+                "judge the worse of these and the rotors')",
+                [
+                    Column("channel", tuple(m.channel for m in ax)),
+                    Column("GM− [dB]", tuple(signed(m.gain_margin_lower_db) for m in ax)),
+                    Column("GM+ [dB]", tuple(signed(m.gain_margin_upper_db) for m in ax)),
+                    Column("PM [deg]", tuple(fmt(m.phase_margin_deg, 3) for m in ax)),
+                    Column("ωc [rad/s]", tuple(fmt(m.gain_crossover_rad_s, 3) for m in ax), priority=2),
+                    Column("delay [s]", tuple(fmt(m.delay_margin_s, 3) for m in ax)),
+                    Column("disk α [-]", tuple(fmt(m.disk_margin, 3) for m in ax), priority=2),
+                ],
+            )
+        )
     if report.cascade:
         rows = [(c, m) for c in report.cascade for m in c.margins]
         out.append(

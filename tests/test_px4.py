@@ -75,7 +75,8 @@ def test_quad_x_allocation_is_pxs_normalised_mix() -> None:
 
 def test_default_tune_on_the_px4_quad_is_stable_with_recognisable_margins(default_report) -> None:
     rep = default_report
-    assert rep.verdict == "stable" and rep.passed
+    # Stable; it fails only the 30 deg phase margin, on the yaw axis (tests/test_axis_margins.py).
+    assert rep.verdict == "stable" and [r.name for r in rep.requirements if not r.passed] == ["min_phase_margin_deg"]
     loops = {c.name: c for c in rep.cascade}
     assert set(loops) == {"rate loop", "attitude loop", "velocity loop"}
     roll = {c: loops[c].margins[0] for c in loops}
@@ -367,14 +368,14 @@ def test_inline_parameters_and_sih_check_against_the_vehicle() -> None:
 
 
 def test_a_px4_tune_sweeps_like_any_study() -> None:
-    st = quadctl.load_study(
-        DEFAULT_STUDY,
-        overrides=[
-            "sweep={samples: 3, seed: 1, vary: {simulation.mismatch.mass_scale: {uniform: {low: 0.9, high: 1.1}}}}"
-        ],
-    )
-    res = quadctl.sweep(st)
-    assert res.n_samples == 3 and res.success_rate == 1.0
+    vary = "sweep={samples: 3, seed: 1, vary: {simulation.mismatch.mass_scale: {uniform: {low: 0.9, high: 1.1}}}}"
+    res = quadctl.sweep(quadctl.load_study(DEFAULT_STUDY, overrides=[vary]))
+    # Each sample fails as the study does, on its yaw axis's 18 deg (the sweep judges the axes too) ...
+    assert res.n_samples == 3 and res.success_rate == 0.0
+    assert all(s.reason == "min_phase_margin_deg" and s.status == "ok" for s in res.samples)
+    # ... and passes where the requirement is what that axis meets.
+    met = quadctl.sweep(quadctl.load_study(DEFAULT_STUDY, overrides=[vary, "requirements.min_phase_margin_deg=15"]))
+    assert met.n_samples == 3 and met.success_rate == 1.0
 
 
 def test_each_cascade_loop_has_a_bode_plot(default_report) -> None:

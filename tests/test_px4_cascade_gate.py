@@ -20,12 +20,15 @@ from quadctl.controllers.px4.params import read_params
 ROOT = Path(__file__).resolve().parents[1]
 STUDY = ROOT / "configs" / "px4" / "px4_default.yaml"
 GATE = "requirements.cascade={attitude: {min_gain_margin_db: 6}}"
+# The stock tune's yaw axis has PM 18.0 deg broken at the mixer's input (tests/test_axis_margins.py), below the
+# shipped study's 30 deg: the gate tests set that requirement where the axis meets it, so the gate is what fails.
+AXIS_PM = "requirements.min_phase_margin_deg=15"
 runner = CliRunner()
 
 
 @pytest.mark.slow
 def test_a_gate_the_stock_yaw_attitude_loop_misses_fails_the_report_in_every_format(tmp_path: Path) -> None:
-    rep = quadctl.load_study(STUDY, overrides=[GATE]).report()
+    rep = quadctl.load_study(STUDY, overrides=[GATE, AXIS_PM]).report()
     req = next(r for r in rep.requirements if r.name == "cascade.attitude.min_gain_margin_db")
     assert not req.passed and req.value == pytest.approx(5.8, abs=0.05) and req.reason == "yaw, gain increase"
     assert all(r.passed for r in rep.requirements if r is not req)  # the gate alone fails the shipped study
@@ -51,13 +54,15 @@ def test_a_gate_the_stock_yaw_attitude_loop_misses_fails_the_report_in_every_for
         assert "cascade.attitude.min_gain_margin_db" in text
     row = next(r for r in json.loads(render.to_json(rep))["requirements"] if r["name"] == req.name)
     assert row["passed"] is False and row["limit"] == 6.0 and row["value"] == pytest.approx(5.8, abs=0.05)
-    res = runner.invoke(app, ["report", str(STUDY), "--set", GATE, "--format", "json", "-o", str(tmp_path / "r.json")])
+    res = runner.invoke(
+        app, ["report", str(STUDY), "--set", GATE, "--set", AXIS_PM, "--format", "json", "-o", str(tmp_path / "r.json")]
+    )
     assert res.exit_code == 1, res.output
 
 
 def test_the_gate_fails_every_sample_of_a_sweep() -> None:
     sweep = "sweep={samples: 3, seed: 1, vary: {simulation.mismatch.mass_scale: {uniform: {low: 0.98, high: 1.02}}}}"
-    res = quadctl.sweep(quadctl.load_study(STUDY, overrides=[GATE, sweep]))
+    res = quadctl.sweep(quadctl.load_study(STUDY, overrides=[GATE, AXIS_PM, sweep]))
     assert res.n_samples == 3 and res.success_rate == 0.0
     # The gate is what fails each sample: its runs are fine and nothing else is named.
     assert all(s.reason == "cascade.attitude.min_gain_margin_db" and s.status == "ok" for s in res.samples)

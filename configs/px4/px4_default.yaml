@@ -1,5 +1,6 @@
-# Motor lag flown: 50 ms (px4-quadx), in the analysis and the simulation; PX4's default tune is a hand tune, not a model of it
-# (worst input phase margin 56.7 deg with it).
+# Motor lag flown: 50 ms (px4-quadx), in the analysis and the simulation; PX4's default tune is a hand tune, not a model of it.
+# Broken one rotor at a time its worst phase margin is 56.7 deg; broken at the axis channels (the mixer's input) the yaw axis
+# has 18.0 deg (Mx/My 32.9), so the study's 30 deg requirement fails on yaw: the stock tune's yaw loop, not a rotor, binds.
 name: px4-default-tune
 description: >
   PX4's default multicopter tune (rate, attitude, velocity and position loops at PX4's own rates)

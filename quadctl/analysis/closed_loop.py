@@ -19,7 +19,7 @@ import numpy as np
 from quadctl.controllers.base import LinearController
 from quadctl.linearize import LinearModel, zoh
 
-__all__ = ["ClosedLoop", "closed_loop", "broken_loop", "channel_ports", "plant_with_lag", "assemble_loop"]
+__all__ = ["ClosedLoop", "axis_loop", "closed_loop", "broken_loop", "channel_ports", "plant_with_lag", "assemble_loop"]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -241,6 +241,27 @@ def closed_loop(
     names = names + ctrl.state_names + tuple(f"delay{j + 1}_{c}" for j in range(delay_steps) for c in channels)
     return ClosedLoop(
         A=A, dt=ctrl.dt, state_names=names, Ap=Ap, Bp=Bp, T=T, ctrl=ctrl, delay=delay_steps, channel_names=channels
+    )
+
+
+def axis_loop(
+    lin: LinearModel, ctrl: LinearController, *, motor_time_constant: float = 0.0, delay_steps: int = 0
+) -> ClosedLoop | None:
+    """A rotor-thrust law's loop seen at the axis channels (u1, Mx, My, Mz: the mixer's input), or None.
+
+    A rotor's loop-at-a-time margin is not an axis's: breaking one rotor leaves the other three closed,
+    which carry most of the axis. Here the law's rotor commands are taken as the wrench they make on the
+    flown vehicle (its mixer ``M``) and handed back to the rotors by ``M^-1``: the same closed loop, broken
+    per axis. None for a wrench law (its margins are at the axis channels already), a vehicle whose mixer is
+    not square (a hexacopter's wrench does not fix its rotor thrusts), or a law that holds its own commands
+    in flight (they are rotor thrusts).
+    """
+    M = lin.mixer
+    if ctrl.input != "thrusts" or M is None or M.shape[0] != M.shape[1] or ctrl.in_flight:
+        return None
+    as_wrench = dataclasses.replace(ctrl, Cc=M @ ctrl.Cc, Dc=M @ ctrl.Dc, input="wrench")
+    return closed_loop(
+        lin, as_wrench, motor_time_constant=motor_time_constant, delay_steps=delay_steps, law_map=np.linalg.inv(M)
     )
 
 

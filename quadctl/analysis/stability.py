@@ -88,6 +88,8 @@ class StabilityReport:
     multirate: MultiRateLoop | None = None
     design_model: LoopSummary | None = None
     recovery: Recovery | None = None
+    #: A rotor-thrust law's margins at the axis channels u1, Mx, My, Mz (empty for a wrench law).
+    axis_margins: tuple[ChannelMargins, ...] = ()
 
     @property
     def stable(self) -> bool:
@@ -198,6 +200,7 @@ class StabilityReport:
                 ],
             },
             "margins": {m.channel: m.to_dict() for m in self.margins},
+            "axis_margins": {m.channel: m.to_dict() for m in self.axis_margins},
             "cascade_margins": {c.name: c.to_dict() for c in self.cascade},
             "multirate_loop": None if self.multirate is None else self.multirate.to_dict(),
             "flown_loop": None if self.flown is None else dataclasses.asdict(self.flown),
@@ -297,9 +300,12 @@ def analyze(setup: Setup) -> StabilityReport:
         eigenvalues=ev,
         modes=mds,
         margins=Named(flown.margins, "channel"),
+        axis_margins=Named(flown.axis_margins, "channel"),
         steps=Named(steps, "axis"),
         requirements=tuple(
-            check_requirements(setup.requirements, flown.min_damping, flown.margins, steps, verdict_, cascade, recovery)
+            check_requirements(
+                setup.requirements, flown.min_damping, flown.judged_margins, steps, verdict_, cascade, recovery
+            )
         ),
         design=setup.design,
         study=setup.study,

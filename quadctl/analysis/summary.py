@@ -17,7 +17,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from quadctl.analysis.cascade import CascadeLaw, CascadeLoop, MultiRateLoop, cascade_loops, multirate_loop
-from quadctl.analysis.closed_loop import ClosedLoop, closed_loop
+from quadctl.analysis.closed_loop import ClosedLoop, axis_loop, closed_loop
 from quadctl.analysis.margins import ChannelMargins, all_channel_margins, closed_eigen
 from quadctl.analysis.modes import min_damping, verdict
 from quadctl.analysis.setup import Setup
@@ -79,6 +79,10 @@ class LoopSummary:
         Least modal damping of ``loop`` [-].
     margins : tuple of ChannelMargins
         At every plant input channel (None with the reason when ``verdict`` is not stable).
+    axis_margins : tuple of ChannelMargins
+        For a rotor-thrust law: at the axis channels u1, Mx, My, Mz as well
+        (:func:`~quadctl.analysis.closed_loop.axis_loop`); empty otherwise. The requirements judge the worse
+        of the two (:attr:`judged_margins`).
     cascade : tuple of CascadeLoop
         For a cascade: each of its loops with its outer loops open, and its margins per axis (empty
         when not asked for, or the law is not a cascade).
@@ -95,11 +99,18 @@ class LoopSummary:
     multirate: MultiRateLoop | None
     min_damping: float | None
     margins: tuple[ChannelMargins, ...]
+    axis_margins: tuple[ChannelMargins, ...] = ()
     cascade: tuple[CascadeLoop, ...] = ()
 
     @property
     def stable(self) -> bool:
         return self.verdict == "stable"
+
+    @property
+    def judged_margins(self) -> tuple[ChannelMargins, ...]:
+        """What the margin requirements judge: every plant-input channel and, for a rotor-thrust law, every
+        axis channel (the worse of the two binds)."""
+        return (*self.margins, *self.axis_margins)
 
     def steady_state(self, bias: np.ndarray) -> np.ndarray | None:
         """Where the loop comes to rest under a constant plant-state derivative ``bias`` (12,) [SI/s]:
@@ -231,6 +242,10 @@ def loop_summary(
         if multirate is not None:
             worst = max(worst, multirate.verdict, key=SEVERITY.__getitem__)
     margins = all_channel_margins(loop, stable=worst == "stable", grid_points=grid_points, eigen=closed_eigen(ev, V))
+    at_axes = axis_loop(lin, setup.design.linear, motor_time_constant=tau, delay_steps=delay)
+    axis_margins = (
+        () if at_axes is None else all_channel_margins(at_axes, stable=worst == "stable", grid_points=grid_points)
+    )
     loops: tuple[CascadeLoop, ...] = ()
     if cascade and isinstance(law, CascadeLaw):
         loops = cascade_loops(law, lin, motor_time_constant=tau, delay_steps=delay)
@@ -246,5 +261,6 @@ def loop_summary(
         multirate=multirate,
         min_damping=min_damping(ev, loop.dt),
         margins=margins,
+        axis_margins=axis_margins,
         cascade=loops,
     )

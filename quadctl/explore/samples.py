@@ -267,7 +267,8 @@ def _world_only(
             st, _msg, counts = run_status[(i, k)]
             outcomes.append(RunOutcome("recovery" if step is None else step.axis, st, fig_objs[(i, k)], counts))
             runs.append(figures[(i, k)])
-        reqs = check_requirements(setup.requirements, damping, margins, outcomes[1:], v, summary.cascade, outcomes[0])
+        judged = summary.judged_margins
+        reqs = check_requirements(setup.requirements, damping, judged, outcomes[1:], v, summary.cascade, outcomes[0])
         failed = [r.name for r in reqs if not r.passed]
         bad = next((k for k, o in enumerate(outcomes) if o.status != "ok"), None)
         if v != "stable" and "closed loop" not in " ".join(failed):
