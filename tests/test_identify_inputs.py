@@ -208,3 +208,15 @@ def test_without_a_vehicle_a_sign_fault_does_not_blame_vehicle(tmp_path: Path) -
     _write(p, d["ts"], d["acc"], d["gyro"], d["m"])
     line = _one_line([str(LOG10), str(p), str(DATA / "log16")], str(p), "default Crazyflie 2.1 geometry", "roll")
     assert not line.startswith("error: --vehicle")
+
+
+def test_without_pyulog_the_hint_works_from_a_checkout_too(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 34: the hint named "quadctl[px4]", which in a checkout fetches quadctl from PyPI."""
+    import sys
+
+    from quadctl.identify.logs import LogError, read_ulog
+
+    monkeypatch.setitem(sys.modules, "pyulog", None)
+    ulog = Path(__file__).resolve().parent / "data" / "px4-logs" / "sample_px4_events.ulg"
+    with pytest.raises(LogError, match=r'pip install "quadctl\[px4\]" \(in a checkout: pip install "\.\[px4\]"\)'):
+        read_ulog(ulog)

@@ -265,10 +265,12 @@ def read_ulog(path: str | Path) -> FlightLog:
         10-50 Hz: set ``SDLOG_PROFILE`` to high rate or system identification to log them fast).
     """
     p = Path(path)
+    from quadctl.controllers.px4.params import PYULOG_HINT
+
     try:
         from pyulog import ULog
     except ImportError:
-        raise LogError(p, 'reading a PX4 ULog needs pyulog: pip install "quadctl[px4]"') from None
+        raise LogError(p, PYULOG_HINT) from None
     try:
         ulog = ULog(str(p), ["vehicle_angular_velocity", "vehicle_acceleration", "sensor_combined", "actuator_motors"])
     except Exception as exc:  # pyulog raises bare exceptions of many kinds on a corrupt file

@@ -44,6 +44,9 @@ __all__ = [
     "MAX_ROTORS",
 ]
 
+#: What to install for ULogs, from PyPI and from a checkout (where "quadctl[px4]" would fetch quadctl from PyPI).
+PYULOG_HINT = 'reading a PX4 ULog needs pyulog: pip install "quadctl[px4]" (in a checkout: pip install ".[px4]")'
+
 #: PX4's control allocator supports up to 12 rotors (``NUM_ROTORS_MAX``, ActuatorEffectivenessRotors.hpp).
 MAX_ROTORS = 12
 
@@ -398,7 +401,7 @@ def _read_ulog(path: Path) -> PX4Params:
     try:
         from pyulog import ULog
     except ImportError:
-        raise ConfigError(str(path), 'reading a PX4 ULog needs pyulog: pip install "quadctl[px4]"') from None
+        raise ConfigError(str(path), PYULOG_HINT) from None
     try:
         log = ULog(str(path), [], False)  # no data messages: the header, definitions and parameters only
     except Exception as exc:  # pyulog raises bare exceptions of many kinds on a corrupt file
