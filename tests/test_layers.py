@@ -13,9 +13,17 @@ PACKAGE = Path(__file__).resolve().parents[1] / "quadctl"
 
 # DESIGN.md's order, lowest first: errors -> vehicle -> rotations -> plant -> linearize -> controllers/ ->
 # sim/ -> analysis/ -> study -> (explore/, bridge/, identify/) -> report, plots -> cli. The foundations
-# (errors, validation, files, states, the numba shim) sit under everything.
+# (errors, validation, files, states, tables, the numba shim, named records) sit under everything.
 LAYERS: list[tuple[str, ...]] = [
-    ("quadctl.errors", "quadctl._numba", "quadctl.validation", "quadctl.files", "quadctl.states", "quadctl.tables"),
+    (
+        "quadctl.errors",
+        "quadctl._numba",
+        "quadctl.validation",
+        "quadctl.files",
+        "quadctl.states",
+        "quadctl.tables",
+        "quadctl.named",
+    ),
     ("quadctl.vehicle", "quadctl.rotations", "quadctl.distributions"),
     ("quadctl.plant",),
     ("quadctl.linearize", "quadctl.metrics"),
