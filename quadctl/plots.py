@@ -415,7 +415,8 @@ def identification_plots(ident: Any, folder: Path) -> list[Path]:
     paths.append(_save(fig, folder / "identify_lag.png"))
     fig, axes = plt.subplots(1, 3, figsize=(13, 4))
     inertia = [e.value for e in ident.inertia]
-    slopes = (inertia[0], inertia[1], inertia[2] / ident.yaw_moment_per_thrust.value)
+    kappa = ident.yaw_moment_per_thrust
+    slopes = (inertia[0], inertia[1], inertia[2] / kappa.value if kappa is not None else math.nan)
     for k, (ax, name) in enumerate(zip(axes, ("roll", "pitch", "yaw"), strict=True)):
         acc, tq = d.angular_acceleration[k], d.torque[k]
         ax.plot(acc, tq, ".", ms=1.5, alpha=0.4)

@@ -258,7 +258,8 @@ def identify_tables(d: dict[str, Any]) -> list[Table]:
         rows.append((f"thrust curve {c}", tc["coefficients"][j], tc["coefficients_ci95"][j], "N"))
     for j, ax in enumerate(("Ixx", "Iyy", "Izz")):
         rows.append((ax, d["inertia"][j], d["inertia_ci95"][j], "kg m^2"))
-    rows.append(("yaw moment per thrust", d["yaw_moment_per_thrust"], d["yaw_moment_per_thrust_ci95"], "m"))
+    if d["yaw_moment_per_thrust"] is not None:  # None: no flight excites yaw (the warnings say so)
+        rows.append(("yaw moment per thrust", d["yaw_moment_per_thrust"], d["yaw_moment_per_thrust_ci95"], "m"))
     rows.append(("hover command", d["hover_command"], d["hover_command_ci95"], "-"))
     per = d["thrust_curves_per_motor"]
     for i, (v, ci) in enumerate(zip(per["scale"], per["scale_ci95"], strict=True)):

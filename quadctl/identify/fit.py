@@ -134,12 +134,19 @@ def _filter(x: np.ndarray, fs: float) -> np.ndarray:
     return np.asarray(sosfiltfilt(sos, x, axis=0))
 
 
-def _bootstrap_weights(blocks: np.ndarray, n_rep: int, rng: np.random.Generator) -> np.ndarray:
-    """(n_rep, n_blocks) resampling counts of the fit blocks (a block bootstrap)."""
-    nb = blocks.shape[0]
-    draws = rng.integers(0, nb, size=(n_rep, nb))
-    W = np.zeros((n_rep, nb))
-    np.add.at(W, (np.repeat(np.arange(n_rep), nb), draws.ravel()), 1.0)
+def _bootstrap_weights(flight: np.ndarray, n_rep: int, rng: np.random.Generator) -> np.ndarray:
+    """(n_rep, nb) resampling counts of the blocks, in two levels: the flights with replacement, then the
+    blocks of each flight drawn, with replacement. ``flight`` (nb,) numbers each block's flight, -1 for a
+    block that takes no part. Drawing whole flights carries their spread (the battery, the airframe's state,
+    the day's air) into the interval; blocks within one flight alone would not. With one flight there is only
+    the inner level."""
+    ids = np.unique(flight[flight >= 0])
+    members = [np.flatnonzero(flight == f) for f in ids]
+    W = np.zeros((n_rep, len(flight)))
+    for r in range(n_rep):
+        drawn = rng.integers(0, len(ids), len(ids)) if len(ids) > 1 else np.zeros(1, dtype=int)
+        for f in drawn:
+            np.add.at(W[r], rng.choice(members[f], len(members[f])), 1.0)
     return W
 
 
@@ -196,7 +203,7 @@ def _check_signs(
     """Refuse a fit whose torques and angular accelerations disagree in sign (a point estimate <= 0) or whose
     interval reaches zero: the geometry does not number its rotors (or sign their drag) as the logs number
     their motors, and the vehicle it would write is wrong by orders of magnitude."""
-    for axis, point, boot in zip(("roll", "pitch", "yaw"), points, replicates, strict=True):
+    for axis, point, boot in zip(("roll", "pitch", "yaw")[: len(points)], points, replicates, strict=True):
         finite = boot[np.isfinite(boot)]  # a replicate without excitation on an axis has no slope there
         lo = float(np.percentile(finite, 2.5)) if finite.size else math.inf
         if point > 0 and lo > 0:
@@ -234,13 +241,13 @@ def _window_span(lg: FlightLog, w: Window) -> tuple[float, float]:
 
 
 def _segments(logs: Sequence[FlightLog], windows: Sequence[Window] | None) -> tuple[list[_Segment], list[Window], int]:
-    """The stretches the fit uses (the airborne ones, or the user's windows, each checked) with their
-    bootstrap blocks; and the number of blocks."""
+    """The stretches the fit uses (the airborne ones, or the user's windows, checked by
+    :func:`_check_windows`) with their bootstrap blocks; and the number of blocks."""
     segs: list[_Segment] = []
     used: list[Window] = []
     next_block = 0
     for lg in logs:
-        spans = _airborne(lg) if windows is None else [_window_span(lg, w) for w in windows if w.log == lg.path]
+        spans = _airborne(lg) if windows is None else [(w.start, w.end) for w in windows if w.log == lg.path]
         for a, b in spans:
             i0, i1 = int(np.searchsorted(lg.t, a)), int(np.searchsorted(lg.t, b))
             if i1 - i0 < int(2 * lg.rate_hz):
@@ -257,6 +264,179 @@ def _segments(logs: Sequence[FlightLog], windows: Sequence[Window] | None) -> tu
             f"no airborne stretch of >= 2 s (mean motor command above {AIRBORNE_COMMAND:g}): nothing to identify",
         )
     return segs, used, next_block
+
+
+def _check_windows(logs: Sequence[FlightLog], windows: Sequence[Window] | None) -> None:
+    """Each user window names a log given and lies inside it, airborne (before the logs' own checks, so that a
+    window outside a log is named as such)."""
+    by_path = {lg.path: lg for lg in logs}
+    for w in windows or ():
+        if w.log not in by_path:
+            raise ConfigError("--window", f"{w.log} is not one of the logs given", w.log)
+        _window_span(by_path[w.log], w)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class _Data:
+    """The fit's data: the segments and, per sample of all of them, block id, the thrust target ``m a_z``
+    [N], the filtered rates [rad/s] and their derivative [rad/s^2]; per segment its rate [Hz]; per block its
+    flight (the log's index), and which blocks are held out."""
+
+    segs: list[_Segment]
+    used: list[Window]
+    blk: np.ndarray
+    fs: np.ndarray
+    y: np.ndarray
+    rates: np.ndarray
+    wdot: np.ndarray
+    flight: np.ndarray
+    held: np.ndarray
+
+    @property
+    def n_blocks(self) -> int:
+        return len(self.flight)
+
+    @property
+    def fit_weights(self) -> np.ndarray:
+        return (~self.held).astype(float)
+
+
+def _data(logs: Sequence[FlightLog], windows: Sequence[Window] | None, mass: float, hold_out: bool) -> _Data:
+    """The airborne (or given) stretches, their signals and blocks; every ``HOLDOUT_EVERY``-th block held out
+    when ``hold_out``."""
+    segs, used, n_blocks = _segments(logs, windows)
+    flight = np.empty(n_blocks, dtype=int)
+    index = {id(lg): i for i, lg in enumerate(logs)}
+    for s in segs:
+        flight[np.unique(s.blocks)] = index[id(s.log)]
+    held = np.arange(n_blocks) % HOLDOUT_EVERY == HOLDOUT_EVERY - 1
+    if held.all() or not held.any() or not hold_out:
+        held = np.zeros(n_blocks, dtype=bool)
+    blk, fs, y, rates, wdot = _signals(segs, mass)
+    return _Data(segs, used, blk, fs, y, rates, wdot, flight, held)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class _LagFit:
+    """The motor lag and the common thrust curve, at the point and per bootstrap replicate."""
+
+    tau: float
+    theta: np.ndarray  # (3,)
+    boot_tau: np.ndarray  # (R,)
+    boot_theta: np.ndarray  # (R, 3)
+    sse: np.ndarray  # (g,) the point fit's squared error over the grid
+
+
+def _fit_lag(d: _Data, W: np.ndarray) -> _LagFit:
+    """``T_m`` and ``[c0, c1, c2]`` for the fit blocks and for each replicate's weights ``W`` (R, nb): the
+    normal equations per block and per grid ``T_m``, summed with each set of weights."""
+    nb = d.n_blocks
+    XtX = np.zeros((len(_TAU_GRID), nb, 3, 3))
+    Xty = np.zeros((len(_TAU_GRID), nb, 3))
+    yty = np.bincount(d.blk, weights=d.y * d.y, minlength=nb)
+    for g, tau in enumerate(_TAU_GRID):
+        X = np.concatenate([b.sum(axis=2) for b in _basis(d.segs, d.fs, float(tau))])
+        XtX[g], Xty[g] = _block_normal_equations(X, d.y, d.blk, nb)
+
+    def grid_sse(w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        A = np.einsum("b,gbjk->gjk", w, XtX)
+        r = np.einsum("b,gbj->gj", w, Xty)
+        th = np.linalg.solve(A, r[..., None])[..., 0]
+        return w @ yty - 2 * np.einsum("gj,gj->g", th, r) + np.einsum("gj,gjk,gk->g", th, A, th), A, r
+
+    def fit(w: np.ndarray) -> tuple[float, np.ndarray]:
+        sse, A, r = grid_sse(w)
+        tau = math.exp(_parabola_min(np.log(_TAU_GRID), sse))
+        # The curve at the refined T_m: the normal equations interpolated between the grid's neighbours.
+        x = np.interp(math.log(tau), np.log(_TAU_GRID), np.arange(len(_TAU_GRID)))
+        g0 = min(int(x), len(_TAU_GRID) - 2)
+        f = x - g0
+        return tau, np.linalg.solve((1 - f) * A[g0] + f * A[g0 + 1], (1 - f) * r[g0] + f * r[g0 + 1])
+
+    tau, theta = fit(d.fit_weights)
+    boot = [fit(w) for w in W]
+    return _LagFit(tau, theta, np.array([b[0] for b in boot]), np.array([b[1] for b in boot]),
+                   grid_sse(d.fit_weights)[0])  # fmt: skip
+
+
+def _excited(d: _Data) -> np.ndarray:
+    """(3, nb): the blocks whose rate about each axis varies by more than ``EXCITED_RATE_STD``."""
+    nb = d.n_blocks
+    cnt = np.maximum(np.bincount(d.blk, minlength=nb), 1)
+    out = np.zeros((3, nb), dtype=bool)
+    for ax in range(3):
+        s1 = np.bincount(d.blk, weights=d.rates[:, ax], minlength=nb) / cnt
+        s2 = np.bincount(d.blk, weights=d.rates[:, ax] ** 2, minlength=nb) / cnt
+        out[ax] = np.sqrt(np.maximum(s2 - s1**2, 0.0)) > EXCITED_RATE_STD
+    return out
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class _AxisFit:
+    """``torque = I w' + b`` about one axis: the point ``I`` and ``b``, the replicates of ``I``, the other
+    regression direction's slope and the fit's R^2, and the flights that excite the axis."""
+
+    inertia: float
+    intercept: float
+    boot: np.ndarray
+    other: float
+    r2: float
+    flights: tuple[int, ...]
+
+
+def _fit_axis(ax: int, d: _Data, tb: np.ndarray, lag: _LagFit, excited: np.ndarray, rng: np.random.Generator,
+              n_rep: int) -> _AxisFit:  # fmt: skip
+    """The slope about axis ``ax`` on its excited fit blocks, and its replicates: the flights that excite the
+    axis (>= 3 excited blocks each) and their blocks resampled (:func:`_bootstrap_weights`), each replicate
+    with the thrust curve of a replicate of the lag fit."""
+    nb, blk, wd = d.n_blocks, d.blk, d.wdot[:, ax]
+    bas = tb[:, ax, :]
+    sums = {
+        "n": np.bincount(blk, minlength=nb).astype(float),
+        "d": np.bincount(blk, weights=wd, minlength=nb),
+        "dd": np.bincount(blk, weights=wd * wd, minlength=nb),
+        "b": np.stack([np.bincount(blk, weights=bas[:, j], minlength=nb) for j in range(3)], 1),
+        "bd": np.stack([np.bincount(blk, weights=bas[:, j] * wd, minlength=nb) for j in range(3)], 1),
+    }
+
+    def slope(w: np.ndarray, th: np.ndarray) -> tuple[float, float]:
+        n, sd, sdd = w @ sums["n"], w @ sums["d"], w @ sums["dd"]
+        st, std_ = (w @ sums["b"]) @ th, (w @ sums["bd"]) @ th
+        with np.errstate(invalid="ignore", divide="ignore"):
+            i_ = (std_ - st * sd / n) / (sdd - sd * sd / n)
+            return float(i_), float((st - i_ * sd) / n)
+
+    use = excited[ax] & ~d.held
+    counts = np.bincount(d.flight[use], minlength=int(d.flight.max()) + 1)
+    flights = tuple(int(f) for f in np.flatnonzero(counts >= 3))
+    unit = np.where(use & np.isin(d.flight, flights), d.flight, -1)
+    W = _bootstrap_weights(unit, n_rep, rng)
+    i_ax, b_ax = slope(use.astype(float), lag.theta)
+    boot = np.array([slope(w, th)[0] for w, th in zip(W, lag.boot_theta, strict=True)])
+    sel = use[blk]
+    tq, dd = bas[sel] @ lag.theta, wd[sel]
+    tq_c, d_c = tq - tq.mean(), dd - dd.mean()
+    return _AxisFit(i_ax, b_ax, boot, float((tq_c @ tq_c) / (tq_c @ d_c)), float(np.corrcoef(tq, dd)[0, 1] ** 2),
+                    flights)  # fmt: skip
+
+
+def _hover(d: _Data, W_of: Callable[[np.ndarray], np.ndarray], paths: str) -> tuple[float, np.ndarray]:
+    """The hover command: the median mean command over level, steady samples, and its replicates, the same
+    median over the samples of resampled flights and blocks (the battery moves it from flight to flight)."""
+    acc_z = np.concatenate([s.acc[:, 2] for s in d.segs])
+    cmd_mean = np.concatenate([s.commands.mean(axis=1) for s in d.segs])
+    level = (np.abs(acc_z - G0) < 0.5) & (np.linalg.norm(d.rates, axis=1) < 0.5)
+    if level.sum() < 100:
+        raise ConfigError(paths, "no level, steady hover to measure the hover command")
+    order = np.argsort(cmd_mean[level])
+    values, blocks = cmd_mean[level][order], d.blk[level][order]
+    unit = np.full(d.n_blocks, -1)
+    unit[np.unique(blocks)] = d.flight[np.unique(blocks)]
+    boot = []
+    for w in W_of(unit):
+        c = np.cumsum(w[blocks])
+        boot.append(values[min(int(np.searchsorted(c, 0.5 * c[-1])), len(values) - 1)])
+    return float(np.median(values)), np.array(boot)
 
 
 def identify(
@@ -287,7 +467,7 @@ def identify(
     windows : sequence of Window, optional
         Stretches to use instead of the automatic airborne selection.
     bootstrap : int
-        Replicates of the block bootstrap.
+        Replicates of the two-level bootstrap (flights, then their blocks).
     seed : int
         Seeds the bootstrap.
     progress : callable, optional
@@ -306,170 +486,147 @@ def identify(
     """
     say = progress or (lambda _s: None)
     _check_arguments(logs, mass, geometry, izz, seed)
-    for w in windows or ():
-        _window_span(next(lg for lg in logs if lg.path == w.log), w)
+    _check_windows(logs, windows)
     check_logs(logs, None if windows is None else [(w.log, w.start, w.end) for w in windows])
     check_logs(validate, against=logs)  # a validation flight is checked, and is none of the fitted ones
+    paths = ", ".join(lg.path for lg in logs)
     say("windows")
-    segs, used, next_block = _segments(logs, windows)
-    n_blocks = next_block
-    held = np.arange(n_blocks) % HOLDOUT_EVERY == HOLDOUT_EVERY - 1
-    if held.all() or not held.any() or validate:  # flights the fit never saw validate it instead
-        held = np.zeros(n_blocks, dtype=bool)
-    blk, fs, y, rates, wdot = _signals(segs, mass)
-    say("motor lag and thrust curve")
-
-    def basis(tau: float) -> list[np.ndarray]:
-        return _basis(segs, fs, tau)
-
-    # Normal equations of the thrust fit per block and per grid T_m: X = sum over motors of the basis.
-    nb = n_blocks
-    XtX = np.zeros((len(_TAU_GRID), nb, 3, 3))
-    Xty = np.zeros((len(_TAU_GRID), nb, 3))
-    yty = np.bincount(blk, weights=y * y, minlength=nb)
-    for g, tau in enumerate(_TAU_GRID):
-        XtX[g], Xty[g] = _block_normal_equations(np.concatenate([b.sum(axis=2) for b in basis(float(tau))]), y, blk, nb)
-    fit_blocks = np.flatnonzero(~held)
-
-    def grid_sse(w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The thrust fit at every grid T_m for block weights ``w``: ``(sse (g,), A, r)``."""
-        A = np.einsum("b,gbjk->gjk", w, XtX)
-        r = np.einsum("b,gbj->gj", w, Xty)
-        th = np.linalg.solve(A, r[..., None])[..., 0]
-        return w @ yty - 2 * np.einsum("gj,gj->g", th, r) + np.einsum("gj,gjk,gk->g", th, A, th), A, r
-
-    def thrust_fit(w: np.ndarray) -> tuple[float, np.ndarray]:
-        """(T_m, [c0, c1, c2]) for block weights ``w`` (nb,)."""
-        sse, A, r = grid_sse(w)
-        tau = math.exp(_parabola_min(np.log(_TAU_GRID), sse))
-        # The curve at the refined T_m: interpolate the normal equations between the grid's neighbours.
-        x = np.interp(math.log(tau), np.log(_TAU_GRID), np.arange(len(_TAU_GRID)))
-        g0 = min(int(x), len(_TAU_GRID) - 2)
-        f = x - g0
-        Ai, ri = (1 - f) * A[g0] + f * A[g0 + 1], (1 - f) * r[g0] + f * r[g0 + 1]
-        return tau, np.linalg.solve(Ai, ri)
-
-    w_fit = np.zeros(nb)
-    w_fit[fit_blocks] = 1.0
-    tau, theta = thrust_fit(w_fit)
+    d = _data(logs, windows, mass, hold_out=not validate)
     rng = np.random.default_rng(seed)
-    W = np.zeros((bootstrap, nb))
-    W[:, fit_blocks] = _bootstrap_weights(fit_blocks, bootstrap, rng)
-    boot = [thrust_fit(w) for w in W]
-    boot_tau = np.array([b[0] for b in boot])
-    boot_theta = np.array([b[1] for b in boot])
+
+    def resample(unit: np.ndarray) -> np.ndarray:
+        return _bootstrap_weights(unit, bootstrap, rng)
+
+    say("motor lag and thrust curve")
+    lag = _fit_lag(d, resample(np.where(d.held, -1, d.flight)))
     warnings: list[str] = []
-    if tau <= _TAU_GRID[0] * 1.01 or tau >= _TAU_GRID[-1] * 0.99:
-        warnings.append(f"motor time constant at the edge of the searched range ({tau:.3g} s): not identified")
+    if lag.tau <= _TAU_GRID[0] * 1.01 or lag.tau >= _TAU_GRID[-1] * 0.99:
+        warnings.append(f"motor time constant at the edge of the searched range ({lag.tau:.3g} s): not identified")
     say("inertia and yaw moment")
-    # Torque basis at the point T_m: per axis (k, 3) so that torque = basis @ theta.
-    B = basis(tau)
+    B = _basis(d.segs, d.fs, lag.tau)
     tb = _torque_basis(B, geometry)
-    excited = np.zeros((3, nb), dtype=bool)
-    for ax in range(3):
-        ss = np.bincount(blk, weights=rates[:, ax] ** 2, minlength=nb)
-        s1 = np.bincount(blk, weights=rates[:, ax], minlength=nb)
-        cnt = np.maximum(np.bincount(blk, minlength=nb), 1)
-        excited[ax] = np.sqrt(np.maximum(ss / cnt - (s1 / cnt) ** 2, 0.0)) > EXCITED_RATE_STD
-
-    def axis_sums(ax: int) -> dict[str, np.ndarray]:
-        d, bas = wdot[:, ax], tb[:, ax, :]
-        return {
-            "n": np.bincount(blk, minlength=nb).astype(float),
-            "d": np.bincount(blk, weights=d, minlength=nb),
-            "dd": np.bincount(blk, weights=d * d, minlength=nb),
-            "b": np.stack([np.bincount(blk, weights=bas[:, j], minlength=nb) for j in range(3)], 1),
-            "bd": np.stack([np.bincount(blk, weights=bas[:, j] * d, minlength=nb) for j in range(3)], 1),
-        }
-
-    def slope(sums: dict[str, np.ndarray], w: np.ndarray, th: np.ndarray) -> tuple[float, float]:
-        """Least-squares ``torque = I w' + b`` on the weighted blocks: ``(I, b)``."""
-        n, sd, sdd = w @ sums["n"], w @ sums["d"], w @ sums["dd"]
-        st, std_ = (w @ sums["b"]) @ th, (w @ sums["bd"]) @ th
-        with np.errstate(invalid="ignore", divide="ignore"):
-            i_ = (std_ - st * sd / n) / (sdd - sd * sd / n)
-            return float(i_), float((st - i_ * sd) / n)
-
-    names = ("roll", "pitch", "yaw")
-    inertia_point: list[float] = []
-    inertia_boot: list[np.ndarray] = []
-    bracket: list[tuple[float, float]] = []
-    intercepts: list[float] = []
-    for ax in range(3):
-        wa = w_fit * excited[ax]
-        if wa.sum() < 3:
-            raise ConfigError(
-                ", ".join(lg.path for lg in logs),
-                f"fewer than 3 s of airborne flight excite {names[ax]} (rate std above {EXCITED_RATE_STD} rad/s):"
-                f" {names[ax]} cannot be identified; add a log that excites it",
-            )
-        sums = axis_sums(ax)
-        i_ax, b_ax = slope(sums, wa, theta)
-        inertia_point.append(i_ax)
-        intercepts.append(b_ax)
-        inertia_boot.append(
-            np.array([slope(sums, w * excited[ax], th)[0] for w, th in zip(W, boot_theta, strict=True)])
-        )
-        # The other regression direction (angular acceleration on torque), for the bracket.
-        sel = wa[blk] > 0
-        tq = tb[sel, ax, :] @ theta
-        d = wdot[sel, ax]
-        tq_c, d_c = tq - tq.mean(), d - d.mean()
-        bracket.append((float((tq_c @ tq_c) / (tq_c @ d_c)), float(np.corrcoef(tq, d)[0, 1] ** 2)))
-    ixx, iyy, yaw_slope = inertia_point  # yaw: Izz / kappa
-    _check_signs(logs, geometry, geometry_option, inertia_point, inertia_boot)
+    excited = _excited(d)
+    axes = [_axis_or_refuse(ax, d, tb, lag, excited, rng, bootstrap, paths) for ax in range(2)]
+    yaw = _fit_axis(2, d, tb, lag, excited, rng, bootstrap) if (excited[2] & ~d.held).sum() >= 3 else None
+    fitted = [*axes, yaw] if yaw is not None else axes
+    _check_signs(logs, geometry, geometry_option, [a.inertia for a in fitted], [a.boot for a in fitted])
+    ixx, iyy = axes[0].inertia, axes[1].inertia
     if izz is None:
-        izz_v = izz_ratio * 0.5 * (ixx + iyy)
-        izz_boot = izz_ratio * 0.5 * (inertia_boot[0] + inertia_boot[1])
+        izz_v, izz_boot = izz_ratio * 0.5 * (ixx + iyy), izz_ratio * 0.5 * (axes[0].boot + axes[1].boot)
         izz_source = f"{izz_ratio:g} x mean(Ixx, Iyy) (the ratio the published identification takes)"
     else:
         izz_v, izz_boot = izz, np.full(bootstrap, izz)
         izz_source = "given"
-    kappa = izz_v / yaw_slope
-    kappa_boot = izz_boot / inertia_boot[2]
-    for ax, (other, r2) in enumerate(bracket):
-        if ax < 2:
-            warnings.append(
-                f"{'I' + 'xy'[ax] * 2}: torque on angular acceleration {inertia_point[ax]:.4g} kg m^2; the other "
-                f"regression direction gives {other:.4g} (R^2 = {r2:.2f})"
-            )
-        else:
-            warnings.append(
-                f"yaw moment per thrust: {kappa:.4g} m; the other regression direction gives {izz_v / other:.4g} m "
-                f"(R^2 = {r2:.2f}): with a poor fit the two bracket the value"
-            )
+    kappa = Estimate(izz_v / yaw.inertia, _ci(izz_boot / yaw.boot, izz_v / yaw.inertia)) if yaw else None
+    warnings += _axis_notes(fitted, kappa, izz_v, [lg.path for lg in logs], geometry)
     say("per-motor thrust")
-    per_motor = [np.einsum("kjn,j->kn", b, theta) for b in B]
-    scale_point, scale_boot = _motor_scales(per_motor, y, wdot, blk, w_fit, W, geometry, (ixx, iyy), excited)
+    per_motor = [np.einsum("kjn,j->kn", b, lag.theta) for b in B]
+    W_fit = resample(np.where(d.held, -1, d.flight))
+    scale_point, scale_boot = _motor_scales(per_motor, d.y, d.wdot, d.blk, d.fit_weights, W_fit, geometry,
+                                            (ixx, iyy), excited)  # fmt: skip
     say("hover command")
-    acc_z = np.concatenate([s.acc[:, 2] for s in segs])
-    cmd_mean = np.concatenate([s.commands.mean(axis=1) for s in segs])
-    level = (np.abs(acc_z - G0) < 0.5) & (np.linalg.norm(rates, axis=1) < 0.5)
-    if level.sum() < 100:
-        raise ConfigError(", ".join(lg.path for lg in logs), "no level, steady hover to measure the hover command")
-    hov = float(np.median(cmd_mean[level]))
-    hov_blocks = np.unique(blk[level])
-    med = np.array([np.median(cmd_mean[level & (blk == b)]) for b in hov_blocks])
-    hov_boot = np.array([np.median(rng.choice(med, size=len(med))) for _ in range(bootstrap)])
+    hov, hov_boot = _hover(d, resample, paths)
     say("validation")
-    model = (theta, (ixx, iyy, izz_v / kappa), np.asarray(intercepts), float(np.mean(y[~held[blk]])))
+    # Without a yaw fit the yaw figures are not finite, and the validation reports none for yaw.
+    model = (lag.theta, (ixx, iyy, yaw.inertia if yaw else math.nan),
+             np.array([a.intercept for a in axes] + [yaw.intercept if yaw else 0.0]),
+             float(np.mean(d.y[~d.held[d.blk]])))  # fmt: skip
     if validate:
-        validation, replay = _validate_on(validate, mass, tau, geometry, model)
+        validation, replay = _validate_on(validate, mass, lag.tau, geometry, model)
     else:
-        validation, replay = _validate(held, blk, y, tb, wdot, rates, model, segs, B, fs)
+        validation, replay = _validate(d.held, d.blk, d.y, tb, d.wdot, d.rates, model, d.segs, B, d.fs)
     warnings += baseline_warnings(validation)
-    fit_rows = ~held[blk]
-    thrust_all = np.concatenate([b.sum(axis=2) for b in B]) @ theta
+
+    def est(point: float, boot: np.ndarray) -> Estimate:
+        return Estimate(float(point), _ci(boot, float(point)))
+
+    return Identification(
+        mass=mass,
+        motor_time_constant=est(lag.tau, lag.boot_tau),
+        thrust_curve=tuple(est(lag.theta[j], lag.boot_theta[:, j]) for j in range(3)),  # type: ignore[arg-type]
+        inertia=(est(ixx, axes[0].boot), est(iyy, axes[1].boot), est(izz_v, izz_boot)),
+        izz_source=izz_source,
+        yaw_moment_per_thrust=kappa,
+        hover_command=est(hov, hov_boot),
+        validation=validation,
+        windows=tuple(d.used),
+        warnings=tuple(warnings),
+        geometry=geometry,
+        logs=tuple(lg.path for lg in logs),
+        motor_scale=tuple(est(v, scale_boot[:, i]) for i, v in enumerate(scale_point)),
+        diagnostics=_diagnostics(d, lag, B, tb, excited, replay),
+        replicates={
+            "motor_time_constant": lag.boot_tau,
+            "inertia_xx": axes[0].boot,
+            "inertia_yy": axes[1].boot,
+            "inertia_zz": izz_boot,
+            **({"yaw_moment_per_thrust": izz_boot / yaw.boot} if yaw else {}),
+            "hover_command": hov_boot,
+        },
+    )
+
+
+_AXES = ("roll", "pitch", "yaw")
+
+
+def _axis_or_refuse(ax: int, d: _Data, tb: np.ndarray, lag: _LagFit, excited: np.ndarray,
+                    rng: np.random.Generator, n_rep: int, paths: str) -> _AxisFit:  # fmt: skip
+    if (excited[ax] & ~d.held).sum() < 3:
+        raise ConfigError(
+            paths,
+            f"fewer than 3 s of airborne flight excite {_AXES[ax]} (rate std above {EXCITED_RATE_STD} rad/s):"
+            f" {_AXES[ax]} cannot be identified; add a log that excites it",
+        )
+    return _fit_axis(ax, d, tb, lag, excited, rng, n_rep)
+
+
+def _axis_notes(
+    axes: list[_AxisFit], kappa: Estimate | None, izz: float, paths: list[str], geometry: Geometry
+) -> list[str]:
+    """What each axis's fit says of itself: the other regression direction, a flight-to-flight spread the
+    interval cannot carry when one flight alone excites the axis, and a yaw the flights do not excite."""
+    arm = [max(abs(p[1]) for p in geometry.positions), max(abs(p[0]) for p in geometry.positions)]
+    out = []
+    for ax, a in enumerate(axes):
+        if ax < 2:
+            out.append(
+                f"{'I' + 'xy'[ax] * 2}: torque on angular acceleration {a.inertia:.4g} kg m^2 (for rotors "
+                f"{arm[ax]:.4g} m from the {'xy'[ax]} axis, the base vehicle's); the other regression direction "
+                f"gives {a.other:.4g} (R^2 = {a.r2:.2f})"
+            )
+        elif kappa is not None:
+            out.append(
+                f"yaw moment per thrust: {kappa.value:.4g} m; the other regression direction gives "
+                f"{izz / a.other:.4g} m "
+                f"(R^2 = {a.r2:.2f}): with a poor fit the two bracket the value"
+            )
+        if len(a.flights) == 1:
+            out.append(
+                f"{_AXES[ax]}: only {paths[a.flights[0]]} excites it; its interval resamples that flight's blocks "
+                "and carries no flight-to-flight spread"
+            )
+    if kappa is None:
+        out.append(
+            f"yaw: fewer than 3 s of these flights excite it (rate std above {EXCITED_RATE_STD} rad/s): the yaw "
+            "moment per thrust is not identified from them; add a log that excites yaw"
+        )
+    return out
+
+
+def _diagnostics(d: _Data, lag: _LagFit, B: list[np.ndarray], tb: np.ndarray, excited: np.ndarray,
+                 replay: tuple[np.ndarray, np.ndarray, np.ndarray]) -> Diagnostics:  # fmt: skip
+    fit_rows = ~d.held[d.blk]
+    thrust_all = np.concatenate([b.sum(axis=2) for b in B]) @ lag.theta
     torque, accel = [], []
     for ax in range(3):
-        sel = fit_rows & excited[ax][blk]
-        tq, d = _thin(tb[sel, ax, :] @ theta, wdot[sel, ax])
+        sel = fit_rows & excited[ax][d.blk]
+        tq, dd = _thin(tb[sel, ax, :] @ lag.theta, d.wdot[sel, ax])
         torque.append(tq)
-        accel.append(d)
-    meas, fitted = _thin(y[fit_rows], thrust_all[fit_rows])
-    diagnostics = Diagnostics(
+        accel.append(dd)
+    meas, fitted = _thin(d.y[fit_rows], thrust_all[fit_rows])
+    return Diagnostics(
         lag_grid=_TAU_GRID.copy(),
-        lag_sse=grid_sse(w_fit)[0],
+        lag_sse=lag.sse,
         thrust_measured=meas,
         thrust_fitted=fitted,
         torque=(torque[0], torque[1], torque[2]),
@@ -477,26 +634,6 @@ def identify(
         replay_t=replay[0],
         replay_logged=replay[1],
         replay_model=replay[2],
-    )
-    return Identification(
-        mass=mass,
-        motor_time_constant=Estimate(tau, _ci(boot_tau, tau)),
-        thrust_curve=tuple(Estimate(float(theta[j]), _ci(boot_theta[:, j], float(theta[j]))) for j in range(3)),  # type: ignore[arg-type]
-        inertia=(
-            Estimate(ixx, _ci(inertia_boot[0], ixx)),
-            Estimate(iyy, _ci(inertia_boot[1], iyy)),
-            Estimate(izz_v, _ci(izz_boot, izz_v)),
-        ),
-        izz_source=izz_source,
-        yaw_moment_per_thrust=Estimate(kappa, _ci(kappa_boot, kappa)),
-        hover_command=Estimate(hov, _ci(hov_boot, hov)),
-        validation=validation,
-        windows=tuple(used),
-        warnings=tuple(warnings),
-        geometry=geometry,
-        logs=tuple(lg.path for lg in logs),
-        motor_scale=tuple(Estimate(float(v), _ci(scale_boot[:, i], float(v))) for i, v in enumerate(scale_point)),
-        diagnostics=diagnostics,
     )
 
 
@@ -575,8 +712,10 @@ def _motor_scales(
 
 
 def _nrmse(pred: np.ndarray, meas: np.ndarray) -> float | None:
-    sd = float(np.std(meas))
-    return None if sd == 0 or meas.size == 0 else float(np.sqrt(np.mean((pred - meas) ** 2)) / sd)
+    """RMSE over the measurement's spread; None where there is none (no data, no spread, no prediction)."""
+    sd = float(np.std(meas)) if meas.size else 0.0
+    e = float(np.sqrt(np.mean((pred - meas) ** 2))) if meas.size else math.nan
+    return None if sd == 0 or not math.isfinite(e) else e / sd
 
 
 #: What the validation replays: the thrust curve, (Ixx, Iyy, Izz / kappa), the torque intercepts, and the mean
@@ -687,8 +826,9 @@ def _validate(
         # Normalised by the rates' spread over all held-out data (a 0.25 s stretch of hover has almost none).
         sd = np.std(rates[sel], axis=0)
 
-        def replay_nrmse(e: np.ndarray) -> list[float]:
-            return [float(np.sqrt(np.mean(e[:, a] ** 2)) / max(sd[a], 1e-12)) for a in range(3)]
+        def replay_nrmse(e: np.ndarray) -> list[float | None]:
+            rms = np.sqrt(np.mean(e**2, axis=0))
+            return [float(rms[a] / max(sd[a], 1e-12)) if math.isfinite(rms[a]) else None for a in range(3)]
 
         out["replay_rate_nrmse"] = replay_nrmse(np.concatenate(errs))
         out["replay_horizon_s"] = REPLAY_S

@@ -127,8 +127,8 @@ class Identification:
     inertia : tuple of Estimate
         Ixx, Iyy, Izz [kg m^2] (Izz given or from the stated ratio: ``izz_source``).
     izz_source : str
-    yaw_moment_per_thrust : Estimate
-        kappa [m].
+    yaw_moment_per_thrust : Estimate or None
+        kappa [m]; None when no flight excites yaw.
     hover_command : Estimate
         Measured normalised command in level hover.
     validation : dict
@@ -141,6 +141,10 @@ class Identification:
         ``quadctl.identify.fit._motor_scales``).
     diagnostics : Diagnostics or None
         What the fit saw, for ``quadctl identify --plots``.
+    replicates : dict of str to ndarray
+        Each parameter's bootstrap replicates (R,), replicate ``r`` of every parameter from the same draw
+        where they share one (the lag and the curve; the inertias and the yaw ratio pair replicate ``r`` of
+        the curve with their own draw of the flights that excite their axis).
     """
 
     mass: float
@@ -148,7 +152,7 @@ class Identification:
     thrust_curve: tuple[Estimate, Estimate, Estimate]
     inertia: tuple[Estimate, Estimate, Estimate]
     izz_source: str
-    yaw_moment_per_thrust: Estimate
+    yaw_moment_per_thrust: Estimate | None
     hover_command: Estimate
     validation: dict[str, Any]
     windows: tuple[Window, ...]
@@ -157,6 +161,7 @@ class Identification:
     logs: tuple[str, ...]
     motor_scale: tuple[Estimate, ...] = ()
     diagnostics: Diagnostics | None = None
+    replicates: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
 
     def thrust(self, c: np.ndarray | float) -> np.ndarray:
         """Per-motor thrust [N] at normalised command ``c``."""
@@ -166,8 +171,8 @@ class Identification:
     def to_dict(self) -> dict[str, Any]:
         """The JSON contract of ``quadctl identify --format json``."""
 
-        def ci(e: Estimate) -> list[float]:
-            return [e.ci95[0], e.ci95[1]]
+        def ci(e: Estimate | None) -> list[float] | None:
+            return None if e is None else [e.ci95[0], e.ci95[1]]
 
         return {
             "mass": self.mass,
@@ -182,7 +187,7 @@ class Identification:
             "inertia": [e.value for e in self.inertia],
             "inertia_ci95": [ci(e) for e in self.inertia],
             "izz_source": self.izz_source,
-            "yaw_moment_per_thrust": self.yaw_moment_per_thrust.value,
+            "yaw_moment_per_thrust": None if self.yaw_moment_per_thrust is None else self.yaw_moment_per_thrust.value,
             "yaw_moment_per_thrust_ci95": ci(self.yaw_moment_per_thrust),
             "hover_command": self.hover_command.value,
             "hover_command_ci95": ci(self.hover_command),

@@ -17,6 +17,7 @@ import datetime as _dt
 import math
 from typing import Any
 
+from quadctl.errors import ConfigError
 from quadctl.identify.fit import Identification
 
 __all__ = ["vehicle_document", "vehicle_yaml", "EQUIVALENT_MAX_SPEED"]
@@ -36,6 +37,9 @@ def vehicle_document(ident: Identification, name: str, gravity: float = 9.81) ->
     k = f_max / EQUIVALENT_MAX_SPEED**2
     w_min = EQUIVALENT_MAX_SPEED * math.sqrt(max(f_min, 0.0) / f_max)
     ixx, iyy, izz = (e.value for e in ident.inertia)
+    if ident.yaw_moment_per_thrust is None:
+        raise ConfigError("-o", "the logs do not identify the yaw moment per thrust (no flight excites yaw): a vehicle "
+                          "file needs it; add a log that excites yaw")  # fmt: skip
     return {
         "name": name,
         "source": "quadctl identify on " + ", ".join(ident.logs),
