@@ -31,11 +31,11 @@ def real() -> object:
 
 def test_the_real_logs_give_the_published_vehicle(real: object) -> None:
     r = real
-    # Published (Eschmann, Albani, Loianno 2024, the logs' notebook): T_m = 0.072 s; Ixx 1.029e-5 and
-    # Iyy 1.105e-5 with acc.z scaled by 9.18 instead of 9.81: x 9.81 / 9.18 = 1.10e-5 and 1.18e-5.
+    # Published (Eschmann, Albani, Loianno 2024, the logs' notebook): T_m = 0.072 s. The inertia is not held
+    # to an outside value (the references disagree by 50 %, see the README): the flights must agree with
+    # each other instead (test_each_flight_left_out_...).
     assert r.motor_time_constant.value == pytest.approx(0.072, rel=0.15)
-    assert r.inertia[0].value == pytest.approx(1.10e-5, rel=0.15)
-    assert r.inertia[1].value == pytest.approx(1.18e-5, rel=0.15)
+    assert r.motor_time_constant.ci95[0] <= 0.072 <= r.motor_time_constant.ci95[1]
     # The check that does not depend on the accelerometer's scale: the curve gives m g / 4 per motor at
     # the hover command measured in the data.
     f = float(r.thrust(r.hover_command.value))
@@ -53,6 +53,30 @@ def test_the_real_logs_give_the_published_vehicle(real: object) -> None:
         assert 0.9 < e.value < 1.1 and e.ci95[0] <= e.value <= e.ci95[1] and e.ci95[1] - e.ci95[0] < 0.15
 
 
+@pytest.mark.slow
+def test_each_flight_left_out_gives_an_inertia_inside_the_three_flight_interval(real: object) -> None:
+    """The interval resamples whole flights: fitting any two of the three logs lands inside it (measured:
+    Ixx 1.041 / 0.896 / 0.950e-5 and Iyy 1.099 / 0.840 / 1.018e-5 against [0.790, 1.092] and [0.746, 1.159]);
+    a block-only bootstrap gave Iyy [1.001, 1.128], which the pair log15 + log16 (0.84e-5) misses. The pair
+    without yaw excitation still gives roll and pitch, and says that yaw is not identifiable from it."""
+    logs = {p.name: read_log(p) for p in LOGS}
+    for out in logs:
+        pair = identify([lg for name, lg in logs.items() if name != out], MASS, bootstrap=20)
+        for ax in range(2):
+            lo, hi = real.inertia[ax].ci95
+            assert lo <= pair.inertia[ax].value <= hi, (out, ax, pair.inertia[ax].value, (lo, hi))
+        if out == "log16":
+            assert pair.yaw_moment_per_thrust is None
+            assert any("yaw moment per thrust is not identified" in w for w in pair.warnings)
+            assert pair.validation["angular_acceleration_nrmse"][2] is None
+            with pytest.raises(quadctl.ConfigError, match="yaw"):
+                from quadctl.identify.vehicle import vehicle_document
+
+                vehicle_document(pair, "pair")
+    # Only log16 excites yaw: its interval cannot carry a flight-to-flight spread, and the output says so.
+    assert any(w.startswith("yaw: only") and "log16" in w for w in real.warnings)
+
+
 def test_intervals_shrink_with_more_data(real: object) -> None:
     logs = [read_log(p) for p in LOGS]
     half = [Window(w.log, w.start, w.start + 0.5 * (w.end - w.start)) for w in real.windows]
@@ -61,9 +85,9 @@ def test_intervals_shrink_with_more_data(real: object) -> None:
     def width(e: object) -> float:
         return e.ci95[1] - e.ci95[0]
 
+    # The lag is pinned within each flight: half of each flight widens its interval. The inertia's is set by
+    # the spread between flights, which halving each does not change (test_each_flight_left_out_...).
     assert width(real.motor_time_constant) < width(less.motor_time_constant)
-    assert width(real.inertia[0]) < width(less.inertia[0])
-    assert width(real.inertia[1]) < width(less.inertia[1])
 
 
 def _usd(path: Path, t: np.ndarray, acc_g: np.ndarray, gyro_deg: np.ndarray, motors: np.ndarray) -> None:
