@@ -21,7 +21,7 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import BaseModel, Field, model_validator
 
-from quadctl.analysis.setup import Requirements, Step
+from quadctl.analysis.setup import Requirements, Step, UncertaintyRequest
 from quadctl.controllers.spec import ControllerSpec
 from quadctl.distributions import SweepSpec
 from quadctl.errors import ConfigError
@@ -127,6 +127,9 @@ class StudySpec(StrictModel):
     steps: list[Step] = Field(default_factory=list)
     requirements: Requirements = Requirements()
     sweep: SweepSpec | None = None
+    uncertainty: UncertaintyRequest | None = Field(
+        default=None, description="{from: identification}: judge the design over the vehicle's identified uncertainty"
+    )
 
 
 def study_json_schema() -> dict[str, Any]:

@@ -161,6 +161,7 @@ def resolve(spec: StudySpec, base_dir: Path | None = None) -> Setup:
             f"a {spec.controller.type} controller has no cascade loops to gate (a px4 controller has)",
         )
     sim = spec.simulation
+    _check_uncertainty(spec, vehicle)
     flown = flown_plant(plant, sim.mismatch)
     study = resolved_document(spec, vehicle)
     if sim.delay_steps and designed.linear.dt is None:
@@ -183,7 +184,26 @@ def resolve(spec: StudySpec, base_dir: Path | None = None) -> Setup:
         steps=tuple(spec.steps),
         requirements=spec.requirements,
         study=study,
+        uncertainty=spec.uncertainty,
     )
+
+
+def _check_uncertainty(spec: StudySpec, vehicle: Vehicle) -> None:
+    """``uncertainty: {from: identification}`` needs a vehicle that carries its identified uncertainty, and is
+    about that vehicle: not with a ``simulation.mismatch`` that flies another one."""
+    if spec.uncertainty is None:
+        return
+    if vehicle.spec.uncertainty is None:
+        raise ConfigError(
+            "uncertainty.from",
+            f"the study's vehicle {vehicle.name!r} carries no uncertainty block (quadctl identify -o writes one)",
+        )
+    if spec.simulation.mismatch is not None:
+        raise ConfigError(
+            "uncertainty",
+            "judges the identified vehicle over its own uncertainty; with simulation.mismatch it would fly another "
+            "vehicle: drop one of the two",
+        )
 
 
 class Study:

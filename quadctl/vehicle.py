@@ -24,6 +24,8 @@ from quadctl.validation import StrictModel, load_yaml, parse_yaml, validate
 
 __all__ = [
     "VehicleSpec",
+    "UncertaintySpec",
+    "UNCERTAIN_PARAMETERS",
     "Vehicle",
     "load_vehicle",
     "build_vehicle",
@@ -75,6 +77,52 @@ class RotorsSpec(StrictModel):
         return self
 
 
+#: The identified parameters a vehicle's ``uncertainty`` block may bound, in the order of their replicates.
+UNCERTAIN_PARAMETERS = ("motor_time_constant", "inertia_xx", "inertia_yy", "inertia_zz", "yaw_moment_per_thrust")
+
+
+class UncertaintySpec(StrictModel):
+    """What identification did not pin down: each identified parameter's interval and the bootstrap's joint
+    replicates (the ``uncertainty`` block ``quadctl identify -o`` writes; a study's ``uncertainty`` reads it).
+
+    Attributes
+    ----------
+    source : str, optional
+    confidence : float
+        Of the intervals, in (0, 1).
+    intervals : dict
+        ``[low, high]`` per parameter of :data:`UNCERTAIN_PARAMETERS` (each optional): the motor time constant
+        [s], the principal inertias [kg m^2], the yaw moment per thrust (k_moment / k_thrust) [m].
+    replicates : dict, optional
+        The same parameters' bootstrap replicates, equal in number (replicate ``r`` of each from one draw
+        of the flights): what the fit knows about their correlation.
+    """
+
+    source: str | None = None
+    confidence: float = Field(default=0.95, gt=0.0, lt=1.0)
+    intervals: dict[Literal[UNCERTAIN_PARAMETERS], tuple[float, float]]  # type: ignore[valid-type]
+    replicates: dict[Literal[UNCERTAIN_PARAMETERS], list[float]] | None = None  # type: ignore[valid-type]
+
+    @model_validator(mode="after")
+    def _consistent(self) -> UncertaintySpec:
+        if not self.intervals:
+            raise ValueError(f"intervals: give at least one of {', '.join(UNCERTAIN_PARAMETERS)}")
+        for name, (lo, hi) in self.intervals.items():
+            if not (0 < lo <= hi):
+                raise ValueError(f"intervals.{name}: must be [low, high] with 0 < low <= high, got [{lo}, {hi}]")
+        if self.replicates:
+            sizes = {len(v) for v in self.replicates.values()}
+            if len(sizes) != 1 or min(sizes) < 2:
+                raise ValueError("replicates: each parameter needs the same number (>= 2) of replicates")
+            missing = set(self.intervals) - set(self.replicates)
+            if missing:
+                raise ValueError(f"replicates: none for {', '.join(sorted(missing))}")
+            for name, v in self.replicates.items():
+                if not all(math.isfinite(x) and x > 0 for x in v):
+                    raise ValueError(f"replicates.{name}: every replicate must be finite and > 0")
+        return self
+
+
 class VehicleSpec(StrictModel):
     """The YAML schema of a vehicle (SI units)."""
 
@@ -92,6 +140,9 @@ class VehicleSpec(StrictModel):
     rotor_speed: RotorSpeedSpec
     motor_time_constant: float = Field(default=0.0, ge=0.0, le=10.0, description="[s], 0 = ideal motors")
     rotors: RotorsSpec
+    uncertainty: UncertaintySpec | None = Field(
+        default=None, description="what identification did not pin down (quadctl identify -o writes it)"
+    )
 
     @field_validator("mass")
     @classmethod
@@ -99,6 +150,26 @@ class VehicleSpec(StrictModel):
         if v < 1e-4:
             raise ValueError(f"must be >= 1e-4 kg (0.1 g), got {v}")
         return v
+
+    def identified_values(self) -> dict[str, float]:
+        """The nominal value of each parameter an ``uncertainty`` block may bound (:data:`UNCERTAIN_PARAMETERS`)."""
+        arr = np.asarray(self.inertia, dtype=float)
+        diag = arr if arr.shape == (3,) else np.diag(arr)
+        values = (self.motor_time_constant, *map(float, diag), self.k_moment / self.k_thrust)
+        return dict(zip(UNCERTAIN_PARAMETERS, values, strict=True))
+
+    @model_validator(mode="after")
+    def _nominal_inside_its_interval(self) -> VehicleSpec:
+        if self.uncertainty is None:
+            return self
+        nominal = self.identified_values()
+        for name, (lo, hi) in self.uncertainty.intervals.items():
+            v = nominal[name]
+            if not lo * (1 - 1e-9) <= v <= hi * (1 + 1e-9):
+                raise ValueError(
+                    f"uncertainty.intervals.{name}: [{lo:.6g}, {hi:.6g}] does not contain the vehicle's value {v:.6g}"
+                )
+        return self
 
     @field_validator("inertia")
     @classmethod
@@ -291,6 +362,8 @@ class Vehicle:
             "inertia": (self.inertia * np.sqrt(np.outer(s, s))).tolist(),
             "k_thrust": self.k_thrust * k_thrust_scale,
             "k_moment": self.k_moment * k_moment_scale,
+            # What identification did not pin down is about the nominal vehicle, not this one.
+            "uncertainty": None,
         }
         if motor_time_constant is not None:
             update["motor_time_constant"] = float(motor_time_constant)

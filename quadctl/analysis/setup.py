@@ -14,7 +14,7 @@ from collections.abc import Mapping
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import AliasChoices, Field, model_validator
 
 from quadctl.controllers.base import Controller, LinearController, SetPointController
 from quadctl.linearize import LinearModel
@@ -94,6 +94,40 @@ class CascadeRequirements(Record):
                 if bad:
                     raise ValueError(f"{loop}.axes: the {loop} loop's axes are {', '.join(axes)}, not {', '.join(bad)}")
         return self
+
+
+class UncertaintyRequest(Record):
+    """A study's ``uncertainty``: judge the design over what identification did not pin down.
+
+    ``{from: identification}`` reads the ``uncertainty`` block of the study's vehicle (``quadctl identify -o``
+    writes it). The report then adds the worst case over the box of its intervals of each margin and of the
+    damping (:mod:`quadctl.analysis.uncertainty`), judged by the study's requirements, and the pass fraction
+    over ``samples`` uniform draws from the box with what it guarantees.
+
+    Attributes
+    ----------
+    source : {"identification"}
+        Written ``from`` in a study (``source`` is accepted too, as the resolved study writes it).
+    samples : int
+        Random draws for the pass fraction (59 all passing: at least 95 % of the box passes, with 95 %
+        confidence).
+    seed : int
+    confidence : float
+        Of the pass-fraction statement, in (0, 1).
+    """
+
+    _path = "uncertainty"
+
+    source: Literal["identification"] = Field(
+        validation_alias=AliasChoices("from", "source"), description="where the box comes from"
+    )
+    samples: int = Field(default=59, ge=1, le=100_000, description="random draws from the box")
+    seed: int = Field(default=0, ge=0)
+    confidence: float = Field(default=0.95, gt=0, lt=1)
+
+
+# Written `from` in a study: the strict key check lists field names, so it is told the alias.
+UncertaintyRequest._allowed = frozenset({"from", *UncertaintyRequest.model_fields})
 
 
 class Requirements(Record):
@@ -185,6 +219,8 @@ class Setup:
     requirements : Requirements
     study : dict
         The study as plain data with every default filled in (the report's ``study`` section).
+    uncertainty : UncertaintyRequest or None
+        Judge the design over the vehicle's identified uncertainty too.
     """
 
     name: str
@@ -200,3 +236,4 @@ class Setup:
     steps: tuple[Step, ...]
     requirements: Requirements
     study: dict[str, Any]
+    uncertainty: UncertaintyRequest | None = None

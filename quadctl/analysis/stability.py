@@ -23,6 +23,7 @@ from quadctl.analysis.modes import Mode, marginal_band, modes
 from quadctl.analysis.requirements import Requirement, StepOutcome, check_requirements
 from quadctl.analysis.setup import DesignedController, Setup
 from quadctl.analysis.summary import FlownLoop, LoopSummary, loop_summary
+from quadctl.analysis.uncertainty import UncertaintyVerdict, judge_uncertainty
 from quadctl.analysis.verification import StepResult, mpc_counts, verify_step
 from quadctl.named import Named
 from quadctl.sim.loop import budget_runs
@@ -90,6 +91,9 @@ class StabilityReport:
     recovery: Recovery | None = None
     #: A rotor-thrust law's margins at the axis channels u1, Mx, My, Mz (empty for a wrench law).
     axis_margins: tuple[ChannelMargins, ...] = ()
+    #: The design over the vehicle's identified uncertainty (a study's ``uncertainty``), its requirements
+    #: among :attr:`requirements`.
+    uncertainty: UncertaintyVerdict | None = None
 
     @property
     def stable(self) -> bool:
@@ -207,6 +211,7 @@ class StabilityReport:
             **({} if self.design_model is None else {"design_model": _design_model_dict(self.design_model)}),
             "steps": [s.to_dict() for s in self.steps],
             "recovery": None if self.recovery is None else dataclasses.asdict(self.recovery),
+            **({} if self.uncertainty is None else {"uncertainty": self.uncertainty.to_dict()}),
             "requirements": [
                 {
                     "name": r.name,
@@ -290,6 +295,10 @@ def analyze(setup: Setup) -> StabilityReport:
     recovery = _recovery(setup) if offset else None
     steps = tuple(verify_step(setup, s, loop, stable=verdict_ == "stable", rest=rest) for s in setup.steps)
     cascade = flown.cascade
+    requirements = check_requirements(
+        setup.requirements, flown.min_damping, flown.judged_margins, steps, verdict_, cascade, recovery
+    )
+    uncertain = None if setup.uncertainty is None else judge_uncertainty(setup, setup.uncertainty)
     return StabilityReport(
         verdict=verdict_,
         decay_rate_1_s=flown.decay_rate_1_s,
@@ -302,11 +311,7 @@ def analyze(setup: Setup) -> StabilityReport:
         margins=Named(flown.margins, "channel"),
         axis_margins=Named(flown.axis_margins, "channel"),
         steps=Named(steps, "axis"),
-        requirements=tuple(
-            check_requirements(
-                setup.requirements, flown.min_damping, flown.judged_margins, steps, verdict_, cascade, recovery
-            )
-        ),
+        requirements=(*requirements, *(() if uncertain is None else uncertain.requirements)),
         design=setup.design,
         study=setup.study,
         version=__version__,
@@ -315,6 +320,7 @@ def analyze(setup: Setup) -> StabilityReport:
         multirate=flown.multirate,
         design_model=design,
         recovery=recovery,
+        uncertainty=uncertain,
     )
 
 

@@ -17,8 +17,11 @@ import datetime as _dt
 import math
 from typing import Any
 
+import numpy as np
+
 from quadctl.errors import ConfigError
 from quadctl.identify.fit import Identification
+from quadctl.vehicle import UNCERTAIN_PARAMETERS
 
 __all__ = ["vehicle_document", "vehicle_yaml", "EQUIVALENT_MAX_SPEED"]
 
@@ -55,7 +58,28 @@ def vehicle_document(ident: Identification, name: str, gravity: float = 9.81) ->
             "positions": [[x, y, 0.0] for x, y in ident.geometry.positions],
             "yaw_signs": [int(s) for s in ident.geometry.yaw_signs],
         },
+        "uncertainty": uncertainty_block(ident),
     }
+
+
+def uncertainty_block(ident: Identification) -> dict[str, Any]:
+    """The vehicle file's ``uncertainty`` (:class:`~quadctl.vehicle.UncertaintySpec`): each identified
+    parameter's 95 % interval and the bootstrap replicates, those where every parameter has a value."""
+    kappa = ident.yaw_moment_per_thrust
+    assert kappa is not None  # vehicle_document refuses a fit without yaw first
+    estimates = dict(zip(UNCERTAIN_PARAMETERS, (ident.motor_time_constant, *ident.inertia, kappa), strict=True))
+    reps = np.column_stack([ident.replicates[n] for n in UNCERTAIN_PARAMETERS]) if ident.replicates else None
+    block: dict[str, Any] = {
+        "source": "quadctl identify: 95 % intervals of a bootstrap that resamples the flights, then their 1 s blocks",
+        "confidence": 0.95,
+        "intervals": {n: [float(e.ci95[0]), float(e.ci95[1])] for n, e in estimates.items()},
+    }
+    if reps is not None:
+        keep = np.all(np.isfinite(reps) & (reps > 0), axis=1)
+        block["replicates"] = {
+            n: [float(f"{v:.6g}") for v in reps[keep, j]] for j, n in enumerate(UNCERTAIN_PARAMETERS)
+        }
+    return block
 
 
 def vehicle_yaml(ident: Identification, name: str, date: _dt.date | None = None) -> str:
@@ -75,7 +99,7 @@ def vehicle_yaml(ident: Identification, name: str, date: _dt.date | None = None)
         *[f"#   {_comment(p)}" for p in d["logs"]],
         "# Windows used [s]:",
         *[f"#   {_comment(w['log'])}: {w['start']:.2f} - {w['end']:.2f}" for w in d["windows"]],
-        "# Estimates with 95 % block-bootstrap intervals:",
+        "# Estimates with 95 % intervals (a bootstrap over the flights, then their 1 s blocks):",
         f"#   motor time constant [s] (measured, first order on the normalised command): "
         f"{iv(d['motor_time_constant'], d['motor_time_constant_ci95'])}",
         f"#   thrust per motor F(c) = c0 + c1 c + c2 c^2 [N], c in [0, 1]: c0 {iv(c[0], ci[0])}, "
@@ -97,7 +121,9 @@ def vehicle_yaml(ident: Identification, name: str, date: _dt.date | None = None)
         "# (w = 1000 sqrt(F / F(1)) rad/s): the thrust range is the curve's exactly and the lag about hover the",
         "# measured one; away from hover quadctl lags sqrt(F), the vehicle lags the command.",
     ]
-    return "\n".join(lines) + "\n" + yaml.safe_dump(vehicle_document(ident, name), sort_keys=False)
+    # Lists of numbers in flow style: the replicates are hundreds of numbers per parameter.
+    body = yaml.safe_dump(vehicle_document(ident, name), sort_keys=False, default_flow_style=None)
+    return "\n".join(lines) + "\n" + body
 
 
 def _comment(text: str) -> str:
