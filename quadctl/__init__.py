@@ -57,6 +57,7 @@ _LAZY: dict[str, str] = {
     "tune": "quadctl.explore.tune",
     "TuneResult": "quadctl.explore.tune",
     "region_of_attraction": "quadctl.explore.roa",
+    "judged_report": "quadctl.explore.uncertainty",
     "loops": "quadctl.study",
 }
 

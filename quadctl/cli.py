@@ -279,7 +279,9 @@ def report(
     st = _study(study, sets)
     if output:
         not_an_input(Path(output), "--output", st.inputs)
-    rep = st.report()
+    from quadctl.explore.uncertainty import judged_report
+
+    rep = judged_report(st)
     if folder is not None:
         from quadctl.plots import write_plots
 
@@ -423,7 +425,9 @@ def compare(
         common = [st.model_dump(mode="json", exclude_none=True) for st in _study(studies[0], sets).spec.steps]
     flown = [*(sets or []), f"steps={json.dumps(common)}"]
 
-    rows = compare_rows(studies, [_study(path, flown).report() for path in studies])
+    from quadctl.explore.uncertainty import judged_report
+
+    rows = compare_rows(studies, [judged_report(_study(path, flown)) for path in studies])
     code = 0 if all(r["passed"] for r in rows) else 1
     _verdict(ctx, code)
     if fmt is Fmt.json:

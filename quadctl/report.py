@@ -18,6 +18,7 @@ from quadctl.analysis.modes import DEADBEAT, Mode, verdict
 from quadctl.analysis.stability import StabilityReport
 from quadctl.analysis.verification import StepResult
 from quadctl.controllers.info import ControllerInfo, MPCInfo
+from quadctl.explore.uncertainty import UncertaintyVerdict
 from quadctl.states import STATE_NAMES, UNITS
 from quadctl.tables import Column, Table, fit_columns, fmt, markdown_tables, md_escape, print_tables, signed, text_width
 
@@ -216,8 +217,35 @@ def report_tables(report: StabilityReport) -> list[Table]:
                 ],
             )
         )
+    if isinstance(report.uncertainty, UncertaintyVerdict):
+        out.append(_uncertainty_table(report.uncertainty))
     out.append(_gain_table(report))
     return out
+
+
+_SHORT = {
+    "motor_time_constant": "T_m",
+    "inertia_xx": "Ixx",
+    "inertia_yy": "Iyy",
+    "inertia_zz": "Izz",
+    "yaw_moment_per_thrust": "kappa",
+}
+
+
+def _uncertainty_table(u: UncertaintyVerdict) -> Table:
+    """Each figure's worst case over the identified box and the vehicle where it sits; the pass fraction."""
+    d = u.to_dict()
+    names = list(d["worst_case"])
+    where = [", ".join(f"{_SHORT[k]} {v:.4g}" for k, v in d["worst_vehicle"][n].items()) for n in names]
+    box = ", ".join(f"{_SHORT[n]} [{p['interval'][0]:.4g}, {p['interval'][1]:.4g}]" for n, p in d["parameters"].items())
+    return (
+        f"Over the identified uncertainty ({box}): worst case (corners, centre, compass search); {u.statement()}",
+        [
+            Column("figure", tuple(names), numeric=False),
+            Column("worst", tuple(fmt(d["worst_case"][n], 4) for n in names)),
+            Column("at", tuple(where), numeric=False),
+        ],
+    )
 
 
 def split_deadbeat(report: StabilityReport) -> tuple[list[Mode], list[Mode]]:

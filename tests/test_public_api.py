@@ -13,7 +13,8 @@ PUBLIC = [
     "BatchResult", "Bounds", "ConfigError", "DesignError", "Disturbance", "Equilibrium", "LinearModel", "Mismatch",
     "PlanarQuadrotor", "QuadctlError", "Quadrotor", "SimOptions", "SimResult", "SingularityError", "Setup",
     "StabilityReport", "Study", "SweepResult", "TuneResult", "Vehicle", "__version__", "analyze", "build_controller",
-    "initial_state", "linearize", "load_study", "load_vehicle", "loops", "preset_names", "region_of_attraction",
+    "initial_state", "judged_report", "linearize", "load_study", "load_vehicle", "loops", "preset_names",
+    "region_of_attraction",
     "resolve", "simulate", "simulate_batch", "sweep", "tune", "verify_step",
 ]  # fmt: skip
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 import html
 import math
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -23,7 +23,6 @@ from quadctl.analysis.modes import Mode, marginal_band, modes
 from quadctl.analysis.requirements import Requirement, StepOutcome, check_requirements
 from quadctl.analysis.setup import DesignedController, Setup
 from quadctl.analysis.summary import FlownLoop, LoopSummary, loop_summary
-from quadctl.analysis.uncertainty import UncertaintyVerdict, judge_uncertainty
 from quadctl.analysis.verification import StepResult, mpc_counts, verify_step
 from quadctl.named import Named
 from quadctl.sim.loop import budget_runs
@@ -64,6 +63,19 @@ class Recovery:
         return None
 
 
+#: The reason a study's ``uncertainty`` requirement fails in a report of its nominal vehicle alone.
+UNJUDGED = "not judged over the identified uncertainty: quadctl.explore.uncertainty.judged_report(study) judges it"
+
+
+class JudgedBlock(Protocol):
+    """A judgement beyond the one vehicle (the uncertainty verdict): its requirements and its JSON."""
+
+    @property
+    def requirements(self) -> tuple[Requirement, ...]: ...
+
+    def to_dict(self) -> dict[str, Any]: ...
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class StabilityReport:
     """Everything the report shows; :meth:`to_dict` is the JSON contract."""
@@ -91,9 +103,9 @@ class StabilityReport:
     recovery: Recovery | None = None
     #: A rotor-thrust law's margins at the axis channels u1, Mx, My, Mz (empty for a wrench law).
     axis_margins: tuple[ChannelMargins, ...] = ()
-    #: The design over the vehicle's identified uncertainty (a study's ``uncertainty``), its requirements
-    #: among :attr:`requirements`.
-    uncertainty: UncertaintyVerdict | None = None
+    #: The design over the vehicle's identified uncertainty (a study's ``uncertainty``): an analysis of many
+    #: vehicles, so ``quadctl.explore.uncertainty`` computes it and its requirements join :attr:`requirements`.
+    uncertainty: JudgedBlock | None = None
 
     @property
     def stable(self) -> bool:
@@ -298,7 +310,10 @@ def analyze(setup: Setup) -> StabilityReport:
     requirements = check_requirements(
         setup.requirements, flown.min_damping, flown.judged_margins, steps, verdict_, cascade, recovery
     )
-    uncertain = None if setup.uncertainty is None else judge_uncertainty(setup, setup.uncertainty)
+    if setup.uncertainty is not None:
+        # This report flies one vehicle: until the box is judged (quadctl.explore.uncertainty.judged_report,
+        # which `quadctl report` runs) the study's verdict cannot pass.
+        requirements.append(Requirement("uncertainty", 1.0, None, False, UNJUDGED))
     return StabilityReport(
         verdict=verdict_,
         decay_rate_1_s=flown.decay_rate_1_s,
@@ -311,7 +326,7 @@ def analyze(setup: Setup) -> StabilityReport:
         margins=Named(flown.margins, "channel"),
         axis_margins=Named(flown.axis_margins, "channel"),
         steps=Named(steps, "axis"),
-        requirements=(*requirements, *(() if uncertain is None else uncertain.requirements)),
+        requirements=tuple(requirements),
         design=setup.design,
         study=setup.study,
         version=__version__,
@@ -320,7 +335,6 @@ def analyze(setup: Setup) -> StabilityReport:
         multirate=flown.multirate,
         design_model=design,
         recovery=recovery,
-        uncertainty=uncertain,
     )
 
 

@@ -1,5 +1,8 @@
 """The design judged over what identification did not pin down: the worst case over a box, and a pass fraction.
 
+An analysis of many vehicles, beside the sweeps: :func:`judged_report` adds it to a study's report (``quadctl
+report`` runs it for a study that says ``uncertainty: {from: identification}``).
+
 The box is the vehicle's ``uncertainty.intervals`` (:class:`~quadctl.vehicle.UncertaintySpec`): the motor time
 constant, the principal inertias and the yaw moment per thrust, each in its 95 % interval, the design held
 fixed (designed on the nominal vehicle, as it will fly). Each point of the box is a vehicle: the nominal one
@@ -30,12 +33,23 @@ import numpy as np
 from quadctl.analysis.margins import worst_margin
 from quadctl.analysis.requirements import Requirement
 from quadctl.analysis.setup import Requirements, Setup, UncertaintyRequest
+from quadctl.analysis.stability import StabilityReport
 from quadctl.analysis.summary import LoopSummary, loop_summary
 from quadctl.plant import Quadrotor
 from quadctl.sim.options import Mismatch
+from quadctl.study import Study
 from quadctl.vehicle import UNCERTAIN_PARAMETERS, Vehicle
 
-__all__ = ["FIGURES", "UncertaintyBox", "UncertaintyVerdict", "figures", "judge_uncertainty", "worst_case"]
+__all__ = [
+    "FIGURES",
+    "UncertaintyBox",
+    "UncertaintyVerdict",
+    "figures",
+    "judge_uncertainty",
+    "judged_report",
+    "scenario_bound",
+    "worst_case",
+]
 
 #: The figures judged over the box, each worse when smaller (the lower gain margin by its size).
 FIGURES = (
@@ -178,7 +192,7 @@ def _compass(f: _Evaluator, u: np.ndarray, name: str) -> tuple[np.ndarray, float
             trial = u.copy()
             trial[i] = min(max(trial[i] + sign * h, 0.0), 1.0)
             value = f(trial)[name]
-            if value < best - 1e-12 * max(1.0, abs(best)):
+            if value < best - 1e-9 * max(1.0, abs(best)):  # not on round-off: a flat direction stays put
                 u, best, moved = trial, value, True
         if not moved:
             h /= 2
@@ -294,3 +308,16 @@ def judge_uncertainty(setup: Setup, request: UncertaintyRequest) -> UncertaintyV
         )
     bound = scenario_bound(failures, request.samples, request.confidence)
     return UncertaintyVerdict(box, worst, request.samples, failures, request.confidence, bound, tuple(reqs))
+
+
+def judged_report(study: Study, report: StabilityReport | None = None) -> StabilityReport:
+    """The study's report (``report``, or :meth:`Study.report`) with its ``uncertainty`` judged: the verdict
+    attached and its requirements in place of the one that stands for it until then. A study without
+    ``uncertainty`` gets its report unchanged."""
+    rep = study.report() if report is None else report
+    setup = study.setup
+    if setup.uncertainty is None:
+        return rep
+    verdict = judge_uncertainty(setup, setup.uncertainty)
+    kept = tuple(r for r in rep.requirements if r.name != "uncertainty")
+    return dataclasses.replace(rep, requirements=(*kept, *verdict.requirements), uncertainty=verdict)
