@@ -17,17 +17,30 @@ imports (slowly) where numba is missing.
 
 from __future__ import annotations
 
-import contextlib
-import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from typing import Any, TypeVar, cast
 
-__all__ = ["njit", "compiled", "leaf", "compile_notice"]
+from quadctl._notice import started_compiling
+
+__all__ = ["njit", "compiled", "leaf"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
 try:
     from numba import njit
+    from numba.core import event as _event
+
+    class _CompileListener(_event.Listener):
+        """Tells :mod:`quadctl._notice` that numba started compiling (a kernel loaded from its cache does not)."""
+
+        def on_start(self, ev: Any) -> None:
+            started_compiling()
+
+        def on_end(self, ev: Any) -> None:
+            pass
+
+    # Registered once, where the kernels are defined: a command that never loads one never imports numba.
+    _event.register("numba:compile", _CompileListener())
 except ImportError:  # pragma: no cover - numba is a runtime dependency
 
     def njit(*args: Any, **kwargs: Any) -> Any:  # type: ignore[no-redef]
@@ -50,45 +63,3 @@ def leaf(fn: F) -> F:
     # ``_nrt`` is numba's target option for reference counting (numba.core.options.TargetOptions).
     no_refcount: dict[str, Any] = {"_nrt": False}
     return cast(F, njit(cache=True, error_model="numpy", **no_refcount)(fn))
-
-
-@contextlib.contextmanager
-def compile_notice(say: Callable[[], None], after_s: float = 1.0) -> Iterator[None]:
-    """Call ``say`` once if numba is still compiling ``after_s`` [s] after a compilation starts in the block.
-
-    numba announces each compilation (a cache miss; a kernel loaded from its cache is not one) as a
-    ``numba:compile`` event: the first starts a timer, and the line is said only when compiling takes long
-    enough to be noticed, so a warm run says nothing.
-    """
-    try:
-        from numba.core import event
-    except ImportError:  # pragma: no cover - numba is a runtime dependency
-        yield
-        return
-    said = threading.Event()
-    timer: list[threading.Timer] = []
-
-    def fire() -> None:
-        if not said.is_set():
-            said.set()
-            say()
-
-    class _Started(event.Listener):
-        def on_start(self, ev: Any) -> None:
-            if not timer:
-                timer.append(threading.Timer(after_s, fire))
-                timer[0].daemon = True
-                timer[0].start()
-
-        def on_end(self, ev: Any) -> None:
-            pass
-
-    listener = _Started()
-    event.register("numba:compile", listener)
-    try:
-        yield
-    finally:
-        event.unregister("numba:compile", listener)
-        said.set()
-        for t in timer:
-            t.cancel()

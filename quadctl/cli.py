@@ -941,7 +941,7 @@ def main() -> None:
         typer.echo(f"warning: {category.__name__}: {text}", err=True)
 
     debug = "--debug" in sys.argv or bool(os.environ.get("QUADCTL_DEBUG"))
-    from quadctl._numba import compile_notice
+    from quadctl._notice import compile_notice
 
     def compiling() -> None:
         typer.echo(

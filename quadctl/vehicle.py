@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
@@ -157,19 +157,6 @@ class VehicleSpec(StrictModel):
         diag = arr if arr.shape == (3,) else np.diag(arr)
         values = (self.motor_time_constant, *map(float, diag), self.k_moment / self.k_thrust)
         return dict(zip(UNCERTAIN_PARAMETERS, values, strict=True))
-
-    @model_validator(mode="after")
-    def _nominal_inside_its_interval(self) -> VehicleSpec:
-        if self.uncertainty is None:
-            return self
-        nominal = self.identified_values()
-        for name, (lo, hi) in self.uncertainty.intervals.items():
-            v = nominal[name]
-            if not lo * (1 - 1e-9) <= v <= hi * (1 + 1e-9):
-                raise ValueError(
-                    f"uncertainty.intervals.{name}: [{lo:.6g}, {hi:.6g}] does not contain the vehicle's value {v:.6g}"
-                )
-        return self
 
     @field_validator("inertia")
     @classmethod
@@ -444,6 +431,7 @@ def vehicle_from_spec(spec: VehicleSpec, *, path: str = "vehicle", like: Vehicle
             f"too high to hover: hover needs {hover.min():.4g} N per rotor but the minimum thrust is {t_min[0]:.4g} N",
             spec.rotor_speed.min,
         )
+    _check_uncertainty(spec, where)
     return Vehicle(
         spec=spec,
         name=spec.name,
@@ -465,6 +453,22 @@ def vehicle_from_spec(spec: VehicleSpec, *, path: str = "vehicle", like: Vehicle
         hover_thrusts=hover,
         hover_speeds=np.sqrt(hover / spec.k_thrust),
     )
+
+
+def _check_uncertainty(spec: VehicleSpec, where: Callable[[str], str]) -> None:
+    """An ``uncertainty`` block bounds this vehicle: each interval holds the vehicle's own value (after the
+    physics checks, which name the more basic fault of an edited vehicle first)."""
+    if spec.uncertainty is None:
+        return
+    nominal = spec.identified_values()
+    for name, (lo, hi) in spec.uncertainty.intervals.items():
+        v = nominal[name]
+        if not lo * (1 - 1e-9) <= v <= hi * (1 + 1e-9):
+            raise ConfigError(
+                where(f"uncertainty.intervals.{name}"),
+                f"[{lo:.6g}, {hi:.6g}] does not contain the vehicle's value {v:.6g}: an edited vehicle needs its own "
+                "identification, or drop the block",
+            )
 
 
 def preset_names() -> list[str]:

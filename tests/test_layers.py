@@ -18,6 +18,7 @@ LAYERS: list[tuple[str, ...]] = [
     (
         "quadctl.errors",
         "quadctl._numba",
+        "quadctl._notice",
         "quadctl.validation",
         "quadctl.files",
         "quadctl.states",

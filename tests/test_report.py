@@ -163,7 +163,9 @@ def test_pure_proportional_attitude_is_never_stable() -> None:
 
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.stem)
 def test_every_shipped_config_reports_and_passes(path: Path) -> None:
-    rep = load_study(path).report()
+    from quadctl.explore.uncertainty import judged_report
+
+    rep = judged_report(load_study(path))
     failed = [r for r in rep.requirements if not r.passed]
     assert rep.verdict == "stable" and not failed, failed
 
