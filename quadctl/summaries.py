@@ -270,7 +270,7 @@ def identify_tables(d: dict[str, Any]) -> list[Table]:
         Column("95 % interval", tuple(f"[{r[2][0]:.4g}, {r[2][1]:.4g}]" for r in rows)),
         Column("unit", tuple(r[3] for r in rows)),
     ]
-    return [("Identified vehicle (95 % block-bootstrap intervals)", columns)]
+    return [("Identified vehicle (95 % intervals: flights, then their blocks, resampled)", columns)]
 
 
 def _g3(v: Any) -> str:

@@ -19,10 +19,16 @@ to Motor Delays", 2024, with the accelerometer's scale in standard g, intervals 
 - Yaw: ``Izz w_z' = kappa sum s_i F_i``: the yaw moment per unit thrust ``kappa`` [m] relative to
   ``Izz``, which is given (``izz``) or taken as ``izz_ratio`` x mean(Ixx, Iyy) (the paper's 1.832).
 - Hover command: the median mean command over level, steady samples (|a_z - g| < 0.5 m/s^2, rates
-  below 0.5 rad/s); it varies by flight with the battery.
-- 95 % intervals: a block bootstrap over the 1 s fit blocks (``bootstrap`` replicates, seeded):
-  ``T_m`` and the curve jointly; the inertias and ``kappa`` with each replicate's curve, at the point
-  ``T_m``.
+  below 0.5 rad/s); it varies by flight with the battery; its replicates are the same median over the
+  resampled flights' and blocks' samples, so the interval is centred on the point.
+- 95 % intervals: a two-level bootstrap (``bootstrap`` replicates, seeded): the flights resampled with
+  replacement, then each drawn flight's 1 s fit blocks, so that an interval carries the spread between
+  flights (battery, airframe, the day's air) and not only the noise within one; ``T_m`` and the curve
+  jointly; each axis's inertia (and ``kappa``) over the flights that excite it, with a replicate's curve at
+  the point ``T_m`` (an axis only one flight excites resamples that flight's blocks, and says so). The
+  replicates go into the vehicle file's ``uncertainty`` block.
+- Inertia and arm: the slope is torque per angular acceleration, the torque from the base vehicle's rotor
+  positions, so the inertia is relative to its arm (printed with it).
 - Validation on the held-out blocks: NRMSE (RMSE over the signal's std) of the thrust and of each
   axis's angular acceleration, and a replay: the logged commands through the model from each
   held-out block's logged rates over 0.25 s, against the logged rates.
