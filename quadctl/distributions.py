@@ -11,6 +11,10 @@ sweep:
     simulation.delay_steps: {choice: [0, 1, 2]}
 ```
 
+``vehicle: identification`` draws the vehicle from its ``uncertainty`` block (``quadctl identify -o`` writes it):
+each sample one of the bootstrap's joint replicates, flown as ``simulation.mismatch`` with the nominal design
+(:func:`quadctl.explore.sweep.sweep` expands it, since it reads the vehicle).
+
 Sample ``i`` draws its values from ``numpy.random.default_rng([seed, i])``, one
 field after the other in the order of ``vary``, so a sample's values depend on
 (seed, i) alone: not on the executor, the chunking or the number of workers.
@@ -23,7 +27,7 @@ Cartesian product).
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -159,7 +163,14 @@ class SweepSpec(StrictModel):
     samples: int = Field(default=100, ge=1, le=MAX_SAMPLES)
     seed: int = Field(default=0, ge=0)
     min_success_rate: float | None = Field(default=None, ge=0, le=1)
-    vary: dict[str, Distribution] = Field(default_factory=dict)
+    vary: dict[str, Distribution | Literal["identification"]] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _identification_is_the_vehicle(self) -> SweepSpec:
+        for path, dist in self.vary.items():
+            if dist == "identification" and path != "vehicle":
+                raise ValueError(f"vary.{path}: 'identification' draws a vehicle: vary: {{vehicle: identification}}")
+        return self
 
     def values(self, index: int) -> dict[str, Any]:
         """The values of sample ``index`` (deterministic in (seed, index))."""
@@ -167,6 +178,10 @@ class SweepSpec(StrictModel):
         out: dict[str, Any] = {}
         stride = 1
         for path, dist in self.vary.items():
+            if isinstance(dist, str):
+                raise ConfigError(
+                    f"sweep.vary.{path}", "the identified vehicle is drawn by quadctl.explore.sweep (it reads it)"
+                )
             grid_index = 0
             if dist.grid is not None:
                 grid_index = (index // stride) % dist.grid.n

@@ -156,3 +156,29 @@ def test_the_box_flies_the_nominal_vehicle_at_its_nominal_point() -> None:
     flown = box.mismatch(box.nominal).apply(v)
     np.testing.assert_allclose(flown.inertia, v.inertia, rtol=1e-12)
     assert flown.motor_time_constant == v.motor_time_constant and flown.k_moment == pytest.approx(v.k_moment)
+
+
+def test_a_sweep_draws_the_identified_vehicles_from_the_bootstrap_replicates(tmp_path: Path) -> None:
+    """vary: {vehicle: identification}: each sample flies one joint replicate (as simulation.mismatch) with the
+    nominal design; with the study's own mismatch, or 'identification' under another field, exit 2."""
+    data = _study(uncertainty=None)
+    del data["uncertainty"]
+    data["simulation"]["initial_offset"] = {"position": [0.2, 0.0, 0.0]}
+    data["sweep"] = {"samples": 6, "vary": {"vehicle": "identification"}}
+    result = quadctl.sweep(quadctl.load_study(data))
+    v = quadctl.load_vehicle("crazyflie")
+    nominal, reps = v.spec.identified_values(), v.spec.uncertainty.replicates
+    rows = {round(x, 12) for x in reps["inertia_xx"]}
+    for sample in result.samples:
+        m = sample.values["simulation.mismatch"]
+        assert round(m["inertia_scale"][0] * nominal["inertia_xx"], 12) in rows
+        k = [round(x, 12) for x in reps["inertia_xx"]].index(round(m["inertia_scale"][0] * nominal["inertia_xx"], 12))
+        assert m["motor_time_constant"] == reps["motor_time_constant"][k]
+        assert m["k_moment_scale"] * nominal["yaw_moment_per_thrust"] == pytest.approx(reps["yaw_moment_per_thrust"][k])
+    assert result.success_rate == 1.0
+    data["simulation"]["mismatch"] = {"mass_scale": 1.1}
+    with pytest.raises(quadctl.ConfigError, match=r"sweep\.vary\.vehicle"):
+        quadctl.sweep(quadctl.load_study(data))
+    data["sweep"]["vary"] = {"controller.rate_hz": "identification"}
+    with pytest.raises(quadctl.ConfigError, match="vehicle: identification"):
+        quadctl.load_study(data)

@@ -32,8 +32,10 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
+import numpy as np
+
 from quadctl.config import SimulationSpec, StudySpec, schema_defaults, set_path
-from quadctl.distributions import SweepSpec
+from quadctl.distributions import Distribution, SweepSpec
 from quadctl.errors import ConfigError
 from quadctl.explore.executors import run_dask, run_local, run_process
 from quadctl.explore.results import Executor, SampleResult, SweepResult
@@ -94,6 +96,7 @@ def sweep(
         spec = spec.model_copy(update={"seed": seed})
     if not spec.vary:
         raise ConfigError("sweep.vary", "needs at least one field to vary (path: {normal|uniform|choice|grid: ...})")
+    spec = _identified_vehicles(study, spec)
     if executor not in ("local", "process", "dask"):
         raise ConfigError("--executor", "must be local, process or dask", executor)
     data = study.document()
@@ -170,6 +173,48 @@ def _field_kind(path: str) -> str | None:
     return None
 
 
+def _identified_vehicles(study: Study, spec: SweepSpec) -> SweepSpec:
+    """``vary: {vehicle: identification}`` as the draw it means: ``simulation.mismatch`` chosen among the
+    vehicle's joint bootstrap replicates (each the nominal vehicle with a replicate's inertias, yaw moment per
+    thrust and motor lag), flown with the nominal design."""
+    if spec.vary.get("vehicle") != "identification":
+        return spec
+    vehicle = study.setup.plant.vehicle
+    u = vehicle.spec.uncertainty
+    if u is None or not u.replicates:
+        raise ConfigError(
+            "sweep.vary.vehicle",
+            f"identification: the vehicle {vehicle.name!r} carries no uncertainty replicates to draw "
+            "(quadctl identify -o writes them)",
+        )
+    clash = [p for p in spec.vary if p.startswith("simulation.mismatch")]
+    if clash or study.spec.simulation.mismatch is not None:
+        raise ConfigError(
+            "sweep.vary.vehicle",
+            "identification draws the flown vehicle (as simulation.mismatch): drop the study's own mismatch "
+            f"{'and ' + ', '.join(clash) if clash else ''}".strip(),
+        )
+    nominal = vehicle.spec.identified_values()
+    rows = np.column_stack([u.replicates[n] for n in u.replicates])
+    names = list(u.replicates)
+
+    def ratio(row: np.ndarray, name: str) -> float:
+        return float(row[names.index(name)] / nominal[name]) if name in names else 1.0
+
+    mismatches = [
+        {
+            "inertia_scale": [ratio(r, "inertia_xx"), ratio(r, "inertia_yy"), ratio(r, "inertia_zz")],
+            "k_moment_scale": ratio(r, "yaw_moment_per_thrust"),
+            **({"motor_time_constant": float(r[names.index("motor_time_constant")])} if "motor_time_constant" in names
+               else {}),
+        }
+        for r in rows
+    ]  # fmt: skip
+    vary = {("simulation.mismatch" if p == "vehicle" else p): d for p, d in spec.vary.items()}
+    vary["simulation.mismatch"] = Distribution(choice=mismatches)
+    return spec.model_copy(update={"vary": vary})
+
+
 def _check_paths(study: Study, spec: SweepSpec, indices: Sequence[int]) -> None:
     """Every ``sweep.vary`` path is a world or design field, and every sample's draw is valid there (and,
     for a world, one the vehicle can hover in): checked before any work, naming the first invalid sample
@@ -209,7 +254,9 @@ def _check_paths(study: Study, spec: SweepSpec, indices: Sequence[int]) -> None:
             path = next((p for p in values if exc.path.startswith(p.split("[", 1)[0])), next(iter(values)))
             if exc.kind in ("unknown", "missing"):
                 raise ConfigError(f"sweep.vary.{path}", f"names no study field ({exc})") from None
-            hint = "; bound the distribution (normal: {mean, std, low, high})" if spec.vary[path].normal else ""
+            dist = spec.vary[path]
+            bounded = not isinstance(dist, str) and dist.normal is not None
+            hint = "; bound the distribution (normal: {mean, std, low, high})" if bounded else ""
             raise ConfigError(
                 f"sweep.vary.{path}", f"sample {i} draws {values[path]!r}, which is not valid there ({exc}){hint}"
             ) from None
