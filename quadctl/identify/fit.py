@@ -62,6 +62,8 @@ __all__ = [
 ]
 
 AIRBORNE_COMMAND = 0.2
+#: How far above g the vertical specific force must rise to say the vehicle has left the ground [m/s^2].
+LIFTOFF_ACC = 0.5
 BLOCK_S = 1.0
 HOLDOUT_EVERY = 5
 EXCITED_RATE_STD = 0.3  # rad/s
@@ -100,6 +102,7 @@ class _Segment:
     start: int
     end: int
     blocks: np.ndarray  # (k,) global block id per sample
+    _filtered: np.ndarray | None = None
 
     @property
     def t(self) -> np.ndarray:
@@ -117,9 +120,23 @@ class _Segment:
     def acc(self) -> np.ndarray:
         return self.log.specific_force[self.start : self.end]
 
+    def commands_filtered(self, fs: float) -> np.ndarray:
+        """The commands through the fit's zero-phase filter (once per segment)."""
+        if self._filtered is None:
+            self._filtered = _filter(self.commands, fs)
+        return self._filtered
 
-def _airborne(log: FlightLog, trim: float = 0.5, min_len: float = 2.0) -> list[tuple[float, float]]:
-    """Airborne stretches [s]: mean command above AIRBORNE_COMMAND, gaps under 0.3 s bridged."""
+
+def _airborne(log: FlightLog, trim: float = 0.5, min_len: float = 2.0) -> tuple[list[tuple[float, float]], list[str]]:
+    """Airborne stretches [s] and what was cut from them, said in a line each.
+
+    The motors are on where the mean command is above ``AIRBORNE_COMMAND`` (gaps under 0.3 s bridged), and
+    0.5 s is trimmed at each end. The vehicle is airborne only from lift-off: on the ground its contact force
+    holds the accelerometer at g while the motors spin, and the torques the commands make turn nothing (a
+    streak in the torque plot). Lift-off is the first sample where the vertical specific force, low-passed at
+    ``FILTER_HZ``, exceeds g by ``LIFTOFF_ACC`` (thrust above weight). A stretch that starts with the log is
+    taken as already airborne; one that never lifts off is dropped.
+    """
     on = log.commands.mean(axis=1) > AIRBORNE_COMMAND
     d = np.diff(np.concatenate([[0], on.astype(np.int8), [0]]))
     starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
@@ -130,7 +147,26 @@ def _airborne(log: FlightLog, trim: float = 0.5, min_len: float = 2.0) -> list[t
             spans[-1][1] = t1
         else:
             spans.append([t0, t1])
-    return [(a + trim, b - trim) for a, b in spans if b - a - 2 * trim >= min_len]
+    lifted = _filter(log.specific_force[:, 2], log.rate_hz) > G0 + LIFTOFF_ACC
+    out, notes = [], []
+    for a, b in spans:
+        inside = (log.t >= a) & (log.t <= b)
+        up = np.flatnonzero(inside & lifted)
+        if a <= float(log.t[0]):
+            start = a
+        elif up.size == 0:
+            notes.append(f"windows: {log.path} {a:.2f}-{b:.2f} s cut: the motors run but it never lifts off")
+            continue
+        else:
+            start = max(a + trim, float(log.t[up[0]]))
+            if start > a + trim:
+                notes.append(
+                    f"windows: {log.path} {a + trim:.2f}-{start:.2f} s cut: still on the ground (lift-off at "
+                    f"{start:.2f} s, where the vertical specific force first exceeds g + {LIFTOFF_ACC:g} m/s^2)"
+                )
+        if b - trim - start >= min_len:
+            out.append((start, b - trim))
+    return out, notes
 
 
 def _filter(x: np.ndarray, fs: float) -> np.ndarray:
@@ -246,14 +282,22 @@ def _window_span(lg: FlightLog, w: Window) -> tuple[float, float]:
     return w.start, w.end
 
 
-def _segments(logs: Sequence[FlightLog], windows: Sequence[Window] | None) -> tuple[list[_Segment], list[Window], int]:
+def _segments(
+    logs: Sequence[FlightLog], windows: Sequence[Window] | None
+) -> tuple[list[_Segment], list[Window], int, list[str]]:
     """The stretches the fit uses (the airborne ones, or the user's windows, checked by
-    :func:`_check_windows`) with their bootstrap blocks; and the number of blocks."""
+    :func:`_check_windows`) with their bootstrap blocks; the number of blocks; what the airborne selection
+    cut."""
     segs: list[_Segment] = []
     used: list[Window] = []
     next_block = 0
+    notes: list[str] = []
     for lg in logs:
-        spans = _airborne(lg) if windows is None else [(w.start, w.end) for w in windows if w.log == lg.path]
+        if windows is None:
+            spans, cut = _airborne(lg)
+            notes += cut
+        else:
+            spans = [(w.start, w.end) for w in windows if w.log == lg.path]
         for a, b in spans:
             i0, i1 = int(np.searchsorted(lg.t, a)), int(np.searchsorted(lg.t, b))
             if i1 - i0 < int(2 * lg.rate_hz):
@@ -267,9 +311,10 @@ def _segments(logs: Sequence[FlightLog], windows: Sequence[Window] | None) -> tu
     if not segs:
         raise ConfigError(
             ", ".join(lg.path for lg in logs),
-            f"no airborne stretch of >= 2 s (mean motor command above {AIRBORNE_COMMAND:g}): nothing to identify",
+            f"no airborne stretch of >= 2 s (mean motor command above {AIRBORNE_COMMAND:g}, after lift-off): "
+            "nothing to identify",
         )
-    return segs, used, next_block
+    return segs, used, next_block, notes
 
 
 def _check_windows(logs: Sequence[FlightLog], windows: Sequence[Window] | None) -> None:
@@ -286,7 +331,7 @@ def _check_windows(logs: Sequence[FlightLog], windows: Sequence[Window] | None) 
 class _Data:
     """The fit's data: the segments and, per sample of all of them, block id, the thrust target ``m a_z``
     [N], the filtered rates [rad/s] and their derivative [rad/s^2]; per segment its rate [Hz]; per block its
-    flight (the log's index), and which blocks are held out."""
+    flight (the log's index), which blocks are held out, and what the airborne selection cut."""
 
     segs: list[_Segment]
     used: list[Window]
@@ -297,6 +342,7 @@ class _Data:
     wdot: np.ndarray
     flight: np.ndarray
     held: np.ndarray
+    cut: list[str]
 
     @property
     def n_blocks(self) -> int:
@@ -310,7 +356,7 @@ class _Data:
 def _data(logs: Sequence[FlightLog], windows: Sequence[Window] | None, mass: float, hold_out: bool) -> _Data:
     """The airborne (or given) stretches, their signals and blocks; every ``HOLDOUT_EVERY``-th block held out
     when ``hold_out``."""
-    segs, used, n_blocks = _segments(logs, windows)
+    segs, used, n_blocks, cut = _segments(logs, windows)
     flight = np.empty(n_blocks, dtype=int)
     index = {id(lg): i for i, lg in enumerate(logs)}
     for s in segs:
@@ -319,7 +365,7 @@ def _data(logs: Sequence[FlightLog], windows: Sequence[Window] | None, mass: flo
     if held.all() or not held.any() or not hold_out:
         held = np.zeros(n_blocks, dtype=bool)
     blk, fs, y, rates, wdot = _signals(segs, mass)
-    return _Data(segs, used, blk, fs, y, rates, wdot, flight, held)
+    return _Data(segs, used, blk, fs, y, rates, wdot, flight, held, cut)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -363,6 +409,27 @@ def _fit_lag(d: _Data, W: np.ndarray) -> _LagFit:
     boot = [fit(w) for w in W]
     return _LagFit(tau, theta, np.array([b[0] for b in boot]), np.array([b[1] for b in boot]),
                    grid_sse(d.fit_weights)[0])  # fmt: skip
+
+
+#: How far a sensor sample may be logged from the command it answers [samples]: the firmware logs them in
+#: its own order, which the data cannot tell apart from a little more motor lag.
+LOG_OFFSET_SAMPLES = 1
+
+
+def _offset_bounds(d: _Data, tau: float) -> tuple[float, float]:
+    """``T_m`` fitted with every sensor sample paired with the command ``LOG_OFFSET_SAMPLES`` before and after
+    its own (on a local grid around ``tau``, refined by a parabola): the lag a logging offset would give."""
+    grid = np.geomspace(0.9 * tau, 1.1 * tau, 3)  # a one-sample offset moves it by a few per cent
+    rows = ~d.held[d.blk]
+    out = []
+    for shift in (-LOG_OFFSET_SAMPLES, LOG_OFFSET_SAMPLES):
+        sse = []
+        for t in grid:
+            X = np.concatenate([b.sum(axis=2) for b in _basis(d.segs, d.fs, float(t), shift)])[rows]
+            theta = np.linalg.lstsq(X, d.y[rows], rcond=None)[0]
+            sse.append(float(np.sum((X @ theta - d.y[rows]) ** 2)))
+        out.append(math.exp(_parabola_min(np.log(grid), np.array(sse))))
+    return min(out), max(out)
 
 
 def _excited(d: _Data) -> np.ndarray:
@@ -505,9 +572,15 @@ def identify(
 
     say("motor lag and thrust curve")
     lag = _fit_lag(d, resample(np.where(d.held, -1, d.flight)))
-    warnings: list[str] = []
+    warnings: list[str] = list(d.cut)
     if lag.tau <= _TAU_GRID[0] * 1.01 or lag.tau >= _TAU_GRID[-1] * 0.99:
         warnings.append(f"motor time constant at the edge of the searched range ({lag.tau:.3g} s): not identified")
+    offset = _offset_bounds(d, lag.tau)
+    warnings.append(
+        f"motor time constant: a sensor logged {LOG_OFFSET_SAMPLES} sample before or after its command would give "
+        f"{offset[0]:.4g} / {offset[1]:.4g} s; the data cannot tell the offset from lag, so the interval is widened "
+        "to hold both"
+    )
     say("inertia and yaw moment")
     B = _basis(d.segs, d.fs, lag.tau)
     tb = _torque_basis(B, geometry)
@@ -548,7 +621,7 @@ def identify(
 
     return Identification(
         mass=mass,
-        motor_time_constant=est(lag.tau, lag.boot_tau),
+        motor_time_constant=_widened(est(lag.tau, lag.boot_tau), offset),
         thrust_curve=tuple(est(lag.theta[j], lag.boot_theta[:, j]) for j in range(3)),  # type: ignore[arg-type]
         inertia=(est(ixx, axes[0].boot), est(iyy, axes[1].boot), est(izz_v, izz_boot)),
         izz_source=izz_source,
@@ -570,6 +643,10 @@ def identify(
             "hover_command": hov_boot,
         },
     )
+
+
+def _widened(e: Estimate, bounds: tuple[float, float]) -> Estimate:
+    return Estimate(e.value, (min(e.ci95[0], bounds[0]), max(e.ci95[1], bounds[1])))
 
 
 _AXES = ("roll", "pitch", "yaw")
@@ -740,15 +817,30 @@ def _signals(segs: list[_Segment], mass: float) -> tuple[np.ndarray, ...]:
     return blk, fs, y, np.concatenate(gyro_f), wdot
 
 
-def _basis(segs: list[_Segment], fs: np.ndarray, tau: float) -> list[np.ndarray]:
+def _basis(segs: list[_Segment], fs: np.ndarray, tau: float, shift: int = 0) -> list[np.ndarray]:
     """Per segment (k, 3, n): [1, c_f, c_f^2] per motor with the commands through the lag ``tau`` [s],
-    filtered like the targets."""
+    filtered like the targets. ``shift``: each sensor sample paired with the command ``shift`` samples before
+    its own (a logging offset between them).
+
+    The lag and the filter are both linear and time-invariant, so the filtered lagged command is the lagged
+    filtered command (the filter run once per segment, not per ``tau``; they differ only in the first samples
+    of a segment, where each starts at rest); the square is filtered per ``tau``, and the filter keeps 1 at 1.
+    """
     out = []
     for s, f in zip(segs, fs, strict=True):
-        cf = lagged(s.commands, tau, 1.0 / f)
-        stack = np.stack([np.ones_like(cf), cf, cf * cf], axis=1)  # (k, 3, n)
-        out.append(_filter(stack.reshape(len(cf), -1), f).reshape(stack.shape))
+        c, c_f = _shifted(s.commands, shift), _shifted(s.commands_filtered(f), shift)
+        cf = lagged(c, tau, 1.0 / f)
+        out.append(np.stack([np.ones_like(cf), lagged(c_f, tau, 1.0 / f), _filter(cf * cf, f)], axis=1))
     return out
+
+
+def _shifted(c: np.ndarray, shift: int) -> np.ndarray:
+    """``c[k - shift]`` for each ``k`` (the first held back to the start)."""
+    if shift == 0:
+        return c
+    if shift > 0:
+        return np.concatenate([np.repeat(c[:1], shift, axis=0), c[:-shift]])
+    return np.concatenate([c[-shift:], np.repeat(c[-1:], -shift, axis=0)])
 
 
 def _torque_basis(B: list[np.ndarray], geometry: Geometry) -> np.ndarray:
@@ -761,7 +853,7 @@ def _validate_on(
     flights: Sequence[FlightLog], mass: float, tau: float, geometry: Geometry, model: Model
 ) -> tuple[dict[str, Any], tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """The validation of :func:`_validate` on whole flights the fit never saw (their airborne stretches)."""
-    segs, _, n_blocks = _segments(flights, None)
+    segs, _, n_blocks, _ = _segments(flights, None)
     blk, fs, y, rates, wdot = _signals(segs, mass)
     B = _basis(segs, fs, tau)
     out, example = _validate(np.ones(n_blocks, dtype=bool), blk, y, _torque_basis(B, geometry), wdot, rates, model,
