@@ -3,7 +3,7 @@
 Two problems, each against its peers in the same run. The rigid-body one: Crazyflie (the RotorPy
 model, ideal motors), 12 states, 4 inputs, horizon N = 20 at 100 Hz, rotor-thrust and 10 deg tilt
 constraints, OSQP eps 1e-4. The lag-aware one (``design_model: lag_augmented``, as in
-configs/crazyflie_mpc.yaml): the measured Crazyflie (71 ms motor lag), the prediction model carrying
+configs/crazyflie_mpc.yaml): the measured Crazyflie (72 ms motor lag), the prediction model carrying
 the four motor states (16 states), the commanded and the predicted motor thrusts bounded, the
 motor state from the observer. Where no constraint binds the MPC checks its unconstrained
 optimum and solves no QP; the table gives both regimes (steps with and without a QP) and the
@@ -318,7 +318,7 @@ def main() -> None:
     problem("MPC step, rigid body: Crazyflie (RotorPy, ideal motors)", "crazyflie_rotorpy", {}, peers=True)
     print()
     ratio = problem(
-        "MPC step, lag-aware: the measured Crazyflie (71 ms motor lag, 16 prediction states, motor thrusts bounded)",
+        "MPC step, lag-aware: the measured Crazyflie (72 ms motor lag, 16 prediction states, motor thrusts bounded)",
         "crazyflie",
         {"design_model": "lag_augmented", "R": [10, 3.0e5, 3.0e5, 1.0e5]},
         peers=False,

@@ -1,4 +1,4 @@
-# LQI on the measured Crazyflie (71 ms motor lag): integral action removes the droop of a 20 % heavier payload.
+# LQI on the measured Crazyflie (72 ms motor lag): integral action removes the droop of a 20 % heavier payload.
 name: crazyflie-lqi-payload
 # The integrators are designed with the motor lag and the one-sample computation delay in the model
 # (design_model: lag_augmented) and fly with the same motor-state observer as the default LQR. The

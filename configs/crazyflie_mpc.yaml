@@ -1,4 +1,4 @@
-# Linear MPC on OSQP at 100 Hz on the measured Crazyflie (71 ms motor lag), with rotor-thrust and
+# Linear MPC on OSQP at 100 Hz on the measured Crazyflie (72 ms motor lag), with rotor-thrust and
 # 15 deg tilt limits (soft).
 name: crazyflie-mpc
 # design_model: lag_augmented predicts with the motors and the commands in flight in the model, bounds

@@ -1,4 +1,4 @@
-# PD cascade on the measured Crazyflie (71 ms motor lag), its loops placed for the motors.
+# PD cascade on the measured Crazyflie (72 ms motor lag), its loops placed for the motors.
 name: crazyflie-pd-cascade
 # Flight-stack form: body-rate PID with D on the gyro through an 80 Hz 2nd-order Butterworth, attitude P,
 # position PD in acceleration units (D on the velocity) at 100 Hz. Each loop is placed for its crossover and phase

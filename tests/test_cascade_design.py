@@ -33,7 +33,7 @@ def placed() -> quadctl.StabilityReport:
 def test_each_placed_loop_crosses_over_where_asked_with_the_asked_phase_margin(
     placed: quadctl.StabilityReport,
 ) -> None:
-    """On the measured vehicle (71 ms lag, one sample of delay, the 80 Hz gyro filter): every loop whose
+    """On the measured vehicle (72 ms lag, one sample of delay, the 80 Hz gyro filter): every loop whose
     phase margin the solve placed has it to 1e-6 deg at its target crossover; the attitude P loops (one gain:
     the crossover only) reach more than asked. The report's cascade table, built from the 12-state hover
     model and the law's own linearisation, gives the same figures."""
@@ -72,12 +72,12 @@ def test_the_placed_cascade_meets_the_reviewers_margins_at_every_input_channel(
 
 
 def test_a_crossover_the_lag_does_not_allow_is_refused_with_the_best_it_reaches() -> None:
-    """Attitude crossover 12 rad/s with PM 60 deg cannot be met behind the 40 rad/s rate loop and the 71 ms
+    """Attitude crossover 12 rad/s with PM 60 deg cannot be met behind the 40 rad/s rate loop and the 72 ms
     lag: exit 2, one line, naming the field and the highest crossover that does (measured: 10.3 rad/s).
     That best is itself placed, and 5 % above it is refused."""
     res = runner.invoke(app, ["report", str(STUDY), "--set", "controller.design.attitude.crossover=[12, 12, 4]"])
     assert res.exit_code == 2 and res.stderr.count("\n") == 1
-    assert "controller.design.attitude.crossover" in res.stderr and "71 ms motor lag" in res.stderr
+    assert "controller.design.attitude.crossover" in res.stderr and "72 ms motor lag" in res.stderr
     best = float(re.search(r"highest crossover that meets them is ([0-9.]+) rad/s", res.stderr).group(1))
     assert best == pytest.approx(10.3, abs=0.05)
     fine = quadctl.load_study(STUDY, overrides=[f"controller.design.attitude.crossover=[{best}, {best}, 4]"])

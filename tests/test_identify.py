@@ -56,8 +56,8 @@ def test_the_real_logs_give_the_published_vehicle(real: object) -> None:
 @pytest.mark.slow
 def test_each_flight_left_out_gives_an_inertia_inside_the_three_flight_interval(real: object) -> None:
     """The interval resamples whole flights: fitting any two of the three logs lands inside it (measured:
-    Ixx 1.041 / 0.896 / 0.950e-5 and Iyy 1.099 / 0.840 / 1.018e-5 against [0.790, 1.092] and [0.746, 1.159]);
-    a block-only bootstrap gave Iyy [1.001, 1.128], which the pair log15 + log16 (0.84e-5) misses. The pair
+    Ixx 1.041 / 0.914 / 0.949e-5 and Iyy 1.099 / 0.842 / 1.013e-5 against [0.779, 1.095] and [0.723, 1.150]);
+    a block-only bootstrap gave Iyy [1.001, 1.128], which the pair log10 + log16 (0.84e-5) misses. The pair
     without yaw excitation still gives roll and pitch, and says that yaw is not identifiable from it."""
     logs = {p.name: read_log(p) for p in LOGS}
     for out in logs:
@@ -106,7 +106,10 @@ def _usd(path: Path, t: np.ndarray, acc_g: np.ndarray, gyro_deg: np.ndarray, mot
     path.write_bytes(data + struct.pack("<I", zlib.crc32(data) & 0xFFFFFFFF))
 
 
-def test_a_synthetic_log_of_known_parameters_is_recovered(tmp_path: Path) -> None:
+@pytest.fixture(scope="module")
+def synthetic() -> dict:
+    """One 30 s flight of a vehicle that is not a Crazyflie, from quadctl's own simulator: its truth, its base
+    vehicle, and what a log records (time, body z specific force, rates, commands)."""
     # A vehicle that is not a Crazyflie: heavier, another inertia, a 45 ms lag, yaw ratio 0.012 m.
     truth = {"mass": 0.045, "inertia": [2.2e-5, 3.0e-5, 5.0e-5], "tau": 0.045, "kappa": 0.012}
     k = 3.0e-8
@@ -162,9 +165,16 @@ def test_a_synthetic_log_of_known_parameters_is_recovered(tmp_path: Path) -> Non
     cmd = np.sqrt(np.clip(sim.thrust_cmd, 0, None) / k) / w_max
     acc = sim.thrust.sum(axis=1) / truth["mass"]  # body z specific force [m/s^2]
     t = sim.t + 10.0
+    return {"truth": truth, "vehicle": vehicle, "t": t, "acc": acc, "gyro": sim.x[:, 9:12], "cmd": cmd, "k": k,
+            "w_max": w_max}  # fmt: skip
+
+
+def test_a_synthetic_log_of_known_parameters_is_recovered(tmp_path: Path, synthetic: dict) -> None:
+    names = ("truth", "vehicle", "t", "acc", "cmd", "k", "w_max")
+    truth, vehicle, t, acc, cmd, k, w_max = (synthetic[n] for n in names)
     log = tmp_path / "synthetic.usd"
     _usd(log, t, np.column_stack([np.zeros_like(acc), np.zeros_like(acc), acc / G0]),
-         np.degrees(sim.x[:, 9:12]), cmd)  # fmt: skip
+         np.degrees(synthetic["gyro"]), cmd)  # fmt: skip
     res = runner.invoke(
         app,
         ["identify", str(log), "--vehicle", str(_write_vehicle(tmp_path, vehicle)), "--izz", str(truth["inertia"][2]),
@@ -194,14 +204,67 @@ def test_a_synthetic_log_of_known_parameters_is_recovered(tmp_path: Path) -> Non
     assert not [w for w in d["warnings"] if w.startswith("validation:")]
 
 
+def _flight_log(synthetic: dict, cmd: np.ndarray, t: np.ndarray | None = None, acc: np.ndarray | None = None,
+                gyro: np.ndarray | None = None) -> object:  # fmt: skip
+    from quadctl.identify.logs import FlightLog
+
+    a = synthetic["acc"] if acc is None else acc
+    zeros = np.zeros_like(a)
+    return FlightLog("synthetic", "crazyflie-usd", synthetic["t"] if t is None else t,
+                     synthetic["gyro"] if gyro is None else gyro, np.column_stack([zeros, zeros, a]), cmd)  # fmt: skip
+
+
+def test_a_logging_offset_of_one_sample_stays_inside_the_lag_interval(synthetic: dict) -> None:
+    """The simulator records each row's specific force a sample after the command it answers (row k holds the
+    command of k + 1 once aligned): as recorded, T_m comes out 3.5 % low (measured), aligned 0.2 % high. Either
+    way the interval holds the truth: the fit is repeated with the commands a sample earlier and later, says
+    what each gives (they bracket the point), and the interval is the union of the intervals under each offset
+    (the bootstrap's, moved to each offset's lag)."""
+    import re
+
+    from quadctl.identify.fit import Geometry
+
+    geometry = Geometry.of_vehicle(quadctl.load_vehicle(synthetic["vehicle"]))
+    truth = synthetic["truth"]
+    c = synthetic["cmd"]
+    for cmd in (c, np.concatenate([c[1:], c[-1:]])):
+        r = identify([_flight_log(synthetic, cmd)], truth["mass"], geometry, izz=truth["inertia"][2], bootstrap=50)
+        e = r.motor_time_constant
+        assert e.ci95[0] <= truth["tau"] <= e.ci95[1], e
+        (said,) = [w for w in r.warnings if "sample before or after its command" in w]
+        lo, hi = (float(x) for x in re.findall(r"give ([0-9.e-]+) / ([0-9.e-]+) s", said)[0])
+        assert lo < e.value < hi and e.ci95[0] <= lo and hi <= e.ci95[1]
+
+
+def test_a_stretch_on_the_ground_with_the_motors_on_is_cut_until_lift_off(synthetic: dict) -> None:
+    """Prepend 3 s on the ground to the synthetic flight: motors spinning below hover, the accelerometer at g
+    (the contact force), the rates still: the fit starts at lift-off and says what it cut. On log16 of the real
+    flights the same rule cuts 31.85-31.96 s and 44.50-44.81 s."""
+    n, off = 3000, 500  # 0.5 s with the motors off, then 2.5 s spinning on the ground
+    t0 = synthetic["t"][0] - 1e-3 * np.arange(n, 0, -1)
+    ground_cmd = np.full((n, 4), 0.9 * float(np.median(synthetic["cmd"])))
+    ground_cmd[:off] = 0.0
+    cmd = np.concatenate([ground_cmd, synthetic["cmd"]])
+    acc = np.concatenate([np.full(n, G0), np.full(300, G0 + 1.0), synthetic["acc"][300:]])  # lift-off climb
+    gyro = np.concatenate([np.zeros((n, 3)), synthetic["gyro"]])
+    lg = _flight_log(synthetic, cmd, np.concatenate([t0, synthetic["t"]]), acc, gyro)
+    from quadctl.identify.fit import _airborne
+
+    spans, notes = _airborne(lg)
+    assert spans[0][0] == pytest.approx(synthetic["t"][0], abs=0.02)
+    assert len(notes) == 1 and "still on the ground" in notes[0]
+    real = [w for w in identify([read_log(LOGS[2])], MASS, bootstrap=10).warnings if w.startswith("windows:")]
+    assert len(real) == 2 and "31.85-31.96 s cut" in real[0] and "44.50-44.81 s cut" in real[1]
+
+
 def test_a_model_that_does_not_beat_its_baseline_says_so_and_strict_fails(real: object) -> None:
-    """The real flights' 0.25 s roll and pitch replays (NRMSE 2.53 / 1.46) are worse than holding the rate
-    (0.65 / 1.23): the JSON's baseline has the same keys, the warnings say it, --strict exits 1."""
+    """The real flights' 0.25 s roll, pitch and yaw replays (NRMSE 2.62 / 1.47 / 0.95) are worse than holding the
+    rate (0.65 / 1.23 / 0.69): the JSON's baseline has the same keys, the warnings say it, --strict exits 1."""
     val = real.validation
     base = val["baseline"]
     assert set(base) == {k for k in val if k.endswith("_nrmse")}
-    assert val["replay_rate_nrmse"][0] == pytest.approx(2.53, abs=0.01)
-    assert base["replay_rate_nrmse"][0] == pytest.approx(0.648, abs=0.01)
+    assert val["replay_rate_nrmse"][0] == pytest.approx(2.62, abs=0.01)
+    assert base["replay_rate_nrmse"][0] == pytest.approx(0.652, abs=0.01)
     assert base["replay_rate_nrmse"][1] == pytest.approx(1.23, abs=0.01)
     said = [w for w in real.warnings if w.startswith("validation:")]
     assert any("roll replayed rate" in w for w in said) and any("pitch replayed rate" in w for w in said)

@@ -88,7 +88,7 @@ def test_the_main_job_passes_on_the_measured_crazyflie_with_a_reviewers_margins(
     res = runner.invoke(app, ["report"])
     assert res.exit_code == 0, res.output[-400:]
     study = quadctl.load_study()
-    assert study.vehicle.name == "crazyflie" and study.vehicle.motor_time_constant == pytest.approx(0.0714, abs=5e-4)
+    assert study.vehicle.name == "crazyflie" and study.vehicle.motor_time_constant == pytest.approx(0.0719, abs=5e-4)
     rep = study.report()
     assert rep.passed and rep.design_model is None  # no mismatch: the design model is the flown vehicle
     assert min(m.phase_margin_deg for m in rep.margins) >= 45

@@ -2,7 +2,7 @@
 # rigid body, flown with three samples (60 ms) of computation delay the design does not know. Each sample of
 # delay eats a sample period of delay margin; two are survivable here, three are not: the sampled loop is
 # unstable and the flown step ends saturated (notebook 04 sweeps this). On the measured `crazyflie` this
-# rigid-body design is unstable without any delay (the 71 ms motor lag); designed with the lag and the three
+# rigid-body design is unstable without any delay (the 72 ms motor lag); designed with the lag and the three
 # samples in its model it is stable (--set vehicle=crazyflie --set controller.design_model=lag_augmented
 # --set controller.input=wrench).
 name: teaching-large-delay

@@ -1,6 +1,6 @@
 # Ideal motors (crazyflie_rotorpy), for the exact boundary: the PD cascade with no attitude damping
 # (kd = 0 on roll and pitch). The attitude loops become undamped oscillators: the closed loop is on (or just
-# beyond) the stability boundary. With the measured `crazyflie`'s 71 ms motor lag there is no boundary left
+# beyond) the stability boundary. With the measured `crazyflie`'s 72 ms motor lag there is no boundary left
 # to sit on: it is unstable (--set vehicle=crazyflie).
 name: teaching-no-attitude-damping
 vehicle: crazyflie_rotorpy

@@ -1,7 +1,7 @@
 """The MPC designed with the motors in the model (``type: mpc, design_model: lag_augmented``).
 
 The rigid-body MPC predicts as if a commanded wrench were applied at once. On a vehicle whose rotors
-lag (the Crazyflie 2.1: 71 ms) that prediction is wrong by the whole lag, and the loop it closes is
+lag (the Crazyflie 2.1: 72 ms) that prediction is wrong by the whole lag, and the loop it closes is
 unstable. This MPC predicts with the model of :mod:`quadctl.controllers.lag`: the rigid body driven by
 first-order motors, with the study's computation delay as commands in flight,
 

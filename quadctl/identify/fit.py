@@ -4,9 +4,13 @@ Method (after Eschmann, Albani and Loianno, "Data-Driven System Identification o
 to Motor Delays", 2024, with the accelerometer's scale in standard g, intervals and held-out data):
 
 - Windows: airborne stretches (mean command above ``AIRBORNE_COMMAND`` for at least 2 s, 0.5 s
-  trimmed at each end to drop take-off and landing), cut into 1 s blocks; every fifth block is held
+  trimmed at each end to drop take-off and landing, and not before lift-off, :func:`_airborne`), cut into
+  1 s blocks; every fifth block is held
   out for validation; an axis's torque fit uses the blocks that excite it (rate std above 0.3 rad/s).
 - Motor lag: a first-order lag ``T_m`` on the normalised command ``c`` (``c_f' = (c - c_f) / T_m``).
+  A sensor logged a sample before or after its command looks like a little more or less lag: the fit is
+  repeated with the commands ``LOG_OFFSET_SAMPLES`` either way, and the interval is the union of the
+  intervals under each offset.
 - Thrust: per motor ``F(c_f) = c0 + c1 c_f + c2 c_f^2`` [N], fitted with ``T_m`` to the total thrust
   ``m a_z`` (the body z specific force times the mass) by least squares; ``T_m`` is the minimiser of
   the residual over a log-spaced grid, refined by a parabola in ``log T_m``. A common curve for the four
@@ -578,8 +582,8 @@ def identify(
     offset = _offset_bounds(d, lag.tau)
     warnings.append(
         f"motor time constant: a sensor logged {LOG_OFFSET_SAMPLES} sample before or after its command would give "
-        f"{offset[0]:.4g} / {offset[1]:.4g} s; the data cannot tell the offset from lag, so the interval is widened "
-        "to hold both"
+        f"{offset[0]:.4g} / {offset[1]:.4g} s; the data cannot tell the offset from lag, so the interval is the "
+        "union of the intervals under each offset"
     )
     say("inertia and yaw moment")
     B = _basis(d.segs, d.fs, lag.tau)
@@ -646,7 +650,10 @@ def identify(
 
 
 def _widened(e: Estimate, bounds: tuple[float, float]) -> Estimate:
-    return Estimate(e.value, (min(e.ci95[0], bounds[0]), max(e.ci95[1], bounds[1])))
+    """The union of the intervals under each logging offset: ``e``'s interval, and the same interval moved to
+    the lag each offset gives (the spread of the data is the same under each)."""
+    lo, hi = e.ci95
+    return Estimate(e.value, (min(lo, lo + bounds[0] - e.value), max(hi, hi + bounds[1] - e.value)))
 
 
 _AXES = ("roll", "pitch", "yaw")

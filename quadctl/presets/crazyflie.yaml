@@ -19,7 +19,7 @@
 #   tests/data/crazyflie-flights/log16: 31.96 - 38.86
 #   tests/data/crazyflie-flights/log16: 44.81 - 49.22
 # Estimates with 95 % intervals (a bootstrap over the flights, then their 1 s blocks):
-#   motor time constant [s] (measured, first order on the normalised command): 0.0719 [0.06279, 0.07807]
+#   motor time constant [s] (measured, first order on the normalised command): 0.0719 [0.06175, 0.07892]
 #   thrust per motor F(c) = c0 + c1 c + c2 c^2 [N], c in [0, 1]: c0 0.02214 [0.01911, 0.06649], c1 0.0007994 [-0.1226, 0.01761], c2 0.1094 [0.08313, 0.1913]
 #   Ixx, Iyy [kg m^2]: 1.017e-05 [7.792e-06, 1.095e-05], 1.071e-05 [7.232e-06, 1.15e-05]
 #   Izz [kg m^2]: 1.913e-05 [1.433e-05, 2.05e-05] (1.832 x mean(Ixx, Iyy) (the ratio the published identification takes))
@@ -51,7 +51,7 @@ uncertainty:
     then their 1 s blocks'
   confidence: 0.95
   intervals:
-    motor_time_constant: [0.06279360217503108, 0.07806569949690037]
+    motor_time_constant: [0.06175259447714562, 0.07892175668563706]
     inertia_xx: [7.79247864408574e-06, 1.0946371837719796e-05]
     inertia_yy: [7.2319018158629695e-06, 1.1496194809934084e-05]
     inertia_zz: [1.4331587435840908e-05, 2.049597078959382e-05]
