@@ -153,6 +153,8 @@ def test_the_same_flight_given_twice_is_refused(tmp_path: Path) -> None:
         ("500:510", ("lies outside the log",)),
         ("50:1000", ("lies partly outside the log",)),
         ("40:41.5", ("shorter than the 2 s",)),
+        ("40:42.5", ("too little to bound the estimates", "at least 8 blocks")),
+        ("40:47", ("too little to bound the estimates",)),
     ],
 )
 def test_a_window_the_fit_cannot_use_is_refused_by_name(window: str, words: tuple) -> None:

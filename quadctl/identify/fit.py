@@ -66,6 +66,9 @@ __all__ = [
 ]
 
 AIRBORNE_COMMAND = 0.2
+#: Fewest 1 s blocks a fit resamples for its intervals: with fewer, a bootstrap sees a handful of distinct
+#: draws and its 95 % interval is confident about nothing (a 2.5 s window missed T_m by 11 % inside its own).
+MIN_FIT_BLOCKS = 8
 #: How far above g the vertical specific force must rise to say the vehicle has left the ground [m/s^2].
 LIFTOFF_ACC = 0.5
 BLOCK_S = 1.0
@@ -436,6 +439,19 @@ def _offset_bounds(d: _Data, tau: float) -> tuple[float, float]:
     return min(out), max(out)
 
 
+def _check_enough(d: _Data, where: str) -> None:
+    """Refuse data too short to bound the estimates (fewer than ``MIN_FIT_BLOCKS`` fit blocks), under ``where``
+    (the logs, or ``--window`` when the stretches were given)."""
+    fit = int((~d.held).sum())
+    if fit < MIN_FIT_BLOCKS:
+        seconds = float(np.sum(~d.held[d.blk]) / np.mean(d.fs))
+        raise ConfigError(
+            where,
+            f"{seconds:.3g} s of airborne flight to fit ({fit} blocks of {BLOCK_S:g} s): too little to bound the "
+            f"estimates (a 95 % interval resamples at least {MIN_FIT_BLOCKS} blocks); give longer windows or more logs",
+        )
+
+
 def _excited(d: _Data) -> np.ndarray:
     """(3, nb): the blocks whose rate about each axis varies by more than ``EXCITED_RATE_STD``."""
     nb = d.n_blocks
@@ -569,6 +585,7 @@ def identify(
     paths = ", ".join(lg.path for lg in logs)
     say("windows")
     d = _data(logs, windows, mass, hold_out=not validate)
+    _check_enough(d, paths if windows is None else "--window")
     rng = np.random.default_rng(seed)
 
     def resample(unit: np.ndarray) -> np.ndarray:
