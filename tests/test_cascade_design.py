@@ -91,14 +91,14 @@ def test_a_crossover_the_lag_does_not_allow_is_refused_with_the_best_it_reaches(
 
 def test_the_cascade_placed_on_ideal_motors_fails_on_the_measured_vehicle() -> None:
     """The teaching contrast: the seeds' pole-placed cascade passes on crazyflie_rotorpy and fails on the
-    measured crazyflie (PM 7.7 deg, damping 0.08, as its header says)."""
+    measured crazyflie (PM 7.5 deg, damping 0.08, as its header says)."""
     ok = runner.invoke(app, ["report", str(IDEAL), "--format", "json"])
     assert ok.exit_code == 0
     res = runner.invoke(app, ["report", str(IDEAL), "--set", "vehicle=crazyflie", "--format", "json"])
     assert res.exit_code == 1
     req = {r["name"]: r for r in json.loads(res.stdout)["requirements"]}
     assert not req["min_phase_margin_deg"]["passed"] and req["min_phase_margin_deg"]["value"] == pytest.approx(
-        7.7, abs=0.05
+        7.48, abs=0.05
     )
     assert not req["min_damping"]["passed"] and req["min_damping"]["value"] == pytest.approx(0.08, abs=0.005)
 

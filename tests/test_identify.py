@@ -47,10 +47,11 @@ def test_the_real_logs_give_the_published_vehicle(real: object) -> None:
     assert 0.004 < r.yaw_moment_per_thrust.value < 0.01
     v = r.validation
     assert v["held_out_s"] > 10 and v["thrust_nrmse"] < 0.5 and v["angular_acceleration_nrmse"][1] < 0.6
-    # Per motor: within 10 % of the common curve (measured 0.93-1.03), each interval about its point.
+    # Per motor: within 10 % of the common curve (measured 0.93-1.03), each interval about its point; resampling
+    # whole flights widens them (measured widths 0.10-0.16, against 0.07 for blocks alone).
     assert len(r.motor_scale) == 4
     for e in r.motor_scale:
-        assert 0.9 < e.value < 1.1 and e.ci95[0] <= e.value <= e.ci95[1] and e.ci95[1] - e.ci95[0] < 0.15
+        assert 0.9 < e.value < 1.1 and e.ci95[0] <= e.value <= e.ci95[1] and e.ci95[1] - e.ci95[0] < 0.2
 
 
 @pytest.mark.slow

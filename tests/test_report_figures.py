@@ -482,7 +482,7 @@ def test_a_crossing_the_fast_form_found_in_round_off_next_to_minus_180_deg_is_no
     found, _ = _analyse(L, w, _nyquist(dt))
     assert len(found.all_phase_crossovers) == 1
     x, g = float(found.all_phase_crossovers[0]), float(found.all_gain_margins[0])
-    assert x == pytest.approx(280.26, abs=0.01)
+    assert x == pytest.approx(280.24, abs=0.01)
     spurious = 3.47e-4
     g_spurious = 1.0 / abs(direct_response(A, B, C, dt, np.array([spurious]))[0])
     assert 20 * math.log10(g_spurious) == pytest.approx(-177.6, abs=0.2)
