@@ -182,3 +182,12 @@ def test_a_sweep_draws_the_identified_vehicles_from_the_bootstrap_replicates(tmp
     data["sweep"]["vary"] = {"controller.rate_hz": "identification"}
     with pytest.raises(quadctl.ConfigError, match="vehicle: identification"):
         quadctl.load_study(data)
+
+
+def test_a_sweep_of_a_study_that_asks_for_uncertainty_judges_each_sample_on_its_own_vehicle() -> None:
+    """A sample is one vehicle's verdict: the study's `uncertainty` (the report's question) does not fail it."""
+    data = _study()
+    data["simulation"]["initial_offset"] = {"position": [0.2, 0.0, 0.0]}
+    data["sweep"] = {"samples": 3, "vary": {"controller.bryson.max_input[1]": {"uniform": {"low": 4e-4, "high": 6e-4}}}}
+    result = quadctl.sweep(quadctl.load_study(data))
+    assert result.success_rate == 1.0 and not any(s.reason for s in result.samples)

@@ -101,6 +101,9 @@ def sweep(
         raise ConfigError("--executor", "must be local, process or dask", executor)
     data = study.document()
     data.pop("sweep", None)
+    # A sample is one vehicle's verdict: the box of an `uncertainty` section is the report's question, not each
+    # sample's (a sweep over identified vehicles is `vary: {vehicle: identification}`).
+    data.pop("uncertainty", None)
     payload = json.dumps({"study": data, "sweep": spec.model_dump(mode="json")}, sort_keys=True)
     indices = list(range(spec.samples)) if only is None else sorted(set(only))
     if only is not None and any(not 0 <= i < spec.samples for i in indices):
@@ -236,6 +239,7 @@ def _check_paths(study: Study, spec: SweepSpec, indices: Sequence[int]) -> None:
             )
     base = study.document()
     base.pop("sweep", None)
+    base.pop("uncertainty", None)
     world_only = all(_field_kind(p) == "world" for p in spec.vary)
     defaults = schema_defaults()
     plant = study.setup.plant

@@ -29,6 +29,7 @@ import numpy as np
 from quadctl.analysis.stability import StabilityReport
 from quadctl.config import parse_path, set_path
 from quadctl.errors import ConfigError, QuadctlError
+from quadctl.explore.uncertainty import judged_report
 from quadctl.study import Study, absolute_paths, load_study
 
 __all__ = [
@@ -367,7 +368,7 @@ def tune(
             set_path(data, path, v, where="--tune")
         try:
             cand = load_study(data)
-            rep = cand.report()
+            rep = judged_report(cand)  # a study with `uncertainty` is tuned over its box
         except QuadctlError:
             cache[key] = (10 * INFEASIBLE, None)  # cannot even be analysed: worse than any analysed candidate
             return cache[key]
