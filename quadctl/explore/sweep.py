@@ -40,6 +40,7 @@ from quadctl.errors import ConfigError
 from quadctl.explore.executors import run_dask, run_local, run_process
 from quadctl.explore.results import Executor, SampleResult, SweepResult
 from quadctl.explore.samples import copy_json, run_label
+from quadctl.explore.uncertainty import UncertaintyBox
 from quadctl.sim.options import flown_plant
 from quadctl.study import Study
 from quadctl.validation import validate
@@ -197,22 +198,10 @@ def _identified_vehicles(study: Study, spec: SweepSpec) -> SweepSpec:
             "identification draws the flown vehicle (as simulation.mismatch): drop the study's own mismatch "
             f"{'and ' + ', '.join(clash) if clash else ''}".strip(),
         )
-    nominal = vehicle.spec.identified_values()
-    rows = np.column_stack([u.replicates[n] for n in u.replicates])
-    names = list(u.replicates)
-
-    def ratio(row: np.ndarray, name: str) -> float:
-        return float(row[names.index(name)] / nominal[name]) if name in names else 1.0
-
-    mismatches = [
-        {
-            "inertia_scale": [ratio(r, "inertia_xx"), ratio(r, "inertia_yy"), ratio(r, "inertia_zz")],
-            "k_moment_scale": ratio(r, "yaw_moment_per_thrust"),
-            **({"motor_time_constant": float(r[names.index("motor_time_constant")])} if "motor_time_constant" in names
-               else {}),
-        }
-        for r in rows
-    ]  # fmt: skip
+    # Each replicate flown as the box flies a point of it (a parameter the fit fixed stays at its value).
+    box = UncertaintyBox.of(vehicle)
+    rows = np.column_stack([u.replicates[n] for n in box.names])
+    mismatches = [box.mismatch(r).model_dump(mode="json", exclude_none=True) for r in rows]
     vary = {("simulation.mismatch" if p == "vehicle" else p): d for p, d in spec.vary.items()}
     vary["simulation.mismatch"] = Distribution(choice=mismatches)
     return spec.model_copy(update={"vary": vary})

@@ -877,11 +877,10 @@ def _validate_on(
     flights: Sequence[FlightLog], mass: float, tau: float, geometry: Geometry, model: Model
 ) -> tuple[dict[str, Any], tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """The validation of :func:`_validate` on whole flights the fit never saw (their airborne stretches)."""
-    segs, _, n_blocks, _ = _segments(flights, None)
-    blk, fs, y, rates, wdot = _signals(segs, mass)
-    B = _basis(segs, fs, tau)
-    out, example = _validate(np.ones(n_blocks, dtype=bool), blk, y, _torque_basis(B, geometry), wdot, rates, model,
-                             segs, B, fs)  # fmt: skip
+    d = _data(flights, None, mass, hold_out=False)
+    B = _basis(d.segs, d.fs, tau)
+    out, example = _validate(np.ones(d.n_blocks, dtype=bool), d.blk, d.y, _torque_basis(B, geometry), d.wdot, d.rates,
+                             model, d.segs, B, d.fs)  # fmt: skip
     out["logs"] = [lg.path for lg in flights]
     return out, example
 
