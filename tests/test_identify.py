@@ -216,9 +216,9 @@ def _flight_log(synthetic: dict, cmd: np.ndarray, t: np.ndarray | None = None, a
 
 
 def test_a_logging_offset_of_one_sample_stays_inside_the_lag_interval(synthetic: dict) -> None:
-    """The simulator records each row's specific force a sample after the command it answers (row k holds the
-    command of k + 1 once aligned): as recorded, T_m comes out 3.5 % low (measured), aligned 0.2 % high. Either
-    way the interval holds the truth: the fit is repeated with the commands a sample earlier and later, says
+    """The simulator's row k holds the command that the thrust of row k answers (held over the step to it), the
+    fit's own convention: as recorded T_m comes out exact (0.04500 s against 0.045, measured); with each command
+    logged a sample early it comes out low. Either way the interval holds the truth: the fit is repeated with the commands a sample earlier and later, says
     what each gives (they bracket the point), and the interval is the union of the intervals under each offset
     (the bootstrap's, moved to each offset's lag)."""
     import re
@@ -234,7 +234,8 @@ def test_a_logging_offset_of_one_sample_stays_inside_the_lag_interval(synthetic:
         assert e.ci95[0] <= truth["tau"] <= e.ci95[1], e
         (said,) = [w for w in r.warnings if "sample before or after its command" in w]
         lo, hi = (float(x) for x in re.findall(r"give ([0-9.e-]+) / ([0-9.e-]+) s", said)[0])
-        assert lo < e.value < hi and e.ci95[0] <= lo and hi <= e.ci95[1]
+        # The warning rounds to 4 digits.
+        assert lo < e.value < hi and e.ci95[0] <= lo * (1 + 1e-4) and hi * (1 - 1e-4) <= e.ci95[1]
 
 
 def test_a_stretch_on_the_ground_with_the_motors_on_is_cut_until_lift_off(synthetic: dict) -> None:
@@ -259,12 +260,12 @@ def test_a_stretch_on_the_ground_with_the_motors_on_is_cut_until_lift_off(synthe
 
 
 def test_a_model_that_does_not_beat_its_baseline_says_so_and_strict_fails(real: object) -> None:
-    """The real flights' 0.25 s roll, pitch and yaw replays (NRMSE 2.62 / 1.47 / 0.95) are worse than holding the
+    """The real flights' 0.25 s roll, pitch and yaw replays (NRMSE 1.95 / 1.38 / 0.80) are worse than holding the
     rate (0.65 / 1.23 / 0.69): the JSON's baseline has the same keys, the warnings say it, --strict exits 1."""
     val = real.validation
     base = val["baseline"]
     assert set(base) == {k for k in val if k.endswith("_nrmse")}
-    assert val["replay_rate_nrmse"][0] == pytest.approx(2.62, abs=0.01)
+    assert val["replay_rate_nrmse"][0] == pytest.approx(1.95, abs=0.01)
     assert base["replay_rate_nrmse"][0] == pytest.approx(0.652, abs=0.01)
     assert base["replay_rate_nrmse"][1] == pytest.approx(1.23, abs=0.01)
     said = [w for w in real.warnings if w.startswith("validation:")]

@@ -22,9 +22,10 @@ to Motor Delays", 2024, with the accelerometer's scale in standard g, intervals 
   slope towards zero; the other direction's value is given as a bracket in the warnings.
 - Yaw: ``Izz w_z' = kappa sum s_i F_i``: the yaw moment per unit thrust ``kappa`` [m] relative to
   ``Izz``, which is given (``izz``) or taken as ``izz_ratio`` x mean(Ixx, Iyy) (the paper's 1.832).
-- Hover command: the median mean command over level, steady samples (|a_z - g| < 0.5 m/s^2, rates
-  below 0.5 rad/s); it varies by flight with the battery; its replicates are the same median over the
-  resampled flights' and blocks' samples, so the interval is centred on the point.
+- Hover command: over level, steady samples (|a_z - g| < 0.5 m/s^2, rates below 0.5 rad/s), the command
+  whose thrust on the curve is the motors' mean thrust there (not the mean command, which the curve's
+  curvature biases low when the commands jitter); it varies by flight with the battery; its replicates are
+  the same over the resampled flights' and blocks' samples, so the interval is centred on the point.
 - 95 % intervals: a two-level bootstrap (``bootstrap`` replicates, seeded): the flights resampled with
   replacement, then each drawn flight's 1 s fit blocks, so that an interval carries the spread between
   flights (battery, airframe, the day's air) and not only the noise within one; ``T_m`` and the curve
@@ -109,7 +110,6 @@ class _Segment:
     start: int
     end: int
     blocks: np.ndarray  # (k,) global block id per sample
-    _filtered: np.ndarray | None = None
 
     @property
     def t(self) -> np.ndarray:
@@ -127,12 +127,6 @@ class _Segment:
     def acc(self) -> np.ndarray:
         return self.log.specific_force[self.start : self.end]
 
-    def commands_filtered(self, fs: float) -> np.ndarray:
-        """The commands through the fit's zero-phase filter (once per segment)."""
-        if self._filtered is None:
-            self._filtered = _filter(self.commands, fs)
-        return self._filtered
-
 
 def _airborne(log: FlightLog, trim: float = 0.5, min_len: float = 2.0) -> tuple[list[tuple[float, float]], list[str]]:
     """Airborne stretches [s] and what was cut from them, said in a line each.
@@ -142,7 +136,8 @@ def _airborne(log: FlightLog, trim: float = 0.5, min_len: float = 2.0) -> tuple[
     holds the accelerometer at g while the motors spin, and the torques the commands make turn nothing (a
     streak in the torque plot). Lift-off is the first sample where the vertical specific force, low-passed at
     ``FILTER_HZ``, exceeds g by ``LIFTOFF_ACC`` (thrust above weight). A stretch that starts with the log is
-    taken as already airborne; one that never lifts off is dropped.
+    taken as already airborne (and trimmed, so that the lag's unknown initial state settles); one that never
+    lifts off is dropped.
     """
     on = log.commands.mean(axis=1) > AIRBORNE_COMMAND
     d = np.diff(np.concatenate([[0], on.astype(np.int8), [0]]))
@@ -160,7 +155,9 @@ def _airborne(log: FlightLog, trim: float = 0.5, min_len: float = 2.0) -> tuple[
         inside = (log.t >= a) & (log.t <= b)
         up = np.flatnonzero(inside & lifted)
         if a <= float(log.t[0]):
-            start = a
+            # Already airborne when the log starts: the lag's state there is unknown (the fit starts it at
+            # rest at the first command), so the trim lets it settle.
+            start = a + trim
         elif up.size == 0:
             notes.append(f"windows: {log.path} {a:.2f}-{b:.2f} s cut: the motors run but it never lifts off")
             continue
@@ -464,72 +461,152 @@ def _excited(d: _Data) -> np.ndarray:
     return out
 
 
+#: The instruments of the inertia's fit: the modelled torque (the commands through the lag, unfiltered) this long
+#: before each sample [s]. Past commands move the vehicle now, but the noise in the measured angular acceleration
+#: and an unmodelled torque now are not in them once the lag exceeds the fit filter's reach (about 40 ms at
+#: ``FILTER_HZ``) and the disturbance's correlation time.
+IV_LAGS_S = tuple(0.04 + 0.01 * k for k in range(9))
+#: The shortest instrument lag the fit is also made with [s]: on the real flights the estimate moves with it
+#: (structure the model lacks, correlated over tens of ms), so the interval is the union over these.
+IV_FIRST_LAG_ALTERNATIVES_S = (0.03, 0.06)
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class _AxisFit:
-    """``torque = I w' + b`` about one axis: the point ``I`` and ``b``, the replicates of ``I``, the other
-    regression direction's slope and the fit's R^2, and the flights that excite the axis."""
+    """``torque = I w' + b`` about one axis: the point ``I`` and ``b`` (instrumental variables), the replicates
+    of ``I``, the least-squares slopes of both regression directions, the fit's R^2, the flights that excite the
+    axis, and ``I`` with the other shortest instrument lags."""
 
     inertia: float
     intercept: float
     boot: np.ndarray
+    least_squares: float
     other: float
     r2: float
     flights: tuple[int, ...]
+    alternatives: tuple[float, ...]
+
+    @property
+    def bounds(self) -> tuple[float, float]:
+        return min(self.alternatives), max(self.alternatives)
+
+
+def _instruments(d: _Data, lag: _LagFit, maps: np.ndarray, first_lag: float) -> tuple[np.ndarray, np.ndarray]:
+    """(k, 1 + len(IV_LAGS_S)) instruments, a constant and the modelled torque about the axis whose torque per
+    rotor thrust is ``maps`` (n,) at each lag (shifted to start at ``first_lag`` [s]); (k,) whether all of a
+    row's lie in the log."""
+    Z, ok = [], []
+    lags = [first_lag + L - IV_LAGS_S[0] for L in IV_LAGS_S]
+    for s, f in zip(d.segs, d.fs, strict=True):
+        cf = _lag_from_before(s, f, lag.tau)[1]
+        lead = len(cf) - (s.end - s.start)
+        raw = lag.theta[0] * maps.sum() + lag.theta[1] * (cf @ maps) + lag.theta[2] * ((cf * cf) @ maps)
+        k = s.end - s.start
+        cols = [np.ones(k)]
+        valid = np.ones(k, dtype=bool)
+        for L in lags:
+            n = round(L * f)
+            idx = np.arange(k) + lead - n
+            valid &= idx >= 0
+            cols.append(raw[np.maximum(idx, 0)])
+        Z.append(np.column_stack(cols))
+        ok.append(valid)
+    return np.concatenate(Z), np.concatenate(ok)
+
+
+def _block_products(U: np.ndarray, V: np.ndarray, blk: np.ndarray, nb: int) -> np.ndarray:
+    """(nb, p, q): per block, ``U' V`` of the rows ``U`` (k, p), ``V`` (k, q) in each block ``blk`` (k,),
+    non-decreasing, as the blocks are numbered along the samples."""
+    out = np.zeros((nb, U.shape[1], V.shape[1]))
+    edges = np.flatnonzero(np.diff(blk)) + 1
+    for a, b in zip(np.concatenate([[0], edges]), np.concatenate([edges, [len(blk)]]), strict=True):
+        out[blk[a]] = U[a:b].T @ V[a:b]
+    return out
+
+
+def _iv_slopes(Zb: np.ndarray, Cb: np.ndarray, Eb: np.ndarray, W: np.ndarray, thetas: np.ndarray) -> np.ndarray:
+    """(R, 2) two-stage least squares ``[b, I]`` of ``torque = b + I w'`` for each set of block weights ``W``
+    (R, nb) and thrust curve ``thetas`` (R, 3), from the per-block ``Z'Z``, ``Z'[1, w']`` and ``Z'basis``."""
+    A = np.einsum("rb,bij->rij", W, Zb)
+    C = np.einsum("rb,bij->rij", W, Cb)
+    e = np.einsum("rb,bij,rj->ri", W, Eb, thetas)
+    AiC = np.linalg.solve(A, C)
+    Aie = np.linalg.solve(A, e[..., None])[..., 0]
+    M = np.einsum("rij,rik->rjk", C, AiC)
+    return np.linalg.solve(M, np.einsum("rij,ri->rj", C, Aie)[..., None])[..., 0]
 
 
 def _fit_axis(ax: int, d: _Data, tb: np.ndarray, lag: _LagFit, excited: np.ndarray, rng: np.random.Generator,
-              n_rep: int) -> _AxisFit:  # fmt: skip
-    """The slope about axis ``ax`` on its excited fit blocks, and its replicates: the flights that excite the
-    axis (>= 3 excited blocks each) and their blocks resampled (:func:`_bootstrap_weights`), each replicate
-    with the thrust curve of a replicate of the lag fit."""
-    nb, blk, wd = d.n_blocks, d.blk, d.wdot[:, ax]
-    bas = tb[:, ax, :]
-    sums = {
-        "n": np.bincount(blk, minlength=nb).astype(float),
-        "d": np.bincount(blk, weights=wd, minlength=nb),
-        "dd": np.bincount(blk, weights=wd * wd, minlength=nb),
-        "b": np.stack([np.bincount(blk, weights=bas[:, j], minlength=nb) for j in range(3)], 1),
-        "bd": np.stack([np.bincount(blk, weights=bas[:, j] * wd, minlength=nb) for j in range(3)], 1),
-    }
+              n_rep: int, maps: np.ndarray) -> _AxisFit:  # fmt: skip
+    """The slope about axis ``ax`` on its excited fit blocks by instrumental variables (``IV_LAGS_S``), and its
+    replicates: the flights that excite the axis (>= 3 excited blocks each) and their blocks resampled
+    (:func:`_bootstrap_weights`), each replicate with the thrust curve of a replicate of the lag fit.
 
-    def slope(w: np.ndarray, th: np.ndarray) -> tuple[float, float]:
-        n, sd, sdd = w @ sums["n"], w @ sums["d"], w @ sums["dd"]
-        st, std_ = (w @ sums["b"]) @ th, (w @ sums["bd"]) @ th
-        with np.errstate(invalid="ignore", divide="ignore"):
-            i_ = (std_ - st * sd / n) / (sdd - sd * sd / n)
-            return float(i_), float((st - i_ * sd) / n)
-
+    Least squares of the torque on the angular acceleration is biased low by the noise in the latter (errors in
+    variables), the other direction high by an unmodelled torque; the instruments, the modelled torque of past
+    commands, correlate with the motion and with neither."""
+    nb, blk, wd, bas = d.n_blocks, d.blk, d.wdot[:, ax], tb[:, ax, :]
     use = excited[ax] & ~d.held
     counts = np.bincount(d.flight[use], minlength=int(d.flight.max()) + 1)
     flights = tuple(int(f) for f in np.flatnonzero(counts >= 3))
-    unit = np.where(use & np.isin(d.flight, flights), d.flight, -1)
-    W = _bootstrap_weights(unit, n_rep, rng)
-    i_ax, b_ax = slope(use.astype(float), lag.theta)
-    boot = np.array([slope(w, th)[0] for w, th in zip(W, lag.boot_theta, strict=True)])
+    W = _bootstrap_weights(np.where(use & np.isin(d.flight, flights), d.flight, -1), n_rep, rng)
+    X = np.column_stack([np.ones_like(wd), wd])
+    point = use.astype(float)[None, :]
+
+    def sums(first_lag: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        Z, ok = _instruments(d, lag, maps[ax], first_lag)
+        Z = Z * (ok & use[blk])[:, None]  # a row outside contributes nothing
+        return _block_products(Z, Z, blk, nb), _block_products(Z, X, blk, nb), _block_products(Z, bas, blk, nb)
+
+    Zb, Cb, Eb = sums(IV_LAGS_S[0])
+    b_ax, i_ax = _iv_slopes(Zb, Cb, Eb, point, lag.theta[None, :])[0]
+    boot = _iv_slopes(Zb, Cb, Eb, W, lag.boot_theta)[:, 1] if len(W) else np.zeros(0)
+    alts = [float(_iv_slopes(*sums(L), point, lag.theta[None, :])[0, 1]) for L in IV_FIRST_LAG_ALTERNATIVES_S]
     sel = use[blk]
     tq, dd = bas[sel] @ lag.theta, wd[sel]
     tq_c, d_c = tq - tq.mean(), dd - dd.mean()
-    return _AxisFit(i_ax, b_ax, boot, float((tq_c @ tq_c) / (tq_c @ d_c)), float(np.corrcoef(tq, dd)[0, 1] ** 2),
-                    flights)  # fmt: skip
+    return _AxisFit(float(i_ax), float(b_ax), boot, float((tq_c @ d_c) / (d_c @ d_c)),
+                    float((tq_c @ tq_c) / (tq_c @ d_c)), float(np.corrcoef(tq, dd)[0, 1] ** 2), flights,
+                    (float(i_ax), *alts))  # fmt: skip
 
 
-def _hover(d: _Data, W_of: Callable[[np.ndarray], np.ndarray], paths: str) -> tuple[float, np.ndarray]:
-    """The hover command: the median mean command over level, steady samples, and its replicates, the same
-    median over the samples of resampled flights and blocks (the battery moves it from flight to flight)."""
+def _hover(d: _Data, lag: _LagFit, W_of: Callable[[np.ndarray], np.ndarray], paths: str) -> tuple[float, np.ndarray]:
+    """The hover command over level, steady samples, and its replicates, the same over the samples of resampled
+    flights and blocks (the battery moves it from flight to flight).
+
+    The command whose thrust on the curve is the mean thrust of the motors there (their commands through the
+    lag): the mean command itself is low by the curve's curvature times the commands' spread, which a hover
+    that jitters (the commands swinging to their limits) makes large."""
     acc_z = np.concatenate([s.acc[:, 2] for s in d.segs])
-    cmd_mean = np.concatenate([s.commands.mean(axis=1) for s in d.segs])
+    c0, c1, c2 = lag.theta
+    thrust = np.concatenate([(c0 + c1 * cf + c2 * cf * cf).mean(axis=1) for cf in _lagged_commands(d, lag.tau)])
     level = (np.abs(acc_z - G0) < 0.5) & (np.linalg.norm(d.rates, axis=1) < 0.5)
     if level.sum() < 100:
         raise ConfigError(paths, "no level, steady hover to measure the hover command")
-    order = np.argsort(cmd_mean[level])
-    values, blocks = cmd_mean[level][order], d.blk[level][order]
-    unit = np.full(d.n_blocks, -1)
-    unit[np.unique(blocks)] = d.flight[np.unique(blocks)]
-    boot = []
-    for w in W_of(unit):
-        c = np.cumsum(w[blocks])
-        boot.append(values[min(int(np.searchsorted(c, 0.5 * c[-1])), len(values) - 1)])
-    return float(np.median(values)), np.array(boot)
+    blocks = d.blk[level]
+    n = np.bincount(blocks, minlength=d.n_blocks).astype(float)
+    total = np.bincount(blocks, weights=thrust[level], minlength=d.n_blocks)
+    W = W_of(np.where(n > 0, d.flight, -1))
+
+    def command(f: np.ndarray) -> np.ndarray:
+        # The root of c2 c^2 + c1 c + c0 = f on the curve's rising branch.
+        return (-c1 + np.sqrt(np.maximum(c1 * c1 - 4 * c2 * (c0 - f), 0.0))) / (2 * c2)
+
+    return float(command(np.array(total.sum() / n.sum()))), command((W @ total) / (W @ n))
+
+
+def _lagged_commands(d: _Data, tau: float) -> list[np.ndarray]:
+    """Per segment (k, n), the commands through the lag ``tau`` [s] (:func:`_lag_from_before`)."""
+    return [_lag_from_before(s, f, tau)[0] for s, f in zip(d.segs, d.fs, strict=True)]
+
+
+def _lag_from_before(s: _Segment, fs: float, tau: float, shift: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """The segment's commands (k, n) through the lag ``tau`` [s], run from ``LAG_LEAD_S`` before the segment (or
+    the log's start) so that its state has settled where the segment starts; with the lead (lead + k, n) too.
+    ``shift``: each sample paired with the command ``shift`` samples before its own."""
+    lead = min(s.start, int(LAG_LEAD_S * fs))
+    cf = lagged(_shifted(s.log.commands[s.start - lead : s.end], shift), tau, 1.0 / fs)
+    return cf[lead:], cf
 
 
 def identify(
@@ -606,18 +683,25 @@ def identify(
     B = _basis(d.segs, d.fs, lag.tau)
     tb = _torque_basis(B, geometry)
     excited = _excited(d)
-    axes = [_axis_or_refuse(ax, d, tb, lag, excited, rng, bootstrap, paths) for ax in range(2)]
-    yaw = _fit_axis(2, d, tb, lag, excited, rng, bootstrap) if (excited[2] & ~d.held).sum() >= 3 else None
+    maps = geometry.torque_maps()
+    axes = [_axis_or_refuse(ax, d, tb, lag, excited, rng, bootstrap, paths, maps) for ax in range(2)]
+    yaw = _fit_axis(2, d, tb, lag, excited, rng, bootstrap, maps) if (excited[2] & ~d.held).sum() >= 3 else None
     fitted = [*axes, yaw] if yaw is not None else axes
     _check_signs(logs, geometry, geometry_option, [a.inertia for a in fitted], [a.boot for a in fitted])
     ixx, iyy = axes[0].inertia, axes[1].inertia
     if izz is None:
         izz_v, izz_boot = izz_ratio * 0.5 * (ixx + iyy), izz_ratio * 0.5 * (axes[0].boot + axes[1].boot)
+        izz_bounds = (izz_ratio * 0.5 * (axes[0].bounds[0] + axes[1].bounds[0]),
+                      izz_ratio * 0.5 * (axes[0].bounds[1] + axes[1].bounds[1]))  # fmt: skip
         izz_source = f"{izz_ratio:g} x mean(Ixx, Iyy) (the ratio the published identification takes)"
     else:
         izz_v, izz_boot = izz, np.full(bootstrap, izz)
+        izz_bounds = (izz, izz)
         izz_source = "given"
-    kappa = Estimate(izz_v / yaw.inertia, _ci(izz_boot / yaw.boot, izz_v / yaw.inertia)) if yaw else None
+    kappa = None
+    if yaw is not None:
+        kappa = _widened(Estimate(izz_v / yaw.inertia, _ci(izz_boot / yaw.boot, izz_v / yaw.inertia)),
+                         (izz_v / yaw.bounds[1], izz_v / yaw.bounds[0]))  # fmt: skip
     warnings += _axis_notes(fitted, kappa, izz_v, [lg.path for lg in logs], geometry)
     say("per-motor thrust")
     per_motor = [np.einsum("kjn,j->kn", b, lag.theta) for b in B]
@@ -625,7 +709,7 @@ def identify(
     scale_point, scale_boot = _motor_scales(per_motor, d.y, d.wdot, d.blk, d.fit_weights, W_fit, geometry,
                                             (ixx, iyy), excited)  # fmt: skip
     say("hover command")
-    hov, hov_boot = _hover(d, resample, paths)
+    hov, hov_boot = _hover(d, lag, resample, paths)
     say("validation")
     # Without a yaw fit the yaw figures are not finite, and the validation reports none for yaw.
     model = (lag.theta, (ixx, iyy, yaw.inertia if yaw else math.nan),
@@ -644,7 +728,11 @@ def identify(
         mass=mass,
         motor_time_constant=_widened(est(lag.tau, lag.boot_tau), offset),
         thrust_curve=tuple(est(lag.theta[j], lag.boot_theta[:, j]) for j in range(3)),  # type: ignore[arg-type]
-        inertia=(est(ixx, axes[0].boot), est(iyy, axes[1].boot), est(izz_v, izz_boot)),
+        inertia=(
+            _widened(est(ixx, axes[0].boot), axes[0].bounds),
+            _widened(est(iyy, axes[1].boot), axes[1].bounds),
+            _widened(est(izz_v, izz_boot), izz_bounds),
+        ),
         izz_source=izz_source,
         yaw_moment_per_thrust=kappa,
         hover_command=est(hov, hov_boot),
@@ -677,14 +765,14 @@ _AXES = ("roll", "pitch", "yaw")
 
 
 def _axis_or_refuse(ax: int, d: _Data, tb: np.ndarray, lag: _LagFit, excited: np.ndarray,
-                    rng: np.random.Generator, n_rep: int, paths: str) -> _AxisFit:  # fmt: skip
+                    rng: np.random.Generator, n_rep: int, paths: str, maps: np.ndarray) -> _AxisFit:  # fmt: skip
     if (excited[ax] & ~d.held).sum() < 3:
         raise ConfigError(
             paths,
             f"fewer than 3 s of airborne flight excite {_AXES[ax]} (rate std above {EXCITED_RATE_STD} rad/s):"
             f" {_AXES[ax]} cannot be identified; add a log that excites it",
         )
-    return _fit_axis(ax, d, tb, lag, excited, rng, n_rep)
+    return _fit_axis(ax, d, tb, lag, excited, rng, n_rep, maps)
 
 
 def _axis_notes(
@@ -697,15 +785,17 @@ def _axis_notes(
     for ax, a in enumerate(axes):
         if ax < 2:
             out.append(
-                f"{'I' + 'xy'[ax] * 2}: torque on angular acceleration {a.inertia:.4g} kg m^2 (for rotors "
-                f"{arm[ax]:.4g} m from the {'xy'[ax]} axis, the base vehicle's); the other regression direction "
-                f"gives {a.other:.4g} (R^2 = {a.r2:.2f})"
+                f"{'I' + 'xy'[ax] * 2}: {a.inertia:.4g} kg m^2 by instrumental variables (for rotors "
+                f"{arm[ax]:.4g} m from the {'xy'[ax]} axis, the base vehicle's); least squares of the torque on the "
+                f"angular acceleration gives {a.least_squares:.4g} and the other direction {a.other:.4g} "
+                f"(R^2 = {a.r2:.2f}, biased by noise in the rates and in the torques respectively); "
+                f"{_alternatives(a)}"
             )
         elif kappa is not None:
             out.append(
-                f"yaw moment per thrust: {kappa.value:.4g} m; the other regression direction gives "
-                f"{izz / a.other:.4g} m "
-                f"(R^2 = {a.r2:.2f}): with a poor fit the two bracket the value"
+                f"yaw moment per thrust: {kappa.value:.4g} m by instrumental variables; least squares gives "
+                f"{izz / a.least_squares:.4g} m and the other direction {izz / a.other:.4g} m (R^2 = {a.r2:.2f}); "
+                f"{_alternatives(a, izz)}"
             )
         if len(a.flights) == 1:
             out.append(
@@ -718,6 +808,17 @@ def _axis_notes(
             "moment per thrust is not identified from them; add a log that excites yaw"
         )
     return out
+
+
+def _alternatives(a: _AxisFit, izz: float | None = None) -> str:
+    """The fit with the other shortest instrument lags, said (as ``izz / I`` for yaw)."""
+    vals = [v if izz is None else izz / v for v in a.alternatives[1:]]
+    lags = " / ".join(f"{1e3 * L:g}" for L in IV_FIRST_LAG_ALTERNATIVES_S)
+    return (
+        f"instruments from {lags} ms back instead of {1e3 * IV_LAGS_S[0]:g} give "
+        + " / ".join(f"{v:.4g}" for v in vals)
+        + ", and the interval is the union of the intervals under each"
+    )
 
 
 def _diagnostics(d: _Data, lag: _LagFit, B: list[np.ndarray], tb: np.ndarray, excited: np.ndarray,
@@ -841,20 +942,25 @@ def _signals(segs: list[_Segment], mass: float) -> tuple[np.ndarray, ...]:
     return blk, fs, y, np.concatenate(gyro_f), wdot
 
 
+#: How much of the log before a stretch runs through the lag first [s]: the motors' state where a stretch starts
+#: is unknown, and a lag started at rest there is wrong for its first few time constants (a bias in T_m).
+LAG_LEAD_S = 1.0
+
+
 def _basis(segs: list[_Segment], fs: np.ndarray, tau: float, shift: int = 0) -> list[np.ndarray]:
     """Per segment (k, 3, n): [1, c_f, c_f^2] per motor with the commands through the lag ``tau`` [s],
     filtered like the targets. ``shift``: each sensor sample paired with the command ``shift`` samples before
     its own (a logging offset between them).
 
-    The lag and the filter are both linear and time-invariant, so the filtered lagged command is the lagged
-    filtered command (the filter run once per segment, not per ``tau``; they differ only in the first samples
-    of a segment, where each starts at rest); the square is filtered per ``tau``, and the filter keeps 1 at 1.
+    The lag runs from ``LAG_LEAD_S`` before the segment (or the log's start), so that its state has settled
+    where the segment starts; the filter is linear, so the filtered model is the model of the filtered target.
     """
     out = []
     for s, f in zip(segs, fs, strict=True):
-        c, c_f = _shifted(s.commands, shift), _shifted(s.commands_filtered(f), shift)
-        cf = lagged(c, tau, 1.0 / f)
-        out.append(np.stack([np.ones_like(cf), lagged(c_f, tau, 1.0 / f), _filter(cf * cf, f)], axis=1))
+        cf = _lag_from_before(s, f, tau, shift)[0]
+        n = cf.shape[1]
+        both = _filter(np.concatenate([cf, cf * cf], axis=1), f)
+        out.append(np.stack([np.ones_like(cf), both[:, :n], both[:, n:]], axis=1))
     return out
 
 
