@@ -218,9 +218,9 @@ def _flight_log(synthetic: dict, cmd: np.ndarray, t: np.ndarray | None = None, a
 def test_a_logging_offset_of_one_sample_stays_inside_the_lag_interval(synthetic: dict) -> None:
     """The simulator's row k holds the command that the thrust of row k answers (held over the step to it), the
     fit's own convention: as recorded T_m comes out exact (0.04500 s against 0.045, measured); with each command
-    logged a sample early it comes out low. Either way the interval holds the truth: the fit is repeated with the commands a sample earlier and later, says
-    what each gives (they bracket the point), and the interval is the union of the intervals under each offset
-    (the bootstrap's, moved to each offset's lag)."""
+    logged a sample early it comes out low. Either way the interval holds the truth: the fit is repeated with
+    the commands a sample earlier and later, says what each gives (they bracket the point), and the interval is
+    the union of the intervals under each offset (the bootstrap's, moved to each offset's lag)."""
     import re
 
     from quadctl.identify.fit import Geometry
