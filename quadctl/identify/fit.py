@@ -17,9 +17,14 @@ to Motor Delays", 2024, with the accelerometer's scale in standard g, intervals 
   motors: the vertical specific force sees only their sum.
 - Inertia: body torque ``r_i x F_i`` of the lagged thrusts against the angular acceleration (the
   gyro's derivative), ``tau = I w' + b`` per axis. Both sides pass the same zero-phase low-pass filter
-  (15 Hz), so the lag between them is the model's alone. Torque is the regressand: its errors (each
-  motor's own curve, unmodelled aerodynamics) are the larger, and a regressor's error would bias the
-  slope towards zero; the other direction's value is given as a bracket in the warnings.
+  (15 Hz), so the lag between them is the model's alone. The slope is fitted by instrumental variables
+  (two-stage least squares): the instruments are the modelled torque of the commands 40-120 ms earlier,
+  which moves the vehicle now but holds neither the noise in the measured angular acceleration (that
+  biases least squares of torque on acceleration low: errors in variables) nor an unmodelled torque now
+  (that biases the other direction); both least-squares directions are said in the warnings. On the
+  real flights the estimate moves with the shortest instrument lag (structure the model lacks, correlated
+  over tens of ms), so the interval is the union of the intervals with it at 30, 40 and 60 ms.
+- The lag's state where a stretch starts is unknown: the lag runs from 1 s before it (``LAG_LEAD_S``).
 - Yaw: ``Izz w_z' = kappa sum s_i F_i``: the yaw moment per unit thrust ``kappa`` [m] relative to
   ``Izz``, which is given (``izz``) or taken as ``izz_ratio`` x mean(Ixx, Iyy) (the paper's 1.832).
 - Hover command: over level, steady samples (|a_z - g| < 0.5 m/s^2, rates below 0.5 rad/s), the command
