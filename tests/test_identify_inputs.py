@@ -222,3 +222,38 @@ def test_without_pyulog_the_hint_works_from_a_checkout_too(monkeypatch: pytest.M
     ulog = Path(__file__).resolve().parent / "data" / "px4-logs" / "sample_px4_events.ulg"
     with pytest.raises(LogError, match=r'pip install "quadctl\[px4\]" \(in a checkout: pip install "\.\[px4\]"\)'):
         read_ulog(ulog)
+
+
+def _ulog_at_250_hz(tmp_path: Path, name: str, control: float) -> Path:
+    """The sample PX4 log's rate, acceleration and motor topics stretched to 20 s at 250 Hz (the sample keeps
+    them at 50 Hz, which identification refuses first), with motors 1-4 at ``control`` and the unused slots NaN,
+    as PX4 logs them."""
+    pytest.importorskip("pyulog")
+    from pyulog import ULog
+
+    src = Path(__file__).resolve().parent / "data" / "px4-logs" / "sample_px4_events.ulg"
+    u = ULog(str(src), ["vehicle_angular_velocity", "vehicle_acceleration", "actuator_motors"])
+    n = 5000
+    ts = (int(u.data_list[0].data["timestamp"][0]) + 4000 * np.arange(n)).astype(np.uint64)
+    for d in u.data_list:
+        d.data = {k: ts if k == "timestamp" else np.resize(v, n).astype(v.dtype) for k, v in d.data.items()}
+        if d.name == "actuator_motors":
+            for i in range(12):
+                key = f"control[{i}]"
+                d.data[key] = np.full(n, control if i < 4 else np.nan, dtype=d.data[key].dtype)
+    out = tmp_path / name
+    u.write_ulog(str(out))
+    return out
+
+
+@pytest.mark.parametrize(
+    ("control", "words"),
+    [(float("nan"), ("no motor with finite commands",)), (1.0, ("full scale",))],
+    ids=["all-nan", "all-saturated"],
+)
+def test_a_ulog_whose_motor_commands_cannot_serve_is_refused(tmp_path: Path, control: float, words: tuple) -> None:
+    """PX4 fills an unused motor slot with NaN: a log whose every slot is NaN has no motor to identify, and one
+    pinned at full scale has no thrust curve in it. Both exit 2 naming the file (they were exit 3)."""
+    path = _ulog_at_250_hz(tmp_path, "motors.ulg", control)
+    line = _one_line([str(path)], *words)
+    assert "motors.ulg" in line

@@ -62,8 +62,7 @@ def _commands(log: FlightLog) -> None:
             f"motor commands span {lo:.4g} to {hi:.4g} of full scale, outside [0, 1]: the log's command scale is "
             "not the one this reader assumes",
         )
-    if float(np.ptp(c, axis=0).max()) < 1e-6:
-        raise LogError(log.path, "the motor commands never change: nothing in the log excites the motors")
+    # Saturation first: a log pinned at full scale also never changes, and saturated is what it is.
     share = float(np.mean((c >= _SATURATED).any(axis=1)))
     if share > _MAX_SATURATED_SHARE:
         raise LogError(
@@ -71,6 +70,8 @@ def _commands(log: FlightLog) -> None:
             f"a motor is at full scale in {100 * share:.0f} % of the samples: saturated motors carry no "
             "information about the thrust curve or the inertia",
         )
+    if float(np.ptp(c, axis=0).max()) < 1e-6:
+        raise LogError(log.path, "the motor commands never change: nothing in the log excites the motors")
 
 
 def check_log(log: FlightLog, spans: Sequence[tuple[float, float]] | None = None) -> FlightLog:
