@@ -260,6 +260,7 @@ def identify_tables(d: dict[str, Any]) -> list[Table]:
         rows.append((ax, d["inertia"][j], d["inertia_ci95"][j], "kg m^2"))
     if d["yaw_moment_per_thrust"] is not None:  # None: no flight excites yaw (the warnings say so)
         rows.append(("yaw moment per thrust", d["yaw_moment_per_thrust"], d["yaw_moment_per_thrust_ci95"], "m"))
+        rows.append(("rotor reaction J_r dw/dc", d["rotor_reaction"], d["rotor_reaction_ci95"], "N m s"))
     rows.append(("hover command", d["hover_command"], d["hover_command_ci95"], "-"))
     per = d["thrust_curves_per_motor"]
     for i, (v, ci) in enumerate(zip(per["scale"], per["scale_ci95"], strict=True)):

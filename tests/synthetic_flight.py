@@ -64,11 +64,17 @@ def fly(
     gyro_noise_deg: float = 0.0,
     turbulence: float = 0.0,
     excitation: float = 1.0,
+    rotor_inertia: float = 0.0,
     path: str = "synthetic",
 ) -> Flight:
     """One seeded flight; ``excitation`` scales the controller's sensor noise (the flight's own excitation),
     ``gyro_noise_deg`` [deg/s] is white noise added to the logged rates, ``turbulence`` [N m] the std of the
-    broadband body torque per roll/pitch axis."""
+    broadband body torque per roll/pitch axis, ``rotor_inertia`` [kg m^2] each rotor's, whose reaction torque
+    ``s_i J_r w_i'`` turns the body about z as the lagging rotors speed up and slow down.
+
+    quadctl's simulator has no rotor inertia: the reaction is added to the logged yaw rate by integrating its
+    torque over ``Izz``, ``(J_r / Izz) sum_i s_i (w_i - w_i(0))``, exact for the yaw axis (the commands then
+    flown are the recorded ones; the reaction does not feed back into them)."""
     rng = np.random.default_rng(seed)
     scale = excitation * rng.uniform(0.75, 1.0, 4)
     study = quadctl.load_study(
@@ -108,7 +114,10 @@ def fly(
     # curve is c2 = k w_max^2 with c0 = c1 = 0.
     cmd = np.sqrt(np.clip(sim.thrust_cmd, 0, None) / K_THRUST) / W_MAX
     acc = sim.thrust.sum(axis=1) / TRUTH["mass"]
-    rates = sim.x[:, 9:12]
+    rates = sim.x[:, 9:12].copy()
+    if rotor_inertia:
+        w = np.sqrt(np.clip(sim.thrust, 0, None) / K_THRUST)
+        rates[:, 2] += rotor_inertia / TRUTH["inertia"][2] * ((w - w[0]) @ np.asarray(SIGNS, dtype=float))
     logged = rates + np.radians(gyro_noise_deg) * rng.standard_normal(rates.shape)
     zeros = np.zeros_like(acc)
     log = FlightLog(path=path, format="crazyflie-usd", t=sim.t + 10.0, gyro=logged,

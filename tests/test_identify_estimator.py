@@ -73,3 +73,20 @@ def test_each_interval_covers_the_truth_over_flights_that_differ() -> None:
         est = (r.motor_time_constant, r.inertia[0], r.inertia[1], r.yaw_moment_per_thrust, r.hover_command)
         covered += [e.ci95[0] <= t <= e.ci95[1] for e, t in zip(est, truth, strict=True)]
     assert all(covered >= 0.8 * n), dict(zip(names, covered.tolist(), strict=True))
+
+
+def test_the_yaw_ratio_is_found_beside_the_rotors_reaction() -> None:
+    """Rotors of 1e-8 kg m^2 that lag their commands turn the body as they speed up (``s_i J_r w_i'``). Fitted
+    without that term the yaw ratio came out 8.2 % low (measured, seed 1, before the term was modelled); with
+    it, the ratio within 5 % and inside its interval, and ``J_r dw/dc`` = 1e-8 x 3000 rad/s within 5 %
+    (measured: within 0.1 % and +0.3 %)."""
+    r = identify([fly(1, rotor_inertia=1e-8).log], TRUTH["mass"], GEOMETRY, izz=TRUTH["inertia"][2], bootstrap=100)
+    k = r.yaw_moment_per_thrust
+    assert k is not None and r.rotor_reaction is not None
+    assert k.value == pytest.approx(TRUTH["kappa"], rel=0.05) and k.ci95[0] <= TRUTH["kappa"] <= k.ci95[1]
+    truth = 1e-8 * W_MAX
+    assert r.rotor_reaction.value == pytest.approx(truth, rel=0.05)
+    assert r.rotor_reaction.ci95[0] <= truth <= r.rotor_reaction.ci95[1]
+    # Without rotor inertia the term is nothing (measured 1e-7 against the 3e-5 above).
+    still = identify([fly(1).log], TRUTH["mass"], GEOMETRY, izz=TRUTH["inertia"][2], bootstrap=100)
+    assert still.rotor_reaction is not None and abs(still.rotor_reaction.value) < 0.01 * truth

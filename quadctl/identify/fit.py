@@ -490,33 +490,48 @@ class _AxisFit:
     r2: float
     flights: tuple[int, ...]
     alternatives: tuple[float, ...]
+    #: Yaw: the slope on ``sum_i s_i c_f,i'`` (:func:`_reaction`), point and replicates; None about roll and pitch.
+    reaction: float | None = None
+    reaction_boot: np.ndarray | None = None
 
     @property
     def bounds(self) -> tuple[float, float]:
         return min(self.alternatives), max(self.alternatives)
 
 
-def _instruments(d: _Data, lag: _LagFit, maps: np.ndarray, first_lag: float) -> tuple[np.ndarray, np.ndarray]:
+def _instruments(d: _Data, lag: _LagFit, maps: np.ndarray, first_lag: float, reaction: bool = False
+                 ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """(k, 1 + len(IV_LAGS_S)) instruments, a constant and the modelled torque about the axis whose torque per
     rotor thrust is ``maps`` (n,) at each lag (shifted to start at ``first_lag`` [s]); (k,) whether all of a
-    row's lie in the log."""
+    row's lie in the log. ``reaction``: the rotors' reaction (:func:`_reaction`) at each lag too."""
     Z, ok = [], []
     lags = [first_lag + L - IV_LAGS_S[0] for L in IV_LAGS_S]
     for s, f in zip(d.segs, d.fs, strict=True):
         cf = _lag_from_before(s, f, lag.tau)[1]
         lead = len(cf) - (s.end - s.start)
-        raw = lag.theta[0] * maps.sum() + lag.theta[1] * (cf @ maps) + lag.theta[2] * ((cf * cf) @ maps)
+        raws = [lag.theta[0] * maps.sum() + lag.theta[1] * (cf @ maps) + lag.theta[2] * ((cf * cf) @ maps)]
+        if reaction:
+            raws.append(np.gradient(cf, 1.0 / f, axis=0) @ np.sign(maps))
         k = s.end - s.start
         cols = [np.ones(k)]
         valid = np.ones(k, dtype=bool)
-        for L in lags:
-            n = round(L * f)
-            idx = np.arange(k) + lead - n
-            valid &= idx >= 0
-            cols.append(raw[np.maximum(idx, 0)])
+        for raw in raws:
+            for L in lags:
+                n = round(L * f)
+                idx = np.arange(k) + lead - n
+                valid &= idx >= 0
+                cols.append(raw[np.maximum(idx, 0)])
         Z.append(np.column_stack(cols))
         ok.append(valid)
     return np.concatenate(Z), np.concatenate(ok)
+
+
+def _reaction(d: _Data, tau: float, signs: np.ndarray) -> np.ndarray:
+    """(k,) ``sum_i s_i c_f,i'`` [1/s], filtered like the targets: the rotors' speed-up, whose reaction
+    ``J_r w_i'`` turns the body about z beside the drag moment (the rotor speed taken proportional to the
+    lagged command)."""
+    return np.concatenate([_filter(np.gradient(cf, 1.0 / f, axis=0) @ signs, f)
+                           for cf, f in zip(_lagged_commands(d, tau), d.fs, strict=True)])  # fmt: skip
 
 
 def _block_products(U: np.ndarray, V: np.ndarray, blk: np.ndarray, nb: int) -> np.ndarray:
@@ -555,24 +570,35 @@ def _fit_axis(ax: int, d: _Data, tb: np.ndarray, lag: _LagFit, excited: np.ndarr
     counts = np.bincount(d.flight[use], minlength=int(d.flight.max()) + 1)
     flights = tuple(int(f) for f in np.flatnonzero(counts >= 3))
     W = _bootstrap_weights(np.where(use & np.isin(d.flight, flights), d.flight, -1), n_rep, rng)
-    X = np.column_stack([np.ones_like(wd), wd])
+    reaction = ax == 2
+    X = np.column_stack([np.ones_like(wd), wd] + ([_reaction(d, lag.tau, maps[2])] if reaction else []))
     point = use.astype(float)[None, :]
 
     def sums(first_lag: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        Z, ok = _instruments(d, lag, maps[ax], first_lag)
+        Z, ok = _instruments(d, lag, maps[ax], first_lag, reaction)
         Z = Z * (ok & use[blk])[:, None]  # a row outside contributes nothing
         return _block_products(Z, Z, blk, nb), _block_products(Z, X, blk, nb), _block_products(Z, bas, blk, nb)
 
     Zb, Cb, Eb = sums(IV_LAGS_S[0])
-    b_ax, i_ax = _iv_slopes(Zb, Cb, Eb, point, lag.theta[None, :])[0]
-    boot = _iv_slopes(Zb, Cb, Eb, W, lag.boot_theta)[:, 1] if len(W) else np.zeros(0)
+    beta = _iv_slopes(Zb, Cb, Eb, point, lag.theta[None, :])[0]
+    boot_beta = _iv_slopes(Zb, Cb, Eb, W, lag.boot_theta) if len(W) else np.zeros((0, X.shape[1]))
+    boot = boot_beta[:, 1]
     alts = [float(_iv_slopes(*sums(L), point, lag.theta[None, :])[0, 1]) for L in IV_FIRST_LAG_ALTERNATIVES_S]
     sel = use[blk]
-    tq, dd = bas[sel] @ lag.theta, wd[sel]
-    tq_c, d_c = tq - tq.mean(), dd - dd.mean()
-    return _AxisFit(float(i_ax), float(b_ax), boot, float((tq_c @ d_c) / (d_c @ d_c)),
-                    float((tq_c @ tq_c) / (tq_c @ d_c)), float(np.corrcoef(tq, dd)[0, 1] ** 2), flights,
-                    (float(i_ax), *alts))  # fmt: skip
+    tq = bas[sel] @ lag.theta
+    ls, other = _both_directions(tq, X[sel])
+    return _AxisFit(float(beta[1]), float(beta[0]), boot, ls, other, float(np.corrcoef(tq, wd[sel])[0, 1] ** 2),
+                    flights, (float(beta[1]), *alts), float(beta[2]) if reaction else None,
+                    boot_beta[:, 2] if reaction else None)  # fmt: skip
+
+
+def _both_directions(tq: np.ndarray, X: np.ndarray) -> tuple[float, float]:
+    """The slope of ``tq`` (k,) on ``X[:, 1]`` by least squares both ways, the other columns of ``X`` (k, q)
+    (the constant, a reaction) as regressors beside it: ``tq`` on ``X``, and ``X[:, 1]`` on ``tq`` and the
+    rest (its reciprocal)."""
+    ls = np.linalg.lstsq(X, tq, rcond=None)[0][1]
+    rest = np.column_stack([X[:, :1], tq, X[:, 2:]])
+    return float(ls), float(1.0 / np.linalg.lstsq(rest, X[:, 1], rcond=None)[0][1])
 
 
 def _hover(d: _Data, lag: _LagFit, W_of: Callable[[np.ndarray], np.ndarray], paths: str) -> tuple[float, np.ndarray]:
@@ -703,10 +729,11 @@ def identify(
         izz_v, izz_boot = izz, np.full(bootstrap, izz)
         izz_bounds = (izz, izz)
         izz_source = "given"
-    kappa = None
+    kappa = reaction = None
     if yaw is not None:
         kappa = _widened(Estimate(izz_v / yaw.inertia, _ci(izz_boot / yaw.boot, izz_v / yaw.inertia)),
                          (izz_v / yaw.bounds[1], izz_v / yaw.bounds[0]))  # fmt: skip
+        reaction = _rotor_reaction(yaw, izz_v, izz_boot)
     warnings += _axis_notes(fitted, kappa, izz_v, [lg.path for lg in logs], geometry)
     say("per-motor thrust")
     per_motor = [np.einsum("kjn,j->kn", b, lag.theta) for b in B]
@@ -747,6 +774,7 @@ def identify(
         geometry=geometry,
         logs=tuple(lg.path for lg in logs),
         motor_scale=tuple(est(v, scale_boot[:, i]) for i, v in enumerate(scale_point)),
+        rotor_reaction=reaction,
         diagnostics=_diagnostics(d, lag, B, tb, excited, replay),
         replicates={
             "motor_time_constant": lag.boot_tau,
@@ -757,6 +785,16 @@ def identify(
             "hover_command": hov_boot,
         },
     )
+
+
+def _rotor_reaction(yaw: _AxisFit, izz: float, izz_boot: np.ndarray) -> Estimate:
+    """``J_r dw/dc`` [N m s]: the body's yaw torque per unit rate of the lagged command, from the yaw fit's
+    slope on the rotors' speed-up. That slope is per unit yaw moment per thrust (the regressand is
+    ``sum_i s_i F_i``), hence the factor ``kappa = Izz / I``; it is negative where the reaction turns the body
+    the way the drag moment does, since it then explains motion the thrusts' torque need not."""
+    assert yaw.reaction is not None and yaw.reaction_boot is not None
+    point = -yaw.reaction * izz / yaw.inertia
+    return Estimate(point, _ci(-yaw.reaction_boot * izz_boot / yaw.boot, point))
 
 
 def _widened(e: Estimate, bounds: tuple[float, float]) -> Estimate:
@@ -798,7 +836,8 @@ def _axis_notes(
             )
         elif kappa is not None:
             out.append(
-                f"yaw moment per thrust: {kappa.value:.4g} m by instrumental variables; least squares gives "
+                f"yaw moment per thrust: {kappa.value:.4g} m by instrumental variables, beside the rotors' reaction "
+                "to their speed-up; least squares gives "
                 f"{izz / a.least_squares:.4g} m and the other direction {izz / a.other:.4g} m (R^2 = {a.r2:.2f}); "
                 f"{_alternatives(a, izz)}"
             )

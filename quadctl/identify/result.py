@@ -139,6 +139,9 @@ class Identification:
     motor_scale : tuple of Estimate
         Each motor's thrust relative to the common curve, ``F_i(c) = s_i F(c)`` (see
         ``quadctl.identify.fit._motor_scales``).
+    rotor_reaction : Estimate or None
+        ``J_r dw/dc`` [N m s]: each rotor's inertia times its speed per unit command, from the yaw torque
+        ``s_i J_r w_i'`` of the rotors speeding up (None without a yaw fit).
     diagnostics : Diagnostics or None
         What the fit saw, for ``quadctl identify --plots``.
     replicates : dict of str to ndarray
@@ -160,6 +163,7 @@ class Identification:
     geometry: Geometry
     logs: tuple[str, ...]
     motor_scale: tuple[Estimate, ...] = ()
+    rotor_reaction: Estimate | None = None
     diagnostics: Diagnostics | None = None
     replicates: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
 
@@ -189,6 +193,9 @@ class Identification:
             "izz_source": self.izz_source,
             "yaw_moment_per_thrust": None if self.yaw_moment_per_thrust is None else self.yaw_moment_per_thrust.value,
             "yaw_moment_per_thrust_ci95": ci(self.yaw_moment_per_thrust),
+            "rotor_reaction": None if self.rotor_reaction is None else self.rotor_reaction.value,
+            "rotor_reaction_ci95": ci(self.rotor_reaction),
+            "rotor_reaction_unit": "N m s (rotor inertia x rotor speed per unit command)",
             "hover_command": self.hover_command.value,
             "hover_command_ci95": ci(self.hover_command),
             "thrust_curves_per_motor": {

@@ -107,7 +107,10 @@ def vehicle_yaml(ident: Identification, name: str, date: _dt.date | None = None)
         f"#   Ixx, Iyy [kg m^2]: {iv(d['inertia'][0], d['inertia_ci95'][0])}, "
         f"{iv(d['inertia'][1], d['inertia_ci95'][1])}",
         f"#   Izz [kg m^2]: {iv(d['inertia'][2], d['inertia_ci95'][2])} ({d['izz_source']})",
-        f"#   yaw moment per thrust [m]: {iv(d['yaw_moment_per_thrust'], d['yaw_moment_per_thrust_ci95'])}",
+        f"#   yaw moment per thrust [m]: {iv(d['yaw_moment_per_thrust'], d['yaw_moment_per_thrust_ci95'])}, fitted "
+        "beside the rotors' reaction to their speed-up,",
+        f"#   J_r dw/dc [N m s]: {iv(d['rotor_reaction'], d['rotor_reaction_ci95'])} (not flown: quadctl's rotors "
+        "have no inertia)",
         f"#   hover command: {iv(d['hover_command'], d['hover_command_ci95'])}",
         "#   each motor's thrust over the common curve: "
         + ", ".join(
