@@ -212,6 +212,17 @@ def test_without_a_vehicle_a_sign_fault_does_not_blame_vehicle(tmp_path: Path) -
     assert not line.startswith("error: --vehicle")
 
 
+def test_a_log_whose_z_axis_points_down_is_named_so(tmp_path: Path) -> None:
+    """acc.z with its sign flipped: it was "no airborne stretch" (the lift-off never seen); now the line names
+    the axis, and no option the user never gave."""
+    d = _samples(LOG10)
+    d["acc"][:, 2] = -d["acc"][:, 2]
+    p = tmp_path / "down.log"
+    _write(p, d["ts"], d["acc"], d["gyro"], d["m"])
+    line = _one_line([str(p)], str(p), "z axis points down")
+    assert "--vehicle" not in line
+
+
 def test_without_pyulog_the_hint_works_from_a_checkout_too(monkeypatch: pytest.MonkeyPatch) -> None:
     """Issue 34: the hint named "quadctl[px4]", which in a checkout fetches quadctl from PyPI."""
     import sys

@@ -92,7 +92,23 @@ def check_log(log: FlightLog, spans: Sequence[tuple[float, float]] | None = None
         _gaps(part)
         _finite(part)
         _commands(part)
+    _upright(log)
     return log
+
+
+def _upright(log: FlightLog) -> None:
+    """With the motors on, the vertical specific force holds the vehicle up: positive in the z-up body frame
+    (about g in hover, on the ground or in the air). Negative, the log's z axis points down."""
+    on = log.commands.mean(axis=1) > 0.2
+    if on.sum() < 100:
+        return
+    median = float(np.median(log.specific_force[on, 2]))
+    if median < 0:
+        raise LogError(
+            log.path,
+            f"the vertical specific force is {median:.3g} m/s^2 (median) while the motors run: its z axis points "
+            "down, where this reader expects the body frame's z up (x forward, y left)",
+        )
 
 
 def check_logs(
