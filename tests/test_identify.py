@@ -260,8 +260,10 @@ def test_a_stretch_on_the_ground_with_the_motors_on_is_cut_until_lift_off(synthe
 
 
 def test_a_model_that_does_not_beat_its_baseline_says_so_and_strict_fails(real: object) -> None:
-    """The real flights' 0.25 s roll, pitch and yaw replays (NRMSE 1.95 / 1.38 / 0.80) are worse than holding the
-    rate (0.65 / 1.23 / 0.69): the JSON's baseline has the same keys, the warnings say it, --strict exits 1."""
+    """The real flights' 0.25 s roll and pitch replays (NRMSE 1.95 / 1.38) are worse than holding the rate
+    (0.65 / 1.23): the JSON's baseline has the same keys, the warnings say it, --strict exits 1. The yaw replay,
+    with the rotors' reaction in the model, beats it (0.16 against 0.69; 0.80 without the reaction), and
+    nothing is said of it."""
     val = real.validation
     base = val["baseline"]
     assert set(base) == {k for k in val if k.endswith("_nrmse")}
@@ -270,6 +272,8 @@ def test_a_model_that_does_not_beat_its_baseline_says_so_and_strict_fails(real: 
     assert base["replay_rate_nrmse"][1] == pytest.approx(1.23, abs=0.01)
     said = [w for w in real.warnings if w.startswith("validation:")]
     assert any("roll replayed rate" in w for w in said) and any("pitch replayed rate" in w for w in said)
+    assert val["replay_rate_nrmse"][2] < 0.5 * base["replay_rate_nrmse"][2]
+    assert not any("yaw" in w for w in said)
     logs = [str(p) for p in LOGS]
     assert runner.invoke(app, ["identify", *logs, "--no-progress", "--bootstrap", "10"]).exit_code == 0
     assert runner.invoke(app, ["identify", *logs, "--no-progress", "--bootstrap", "10", "--strict"]).exit_code == 1

@@ -744,13 +744,14 @@ def identify(
     hov, hov_boot = _hover(d, lag, resample, paths)
     say("validation")
     # Without a yaw fit the yaw figures are not finite, and the validation reports none for yaw.
+    reaction_slope = yaw.reaction if yaw is not None and yaw.reaction is not None else 0.0
     model = (lag.theta, (ixx, iyy, yaw.inertia if yaw else math.nan),
              np.array([a.intercept for a in axes] + [yaw.intercept if yaw else 0.0]),
-             float(np.mean(d.y[~d.held[d.blk]])))  # fmt: skip
+             float(np.mean(d.y[~d.held[d.blk]])), reaction_slope)  # fmt: skip
     if validate:
         validation, replay = _validate_on(validate, mass, lag.tau, geometry, model)
     else:
-        validation, replay = _validate(d.held, d.blk, d.y, tb, d.wdot, d.rates, model, d.segs, B, d.fs)
+        validation, replay = _validate(d.held, d, tb, _reaction(d, lag.tau, maps[2]), model, B)
     warnings += baseline_warnings(validation)
 
     def est(point: float, boot: np.ndarray) -> Estimate:
@@ -970,9 +971,9 @@ def _nrmse(pred: np.ndarray, meas: np.ndarray) -> float | None:
     return None if sd == 0 or not math.isfinite(e) else e / sd
 
 
-#: What the validation replays: the thrust curve, (Ixx, Iyy, Izz / kappa), the torque intercepts, and the mean
-#: thrust over the fitted data (the baseline's prediction).
-Model = tuple[np.ndarray, tuple[float, float, float], np.ndarray, float]
+#: What the validation replays: the thrust curve, (Ixx, Iyy, Izz / kappa), the torque intercepts, the mean
+#: thrust over the fitted data (the baseline's prediction), and the yaw fit's slope on the rotors' reaction.
+Model = tuple[np.ndarray, tuple[float, float, float], np.ndarray, float, float]
 
 
 def _signals(segs: list[_Segment], mass: float) -> tuple[np.ndarray, ...]:
@@ -1029,23 +1030,14 @@ def _validate_on(
     """The validation of :func:`_validate` on whole flights the fit never saw (their airborne stretches)."""
     d = _data(flights, None, mass, hold_out=False)
     B = _basis(d.segs, d.fs, tau)
-    out, example = _validate(np.ones(d.n_blocks, dtype=bool), d.blk, d.y, _torque_basis(B, geometry), d.wdot, d.rates,
-                             model, d.segs, B, d.fs)  # fmt: skip
+    out, example = _validate(np.ones(d.n_blocks, dtype=bool), d, _torque_basis(B, geometry),
+                             _reaction(d, tau, geometry.torque_maps()[2]), model, B)  # fmt: skip
     out["logs"] = [lg.path for lg in flights]
     return out, example
 
 
 def _validate(
-    held: np.ndarray,
-    blk: np.ndarray,
-    y: np.ndarray,
-    tb: np.ndarray,
-    wdot: np.ndarray,
-    rates: np.ndarray,
-    model: Model,
-    segs: list[_Segment],
-    B: list[np.ndarray],
-    fs: np.ndarray,
+    held: np.ndarray, d: _Data, tb: np.ndarray, reaction: np.ndarray, model: Model, B: list[np.ndarray]
 ) -> tuple[dict[str, Any], tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """NRMSE on the held-out blocks: thrust, angular acceleration per axis, and a short replay of rates;
     with the replay of the held-out stretch whose rates vary most ``(t, logged, replayed)``, for plots.
@@ -1053,14 +1045,16 @@ def _validate(
     ``baseline`` holds the same figures for a model that knows nothing of the commands: the thrust at its
     mean over the fitted blocks, zero angular acceleration, the rate held at its value where the replay
     starts. A model worth its parameters beats it (:func:`baseline_warnings`)."""
+    blk, y, wdot, rates, segs, fs = d.blk, d.y, d.wdot, d.rates, d.segs, d.fs
     sel = held[blk]
     none = (np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)))
     if not sel.any():
         return {"held_out_s": 0.0, "reason": "too little data to hold any out"}, none
-    theta, inertia, intercepts, thrust_mean = model
+    theta, inertia, intercepts, thrust_mean, reaction_slope = model
     thrust_pred = np.concatenate([b.sum(axis=2) for b in B]) @ theta
     I = np.asarray(inertia)
     wdot_pred = (tb @ theta - intercepts) / I  # (k, 3)
+    wdot_pred[:, 2] -= reaction_slope * reaction / I[2]
     # Replay: from each held-out block's start, integrate the model's angular acceleration and compare
     # with the logged rates over REPLAY_S.
     errs: list[np.ndarray] = []
