@@ -91,14 +91,14 @@ def test_a_crossover_the_lag_does_not_allow_is_refused_with_the_best_it_reaches(
 
 def test_the_cascade_placed_on_ideal_motors_fails_on_the_measured_vehicle() -> None:
     """The teaching contrast: the seeds' pole-placed cascade passes on crazyflie_rotorpy and fails on the
-    measured crazyflie (PM 7.5 deg, damping 0.08, as its header says)."""
+    measured crazyflie (PM 7.6 deg, damping 0.08, as its header says)."""
     ok = runner.invoke(app, ["report", str(IDEAL), "--format", "json"])
     assert ok.exit_code == 0
     res = runner.invoke(app, ["report", str(IDEAL), "--set", "vehicle=crazyflie", "--format", "json"])
     assert res.exit_code == 1
     req = {r["name"]: r for r in json.loads(res.stdout)["requirements"]}
     assert not req["min_phase_margin_deg"]["passed"] and req["min_phase_margin_deg"]["value"] == pytest.approx(
-        7.48, abs=0.05
+        7.64, abs=0.05
     )
     assert not req["min_damping"]["passed"] and req["min_damping"]["value"] == pytest.approx(0.08, abs=0.005)
 
@@ -139,7 +139,7 @@ def test_the_rate_d_and_gyro_filter_law_is_its_linearisation_sample_for_sample(r
     eq = law.equilibrium
     s = np.zeros(lc.Ac.shape[0])
     for k in range(60):
-        dx = 1e-6 * rng.normal(size=12)
+        dx = 1e-7 * rng.normal(size=12)  # second-order terms ~1e-14, under atol
         f = law.compute(k / 500, eq.x + dx)
         du = lc.Cc @ s + lc.Dc @ dx
         np.testing.assert_allclose(cf.wrench(f) - cf.wrench(eq.thrusts), du, rtol=1e-6, atol=1e-12)
@@ -177,10 +177,10 @@ def test_a_slower_position_loop_is_flown_as_its_per_sample_maps_and_judged_over_
     eq = law.equilibrium
     s = np.zeros(len(keep))
     for k in range(40):
-        dx = 1e-6 * rng.normal(size=12)
+        dx = 1e-7 * rng.normal(size=12)  # second-order terms ~1e-14, under atol
         m = maps[k % 5]
         df = m.Cc[:, keep] @ s + m.Dc @ dx
-        np.testing.assert_allclose(law.compute(k / 500, eq.x + dx) - eq.thrusts, df, rtol=1e-6, atol=1e-13)
+        np.testing.assert_allclose(law.compute(k / 500, eq.x + dx) - eq.thrusts, df, rtol=1e-6, atol=1e-14)
         s = m.Ac[np.ix_(keep, keep)] @ s + m.Bc[keep] @ dx
     rep = quadctl.load_study(STUDY, overrides=["controller.position_hz=100", "steps=[]"]).report()
     assert rep.multirate is not None and rep.multirate.samples == 5 and rep.multirate.verdict == "stable"

@@ -96,20 +96,24 @@ def test_the_closed_loop_modal_form_is_the_hessenberg_solve(proven: quadctl.Stab
     from quadctl.analysis.margins import _margins, _response_margins, disk_margin
 
     loop = proven.loop
+    fast_channels = 0
     for i in range(len(proven.margins)):
         A, B, C = broken_loop(loop, i)
         fast = LoopResponse.of(A, B, -C, np.zeros((1, 1)), loop.dt)
-        assert fast.poles is not None, "the shipped studies' channels take the fast form"
         exact = dataclasses.replace(fast, poles=None, residues=None)
-        w = _grid(loop.dt, 20_000)
-        ref, got = exact(w), fast(w)
-        band = np.abs(ref) <= 100
-        assert np.max(np.abs(got[band] - ref[band]) / (np.abs(ref[band]) + 1)) < 1e-11
-        a, b = _margins(fast, _grid(loop.dt, 2000)), _margins(exact, _grid(loop.dt, 2000))
-        np.testing.assert_allclose(a.all_gain_crossovers, b.all_gain_crossovers, rtol=1e-12)
-        np.testing.assert_allclose(a.all_phase_margins, b.all_phase_margins, rtol=1e-10, atol=1e-10)
-        np.testing.assert_allclose(a.all_gain_margins, b.all_gain_margins, rtol=1e-10)
-        assert disk_margin(fast) == pytest.approx(disk_margin(exact), rel=1e-12)
+        # A channel the check refuses keeps the Hessenberg solve (the lag-aware MPC's My loop: 1.9e-11
+        # off between the check's points); its report is still checked below.
+        if fast.poles is not None:
+            fast_channels += 1
+            w = _grid(loop.dt, 20_000)
+            ref, got = exact(w), fast(w)
+            band = np.abs(ref) <= 100
+            assert np.max(np.abs(got[band] - ref[band]) / (np.abs(ref[band]) + 1)) < 1e-11
+            a, b = _margins(fast, _grid(loop.dt, 2000)), _margins(exact, _grid(loop.dt, 2000))
+            np.testing.assert_allclose(a.all_gain_crossovers, b.all_gain_crossovers, rtol=1e-12)
+            np.testing.assert_allclose(a.all_phase_margins, b.all_phase_margins, rtol=1e-10, atol=1e-10)
+            np.testing.assert_allclose(a.all_gain_margins, b.all_gain_margins, rtol=1e-10)
+            assert disk_margin(fast) == pytest.approx(disk_margin(exact), rel=1e-12)
         # The report's margins (all channels checked at once against a direct solve of the closed loop)
         # are those of the Hessenberg solve.
         ref, got = _response_margins(proven.margins[i].channel, exact, 2000), proven.margins[i]
@@ -118,6 +122,7 @@ def test_the_closed_loop_modal_form_is_the_hessenberg_solve(proven: quadctl.Stab
             assert (a is None and b is None) or a == pytest.approx(b, rel=1e-9, abs=1e-9), field
         assert got.disk_margin == pytest.approx(ref.disk_margin, rel=1e-12)
         assert len(got.crossings) == len(ref.crossings)
+    assert fast_channels >= 3, "the shipped studies' channels take the fast form"
     # A loop with a feedthrough term keeps the Hessenberg solve.
     A, B, C = broken_loop(loop, 0)
     assert LoopResponse.of(A, B, -C, np.full((1, 1), 0.1), loop.dt).poles is None
@@ -482,10 +487,10 @@ def test_a_crossing_the_fast_form_found_in_round_off_next_to_minus_180_deg_is_no
     found, _ = _analyse(L, w, _nyquist(dt))
     assert len(found.all_phase_crossovers) == 1
     x, g = float(found.all_phase_crossovers[0]), float(found.all_gain_margins[0])
-    assert x == pytest.approx(280.24, abs=0.01)
+    assert x == pytest.approx(280.00, abs=0.01)
     spurious = 3.47e-4
     g_spurious = 1.0 / abs(direct_response(A, B, C, dt, np.array([spurious]))[0])
-    assert 20 * math.log10(g_spurious) == pytest.approx(-177.6, abs=0.2)
+    assert 20 * math.log10(g_spurious) == pytest.approx(-176.9, abs=0.2)  # on the crazyflie of 2026-12-21
     fooled = Margins(g, 61.1, x, 1.0, 0.07, np.zeros(0), np.zeros(0), np.array([g_spurious, g]),
                      np.array([spurious, x]))  # fmt: skip
     direct = lambda f: direct_response(A, B, C, dt, f)  # noqa: E731

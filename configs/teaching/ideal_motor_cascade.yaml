@@ -1,6 +1,6 @@
 # Ideal motors: the seeds' near-hover PD cascade, continuous time, poles placed on the rigid body of
 # crazyflie_rotorpy (gains as natural frequency and damping). It passes there; on the measured
-# `crazyflie` (72 ms motor lag) it keeps PM 7.5 deg and damping 0.08 and fails
+# `crazyflie` (72 ms motor lag) it keeps PM 7.6 deg and damping 0.08 and fails
 # (quadctl report configs/teaching/ideal_motor_cascade.yaml --set vehicle=crazyflie). The cascade placed
 # for the motors is configs/crazyflie_pd_cascade.yaml.
 name: crazyflie-pd-cascade-ideal-motors

@@ -1,6 +1,6 @@
 # Ideal motors: the design quadctl shipped as its default before the measured Crazyflie, a rigid-body
 # discrete LQR at 500 Hz on the ideal-motor crazyflie_rotorpy preset. It passes every requirement there; on
-# the measured vehicle (`--set vehicle=crazyflie`, 72 ms motor lag) it has PM 0.4 deg and fails six.
+# the measured vehicle (`--set vehicle=crazyflie`, 72 ms motor lag) it has PM 1.0 deg and fails six.
 # The bundled default study (quadctl/studies/default.yaml) is this design with the lag in it.
 name: crazyflie-lqr-ideal-motors
 description: Rigid-body discrete LQR on the ideal-motor crazyflie_rotorpy preset (the old default).

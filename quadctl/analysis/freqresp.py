@@ -32,11 +32,15 @@ __all__ = [
     "agrees",
     "reproduces",
     "FAST_RTOL",
+    "CHECK_RTOL",
     "BAND",
 ]
 
 # How closely the modal form must reproduce the Hessenberg solve, relative to |L| + 1, to be used.
 FAST_RTOL = 1e-11
+# What the check asks on its grid (24 points a decade): between the points the error grows, by up to 2.3x
+# measured (the lag-aware MPC's My loop: 8.1e-12 on the grid, 1.9e-11 on 20 000 points a decade).
+CHECK_RTOL = FAST_RTOL / 4
 # |L| up to which that agreement is required (see LoopResponse.of).
 BAND = 1e2
 
@@ -123,12 +127,12 @@ class LoopResponse:
             return exact
         fast = dataclasses.replace(exact, poles=modal[0], residues=modal[1])
         # The modal form is used only where it reproduces the Hessenberg solve to FAST_RTOL across the
-        # band |L| <= BAND. Beyond it neither is accurate next to a multiple integrator: at 1e-4 rad/s
-        # the shipped study's loops reach |L| = 1e9 to 1e19, and at |L| = 2.5e9 the Hessenberg solve
-        # itself is 3e-5 off a 50-digit solve. No margin is decided there: a gain crossover has |L| = 1,
-        # a phase crossing beyond the band is a gain margin below -40 dB, and |S - T| / 2 is 1/2 to
-        # 1e-2. Out there the modal form must only stay out of the band.
-        return fast if agrees(exact.data, fast.data, frequency_grid(dt, 24), BAND, FAST_RTOL) else exact
+        # band |L| <= BAND (checked to CHECK_RTOL on a grid). Beyond it neither is accurate next to a
+        # multiple integrator: at 1e-4 rad/s the shipped study's loops reach |L| = 1e9 to 1e19, and at
+        # |L| = 2.5e9 the Hessenberg solve itself is 3e-5 off a 50-digit solve. No margin is decided
+        # there: a gain crossover has |L| = 1, a phase crossing beyond the band is a gain margin below
+        # -40 dB, and |S - T| / 2 is 1/2 to 1e-2. Out there the modal form must only stay out of the band.
+        return fast if agrees(exact.data, fast.data, frequency_grid(dt, 24), BAND, CHECK_RTOL) else exact
 
     @property
     def data(self) -> tuple[Any, ...]:
@@ -407,7 +411,7 @@ def closed_agrees(
                 T += cs[i, q] * X[q, i]
             ref = math.inf + 0.0j if T == 1.0 else T / (1.0 - T)
             data = (none2, none1, none1, 0.0, poles, res[i], True, dt)
-            if not reproduces(ref, response_at(w[k], (data, work)), BAND, FAST_RTOL):
+            if not reproduces(ref, response_at(w[k], (data, work)), BAND, CHECK_RTOL):
                 ok[i] = False
     return ok
 
