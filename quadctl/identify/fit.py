@@ -396,7 +396,7 @@ def _fit_lag(d: _Data, W: np.ndarray) -> _LagFit:
     Xty = np.zeros((len(_TAU_GRID), nb, 3))
     yty = np.bincount(d.blk, weights=d.y * d.y, minlength=nb)
     for g, tau in enumerate(_TAU_GRID):
-        X = np.concatenate([b.sum(axis=2) for b in _basis(d.segs, d.fs, float(tau))])
+        X = _thrust_basis(d.segs, d.fs, float(tau))
         XtX[g], Xty[g] = _block_normal_equations(X, d.y, d.blk, nb)
 
     def grid_sse(w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -434,7 +434,7 @@ def _offset_bounds(d: _Data, tau: float) -> tuple[float, float]:
     for shift in (-LOG_OFFSET_SAMPLES, LOG_OFFSET_SAMPLES):
         sse = []
         for t in grid:
-            X = np.concatenate([b.sum(axis=2) for b in _basis(d.segs, d.fs, float(t), shift)])[rows]
+            X = _thrust_basis(d.segs, d.fs, float(t), shift)[rows]
             theta = np.linalg.lstsq(X, d.y[rows], rcond=None)[0]
             sse.append(float(np.sum((X @ theta - d.y[rows]) ** 2)))
         out.append(math.exp(_parabola_min(np.log(grid), np.array(sse))))
@@ -1007,6 +1007,17 @@ def _basis(segs: list[_Segment], fs: np.ndarray, tau: float, shift: int = 0) -> 
         both = _filter(np.concatenate([cf, cf * cf], axis=1), f)
         out.append(np.stack([np.ones_like(cf), both[:, :n], both[:, n:]], axis=1))
     return out
+
+
+def _thrust_basis(segs: list[_Segment], fs: np.ndarray, tau: float, shift: int = 0) -> np.ndarray:
+    """(k, 3): :func:`_basis` summed over the motors, ``[n, sum c_f, sum c_f^2]``, for the total thrust: the
+    filter is linear, so the sums are filtered (two columns) instead of each motor's terms."""
+    out = []
+    for s, f in zip(segs, fs, strict=True):
+        cf = _lag_from_before(s, f, tau, shift)[0]
+        sums = _filter(np.column_stack([cf.sum(axis=1), (cf * cf).sum(axis=1)]), f)
+        out.append(np.column_stack([np.full(len(cf), float(cf.shape[1])), sums]))
+    return np.concatenate(out)
 
 
 def _shifted(c: np.ndarray, shift: int) -> np.ndarray:
