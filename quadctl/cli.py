@@ -641,7 +641,9 @@ def tune(
     ] = ExecutorOpt.local,
     scheduler: Annotated[str | None, typer.Option("--scheduler", help="Dask scheduler address (tcp://...).")] = None,
     workers: Annotated[int | None, typer.Option("--workers", help="Processes for --over-sweep.")] = None,
-    out: Annotated[str | None, typer.Option("--out", help="Write the tuned study YAML.")] = None,
+    out: Annotated[
+        str | None, typer.Option("-o", "--output", "--out", help="Write the tuned study YAML (--out: the old name).")
+    ] = None,
     sets: SetOpt = None,
 ) -> None:
     """Tune weights or gains so the requirements hold and the objective is smallest; exit 0 if it passes."""
@@ -649,7 +651,7 @@ def tune(
     from quadctl.explore.tune import tune as run_tune
 
     if out:
-        output_file(out, "--out", (".yaml", ".yml"), (_study_file(study),))
+        output_file(out, "--output", (".yaml", ".yml"), (_study_file(study),))
     if not over_sweep and (executor is not ExecutorOpt.local or scheduler is not None or workers is not None):
         raise ConfigError("--executor", "--executor, --scheduler and --workers are for --over-sweep")
     if scheduler is not None:
@@ -660,7 +662,7 @@ def tune(
         raise ConfigError("--seed", "must be >= 0", seed)
     st = _study(study, sets)
     if out:
-        not_an_input(Path(out), "--out", st.inputs)
+        not_an_input(Path(out), "--output", st.inputs)
     parsed = [parse_tune_field(f, st) for f in fields]
     options = {"executor": executor.value, "scheduler": scheduler, "workers": workers}
     update, bar = _progress(True)
@@ -684,7 +686,7 @@ def tune(
     start = {path: float(current_value(st, path)) for fld in res.fields for path in fld.paths}
     _print([], tune_tables(res, start), tune_lines(res))
     if out:
-        _write_output(out, "", "--out", res.write)
+        _write_output(out, "", "--output", res.write)
     raise typer.Exit(res.after.exit_code)
 
 
@@ -823,7 +825,10 @@ def identify(
     mass: Annotated[float | None, typer.Option(help="Take-off mass [kg] (default: the base vehicle's).")] = None,
     izz: Annotated[float | None, typer.Option(help="Izz [kg m^2] (default: 1.832 x mean(Ixx, Iyy)).")] = None,
     fmt: Annotated[Fmt, typer.Option("--format", help="Output format.")] = Fmt.text,
-    out: Annotated[str | None, typer.Option("-o", "--out", help="Write the identified vehicle YAML here.")] = None,
+    out: Annotated[
+        str | None,
+        typer.Option("-o", "--output", "--out", help="Write the identified vehicle YAML here (--out: the old name)."),
+    ] = None,
     plots: Annotated[
         str | None, typer.Option("--plots", help="Folder for the thrust fit, lag, torque and replay figures.")
     ] = None,

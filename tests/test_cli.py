@@ -315,3 +315,20 @@ def test_the_first_run_says_it_is_compiling_and_a_warm_run_says_nothing(tmp_path
     assert json.loads(cold.stdout)["closed_loop"]
     warm = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
     assert warm.returncode == 0 and warm.stderr == "", warm.stderr
+
+
+def test_every_command_that_writes_a_file_takes_o_and_output() -> None:
+    """One name for the same thing: -o / --output on every command that writes its result to a file (tune's and
+    identify's old --out kept as an alias)."""
+    import typer.main
+
+    from quadctl.cli import app as cli_app
+
+    group = typer.main.get_command(cli_app)
+    writers = {"report": (), "export": (), "tune": ("--out",), "identify": ("--out",)}
+    for name, aliases in writers.items():
+        cmd = group.commands[name]  # type: ignore[attr-defined]
+        (param,) = [p for p in cmd.params if "--output" in p.opts]
+        assert "-o" in param.opts and all(a in param.opts for a in aliases), (name, param.opts)
+    px4 = group.commands["px4"].commands["import"]  # type: ignore[attr-defined]
+    assert any("-o" in p.opts and "--output" in p.opts for p in px4.params)
