@@ -25,8 +25,10 @@ to Motor Delays", 2024, with the accelerometer's scale in standard g, intervals 
   real flights the estimate moves with the shortest instrument lag (structure the model lacks, correlated
   over tens of ms), so the interval is the union of the intervals with it at 30, 40 and 60 ms.
 - The lag's state where a stretch starts is unknown: the lag runs from 1 s before it (``LAG_LEAD_S``).
-- Yaw: ``Izz w_z' = kappa sum s_i F_i``: the yaw moment per unit thrust ``kappa`` [m] relative to
-  ``Izz``, which is given (``izz``) or taken as ``izz_ratio`` x mean(Ixx, Iyy) (the paper's 1.832).
+- Yaw: ``Izz w_z' = kappa sum s_i F_i + J_r sum s_i w_i'``: the yaw moment per unit thrust ``kappa`` [m]
+  relative to ``Izz``, which is given (``izz``) or taken as ``izz_ratio`` x mean(Ixx, Iyy) (the paper's
+  1.832), fitted beside the rotors' reaction to their speed-up (``J_r dw/dc``, the rotor speed taken
+  proportional to the lagged command), by the same instrumental variables.
 - Hover command: over level, steady samples (|a_z - g| < 0.5 m/s^2, rates below 0.5 rad/s), the command
   whose thrust on the curve is the motors' mean thrust there (not the mean command, which the curve's
   curvature biases low when the commands jitter); it varies by flight with the battery; its replicates are
@@ -545,8 +547,9 @@ def _block_products(U: np.ndarray, V: np.ndarray, blk: np.ndarray, nb: int) -> n
 
 
 def _iv_slopes(Zb: np.ndarray, Cb: np.ndarray, Eb: np.ndarray, W: np.ndarray, thetas: np.ndarray) -> np.ndarray:
-    """(R, 2) two-stage least squares ``[b, I]`` of ``torque = b + I w'`` for each set of block weights ``W``
-    (R, nb) and thrust curve ``thetas`` (R, 3), from the per-block ``Z'Z``, ``Z'[1, w']`` and ``Z'basis``."""
+    """(R, q) two-stage least squares ``[b, I, ...]`` of ``torque = b + I w' + ...`` (the regressors ``X`` (k, q)
+    of :func:`_fit_axis`) for each set of block weights ``W`` (R, nb) and thrust curve ``thetas`` (R, 3), from
+    the per-block ``Z'Z``, ``Z'X`` and ``Z'basis``."""
     A = np.einsum("rb,bij->rij", W, Zb)
     C = np.einsum("rb,bij->rij", W, Cb)
     e = np.einsum("rb,bij,rj->ri", W, Eb, thetas)
