@@ -139,7 +139,7 @@ def test_the_rate_d_and_gyro_filter_law_is_its_linearisation_sample_for_sample(r
     eq = law.equilibrium
     s = np.zeros(lc.Ac.shape[0])
     for k in range(60):
-        dx = 1e-7 * rng.normal(size=12)  # second-order terms ~1e-14, under atol
+        dx = 1e-6 * rng.normal(size=12)
         f = law.compute(k / 500, eq.x + dx)
         du = lc.Cc @ s + lc.Dc @ dx
         np.testing.assert_allclose(cf.wrench(f) - cf.wrench(eq.thrusts), du, rtol=1e-6, atol=1e-12)

@@ -103,10 +103,10 @@ def test_a_yaw_authority_mismatch_is_judged_on_the_loop_the_law_really_closes(sc
     assert mz.gain_margin_upper_db == pytest.approx(gm, abs=1e-6)
     assert mz.delay_margin_s == pytest.approx(dm, rel=1e-6)
     assert rep.stable
-    # The loop flown on the crazyflie preset re-derived 2026-12-21 (k_moment x2: 67.25 deg, 22.72 dB;
+    # The loop flown on the crazyflie preset re-derived 2026-12-21 (k_moment x2: 67.25 deg, 22.72 dB, 43.03 ms;
     # x15: 29.5 deg; the issue measured 22.32 dB and 27.5 deg on the preset two derivations before).
     if scale == 2.0:
-        assert (pm, gm) == pytest.approx((67.25, 22.72), abs=0.01)
+        assert (pm, gm, dm) == pytest.approx((67.25, 22.72, 0.04303), abs=0.01)
     else:
         assert pm == pytest.approx(29.5, abs=0.1)
     assert rep.passed is passes

@@ -45,6 +45,10 @@ def test_the_real_logs_give_the_published_vehicle(real: object) -> None:
         assert e.ci95[0] <= e.value <= e.ci95[1]
     # The published yaw figure sits in the bracket of the two regression directions.
     assert 0.004 < r.yaw_moment_per_thrust.value < 0.01
+    # Each inertia is said with the arm it is relative to, and each axis with both least-squares directions.
+    said = {w.split(":")[0]: w for w in r.warnings if w.startswith(("Ixx:", "Iyy:", "yaw moment per thrust:"))}
+    assert "0.028 m from the x axis" in said["Ixx"] and "0.028 m from the y axis" in said["Iyy"]
+    assert all("least squares" in w and "the other direction" in w for w in said.values()) and len(said) == 3
     v = r.validation
     assert v["held_out_s"] > 10 and v["thrust_nrmse"] < 0.5 and v["angular_acceleration_nrmse"][1] < 0.6
     # Per motor: within 10 % of the common curve (measured 0.93-1.03), each interval about its point; resampling

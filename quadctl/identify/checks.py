@@ -96,10 +96,14 @@ def check_log(log: FlightLog, spans: Sequence[tuple[float, float]] | None = None
     return log
 
 
+#: The mean normalised command above which the motors count as running (the fit's airborne selection too).
+MOTORS_ON_COMMAND = 0.2
+
+
 def _upright(log: FlightLog) -> None:
     """With the motors on, the vertical specific force holds the vehicle up: positive in the z-up body frame
     (about g in hover, on the ground or in the air). Negative, the log's z axis points down."""
-    on = log.commands.mean(axis=1) > 0.2
+    on = log.commands.mean(axis=1) > MOTORS_ON_COMMAND
     if on.sum() < 100:
         return
     median = float(np.median(log.specific_force[on, 2]))

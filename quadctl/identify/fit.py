@@ -56,7 +56,7 @@ from typing import Any
 import numpy as np
 
 from quadctl.errors import ConfigError
-from quadctl.identify.checks import check_logs
+from quadctl.identify.checks import MOTORS_ON_COMMAND, check_logs
 from quadctl.identify.logs import G0, FlightLog
 from quadctl.identify.result import CRAZYFLIE_GEOMETRY, Diagnostics, Estimate, Geometry, Identification, Window
 
@@ -73,7 +73,7 @@ __all__ = [
     "baseline_warnings",
 ]
 
-AIRBORNE_COMMAND = 0.2
+AIRBORNE_COMMAND = MOTORS_ON_COMMAND
 #: Fewest 1 s blocks a fit resamples for its intervals: with fewer, a bootstrap sees a handful of distinct
 #: draws and its 95 % interval is confident about nothing (a 2.5 s window missed T_m by 11 % inside its own).
 MIN_FIT_BLOCKS = 8
@@ -501,26 +501,34 @@ class _AxisFit:
         return min(self.alternatives), max(self.alternatives)
 
 
-def _instruments(d: _Data, lag: _LagFit, maps: np.ndarray, first_lag: float, reaction: bool = False
-                 ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """(k, 1 + len(IV_LAGS_S)) instruments, a constant and the modelled torque about the axis whose torque per
-    rotor thrust is ``maps`` (n,) at each lag (shifted to start at ``first_lag`` [s]); (k,) whether all of a
-    row's lie in the log. ``reaction``: the rotors' reaction (:func:`_reaction`) at each lag too."""
-    Z, ok = [], []
-    lags = [first_lag + L - IV_LAGS_S[0] for L in IV_LAGS_S]
+def _instrument_sources(d: _Data, lag: _LagFit, maps: np.ndarray, reaction: bool = False
+                        ) -> list[tuple[list[np.ndarray], int, float]]:  # fmt: skip
+    """Per segment, the unfiltered signals the instruments lag (with the log before the segment): the modelled
+    torque about the axis whose torque per rotor thrust is ``maps`` (n,), and with ``reaction`` the rotors'
+    reaction (:func:`_reaction`, ``maps`` being then the yaw signs); with the lead [samples] and the rate [Hz]."""
+    out = []
     for s, f in zip(d.segs, d.fs, strict=True):
         cf = _lag_from_before(s, f, lag.tau)[1]
-        lead = len(cf) - (s.end - s.start)
         raws = [lag.theta[0] * maps.sum() + lag.theta[1] * (cf @ maps) + lag.theta[2] * ((cf * cf) @ maps)]
         if reaction:
-            raws.append(np.gradient(cf, 1.0 / f, axis=0) @ np.sign(maps))
-        k = s.end - s.start
+            raws.append(np.gradient(cf, 1.0 / f, axis=0) @ maps)
+        out.append((raws, len(cf) - (s.end - s.start), float(f)))
+    return out
+
+
+def _instruments(sources: list[tuple[list[np.ndarray], int, float]], first_lag: float
+                 ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """(k, 1 + len(IV_LAGS_S) x signals) instruments: a constant and each of :func:`_instrument_sources`'
+    signals at each lag (shifted to start at ``first_lag`` [s]); (k,) whether all of a row's lie in the log."""
+    Z, ok = [], []
+    lags = [first_lag + L - IV_LAGS_S[0] for L in IV_LAGS_S]
+    for raws, lead, f in sources:
+        k = len(raws[0]) - lead
         cols = [np.ones(k)]
         valid = np.ones(k, dtype=bool)
         for raw in raws:
             for L in lags:
-                n = round(L * f)
-                idx = np.arange(k) + lead - n
+                idx = np.arange(k) + lead - round(L * f)
                 valid &= idx >= 0
                 cols.append(raw[np.maximum(idx, 0)])
         Z.append(np.column_stack(cols))
@@ -577,8 +585,10 @@ def _fit_axis(ax: int, d: _Data, tb: np.ndarray, lag: _LagFit, excited: np.ndarr
     X = np.column_stack([np.ones_like(wd), wd] + ([_reaction(d, lag.tau, maps[2])] if reaction else []))
     point = use.astype(float)[None, :]
 
+    sources = _instrument_sources(d, lag, maps[ax], reaction)
+
     def sums(first_lag: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        Z, ok = _instruments(d, lag, maps[ax], first_lag, reaction)
+        Z, ok = _instruments(sources, first_lag)
         Z = Z * (ok & use[blk])[:, None]  # a row outside contributes nothing
         return _block_products(Z, Z, blk, nb), _block_products(Z, X, blk, nb), _block_products(Z, bas, blk, nb)
 
