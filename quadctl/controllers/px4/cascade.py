@@ -45,10 +45,11 @@ from typing import Any, Literal
 import numpy as np
 
 from quadctl.controllers.base import ControllerBase, LawMaps, LinearController, Loops, PositionYawSetPoint
+from quadctl.controllers.cascade_law import CascadeMaps
 from quadctl.controllers.filters import alpha, lowpass2, lowpass2_coefficients
 from quadctl.controllers.px4.params import read_params
-from quadctl.controllers.px4.schedule import MAX_PERIOD, Schedule
 from quadctl.controllers.px4.tune import PX4Tune, sih_differences, thrust_curve_at, thrust_signal
+from quadctl.controllers.schedule import MAX_PERIOD, Schedule
 from quadctl.controllers.spec import PX4Spec
 from quadctl.errors import ConfigError, DesignError
 from quadctl.plant import Equilibrium, Quadrotor
@@ -119,7 +120,7 @@ def _conj(q: np.ndarray) -> np.ndarray:
     return q * np.array([1.0, -1.0, -1.0, -1.0])
 
 
-class PX4Cascade(PositionYawSetPoint, ControllerBase):
+class PX4Cascade(CascadeMaps, PositionYawSetPoint, ControllerBase):
     """PX4's cascade as a controller (single state or a batch), from a PX4 parameter set.
 
     Parameters
@@ -145,6 +146,7 @@ class PX4Cascade(PositionYawSetPoint, ControllerBase):
         base_dir: Path | None = None,
     ) -> None:
         self.plant, self.spec, self.equilibrium = plant, spec, equilibrium
+        self._state_size = _L.size
         self.params = read_params(spec.params, base_dir)
         tune = PX4Tune.from_params(self.params, plant.vehicle, spec.rate_hz)
         self.tune = tune
@@ -432,80 +434,7 @@ class PX4Cascade(PositionYawSetPoint, ControllerBase):
             gain[2] = gain[2] / T.yaw_weight
         return np.clip(eq * gain, -T.rate_max, T.rate_max)
 
-    # -- linearisation -------------------------------------------------------------------------
-
-    @property
-    def phases(self) -> int:
-        """Rate-loop samples in one period of the multi-rate schedule (1 when every loop runs at one rate)."""
-        return self.schedule.period
-
-    def linear_maps(
-        self, loops: Loops = "all", inject: tuple[str, int] | None = None, phase: int | None = None
-    ) -> LawMaps:
-        """The law's linearisation at trim (:class:`LawMaps`): every loop at the rate-loop rate (``phase``
-        None), or the multi-rate law's map at rate-loop sample ``phase`` of its period (outer loops run or
-        hold, as PX4). The injection ``w`` and tap ``y`` are zero-width when ``inject`` is None. The law is
-        affine in ``(z, dx, w)`` in this mode, so probing it with unit vectors gives the exact matrices.
-        """
-        nz = _L.size
-        n_in = nz + 12 + 1
-        Z = np.zeros((n_in, nz))
-        X = np.zeros((n_in, 12))
-        W = np.zeros(n_in)
-        Z[:nz] = np.eye(nz)
-        X[nz : nz + 12] = np.eye(12)
-        W[-1] = 1.0
-        zn, f, tap = self._step(
-            Z,
-            X,
-            lin=True,
-            phase=None if phase is None else phase % self.schedule.period,
-            loops=loops,
-            inject=inject,
-            w=W,
-        )
-        Ac, Bc, Bw = zn[:nz].T, zn[nz : nz + 12].T, zn[-1:].T
-        Cc, Dc, Dw = f[:nz].T, f[nz : nz + 12].T, f[-1:].T
-        if tap is None:
-            Cy, Dy = np.zeros((0, nz)), np.zeros((0, 12))
-        else:
-            Cy, Dy = tap[None, :nz], tap[None, nz : nz + 12]
-        return LawMaps(Ac, Bc, Cc, Dc, Bw, Dw, Cy, Dy)
-
-    def live_states(
-        self, loops: Loops = "all", inject: tuple[str, int] | None = None, phase: int | str | None = None
-    ) -> np.ndarray:
-        """Indices of the controller states that matter: those that move and reach the output or the tap.
-
-        States that never change (a trim held by an integrator with zero gain) and states that feed
-        nothing (a filter whose output is multiplied by a zero gain, a hold register overwritten before
-        it is read) are dropped, repeatedly, so the analysis sees no spurious modes at 1 or 0. With
-        ``phase="period"`` the test runs over every sample of the multi-rate period at once: a hold
-        register that is constant at some samples and written at others is kept.
-        """
-        if isinstance(phase, str) and phase != "period":
-            raise ValueError(f"phase must be a sample index, None or 'period', got {phase!r}")
-        phases: list[int | None] = list(range(self.phases)) if isinstance(phase, str) else [phase]
-        maps = [self.linear_maps(loops, inject, k) for k in phases]
-        nz = maps[0].Ac.shape[0]
-        eye = np.eye(nz)
-        keep = np.ones(nz, dtype=bool)
-        changed = True
-        while changed:
-            changed = False
-            for i in np.nonzero(keep)[0]:
-                others = keep.copy()
-                others[i] = False
-                constant, feeds, moved = True, False, False
-                for m in maps:
-                    Ac, Bc, Cc, Bw, Cy = m.Ac, m.Bc, m.Cc, m.Bw, m.Cy
-                    constant &= bool(np.all(Ac[i, keep] == eye[i, keep]) and not np.any(Bc[i]) and not np.any(Bw[i]))
-                    feeds |= bool(np.any(Cc[:, i]) or np.any(Cy[:, i]) or np.any(Ac[others, i]))
-                    moved |= bool(np.any(Ac[i, others]) or np.any(Bc[i]) or np.any(Bw[i]) or Ac[i, i] != 0)
-                if constant or not feeds or not moved:
-                    keep[i] = False
-                    changed = True
-        return np.nonzero(keep)[0]
+    # -- linearisation (CascadeMaps: linear_maps, live_states, phases) ------------------------
 
     def linear_controller(self) -> LinearController:
         """Exact linearisation at hover, every loop at the rate-loop rate (see :attr:`analysis_note`)."""
