@@ -23,6 +23,7 @@ from quadctl.analysis.setup import DesignedController, Setup
 from quadctl.config import StudySpec, apply_overrides, default_study_path
 from quadctl.controllers import build_controller
 from quadctl.controllers.base import SetPointController
+from quadctl.controllers.crazyflie import CrazyflieCascade
 from quadctl.controllers.pd_cascade import PDCascade
 from quadctl.controllers.px4 import PX4Cascade
 from quadctl.controllers.spec import MPCSpec
@@ -65,7 +66,7 @@ def design(
     kind = spec.controller.type
     note = _NOTES.get(kind)
     details: dict[str, Any] = {}
-    if isinstance(ctrl, PX4Cascade):
+    if isinstance(ctrl, (PX4Cascade, CrazyflieCascade)):
         note = ctrl.analysis_note
         details = ctrl.details()
     if isinstance(ctrl, PDCascade):

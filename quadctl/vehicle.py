@@ -140,6 +140,13 @@ class VehicleSpec(StrictModel):
     rotor_speed: RotorSpeedSpec
     motor_time_constant: float = Field(default=0.0, ge=0.0, le=10.0, description="[s], 0 = ideal motors")
     rotors: RotorsSpec
+    thrust_curve: list[float] | None = Field(
+        default=None,
+        min_length=3,
+        max_length=3,
+        description="[N] thrust per motor F(c) = c0 + c1 c + c2 c^2 of the normalised motor command c in [0, 1] "
+        "(PWM duty), as identified; read by laws that command motors in firmware units (controller type crazyflie)",
+    )
     uncertainty: UncertaintySpec | None = Field(
         default=None, description="what identification did not pin down (quadctl identify -o writes it)"
     )
@@ -157,6 +164,23 @@ class VehicleSpec(StrictModel):
         diag = arr if arr.shape == (3,) else np.diag(arr)
         values = (self.motor_time_constant, *map(float, diag), self.k_moment / self.k_thrust)
         return dict(zip(UNCERTAIN_PARAMETERS, values, strict=True))
+
+    @model_validator(mode="after")
+    def _curve_spans_the_rotor_range(self) -> VehicleSpec:
+        if self.thrust_curve is None:
+            return self
+        c0, c1, c2 = self.thrust_curve
+        if c1 < 0 or c1 + 2 * c2 <= 0:
+            raise ValueError(f"thrust_curve: must rise over the command range [0, 1], got {self.thrust_curve}")
+        # The curve and the rotor's speed range describe the same motor: F(0) and F(1) are its thrust limits.
+        lo, hi = self.k_thrust * self.rotor_speed.min**2, self.k_thrust * self.rotor_speed.max**2
+        for at, f, want in ((0, max(c0, 0.0), lo), (1, c0 + c1 + c2, hi)):
+            if abs(f - want) > 1e-6 * hi:
+                raise ValueError(
+                    f"thrust_curve: F({at}) = {f:.6g} N, but k_thrust and rotor_speed give {want:.6g} N there "
+                    "(the curve must span the rotor's thrust range)"
+                )
+        return self
 
     @field_validator("inertia")
     @classmethod
@@ -300,6 +324,16 @@ class Vehicle:
         """Largest horizontal rotor distance from the centre of mass [m]."""
         return float(np.max(np.hypot(self.rotor_positions[:, 0], self.rotor_positions[:, 1])))
 
+    @property
+    def command_curve(self) -> np.ndarray:
+        """Thrust per motor ``F(c) = c0 + c1 c + c2 c^2`` [N] of the normalised motor command ``c`` in [0, 1],
+        shape (3,): the identified curve (``thrust_curve``), or, without one, an ESC linear in rotor speed
+        from ``rotor_speed.min`` to ``.max`` (``F = k_thrust (w_min + c (w_max - w_min))^2``)."""
+        if self.spec.thrust_curve is not None:
+            return np.asarray(self.spec.thrust_curve, dtype=float)
+        w0, span = self.rotor_speed_min, self.rotor_speed_max - self.rotor_speed_min
+        return self.k_thrust * np.array([w0 * w0, 2 * w0 * span, span * span])
+
     def thrust_from_speed(self, speed: np.ndarray) -> np.ndarray:
         """F = k_thrust w^2 [N] from rotor speed w [rad/s] (any shape)."""
         return self.k_thrust * np.square(speed)
@@ -349,6 +383,9 @@ class Vehicle:
             "inertia": (self.inertia * np.sqrt(np.outer(s, s))).tolist(),
             "k_thrust": self.k_thrust * k_thrust_scale,
             "k_moment": self.k_moment * k_moment_scale,
+            "thrust_curve": None
+            if self.spec.thrust_curve is None
+            else [c * k_thrust_scale for c in self.spec.thrust_curve],
             # What identification did not pin down is about the nominal vehicle, not this one.
             "uncertainty": None,
         }

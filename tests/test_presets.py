@@ -60,7 +60,8 @@ def test_the_crazyflie_preset_is_what_quadctl_identify_gives_on_the_real_logs(tm
     assert res.exit_code == 0, res.output
     fresh = yaml.safe_load(out.read_text())
     shipped = yaml.safe_load((PRESETS / "crazyflie.yaml").read_text())
-    keys = ("mass", "inertia", "k_thrust", "k_moment", "rotor_speed", "motor_time_constant", "rotors", "uncertainty")
+    keys = ("mass", "inertia", "k_thrust", "k_moment", "rotor_speed", "motor_time_constant", "thrust_curve", "rotors")
+    keys += ("uncertainty",)
     for key in keys:
         _same(fresh[key], shipped[key], key)
     v = quadctl.load_vehicle("crazyflie")

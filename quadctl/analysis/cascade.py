@@ -166,11 +166,40 @@ def loop_matrices(
         raise DesignError("cascade", "a cascade's inner loops are analysed for sampled laws only")
     dt = 1.0 / law.rate_hz
     inject = None if axis is None else (br.signal, axis)
+    period = getattr(law, "break_period", None)
+    if callable(period):
+        return _lifted(law, lin, br, inject, int(period(br.loops)), dt, motor_time_constant, delay_steps)
     maps = law.linear_maps(br.loops, inject)
     keep = law.live_states(br.loops, inject)
     Ap, Bp = _plant(lin, br.states, motor_time_constant, dt)
     A, B, C = _assemble(maps, keep, np.asarray(br.states), Ap, Bp, delay_steps, axis is not None)
     return A, B, C, dt
+
+
+def _lifted(
+    law: CascadeLaw,
+    lin: LinearModel,
+    br: CascadeBreak,
+    inject: tuple[str, int] | None,
+    period: int,
+    dt: float,
+    tau: float,
+    delay_steps: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """The loop of a multi-rate law lifted over the ``period`` fastest-loop samples between two runs of the
+    loop it breaks: exact, since the broken signal is computed once per period (at sample 0) and held.
+
+    ``A = A_{P-1} ... A_1 A_0`` with the injection at sample 0 (``B = A_{P-1} ... A_1 B_0``) and the tap
+    computed there (``C = C_0``), at the period ``P dt``.
+    """
+    keep = law.live_states(br.loops, inject, "period")
+    Ap, Bp = _plant(lin, br.states, tau, dt)
+    idx = np.asarray(br.states)
+    A, B, C = _assemble(law.linear_maps(br.loops, inject, 0), keep, idx, Ap, Bp, delay_steps, inject is not None)
+    for k in range(1, period):
+        Ak, _, _ = _assemble(law.linear_maps(br.loops, None, k), keep, idx, Ap, Bp, delay_steps, False)
+        A, B = Ak @ A, Ak @ B
+    return A, B, C, period * dt
 
 
 def _assemble(
@@ -250,8 +279,13 @@ def multirate_loop(
     *,
     motor_time_constant: float = 0.0,
     delay_steps: int = 0,
+    single_rate_dt: float | None = None,
 ) -> MultiRateLoop | None:
-    """The loop with the outer loops at their own rates (None when every loop runs at one rate)."""
+    """The loop with the outer loops at their own rates (None when every loop runs at one rate).
+
+    ``single_rate_radius`` is the single-rate model's spectral radius per sample of ``single_rate_dt``
+    [s] (the law's fastest-loop period when None), compared per period of the schedule.
+    """
     P = law.phases
     if P <= 1 or law.rate_hz is None:
         return None
@@ -264,7 +298,8 @@ def multirate_loop(
         M = A @ M
     ev = np.linalg.eigvals(M)
     v, rate = verdict(ev, P * dt)
-    return MultiRateLoop(P * dt, P, ev, v, rate, float(np.abs(ev).max()), single_rate_radius**P)
+    per_period = P if single_rate_dt is None else P * dt / single_rate_dt
+    return MultiRateLoop(P * dt, P, ev, v, rate, float(np.abs(ev).max()), single_rate_radius**per_period)
 
 
 def cascade_loops(

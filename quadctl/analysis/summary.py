@@ -238,7 +238,9 @@ def loop_summary(
     law = setup.design.controller
     if isinstance(law, CascadeLaw):
         # The outer loops at their own rates, exactly: the periodic loop's verdict stands if it is worse.
-        multirate = multirate_loop(law, lin, float(np.abs(ev).max()), motor_time_constant=tau, delay_steps=delay)
+        multirate = multirate_loop(
+            law, lin, float(np.abs(ev).max()), motor_time_constant=tau, delay_steps=delay, single_rate_dt=loop.dt
+        )
         if multirate is not None:
             worst = max(worst, multirate.verdict, key=SEVERITY.__getitem__)
     margins = all_channel_margins(loop, stable=worst == "stable", grid_points=grid_points, eigen=closed_eigen(ev, V))

@@ -19,7 +19,7 @@ from quadctl.controllers.base import (
     SetPointController,
     StateFeedback,
 )
-from quadctl.controllers.spec import LQISpec, LQRSpec, MPCSpec, PDCascadeSpec, PX4Spec, StaticSpec
+from quadctl.controllers.spec import CrazyflieSpec, LQISpec, LQRSpec, MPCSpec, PDCascadeSpec, PX4Spec, StaticSpec
 from quadctl.errors import ConfigError
 from quadctl.plant import Equilibrium, Quadrotor
 from quadctl.validation import StrictModel, validate
@@ -41,6 +41,7 @@ SPECS: dict[str, type[StrictModel]] = {
     "pd_cascade": PDCascadeSpec,
     "mpc": MPCSpec,
     "px4": PX4Spec,
+    "crazyflie": CrazyflieSpec,
     "static": StaticSpec,
 }
 
@@ -90,6 +91,10 @@ def build_controller(
     eq = plant.hover() if equilibrium is None else equilibrium
     if isinstance(s, PX4Spec):
         return PX4Cascade(plant, eq, s, path=path, base_dir=base_dir)
+    if isinstance(s, CrazyflieSpec):
+        from quadctl.controllers.crazyflie import CrazyflieCascade
+
+        return CrazyflieCascade(plant, eq, s, path=path)
     if isinstance(s, StaticSpec):
         from quadctl.controllers.static import StaticLaw, read_gain_file
 

@@ -118,4 +118,19 @@ class CascadeMaps:
                 if constant or not feeds or not moved:
                     keep[i] = False
                     changed = True
-        return np.nonzero(keep)[0]
+        return np.nonzero(keep & _reaches_output(maps))[0]
+
+
+def _reaches_output(maps: list[LawMaps]) -> np.ndarray:
+    """Registers from which some path through the registers reaches the output or the tap (a filter whose
+    output nothing reads stays invisible even though its two registers feed each other)."""
+    nz = maps[0].Ac.shape[0]
+    reach = np.zeros(nz, dtype=bool)
+    for m in maps:
+        reach |= np.any(m.Cc != 0, axis=0) | np.any(m.Cy != 0, axis=0)
+    links = np.any([m.Ac != 0 for m in maps], axis=0)  # links[i, j]: register j feeds register i
+    while True:
+        grown = reach | np.any(links[reach], axis=0)
+        if np.array_equal(grown, reach):
+            return reach
+        reach = grown

@@ -32,6 +32,7 @@ __all__ = [
     "LoopTarget",
     "MPCSpec",
     "PX4Spec",
+    "CrazyflieSpec",
     "StaticSpec",
     "ControllerSpec",
     "state_weight",
@@ -329,12 +330,38 @@ class PX4Spec(StrictModel):
     @field_validator("params", mode="before")
     @classmethod
     def _no_booleans(cls, value: Any) -> Any:
-        # The schema's number types would take ``true`` as 1 (a gain of 1.0): a boolean is not a gain.
-        if isinstance(value, dict):
-            for name, v in value.items():
-                if isinstance(v, bool):
-                    raise ValueError(f"{name}: must be a number, not a boolean (got {v})")
-        return value
+        return _no_booleans(value)
+
+
+def _no_booleans(value: Any) -> Any:
+    # The schema's number types would take ``true`` as 1 (a gain of 1.0): a boolean is not a gain.
+    if isinstance(value, dict):
+        for name, v in value.items():
+            if isinstance(v, bool):
+                raise ValueError(f"{name}: must be a number, not a boolean (got {v})")
+    return value
+
+
+class CrazyflieSpec(StrictModel):
+    """``controller: {type: crazyflie, params: {group.name: value}}``: the Crazyflie firmware's PID cascade.
+
+    ``params`` takes the firmware's names (``pid_rate.roll_kp``, ``velCtlPid.vzKi``, ...); each one left out
+    is the firmware's stock value. ``motor_command`` is what a motor command means: a thrust fraction with
+    battery compensation (the firmware's default since 2025) or the PWM duty (older firmware, or
+    compensation off); ``thrust_max_n`` is the build's ``THRUST_MAX`` (0.12 N for the 2.1 and 2.1+
+    propellers, 0.18 N for the thrust upgrade kit).
+    """
+
+    type: Literal["crazyflie"]
+    params: dict[str, float | int | str] = Field(default_factory=dict, description="firmware name: value")
+    motor_command: Literal["thrust_fraction", "pwm"] = "thrust_fraction"
+    thrust_max_n: float = Field(default=0.12, gt=0.0, le=10.0, description="THRUST_MAX [N per motor], in (0, 10]")
+    input: Literal["thrusts"] = "thrusts"
+
+    @field_validator("params", mode="before")
+    @classmethod
+    def _no_booleans(cls, value: Any) -> Any:
+        return _no_booleans(value)
 
 
 class StaticSpec(StrictModel):
@@ -346,7 +373,7 @@ class StaticSpec(StrictModel):
 
 
 ControllerSpec = Annotated[
-    LQRSpec | LQISpec | PDCascadeSpec | MPCSpec | PX4Spec | StaticSpec, Field(discriminator="type")
+    LQRSpec | LQISpec | PDCascadeSpec | MPCSpec | PX4Spec | CrazyflieSpec | StaticSpec, Field(discriminator="type")
 ]
 
 

@@ -53,6 +53,9 @@ def vehicle_document(ident: Identification, name: str, gravity: float = 9.81) ->
         "k_moment": k * ident.yaw_moment_per_thrust.value,
         "rotor_speed": {"min": w_min, "max": EQUIVALENT_MAX_SPEED},
         "motor_time_constant": ident.motor_time_constant.value,
+        # The curve itself, for laws that command the motors in firmware units: exact at both ends of the
+        # speed range above (F(0) = k w_min^2 when c0 >= 0, F(1) = k w_max^2).
+        "thrust_curve": [float(e.value) for e in ident.thrust_curve],
         "rotors": {
             "layout": "custom",
             "positions": [[x, y, 0.0] for x, y in ident.geometry.positions],

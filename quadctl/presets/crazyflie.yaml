@@ -39,6 +39,8 @@ k_thrust: 1.3229495266878375e-07
 k_moment: 6.290244756825209e-10
 rotor_speed: {min: 409.0112848966191, max: 1000.0}
 motor_time_constant: 0.07150103086213046
+# The identified curve itself (on the logged command, PWM / 65535), for laws in firmware units (type crazyflie).
+thrust_curve: [0.022131653214959374, 0.0010347163882494786, 0.10912858306557698]
 rotors:
   layout: custom
   positions:
