@@ -159,7 +159,7 @@ def resolve(spec: StudySpec, base_dir: Path | None = None) -> Setup:
     if spec.requirements.cascade is not None and not isinstance(designed.controller, CascadeLaw):
         raise ConfigError(
             "requirements.cascade",
-            f"a {spec.controller.type} controller has no cascade loops to gate (a px4 controller has)",
+            f"a {spec.controller.type} controller has no cascade loops to gate (a px4 or crazyflie controller has)",
         )
     sim = spec.simulation
     _check_uncertainty(spec, vehicle)

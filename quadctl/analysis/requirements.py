@@ -161,7 +161,11 @@ def check_requirements(
                 continue
             c = by_name.get(loop)
             axes = lim.axes or list(CASCADE_AXES[loop])
-            for name, attr in (("min_phase_margin_deg", "phase_margin_deg"), ("min_gain_margin_db", "gain_margin_db")):
+            for name, attr in (
+                ("min_phase_margin_deg", "phase_margin_deg"),
+                ("min_gain_margin_db", "gain_margin_db"),
+                ("min_delay_margin_s", "delay_margin_s"),
+            ):
                 limit = getattr(lim, name)
                 if limit is None:
                     continue

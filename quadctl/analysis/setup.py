@@ -71,13 +71,15 @@ class LoopRequirement(Record):
 
     min_phase_margin_deg: float | None = Field(default=None, ge=0, le=180)
     min_gain_margin_db: float | None = Field(default=None, ge=0, description="both sides: the smallest |dB|")
+    min_delay_margin_s: float | None = Field(default=None, ge=0, description="[s]")
     axes: list[Literal["roll", "pitch", "yaw", "x", "y", "z"]] | None = Field(
         default=None, description="default: every axis of the loop"
     )
 
 
 class CascadeRequirements(Record):
-    """``requirements.cascade``: limits on the cascade's own loops (a PX4 tune), checked in report, sweep and tune."""
+    """``requirements.cascade``: limits on the cascade's own loops (a PX4 or Crazyflie tune), checked in report,
+    sweep and tune."""
 
     _path = "requirements.cascade"
 
