@@ -53,7 +53,7 @@ __all__ = ["CrazyflieCascade", "MAIN_HZ", "ATTITUDE_HZ", "POSITION_HZ"]
 MAIN_HZ, ATTITUDE_HZ, POSITION_HZ = 1000.0, 500.0, 100.0
 
 _DEG = 180.0 / math.pi
-_GROUPS = ("g1", "g2", "rint", "rprev", "rd1", "rd2", "aint", "aprev", "ad1", "ad2")
+_GROUPS: tuple[str, ...] = ("g1", "g2", "rint", "rprev", "rd1", "rd2", "aint", "aprev", "ad1", "ad2")
 _GROUPS += ("vint", "vprev", "vd1", "vd2", "pint", "pprev", "pd1", "pd2", "hold_sp", "hold_out")
 _SLICES = {name: slice(3 * i, 3 * i + 3) for i, name in enumerate(_GROUPS)}
 _NZ = 3 * len(_GROUPS)
@@ -101,6 +101,22 @@ class _PID:
         return out
 
 
+def _pid(
+    p: CrazyflieParams,
+    group: str,
+    axes: tuple[str, str, str],
+    kinds: tuple[str, str, str, str],
+    i_limit: np.ndarray,
+    out_limit: np.ndarray,
+    rate_hz: float,
+    d_filter: tuple[np.ndarray, ...] | None,
+    wrap_z: bool = False,
+) -> _PID:
+    """One PID per axis from the parameters ``group.{axis}{kind}`` (kinds: kp, ki, kd, kff names)."""
+    kp, ki, kd, kff = (np.array([p[f"{group}.{a}{k}"] for a in axes]) for k in kinds)
+    return _PID(kp, ki, kd, kff, i_limit, out_limit, 1.0 / rate_hz, d_filter, wrap_z)
+
+
 def _wrap180(a: np.ndarray) -> np.ndarray:
     return np.where(a > 180.0, a - 360.0, np.where(a < -180.0, a + 360.0, a))
 
@@ -112,7 +128,7 @@ def _lowpass(sample_hz: float, cutoffs: list[float], on: bool) -> tuple[np.ndarr
     per_axis = [lowpass2_coefficients(sample_hz, c) for c in cutoffs]
     if any(c is None for c in per_axis):
         return None
-    return tuple(np.array(v) for v in zip(*per_axis, strict=True))  # type: ignore[misc]
+    return tuple(np.array(v) for v in zip(*per_axis, strict=True))
 
 
 class CrazyflieCascade(CascadeMaps, PositionYawSetPoint, ControllerBase):
@@ -152,38 +168,26 @@ class CrazyflieCascade(CascadeMaps, PositionYawSetPoint, ControllerBase):
     def _build_pids(self, mode: str) -> dict[str, _PID]:
         """The four PIDs with the firmware's dt (``firmware``), or every loop at the 500 Hz rate (``single``)."""
         p, b = self.params, {k: val[0] for k, val in BUILD.items()}
-        att_dt = 1.0 / ATTITUDE_HZ
         pos_hz = POSITION_HZ if mode == "firmware" else ATTITUDE_HZ
-
-        def gains(group: str, names: list[str], kinds: tuple[str, ...]) -> list[np.ndarray]:
-            return [np.array([p[f"{group}.{n}{k}"] for n in names]) for k in kinds]
-
-        rate = gains("pid_rate", ["roll", "pitch", "yaw"], ("_kp", "_ki", "_kd", "_kff"))
-        att = gains("pid_attitude", ["roll", "pitch", "yaw"], ("_kp", "_ki", "_kd", "_kff"))
-        vel = gains("velCtlPid", ["vx", "vy", "vz"], ("Kp", "Ki", "Kd", "KFF"))
-        pos = gains("posCtlPid", ["x", "y", "z"], ("Kp", "Ki", "Kd", "Kff"))
-        rate_cuts = [p["pid_rate.omxFiltCut"], p["pid_rate.omyFiltCut"], p["pid_rate.omzFiltCut"]]
-        lim = b["DEFAULT_PID_INTEGRATION_LIMIT"]
+        rpy = ("ROLL", "PITCH", "YAW")
+        lim = np.full(3, b["DEFAULT_PID_INTEGRATION_LIMIT"])
         vel_out = [1.1 * p["posCtlPid.pLimit"], 1.1 * p["posCtlPid.rLimit"], CMD_MAX // 2 / b["thrustScale"]]
         pos_out = [1.1 * p["posCtlPid.xVelMax"], 1.1 * p["posCtlPid.yVelMax"], 1.1 * max(p["posCtlPid.zVelMax"], 0.5)]
+        rate_cuts = [p["pid_rate.omxFiltCut"], p["pid_rate.omyFiltCut"], p["pid_rate.omzFiltCut"]]
         return {
-            "rate": _PID(
-                *rate, np.array([b[f"PID_{a}_RATE_INTEGRATION_LIMIT"] for a in ("ROLL", "PITCH", "YAW")]),
-                np.zeros(3), att_dt, _lowpass(ATTITUDE_HZ, rate_cuts, p["pid_rate.rateFiltEn"] == 1),
-            ),
-            "attitude": _PID(
-                *att, np.array([b[f"PID_{a}_INTEGRATION_LIMIT"] for a in ("ROLL", "PITCH", "YAW")]),
-                np.zeros(3), att_dt, _lowpass(ATTITUDE_HZ, [p["pid_attitude.attFiltCut"]] * 3,
-                                              p["pid_attitude.attFiltEn"] == 1), wrap_z=True,
-            ),
-            "velocity": _PID(
-                *vel, np.full(3, lim), np.array(vel_out), 1.0 / pos_hz,
-                _lowpass(pos_hz, [b["PID_VEL_XY_FILT_CUTOFF"]] * 2 + [b["PID_VEL_Z_FILT_CUTOFF"]], True),
-            ),
-            "position": _PID(
-                *pos, np.full(3, lim), np.array(pos_out), 1.0 / pos_hz,
-                _lowpass(pos_hz, [b["PID_POS_XY_FILT_CUTOFF"]] * 2 + [b["PID_POS_Z_FILT_CUTOFF"]], True),
-            ),
+            "rate": _pid(p, "pid_rate", ("roll", "pitch", "yaw"), ("_kp", "_ki", "_kd", "_kff"),
+                         np.array([b[f"PID_{a}_RATE_INTEGRATION_LIMIT"] for a in rpy]), np.zeros(3), ATTITUDE_HZ,
+                         _lowpass(ATTITUDE_HZ, rate_cuts, p["pid_rate.rateFiltEn"] == 1)),
+            "attitude": _pid(p, "pid_attitude", ("roll", "pitch", "yaw"), ("_kp", "_ki", "_kd", "_kff"),
+                             np.array([b[f"PID_{a}_INTEGRATION_LIMIT"] for a in rpy]), np.zeros(3), ATTITUDE_HZ,
+                             _lowpass(ATTITUDE_HZ, [p["pid_attitude.attFiltCut"]] * 3,
+                                      p["pid_attitude.attFiltEn"] == 1), wrap_z=True),
+            "velocity": _pid(p, "velCtlPid", ("vx", "vy", "vz"), ("Kp", "Ki", "Kd", "KFF"), lim, np.array(vel_out),
+                             pos_hz, _lowpass(pos_hz, [b["PID_VEL_XY_FILT_CUTOFF"]] * 2 + [b["PID_VEL_Z_FILT_CUTOFF"]],
+                                              True)),
+            "position": _pid(p, "posCtlPid", ("x", "y", "z"), ("Kp", "Ki", "Kd", "Kff"), lim, np.array(pos_out),
+                             pos_hz, _lowpass(pos_hz, [b["PID_POS_XY_FILT_CUTOFF"]] * 2 + [b["PID_POS_Z_FILT_CUTOFF"]],
+                                              True)),
         }  # fmt: skip
 
     def _trim_state(self, eq: Equilibrium) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
