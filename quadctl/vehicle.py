@@ -165,23 +165,6 @@ class VehicleSpec(StrictModel):
         values = (self.motor_time_constant, *map(float, diag), self.k_moment / self.k_thrust)
         return dict(zip(UNCERTAIN_PARAMETERS, values, strict=True))
 
-    @model_validator(mode="after")
-    def _curve_spans_the_rotor_range(self) -> VehicleSpec:
-        if self.thrust_curve is None:
-            return self
-        c0, c1, c2 = self.thrust_curve
-        if c1 < 0 or c1 + 2 * c2 <= 0:
-            raise ValueError(f"thrust_curve: must rise over the command range [0, 1], got {self.thrust_curve}")
-        # The curve and the rotor's speed range describe the same motor: F(0) and F(1) are its thrust limits.
-        lo, hi = self.k_thrust * self.rotor_speed.min**2, self.k_thrust * self.rotor_speed.max**2
-        for at, f, want in ((0, max(c0, 0.0), lo), (1, c0 + c1 + c2, hi)):
-            if abs(f - want) > 1e-6 * hi:
-                raise ValueError(
-                    f"thrust_curve: F({at}) = {f:.6g} N, but k_thrust and rotor_speed give {want:.6g} N there "
-                    "(the curve must span the rotor's thrust range)"
-                )
-        return self
-
     @field_validator("inertia")
     @classmethod
     def _inertia_pd(cls, v: list[float] | list[list[float]]) -> list[float] | list[list[float]]:
@@ -394,6 +377,24 @@ class Vehicle:
         return vehicle_from_spec(self.spec.model_copy(update=update), path="mismatch", like=self)
 
 
+def _check_curve(spec: VehicleSpec, where: str) -> None:
+    """The identified curve and the rotor's speed range describe one motor: F(0), F(1) are its thrust limits."""
+    if spec.thrust_curve is None:
+        return
+    c0, c1, c2 = spec.thrust_curve
+    if c1 < 0 or c1 + 2 * c2 <= 0:
+        raise ConfigError(where, "must rise over the command range [0, 1]", spec.thrust_curve)
+    lo, hi = spec.k_thrust * spec.rotor_speed.min**2, spec.k_thrust * spec.rotor_speed.max**2
+    for at, f, want in ((0, max(c0, 0.0), lo), (1, c0 + c1 + c2, hi)):
+        if abs(f - want) > 1e-6 * hi:
+            raise ConfigError(
+                where,
+                f"F({at}) = {f:.6g} N, but k_thrust and rotor_speed give {want:.6g} N there: the curve must span "
+                "the rotor's thrust range (change both, or drop thrust_curve)",
+                spec.thrust_curve,
+            )
+
+
 def build_vehicle(data: Mapping[str, Any], *, path: str = "vehicle") -> Vehicle:
     """Validate a vehicle mapping and derive mixer, limits and hover point.
 
@@ -469,6 +470,7 @@ def vehicle_from_spec(spec: VehicleSpec, *, path: str = "vehicle", like: Vehicle
             spec.rotor_speed.min,
         )
     _check_uncertainty(spec, where)
+    _check_curve(spec, where("thrust_curve"))
     return Vehicle(
         spec=spec,
         name=spec.name,
