@@ -692,12 +692,16 @@ def tune(
 
 class ExportTo(str, Enum):
     px4 = "px4"
+    crazyflie = "crazyflie"
     c_header = "c-header"
     yaml = "yaml"
     json = "json"
 
 
-_EXPORT_SUFFIX = {"px4": (".params", ".txt"), "c-header": (".h",), "yaml": (".yaml", ".yml"), "json": (".json",)}
+_EXPORT_SUFFIX = {
+    "px4": (".params", ".txt"),
+    "crazyflie": (".txt", ".params", ".json", ".yaml", ".yml"),
+    "c-header": (".h",), "yaml": (".yaml", ".yml"), "json": (".json",)}
 
 
 def _print_comparison(ex: PX4Export) -> None:
@@ -722,7 +726,8 @@ def export(
         str, typer.Option("--filters", help="--to px4: keep (the base's or PX4's defaults) or off (exact loop).")
     ] = "keep",
 ) -> None:
-    """Hand a design to a flight stack: PX4 parameters, a C header, or the gains as YAML/JSON (type: static)."""
+    """Hand a design to a flight stack: PX4 or Crazyflie parameters, a C header, or the gains as YAML/JSON
+    (type: static)."""
     from quadctl import __version__
 
     if (base is not None or filters != "keep") and to is not ExportTo.px4:
@@ -740,6 +745,11 @@ def export(
 
         ex = export_px4(st, base=None if base is None else read_params(base), filters=filters)
         text = ex.text(st.spec.name, __version__)
+    elif to is ExportTo.crazyflie:
+        from quadctl.bridge.crazyflie import export_crazyflie
+
+        suffix = Path(output).suffix.lower() if output else ""
+        text = export_crazyflie(st, {".json": "json", ".yaml": "yaml", ".yml": "yaml"}.get(suffix, "text"))
     else:
         from quadctl.bridge import export as ex_mod
 
@@ -804,6 +814,49 @@ def px4_import(
     head = (
         "# Imported by quadctl px4 import; analyse with: quadctl report <this file>\n"
         f"# requirements.cascade: every loop of the cascade gated at {CASCADE_GATE_SOURCE}\n"
+    )
+    text = head + yaml.safe_dump(data, sort_keys=False)
+    if output:
+        _write_output(output, text, "--output")
+    else:
+        typer.echo(text, nl=False)
+
+
+crazyflie_app = typer.Typer(
+    cls=_OneLineErrors,
+    no_args_is_help=True,
+    rich_markup_mode=None,
+    help="Analyse a Crazyflie PID tune: import its firmware parameters.",
+)
+app.add_typer(crazyflie_app, name="crazyflie")
+
+
+@crazyflie_app.command("import")
+def crazyflie_import(
+    params: Annotated[
+        str,
+        typer.Argument(help="Parameter list: 'group.name value' lines, or a JSON or YAML mapping of those names."),
+    ],
+    vehicle: Annotated[
+        str | None, typer.Option("--vehicle", help="Preset or vehicle YAML (default: crazyflie, measured).")
+    ] = None,
+    output: Annotated[str | None, typer.Option("-o", "--output", help="Study YAML to write (default: stdout).")] = None,
+) -> None:
+    """A study that analyses a Crazyflie PID tune on a vehicle: run `quadctl report` on it."""
+    import yaml
+
+    from quadctl.bridge.crazyflie import import_study
+
+    if output:
+        output_file(output, "--output", (".yaml", ".yml"), (params, *vehicle_files(vehicle)))
+    data, ignored = import_study(params, vehicle, out=output)
+    if ignored:
+        groups = sorted({k.split(".", 1)[0] for k in ignored})
+        typer.echo(f"set aside: {len(ignored)} parameters of groups the PID cascade does not read "
+                   f"({', '.join(groups)})", err=True)  # fmt: skip
+    head = (
+        "# Imported by quadctl crazyflie import; analyse with: quadctl report <this file>\n"
+        "# Every parameter not listed is the firmware's stock value (bitcraze/crazyflie-firmware 2a18fc29).\n"
     )
     text = head + yaml.safe_dump(data, sort_keys=False)
     if output:

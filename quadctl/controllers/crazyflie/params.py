@@ -166,7 +166,8 @@ class CrazyflieParams:
 def parse_params(
     data: Mapping[str, Any] | None, origin: str = "study", path: str = "controller.params"
 ) -> CrazyflieParams:
-    """A parameter set from ``{group.name: value}`` (the rest stock).
+    """A parameter set from ``{group.name: value}`` (the rest stock). ``path`` names where the values are
+    (``controller.params``; a file as ``FILE:``), prefixed to each parameter's name in an error.
 
     Raises
     ------
@@ -175,20 +176,24 @@ def parse_params(
     """
     values = dict(DEFAULTS)
     given = set()
+
+    def at(key: str) -> str:
+        return f"{path} {key}" if path.endswith(":") else f"{path}.{key}"
+
     for name, value in (data or {}).items():
         key = str(name)
         if key not in DEFAULTS:
             close = difflib.get_close_matches(key, list(DEFAULTS), n=1)
             hint = f"did you mean '{close[0]}'? " if close else ""
             raise ConfigError(
-                f"{path}.{key}", f"{hint}not a modelled Crazyflie PID-controller parameter (groups "
+                at(key), f"{hint}not a modelled Crazyflie PID-controller parameter (groups "
                 f"{', '.join(GROUP_SOURCES)})", value,
             )  # fmt: skip
-        values[key] = _check(key, value, f"{path}.{key}")
+        values[key] = _check(key, value, at(key))
         given.add(key)
     if values["posCtlPid.thrustMin"] > values["posCtlPid.thrustBase"]:
         raise ConfigError(
-            f"{path}.posCtlPid.thrustMin", f"must be <= posCtlPid.thrustBase ({values['posCtlPid.thrustBase']:g})",
+            at("posCtlPid.thrustMin"), f"must be <= posCtlPid.thrustBase ({values['posCtlPid.thrustBase']:g})",
             values["posCtlPid.thrustMin"],
         )  # fmt: skip
     return CrazyflieParams(values, frozenset(given), origin)
