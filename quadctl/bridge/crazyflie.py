@@ -107,13 +107,14 @@ def _pid_params(raw: dict[str, Any], where: str) -> tuple[dict[str, Any], dict[s
     kind = rest.get("stabilizer.controller")
     if kind is not None:
         try:
-            k = int(float(kind))
-        except ValueError:
+            number = int(float(kind))
+        except (TypeError, ValueError):
             raise ConfigError(f"{where}: stabilizer.controller", "must be a number", kind) from None
-        if k not in (0, 1):
+        if number not in (0, 1):
             raise ConfigError(
                 f"{where}: stabilizer.controller",
-                f"is {k} ({_CONTROLLERS.get(k, 'unknown')}): these parameters are not flown by the PID cascade",
+                f"is {number} ({_CONTROLLERS.get(number, 'unknown')}): these parameters are not flown by the PID "
+                "cascade",
                 kind,
             )
     return pid, rest
