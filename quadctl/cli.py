@@ -701,7 +701,10 @@ class ExportTo(str, Enum):
 _EXPORT_SUFFIX = {
     "px4": (".params", ".txt"),
     "crazyflie": (".txt", ".params", ".json", ".yaml", ".yml"),
-    "c-header": (".h",), "yaml": (".yaml", ".yml"), "json": (".json",)}
+    "c-header": (".h",),
+    "yaml": (".yaml", ".yml"),
+    "json": (".json",),
+}
 
 
 def _print_comparison(ex: PX4Export) -> None:
