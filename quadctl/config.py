@@ -176,6 +176,23 @@ def parse_path(key: str, where: str = "--set") -> list[str | int]:
     return parts
 
 
+def dotted_keys(data: Any, parts: list[str | int]) -> list[str | int]:
+    """``parts`` with the tail joined back where ``data`` holds it as one key with dots in it (a firmware
+    parameter, ``controller.params.pid_rate.roll_kp`` -> ``[controller, params, "pid_rate.roll_kp"]``)."""
+    node = data
+    for i, part in enumerate(parts):
+        tail = parts[i:]
+        if isinstance(node, dict) and len(tail) > 1 and all(isinstance(p, str) for p in tail):
+            joined = ".".join(str(p) for p in tail)
+            if joined in node:
+                return [*parts[:i], joined]
+        try:
+            node = node[part]
+        except (KeyError, IndexError, TypeError):
+            return parts
+    return parts
+
+
 def set_path(
     data: dict[str, Any], key: str, value: Any, where: str = "--set", defaults: dict[str, Any] | None = None
 ) -> None:
@@ -188,6 +205,7 @@ def set_path(
     parts = parse_path(key, where)
     node: Any = data
     fallback: Any = defaults
+    parts = dotted_keys(data, parts)
     for i, part in enumerate(parts):
         last = i == len(parts) - 1
         try:

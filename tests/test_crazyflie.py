@@ -285,3 +285,44 @@ def test_the_flown_step_follows_the_linear_prediction() -> None:
     nl, lin = step.nonlinear.metrics, step.linear.metrics
     assert nl.rise_time == pytest.approx(lin.rise_time, rel=0.02)
     assert nl.overshoot == pytest.approx(lin.overshoot, abs=1.0)
+
+
+def _all_margins(rep: quadctl.StabilityReport) -> list[tuple[str, object]]:
+    rows = [(f"{c.name} {m.channel}", m) for c in rep.cascade for m in c.margins]
+    return (
+        rows + [(f"axis {m.channel}", m) for m in rep.axis_margins] + [(f"rotor {m.channel}", m) for m in rep.margins]
+    )
+
+
+def test_the_tuned_parameters_meet_the_margins_on_every_loop_and_axis() -> None:
+    """configs/crazyflie/crazyflie_tuned.yaml: PM >= 45 deg, GM >= 6 dB both sides, delay margin >= 10 ms on
+    each cascade loop's every axis, each axis channel and each rotor of the measured Crazyflie."""
+    rep = quadctl.load_study(ROOT / "configs" / "crazyflie" / "crazyflie_tuned.yaml", overrides=["steps=[]"]).report()
+    assert rep.verdict == "stable" and rep.multirate is not None and rep.multirate.verdict == "stable"
+    for name, m in _all_margins(rep):
+        assert m.phase_margin_deg >= 45.0, name  # type: ignore[attr-defined]
+        assert m.delay_margin_s >= 0.010, name  # type: ignore[attr-defined]
+        for gm in (m.gain_margin_lower_db, m.gain_margin_upper_db):  # type: ignore[attr-defined]
+            assert gm is None or abs(gm) >= 6.0, name
+
+
+def test_tune_searches_the_firmware_parameters(tmp_path: Path) -> None:
+    """From too little rate-loop D (crazyflie_tune.yaml fails), quadctl tune over pid_rate.roll_kd and
+    pitch_kd together finds a value that passes, and writes it back under the firmware's names."""
+    from quadctl.explore.tune import parse_tune_field, tune
+
+    st = quadctl.load_study(
+        ROOT / "configs" / "crazyflie" / "crazyflie_tune.yaml",
+        overrides=["steps=[{axis: x, size: 0.3}]", "simulation.duration=3"],
+    )
+    assert st.report().exit_code == 1
+    field = parse_tune_field("controller.params.pid_rate.roll_kd,pitch_kd:2:10", st)
+    assert field.paths == ("controller.params.pid_rate.roll_kd", "controller.params.pid_rate.pitch_kd")
+    res = tune(st, [field], budget=8)
+    assert res.after.exit_code == 0
+    kd = res.values["controller.params.pid_rate.roll_kd"]
+    assert 2.0 <= kd <= 10.0 and res.values["controller.params.pid_rate.pitch_kd"] == kd
+    out = tmp_path / "tuned.yaml"
+    res.write(out)
+    back = quadctl.load_study(out, overrides=["steps=[]"])
+    assert back.spec.controller.params["pid_rate.roll_kd"] == pytest.approx(kd)  # type: ignore[union-attr]

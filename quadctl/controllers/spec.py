@@ -360,7 +360,15 @@ class CrazyflieSpec(StrictModel):
 
     @field_validator("params", mode="before")
     @classmethod
-    def _no_booleans(cls, value: Any) -> Any:
+    def _flat_names(cls, value: Any) -> Any:
+        # ``{pid_rate: {roll_kp: 250}}`` (or --set controller.params.pid_rate.roll_kp=250 on a study without
+        # it) is the same parameter as ``pid_rate.roll_kp: 250``; the nested form, set last, wins.
+        if isinstance(value, dict):
+            flat = {k: v for k, v in value.items() if not isinstance(v, dict)}
+            for group, names in value.items():
+                if isinstance(names, dict):
+                    flat.update({f"{group}.{n}": v for n, v in names.items()})
+            value = flat
         return _no_booleans(value)
 
 

@@ -27,7 +27,7 @@ from typing import Any, Literal, cast
 import numpy as np
 
 from quadctl.analysis.stability import StabilityReport
-from quadctl.config import parse_path, set_path
+from quadctl.config import dotted_keys, parse_path, set_path
 from quadctl.errors import ConfigError, QuadctlError
 from quadctl.explore.uncertainty import judged_report
 from quadctl.study import Study, absolute_paths, load_study
@@ -73,7 +73,7 @@ class TuneField:
 
 def _get(data: Any, path: str) -> Any:
     node = data
-    for part in parse_path(path, "--tune"):
+    for part in dotted_keys(data, parse_path(path, "--tune")):
         try:
             node = node[part]
         except (KeyError, IndexError, TypeError):
@@ -222,7 +222,7 @@ def _round_trip(
     rt.indent(mapping=mapping, sequence=offset + 2, offset=offset)
     doc = rt.load(text)
     for key in overridden:
-        parts = parse_path(key, "--set")
+        parts = dotted_keys(data, parse_path(key, "--set"))
         node, full = doc, cast(Any, data)
         for part in parts[:-1]:
             full = full[part]
@@ -237,7 +237,7 @@ def _round_trip(
         else:
             node[parts[-1]] = copy.deepcopy(full[parts[-1]])
     for path, value in values.items():
-        parts = parse_path(path, "--tune")
+        parts = dotted_keys(data, parse_path(path, "--tune"))
         node, full = doc, cast(Any, data)
         for part in parts[:-1]:
             full = full[part]
