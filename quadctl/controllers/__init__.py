@@ -94,6 +94,15 @@ def build_controller(
     if isinstance(s, CrazyflieSpec):
         from quadctl.controllers.crazyflie import CrazyflieCascade
 
+        if delay_steps:
+            # The firmware reads the sensors and sets the motors within one tick: its delays are in the law.
+            raise ConfigError(
+                "simulation.delay_steps",
+                "must be 0 for the Crazyflie cascade (the firmware's gyro filter and loop timing are modelled; "
+                "a further computation delay is not)",
+                delay_steps,
+            )
+
         return CrazyflieCascade(plant, eq, s, path=path)
     if isinstance(s, StaticSpec):
         from quadctl.controllers.static import StaticLaw, read_gain_file
