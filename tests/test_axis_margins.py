@@ -57,6 +57,23 @@ def test_the_axis_margins_are_the_loop_broken_at_each_axis(px4: quadctl.Stabilit
     assert worst_rotor == pytest.approx(56.7, abs=0.05)
 
 
+def test_the_crazyflie_cascade_axis_margins_are_the_loop_broken_at_each_axis() -> None:
+    """The Crazyflie firmware's stock tune on the measured Crazyflie: the same independent construction,
+    and every axis no better than the worst rotor (Mx 23.4 deg against 46.7 per rotor)."""
+    cf = quadctl.load_study(ROOT / "configs" / "crazyflie" / "crazyflie_stock.yaml", overrides=["steps=[]"]).report()
+    assert [m.channel for m in cf.axis_margins] == ["u1", "Mx", "My", "Mz"]
+    for i, m in enumerate(cf.axis_margins):
+        wc = m.gain_crossover_rad_s
+        w = np.geomspace(wc / 1.02, wc * 1.02, 401)
+        lw = _axis_loop_gain(cf, i, w)
+        j = int(np.argmin(np.abs(np.log(np.abs(lw)))))
+        assert abs(abs(lw[j]) - 1) < 1e-3, m.channel
+        assert math.degrees(math.pi + np.angle(lw[j])) == pytest.approx(m.phase_margin_deg, abs=0.05), m.channel
+    worst_rotor = min(m.phase_margin_deg for m in cf.margins)
+    assert max(m.phase_margin_deg for m in cf.axis_margins if m.channel != "u1") < worst_rotor
+    assert cf.axis_margins["Mx"].phase_margin_deg == pytest.approx(23.4, abs=0.05)
+
+
 def test_the_requirements_judge_the_worse_of_rotor_and_axis(px4: quadctl.StabilityReport) -> None:
     """The study's 30 deg requirement passes on every rotor and fails on the yaw axis: it fails, naming it."""
     req = next(r for r in px4.requirements if r.name == "min_phase_margin_deg")
