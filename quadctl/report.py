@@ -274,6 +274,11 @@ def _req_value(name: str, value: float | None) -> str:
 _STATE_UNITS = dict(zip(STATE_NAMES, UNITS, strict=True))
 _STATE_UNITS.update({"int_x": "m s", "int_y": "m s", "int_z": "m s", "int_psi": "rad s"})
 _STATE_UNITS.update({"int_p": "rad", "int_q": "rad", "int_r": "rad"})
+# The Crazyflie cascade's integrators, in the firmware's units (deg, m).
+_STATE_UNITS.update({f"rate_integ_{a}": "deg" for a in ("roll", "pitch", "yaw")})
+_STATE_UNITS.update({f"att_integ_{a}": "deg s" for a in ("roll", "pitch", "yaw")})
+_STATE_UNITS.update({f"vel_integ_{a}": "m" for a in "xyz"})
+_STATE_UNITS.update({f"pos_integ_{a}": "m s" for a in "xyz"})
 
 
 #: Controller states that are a filter's or a hold's registers (PX4's cascade: gyro_lp1_p, vel_prev_x,

@@ -57,8 +57,23 @@ _GROUPS: tuple[str, ...] = ("g1", "g2", "rint", "rprev", "rd1", "rd2", "aint", "
 _GROUPS += ("vint", "vprev", "vd1", "vd2", "pint", "pprev", "pd1", "pd2", "hold_sp", "hold_out")
 _SLICES = {name: slice(3 * i, 3 * i + 3) for i, name in enumerate(_GROUPS)}
 _NZ = 3 * len(_GROUPS)
-_AXES = {"hold_sp": ("roll_deg", "pitch_deg", "thrust"), "hold_out": ("roll", "pitch", "yaw")}
-_STATE_NAMES = tuple(f"{g}_{a}" for g in _GROUPS for a in _AXES.get(g, ("x", "y", "z")))
+# Register names in the report (the rate and attitude registers per body axis, the outer loops' per
+# yaw-frame axis; filter, previous-sample and hold registers are folded in the gain table).
+_NAMES = {"g": "gyro_lp{}", "r": "rate_{}", "a": "att_{}", "v": "vel_{}", "p": "pos_{}"}
+_KIND = {"int": "integ", "prev": "prev", "d1": "d_lp1", "d2": "d_lp2", "1": "1", "2": "2"}
+
+
+def _register_names(group: str) -> tuple[str, ...]:
+    if group == "hold_sp":
+        return ("hold_sp_roll_deg", "hold_sp_pitch_deg", "hold_sp_thrust")
+    if group == "hold_out":
+        return ("hold_out_roll", "hold_out_pitch", "hold_out_yaw")
+    stem = _NAMES[group[0]].format(_KIND[group[1:]])
+    axes = {"g": ("p", "q", "r"), "r": ("roll", "pitch", "yaw"), "a": ("roll", "pitch", "yaw")}.get(group[0], "xyz")
+    return tuple(f"{stem}_{a}" for a in axes)
+
+
+_STATE_NAMES = tuple(n for g in _GROUPS for n in _register_names(g))
 
 
 @dataclasses.dataclass(frozen=True)
