@@ -375,6 +375,7 @@ def step(
         float | None, typer.Option("--size-deg", help="Yaw step size [deg] (the YAML's size_deg).")
     ] = None,
     fmt: Annotated[Fmt, typer.Option("--format", help="Output format.")] = Fmt.text,
+    plot: Annotated[str | None, typer.Option("--plot", help="Write a figure of the step (.png, .svg, .pdf).")] = None,
     sets: SetOpt = None,
 ) -> None:
     """One set-point step: nonlinear simulation next to the linear prediction."""
@@ -387,8 +388,16 @@ def step(
     if value == 0 or not math.isfinite(value):
         raise ConfigError("--size" if size is not None else "--size-deg", "must be non-zero and finite", value)
     key = "size" if size is not None else "size_deg"
+    if plot:
+        output_file(plot, "--plot", (".png", ".svg", ".pdf"), (study,))
     st = _study(study, [*(sets or []), f"steps=[{{axis: {axis.value}, {key}: {value!r}}}]"])
+    if plot:
+        not_an_input(Path(plot), "--plot", st.inputs)
     rep = st.report()
+    if plot:
+        from quadctl.plots import save_figure, step_figures
+
+        save_figure(next(step_figures(rep))[1], plot)
     s = rep.to_dict()["steps"][0]
     code = 0 if s["status"] == "ok" else 1
     _verdict(ctx, code)
@@ -413,11 +422,18 @@ def compare(
             help="AXIS:SIZE flown on every study ([m]; yaw in deg), repeatable (default: the first study's steps).",
         ),
     ] = None,
+    plot: Annotated[
+        str | None,
+        typer.Option("--plot", help="Write a figure of every study's flown steps, overlaid (.png, .svg, .pdf)."),
+    ] = None,
     sets: SetOpt = None,
 ) -> None:
     """Controllers or gains side by side on the same steps: verdict, slowest mode, damping, margins, step
     metrics, and which requirement each study failed."""
     from quadctl.summaries import compare_columns, compare_rows
+
+    if plot:
+        output_file(plot, "--plot", (".png", ".svg", ".pdf"), tuple(studies))
 
     if steps:
         common = [_step_option(text) for text in steps]
@@ -427,7 +443,12 @@ def compare(
 
     from quadctl.explore.uncertainty import judged_report
 
-    rows = compare_rows(studies, [judged_report(_study(path, flown)) for path in studies])
+    reports = [judged_report(_study(path, flown)) for path in studies]
+    rows = compare_rows(studies, reports)
+    if plot:
+        from quadctl.plots import compare_figure, save_figure
+
+        save_figure(compare_figure(reports, [Path(p).stem for p in studies]), plot)
     code = 0 if all(r["passed"] for r in rows) else 1
     _verdict(ctx, code)
     if fmt is Fmt.json:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import io
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -198,6 +198,33 @@ def step_figures(report: StabilityReport) -> Iterator[tuple[str, Any]]:
             a.grid(True, alpha=0.3)
         _disturbance_windows((a1, a2, a3), report.study, float(s.sim.t[-1]))
         yield f"step_{k + 1}_{s.axis}", fig
+
+
+def compare_figure(reports: Sequence[Any], names: Sequence[str]) -> Any:
+    """Every study's flown steps overlaid, one panel per step (``quadctl compare --plot``): the nonlinear
+    response of each, and the set-point."""
+    plt = _plt()
+    steps = reports[0].steps
+    fig, axes = plt.subplots(len(steps), 1, figsize=(8, 3 * max(1, len(steps))), sharex=False, squeeze=False)
+    for k, ax in enumerate(axes[:, 0]):
+        s0 = steps[k]
+        unit = "rad" if s0.axis == "yaw" else "m"
+        for rep, name in zip(reports, names, strict=True):
+            s = rep.steps[k]
+            stride = max(1, len(s.sim.t) // 1000)
+            ax.plot(s.sim.t[::stride], s.nonlinear_y[::stride], label=f"{name} ({s.status})")
+        ax.axhline(s0.flown_size, color="k", lw=0.6, ls=":", label="set-point")
+        ax.set_ylabel(f"{s0.axis} - {s0.axis}0 [{unit}]")
+        ax.set_title(f"Step {s0.axis} = {s0.flown_size:.3g} {unit} (nonlinear runs)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[-1, 0].set_xlabel("t [s]")
+    return fig
+
+
+def save_figure(fig: Any, path: str | Path, where: str = "--plot") -> Path:
+    """Write ``fig`` to ``path`` (its suffix picks the format) and close it."""
+    return _save(fig, Path(path), where)
 
 
 def bode_figures(report: StabilityReport) -> Iterator[tuple[str, Any]]:

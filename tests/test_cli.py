@@ -332,3 +332,21 @@ def test_every_command_that_writes_a_file_takes_o_and_output() -> None:
         assert "-o" in param.opts and all(a in param.opts for a in aliases), (name, param.opts)
     px4 = group.commands["px4"].commands["import"]  # type: ignore[attr-defined]
     assert any("-o" in p.opts and "--output" in p.opts for p in px4.params)
+
+
+def test_step_and_compare_write_a_figure(tmp_path: Path) -> None:
+    """``step --plot`` and ``compare --plot`` as ``simulate --plot``: the figure in the format its name says;
+    a format matplotlib is not asked for is exit 2 before anything runs."""
+    default = str(default_study_path())
+    teaching = str(ROOT / "configs" / "teaching" / "ideal_motor_lqr.yaml")
+    png = tmp_path / "step.png"
+    res = cli("step", default, "--axis", "x", "--size", "0.2", "--plot", str(png))
+    assert res.exit_code == 0, res.output
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    svg = tmp_path / "cmp.svg"
+    res = cli("compare", default, teaching, "--step", "x:0.2", "--plot", str(svg))
+    assert res.exit_code in (0, 1), res.output
+    text = svg.read_text()
+    assert text.lstrip().startswith("<?xml") and "default" in text and "ideal_motor_lqr" in text
+    res = cli("step", default, "--axis", "x", "--size", "0.2", "--plot", str(tmp_path / "x.gif"))
+    assert res.exit_code == 2 and "--plot" in res.output and not (tmp_path / "x.gif").exists()
