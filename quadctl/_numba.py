@@ -41,6 +41,38 @@ try:
 
     # Registered once, where the kernels are defined: a command that never loads one never imports numba.
     _event.register("numba:compile", _CompileListener())
+
+    import os as _os
+
+    from numba.core import caching as _caching
+
+    _PACKAGE = _os.path.dirname(_os.path.abspath(__file__))
+
+    class _PackageCacheLocator(_caching._SourceFileBackedLocatorMixin, _caching._CacheLocator):
+        """quadctl's kernels cached inside the package (``quadctl/_kernels``), where an install built from
+        source finds the kernels its build compiled (``setup.py``): numba keys them by the source file's
+        content and this machine's CPU, so a stale or foreign entry is recompiled, never used."""
+
+        def __init__(self, py_func: Any, py_file: str) -> None:
+            self._py_file = py_file
+            self._lineno = py_func.__code__.co_firstlineno
+            rel = _os.path.relpath(_os.path.dirname(_os.path.abspath(py_file)), _PACKAGE)
+            self._cache_path = _os.path.join(_PACKAGE, "_kernels", rel)
+
+        def get_cache_path(self) -> str:
+            return self._cache_path
+
+        @classmethod
+        def from_function(cls, py_func: Any, py_file: str) -> Any:
+            if not _os.path.abspath(py_file).startswith(_PACKAGE + _os.sep):
+                return None
+            return super().from_function(py_func, py_file)
+
+    # After NUMBA_CACHE_DIR (a user's explicit choice still wins), before numba's __pycache__ locator.
+    _impl = getattr(_caching, "CacheImpl", None) or getattr(_caching, "_CacheImpl")  # noqa: B009 (0.68 / before)
+    _locators = _impl._locator_classes
+    if _PackageCacheLocator.__name__ not in {c.__name__ for c in _locators}:
+        _locators.insert(1, _PackageCacheLocator)
 except ImportError:  # pragma: no cover - numba is a runtime dependency
 
     def njit(*args: Any, **kwargs: Any) -> Any:  # type: ignore[no-redef]

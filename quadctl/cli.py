@@ -1027,7 +1027,7 @@ def main() -> None:
 
     def compiling() -> None:
         typer.echo(
-            "compiling quadctl's numba kernels: once for this environment (about half a minute), cached after",
+            "compiling quadctl's numba kernels: once for this environment (about a minute), cached after",
             err=True,
         )
 

@@ -311,7 +311,7 @@ def test_the_first_run_says_it_is_compiling_and_a_warm_run_says_nothing(tmp_path
     cold = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
     assert cold.returncode == 0, cold.stderr
     lines = [ln for ln in cold.stderr.splitlines() if ln.strip()]
-    assert lines == ["compiling quadctl's numba kernels: once for this environment (about half a minute), cached after"]
+    assert lines == ["compiling quadctl's numba kernels: once for this environment (about a minute), cached after"]
     assert json.loads(cold.stdout)["closed_loop"]
     warm = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
     assert warm.returncode == 0 and warm.stderr == "", warm.stderr

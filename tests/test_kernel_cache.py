@@ -1,0 +1,51 @@
+"""quadctl's numba kernels are cached inside the package (``quadctl/_kernels``), keyed by each source file's
+content, so the kernels a wheel's build compiled (``setup.py``) are found wherever the wheel is installed."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+_RUN = (
+    "import numpy as np, quadctl.metrics as m\n"
+    "from numba.core import event\n"
+    "seen = []\n"
+    "class L(event.Listener):\n"
+    "    def on_start(self, ev): seen.append(1)\n"
+    "    def on_end(self, ev): pass\n"
+    "event.register('numba:compile', L())\n"
+    "m.limit_fraction(np.ones((5, 4)), np.zeros(4), np.full(4, 2.0))\n"
+    "print('compiled' if seen else 'cached')\n"
+)
+
+
+def _copy(dst: Path) -> Path:
+    shutil.copytree(ROOT / "quadctl", dst / "quadctl", ignore=shutil.ignore_patterns("__pycache__", "_kernels"))
+    return dst
+
+
+def _run(where: Path) -> str:
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["PYTHONPATH"] = str(where)
+    out = subprocess.run([sys.executable, "-c", _RUN], env=env, cwd=where, capture_output=True, text=True, check=True)
+    return out.stdout.strip()
+
+
+def test_kernels_compiled_in_one_copy_of_the_package_load_in_another(tmp_path: Path) -> None:
+    """A build compiles in its build folder and the install runs from site-packages: the kernels move
+    with the package (the second copy, at another path, loads them without compiling)."""
+    first = _copy(tmp_path / "build")
+    assert _run(first) == "compiled"
+    kernels = first / "quadctl" / "_kernels"
+    assert any(kernels.rglob("*.nbi")) and any(kernels.rglob("*.nbc"))
+    second = _copy(tmp_path / "site")
+    shutil.copytree(kernels, second / "quadctl" / "_kernels")
+    assert _run(second) == "cached"
+    # A changed source file is a different key: its kernels compile again, never run stale.
+    metrics = second / "quadctl" / "metrics.py"
+    metrics.write_text(metrics.read_text() + "\n# changed\n")
+    assert _run(second) == "compiled"
