@@ -80,7 +80,7 @@ def _s_plane_grid(ax: Any, radius: float, zetas: tuple[float, ...] = (0.2, 0.4, 
 
 
 def _kind_of(mode_axis: str) -> str:
-    return mode_axis if mode_axis in ("delay", "actuator") else "plant"
+    return mode_axis if mode_axis in ("delay", "actuator", "observer") else "plant"
 
 
 def pole_figure(report: StabilityReport) -> Any:
@@ -102,6 +102,7 @@ def pole_figure(report: StabilityReport) -> Any:
         "plant": ("x", "C3", "plant"),
         "delay": ("s", "C0", "computation delay"),
         "actuator": ("^", "C2", "motor lag"),
+        "observer": ("d", "C1", "motor-state observer"),
     }
     plant = np.array([k == "plant" for k in kinds])
     finite = np.isfinite(s.real)

@@ -286,6 +286,21 @@ _STATE_UNITS.update({f"pos_integ_{a}": "m s" for a in "xyz"})
 _REGISTER = re.compile(r"_lp\d?_|_lp$|_prev_|^hold_")
 
 
+_CHANNEL_STATE = re.compile(r"^(?:motor_estimate|delay_command\d+_)(\d+)$")
+
+
+def _unit_of(state: str, channels: tuple[str, ...]) -> str:
+    """A state's unit; a law's motor estimate and a command in flight carry their input channel's (u1 and
+    rotor thrusts [N], moments [N m])."""
+    m = _CHANNEL_STATE.match(state)
+    if m is None:
+        return _STATE_UNITS.get(state, "-")
+    k = int(m.group(1)) - 1
+    if not 0 <= k < len(channels):
+        return "-"
+    return "N m" if channels[k] in ("Mx", "My", "Mz") else "N"
+
+
 def _gain_table(report: StabilityReport) -> Table:
     """The gain K (du = -K [dx; xi]) transposed: one row per state, one column per input channel."""
     d = report.design
@@ -295,7 +310,7 @@ def _gain_table(report: StabilityReport) -> Table:
     names = states[: K.shape[1]]
     shown = [j for j, n in enumerate(names) if not _REGISTER.search(n)]
     folded = [j for j in range(len(names)) if j not in shown]
-    labels = [f"{names[j]} [{_STATE_UNITS.get(names[j], '-')}]" for j in shown]
+    labels = [f"{names[j]} [{_unit_of(names[j], chan)}]" for j in shown]
     if folded:
         labels.append(f"{len(folded)} filter and hold registers (largest |K|)")
     cols = [Column("state", tuple(labels))]

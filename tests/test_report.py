@@ -221,3 +221,16 @@ def test_the_report_comparison_ignores_only_wall_clock_timing(tmp_path: Path) ->
         (tmp_path / name / "default.json").write_text(json.dumps(report))
     assert compare(tmp_path / "before", tmp_path / "same") == 0
     assert compare(tmp_path / "before", tmp_path / "moved") == 1
+
+
+def test_the_observer_modes_and_states_are_named_with_units(default_report) -> None:  # type: ignore[no-untyped-def]
+    """The lag-aware default's motor-state observer (50 Hz, four equal poles at ln|z| / dt = -314 rad/s) is
+    labelled ``observer``, not ``actuator``, and its estimates and the commands in flight carry their
+    channel's unit in the gain table (u1 [N], moments [N m])."""
+    from quadctl.report import to_markdown
+
+    obs = [m for m in default_report.modes if abs(m.natural_frequency - 2 * math.pi * 50) < 1.0]
+    assert len(obs) == 4 and {m.axis for m in obs} == {"observer"}
+    text = to_markdown(default_report)
+    for row in ("motor_estimate1 [N]", "motor_estimate2 [N m]", "delay_command1_1 [N]", "delay_command1_4 [N m]"):
+        assert row in text, row

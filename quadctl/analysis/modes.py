@@ -9,7 +9,8 @@ sum 1 over the states; Perez-Arriaga, Verghese and Schweppe 1982). They do not
 depend on the units of the states, so metres, radians, newtons in a
 computation-delay register and integrator states compare fairly. States are
 grouped by physical axis (``quadctl.states.axis_of``: x, y, z, roll, pitch,
-yaw), motor-lag states as ``actuator`` and delay registers as ``delay``. A group of
+yaw), motor-lag states as ``actuator``, a lag-aware law's motor estimates as ``observer`` and delay
+registers as ``delay``. A group of
 repeated eigenvalues (the x and y chains of a symmetric vehicle) shares one
 invariant subspace, whose basis the eigen-solver picks arbitrarily: those modes
 are labelled by the subspace (``x/y``) from their summed participation.
@@ -47,14 +48,19 @@ DEADBEAT = 1e-3
 
 #: Width of the marginal band, relative to the fastest finite mode's natural frequency.
 MARGINAL_BAND = 1e-7
+#: Participation groups that are not a motion of the vehicle.
+_NOT_PHYSICAL = ("delay", "actuator", "observer")
 # Eigenvalues (in s) this close, relative to their size, count as repeated.
 _REPEATED = 1e-6
 
 
 def group_of(state: str) -> str:
-    """The participation group of a closed-loop state: a physical axis, ``actuator`` or ``delay``."""
+    """The participation group of a closed-loop state: a physical axis, ``actuator`` (the motors' lag),
+    ``observer`` (a law's estimate of the motor state) or ``delay``."""
     if state.startswith("delay"):
         return "delay"
+    if state.startswith("motor_estimate"):
+        return "observer"
     return axis_of(state)
 
 
@@ -174,13 +180,13 @@ def modes(eigenvalues: np.ndarray, vectors: np.ndarray, state_names: tuple[str, 
     share = (by_group[:, keep] @ near.T) / size
     order = np.argsort(-share, axis=0, kind="stable")
     wn, zeta, tau = _figures(sk)
-    physical_groups = [i for i, name in enumerate(names) if name not in ("delay", "actuator")]
+    physical_groups = [i for i, name in enumerate(names) if name not in _NOT_PHYSICAL]
     out = []
     for a, k in enumerate(keep.tolist()):
         col = order[:, a].tolist()
         top = tuple((names[i], float(share[i, a])) for i in col[:2] if share[i, a] > 0)
         first = names[col[0]] if names else "actuator"
-        if size[a] > 1 and first not in ("delay", "actuator"):
+        if size[a] > 1 and first not in _NOT_PHYSICAL:
             # One invariant subspace: as many physical groups as it has modes.
             physical = [names[i] for i in col if i in physical_groups]
             label = "/".join(sorted(physical[: int(size[a])]))
