@@ -241,6 +241,7 @@ def test_the_report_says_where_each_parameter_came_from() -> None:
         ({"pid_rate.roll_kp": "fast"}, "controller.params.pid_rate.roll_kp"),
         ({"posCtlPid.thrustBase": 70000}, "controller.params.posCtlPid.thrustBase"),
         ({"pid_rate.rateFiltEn": 2}, "controller.params.pid_rate.rateFiltEn"),
+        ({"pid_rate.omxFiltCut": 300}, "controller.params.pid_rate.omxFiltCut"),
     ],
 )
 def test_bad_parameters_name_the_field(params: dict, field: str) -> None:
@@ -326,3 +327,18 @@ def test_tune_searches_the_firmware_parameters(tmp_path: Path) -> None:
     res.write(out)
     back = quadctl.load_study(out, overrides=["steps=[]"])
     assert back.spec.controller.params["pid_rate.roll_kd"] == pytest.approx(kd)  # type: ignore[union-attr]
+
+
+def test_a_firmware_parameter_is_set_by_its_path_with_or_without_the_study_naming_it() -> None:
+    """``--set controller.params.pid_rate.roll_kd=3``: on a study without params (created nested, read as the
+    firmware name) and on one that lists it (set whole); a nested mapping is the same parameter."""
+    bare = quadctl.load_study(STOCK, overrides=["controller.params.pid_rate.roll_kd=3", "steps=[]"])
+    listed = quadctl.load_study(
+        {"vehicle": "crazyflie", "controller": {"type": "crazyflie", "params": {"pid_rate.roll_kd": 2}}},
+        overrides=["controller.params.pid_rate.roll_kd=3"],
+    )
+    nested = quadctl.load_study(
+        {"vehicle": "crazyflie", "controller": {"type": "crazyflie", "params": {"pid_rate": {"roll_kd": 3}}}}
+    )
+    for st in (bare, listed, nested):
+        assert st.spec.controller.params == {"pid_rate.roll_kd": 3}  # type: ignore[union-attr]

@@ -122,6 +122,9 @@ def _check(name: str, value: Any, where: str) -> float:
         raise ConfigError(where, "must be a whole number in [0, 65535] (a uint16 motor command)", value)
     if name in _POSITIVE and v <= 0:
         raise ConfigError(where, "must be > 0", value)
+    if name.endswith("FiltCut") and v >= 250.0:
+        # lpf2p at the 500 Hz attitude rate: a cut-off at or above Nyquist is no low-pass.
+        raise ConfigError(where, "must be below 250 Hz (the filter runs at 500 Hz)", value)
     if name not in _FLAGS + _UINT16 + _POSITIVE and v < 0:
         raise ConfigError(where, "must be >= 0 (the firmware's gains and limits are not negative)", value)
     return v
