@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import math
 from collections.abc import Iterator, Sequence
@@ -243,6 +244,12 @@ def bode_figures(report: StabilityReport) -> Iterator[tuple[str, Any]]:
             yield f"bode_{name}_{m.channel}", _bode(broken, m, f"{c.name.capitalize()}, {m.channel}")
 
 
+@dataclasses.dataclass(frozen=True)
+class _Crossing:
+    frequency_rad_s: float
+    gain_margin_db: float | None
+
+
 def _bode(broken: tuple[np.ndarray, np.ndarray, np.ndarray, float | None], m: Any, title: str) -> Any:
     """One Bode figure of ``L = -C (sI - A)^-1 B`` (or in z) with the margins ``m`` marked."""
     from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
@@ -274,9 +281,17 @@ def _bode(broken: tuple[np.ndarray, np.ndarray, np.ndarray, float | None], m: An
     if m.gain_crossover_rad_s:
         a1.axvline(m.gain_crossover_rad_s, color="C2", ls="--", lw=0.8, label="gain crossover")
         a2.axvline(m.gain_crossover_rad_s, color="C2", ls="--", lw=0.8, label="PM at gain crossover")
-    if m.phase_crossover_rad_s:
-        a1.axvline(m.phase_crossover_rad_s, color="C3", ls="--", lw=0.8, label="phase crossover (GM)")
-        a2.axvline(m.phase_crossover_rad_s, color="C3", ls="--", lw=0.8, label="phase crossover")
+    # Every phase crossing, each with the gain change it allows; the binding one solid and named.
+    crossings = list(getattr(m, "crossings", ()) or ())
+    if m.phase_crossover_rad_s and not any(c.frequency_rad_s == m.phase_crossover_rad_s for c in crossings):
+        crossings.append(_Crossing(m.phase_crossover_rad_s, m.gain_margin_db))
+    for c in crossings:
+        binding = c.frequency_rad_s == m.phase_crossover_rad_s
+        gm_c = "∞" if c.gain_margin_db is None else f"{c.gain_margin_db:+.1f}"
+        label = f"phase crossing, GM {gm_c} dB" + (" (binding)" if binding else "")
+        style = {"color": "C3", "lw": 1.0 if binding else 0.7, "ls": "--" if binding else ":"}
+        a1.axvline(c.frequency_rad_s, label=label, **style)
+        a2.axvline(c.frequency_rad_s, **style)
     a2.set_xlabel("frequency [rad/s]")
     a2.set_ylabel("phase [deg]")
     a1.legend(fontsize=8)

@@ -496,3 +496,24 @@ def test_a_crossing_the_fast_form_found_in_round_off_next_to_minus_180_deg_is_no
     direct = lambda f: direct_response(A, B, C, dt, f)  # noqa: E731
     assert _confirmed(fooled, w, _real_points(L), direct) == [(x, g)]
     assert _confirmed(fooled, w, _real_points(L), None) == [(spurious, g_spurious), (x, g)]
+
+
+def test_the_bode_plot_marks_every_phase_crossing() -> None:
+    """The LQI study's My loop crosses -180 deg twice (a gain reduction of 12.1 dB and an increase of 23.8 dB
+    destabilise it): both are marked with their gain margins, the binding one named."""
+    from quadctl.plots import bode_figures
+
+    rep = quadctl.load_study(ROOT / "configs" / "crazyflie_lqi.yaml", overrides=["steps=[]"]).report()
+    m = rep.margins["My"]
+    assert len(m.crossings) == 2
+    figs = dict(bode_figures(rep))
+    fig = next(f for name, f in figs.items() if name.endswith("My"))
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    marked = [t for t in labels if t.startswith("phase crossing")]
+    assert len(marked) == 2 and sum("(binding)" in t for t in marked) == 1
+    for c in m.crossings:
+        assert any(f"GM {c.gain_margin_db:+.1f} dB" in t for t in marked)
+    import matplotlib.pyplot as plt
+
+    for f in figs.values():
+        plt.close(f)
