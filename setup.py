@@ -27,7 +27,10 @@ class BuildWithKernels(build_py):
         if getattr(self, "editable_mode", False) or os.environ.get("QUADCTL_NO_PRECOMPILE"):
             return
         env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
-        env["PYTHONPATH"] = os.path.abspath(self.build_lib)
+        # The built package first, then what pip put on PYTHONPATH: its isolated build environment (the build
+        # requirements) reaches this interpreter through it, not through the interpreter's own site-packages.
+        inherited = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
+        env["PYTHONPATH"] = os.pathsep.join([os.path.abspath(self.build_lib), *inherited])
         print("compiling quadctl's numba kernels into the build (about a minute, once per install)", file=sys.stderr)
         try:
             with tempfile.TemporaryDirectory() as cwd:
