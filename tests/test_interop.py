@@ -66,3 +66,22 @@ def test_the_report_path_does_not_import_python_control() -> None:
     code = "import sys, quadctl; quadctl.load_study(None).report(); print('control' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+@pytest.mark.parametrize("name", list(STUDIES))
+def test_control_margin_on_the_loops_frd_gives_the_reports_margins(name: str) -> None:
+    """python-control's own ``control.margin`` on each channel's ``L_frd`` gives the report's phase margin and
+    binding gain margin (on the 16-39-state ``L`` itself it gives PM ~ 0 deg; ChannelLoops says why)."""
+    import warnings
+
+    import control
+
+    rep = quadctl.load_study(STUDIES[name], overrides=["steps=[]"]).report()
+    channels, _ = quadctl.loops(rep)
+    for m in rep.margins:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # python-control's notes on FRD interpolation
+            gm, pm, _, _ = control.margin(channels[m.channel].L_frd)
+        assert pm == pytest.approx(m.phase_margin_deg, abs=0.01), m.channel
+        if m.gain_margin_db is not None:
+            assert 20 * np.log10(gm) == pytest.approx(m.gain_margin_db, abs=0.01), m.channel
