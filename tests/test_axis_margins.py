@@ -34,6 +34,18 @@ def _axis_loop_gain(rep: quadctl.StabilityReport, axis: int, w: np.ndarray) -> n
     return out
 
 
+def _assert_axis_margins_are_the_axis_loops(rep: quadctl.StabilityReport) -> None:
+    """Each axis's phase margin equals the independent axis loop's at its crossover (to 0.05 deg)."""
+    assert [m.channel for m in rep.axis_margins] == ["u1", "Mx", "My", "Mz"]
+    for i, m in enumerate(rep.axis_margins):
+        wc = m.gain_crossover_rad_s
+        w = np.geomspace(wc / 1.02, wc * 1.02, 401)
+        lw = _axis_loop_gain(rep, i, w)
+        j = int(np.argmin(np.abs(np.log(np.abs(lw)))))
+        assert abs(abs(lw[j]) - 1) < 1e-3, m.channel
+        assert math.degrees(math.pi + np.angle(lw[j])) == pytest.approx(m.phase_margin_deg, abs=0.05), m.channel
+
+
 @pytest.fixture(scope="module")
 def px4() -> quadctl.StabilityReport:
     return quadctl.load_study(PX4, overrides=["steps=[]"]).report()
@@ -42,15 +54,7 @@ def px4() -> quadctl.StabilityReport:
 def test_the_axis_margins_are_the_loop_broken_at_each_axis(px4: quadctl.StabilityReport) -> None:
     """PX4's stock tune on px4-quadx: each axis's phase margin equals the independent axis loop's at its
     crossover (to 0.05 deg), and no axis is better than the worst rotor (Mz: 18.0 deg against 56.7 per rotor)."""
-    assert [m.channel for m in px4.axis_margins] == ["u1", "Mx", "My", "Mz"]
-    for i, m in enumerate(px4.axis_margins):
-        wc = m.gain_crossover_rad_s
-        w = np.geomspace(wc / 1.02, wc * 1.02, 401)
-        lw = _axis_loop_gain(px4, i, w)
-        j = int(np.argmin(np.abs(np.log(np.abs(lw)))))
-        assert abs(abs(lw[j]) - 1) < 1e-3, m.channel
-        pm = math.degrees(math.pi + np.angle(lw[j]))
-        assert pm == pytest.approx(m.phase_margin_deg, abs=0.05), m.channel
+    _assert_axis_margins_are_the_axis_loops(px4)
     worst_rotor = min(m.phase_margin_deg for m in px4.margins)
     assert min(m.phase_margin_deg for m in px4.axis_margins) <= worst_rotor
     assert px4.axis_margins["Mz"].phase_margin_deg == pytest.approx(18.0, abs=0.05)
@@ -61,14 +65,7 @@ def test_the_crazyflie_cascade_axis_margins_are_the_loop_broken_at_each_axis() -
     """The Crazyflie firmware's stock tune on the measured Crazyflie: the same independent construction,
     and every axis no better than the worst rotor (Mx 23.4 deg against 46.7 per rotor)."""
     cf = quadctl.load_study(ROOT / "configs" / "crazyflie" / "crazyflie_stock.yaml", overrides=["steps=[]"]).report()
-    assert [m.channel for m in cf.axis_margins] == ["u1", "Mx", "My", "Mz"]
-    for i, m in enumerate(cf.axis_margins):
-        wc = m.gain_crossover_rad_s
-        w = np.geomspace(wc / 1.02, wc * 1.02, 401)
-        lw = _axis_loop_gain(cf, i, w)
-        j = int(np.argmin(np.abs(np.log(np.abs(lw)))))
-        assert abs(abs(lw[j]) - 1) < 1e-3, m.channel
-        assert math.degrees(math.pi + np.angle(lw[j])) == pytest.approx(m.phase_margin_deg, abs=0.05), m.channel
+    _assert_axis_margins_are_the_axis_loops(cf)
     worst_rotor = min(m.phase_margin_deg for m in cf.margins)
     assert max(m.phase_margin_deg for m in cf.axis_margins if m.channel != "u1") < worst_rotor
     assert cf.axis_margins["Mx"].phase_margin_deg == pytest.approx(23.4, abs=0.05)

@@ -5,7 +5,8 @@ fastest loop (its registers ``z`` and the state ``x``) and returns the next regi
 thrusts. In its linear mode the same code is affine in ``(z, dx, w)``, so probing it with unit vectors
 gives the exact linearisation (:class:`~quadctl.controllers.base.LawMaps`), at any sample of the
 multi-rate schedule and with any loop broken. This module holds that probing and the pruning of
-registers that do not matter, so each stack maps only its own parameters and units onto the law.
+registers that do not matter, and the run-time loop that steps the law tick by tick, so each stack maps
+only its own parameters and units onto the law.
 """
 
 from __future__ import annotations
@@ -37,14 +38,40 @@ class _Stepper(Protocol):
 
 
 class CascadeMaps:
-    """Mixin: :meth:`linear_maps`, :meth:`live_states` and :attr:`phases` of a law with a ``_step``.
+    """Mixin: :meth:`linear_maps`, :meth:`live_states` and :attr:`phases` of a law with a ``_step``, and the
+    run-time loop (:meth:`compute`, :meth:`reset`).
 
-    The class sets ``_state_size`` (registers in ``z``) and ``schedule``; ``_step(z, x, lin=True, ...)``
-    must be affine in ``(z, x, w)`` (see :class:`~quadctl.controllers.px4.PX4Cascade._step`).
+    The class sets ``_state_size`` (registers in ``z``) and ``schedule``, and gives
+    ``_initial_registers(x)`` (the registers at the first sample); ``_step(z, x, lin=True, ...)`` must be
+    affine in ``(z, x, w)`` (see :class:`~quadctl.controllers.px4.PX4Cascade._step`).
     """
 
     _state_size: int
     schedule: Schedule
+    _z: np.ndarray | None = None
+    _k_sample: int = 0
+
+    def _initial_registers(self, x: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        self._z = None
+        self._k_sample = 0
+
+    def _fresh(self) -> None:
+        self.reset()
+
+    def compute(self, t: float, x: np.ndarray) -> np.ndarray:
+        """One fastest-loop sample of the flown law: the rotor thrusts [N] (single state or a batch)."""
+        x = np.asarray(x, dtype=float)
+        if self._z is None or self._z.shape[:-1] != x.shape[:-1]:
+            self._z = self._initial_registers(x)
+            self._k_sample = 0
+        stepper: _Stepper = self  # type: ignore[assignment]
+        k = self._k_sample
+        self._z, f, _ = stepper._step(self._z, x, lin=False, phase=k % self.schedule.period, loops="all")
+        self._k_sample = k + 1
+        return f
 
     @property
     def phases(self) -> int:

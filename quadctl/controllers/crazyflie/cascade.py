@@ -243,14 +243,7 @@ class CrazyflieCascade(CascadeMaps, PositionYawSetPoint, ControllerBase):
             raise DesignError("crazyflie", f"the hover needs motor commands {np.round(cmd).tolist()} above 65535")
         return cmd, trim, tuple(notes)
 
-    # -- run-time ------------------------------------------------------------------------------
-
-    def reset(self) -> None:
-        self._z: np.ndarray | None = None
-        self._k_sample = 0
-
-    def _fresh(self) -> None:
-        self.reset()
+    # -- run-time (CascadeMaps: compute, reset) -------------------------------------------------
 
     def controller_state(self) -> dict[str, np.ndarray]:
         """The run-time registers by group (copies; empty before the first sample)."""
@@ -258,24 +251,18 @@ class CrazyflieCascade(CascadeMaps, PositionYawSetPoint, ControllerBase):
             return {}
         return {g: self._z[..., s].copy() for g, s in _SLICES.items()}
 
-    def compute(self, t: float, x: np.ndarray) -> np.ndarray:
-        x = np.asarray(x, dtype=float)
-        if self._z is None or self._z.shape[:-1] != x.shape[:-1]:
-            z = np.broadcast_to(self._trim, (*x.shape[:-1], _NZ)).copy()
-            att, w = _attitude_deg(x), x[..., 9:12] * _DEG
-            b0, b1, b2, _, _ = self._gyro  # type: ignore[misc]
-            z[..., _SLICES["g1"]] = z[..., _SLICES["g2"]] = w / (b0 + b1 + b2)  # lpf2pReset
-            z[..., _SLICES["rprev"]] = w
-            z[..., _SLICES["aprev"]] = att
-            z[..., _SLICES["vprev"]] = _yaw_frame(x[..., 6:9], att[..., 2] / _DEG)
-            z[..., _SLICES["pprev"]] = _yaw_frame(x[..., 0:3], att[..., 2] / _DEG)
-            self._z = z
-            self._k_sample = 0
-        k = self._k_sample
-        z_next, f, _ = self._step(self._z, x, lin=False, phase=k % self.schedule.period, loops="all")
-        self._z = z_next
-        self._k_sample = k + 1
-        return f
+    def _initial_registers(self, x: np.ndarray) -> np.ndarray:
+        """The registers at the first sample: the trim, ``pidReset``'s previous measurements, the gyro
+        filter reset to the first sample (``lpf2pReset``)."""
+        z = np.broadcast_to(self._trim, (*x.shape[:-1], _NZ)).copy()
+        att, w = _attitude_deg(x), x[..., 9:12] * _DEG
+        b0, b1, b2, _, _ = self._gyro  # type: ignore[misc]
+        z[..., _SLICES["g1"]] = z[..., _SLICES["g2"]] = w / (b0 + b1 + b2)
+        z[..., _SLICES["rprev"]] = w
+        z[..., _SLICES["aprev"]] = att
+        z[..., _SLICES["vprev"]] = _yaw_frame(x[..., 6:9], att[..., 2] / _DEG)
+        z[..., _SLICES["pprev"]] = _yaw_frame(x[..., 0:3], att[..., 2] / _DEG)
+        return z
 
     # -- the law ---------------------------------------------------------------------------------
 

@@ -212,14 +212,7 @@ class PX4Cascade(CascadeMaps, PositionYawSetPoint, ControllerBase):
         self.notes = tuple(notes)
         self.reset()
 
-    # -- run-time ------------------------------------------------------------------------------
-
-    def reset(self) -> None:
-        self._z: np.ndarray | None = None
-        self._k_sample = 0
-
-    def _fresh(self) -> None:
-        self.reset()
+    # -- run-time (CascadeMaps: compute, reset) -------------------------------------------------
 
     def controller_state(self) -> dict[str, np.ndarray]:
         """The run-time state by name (copies; empty before the first sample): the velocity and rate
@@ -229,22 +222,15 @@ class PX4Cascade(CascadeMaps, PositionYawSetPoint, ControllerBase):
             return {}
         return {f.name: self._z[..., getattr(_L, f.name)].copy() for f in dataclasses.fields(_L) if f.name != "size"}
 
-    def compute(self, t: float, x: np.ndarray) -> np.ndarray:
-        x = np.asarray(x, dtype=float)
-        if self._z is None or self._z.shape[:-1] != x.shape[:-1]:
-            z = np.broadcast_to(self._trim, (*x.shape[:-1], _L.size)).copy()
-            z[..., _L.vprev] = x[..., 6:9]
-            z[..., _L.wprev] = x[..., 9:12]
-            if self._gyro is not None:  # LowPassFilter2p::reset to the first sample
-                b0, b1, b2, _, _ = self._gyro
-                z[..., _L.g1] = z[..., _L.g2] = x[..., 9:12] / (b0 + b1 + b2)
-            self._z = z
-            self._k_sample = 0
-        k = self._k_sample
-        z_next, f, _ = self._step(self._z, x, lin=False, phase=k % self.schedule.period, loops="all")
-        self._z = z_next
-        self._k_sample = k + 1
-        return f
+    def _initial_registers(self, x: np.ndarray) -> np.ndarray:
+        """The registers at the first sample: the trim, the previous samples and the filters at ``x``."""
+        z = np.broadcast_to(self._trim, (*x.shape[:-1], _L.size)).copy()
+        z[..., _L.vprev] = x[..., 6:9]
+        z[..., _L.wprev] = x[..., 9:12]
+        if self._gyro is not None:  # LowPassFilter2p::reset to the first sample
+            b0, b1, b2, _, _ = self._gyro
+            z[..., _L.g1] = z[..., _L.g2] = x[..., 9:12] / (b0 + b1 + b2)
+        return z
 
     # -- the law ---------------------------------------------------------------------------------
 
