@@ -7,6 +7,7 @@ independent check by central differences on the nonlinear dynamics.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
@@ -166,6 +167,15 @@ class LinearModel:
             inputs=list(self.input_names),
             outputs=list(self.state_names),
         )
+
+    def augmented(self, A: np.ndarray, B: np.ndarray, names: Sequence[str]) -> LinearModel:
+        """This model's inputs driving ``(A, B)`` over its states followed by ``names`` (a design model
+        that carries more states: error integrators, motor states, commands in flight)."""
+        A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+        state_names = (*self.state_names, *names)
+        if A.shape != (len(state_names), len(state_names)) or B.shape != (len(state_names), self.n_inputs):
+            raise ValueError(f"(A, B) of shapes {A.shape}, {B.shape} do not fit {len(state_names)} states")
+        return dataclasses.replace(self, A=A, B=B, state_names=state_names)
 
     def discretize(self, rate_hz: float) -> LinearModel:
         """Zero-order-hold discretisation at ``rate_hz`` [Hz] (exact matrix exponential)."""

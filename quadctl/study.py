@@ -22,7 +22,7 @@ from quadctl.analysis.cascade import CascadeLaw
 from quadctl.analysis.setup import DesignedController, Setup
 from quadctl.config import StudySpec, apply_overrides, default_study_path
 from quadctl.controllers import build_controller
-from quadctl.controllers.base import SetPointController
+from quadctl.controllers.base import ControllerBase, SetPointController
 from quadctl.controllers.crazyflie import CrazyflieCascade
 from quadctl.controllers.pd_cascade import PDCascade
 from quadctl.controllers.px4 import PX4Cascade
@@ -92,6 +92,7 @@ def design(
         bandwidth_ratio=ctrl.bandwidth_ratio if isinstance(ctrl, PDCascade) else None,
         note=note,
         details=details,
+        model=ctrl.design_model() if isinstance(ctrl, ControllerBase) else None,
     )
 
 
@@ -176,7 +177,7 @@ def resolve(spec: StudySpec, base_dir: Path | None = None) -> Setup:
         vehicle=vehicle,
         plant=plant,
         equilibrium=eq,
-        linear_model=linearize(plant, eq, inputs="thrusts"),
+        thrust_model=linearize(plant, eq, inputs="thrusts"),
         flown_plant=flown,
         design=designed,
         options=sim.options(),

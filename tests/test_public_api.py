@@ -4,10 +4,15 @@ from __future__ import annotations
 
 import importlib
 import sys
+from collections.abc import Sequence
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 import quadctl
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
 PUBLIC = [
     "BatchResult", "Bounds", "ConfigError", "DesignError", "Disturbance", "Equilibrium", "LinearModel", "Mismatch",
@@ -58,3 +63,58 @@ def test_margins_and_steps_are_looked_up_by_name_as_the_json_keys_them() -> None
         twice.steps["x"]
     back = pickle.loads(pickle.dumps(rep.margins))
     assert back["Mz"].phase_margin_deg == rep.margins["Mz"].phase_margin_deg and back.key == "channel"
+
+
+def _bryson(max_state: Sequence[float], max_input: Sequence[float], n: int, integrals: Sequence[float] = ()):
+    """Bryson's rule ``Q = diag(1 / max^2)`` over the 12 states, zero on the motor states and the commands in
+    flight the design adds, the integrals last; ``R = diag(1 / max_input^2)``."""
+    q = np.zeros(n)
+    q[:12] = 1.0 / np.square(max_state)
+    if integrals:
+        q[n - len(integrals) :] = 1.0 / np.square(integrals)
+    return np.diag(q), np.diag(1.0 / np.square(max_input))
+
+
+_DEG15 = np.radians(15.0)
+_CRAZYFLIE_MAX = [0.2, 0.2, 0.2, _DEG15, _DEG15, _DEG15, 1, 1, 1, 3, 3, 3]  # configs/crazyflie_lqi.yaml's bryson
+_CRAZYFLIE_INPUT = [0.15, 5e-4, 5e-4, 5e-4]
+
+
+@pytest.mark.parametrize(
+    ("study", "integrals"),
+    [(None, ()), (CONFIGS / "crazyflie_lqi.yaml", (0.2, 0.2, 0.1, 1.0))],
+    ids=["default-lag-aware-lqr", "lag-aware-lqi"],
+)
+def test_control_dlqr_on_the_study_s_design_model_gives_the_study_s_gain(study, integrals) -> None:
+    """Issue 34: ``setup.linear_model`` had rotor-thrust inputs on a ``wrench`` study, and ``control.dlqr`` on
+    it gave a false 136 % mismatch. ``design_model`` is the model the gain was solved on (wrench inputs, ZOH
+    at 500 Hz, the motor states and the command in flight), named by its states and inputs."""
+    import control
+
+    st = quadctl.load_study(study, overrides=["steps=[]"])
+    s = st.setup
+    dm = s.design_model
+    assert dm.input_names == ("u1", "Mx", "My", "Mz") and dm.dt == pytest.approx(0.002)
+    assert dm.state_names[12:16] == ("lagged_u1", "lagged_Mx", "lagged_My", "lagged_Mz")
+    Q, R = _bryson(_CRAZYFLIE_MAX, _CRAZYFLIE_INPUT, dm.n_states, integrals)
+    K, _, _ = control.dlqr(dm.A, dm.B, Q, R)
+    d = s.design.controller.design
+    ours = np.hstack([d.Kx, d.Kw, d.Kq] + ([d.Ki] if integrals else []))
+    assert np.max(np.abs(K - ours)) <= 1e-9 * np.max(np.abs(ours))
+    assert s.input_model.input_names == dm.input_names and s.input_model.dt is None
+    assert s.thrust_model.input_names == ("F1", "F2", "F3", "F4")
+    with pytest.warns(DeprecationWarning, match="thrust_model"):
+        assert s.linear_model is s.thrust_model
+
+
+def test_the_rigid_body_lqr_s_design_model_is_its_input_model_discretised() -> None:
+    import control
+
+    st = quadctl.load_study(overrides=["steps=[]", "controller.design_model=rigid_body"])
+    s = st.setup
+    dm = s.design_model
+    assert dm.state_names == s.input_model.state_names and dm.n_states == 12
+    np.testing.assert_allclose(dm.A, s.input_model.discretize(500.0).A, rtol=0, atol=1e-15)
+    Q, R = _bryson(_CRAZYFLIE_MAX, _CRAZYFLIE_INPUT, 12)
+    K, _, _ = control.dlqr(dm.A, dm.B, Q, R)
+    assert np.max(np.abs(K - s.design.gain)) <= 1e-9 * np.max(np.abs(K))

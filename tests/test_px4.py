@@ -429,7 +429,7 @@ def test_multi_rate_linear_loop_predicts_the_multi_rate_flight(source: str, phas
     assert rep.multirate is not None and rep.multirate.verdict == "stable" and rep.multirate.samples == phases
     dt = 1.0 / law.rate_hz
     keep = law.live_states("all", None, "period")
-    Ap, Bp = _plant(s.linear_model, _ALL, s.vehicle.motor_time_constant, dt)
+    Ap, Bp = _plant(s.thrust_model, _ALL, s.vehicle.motor_time_constant, dt)
     A = [_assemble(law.linear_maps("all", None, k), keep, np.asarray(_ALL), Ap, Bp, 0, False)[0] for k in range(phases)]
     dx = np.zeros(12)
     dx[0] = 1e-3

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections.abc import Mapping
 from typing import Any, Literal
 
@@ -17,7 +18,7 @@ import numpy as np
 from pydantic import AliasChoices, Field, model_validator
 
 from quadctl.controllers.base import Controller, LinearController, SetPointController
-from quadctl.linearize import LinearModel
+from quadctl.linearize import LinearModel, linearize
 from quadctl.plant import Equilibrium, Quadrotor
 from quadctl.sim.options import SimOptions
 from quadctl.states import StepAxis, state_index
@@ -177,6 +178,9 @@ class DesignedController:
     details : dict
         Controller-specific plain data for the report's ``controller`` section (a PX4 tune's
         parameters as used and their sources).
+    model : LinearModel or None
+        The model the gain was computed on: the study's input channel, rate and the states the design
+        adds (error integrators, motor states, commands in flight); None for a tuned cascade.
     """
 
     kind: str
@@ -186,6 +190,7 @@ class DesignedController:
     bandwidth_ratio: float | None = None
     note: str | None = None
     details: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    model: LinearModel | None = None
 
     def with_reference(self, position: np.ndarray, yaw: float) -> Controller:
         """A run-ready copy flying to ``position`` [m] and ``yaw`` [rad], without redesigning."""
@@ -205,8 +210,8 @@ class Setup:
         The design model.
     equilibrium : Equilibrium
         The hover point the design is made at.
-    linear_model : LinearModel
-        Continuous hover linearisation with rotor-thrust inputs.
+    thrust_model : LinearModel
+        Continuous hover linearisation with rotor-thrust inputs ``F_i`` [N], whatever the study's input.
     flown_plant : Quadrotor
         What the simulator flies (the design model with the study's mismatch).
     design : DesignedController
@@ -229,7 +234,7 @@ class Setup:
     vehicle: Vehicle
     plant: Quadrotor
     equilibrium: Equilibrium
-    linear_model: LinearModel
+    thrust_model: LinearModel
     flown_plant: Quadrotor
     design: DesignedController
     options: SimOptions
@@ -239,3 +244,26 @@ class Setup:
     requirements: Requirements
     study: dict[str, Any]
     uncertainty: UncertaintyRequest | None = None
+
+    @property
+    def input_model(self) -> LinearModel:
+        """Continuous hover linearisation in the study's input channel (``[u1, Mx, My, Mz]`` for
+        ``input: wrench``, the rotor thrusts otherwise)."""
+        return linearize(self.plant, self.equilibrium, inputs=self.design.linear.input)
+
+    @property
+    def design_model(self) -> LinearModel | None:
+        """The model the controller's gain was computed on (see :attr:`DesignedController.model`):
+        ``control.dlqr`` on it with the study's weights gives the study's LQR gain."""
+        return self.design.model
+
+    @property
+    def linear_model(self) -> LinearModel:
+        """Deprecated name of :attr:`thrust_model` (rotor-thrust inputs whatever the study's input)."""
+        warnings.warn(
+            "Setup.linear_model is Setup.thrust_model (rotor-thrust inputs); the study's own input model is "
+            "Setup.input_model and the model its gain was computed on Setup.design_model",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self.thrust_model

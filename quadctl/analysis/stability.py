@@ -298,7 +298,7 @@ def analyze(setup: Setup) -> StabilityReport:
 
     flown = loop_summary(setup)
     design = None if setup.flown_plant is setup.plant else loop_summary(setup, setup.plant)
-    lin, loop, ev, verdict_ = flown.linear_model, flown.loop, flown.eigenvalues, flown.verdict
+    lin, loop, ev, verdict_ = flown.thrust_model, flown.loop, flown.eigenvalues, flown.verdict
     mds = tuple(modes(ev, flown.vectors, loop.state_names, loop.dt))
     rest = flown.rest_point(setup, setup.flown_plant, setup.options.disturbances)
     offset = bool(np.any(setup.initial_state != setup.equilibrium.x))

@@ -57,7 +57,7 @@ class LoopSummary:
 
     Attributes
     ----------
-    linear_model : LinearModel
+    thrust_model : LinearModel
         The vehicle's continuous hover linearisation (thrust inputs).
     loop : ClosedLoop
         The designed law closed around it (motor lag, computation delay).
@@ -88,7 +88,7 @@ class LoopSummary:
         when not asked for, or the law is not a cascade).
     """
 
-    linear_model: LinearModel
+    thrust_model: LinearModel
     loop: ClosedLoop
     eigenvalues: np.ndarray
     vectors: np.ndarray
@@ -123,7 +123,7 @@ class LoopSummary:
         """
         if not np.any(bias):
             return np.zeros(12)
-        lin, ctrl, T = self.linear_model, self.loop.ctrl, self.loop.T
+        lin, ctrl, T = self.thrust_model, self.loop.ctrl, self.loop.T
         q = ctrl.Ac.shape[0]
         M = np.zeros((12 + q, 12 + q))
         BT = lin.B @ T
@@ -139,7 +139,7 @@ class LoopSummary:
     def rest_point(self, setup: Setup, plant: Quadrotor, disturbances: Sequence[Disturbance]) -> np.ndarray:
         """:meth:`steady_state` under the world's bias (:func:`world_bias` of ``plant``, the vehicle this
         summary was made on), or the set-point (zeros) where the loop has no unique rest point."""
-        rest = self.steady_state(world_bias(setup, plant, disturbances, self.linear_model))
+        rest = self.steady_state(world_bias(setup, plant, disturbances, self.thrust_model))
         return np.zeros(12) if rest is None else rest
 
 
@@ -147,7 +147,7 @@ def flown_linear_model(setup: Setup, plant: Quadrotor) -> LinearModel:
     """``plant``'s continuous thrust-input linearisation at its own hover (same position and yaw as the
     design's equilibrium); the design model's own when ``plant`` is it."""
     if plant is setup.plant:
-        return setup.linear_model
+        return setup.thrust_model
     eq = setup.equilibrium
     return linearize(plant, plant.hover(eq.position, eq.yaw), inputs="thrusts")
 
@@ -218,7 +218,7 @@ def loop_summary(
     tau = plant.vehicle.motor_time_constant
     lin = flown_linear_model(setup, plant)
     # The law turns its wrench into thrusts with the design vehicle's mixer inverse, whatever it flies.
-    law_map = setup.linear_model.wrench_map()
+    law_map = setup.thrust_model.wrench_map()
     loop = closed_loop(lin, setup.design.linear, motor_time_constant=tau, delay_steps=delay, law_map=law_map)
     ev, V = loop.eigen()
     own, rate = verdict(ev, loop.dt)
@@ -252,7 +252,7 @@ def loop_summary(
     if cascade and isinstance(law, CascadeLaw):
         loops = cascade_loops(law, lin, motor_time_constant=tau, delay_steps=delay)
     return LoopSummary(
-        linear_model=lin,
+        thrust_model=lin,
         loop=loop,
         eigenvalues=ev,
         vectors=V,

@@ -166,7 +166,7 @@ def mpc_counts(info: ControllerInfo | None) -> dict[str, Any] | None:
 def design_loop(setup: Setup) -> ClosedLoop:
     """The linear closed loop of the setup's design (plant, motor lag, controller, computation delay)."""
     return closed_loop(
-        setup.linear_model,
+        setup.thrust_model,
         setup.design.linear,
         motor_time_constant=setup.vehicle.motor_time_constant,
         delay_steps=setup.options.delay_steps,

@@ -15,7 +15,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 from collections.abc import Sequence
-from typing import Any, Literal, Protocol, TypeVar, runtime_checkable
+from typing import TYPE_CHECKING, Any, Literal, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 
@@ -24,6 +24,9 @@ from quadctl.controllers.info import ControllerInfo
 from quadctl.errors import ConfigError
 from quadctl.plant import Equilibrium, InputKind, Quadrotor, input_kind
 from quadctl.states import YAW, wrap_angle
+
+if TYPE_CHECKING:
+    from quadctl.linearize import LinearModel
 
 __all__ = [
     "Controller",
@@ -107,6 +110,11 @@ class ControllerBase:
         return None
 
     def compiled_law(self) -> CompiledLaw | None:
+        return None
+
+    def design_model(self) -> LinearModel | None:
+        """The model the law's gain was computed on (its input channel, rate and any states it adds),
+        or None for a law not computed on one (a tuned cascade)."""
         return None
 
 

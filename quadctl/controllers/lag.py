@@ -34,7 +34,7 @@ import numpy as np
 from quadctl.controllers.base import LinearController, StateFeedback
 from quadctl.controllers.compiled import LAW_OBSERVER, OBSERVER_STATES, CompiledLaw
 from quadctl.controllers.info import IntegratorInfo
-from quadctl.controllers.lqr import INTEGRATED, design_lqr
+from quadctl.controllers.lqr import INTEGRAL_NAMES, INTEGRATED, design_lqr
 from quadctl.controllers.spec import (
     LQISpec,
     LQRSpec,
@@ -45,7 +45,7 @@ from quadctl.controllers.spec import (
     state_weight,
 )
 from quadctl.errors import ConfigError
-from quadctl.linearize import linearize, zoh
+from quadctl.linearize import LinearModel, linearize, zoh
 from quadctl.plant import Equilibrium, Quadrotor
 
 __all__ = ["LagAugmentedLQI", "LagAugmentedLQR", "LagDesign", "lag_design", "DEFAULT_OBSERVER_HZ"]
@@ -85,6 +85,8 @@ class LagDesign:
     Ki : ndarray, shape (m, 4), optional
         Gain on the integrals of the x, y, z and yaw errors (the lag-aware LQI), ``xi[k+1] = xi[k] + dt
         C dx[k]``; None for the LQR.
+    model : LinearModel, optional
+        The discrete model the gains were solved on, over ``[dx, w, u in flight (oldest first), xi]``.
     """
 
     dt: float
@@ -99,6 +101,7 @@ class LagDesign:
     Aw: np.ndarray
     Bx: np.ndarray
     Ki: np.ndarray | None = None
+    model: LinearModel | None = None
 
     @property
     def m(self) -> int:
@@ -208,6 +211,12 @@ def lag_design(
     L = np.zeros((m, 12))
     L[:, _OBSERVED] = (a - pole) * np.linalg.pinv(Aw[_OBSERVED])
     end = 12 + m + m * int(delay_steps)
+    d = int(delay_steps)
+    names = (
+        tuple(f"lagged_{u}" for u in lin.input_names)
+        + tuple(f"in_flight{j + 1}_{u}" for j in range(d) for u in lin.input_names)
+        + INTEGRAL_NAMES[: 0 if qi is None else len(qi)]
+    )
     return LagDesign(
         dt=dt,
         delay=int(delay_steps),
@@ -221,6 +230,7 @@ def lag_design(
         Aw=Aw,
         Bx=Bd[:12],
         Ki=None if qi is None else K[:, end:],
+        model=dataclasses.replace(lin, dt=dt).augmented(A, B, names),
     )
 
 
@@ -347,6 +357,10 @@ class LagAugmentedLQR(StateFeedback):
 
     def linear_controller(self) -> LinearController:
         return self.design.linear_controller(self.input)
+
+    def design_model(self) -> LinearModel | None:
+        """The discrete model over ``[dx, w, u in flight, xi]`` the gains were solved on."""
+        return self.design.model
 
     def linear_gain(self) -> np.ndarray:
         """The gain over ``[dx, z, xi, u in flight]`` (see :meth:`LagDesign.linear_controller`)."""

@@ -23,10 +23,12 @@ from quadctl.errors import DesignError
 from quadctl.linearize import LinearModel, linearize
 from quadctl.plant import Equilibrium, InputKind, Quadrotor
 
-__all__ = ["LQR", "LQI", "design_lqr", "INTEGRATED"]
+__all__ = ["LQR", "LQI", "design_lqr", "INTEGRATED", "INTEGRAL_NAMES"]
 
 #: States whose errors LQI integrates: x, y, z, yaw.
 INTEGRATED = (0, 1, 2, 5)
+#: Their integrals' names, as the law's states and the design model's.
+INTEGRAL_NAMES = ("int_x", "int_y", "int_z", "int_psi")
 
 
 def design_lqr(
@@ -103,6 +105,10 @@ class LQR(StateFeedback):
         super().__init__(plant, K, equilibrium, input=spec.input, rate_hz=spec.rate_hz)
         self.spec = spec
 
+    def design_model(self) -> LinearModel:
+        """The hover model in the study's input channel (ZOH at ``rate_hz`` for a discrete design)."""
+        return self.model
+
 
 class LQI(StateFeedback):
     """LQR with integral action on the x, y, z and yaw errors.
@@ -134,6 +140,7 @@ class LQI(StateFeedback):
         B[:12] = self.model.B
         A[12:, 12:], A[12:, :12] = self._integrator_matrices()
         K = design_lqr(A, B, self.Q, self.R, self.N, self.model.dt)
+        self._design_model = self.model.augmented(A, B, INTEGRAL_NAMES)
         super().__init__(plant, K[:, :12], equilibrium, input=spec.input, rate_hz=spec.rate_hz)
         self.Ki = K[:, 12:]
         self._Ki_T = (self._to_thrusts @ self.Ki).T.copy()
@@ -170,6 +177,10 @@ class LQI(StateFeedback):
         self._int.after(t, ei, ~clipped)
         return sat
 
+    def design_model(self) -> LinearModel:
+        """The 16-state model ``[dx, xi]`` the gain was solved on, in the study's input channel."""
+        return self._design_model
+
     def _integrator_matrices(self) -> tuple[np.ndarray, np.ndarray]:
         """``(Ac, Bc)`` of the error integrators: ``xi' = C dx`` or ``xi[k+1] = xi[k] + dt C dx[k]``."""
         dt = self.model.dt
@@ -179,9 +190,7 @@ class LQI(StateFeedback):
 
     def linear_controller(self) -> LinearController:
         Ac, Bc = self._integrator_matrices()
-        return LinearController(
-            Ac, Bc, -self.Ki, -self.K, self.model.dt, self.input, ("int_x", "int_y", "int_z", "int_psi")
-        )
+        return LinearController(Ac, Bc, -self.Ki, -self.K, self.model.dt, self.input, INTEGRAL_NAMES)
 
     def linear_gain(self) -> np.ndarray:
         """``[Kx, Ki]`` (m x 16) over ``[dx, xi]``."""

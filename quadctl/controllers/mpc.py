@@ -40,7 +40,7 @@ from quadctl.controllers.mpc_qp import (
 )
 from quadctl.controllers.spec import MPCSpec, TerminalP, _square, cross_weight, input_weight, state_weight
 from quadctl.errors import ConfigError, DesignError, QuadctlError
-from quadctl.linearize import linearize
+from quadctl.linearize import LinearModel, linearize
 from quadctl.plant import Equilibrium, Quadrotor
 
 # The QP's names are re-exported: they were this module's before the QP got its own (mpc_qp).
@@ -223,6 +223,10 @@ class MPC(StateFeedback):
         """The model the MPC predicts with: the rigid-body ZOH hover model (a subclass adds the motors)."""
         lin = linearize(plant, equilibrium, inputs=spec.input).discretize(spec.rate_hz)
         return PredictionModel(lin.A, lin.B, state_weight(spec, path), lin)
+
+    def design_model(self) -> LinearModel | None:
+        """The ZOH hover model the MPC predicts with, in the study's input channel."""
+        return self.prediction.lin
 
     def _prediction_state(self, e: np.ndarray) -> np.ndarray:
         """The predicted model's initial state from the 12-state error ``e`` (here ``e`` itself)."""

@@ -26,7 +26,7 @@ from quadctl.controllers.base import LinearController
 from quadctl.controllers.lag import LagDesign, _augmented_model, lag_design
 from quadctl.controllers.mpc import MPC, PredictionModel
 from quadctl.controllers.spec import MPCSpec, state_weight
-from quadctl.linearize import linearize
+from quadctl.linearize import LinearModel, linearize
 from quadctl.plant import Equilibrium, Quadrotor
 
 __all__ = ["LagAugmentedMPC"]
@@ -89,6 +89,10 @@ class LagAugmentedMPC(MPC):
             return C
 
         return PredictionModel(A, B, Q, lin.discretize(spec.rate_hz), motors)
+
+    def design_model(self) -> LinearModel | None:
+        """The model over ``[dx, w, u in flight]`` the MPC predicts with (the lag-aware LQR's)."""
+        return self.design.model
 
     def reset(self) -> None:
         super().reset()
