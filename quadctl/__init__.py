@@ -33,7 +33,8 @@ __all__ = [
     "__version__",
 ]
 
-# Loaded on first use: the simulator pulls in numba, the analysis python-control.
+# Loaded on first use: the simulator pulls in numba, the analysis python-control. They are public
+# (in ``__all__``, so the API reference and ``from quadctl import *`` see them) without being imported here.
 _LAZY: dict[str, str] = {
     "simulate": "quadctl.sim",
     "simulate_batch": "quadctl.sim",
@@ -61,12 +62,16 @@ _LAZY: dict[str, str] = {
     "loops": "quadctl.study",
 }
 
+__all__ += list(_LAZY)
+
 
 def __dir__() -> list[str]:
-    return sorted([*__all__, *_LAZY])
+    return sorted(__all__)
 
 
 def __getattr__(name: str) -> Any:
     if name in _LAZY:
-        return getattr(import_module(_LAZY[name]), name)
+        value = getattr(import_module(_LAZY[name]), name)
+        globals()[name] = value  # found directly from now on (and by tools that read the namespace: pdoc)
+        return value
     raise AttributeError(f"module 'quadctl' has no attribute {name!r}")

@@ -323,7 +323,7 @@ def direct_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, dt: float | Non
     integrators' exact entries of ``A`` are kept (a similarity transform smears them, and a Jordan
     block at s = 0 or z = 1 turns that round-off into its square root), and a sampled loop's ``z - 1``
     on the unit circle is formed as ``expm1`` rather than as a difference of two numbers near 1. Used to
-    confirm the few phase crossings the fast forms find (:func:`quadctl.analysis.margins._confirmed`).
+    confirm the few phase crossings the fast forms find (by the margins module, :mod:`quadctl.analysis.margins`).
     """
     A = np.asarray(A, dtype=float)
     n = A.shape[0]

@@ -35,6 +35,7 @@ __all__ = [
     "SetPointController",
     "ConstantThrusts",
     "HoverFeedforward",
+    "Integrator",
     "LawMaps",
     "LinearController",
     "Loops",

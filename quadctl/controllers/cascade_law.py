@@ -43,7 +43,7 @@ class CascadeMaps:
 
     The class sets ``_state_size`` (registers in ``z``) and ``schedule``, and gives
     ``_initial_registers(x)`` (the registers at the first sample); ``_step(z, x, lin=True, ...)`` must be
-    affine in ``(z, x, w)`` (see :class:`~quadctl.controllers.px4.PX4Cascade._step`).
+    affine in ``(z, x, w)`` (see the step method of :class:`~quadctl.controllers.px4.PX4Cascade`).
     """
 
     _state_size: int

@@ -23,6 +23,8 @@ from quadctl.states import GROUPS, StateGroups
 from quadctl.validation import Matrix, StrictModel
 
 __all__ = [
+    "WeightsBase",
+    "LagOption",
     "StateGroups",
     "BrysonSpec",
     "LQRSpec",
@@ -75,7 +77,10 @@ class BrysonSpec(StrictModel):
 MAX_HORIZON = 100
 
 
-class _WeightsBase(StrictModel):
+class WeightsBase(StrictModel):
+    """What the weight-based designs (LQR, LQI, MPC) share: the rate, the input channel and the weights
+    (``Q`` and ``R``, optionally ``N``, or Bryson's rule)."""
+
     rate_hz: float | None = Field(default=None, gt=0, description="[Hz]; omit for a continuous-time design")
     input: Literal["wrench", "thrusts"] = "wrench"
     Q: list[float] | Matrix | StateGroups | None = None
@@ -84,7 +89,7 @@ class _WeightsBase(StrictModel):
     bryson: BrysonSpec | None = None
 
     @model_validator(mode="after")
-    def _weights_given(self) -> _WeightsBase:
+    def _weights_given(self) -> WeightsBase:
         if self.bryson is not None and (self.Q is not None or self.R is not None):
             raise ValueError("give either Q and R, or bryson, not both")
         if self.bryson is None and (self.Q is None or self.R is None):
@@ -92,7 +97,7 @@ class _WeightsBase(StrictModel):
         return self
 
 
-class _LagOption(_WeightsBase):
+class LagOption(WeightsBase):
     """``design_model: lag_augmented`` designs on the hover model with the vehicle's first-order motor
     lag and the study's computation delay in it, and flies the law with an observer of the motor
     state (:mod:`quadctl.controllers.lag`); ``observer_bandwidth_hz`` places that observer's poles."""
@@ -103,7 +108,7 @@ class _LagOption(_WeightsBase):
     )
 
     @model_validator(mode="after")
-    def _lag_needs(self) -> _LagOption:
+    def _lag_needs(self) -> LagOption:
         if self.design_model == "lag_augmented":
             if self.rate_hz is None:
                 raise ValueError("design_model lag_augmented is a discrete design: give rate_hz")
@@ -117,16 +122,16 @@ class _LagOption(_WeightsBase):
         return self
 
 
-class LQRSpec(_LagOption):
+class LQRSpec(LagOption):
     """Linear-quadratic regulator (``control.lqr`` or ``control.dlqr`` at ``rate_hz``); ``design_model:
-    lag_augmented`` puts the motors and the computation delay in the design (:class:`_LagOption`)."""
+    lag_augmented`` puts the motors and the computation delay in the design (:class:`LagOption`)."""
 
     type: Literal["lqr"]
 
 
-class LQISpec(_LagOption):
+class LQISpec(LagOption):
     """LQR with integral action on the x, y, z and yaw errors (16-state augmented design); ``design_model:
-    lag_augmented`` puts the motors and the computation delay in the design too (:class:`_LagOption`)."""
+    lag_augmented`` puts the motors and the computation delay in the design too (:class:`LagOption`)."""
 
     type: Literal["lqi"]
     Qi: (
@@ -284,10 +289,10 @@ class TerminalP(StrictModel):
     P: Matrix
 
 
-class MPCSpec(_LagOption):
+class MPCSpec(LagOption):
     """Linear MPC on OSQP (condensed QP, warm-started); ``design_model: lag_augmented`` predicts with the
     motors and the commands in flight in the model and takes the motor state from the LQR's observer
-    (:class:`_LagOption`, :mod:`quadctl.controllers.mpc_lag`)."""
+    (:class:`LagOption`, :mod:`quadctl.controllers.mpc_lag`)."""
 
     @field_validator("horizon")
     @classmethod
@@ -418,7 +423,7 @@ def integral_weights(spec: LQISpec, path: str = "controller") -> np.ndarray:
     return np.asarray(spec.Qi, dtype=float)
 
 
-def state_weight(spec: _WeightsBase, path: str = "controller") -> np.ndarray:
+def state_weight(spec: WeightsBase, path: str = "controller") -> np.ndarray:
     """Q (12 x 12) of a weights section."""
     if spec.bryson is not None:
         ms = spec.bryson.max_state
@@ -436,7 +441,7 @@ def state_weight(spec: _WeightsBase, path: str = "controller") -> np.ndarray:
     return _square(f"{path}.Q", spec.Q, 12, psd=True, pd=False)  # type: ignore[arg-type]
 
 
-def input_weight(spec: _WeightsBase, m: int, path: str = "controller") -> np.ndarray:
+def input_weight(spec: WeightsBase, m: int, path: str = "controller") -> np.ndarray:
     """R (m x m) of a weights section; m = 4 (wrench) or the rotor count (thrusts)."""
     if spec.bryson is not None:
         mi = np.asarray(spec.bryson.max_input, dtype=float)
@@ -446,7 +451,7 @@ def input_weight(spec: _WeightsBase, m: int, path: str = "controller") -> np.nda
     return _square(f"{path}.R", spec.R, m, psd=True, pd=True)  # type: ignore[arg-type]
 
 
-def cross_weight(spec: _WeightsBase, m: int, path: str = "controller") -> np.ndarray | None:
+def cross_weight(spec: WeightsBase, m: int, path: str = "controller") -> np.ndarray | None:
     """N (12 x m) or None."""
     if spec.N is None:
         return None

@@ -138,7 +138,7 @@ class Identification:
     geometry : Geometry
     motor_scale : tuple of Estimate
         Each motor's thrust relative to the common curve, ``F_i(c) = s_i F(c)`` (see
-        ``quadctl.identify.fit._motor_scales``).
+        how the fit scales each motor in ``quadctl.identify.fit``).
     rotor_reaction : Estimate or None
         ``J_r dw/dc`` [N m s]: each rotor's inertia times its speed per unit command, from the yaw torque
         ``s_i J_r w_i'`` of the rotors speeding up (None without a yaw fit).
