@@ -31,7 +31,7 @@ def test_the_readme_s_command_builds_the_reference_without_a_problem(tmp_path: P
         assert f'id="{name}"' in page, name
     assert api.missing_names(tmp_path, list(quadctl.__all__)) == []
     # numpydoc sections are rendered, not left as underlined text.
-    assert "<h6 id=\"parameters\">Parameters</h6>" in page and "----------" not in page
+    assert '<h6 id="parameters">Parameters</h6>' in page and "----------" not in page
     assert (tmp_path / "quadctl" / "controllers" / "spec.html").exists()
     assert not (tmp_path / "quadctl" / "montecarlo.html").exists()  # a deprecated alias is not documented
     assert 'pip install ".[docs]" && python docs/build_api.py' in (ROOT / "README.md").read_text()
