@@ -385,7 +385,12 @@ def sweep_plots(res: Any, folder: Path) -> list[Path]:
 
 def roa_plot(res: Any, path: Path) -> Path:
     """The simulated region (recovered / failed by status), its boundary, the Lyapunov estimate and the
-    nominal operating point."""
+    nominal operating point, written to ``path``."""
+    return _save(roa_figure(res), path)
+
+
+def roa_figure(res: Any) -> Any:
+    """The figure of :func:`roa_plot`; its legend sits below the axes, clear of the region it explains."""
     plt = _plt()
     from quadctl.explore.roa import VARIABLES
 
@@ -414,8 +419,10 @@ def roa_plot(res: Any, path: Path) -> Path:
     ax.set_ylabel(VARIABLES[res.y.name][2])
     ax.set_title(f"Region of attraction: {res.study} ({100 * res.recovered.mean():.0f} % of cells recover)")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, loc="upper right")
-    return _save(fig, path)
+    # Inside the axes any corner covers part of the boundary on some study: below them it covers nothing.
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3, frameon=False)
+    fig.tight_layout()
+    return fig
 
 
 def identification_plots(ident: Any, folder: Path) -> list[Path]:

@@ -270,3 +270,20 @@ def test_roll_pitch_and_a_combined_tilt_are_roa_variables() -> None:
     assert np.degrees(np.arccos(R[2, 2])) == pytest.approx(30.0, abs=1e-12)  # the thrust axis tilts 30 deg
     # ... towards the diagonal between x and y: equal x and y components.
     assert abs(R[0, 2]) == pytest.approx(abs(R[1, 2]), abs=1e-12) and abs(R[0, 2]) > 0.3
+
+
+def test_the_region_of_attraction_legend_covers_none_of_the_plot() -> None:
+    """Issue 34: the legend (upper right, inside the axes) covered the boundary. It now sits below the axes:
+    its box and the axes' do not meet, and every plotted cell and boundary point is inside the axes."""
+    from quadctl.plots import roa_figure
+
+    res = region_of_attraction(
+        quadctl.load_study(), parse_axis("tilt_deg:0:175:4", "--x"), parse_axis("rate_deg_s:0:3000:3", "--y")
+    )
+    fig = roa_figure(res)
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    box, area = ax.get_legend().get_window_extent(), ax.get_window_extent()
+    assert not box.overlaps(area), (box, area)
+    assert len(ax.get_legend().get_texts()) >= 4  # recovered/failed kinds, boundary, estimate, nominal
+    assert fig.bbox.contains(box.x0, box.y0) and fig.bbox.contains(box.x1, box.y1)  # on the page
