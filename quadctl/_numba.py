@@ -17,6 +17,8 @@ imports (slowly) where numba is missing.
 
 from __future__ import annotations
 
+import functools
+import hashlib
 from collections.abc import Callable
 from typing import Any, TypeVar, cast
 
@@ -48,6 +50,20 @@ try:
 
     _PACKAGE = _os.path.dirname(_os.path.abspath(__file__))
 
+    @functools.cache
+    def _kernel_sources_digest() -> str:
+        """SHA-256 over every package source file that defines a kernel (path and content, in path order)."""
+        digest = hashlib.sha256()
+        for root, dirs, files in sorted(_os.walk(_PACKAGE)):
+            dirs[:] = sorted(d for d in dirs if d not in ("_kernels", "__pycache__"))
+            for name in sorted(f for f in files if f.endswith(".py")):
+                path = _os.path.join(root, name)
+                with open(path, "rb") as fh:
+                    text = fh.read()
+                if b"@compiled" in text or b"@leaf" in text or b"njit(" in text:
+                    digest.update(_os.path.relpath(path, _PACKAGE).encode() + b"\0" + text + b"\0")
+        return digest.hexdigest()
+
     class _PackageCacheLocator(_caching._SourceFileBackedLocatorMixin, _caching._CacheLocator):
         """quadctl's kernels cached inside the package (``quadctl/_kernels``), where an install built from
         source finds the kernels its build compiled (``setup.py``): numba keys them by the source file's
@@ -61,6 +77,12 @@ try:
 
         def get_cache_path(self) -> str:
             return self._cache_path
+
+        def get_source_stamp(self) -> Any:
+            # numba stamps a kernel with its own file only, but a kernel inlines the kernels it calls
+            # from other files: one edited there left a stale caller that crashed (NRT_adapt_ndarray's
+            # "descr is NULL"). The package's kernel sources together are the stamp instead.
+            return _kernel_sources_digest()
 
         @classmethod
         def from_function(cls, py_func: Any, py_file: str) -> Any:

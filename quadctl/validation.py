@@ -271,26 +271,29 @@ MAX_YAML_BYTES = 1 << 20
 _INT, _FLOAT = "tag:yaml.org,2002:int", "tag:yaml.org,2002:float"
 
 
-class _Loader(yaml.SafeLoader):
-    """The safe loader with YAML 1.2's numbers: PyYAML follows YAML 1.1, where ``0_15`` is the octal 13,
-    ``010`` is 8 and ``1:30`` is 90 (base 60), and ``1e3`` is a string. Here an integer is decimal
-    (or ``0x``/``0o``), a float is decimal with an optional exponent, ``.inf`` or ``.nan``; anything else
+def _yaml12(base: type[yaml.SafeLoader]) -> type[yaml.SafeLoader]:
+    """``base`` with YAML 1.2's numbers: PyYAML follows YAML 1.1, where ``0_15`` is the octal 13, ``010``
+    is 8 and ``1:30`` is 90 (base 60), and ``1e3`` is a string. Here an integer is decimal (or
+    ``0x``/``0o``), a float is decimal with an optional exponent, ``.inf`` or ``.nan``; anything else
     stays a string and fails the schema's number check, naming the field."""
 
-    yaml_implicit_resolvers: ClassVar[dict[Any, list[tuple[str, Any]]]] = {
-        first: [(tag, rx) for tag, rx in resolvers if tag not in (_INT, _FLOAT)]
-        for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
-    }
+    class Loader(base):  # type: ignore[valid-type,misc]
+        yaml_implicit_resolvers: ClassVar[dict[Any, list[tuple[str, Any]]]] = {
+            first: [(tag, rx) for tag, rx in resolvers if tag not in (_INT, _FLOAT)]
+            for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+        }
 
-
-_Loader.add_implicit_resolver(_INT, re.compile(r"^(?:[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+)$"), list("-+0123456789"))
-_Loader.add_implicit_resolver(
-    _FLOAT,
-    re.compile(
-        r"^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$"
-    ),
-    list("-+0123456789."),
-)
+    Loader.add_implicit_resolver(_INT, re.compile(r"^(?:[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+)$"), list("-+0123456789"))
+    Loader.add_implicit_resolver(
+        _FLOAT,
+        re.compile(
+            r"^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$"
+        ),
+        list("-+0123456789."),
+    )
+    Loader.add_constructor(_INT, _construct_int)
+    Loader.add_constructor(_FLOAT, _construct_float)
+    return Loader
 
 
 def _construct_int(loader: yaml.SafeLoader, node: yaml.ScalarNode) -> int:
@@ -305,8 +308,11 @@ def _construct_float(loader: yaml.SafeLoader, node: yaml.ScalarNode) -> float:
     return float(text.replace(".inf", "inf").replace(".nan", "nan"))
 
 
-_Loader.add_constructor(_INT, _construct_int)
-_Loader.add_constructor(_FLOAT, _construct_float)
+#: The pure-Python safe loader, and the same on libyaml's parser where PyYAML was built with it (the
+#: vehicle presets' identified covariances are ~1000 nodes: 0.4 s to compose in Python, ~1/20 of that
+#: in C). The same resolvers and constructors, so the same values.
+_Loader = _yaml12(yaml.SafeLoader)
+_FastLoader = _yaml12(yaml.CSafeLoader) if getattr(yaml, "__with_libyaml__", False) else _Loader
 
 
 def parse_yaml(text: str, source: str) -> Any:
@@ -329,24 +335,27 @@ def parse_yaml(text: str, source: str) -> Any:
             "may be (a real one is a few KB)",
         )
     try:
-        loader = _Loader(text)
-    except yaml.YAMLError as exc:  # the reader refuses a NUL or control character before any parsing
+        yaml.reader.Reader(text)  # refuses a NUL or control character before any parsing (as libyaml does not)
+        if _FastLoader is not _Loader:
+            try:
+                return _parse(_FastLoader, text, source)
+            except yaml.YAMLError:
+                pass  # said below by the Python parser, whose messages name the line and the column alike
+        return _parse(_Loader, text, source)
+    except yaml.YAMLError as exc:
         first = str(exc).strip().splitlines()
         raise ConfigError(source, "invalid YAML: " + " ".join(s.strip() for s in first[:3])) from None
+
+
+def _parse(loader_class: type[yaml.SafeLoader], text: str, source: str) -> Any:
+    """Compose the document, check it (:func:`_check_nodes`), construct it; a YAML error propagates."""
+    loader = loader_class(text)
     try:
-        try:
-            node = loader.get_single_node()
-        except yaml.YAMLError as exc:
-            first = str(exc).strip().splitlines()
-            raise ConfigError(source, "invalid YAML: " + " ".join(s.strip() for s in first[:3])) from None
+        node = loader.get_single_node()
         if node is None:
             return None
         _check_nodes(node, source)
-        try:
-            return loader.construct_document(node)
-        except yaml.YAMLError as exc:
-            first = str(exc).strip().splitlines()
-            raise ConfigError(source, "invalid YAML: " + " ".join(s.strip() for s in first[:3])) from None
+        return loader.construct_document(node)
     finally:
         loader.dispose()
 
