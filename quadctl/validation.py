@@ -277,7 +277,7 @@ def _yaml12(base: type[yaml.SafeLoader]) -> type[yaml.SafeLoader]:
     ``0x``/``0o``), a float is decimal with an optional exponent, ``.inf`` or ``.nan``; anything else
     stays a string and fails the schema's number check, naming the field."""
 
-    class Loader(base):  # type: ignore[valid-type,misc]
+    class Loader(base):
         yaml_implicit_resolvers: ClassVar[dict[Any, list[tuple[str, Any]]]] = {
             first: [(tag, rx) for tag, rx in resolvers if tag not in (_INT, _FLOAT)]
             for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
