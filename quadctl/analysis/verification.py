@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from quadctl.analysis.closed_loop import ClosedLoop, closed_loop
+from quadctl.analysis.orbit import orbit, orbit_of
 from quadctl.analysis.setup import Setup, Step
 from quadctl.controllers.info import ControllerInfo, MPCInfo
 from quadctl.metrics import StepMetrics, limit_fraction, step_metrics
@@ -194,11 +195,7 @@ def linear_step(
     step = dt_out if loop.dt is None else loop.dt
     k = math.floor(duration / step + 1e-9) + 1
     E = scipy.linalg.expm(loop.A * step) if loop.dt is None else loop.A
-    X = np.empty((k, len(X0)))
-    X[0] = X0
-    for i in range(1, k):
-        X[i] = E @ X[i - 1]
-    return np.arange(k) * step, X
+    return np.arange(k) * step, orbit(E, X0, k)
 
 
 #: How far past a run the linear loop is followed to see whether the response leaves the band again:
@@ -236,11 +233,7 @@ def linear_tail(loop: ClosedLoop, index: int, size: float, duration: float) -> n
     else:
         X = np.linalg.matrix_power(loop.A, math.floor(duration / loop.dt + 1e-9)) @ X
         E = np.linalg.matrix_power(loop.A, stride)
-    out = np.empty(math.ceil(horizon / (period * stride)))
-    for k in range(out.size):
-        X = E @ X
-        out[k] = X[index]
-    return out
+    return orbit_of(E, X, math.ceil(horizon / (period * stride)), index)
 
 
 def step_reference(setup: Setup, step: Step) -> tuple[np.ndarray, float, float]:
