@@ -10,10 +10,16 @@ figures from one run are compared):
 * ``python -c "import control"``: the peer, python-control's import alone (target: the whole
   report is faster than this);
 * ``python -c "import quadctl"`` (target <= 0.3 s of import inside the process, printed too);
-* ``quadctl.load_study().report()`` in-process, warm (target <= 0.10 s): what a tuner or a sweep
-  pays per design.
+* ``quadctl.load_study().report()`` in-process, warm: what a tuner or a sweep pays per design, against
+  the fixed numpy reference workload (``benchmarks/reference.py``) timed in the same run (target: the
+  report <= 1.0x the reference);
+* with ``--cold``: the first run as a new user has it. A wheel is built (its build compiles the default
+  report's kernels into the package) and installed into a fresh virtual environment; there the first
+  ``quadctl report`` is timed against the first ``python -c "import control"`` of the same environment,
+  and the first ``quadctl report`` with an empty ``NUMBA_CACHE_DIR`` (numba then compiles every kernel;
+  the status line says so).
 
-Run: ``python benchmarks/bench_cli.py [--repeat N]``.
+Run: ``python benchmarks/bench_cli.py [--repeat N] [--cold]``.
 """
 
 from __future__ import annotations
@@ -30,6 +36,11 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from reference import time_reference
+
+ROOT = Path(__file__).resolve().parents[1]
+
 
 def _times(cmd: list[str], repeat: int) -> list[float]:
     out = []
@@ -42,9 +53,38 @@ def _times(cmd: list[str], repeat: int) -> list[float]:
     return out
 
 
+def _cold_rows() -> list[tuple[str, list[float], str]]:
+    """First runs in a fresh virtual environment with quadctl installed from a wheel built here."""
+    with tempfile.TemporaryDirectory() as tmp:
+        wheels, venv = Path(tmp) / "wheels", Path(tmp) / "venv"
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "pip", "wheel", str(ROOT), "--no-deps", "-q", "-w", str(wheels)],
+                       check=True, capture_output=True)  # fmt: skip
+        build = time.perf_counter() - t0
+        subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+        py = str(venv / "bin" / "python")
+        wheel = next(wheels.glob("quadctl-*.whl"))
+        subprocess.run([py, "-m", "pip", "install", "-q", str(wheel)], check=True, capture_output=True)
+        exe = str(venv / "bin" / "quadctl")
+        first = _times([exe, "report"], 1)
+        second = _times([exe, "report"], 1)
+        control = _times([py, "-c", "import control"], 1)
+        empty = Path(tmp) / "nbcache"
+        env_cmd = ["env", f"NUMBA_CACHE_DIR={empty}", exe, "report"]
+        compiling = _times(env_cmd, 1)
+    return [
+        ("pip wheel . (builds and compiles the kernels)", [build], "once per release"),
+        ("first quadctl report after pip install", first, "<= 3 s"),
+        ("second quadctl report", second, ""),
+        ('first python -c "import control" there', control, "peer"),
+        ("first quadctl report, empty NUMBA_CACHE_DIR", compiling, "compiles; says so"),
+    ]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--cold", action="store_true", help="also the first run from a fresh install (builds a wheel)")
     args = ap.parse_args()
     exe = shutil.which("quadctl")
     base = [exe] if exe else [sys.executable, "-m", "quadctl.cli"]
@@ -73,7 +113,11 @@ def main() -> None:
         t0 = time.perf_counter()
         quadctl.load_study().report()
         warm.append(time.perf_counter() - t0)
-    rows.append(("quadctl.load_study().report() in-process, warm", warm, "<= 0.10 s"))
+    rows.append(("quadctl.load_study().report() in-process, warm", warm, "<= 1.0x reference"))
+    reference = time_reference(max(args.repeat, 10))
+    rows.append(("reference workload (benchmarks/reference.py)", reference, "peer"))
+    if args.cold:
+        rows.extend(_cold_rows())
 
     table = Table(title="Analysis wall time, default study (same run for every row)")
     for col in ("what", "best [s]", "median [s]", "worst [s]", "target / note"):
@@ -84,6 +128,8 @@ def main() -> None:
     report = statistics.median(rows[0][1])
     control = statistics.median(rows[3][1])
     print(f"quadctl report / import control (medians): {report / control:.2f}")
+    ratio = statistics.median(warm) / statistics.median(reference)
+    print(f"in-process report / reference workload (medians): {ratio:.2f}")
 
 
 if __name__ == "__main__":

@@ -45,8 +45,8 @@ from quadctl.analysis.freqresp import (
 from quadctl.analysis.refine import (
     MAX_ITER,
     STATE,
-    bracketed_max,
     peak_asked,
+    peak_best,
     peak_probes,
     peak_start,
     peak_update,
@@ -191,7 +191,7 @@ _SKIP_ABOVE, _SKIP_BELOW = 10.0 * _FINITE, 0.1 / _FINITE
 
 #: What :func:`_objective` evaluates: |L| - 1 (zero at a gain crossover), Im L (zero at a phase
 #: crossing), |S - T| / 2 (whose peak is the inverse balanced disk margin).
-_GAIN, _IMAG, _HALF_ST = 0, 1, 2
+_GAIN, _IMAG, _HALF_ST, _S_MAG, _T_MAG = 0, 1, 2, 3, 4
 
 
 @leaf
@@ -202,7 +202,42 @@ def _objective(kind: int, x: float, args: Any) -> float:
         return abs(Lw) - 1.0
     if kind == _IMAG:
         return Lw.imag
+    if kind == _S_MAG:
+        return _s_mag(Lw)
+    if kind == _T_MAG:
+        return _t_mag(Lw)
     return _half_s_minus_t(Lw)
+
+
+@leaf
+def _s_mag(Lw: complex) -> float:
+    """``|S| = 1 / |1 + L|``; 0 where L is infinite (an integrator's pole)."""
+    if math.isinf(Lw.real) or math.isinf(Lw.imag):
+        return 0.0
+    return 1.0 / abs(1.0 + Lw)
+
+
+@leaf
+def _t_mag(Lw: complex) -> float:
+    """``|T| = |L / (1 + L)|``; 1 where L is infinite."""
+    if math.isinf(Lw.real) or math.isinf(Lw.imag):
+        return 1.0
+    return abs(Lw / (1.0 + Lw))
+
+
+@compiled
+def _refined_peak(data: Any, kind: int, lo: float, hi: float) -> tuple[float, float]:
+    """``(w, f(w))`` at the maximum of the objective ``kind`` (|S| or |T|) on ``[lo, hi]`` [rad/s], by golden
+    section to 1e-12 (:func:`~quadctl.analysis.refine.bracketed_max`'s steps, run compiled)."""
+    args = (data, scratch_space(data[1].shape[0]))
+    st = np.empty(STATE)
+    peak_start(st, lo, hi, 1e-12)
+    c, d = peak_probes(st)
+    done = peak_update(st, _objective(kind, c, args), _objective(kind, d, args))
+    while not done:
+        fx = _objective(kind, peak_asked(st), args)
+        done = peak_update(st, fx, fx)
+    return peak_best(st)
 
 
 @leaf
@@ -647,7 +682,7 @@ def sensitivity_peaks(
 ) -> tuple[tuple[float | None, float | None], tuple[float | None, float | None]]:
     """``((Ms, w_s), (Mt, w_t))``: the peaks of ``|S| = |1 / (1 + L)|`` and ``|T| = |L / (1 + L)|`` over
     ``w`` and, for a sampled loop, the Nyquist frequency [-, rad/s], each refined by a golden-section
-    search (:func:`~quadctl.analysis.refine.bracketed_max`) between the grid points around the largest
+    search (compiled, :func:`_refined_peak`) between the grid points around the largest
     value. ``pre``: L on ``w`` then at the Nyquist frequency, when already evaluated. None where
     ``1 + L`` vanishes (the stability boundary).
     """
@@ -655,7 +690,6 @@ def sensitivity_peaks(
     if L.dt is not None:
         pts = np.concatenate([pts, [math.pi / L.dt]])
     Lw = np.asarray(pre) if pre is not None and len(pre) == len(pts) else L(pts)
-    args = (L.data, scratch_space(L.data[0].shape[0]))
 
     def s_mag(z: np.ndarray) -> np.ndarray:
         return np.where(np.isinf(z), 0.0, 1.0 / np.abs(1.0 + z))  # S -> 0 where L is infinite (an integrator)
@@ -666,7 +700,7 @@ def sensitivity_peaks(
     out: list[tuple[float | None, float | None]] = []
     order = np.argsort(pts)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        for f in (s_mag, t_mag):
+        for f, kind in ((s_mag, _S_MAG), (t_mag, _T_MAG)):
             vals = np.nan_to_num(f(Lw), nan=0.0, posinf=math.inf)
             k = int(np.argmax(vals))
             if not math.isfinite(vals[k]):
@@ -676,11 +710,7 @@ def sensitivity_peaks(
             j = int(np.nonzero(order == k)[0][0])
             lo, hi = float(pts[order[max(j - 1, 0)]]), float(pts[order[min(j + 1, len(pts) - 1)]])
             if hi > lo:
-
-                def at_x(x: float, f: Callable[[np.ndarray], np.ndarray] = f) -> float:
-                    return float(f(np.array([response_at(x, args)]))[0])
-
-                x_at, f_at = bracketed_max(at_x, lo, hi)
+                x_at, f_at = _refined_peak(L.data, kind, lo, hi)
                 if f_at > best:
                     best, at = f_at, x_at
             out.append((best, at))

@@ -35,6 +35,7 @@ __all__ = [
     "peak_probes",
     "peak_asked",
     "peak_value",
+    "peak_best",
     "bracketed_root",
     "bracketed_max",
     "MAX_ITER",
@@ -174,6 +175,12 @@ def peak_value(st: np.ndarray) -> float:
     return max(st[_FC], st[_FD])
 
 
+@leaf
+def peak_best(st: np.ndarray) -> tuple[float, float]:
+    """``(x, f(x))`` of the larger of a peak search's interior points (once done: the maximum)."""
+    return (st[_C], st[_FC]) if st[_FC] >= st[_FD] else (st[_D], st[_FD])
+
+
 def bracketed_root(
     f: Callable[[float], float], a: float, b: float, *, xtol: float = 1e-14, rtol: float = 1e-13
 ) -> float:
@@ -206,4 +213,5 @@ def bracketed_max(f: Callable[[float], float], a: float, b: float, *, xtol: floa
     while not done:
         fx = f(float(peak_asked(st)))
         done = peak_update(st, fx, fx)
-    return (float(st[_C]), float(st[_FC])) if st[_FC] >= st[_FD] else (float(st[_D]), float(st[_FD]))
+    x, fx = peak_best(st)
+    return float(x), float(fx)
