@@ -160,9 +160,22 @@ def derivative(s: np.ndarray, F: np.ndarray, t: float, p: np.ndarray, D: np.ndar
 @leaf
 def rotor_speed_at(w0: float, wc: float, tau: float, dt: float) -> float:
     """Speed after dt [s] of a first-order motor from w0 toward the held command wc (exact)."""
-    if tau <= 0.0:
+    return _toward(w0, wc, _decay(tau, dt))
+
+
+@leaf
+def _decay(tau: float, dt: float) -> float:
+    """``exp(-dt / tau)``, the part of a first-order motor's distance to its command left after dt [s];
+    -1 flags ideal motors (``tau <= 0``: at the command at once)."""
+    return math.exp(-dt / tau) if tau > 0.0 else -1.0
+
+
+@leaf
+def _toward(w0: float, wc: float, decay: float) -> float:
+    """The speed from w0 toward the held command wc with ``decay`` (:func:`_decay`) of the gap left."""
+    if decay < 0.0:
         return wc
-    return wc + (w0 - wc) * math.exp(-dt / tau)
+    return wc + (w0 - wc) * decay
 
 
 @leaf
@@ -222,14 +235,17 @@ def _interval(
     for i in range(n):
         c = min(max(cmd[i], fmin), fmax)
         wc[i] = math.sqrt(c / kF)
+    # The motor's decay over the stages, once per interval (the exponentials were a third of a step's
+    # cost): ``rotor_speed_at``'s own expression, so the speeds are the same to the last bit.
+    e0, e_half, e_full = _decay(tau, 0.0), _decay(tau, 0.5 * dt), _decay(tau, dt)
     fresh = False
     for k in range(nsteps):
         t = t0 + k * dt
         for i in range(n):
-            F[i] = kF * rotor_speed_at(w[i], wc[i], tau, 0.0) ** 2
+            F[i] = kF * _toward(w[i], wc[i], e0) ** 2
         derivative(s, F, t, p, D, k1)
         for i in range(n):
-            F[i] = kF * rotor_speed_at(w[i], wc[i], tau, 0.5 * dt) ** 2
+            F[i] = kF * _toward(w[i], wc[i], e_half) ** 2
         for q in range(13):
             tmp[q] = s[q] + 0.5 * dt * k1[q]
         derivative(tmp, F, t + 0.5 * dt, p, D, k2)
@@ -237,7 +253,7 @@ def _interval(
             tmp[q] = s[q] + 0.5 * dt * k2[q]
         derivative(tmp, F, t + 0.5 * dt, p, D, k3)
         for i in range(n):
-            w[i] = rotor_speed_at(w[i], wc[i], tau, dt)
+            w[i] = _toward(w[i], wc[i], e_full)
             F[i] = kF * w[i] ** 2
             fap[i] = F[i]
         for q in range(13):
