@@ -19,12 +19,17 @@ figures from one run are compared):
   and the first ``quadctl report`` with an empty ``NUMBA_CACHE_DIR`` (numba then compiles every kernel;
   the status line says so).
 
+Every command runs with Python's bytecode cache on (``PYTHONDONTWRITEBYTECODE`` removed from its
+environment, as on a user's machine; this sandbox sets it, and then every process compiles every module
+it imports from source: ``import control`` 3.4-3.8 s instead of about 1 s).
+
 Run: ``python benchmarks/bench_cli.py [--repeat N] [--cold]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import statistics
 import subprocess
@@ -42,11 +47,14 @@ from reference import time_reference
 ROOT = Path(__file__).resolve().parents[1]
 
 
+ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
 def _times(cmd: list[str], repeat: int) -> list[float]:
     out = []
     for _ in range(repeat):
         t0 = time.perf_counter()
-        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=False, env=ENV)
         out.append(time.perf_counter() - t0)
         if proc.returncode != 0:
             raise SystemExit(f"{' '.join(cmd)} failed ({proc.returncode}): {proc.stderr}")
@@ -59,12 +67,12 @@ def _cold_rows() -> list[tuple[str, list[float], str]]:
         wheels, venv = Path(tmp) / "wheels", Path(tmp) / "venv"
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-m", "pip", "wheel", str(ROOT), "--no-deps", "-q", "-w", str(wheels)],
-                       check=True, capture_output=True)  # fmt: skip
+                       check=True, capture_output=True, env=ENV)  # fmt: skip
         build = time.perf_counter() - t0
-        subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+        subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, env=ENV)
         py = str(venv / "bin" / "python")
         wheel = next(wheels.glob("quadctl-*.whl"))
-        subprocess.run([py, "-m", "pip", "install", "-q", str(wheel)], check=True, capture_output=True)
+        subprocess.run([py, "-m", "pip", "install", "-q", str(wheel)], check=True, capture_output=True, env=ENV)
         exe = str(venv / "bin" / "quadctl")
         first = _times([exe, "report"], 1)
         second = _times([exe, "report"], 1)
@@ -88,7 +96,7 @@ def main() -> None:
     args = ap.parse_args()
     exe = shutil.which("quadctl")
     base = [exe] if exe else [sys.executable, "-m", "quadctl.cli"]
-    subprocess.run([*base, "report", "--format", "json"], capture_output=True, check=False)  # warm the caches
+    subprocess.run([*base, "report", "--format", "json"], capture_output=True, check=False, env=ENV)  # warm caches
     rows: list[tuple[str, list[float], str]] = []
     for fmt in ("text", "json"):
         rows.append((f"quadctl report --format {fmt}", _times([*base, "report", "--format", fmt], args.repeat), ""))
@@ -100,7 +108,7 @@ def main() -> None:
     rows.append(('python -c "import quadctl"', _times([sys.executable, "-c", "import quadctl"], args.repeat), ""))
     probe = "import time; t = time.perf_counter(); import quadctl; print(time.perf_counter() - t)"
     inside = [
-        float(subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout)
+        float(subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True, env=ENV).stdout)
         for _ in range(args.repeat)
     ]
     rows.append(("import quadctl (inside the process)", inside, "<= 0.3 s"))
