@@ -33,10 +33,3 @@ def asymmetric_vehicle(**over: object) -> dict:
     }
     data.update(over)
     return data
-
-
-def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """The notebooks (executed by nbmake) each take seconds: marked ``slow`` with the slow tests."""
-    for item in items:
-        if item.nodeid.endswith(".ipynb") or ".ipynb::" in item.nodeid:
-            item.add_marker(pytest.mark.slow)
