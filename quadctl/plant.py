@@ -25,6 +25,7 @@ import numpy as np
 
 from quadctl.errors import ConfigError
 from quadctl.rotations import (
+    cross3,
     euler_rate_matrix_inv,
     euler_to_quat,
     euler_to_rotmat,
@@ -93,14 +94,7 @@ class Equilibrium:
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     # np.cross is slow for small batched arrays and awkward with complex steps.
-    return np.stack(
-        [
-            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
-        ],
-        axis=-1,
-    )
+    return cross3(a, b)
 
 
 def _skew(v: np.ndarray) -> np.ndarray:

@@ -11,11 +11,16 @@ simulator integrates a quaternion instead.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 
 from quadctl.errors import SingularityError
 
 __all__ = [
+    "stack_last",
+    "cross3",
     "euler_to_rotmat",
     "rotmat_to_euler",
     "quat_to_rotmat",
@@ -31,6 +36,36 @@ __all__ = [
 
 #: |cos(phi)| below which the Euler-rate map is refused as singular.
 SINGULARITY_TOL = 1e-6
+
+
+def stack_last(parts: Sequence[Any]) -> np.ndarray:
+    """``np.stack(np.broadcast_arrays(*parts), axis=-1)``, the same values at a fraction of the cost on the
+    single states a cascade's law runs on each sample (``np.stack`` and ``np.moveaxis`` were most of the
+    PX4 law's time there)."""
+    arrs = [np.asarray(p) for p in parts]
+    shape = np.broadcast_shapes(*(a.shape for a in arrs))
+    out = np.empty((*shape, len(arrs)), dtype=np.result_type(*arrs))
+    for i, a in enumerate(arrs):
+        out[..., i] = a
+    return out
+
+
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` over the last axis (length 3): the same products and differences, without its overhead."""
+    a, b = np.asarray(a), np.asarray(b)
+    return stack_last(
+        [
+            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
+        ]
+    )
+
+
+def _matrix(rows: Sequence[Sequence[Any]]) -> np.ndarray:
+    """The (..., 3, 3) matrix of nine broadcastable entries, row by row."""
+    flat = stack_last([e for r in rows for e in r])
+    return flat.reshape((*flat.shape[:-1], 3, 3))
 
 
 def euler_to_rotmat(phi: np.ndarray, theta: np.ndarray, psi: np.ndarray) -> np.ndarray:
@@ -54,7 +89,7 @@ def euler_to_rotmat(phi: np.ndarray, theta: np.ndarray, psi: np.ndarray) -> np.n
         [sp * ct + cp * sf * st, cf * cp, sp * st - cp * ct * sf],
         [-cf * st, sf, cf * ct],
     ]
-    return np.stack([np.stack(np.broadcast_arrays(*r), axis=-1) for r in rows], axis=-2)
+    return _matrix(rows)
 
 
 def rotmat_to_euler(R: np.ndarray) -> np.ndarray:
@@ -94,28 +129,29 @@ def quat_normalize(q: np.ndarray) -> np.ndarray:
 
 def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product ``a * b`` of quaternions, shape (..., 4)."""
-    aw, ax, ay, az = np.moveaxis(np.asarray(a), -1, 0)
-    bw, bx, by, bz = np.moveaxis(np.asarray(b), -1, 0)
-    return np.stack(
+    a, b = np.asarray(a), np.asarray(b)
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    return stack_last(
         [
             aw * bw - ax * bx - ay * by - az * bz,
             aw * bx + ax * bw + ay * bz - az * by,
             aw * by - ax * bz + ay * bw + az * bx,
             aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
+        ]
     )
 
 
 def quat_to_rotmat(q: np.ndarray) -> np.ndarray:
     """Rotation matrix (body to world) of a unit quaternion ``[w, x, y, z]``, shape (..., 3, 3)."""
-    w, x, y, z = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
+    q = np.asarray(q, dtype=float)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     rows = [
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
     ]
-    return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
+    return _matrix(rows)
 
 
 def rotmat_to_quat(R: np.ndarray) -> np.ndarray:
@@ -126,16 +162,16 @@ def rotmat_to_quat(R: np.ndarray) -> np.ndarray:
     """
     R = np.asarray(R, dtype=float)
     tr = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
-    cand = np.stack([1 + tr, 1 + 2 * R[..., 0, 0] - tr, 1 + 2 * R[..., 1, 1] - tr, 1 + 2 * R[..., 2, 2] - tr], axis=-1)
+    cand = stack_last([1 + tr, 1 + 2 * R[..., 0, 0] - tr, 1 + 2 * R[..., 1, 1] - tr, 1 + 2 * R[..., 2, 2] - tr])
     k = np.argmax(cand, axis=-1)
     s = np.sqrt(np.maximum(np.take_along_axis(cand, k[..., None], axis=-1)[..., 0], 0.0)) * 2.0  # = 4 |q_k|
     d10, d01 = R[..., 1, 0], R[..., 0, 1]
     d20, d02 = R[..., 2, 0], R[..., 0, 2]
     d21, d12 = R[..., 2, 1], R[..., 1, 2]
-    q0 = np.stack([s / 4, (d21 - d12) / s, (d02 - d20) / s, (d10 - d01) / s], axis=-1)
-    q1 = np.stack([(d21 - d12) / s, s / 4, (d01 + d10) / s, (d02 + d20) / s], axis=-1)
-    q2 = np.stack([(d02 - d20) / s, (d01 + d10) / s, s / 4, (d12 + d21) / s], axis=-1)
-    q3 = np.stack([(d10 - d01) / s, (d02 + d20) / s, (d12 + d21) / s, s / 4], axis=-1)
+    q0 = stack_last([s / 4, (d21 - d12) / s, (d02 - d20) / s, (d10 - d01) / s])
+    q1 = stack_last([(d21 - d12) / s, s / 4, (d01 + d10) / s, (d02 + d20) / s])
+    q2 = stack_last([(d02 - d20) / s, (d01 + d10) / s, s / 4, (d12 + d21) / s])
+    q3 = stack_last([(d10 - d01) / s, (d02 + d20) / s, (d12 + d21) / s, s / 4])
     q = np.choose(k[..., None], [q0, q1, q2, q3])
     return quat_normalize(q)
 

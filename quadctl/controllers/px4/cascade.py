@@ -53,7 +53,7 @@ from quadctl.controllers.schedule import MAX_PERIOD, Schedule
 from quadctl.controllers.spec import PX4Spec
 from quadctl.errors import ConfigError, DesignError
 from quadctl.plant import Equilibrium, Quadrotor
-from quadctl.rotations import euler_to_rotmat, quat_multiply, rotmat_to_quat
+from quadctl.rotations import cross3, euler_to_rotmat, quat_multiply, rotmat_to_quat, stack_last
 
 # Schedule and MAX_PERIOD (schedule.py), LawMaps and Loops (base.py) are re-exported where they were first.
 __all__ = ["PX4Cascade", "LawMaps", "Loops", "Schedule", "MAX_PERIOD"]
@@ -106,9 +106,9 @@ _STATE_NAMES = (
 
 def _shortest_arc(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     """Quaternion rotating unit ``src`` onto unit ``dst`` (matrix ``Quaternion(src, dst)``), shape (..., 4)."""
-    cr = np.cross(src, dst)
+    cr = cross3(src, dst)
     w = np.sum(src * dst, axis=-1) + 1.0
-    q = np.concatenate([w[..., None], cr], axis=-1)
+    q = stack_last([w, cr[..., 0], cr[..., 1], cr[..., 2]])
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
@@ -316,7 +316,7 @@ class PX4Cascade(CascadeMaps, PositionYawSetPoint, ControllerBase):
                 # thr[..., :2] holds the desired horizontal acceleration over g, in the world frame.
                 phi_d = thr[..., 0] * s0 - thr[..., 1] * c0
                 theta_d = thr[..., 0] * c0 + thr[..., 1] * s0
-                e_att = np.stack([phi_d - x[..., 3], theta_d - x[..., 4], -x[..., 5]], axis=-1)
+                e_att = stack_last([phi_d - x[..., 3], theta_d - x[..., 4], -x[..., 5]])
                 rate_sp = T.att_p * e_att
             else:
                 rate_sp = self._attitude(x, thr)
@@ -343,7 +343,7 @@ class PX4Cascade(CascadeMaps, PositionYawSetPoint, ControllerBase):
 
         # ---- allocation (ControlAllocationPseudoInverse, thrust curve) ----
         tn = thr[..., 2] if lin or loops != "all" else np.linalg.norm(thr, axis=-1)
-        ctrl = np.stack([tau[..., 0], -tau[..., 1], -tau[..., 2], np.zeros_like(tn), np.zeros_like(tn), -tn], axis=-1)
+        ctrl = stack_last([tau[..., 0], -tau[..., 1], -tau[..., 2], np.zeros_like(tn), np.zeros_like(tn), -tn])
         u = ctrl @ T.mix.T
         if lin:
             f = u * self._slope
@@ -399,9 +399,9 @@ class PX4Cascade(CascadeMaps, PositionYawSetPoint, ControllerBase):
         b3 = thr / np.maximum(np.linalg.norm(thr, axis=-1, keepdims=True), 1e-300)
         psi = self._ref[3]
         y_c = np.broadcast_to(np.array([-math.sin(psi), math.cos(psi), 0.0]), b3.shape)
-        b1 = np.cross(y_c, b3)
+        b1 = cross3(y_c, b3)
         b1 = b1 / np.linalg.norm(b1, axis=-1, keepdims=True)
-        b2 = np.cross(b3, b1)
+        b2 = cross3(b3, b1)
         qd = rotmat_to_quat(np.stack([b1, b2, b3], axis=-1))
         e_z, e_zd = R[..., :, 2], b3
         qd_red = quat_multiply(_shortest_arc(e_z, e_zd), q)
@@ -411,7 +411,7 @@ class PX4Cascade(CascadeMaps, PositionYawSetPoint, ControllerBase):
         c0 = np.clip(q_mix[..., 0], -1.0, 1.0)
         c3 = np.clip(q_mix[..., 3], -1.0, 1.0)
         zero = np.zeros_like(c0)
-        yaw_q = np.stack([np.cos(T.yaw_weight * np.arccos(c0)), zero, zero, np.sin(T.yaw_weight * np.arcsin(c3))], -1)
+        yaw_q = stack_last([np.cos(T.yaw_weight * np.arccos(c0)), zero, zero, np.sin(T.yaw_weight * np.arcsin(c3))])
         qd_w = quat_multiply(qd_red, yaw_q)
         qe = _canonical(quat_multiply(_conj(q), qd_w))
         eq = 2.0 * qe[..., 1:4]
