@@ -46,3 +46,19 @@ def test_no_test_or_notebook_asserts_on_wall_clock_time() -> None:
     for src in caught:
         assert mod.offences(src, "t.py"), src
     assert not mod.offences("import time\nt0 = time.perf_counter()\nassert 1 + 1 == 2\n", "t.py")
+
+
+def test_every_test_the_slow_list_names_exists() -> None:
+    """tests/slow.txt marks tests slow by node id: a renamed or removed test must leave it too, or the quick
+    set would silently grow back."""
+    import sys
+
+    from conftest import measured_slow
+
+    out = subprocess.run(
+        [sys.executable, "-m", "pytest", "--collect-only", "-q", "-o", "addopts=", "-p", "no:cacheprovider", "tests"],
+        capture_output=True, text=True, check=False, cwd=ROOT,
+    )  # fmt: skip
+    collected = {line for line in out.stdout.splitlines() if "::" in line}
+    assert collected, out.stderr
+    assert sorted(measured_slow() - collected) == []
