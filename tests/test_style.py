@@ -48,6 +48,7 @@ def test_no_test_or_notebook_asserts_on_wall_clock_time() -> None:
     assert not mod.offences("import time\nt0 = time.perf_counter()\nassert 1 + 1 == 2\n", "t.py")
 
 
+@pytest.mark.slow
 def test_every_test_the_slow_list_names_exists() -> None:
     """tests/slow.txt marks tests slow by node id: a renamed or removed test must leave it too, or the quick
     set would silently grow back."""
