@@ -308,9 +308,10 @@ def _construct_float(loader: yaml.SafeLoader, node: yaml.ScalarNode) -> float:
     return float(text.replace(".inf", "inf").replace(".nan", "nan"))
 
 
-#: The pure-Python safe loader, and the same on libyaml's parser where PyYAML was built with it (the
-#: vehicle presets' identified covariances are ~1000 nodes: 0.4 s to compose in Python, ~1/20 of that
-#: in C). The same resolvers and constructors, so the same values.
+#: The pure-Python safe loader, and the same on libyaml's parser where PyYAML was built with it: the
+#: crazyflie preset's identified covariances are ~1100 nodes, and parsing it took 0.41 s of the default
+#: report in Python, 0.04 s with libyaml composing (cProfile, 2026-12-21). The same resolvers and
+#: constructors, so the same values.
 _Loader = _yaml12(yaml.SafeLoader)
 _FastLoader = _yaml12(yaml.CSafeLoader) if getattr(yaml, "__with_libyaml__", False) else _Loader
 

@@ -190,7 +190,8 @@ _FINITE = 1e12
 _SKIP_ABOVE, _SKIP_BELOW = 10.0 * _FINITE, 0.1 / _FINITE
 
 #: What :func:`_objective` evaluates: |L| - 1 (zero at a gain crossover), Im L (zero at a phase
-#: crossing), |S - T| / 2 (whose peak is the inverse balanced disk margin).
+#: crossing), |S - T| / 2 (whose peak is the inverse balanced disk margin), |S| and |T| (whose peaks are
+#: Ms and Mt).
 _GAIN, _IMAG, _HALF_ST, _S_MAG, _T_MAG = 0, 1, 2, 3, 4
 
 
@@ -225,19 +226,23 @@ def _t_mag(Lw: complex) -> float:
     return abs(Lw / (1.0 + Lw))
 
 
-@compiled
-def _refined_peak(data: Any, kind: int, lo: float, hi: float) -> tuple[float, float]:
-    """``(w, f(w))`` at the maximum of the objective ``kind`` (|S| or |T|) on ``[lo, hi]`` [rad/s], by golden
-    section to 1e-12 (:func:`~quadctl.analysis.refine.bracketed_max`'s steps, run compiled)."""
-    args = (data, scratch_space(data[1].shape[0]))
-    st = np.empty(STATE)
-    peak_start(st, lo, hi, 1e-12)
+@leaf
+def _golden(kind: int, lo: float, hi: float, xtol: float, args: Any, st: np.ndarray) -> tuple[float, float]:
+    """``(w, f(w))`` at the maximum of the objective ``kind`` on ``[lo, hi]`` [rad/s], by golden section to
+    ``xtol`` (:func:`~quadctl.analysis.refine.bracketed_max`'s steps, run compiled; ``st``: its state)."""
+    peak_start(st, lo, hi, xtol)
     c, d = peak_probes(st)
     done = peak_update(st, _objective(kind, c, args), _objective(kind, d, args))
     while not done:
         fx = _objective(kind, peak_asked(st), args)
         done = peak_update(st, fx, fx)
     return peak_best(st)
+
+
+@compiled
+def _refined_peak(data: Any, kind: int, lo: float, hi: float) -> tuple[float, float]:
+    """:func:`_golden` to 1e-12 on the transfer ``data`` (:attr:`LoopResponse.data`), from Python."""
+    return _golden(kind, lo, hi, 1e-12, (data, scratch_space(data[1].shape[0])), np.empty(STATE))
 
 
 @leaf
@@ -332,12 +337,7 @@ def _search(
     lo, hi = wd[max(kbest - 1, 0)], wd[min(kbest + 1, nw + ne - 1)]
     if hi > lo:
         # Near its peak |S - T| is quadratic in w: locating w to 1e-7 puts the sup within ~1e-14.
-        peak_start(st, lo, hi, 1e-7)
-        c, d = peak_probes(st)
-        done = peak_update(st, _objective(_HALF_ST, c, args), _objective(_HALF_ST, d, args))
-        while not done:
-            fx = _objective(_HALF_ST, peak_asked(st), args)
-            done = peak_update(st, fx, fx)
+        _golden(_HALF_ST, lo, hi, 1e-7, args, st)
         peak = peak_value(st)
         if math.isfinite(peak):
             best = max(best, peak)

@@ -210,8 +210,8 @@ def lag_design(
     # a moved set-point never enters the estimate, in the flown law and in its linearisation alike.
     L = np.zeros((m, 12))
     L[:, _OBSERVED] = (a - pole) * np.linalg.pinv(Aw[_OBSERVED])
-    end = 12 + m + m * int(delay_steps)
     d = int(delay_steps)
+    end = 12 + m + m * d
     names = (
         tuple(f"lagged_{u}" for u in lin.input_names)
         + tuple(f"in_flight{j + 1}_{u}" for j in range(d) for u in lin.input_names)
@@ -219,7 +219,7 @@ def lag_design(
     )
     return LagDesign(
         dt=dt,
-        delay=int(delay_steps),
+        delay=d,
         Kx=K[:, :12],
         Kw=K[:, 12 : 12 + m],
         Kq=K[:, 12 + m : end],
