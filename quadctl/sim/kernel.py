@@ -235,8 +235,9 @@ def _interval(
     for i in range(n):
         c = min(max(cmd[i], fmin), fmax)
         wc[i] = math.sqrt(c / kF)
-    # The motor's decay over the stages, once per interval (the exponentials were a third of a step's
-    # cost): ``rotor_speed_at``'s own expression, so the speeds are the same to the last bit.
+    # The motor's decay over the stages, once per interval rather than three exponentials per rotor per
+    # step (the default's batch flight ran 14 % faster): ``rotor_speed_at``'s own expression, so the
+    # speeds are the same to the last bit.
     e0, e_half, e_full = _decay(tau, 0.0), _decay(tau, 0.5 * dt), _decay(tau, dt)
     fresh = False
     for k in range(nsteps):
