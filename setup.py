@@ -3,7 +3,7 @@
 The project's metadata is in pyproject.toml. Building a wheel (``pip install .``) runs the bundled
 default study once against the freshly built package; numba caches the kernels it compiles inside the
 package (``quadctl/_kernels``, see ``quadctl/_numba.py``) and the wheel carries them. They are keyed by
-each source file's content and this machine's CPU: a wheel moved to another machine recompiles. An
+the content of every kernel source together and this machine's CPU: a wheel moved to another machine recompiles. An
 editable install, ``QUADCTL_NO_PRECOMPILE=1`` or a failure here skips it (the first run then compiles,
 saying so on stderr).
 """

@@ -66,8 +66,9 @@ try:
 
     class _PackageCacheLocator(_caching._SourceFileBackedLocatorMixin, _caching._CacheLocator):
         """quadctl's kernels cached inside the package (``quadctl/_kernels``), where an install built from
-        source finds the kernels its build compiled (``setup.py``): numba keys them by the source file's
-        content and this machine's CPU, so a stale or foreign entry is recompiled, never used."""
+        source finds the kernels its build compiled (``setup.py``): they are keyed by the content of every
+        kernel source together (:func:`_kernel_sources_digest`) and this machine's CPU, so a stale or foreign
+        entry is recompiled, never used."""
 
         def __init__(self, py_func: Any, py_file: str) -> None:
             self._py_file = py_file

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from quadctl.analysis.modes import DEADBEAT
+from quadctl.analysis.modes import DEADBEAT, NOT_PHYSICAL
 from quadctl.analysis.stability import StabilityReport
 from quadctl.files import not_an_input, write_bytes_atomic
 
@@ -81,7 +81,7 @@ def _s_plane_grid(ax: Any, radius: float, zetas: tuple[float, ...] = (0.2, 0.4, 
 
 
 def _kind_of(mode_axis: str) -> str:
-    return mode_axis if mode_axis in ("delay", "actuator", "observer") else "plant"
+    return mode_axis if mode_axis in NOT_PHYSICAL else "plant"
 
 
 def pole_figure(report: StabilityReport) -> Any:

@@ -31,6 +31,7 @@ import numpy as np
 from quadctl.states import axis_of
 
 __all__ = [
+    "NOT_PHYSICAL",
     "Mode",
     "modes",
     "min_damping",
@@ -49,7 +50,7 @@ DEADBEAT = 1e-3
 #: Width of the marginal band, relative to the fastest finite mode's natural frequency.
 MARGINAL_BAND = 1e-7
 #: Participation groups that are not a motion of the vehicle.
-_NOT_PHYSICAL = ("delay", "actuator", "observer")
+NOT_PHYSICAL = ("delay", "actuator", "observer")
 # Eigenvalues (in s) this close, relative to their size, count as repeated.
 _REPEATED = 1e-6
 
@@ -180,13 +181,13 @@ def modes(eigenvalues: np.ndarray, vectors: np.ndarray, state_names: tuple[str, 
     share = (by_group[:, keep] @ near.T) / size
     order = np.argsort(-share, axis=0, kind="stable")
     wn, zeta, tau = _figures(sk)
-    physical_groups = [i for i, name in enumerate(names) if name not in _NOT_PHYSICAL]
+    physical_groups = [i for i, name in enumerate(names) if name not in NOT_PHYSICAL]
     out = []
     for a, k in enumerate(keep.tolist()):
         col = order[:, a].tolist()
         top = tuple((names[i], float(share[i, a])) for i in col[:2] if share[i, a] > 0)
         first = names[col[0]] if names else "actuator"
-        if size[a] > 1 and first not in _NOT_PHYSICAL:
+        if size[a] > 1 and first not in NOT_PHYSICAL:
             # One invariant subspace: as many physical groups as it has modes.
             physical = [names[i] for i in col if i in physical_groups]
             label = "/".join(sorted(physical[: int(size[a])]))
