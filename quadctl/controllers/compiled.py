@@ -25,6 +25,9 @@ Layouts (``n`` rotors):
     the last filtered rate are states ``_RATE_MEMORY .. _RATE_MEMORY + 9``, then the position loop's phase
     and its held acceleration set-point (3): it runs every ``decimation``-th sample.
 
+``LAW_PX4`` (PX4's cascade, :class:`~quadctl.controllers.px4.PX4Cascade`)
+    The layout of :mod:`quadctl.controllers.compiled_px4`; its registers from state 21 on.
+
 Integrator modes follow :class:`~quadctl.controllers.base.Integrator`: 1 = discrete (add ``e / rate``
 after each sample), 2 = continuous (integrate the previous sample's error over the elapsed time).
 """
@@ -37,12 +40,15 @@ import math
 import numpy as np
 
 from quadctl._numba import leaf
+from quadctl.controllers.compiled_px4 import STATE_NEEDED as _PX4_STATE
+from quadctl.controllers.compiled_px4 import px4_step
 
 __all__ = [
     "CompiledLaw",
     "LAW_FEEDBACK",
     "LAW_CASCADE",
     "LAW_OBSERVER",
+    "LAW_PX4",
     "LAW_WORK",
     "OBSERVER_STATES",
     "law_step",
@@ -51,12 +57,13 @@ __all__ = [
     "integrator_mode",
 ]
 
-LAW_FEEDBACK, LAW_CASCADE, LAW_OBSERVER = 1, 2, 3
+LAW_FEEDBACK, LAW_CASCADE, LAW_OBSERVER, LAW_PX4 = 1, 2, 3, 4
 #: Controller-state vector: two integrator blocks of 10 (values 4, pending errors 4, previous
 #: time, has-previous flag) at 0 and 10, the count of samples anti-windup held at 20, then the
 #: cascade's gyro filter delays (3 + 3) and last filtered rate (3) at 21, its position-loop phase at 30
-#: and held acceleration set-point (3) at 31.
-STATE_LEN = 34
+#: and held acceleration set-point (3) at 31. PX4's cascade keeps its registers from 21 on instead
+#: (:mod:`quadctl.controllers.compiled_px4`).
+STATE_LEN = max(34, _PX4_STATE)
 HELD = 20
 _RATE_MEMORY = 21
 _PHASE = 30
@@ -79,7 +86,7 @@ class CompiledLaw:
     Attributes
     ----------
     kind : int
-        ``LAW_FEEDBACK`` or ``LAW_CASCADE``.
+        ``LAW_FEEDBACK``, ``LAW_OBSERVER``, ``LAW_CASCADE`` or ``LAW_PX4``.
     params : ndarray, shape (p,)
         The flat parameter vector of that kind (module docstring).
     counts_held : bool
@@ -349,5 +356,7 @@ def law_step(
         _feedback(p, st, t, x, out, work)
     elif kind == LAW_OBSERVER:
         _observer(p, st, x, out, work)
+    elif kind == LAW_PX4:
+        px4_step(p, st, x, out, work)
     else:
         _cascade(p, st, t, x, out, work)

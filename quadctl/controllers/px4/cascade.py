@@ -46,6 +46,8 @@ import numpy as np
 
 from quadctl.controllers.base import ControllerBase, LawMaps, LinearController, Loops, PositionYawSetPoint
 from quadctl.controllers.cascade_law import CascadeMaps
+from quadctl.controllers.compiled import LAW_PX4, CompiledLaw
+from quadctl.controllers.compiled_px4 import REGISTERS, VECTORS, pack
 from quadctl.controllers.filters import alpha, lowpass2, lowpass2_coefficients
 from quadctl.controllers.px4.params import read_params
 from quadctl.controllers.px4.tune import PX4Tune, sih_differences, thrust_curve_at, thrust_signal
@@ -79,9 +81,8 @@ class _Layout:
 
     @staticmethod
     def build() -> _Layout:
-        sizes = dict(vint=3, vprev=3, vdf=3, g1=3, g2=3, wprev=3, d1=3, d2=3, rint=3, ytq=1, hold_thr=3, hold_rsp=3)
         out, at = {}, 0
-        for name, size in sizes.items():
+        for name, size in REGISTERS:
             out[name] = slice(at, at + size)
             at += size
         return _Layout(**out, size=at)
@@ -231,6 +232,31 @@ class PX4Cascade(CascadeMaps, PositionYawSetPoint, ControllerBase):
             b0, b1, b2, _, _ = self._gyro
             z[..., _L.g1] = z[..., _L.g2] = x[..., 9:12] / (b0 + b1 + b2)
         return z
+
+    def compiled_law(self) -> CompiledLaw:
+        """The flown law for the simulator's compiled loop (:mod:`quadctl.controllers.compiled_px4`): the
+        same stages as :meth:`_step` with every loop closed, to round-off."""
+        T, sch = self.tune, self.schedule
+        n = self.plant.n_inputs
+        header: dict[str, float] = {"n": n, "period": sch.period, "dt": self._dt, "g": self._g}
+        header |= {"thr_hover": self._thr_hover, "ytq_on": self._ytq is not None, "ytq_alpha": self._ytq or 0.0}
+        for on, prefix, coeffs in (("gyro_on", "g", self._gyro), ("dgyro_on", "d", self._dgyro)):
+            header[on] = coeffs is not None
+            names = (f"{prefix}{c}" for c in ("b0", "b1", "b2", "a1", "a2"))
+            header |= dict(zip(names, coeffs or (0.0,) * 5, strict=True))
+        for name in ("tilt_max", "thr_min", "thr_max", "thr_xy_margin", "yaw_weight", "thr_mdl_fac"):
+            header[name] = getattr(T, name)
+        header |= {"vel_max_xy": T.vel_max_xy, "vel_up": T.vel_up, "vel_down": T.vel_down}
+        header |= dict(zip(("ref_x", "ref_y", "ref_z", "ref_yaw"), self._ref, strict=True))
+        vectors = {k: getattr(T, k) for k in VECTORS}
+        each = np.ones(n)
+        rotors = {
+            "fmin": self._fmin * each, "fmax": self._fmax * each, "k_thrust": self._k * each,
+            "w_min": self._wmin * each, "w_max": self._wmax * each,
+        }  # fmt: skip
+        veld = np.array([-1.0 if a is None else a for a in self._veld_at])
+        schedule = (np.array(sch.att_run), np.array(sch.pos_run), np.array(sch.pos_steps), veld)
+        return CompiledLaw(LAW_PX4, pack(header, vectors, self._trim, rotors, T.mix, schedule))
 
     # -- the law ---------------------------------------------------------------------------------
 
