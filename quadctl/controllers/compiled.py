@@ -27,6 +27,8 @@ Layouts (``n`` rotors):
 
 ``LAW_PX4`` (PX4's cascade, :class:`~quadctl.controllers.px4.PX4Cascade`)
     The layout of :mod:`quadctl.controllers.compiled_px4`; its registers from state 21 on.
+``LAW_CRAZYFLIE`` (the Crazyflie firmware's cascade, :class:`~quadctl.controllers.crazyflie.CrazyflieCascade`)
+    The layout of :mod:`quadctl.controllers.compiled_crazyflie`; its registers from state 21 on.
 
 Integrator modes follow :class:`~quadctl.controllers.base.Integrator`: 1 = discrete (add ``e / rate``
 after each sample), 2 = continuous (integrate the previous sample's error over the elapsed time).
@@ -40,6 +42,8 @@ import math
 import numpy as np
 
 from quadctl._numba import leaf
+from quadctl.controllers.compiled_crazyflie import STATE_NEEDED as _CRAZYFLIE_STATE
+from quadctl.controllers.compiled_crazyflie import crazyflie_step
 from quadctl.controllers.compiled_px4 import STATE_NEEDED as _PX4_STATE
 from quadctl.controllers.compiled_px4 import px4_step
 
@@ -49,6 +53,7 @@ __all__ = [
     "LAW_CASCADE",
     "LAW_OBSERVER",
     "LAW_PX4",
+    "LAW_CRAZYFLIE",
     "LAW_WORK",
     "OBSERVER_STATES",
     "law_step",
@@ -57,13 +62,13 @@ __all__ = [
     "integrator_mode",
 ]
 
-LAW_FEEDBACK, LAW_CASCADE, LAW_OBSERVER, LAW_PX4 = 1, 2, 3, 4
+LAW_FEEDBACK, LAW_CASCADE, LAW_OBSERVER, LAW_PX4, LAW_CRAZYFLIE = 1, 2, 3, 4, 5
 #: Controller-state vector: two integrator blocks of 10 (values 4, pending errors 4, previous
 #: time, has-previous flag) at 0 and 10, the count of samples anti-windup held at 20, then the
 #: cascade's gyro filter delays (3 + 3) and last filtered rate (3) at 21, its position-loop phase at 30
-#: and held acceleration set-point (3) at 31. PX4's cascade keeps its registers from 21 on instead
-#: (:mod:`quadctl.controllers.compiled_px4`).
-STATE_LEN = max(34, _PX4_STATE)
+#: and held acceleration set-point (3) at 31. The flight stacks' cascades keep their registers from 21 on
+#: instead (:mod:`quadctl.controllers.compiled_px4`, :mod:`quadctl.controllers.compiled_crazyflie`).
+STATE_LEN = max(34, _PX4_STATE, _CRAZYFLIE_STATE)
 HELD = 20
 _RATE_MEMORY = 21
 _PHASE = 30
@@ -86,7 +91,7 @@ class CompiledLaw:
     Attributes
     ----------
     kind : int
-        ``LAW_FEEDBACK``, ``LAW_OBSERVER``, ``LAW_CASCADE`` or ``LAW_PX4``.
+        ``LAW_FEEDBACK``, ``LAW_OBSERVER``, ``LAW_CASCADE``, ``LAW_PX4`` or ``LAW_CRAZYFLIE``.
     params : ndarray, shape (p,)
         The flat parameter vector of that kind (module docstring).
     counts_held : bool
@@ -358,5 +363,7 @@ def law_step(
         _observer(p, st, x, out, work)
     elif kind == LAW_PX4:
         px4_step(p, st, x, out, work)
+    elif kind == LAW_CRAZYFLIE:
+        crazyflie_step(p, st, x, out, work)
     else:
         _cascade(p, st, t, x, out, work)

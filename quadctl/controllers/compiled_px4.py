@@ -2,7 +2,7 @@
 
 :func:`px4_step` is the flown branch of :meth:`quadctl.controllers.px4.PX4Cascade._step` (nonlinear,
 every loop closed, nothing injected) written in scalars: the same stages in the same order, so a
-compiled run and a Python run fly the same trajectory to round-off (``tests/test_px4_compiled.py``).
+compiled run and a Python run fly the same trajectory to round-off (``tests/test_flight_stacks_compiled.py``).
 The Python step stays the reference and the one the linearisation probes; this one only flies.
 
 The law's registers are :data:`REGISTERS` (the Python law's controller state, in its order), kept in
@@ -24,6 +24,7 @@ import math
 import numpy as np
 
 from quadctl._numba import leaf
+from quadctl.controllers.compiled_stack import lowpass2, rotmat_into, tick
 
 __all__ = ["REGISTERS", "SIZE", "BASE", "STATE_NEEDED", "HEADER", "VECTORS", "pack", "px4_step"]
 
@@ -68,11 +69,13 @@ HEADER = (
 VECTORS = (
     "pos_p", "vel_p", "vel_i", "vel_d", "att_p", "rate_max", "rate_p", "rate_i", "rate_d", "rate_ff", "int_lim",
 )  # fmt: skip
-(
-    _P_N, _P_PERIOD, _P_DT, _P_G, _P_THR_HOVER, _P_GYRO, _P_GB0, _P_GB1, _P_GB2, _P_GA1, _P_GA2, _P_DGYRO, _P_DB0,
-    _P_DB1, _P_DB2, _P_DA1, _P_DA2, _P_YTQ, _P_YTQ_A, _P_TILT, _P_THR_MIN, _P_THR_MAX, _P_XY_MARGIN, _P_YAW_W,
-    _P_FAC, _P_VXY, _P_VUP, _P_VDOWN, _P_REF,
-) = (*range(28), 28)  # fmt: skip
+_H = {name: i for i, name in enumerate(HEADER)}
+_P_N, _P_PERIOD, _P_DT, _P_G, _P_THR_HOVER = (_H[k] for k in ("n", "period", "dt", "g", "thr_hover"))
+_P_GYRO, _P_GB0, _P_GB1, _P_GB2, _P_DGYRO = (_H[k] for k in ("gyro_on", "gb0", "gb1", "gb2", "dgyro_on"))
+_P_YTQ, _P_YTQ_A, _P_TILT, _P_THR_MIN = (_H[k] for k in ("ytq_on", "ytq_alpha", "tilt_max", "thr_min"))
+_P_THR_MAX, _P_XY_MARGIN, _P_YAW_W = (_H[k] for k in ("thr_max", "thr_xy_margin", "yaw_weight"))
+_P_FAC, _P_VXY, _P_VUP, _P_VDOWN = (_H[k] for k in ("thr_mdl_fac", "vel_max_xy", "vel_up", "vel_down"))
+_P_REF = _H["ref_x"]
 _V = len(HEADER)
 _P_POS_P, _P_VEL_P, _P_VEL_I, _P_VEL_D, _P_ATT_P, _P_RATE_MAX = (_V + 3 * i for i in range(6))
 _P_RATE_P, _P_RATE_I, _P_RATE_D, _P_RATE_FF, _P_INT_LIM = (_V + 3 * i for i in range(6, 11))
@@ -131,19 +134,6 @@ def _start(p: np.ndarray, st: np.ndarray, x: np.ndarray) -> None:
             st[BASE + _G2 + i] = x[9 + i] / gain
     st[BASE + _COUNT] = 0.0
     st[BASE + _STARTED] = 1.0
-
-
-@leaf
-def _lowpass2(p: np.ndarray, o: int, st: np.ndarray, r1: int, r2: int, sample: float) -> float:
-    """One ``LowPassFilter2p::apply`` (coefficients ``p[o + 1 : o + 6]``, on when ``p[o]``), delays at
-    ``st[r1]``, ``st[r2]``."""
-    if p[o] == 0.0:
-        return sample
-    z1, z2 = st[r1], st[r2]
-    d0 = sample - z1 * p[o + 4] - z2 * p[o + 5]
-    st[r2] = z1
-    st[r1] = d0
-    return d0 * p[o + 1] + z1 * p[o + 2] + z2 * p[o + 3]
 
 
 @leaf
@@ -257,16 +247,7 @@ def _canonical(work: np.ndarray, o: int) -> None:
 def _attitude(p: np.ndarray, st: np.ndarray, x: np.ndarray, work: np.ndarray) -> None:
     """``PX4Cascade._attitude``: the rate set-point [rad/s] into the held register. Work: R at 0, qd's matrix
     at 9, q at 18, qd at 22, the arc at 26, qd_red at 30, q_mix / yaw_q / qd_w / qe at 34 .. 50."""
-    cf, sf = math.cos(x[3]), math.sin(x[3])
-    ct, s_t = math.cos(x[4]), math.sin(x[4])
-    cp, sp = math.cos(x[5]), math.sin(x[5])
-    R = (
-        cp * ct - sf * sp * s_t, -cf * sp, cp * s_t + ct * sf * sp,
-        sp * ct + cp * sf * s_t, cf * cp, sp * s_t - cp * ct * sf,
-        -cf * s_t, sf, cf * ct,
-    )  # fmt: skip
-    for i in range(9):
-        work[i] = R[i]
+    rotmat_into(x[3], x[4], x[5], work, 0)
     _quat_of(work, 0, 18)
     h = BASE + _HTHR
     t0, t1, t2 = st[h], st[h + 1], st[h + 2]
@@ -284,7 +265,7 @@ def _attitude(p: np.ndarray, st: np.ndarray, x: np.ndarray, work: np.ndarray) ->
         work[11 + 3 * i] = b3[i]
     _quat_of(work, 9, 22)
     # The shortest arc from the body's z axis (R's third column) to b3.
-    ez = (R[2], R[5], R[8])
+    ez = (work[2], work[5], work[8])
     cr = (ez[1] * b3[2] - ez[2] * b3[1], ez[2] * b3[0] - ez[0] * b3[2], ez[0] * b3[1] - ez[1] * b3[0])
     w = ez[0] * b3[0] + ez[1] * b3[1] + ez[2] * b3[2] + 1.0
     na = math.sqrt(w * w + cr[0] * cr[0] + cr[1] * cr[1] + cr[2] * cr[2])
@@ -322,8 +303,7 @@ def px4_step(p: np.ndarray, st: np.ndarray, x: np.ndarray, out: np.ndarray, work
     b = BASE
     if st[b + _STARTED] == 0.0:
         _start(p, st, x)
-    phase = int(st[b + _COUNT])
-    st[b + _COUNT] = float((phase + 1) % period)
+    phase = tick(st, b + _COUNT, period)
     if p[o_sched + period + phase] != 0.0:
         _velocity_loop(p, st, x, o_sched, phase, work)
     if p[o_sched + phase] != 0.0:
@@ -332,10 +312,10 @@ def px4_step(p: np.ndarray, st: np.ndarray, x: np.ndarray, out: np.ndarray, work
     dt = p[_P_DT]
     for i in range(3):
         w_raw = x[9 + i]
-        w_f = _lowpass2(p, _P_GYRO, st, b + _G1 + i, b + _G2 + i, w_raw)
+        w_f = lowpass2(p, _P_GYRO, st, b + _G1 + i, b + _G2 + i, w_raw)
         acc_raw = (w_raw - st[b + _WPREV + i]) / dt
         st[b + _WPREV + i] = w_raw
-        acc_f = _lowpass2(p, _P_DGYRO, st, b + _D1 + i, b + _D2 + i, acc_raw)
+        acc_f = lowpass2(p, _P_DGYRO, st, b + _D1 + i, b + _D2 + i, acc_raw)
         rsp = st[b + _HRSP + i]
         e = rsp - w_f
         work[i] = e

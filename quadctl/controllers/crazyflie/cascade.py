@@ -38,6 +38,8 @@ import numpy as np
 
 from quadctl.controllers.base import ControllerBase, LinearController, Loops, PositionYawSetPoint
 from quadctl.controllers.cascade_law import CascadeMaps
+from quadctl.controllers.compiled import LAW_CRAZYFLIE, CompiledLaw
+from quadctl.controllers.compiled_crazyflie import GROUPS, PID_FIELDS, pack
 from quadctl.controllers.crazyflie.motors import CMD_MAX, CommandModel, legacy_mixer
 from quadctl.controllers.crazyflie.params import BUILD, CrazyflieParams, parse_params
 from quadctl.controllers.filters import lowpass2, lowpass2_coefficients
@@ -53,8 +55,7 @@ __all__ = ["CrazyflieCascade", "MAIN_HZ", "ATTITUDE_HZ", "POSITION_HZ"]
 MAIN_HZ, ATTITUDE_HZ, POSITION_HZ = 1000.0, 500.0, 100.0
 
 _DEG = 180.0 / math.pi
-_GROUPS: tuple[str, ...] = ("g1", "g2", "rint", "rprev", "rd1", "rd2", "aint", "aprev", "ad1", "ad2")
-_GROUPS += ("vint", "vprev", "vd1", "vd2", "pint", "pprev", "pd1", "pd2", "hold_sp", "hold_out")
+_GROUPS = GROUPS
 _SLICES = {name: slice(3 * i, 3 * i + 3) for i, name in enumerate(_GROUPS)}
 _NZ = 3 * len(_GROUPS)
 # Register names in the report (the rate and attitude registers per body axis, the outer loops' per
@@ -264,6 +265,25 @@ class CrazyflieCascade(CascadeMaps, PositionYawSetPoint, ControllerBase):
         z[..., _SLICES["pprev"]] = _yaw_frame(x[..., 0:3], att[..., 2] / _DEG)
         return z
 
+    def compiled_law(self) -> CompiledLaw:
+        """The flown law for the simulator's compiled loop (:mod:`quadctl.controllers.compiled_crazyflie`):
+        the same stages as :meth:`_step` at the firmware's ticks, every loop closed, to round-off."""
+        p, cm, n = self.params, self.command, self.plant.n_inputs
+        header: dict[str, float] = {"n": n, "period": self.schedule.period, "gyro_on": self._gyro is not None}
+        header |= dict(zip(("gb0", "gb1", "gb2", "ga1", "ga2"), self._gyro or (0.0,) * 5, strict=True))
+        header |= dict(zip(("ref_x", "ref_y", "ref_z", "ref_yaw"), self._ref, strict=True))
+        header |= {"r_limit": p["posCtlPid.rLimit"], "p_limit": p["posCtlPid.pLimit"]}
+        header |= {"thrust_base": p["posCtlPid.thrustBase"], "thrust_min": p["posCtlPid.thrustMin"]}
+        header |= {"thrust_scale": BUILD["thrustScale"][0], "cmd_max": CMD_MAX, "pwm": cm.kind == "pwm"}
+        header |= dict(zip(("c0", "c1", "c2"), cm.curve, strict=True))
+        header |= {"cmd_thrust_min": cm.thrust_min, "cmd_thrust_max": cm.thrust_max}
+        pids = {name: _pid_data(pid) for name, pid in self._pids["firmware"].items()}
+        each = np.ones(n)
+        sch = self.schedule
+        schedule = (np.array(sch.att_run), np.array(sch.pos_run))
+        params = pack(header, pids, self._trim, self.mixer, self._fmin * each, self._fmax * each, schedule)
+        return CompiledLaw(LAW_CRAZYFLIE, params)
+
     # -- the law ---------------------------------------------------------------------------------
 
     def _step(
@@ -413,6 +433,16 @@ class CrazyflieCascade(CascadeMaps, PositionYawSetPoint, ControllerBase):
             "not modelled: the estimator, int16/uint16 truncation, arming and mode switches",
             *self.notes,
         ])  # fmt: skip
+
+
+def _pid_data(pid: _PID) -> dict[str, np.ndarray | float]:
+    """One PID as :func:`quadctl.controllers.compiled_crazyflie.pack` takes it."""
+    data: dict[str, np.ndarray | float] = {k: getattr(pid, k) for k in PID_FIELDS}
+    flt = np.zeros((3, 6))
+    if pid.d_filter is not None:
+        flt[:, 0] = 1.0
+        flt[:, 1:] = np.column_stack(pid.d_filter)
+    return data | {"dt": pid.dt, "wrap": float(pid.wrap_z), "filter": flt}
 
 
 def _attitude_deg(x: np.ndarray) -> np.ndarray:
