@@ -32,7 +32,7 @@ from rich.table import Table
 
 import quadctl
 from quadctl.controllers import build_controller
-from quadctl.controllers.mpc import reference_solution
+from quadctl.controllers.mpc import CARRIED, UNCONSTRAINED, reference_solution
 from quadctl.sim import initial_state, simulate
 
 Q12 = [10, 10, 10, 1, 1, 1, 1, 1, 1, 0.1, 0.1, 0.1]
@@ -52,7 +52,7 @@ def deviations(mpc, states: np.ndarray) -> np.ndarray:
     """The initial state of each QP, as the MPC forms it flying ``states`` one after the other (the
     12-state error; with the motors in the model, also the observer's motor estimate and the commands
     in flight): what the peers are given, so that every solver solves the same QPs."""
-    mpc.reset()
+    mpc._fresh()  # a fresh OSQP as well: reset() keeps its adapted step size
     out = []
     for x in states:
         out.append(mpc._prediction_state(mpc.error(x)))
@@ -184,7 +184,7 @@ def control_optimal_times(mpc, dxs: np.ndarray) -> tuple[np.ndarray, np.ndarray]
 
 def ours(mpc, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """quadctl's MPC on the same states, warm-started from one to the next as in flight."""
-    mpc.reset()
+    mpc._fresh()  # a fresh OSQP as well: reset() keeps its adapted step size
     times, moves = [], []
     for x in states:
         t0 = time.perf_counter()
@@ -257,7 +257,10 @@ def problem(title: str, vehicle: str, extra: dict, peers: bool) -> float | None:
     )
     for col in ("solver", "median ms", "p95 ms", "max ms", "err 1 m step [%]", "err offsets [%]", "note"):
         table.add_column(col, justify="left" if col in ("solver", "note") else "right")
-    qp_steps = np.array([i.iterations > 0 for i in run.info])
+    # A constraint binds where the unconstrained optimum fails a constraint: OSQP solves, or the last
+    # step's active set carried on does.
+    qp_steps = np.array([i.status != UNCONSTRAINED for i in run.info])
+    carried = np.array([i.status == CARRIED for i in run.info])
     peer_t: np.ndarray | None = None
     for name, solve in solvers:
         res_run, res_acc = solve(ctrl_states, run_dx), solve(acc_states, acc_dx)
@@ -269,7 +272,11 @@ def problem(title: str, vehicle: str, extra: dict, peers: bool) -> float | None:
         if name.startswith("quadctl"):
             note = f"QP on {100 * qp_steps.mean():.0f} % of steps"
             if qp_steps.any():
-                note += f", {int(np.median(iters[qp_steps]))} median iterations"
+                osqp_steps = qp_steps & ~carried
+                note += f" ({100 * carried[qp_steps].mean():.0f} % of them on the carried active set"
+                if osqp_steps.any():
+                    note += f", OSQP's median {int(np.median(iters[osqp_steps]))} iterations"
+                note += ")"
             ours_t = t
         elif name.startswith("OSQP sparse"):
             peer_t = t

@@ -1,6 +1,6 @@
 """The Crazyflie firmware's PID cascade compiled with numba, for the simulator's hot loop (``LAW_CRAZYFLIE``).
 
-:func:`crazyflie_step` is the flown branch of :meth:`quadctl.controllers.crazyflie.CrazyflieCascade._step`
+:func:`crazyflie_step` is the flown branch of the Python law's one-tick step (``CrazyflieCascade._step``:
 (nonlinear, the firmware's ticks, every loop closed, nothing injected) in scalars, stage for stage, so a
 compiled run and a Python run fly the same trajectory to round-off (``tests/test_flight_stacks_compiled.py``).
 

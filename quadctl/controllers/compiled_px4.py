@@ -1,6 +1,6 @@
 """PX4's multicopter cascade compiled with numba, for the simulator's hot loop (``LAW_PX4``).
 
-:func:`px4_step` is the flown branch of :meth:`quadctl.controllers.px4.PX4Cascade._step` (nonlinear,
+:func:`px4_step` is the flown branch of the Python law's one-sample step (``PX4Cascade._step``: nonlinear,
 every loop closed, nothing injected) written in scalars: the same stages in the same order, so a
 compiled run and a Python run fly the same trajectory to round-off (``tests/test_flight_stacks_compiled.py``).
 The Python step stays the reference and the one the linearisation probes; this one only flies.

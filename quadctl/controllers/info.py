@@ -40,16 +40,17 @@ class MPCInfo(ControllerInfo):
     ----------
     status : str
         OSQP's status of the last solve (``"unconstrained optimum feasible (no QP solved)"`` when its
-        unconstrained optimum met every constraint).
+        unconstrained optimum met every constraint, :data:`quadctl.controllers.mpc.CARRIED` when the
+        last step's active set, carried one sample on, solved it).
     iterations : int
         OSQP iterations of the last solve (0 when none was solved).
     solve_time, step_time : float
         The last solve's time and the whole step's [s].
     fallback : {"none", "shifted_plan", "lqr"}
         What moved the vehicle in the last step when its QP found no plan.
-    solves, fallbacks, fallbacks_shifted_plan, fallbacks_lqr, infeasible, unconstrained : int
-        Steps, steps that fell back (and by kind), primal/dual infeasible QPs, and steps whose unconstrained
-        optimum was feasible.
+    solves, fallbacks, fallbacks_shifted_plan, fallbacks_lqr, infeasible, unconstrained, carried : int
+        Steps, steps that fell back (and by kind), primal/dual infeasible QPs, steps whose unconstrained
+        optimum was feasible, and steps solved on the last step's active set (no OSQP iterations).
     max_solve_time : float
         The worst solve time [s].
     """
@@ -66,6 +67,7 @@ class MPCInfo(ControllerInfo):
     infeasible: int = 0
     max_solve_time: float = 0.0
     unconstrained: int = 0
+    carried: int = 0
 
     def counts(self) -> dict[str, Any]:
         """The deterministic counts (no times), and the fraction of steps that fell back: the JSON's ``mpc``."""

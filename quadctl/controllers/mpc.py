@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from quadctl.controllers.active_set import ActiveSet, KKTSystem, polish_active_set, solve_on_active_set
 from quadctl.controllers.base import LinearController, StateFeedback
 from quadctl.controllers.compiled import CompiledLaw
 from quadctl.controllers.info import MPCInfo
@@ -35,7 +36,6 @@ from quadctl.controllers.mpc_qp import (
     affine_optimum,
     build_qp,
     closed_loop_form,
-    polish_active_set,
     prediction_matrices,
 )
 from quadctl.controllers.spec import MPCSpec, TerminalP, _square, cross_weight, input_weight, state_weight
@@ -45,7 +45,8 @@ from quadctl.plant import Equilibrium, Quadrotor
 
 # The QP's names are re-exported: they were this module's before the QP got its own (mpc_qp).
 __all__ = [
-    "MPC", "CondensedQP", "ClosedLoopQP", "build_qp", "closed_loop_form", "prediction_matrices", "reference_solution",
+    "MPC", "CARRIED", "UNCONSTRAINED", "CondensedQP", "ClosedLoopQP", "build_qp", "closed_loop_form",
+    "prediction_matrices", "reference_solution",
 ]  # fmt: skip
 
 
@@ -73,17 +74,25 @@ def reference_solution(qp: CondensedQP, dx0: np.ndarray, eps: float = 1e-12) -> 
     return np.asarray(res.x) if res.info.status == "solved" else None
 
 
+#: The status of a step whose unconstrained optimum met every constraint (no QP solved).
+UNCONSTRAINED = "unconstrained optimum feasible (no QP solved)"
+
+
 @dataclasses.dataclass(frozen=True)
 class _Info:
-    status: str = "unconstrained optimum feasible (no QP solved)"
+    status: str = UNCONSTRAINED
     status_val: int = 0
     iter: int = 0
     solve_time: float = 0.0
 
 
+#: The status of a step whose QP was solved on the last step's active set, carried one sample on.
+CARRIED = "solved on the last step's active set (no OSQP iterations)"
+
+
 @dataclasses.dataclass(frozen=True)
 class _NoQP:
-    """What :meth:`MPC.solve` returns in place of OSQP's result when no constraint binds."""
+    """What :meth:`MPC.solve` returns in place of OSQP's result when OSQP did not run."""
 
     info: _Info = _Info()
     x: None = None
@@ -91,6 +100,7 @@ class _NoQP:
 
 
 _NO_QP = _NoQP()
+_CARRIED = _NoQP(_Info(status=CARRIED))
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -208,6 +218,7 @@ class MPC(StateFeedback):
         self._lqr_Kt_T = (to_thrusts @ self.K_lqr).T.copy()
         self.cqp = closed_loop_form(self.qp, Ad, Bd, self.K_lqr)
         self._Hinv = np.linalg.inv(self.cqp.qp.H)
+        self._kkt = KKTSystem.build(self._Hinv, self.cqp.qp.A)
         self._free = affine_optimum(self.cqp, self._Hinv)
         l, u = self.qp.bounds(np.zeros(Ad.shape[0]))
         if np.any(l > 1e-12) or np.any(u < -1e-12):
@@ -280,6 +291,8 @@ class MPC(StateFeedback):
         self._infeasible = 0
         self._max_solve_time = 0.0
         self.unconstrained = 0
+        self.carried = 0
+        self._active: ActiveSet | None = None
         nz = self.qp.H.shape[0]
         self._w = np.zeros(nz)
         self._warm: np.ndarray | None = None
@@ -305,9 +318,19 @@ class MPC(StateFeedback):
         if np.all(g >= qp.l0 - tol) and np.all(g <= qp.u0 + tol):
             self._w = free.W @ dx0 + free.w1
             self.unconstrained += 1
+            self._active = None
             return free.Z @ dx0 + free.z1, _NO_QP
         l, u = qp.bounds(dx0)
         q = qp.G @ dx0 + qp.h
+        # Where a constraint binds over several samples its active set mostly moves one stage on per
+        # sample: that set, solved exactly and checked against the KKT conditions, is the QP's optimum
+        # whenever it passes (by convexity), with no OSQP iteration. Else OSQP solves as before.
+        if self._active is not None:
+            found = solve_on_active_set(self._kkt, q, l, u, self._active.shifted(qp.earlier))
+            if found is not None:
+                self._w, self._active = found
+                self.carried += 1
+                return self.cqp.to_input_space(self._w, dx0), _CARRIED
         self._osqp.update(q=q, l=l, u=u)
         if self._warm is not None:
             self._osqp.warm_start(x=self._warm)
@@ -316,7 +339,9 @@ class MPC(StateFeedback):
         ok = res.info.status_val == self._solved and res.x is not None and np.all(np.isfinite(res.x))
         if not ok:
             return None, res
-        w = polish_active_set(self._Hinv, q, qp.A, l, u, res.x, res.y) if self.spec.polishing else res.x
+        w, self._active = res.x, None
+        if self.spec.polishing:
+            w, self._active = polish_active_set(self._kkt, q, qp.A, l, u, res.x, res.y)
         self._w = w
         return self.cqp.to_input_space(w, dx0), res
 
@@ -379,6 +404,7 @@ class MPC(StateFeedback):
             infeasible=self._infeasible,
             max_solve_time=self._max_solve_time,
             unconstrained=self.unconstrained,
+            carried=self.carried,
         )
 
     def linear_controller(self) -> LinearController:

@@ -1,5 +1,6 @@
 """The MPC's quadratic program: condensed over the input sequence, rewritten in the closed-loop
-paradigm, its unconstrained optimum in closed form, and an active-set polish of a solver's answer.
+paradigm, and its unconstrained optimum in closed form (its exact solution on an active set:
+:mod:`quadctl.controllers.active_set`).
 
 Pure functions of the hover model and the weights (numpy only); :mod:`quadctl.controllers.mpc` sets
 OSQP up on them and runs the law.
@@ -14,7 +15,7 @@ import numpy as np
 
 __all__ = [
     "AffineOptimum", "CondensedQP", "ClosedLoopQP", "affine_optimum", "build_qp", "closed_loop_form",
-    "polish_active_set", "prediction_matrices",
+    "prediction_matrices",
 ]  # fmt: skip
 
 
@@ -31,6 +32,9 @@ class CondensedQP:
     l0, u0 : ndarray, shape (nc,)
     L : ndarray, shape (nc, n)
     n_inputs, horizon, n_slack : int
+    earlier : ndarray of int, shape (nc,)
+        Each row's constraint one prediction stage earlier (the row it becomes when the horizon moves on by
+        one sample), -1 on the first stage's rows and on the slacks' own bounds.
     """
 
     H: np.ndarray
@@ -43,6 +47,7 @@ class CondensedQP:
     n_inputs: int
     horizon: int
     n_slack: int
+    earlier: np.ndarray
 
     def bounds(self, dx0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         shift = self.L @ dx0
@@ -126,7 +131,9 @@ def build_qp(
         H[nu:, nu:] = 2.0 * weight * np.eye(ns)
         h[nu:] = weight
     rows, lo, up, Lrows = [], [], [], []
+    staged: list[int] = []  # rows per stage of each block stacked over the N stages, in order
     r = input_map.shape[0]
+    staged.append(r)
     for k in range(N):
         blk = np.zeros((r, nu + ns))
         blk[:, k * m : (k + 1) * m] = input_map
@@ -140,6 +147,7 @@ def build_qp(
         SG, SP = Gam[sel], Phi[sel]
         blk = np.zeros((len(sel), nu + ns))
         blk[:, :nu] = SG
+        staged += [len(idx)] * (2 if ns else 1)
         if ns:
             # dx - s <= lim and dx + s >= -lim, each one-sided.
             up_blk, lo_blk = blk.copy(), blk.copy()
@@ -156,6 +164,7 @@ def build_qp(
             Lrows.append(-SP)
     for C, lo_c, up_c in output_bounds:
         C = np.asarray(C, dtype=float)
+        staged.append(C.shape[0])
         for k in range(N):
             rows_k = slice(k * n, (k + 1) * n)
             blk = np.zeros((C.shape[0], nu + ns))
@@ -182,7 +191,21 @@ def build_qp(
         n_inputs=m,
         horizon=N,
         n_slack=ns,
+        earlier=_earlier_rows(staged, N, ns),
     )
+
+
+def _earlier_rows(staged: Sequence[int], N: int, ns: int) -> np.ndarray:
+    """:attr:`CondensedQP.earlier` for blocks of ``staged[b]`` rows per stage over ``N`` stages, then ``ns``
+    stage-less rows."""
+    out = []
+    at = 0
+    for per in staged:
+        block = np.arange(N * per) + at
+        out.append(np.where(block - at >= per, block - per, -1))
+        at += N * per
+    out.append(np.full(ns, -1))
+    return np.concatenate(out).astype(np.int64)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -256,6 +279,7 @@ def closed_loop_form(qp: CondensedQP, Ad: np.ndarray, Bd: np.ndarray, K: np.ndar
         n_inputs=m,
         horizon=N,
         n_slack=qp.n_slack,
+        earlier=qp.earlier,
     )
     return ClosedLoopQP(qp=transformed, T=T, F=F, S=S)
 
@@ -300,46 +324,3 @@ def affine_optimum(cqp: ClosedLoopQP, Hinv: np.ndarray) -> AffineOptimum:
     D, d1 = qp.A @ W - qp.L, qp.A @ w1
     TS = cqp.T * cqp.S[None, :]
     return AffineOptimum(W, w1, D, d1, TS @ W + cqp.F, TS @ w1)
-
-
-def polish_active_set(
-    Hinv: np.ndarray, q: np.ndarray, A: np.ndarray, l: np.ndarray, u: np.ndarray, z: np.ndarray, y: np.ndarray
-) -> np.ndarray:
-    """Refine an ADMM solution of ``min 1/2 z'Hz + q'z, l <= Az <= u`` to the exact solution of its active set.
-
-    The active set is guessed as OSQP's polish does (Stellato et al., *OSQP*, Math. Prog. Comp. 2020,
-    sec. 5.2): row i is lower-active when ``A_i z - l_i < -y_i``, upper-active when
-    ``u_i - A_i z < y_i``. The equality-constrained QP on those rows is solved through the Schur
-    complement of the fixed Hessian (``Hinv`` = H^-1, computed once per MPC):
-    ``(A_a H^-1 A_a') nu = -A_a H^-1 q - b``, ``z = -H^-1 (q + A_a' nu)``. The refined point is kept
-    only if it is feasible (to 1e-9 of each bound's scale) and its multipliers have the active sides'
-    signs; otherwise ``z`` is returned unchanged.
-    """
-    Az = A @ z
-    lower = (Az - l) < -y
-    upper = (u - Az) < y
-    rows = np.nonzero(lower | upper)[0]
-    Hq = Hinv @ q
-    if rows.size == 0:
-        cand, nu = -Hq, np.zeros(0)
-    else:
-        Aa = A[rows]
-        b = np.where(lower[rows], l[rows], u[rows])
-        AH = Aa @ Hinv
-        try:
-            nu = np.linalg.solve(AH @ Aa.T, -(Aa @ Hq) - b)
-        except np.linalg.LinAlgError:
-            return z
-        cand = -(Hq + AH.T @ nu)
-    if not np.all(np.isfinite(cand)):
-        return z
-    Ac = A @ cand
-    tol = 1e-9 * np.maximum(
-        1.0, np.maximum(np.abs(np.nan_to_num(l, posinf=0, neginf=0)), np.abs(np.nan_to_num(u, posinf=0, neginf=0)))
-    )
-    if np.any(Ac < l - tol) or np.any(Ac > u + tol):
-        return z
-    # Multipliers: negative on a lower bound, positive on an upper bound (OSQP's sign convention).
-    if np.any(nu[lower[rows]] > 1e-12) or np.any(nu[upper[rows]] < -1e-12):
-        return z
-    return cand

@@ -321,6 +321,8 @@ class MPCSpec(LagOption):
     time_limit_s: float | None = Field(default=None, gt=0, description="per-solve OSQP time limit [s]")
     # Polishing turns the ADMM iterate into the exact solution of the active set it found: with active
     # constraints at eps 1e-4 it takes the first move's error from ~8 % to < 0.5 % (benchmarks/bench_mpc.py).
+    # The polished active set is also what the next step tries first (carried one sample on): off, every
+    # constrained step is OSQP's answer as it stands.
     polishing: bool = True
 
 

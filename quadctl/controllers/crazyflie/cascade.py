@@ -267,7 +267,7 @@ class CrazyflieCascade(CascadeMaps, PositionYawSetPoint, ControllerBase):
 
     def compiled_law(self) -> CompiledLaw:
         """The flown law for the simulator's compiled loop (:mod:`quadctl.controllers.compiled_crazyflie`):
-        the same stages as :meth:`_step` at the firmware's ticks, every loop closed, to round-off."""
+        the same stages as the Python step (``_step``) at the firmware's ticks, every loop closed, to round-off."""
         p, cm, n = self.params, self.command, self.plant.n_inputs
         header: dict[str, float] = {"n": n, "period": self.schedule.period, "gyro_on": self._gyro is not None}
         header |= dict(zip(("gb0", "gb1", "gb2", "ga1", "ga2"), self._gyro or (0.0,) * 5, strict=True))

@@ -235,7 +235,7 @@ class PX4Cascade(CascadeMaps, PositionYawSetPoint, ControllerBase):
 
     def compiled_law(self) -> CompiledLaw:
         """The flown law for the simulator's compiled loop (:mod:`quadctl.controllers.compiled_px4`): the
-        same stages as :meth:`_step` with every loop closed, to round-off."""
+        same stages as the Python step (``_step``) with every loop closed, to round-off."""
         T, sch = self.tune, self.schedule
         n = self.plant.n_inputs
         header: dict[str, float] = {"n": n, "period": sch.period, "dt": self._dt, "g": self._g}
