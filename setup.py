@@ -2,7 +2,8 @@
 
 The project's metadata is in pyproject.toml. Building a wheel (``pip install .``) runs the bundled
 default study once against the freshly built package; numba caches the kernels it compiles inside the
-package (``quadctl/_kernels``, see ``quadctl/_numba.py``) and the wheel carries them. They are keyed by
+package (``quadctl/_kernels``, see ``quadctl/_numba.py``) and the wheel carries them (the MPC's active-set
+solve is compiled too, on a two-variable problem: the types are the MPC's). They are keyed by
 the content of every kernel source together and this machine's CPU: a wheel moved to another machine recompiles. An
 editable install, ``QUADCTL_NO_PRECOMPILE=1`` or a failure here skips it (the first run then compiles,
 saying so on stderr).
@@ -18,7 +19,13 @@ import tempfile
 from setuptools import setup
 from setuptools.command.build_py import build_py
 
-_WARM = "import quadctl; quadctl.load_study().report()"
+# The default study's report, and the MPC's active-set solve (no study of the default kind calls it).
+_WARM = (
+    "import numpy as np, quadctl\n"
+    "quadctl.load_study().report()\n"
+    "from quadctl.controllers.active_set import ActiveSet, KKTSystem, solve_on_active_set as solve\n"
+    "solve(KKTSystem.build(np.eye(2), np.eye(2)), np.ones(2), -np.ones(2), np.ones(2), ActiveSet.empty())\n"
+)
 
 
 class BuildWithKernels(build_py):
