@@ -140,8 +140,9 @@ class SimOptions(Record):
         Motor and delay-FIFO state at t = 0 [N per rotor]; None = the flown vehicle's hover thrusts
         (the trim that held it at hover before the run).
     compiled : bool
-        Run a controller that offers a compiled law (LQR, LQI, PD cascade) inside the compiled
-        loop; False calls its Python ``compute()`` at every sample (same trajectory, slower).
+        Run a controller that offers a compiled law (LQR, LQI, PD cascade, PX4's and the Crazyflie's
+        cascades) inside the compiled loop; False calls its Python ``compute()`` at every sample (same
+        trajectory to round-off, slower).
     """
 
     _path = "simulation"
