@@ -331,6 +331,7 @@ class MPC(StateFeedback):
                 self._w, self._active = found
                 self.carried += 1
                 return self.cqp.to_input_space(self._w, dx0), _CARRIED
+            self._active = None  # OSQP's polished answer gives the next guess, or none if it fails
         self._osqp.update(q=q, l=l, u=u)
         if self._warm is not None:
             self._osqp.warm_start(x=self._warm)

@@ -247,7 +247,8 @@ class CrazyflieCascade(CascadeMaps, PositionYawSetPoint, ControllerBase):
     # -- run-time (CascadeMaps: compute, reset) -------------------------------------------------
 
     def controller_state(self) -> dict[str, np.ndarray]:
-        """The run-time registers by group (copies; empty before the first sample)."""
+        """The run-time registers by group (copies; empty before the first sample): the Python law's
+        (:meth:`compute`); a compiled flight keeps its registers in the simulator."""
         if self._z is None:
             return {}
         return {g: self._z[..., s].copy() for g, s in _SLICES.items()}

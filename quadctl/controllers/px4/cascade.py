@@ -218,7 +218,8 @@ class PX4Cascade(CascadeMaps, PositionYawSetPoint, ControllerBase):
     def controller_state(self) -> dict[str, np.ndarray]:
         """The run-time state by name (copies; empty before the first sample): the velocity and rate
         integrators, the filters' registers, and the outer loops' held outputs (``hold_thr``: the
-        normalised thrust vector, ``hold_rsp``: the rate set-point [rad/s]) between their samples."""
+        normalised thrust vector, ``hold_rsp``: the rate set-point [rad/s]) between their samples. These
+        are the Python law's (:meth:`compute`); a compiled flight keeps its registers in the simulator."""
         if self._z is None:
             return {}
         return {f.name: self._z[..., getattr(_L, f.name)].copy() for f in dataclasses.fields(_L) if f.name != "size"}
