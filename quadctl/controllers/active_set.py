@@ -4,9 +4,10 @@ For ``min 1/2 z'Hz + q'z`` s.t. ``l <= Az <= u`` with ``H`` and ``A`` fixed (the
 ``q``, ``l``, ``u`` move with the state), the equality-constrained QP on a set of rows held at their
 bounds has the closed form ``(A_a H^-1 A_a') nu = -A_a H^-1 q - b``, ``z = -H^-1 (q + A_a' nu)``. With
 ``A H^-1`` and ``A H^-1 A'`` computed once per QP (:class:`KKTSystem`), a set costs a Cholesky
-factorisation of its rows' block and two products, compiled (:func:`_kkt`): tens of microseconds where
-an OSQP solve takes a millisecond. A point that meets the KKT conditions (feasible, every multiplier of
-its side's sign) is the QP's optimum, by convexity, exactly to the linear solve's round-off, whoever
+factorisation of its rows' block and two products, compiled (:func:`_kkt`): where a constraint binds, the
+median MPC step took 0.33 ms against sparse OSQP's 5.2 ms on the rigid-body problem of
+``benchmarks/bench_mpc.py`` (docs/benchmarks.md). A point that meets the KKT conditions (feasible, every
+multiplier of its side's sign) is the QP's optimum, by convexity, exactly to the linear solve's round-off, whoever
 guessed the set; one that does not is corrected as a primal-dual active-set step does (Hintermüller, Ito
 and Kunisch, SIAM J. Optim. 13, 2002) a bounded number of times, then given up (None), and the MPC asks
 OSQP.
