@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import quadctl
-from quadctl.controllers.compiled import LAW_WORK, OBSERVER_STATES, STATE_LEN
+from quadctl.controllers.compiled import LAW_CRAZYFLIE, LAW_PX4, LAW_WORK, OBSERVER_STATES, STATE_LEN
 from quadctl.controllers.compiled_crazyflie import STATE_NEEDED as CRAZYFLIE_STATE
 from quadctl.controllers.compiled_px4 import STATE_NEEDED as PX4_STATE
 from quadctl.controllers.crazyflie import CrazyflieCascade
@@ -100,6 +100,6 @@ def test_the_compiled_law_moves_with_the_set_point(name: str) -> None:
 def test_the_compiled_laws_fit_the_simulators_state_and_scratch() -> None:
     assert STATE_LEN >= max(PX4_STATE, CRAZYFLIE_STATE)
     assert LAW_WORK + OBSERVER_STATES >= 50  # px4_step's scratch (the Crazyflie's needs 15 + n)
-    for name in ("px4-default", "crazyflie-stock"):
+    for name, kind in (("px4-default", LAW_PX4), ("crazyflie-stock", LAW_CRAZYFLIE)):
         _, law, _ = _law(name)
-        assert law.compiled_law() is not None
+        assert law.compiled_law().kind == kind

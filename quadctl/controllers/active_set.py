@@ -154,7 +154,9 @@ def _kkt(
     Hq, AHq, Ac = np.empty(nz), np.empty(nc), np.empty(nc)
     tol = np.empty(nc)
     rows, nu, rhs = np.empty(nc, np.int64), np.empty(nc), np.empty(nc)
-    S = np.empty((nc, nc))
+    # More active rows than unknowns are dependent (rank A_a H^-1 A_a' <= nz): such a set is refused
+    # before its factorisation, so the factor never needs more than nz x nz.
+    S = np.empty((min(nc, nz), min(nc, nz)))
     for j in range(nz):
         acc = 0.0
         for i in range(nz):
@@ -177,6 +179,8 @@ def _kkt(
             if state[r] != 0:
                 rows[k] = r
                 k += 1
+        if k > nz:
+            return False
         for a in range(k):
             ra = rows[a]
             rhs[a] = -AHq[ra] - (u[ra] if state[ra] == _UPPER else l[ra])

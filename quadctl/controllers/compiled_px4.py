@@ -295,7 +295,7 @@ def _attitude(p: np.ndarray, st: np.ndarray, x: np.ndarray, work: np.ndarray) ->
 @leaf
 def px4_step(p: np.ndarray, st: np.ndarray, x: np.ndarray, out: np.ndarray, work: np.ndarray) -> None:
     """One rate-loop sample of PX4's cascade: the rotor thrusts [N] into ``out`` (n,) for the measured
-    12-state ``x``; ``work`` holds at least ``50 + n`` floats (module docstring for the layouts)."""
+    12-state ``x``; ``work`` holds at least 50 floats (module docstring for the layouts)."""
     n, period = int(p[_P_N]), int(p[_P_PERIOD])
     o_rot = _FIXED
     o_mix = o_rot + 5 * n
