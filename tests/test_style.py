@@ -1,4 +1,5 @@
-"""The code base stays ruff clean (lint and format) and type-checks under mypy."""
+"""The code base stays ruff clean (lint and format). mypy runs in CI as its own step (``.ci/run``), not in
+the suite: a cold type check took 75 s of it, the same check CI runs again right after."""
 
 from __future__ import annotations
 
@@ -16,15 +17,6 @@ def test_ruff(args: list[str]) -> None:
     ruff = shutil.which("ruff")
     assert ruff, "ruff is part of the test extra"
     proc = subprocess.run([ruff, *args], cwd=ROOT, capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-
-
-@pytest.mark.slow
-def test_mypy_holds_the_package() -> None:
-    """Type checks on the package, as configured in pyproject.toml ([tool.mypy])."""
-    mypy = shutil.which("mypy")
-    assert mypy, "mypy is part of the test extra"
-    proc = subprocess.run([mypy], cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
@@ -48,18 +40,24 @@ def test_no_test_or_notebook_asserts_on_wall_clock_time() -> None:
     assert not mod.offences("import time\nt0 = time.perf_counter()\nassert 1 + 1 == 2\n", "t.py")
 
 
-@pytest.mark.slow
-def test_every_test_the_slow_list_names_exists() -> None:
+def test_every_test_the_slow_list_names_exists(request: pytest.FixtureRequest) -> None:
     """tests/slow.txt marks tests slow by node id: a renamed or removed test must leave it too, or the quick
-    set would silently grow back."""
+    set would silently grow back. The names are looked up in this session's collection (every xdist worker
+    collects the whole suite); a file this session did not collect is collected in a subprocess."""
     import sys
 
     from conftest import measured_slow
 
-    out = subprocess.run(
-        [sys.executable, "-m", "pytest", "--collect-only", "-q", "-o", "addopts=", "-p", "no:cacheprovider", "tests"],
-        capture_output=True, text=True, check=False, cwd=ROOT,
-    )  # fmt: skip
-    collected = {line for line in out.stdout.splitlines() if "::" in line}
-    assert collected, out.stderr
-    assert sorted(measured_slow() - collected) == []
+    listed = measured_slow()
+    session = {item.nodeid for item in request.session.items}
+    files = {item.nodeid.split("::", 1)[0] for item in request.session.items}
+    elsewhere = sorted({name.split("::", 1)[0] for name in listed} - files)
+    collected = set(session)
+    if elsewhere:
+        out = subprocess.run(
+            [sys.executable, "-m", "pytest", "--collect-only", "-q", "-o", "addopts=", "-p", "no:cacheprovider",
+             *elsewhere],
+            capture_output=True, text=True, check=False, cwd=ROOT,
+        )  # fmt: skip
+        collected |= {line for line in out.stdout.splitlines() if "::" in line}
+    assert sorted(listed - collected) == [], out.stderr if elsewhere else ""
