@@ -1,13 +1,18 @@
-"""Suite-wide collection rules (this file sits at the root so that they reach notebooks/ as well as tests/)."""
+"""Suite-wide rules (this file sits at the root so that they reach notebooks/ as well as tests/): the slow mark,
+and the kernels compiled once before the workers start."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
+ROOT = Path(__file__).resolve().parent
+
 #: The tests measured slow (tests/slow.txt: seconds, node id).
-SLOW_LIST = Path(__file__).resolve().parent / "tests" / "slow.txt"
+SLOW_LIST = ROOT / "tests" / "slow.txt"
 
 
 def measured_slow() -> set[str]:
@@ -24,3 +29,12 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         if item.nodeid.endswith(".ipynb") or ".ipynb::" in item.nodeid or item.nodeid in slow:
             item.add_marker(pytest.mark.slow)
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Compile the kernels once, before xdist's workers start (``quadctl._warm``): each worker would otherwise
+    compile the same kernels at once, and a subprocess a test starts before they were cached again. Nothing
+    when they are cached; a failure here is left to the tests that need the kernels to report."""
+    if hasattr(session.config, "workerinput") or session.config.option.collectonly:
+        return
+    subprocess.run([sys.executable, "-m", "quadctl._warm"], cwd=ROOT, check=False)

@@ -8,6 +8,7 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 _RUN = (
@@ -49,3 +50,25 @@ def test_kernels_compiled_in_one_copy_of_the_package_load_in_another(tmp_path: P
     metrics = second / "quadctl" / "metrics.py"
     metrics.write_text(metrics.read_text() + "\n# changed\n")
     assert _run(second) == "compiled"
+
+
+def test_the_warm_up_marker_names_the_kernel_sources_and_a_present_one_skips_the_compile(
+    tmp_path: Path, monkeypatch: Any
+) -> None:
+    """``python -m quadctl._warm`` (the build's and the suite's compile ahead) skips only where its marker for
+    these kernel sources and this CPU is in the cache folder in force."""
+    import quadctl._numba as shim
+    import quadctl._warm as warm
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    here = warm.marker()
+    assert os.path.dirname(here) == str(tmp_path)
+    monkeypatch.setattr(shim, "_kernel_sources_digest", lambda: "f" * 64)
+    assert warm.marker() != here  # an edited kernel source is a new marker
+
+    def refuse(*args: Any, **kwargs: Any) -> None:
+        raise AssertionError("compiled although the marker was there")
+
+    Path(warm.marker()).touch()
+    monkeypatch.setattr(subprocess, "Popen", refuse)
+    assert warm.main([]) == 0

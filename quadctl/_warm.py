@@ -1,0 +1,84 @@
+"""Compile quadctl's numba kernels ahead of their first use: ``python -m quadctl._warm``.
+
+The build of a wheel runs it (``setup.py``) and so does the test suite before its workers start (the root
+``conftest.py``): each xdist worker would otherwise compile the same kernels at the same time, and each
+subprocess a test starts before they were cached would compile them again.
+
+Two processes compile in parallel, one the analysis kernels (the default study's loop summary, and the MPC's
+active-set solve, which no study of the default kind calls) and one the flight (the simulator's ``fly``
+with every law in it, the largest). Compiled alone, one after the other, they took 31 s and 55 s here on
+2026-12-21 (numba's compile events, the default report with an empty cache).
+
+Once both succeed, a marker named by the kernel sources' digest and this CPU is left in the cache folder:
+a later call finds it and returns at once. Kernels the two parts do not reach still compile where first used.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+import sys
+
+__all__ = ["main", "marker"]
+
+_PARTS = ("analysis", "flight")
+
+
+def marker() -> str:
+    """The path of the marker that says this machine's cache holds the current kernels (module docstring)."""
+    import llvmlite.binding as llvm
+
+    from quadctl._numba import _PACKAGE, _kernel_sources_digest
+
+    folder = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(_PACKAGE, "_kernels")
+    features = hashlib.sha256(llvm.get_host_cpu_features().flatten().encode()).hexdigest()[:8]
+    cpu = f"{llvm.get_host_cpu_name()}-{features}"
+    return os.path.join(folder, f"warm-{_kernel_sources_digest()[:16]}-{cpu}")
+
+
+def _analysis() -> None:
+    import numpy as np
+
+    import quadctl
+    from quadctl.analysis.summary import loop_summary
+    from quadctl.controllers.active_set import ActiveSet, KKTSystem, solve_on_active_set
+
+    loop_summary(quadctl.load_study().setup)
+    solve_on_active_set(KKTSystem.build(np.eye(2), np.eye(2)), np.ones(2), -np.ones(2), np.ones(2), ActiveSet.empty())
+
+
+def _flight() -> None:
+    import quadctl
+    from quadctl.sim import simulate
+
+    study = quadctl.load_study()
+    study.simulate(duration=0.1)
+    s = study.setup
+    # The loop that calls a law's Python step (a law without a compiled form, or ``compiled: false``).
+    python_stepped = s.options.model_copy(update={"compiled": False})
+    simulate(s.flown_plant, study.controller, s.initial_state, 0.05, python_stepped)
+    study.report()  # the kernels after the flight (orbit, metrics); the analysis ones are cached by then
+
+
+def main(argv: list[str]) -> int:
+    """Compile the kernels (``argv`` empty: both parts in parallel, unless the marker exists) or one part."""
+    if argv:
+        {"analysis": _analysis, "flight": _flight}[argv[0]]()
+        return 0
+    done = marker()
+    if os.path.exists(done):
+        return 0
+    print("compiling quadctl's numba kernels (about a minute, once per checkout or install)", file=sys.stderr)
+    procs = [subprocess.Popen([sys.executable, "-m", "quadctl._warm", part]) for part in _PARTS]
+    codes = [p.wait() for p in procs]
+    if any(codes):
+        return 1
+    os.makedirs(os.path.dirname(done), exist_ok=True)
+    with open(done, "w", encoding="utf-8"):
+        pass
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
