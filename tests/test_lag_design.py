@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 import quadctl
 from quadctl.analysis.modes import min_damping
 from quadctl.cli import app
-from quadctl.controllers.lag import LagAugmentedLQR
+from quadctl.controllers.lag import PREDICTOR_DELAY, LagAugmentedLQR, _augmented_weights, integral_weights
 
 runner = CliRunner()
 ROOT = Path(__file__).resolve().parents[1]
@@ -221,3 +221,24 @@ def test_the_rigid_body_lqi_does_not_fly_the_measured_vehicle() -> None:
     assert rigid.verdict == "unstable" and not rigid.passed
     res = runner.invoke(app, ["report", str(study), "--set", "controller.design_model=rigid_body", "--format", "json"])
     assert res.exit_code == 1
+
+
+@pytest.mark.parametrize("config", [None, ROOT / "configs" / "crazyflie_lqi.yaml"], ids=["lqr", "lqi"])
+def test_past_its_threshold_the_predictor_gain_is_the_delay_augmented_riccati_gain(config: Path | None) -> None:
+    """A long delay's gain comes from the delay-free Riccati equation and the prediction over the commands
+    in flight (``_delayed_lqr``). It must be the gain ``control.dlqr`` finds on the delay-augmented design
+    model: measured 2.8e-9 (LQR) and 6.6e-9 (LQI) of the gain apart at 20 samples on 2026-12-21."""
+    import control
+
+    d = PREDICTOR_DELAY + 12
+    st = quadctl.load_study(config, overrides=[f"simulation.delay_steps={d}", "steps=[]"])
+    law = st.controller
+    D = law.design
+    ours = np.hstack([D.Kx, D.Kw, D.Kq] + ([] if D.Ki is None else [D.Ki]))
+    dm = D.model
+    assert dm.n_states == 12 + 4 + 4 * d + (0 if D.Ki is None else 4)
+    spec = law.spec
+    qi = None if D.Ki is None else integral_weights(spec, "controller")
+    Q, R, _ = _augmented_weights(spec, 4, dm.n_states, qi, "controller")
+    K, _, _ = control.dlqr(dm.A, dm.B, Q, R)
+    assert np.max(np.abs(K - ours)) <= 1e-7 * np.max(np.abs(K))

@@ -200,8 +200,9 @@ def lag_design(
     lin = linearize(plant, equilibrium, inputs=spec.input)
     m = lin.B.shape[1]
     qi = integral_weights(spec, path) if isinstance(spec, LQISpec) else None
-    A, B, Ad, Bd = _augmented_model(lin.A, lin.B, tau, dt, int(delay_steps), 0 if qi is None else len(qi))
-    K = design_lqr(A, B, *_augmented_weights(spec, m, A.shape[0], qi, path), dt)
+    h = 0 if qi is None else len(qi)
+    A, B, Ad, Bd = _augmented_model(lin.A, lin.B, tau, dt, int(delay_steps), h)
+    K = _delayed_lqr(spec, lin, tau, dt, int(delay_steps), qi, path)
     a = math.exp(-dt / tau)
     f_o = DEFAULT_OBSERVER_HZ if spec.observer_bandwidth_hz is None else spec.observer_bandwidth_hz
     pole = math.exp(-2.0 * math.pi * f_o * dt)
@@ -264,6 +265,45 @@ def _augmented_model(
         Aa[n - h :, n - h :] = np.eye(h)
         Aa[n - h :, list(INTEGRATED)] = dt * np.eye(h)
     return Aa, Ba, Ad, Bd
+
+
+#: Delays [samples] up to which the lag-aware LQR solves the delay-augmented Riccati equation (:func:`_delayed_lqr`).
+PREDICTOR_DELAY = 8
+
+
+def _delayed_lqr(
+    spec: LQRSpec | LQISpec | MPCSpec, lin: Any, tau: float, dt: float, d: int, qi: np.ndarray | None, path: str
+) -> np.ndarray:
+    """The discrete LQR gain over :func:`_augmented_model`'s state, by the predictor where it is exact.
+
+    Nothing weighs the commands in flight, so with no cross weight the optimal law is the delay-free
+    problem's ``u[k] = -K0 z[k+d]``, ``z`` = ``[dx, w, xi]`` predicted ``d`` samples on from the commands
+    in flight: ``z[k+d] = A0^d z[k] + sum_j A0^(d-1-j) B0 u[k-d+j]`` (the cost before ``k + d`` is
+    already decided, and after it the problem is the delay-free one from ``z[k+d]``). One Riccati equation
+    on ``12 + m + h`` states then serves any delay, where the augmented one grows with it: 414 ms against
+    8 ms at 20 samples, 13 s of a 100-sample delay's report (2026-12-21, here).
+
+    Up to ``PREDICTOR_DELAY`` samples the augmented equation is solved instead: it is what
+    ``control.dlqr`` solves on the study's design model, and the two differ by the Riccati solutions'
+    round-off (3e-8 of the gain at one sample, tests/test_public_api.py asks 1e-9). A cross weight
+    couples ``u[k]`` with ``dx[k]``, not with the prediction: that design solves the augmented equation.
+    """
+    m, h = lin.B.shape[1], 0 if qi is None else len(qi)
+    weights = _augmented_weights(spec, m, 12 + m + d * m + h, qi, path)
+    if d <= PREDICTOR_DELAY or weights[2] is not None:
+        A, B, _, _ = _augmented_model(lin.A, lin.B, tau, dt, d, h)
+        return design_lqr(A, B, *weights, dt)
+    A0, B0, _, _ = _augmented_model(lin.A, lin.B, tau, dt, 0, h)
+    K0 = design_lqr(A0, B0, *_augmented_weights(spec, m, 12 + m + h, qi, path), dt)
+    n0 = 12 + m
+    K = np.zeros((m, 12 + m + d * m + h))
+    G = K0.copy()  # K0 A0^i, from i = 0
+    for j in range(d - 1, -1, -1):  # the slot of u[k-d+j] gets K0 A0^(d-1-j) B0
+        K[:, n0 + j * m : n0 + (j + 1) * m] = G @ B0
+        G = G @ A0
+    K[:, :n0] = G[:, :n0]
+    K[:, n0 + d * m :] = G[:, n0:]
+    return K
 
 
 def _augmented_weights(
