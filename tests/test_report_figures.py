@@ -520,3 +520,29 @@ def test_the_bode_plot_marks_every_phase_crossing() -> None:
 
     for f in figs.values():
         plt.close(f)
+
+
+@pytest.mark.parametrize("dt", [None, 0.002], ids=["continuous", "sampled"])
+def test_a_long_delay_s_sparse_direct_solve_is_the_dense_one(dt: float | None, monkeypatch: pytest.MonkeyPatch) -> None:
+    """From ``SPARSE_FROM`` states a sparse ``A`` (a delay line's shift register) is solved by SuperLU: the
+    same L as the dense solve, on a loop of a 12-state body with a 100-sample delay line."""
+    import quadctl.analysis.freqresp as fr
+
+    rng = np.random.default_rng(7)
+    n0, d = 12, 100
+    n = n0 + d
+    A = np.zeros((n, n))
+    A[:n0, :n0] = rng.normal(size=(n0, n0)) - 3.0 * np.eye(n0)
+    A[:n0, n0] = rng.normal(size=n0)  # the oldest command drives the body
+    A[n0 : n - 1, n0 + 1 :] = np.eye(d - 1)  # the shift register
+    A[n - 1, :n0] = rng.normal(size=n0)  # the law's new command
+    B = np.zeros((n, 1))
+    B[n - 1, 0] = 1.0
+    C = rng.normal(size=(1, n))
+    w = np.geomspace(1e-3, 1e3, 25)
+    assert n >= fr.SPARSE_FROM and np.count_nonzero(A) <= 0.1 * n * n
+    sparse = fr.direct_response(A, B, C, dt, w)
+    monkeypatch.setattr(fr, "SPARSE_FROM", n + 1)
+    dense = fr.direct_response(A, B, C, dt, w)
+    assert np.max(np.abs(sparse - dense) / np.abs(dense)) < 1e-11
+    assert not np.array_equal(sparse, dense)  # two different solves, not one twice
