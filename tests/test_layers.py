@@ -12,8 +12,9 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parents[1] / "quadctl"
 
 # DESIGN.md's order, lowest first: errors -> vehicle -> rotations -> plant -> linearize -> controllers/ ->
-# sim/ -> analysis/ -> study -> (explore/, bridge/, identify/) -> report, plots -> cli. The foundations
-# (errors, validation, files, states, tables, the numba shim, named records) sit under everything.
+# sim/ -> analysis/ -> study -> (explore/, bridge/, identify/) -> report, plots -> cli (with _warm, the
+# build's compile ahead, which runs studies as the CLI does). The foundations (errors, validation, files,
+# states, tables, the numba shim, named records) sit under everything.
 LAYERS: list[tuple[str, ...]] = [
     (
         "quadctl.errors",
@@ -34,7 +35,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("quadctl.config", "quadctl.study"),
     ("quadctl.explore", "quadctl.bridge", "quadctl.identify", "quadctl.montecarlo", "quadctl.roa", "quadctl.tuning"),
     ("quadctl.report", "quadctl.summaries", "quadctl.plots", "quadctl.report_html"),
-    ("quadctl.cli",),
+    ("quadctl.cli", "quadctl._warm"),
 ]
 
 
