@@ -4,12 +4,14 @@ The build of a wheel runs it (``setup.py``) and so does the test suite before it
 ``conftest.py``): each xdist worker would otherwise compile the same kernels at the same time, and each
 subprocess a test starts before they were cached would compile them again.
 
-Two processes compile in parallel, one the analysis kernels (the default study's loop summary, and the MPC's
-active-set solve, which no study of the default kind calls) and one the flight (the simulator's ``fly``
-with every law in it, the largest). Compiled alone, one after the other, they took 31 s and 55 s here on
-2026-12-21 (numba's compile events, the default report with an empty cache).
+Three processes compile at once: the analysis kernels (the loop summaries of the default study and of the
+stock Crazyflie study, and the MPC's active-set solve, which no study of the default kind calls); the flight
+of the linear laws (``fly``), then the default report (the orbit and metrics kernels); and the flight of the
+flight stacks' cascades (``fly_stack``). From an empty cache here on 2026-12-21 (numba's compile events, two
+processes sharing the two cores): about 40 s of analysis, 39 s of ``fly`` and 10 s after it, and 33 s of
+``fly_stack``.
 
-Once both succeed, a marker named by the kernel sources' digest and this CPU is left in the cache folder:
+Once every part succeeds, a marker named by the kernel sources' digest and this CPU is left in the cache folder:
 a later call finds it and returns at once. Kernels the two parts do not reach still compile where first used.
 """
 
@@ -22,7 +24,9 @@ import sys
 
 __all__ = ["main", "marker"]
 
-_PARTS = ("analysis", "flight")
+_PARTS = ("analysis", "flight", "stacks")
+#: The stock Crazyflie study: a flight stack's cascade, every parameter at its firmware default.
+_CRAZYFLIE = {"vehicle": "crazyflie", "controller": {"type": "crazyflie"}, "steps": []}
 
 
 def marker() -> str:
@@ -44,7 +48,8 @@ def _analysis() -> None:
     from quadctl.analysis.summary import loop_summary
     from quadctl.controllers.active_set import ActiveSet, KKTSystem, solve_on_active_set
 
-    loop_summary(quadctl.load_study().setup)
+    for study in (quadctl.load_study(), quadctl.load_study(_CRAZYFLIE)):
+        loop_summary(study.setup)
     solve_on_active_set(KKTSystem.build(np.eye(2), np.eye(2)), np.ones(2), -np.ones(2), np.ones(2), ActiveSet.empty())
 
 
@@ -61,10 +66,16 @@ def _flight() -> None:
     study.report()  # the kernels after the flight (orbit, metrics); the analysis ones are cached by then
 
 
+def _stacks() -> None:
+    import quadctl
+
+    quadctl.load_study(_CRAZYFLIE).simulate(duration=0.05)
+
+
 def main(argv: list[str]) -> int:
-    """Compile the kernels (``argv`` empty: both parts in parallel, unless the marker exists) or one part."""
+    """Compile the kernels (``argv`` empty: every part at once, unless the marker exists) or one part."""
     if argv:
-        {"analysis": _analysis, "flight": _flight}[argv[0]]()
+        {"analysis": _analysis, "flight": _flight, "stacks": _stacks}[argv[0]]()
         return 0
     done = marker()
     if os.path.exists(done):

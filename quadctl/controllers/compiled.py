@@ -57,6 +57,7 @@ __all__ = [
     "LAW_WORK",
     "OBSERVER_STATES",
     "law_step",
+    "linear_law_step",
     "STATE_LEN",
     "HELD",
     "integrator_mode",
@@ -357,13 +358,24 @@ def law_step(
     ``st[20]`` counts samples whose integration anti-windup held. ``work`` is scratch space of
     ``LAW_WORK + n + OBSERVER_STATES`` floats, allocated once by the caller.
     """
+    if kind == LAW_PX4:
+        px4_step(p, st, x, out, work)
+    elif kind == LAW_CRAZYFLIE:
+        crazyflie_step(p, st, x, out, work)
+    else:
+        linear_law_step(kind, p, st, t, x, out, work)
+
+
+@leaf
+def linear_law_step(
+    kind: int, p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.ndarray, work: np.ndarray
+) -> None:
+    """:func:`law_step` for the linear laws only (``LAW_FEEDBACK``, ``LAW_OBSERVER``, ``LAW_CASCADE``): the
+    simulator's flight without the flight stacks' cascades in it, about half of its compile
+    (:func:`quadctl.sim.kernel.flight_kernel`)."""
     if kind == LAW_FEEDBACK:
         _feedback(p, st, t, x, out, work)
     elif kind == LAW_OBSERVER:
         _observer(p, st, x, out, work)
-    elif kind == LAW_PX4:
-        px4_step(p, st, x, out, work)
-    elif kind == LAW_CRAZYFLIE:
-        crazyflie_step(p, st, x, out, work)
     else:
         _cascade(p, st, t, x, out, work)

@@ -11,18 +11,21 @@ numba can compile them; ``tests/test_sim.py`` checks the two agree to 1e-12.
 from __future__ import annotations
 
 import math
+import types
 from typing import Any
 
 import numpy as np
 
 from quadctl._numba import compiled, leaf
-from quadctl.controllers.compiled import LAW_WORK, OBSERVER_STATES, law_step
+from quadctl.controllers.compiled import LAW_CRAZYFLIE, LAW_PX4, LAW_WORK, OBSERVER_STATES, law_step, linear_law_step
 
 __all__ = [
     "PARAM_LEN",
     "pack_params",
     "advance",
     "fly",
+    "fly_stack",
+    "flight_kernel",
     "profile",
     "derivative",
     "STATUS_OK",
@@ -396,13 +399,13 @@ def _store(j: int, s: Arr, w: Arr, S: Arr, W: Arr, X: Arr, xe: Arr) -> None:
         X[j, q] = xe[q]
 
 
-@compiled
-def fly(
+def _fly(
     S: Arr, W: Arr, X: Arr, P: Arr, D: Arr, limits: Arr, status: Arr, event_t: Arr, rec_x: Arr, rec_q: Arr,
     rec_w: Arr, rec_f: Arr, rec_cmd: Arr, sat: Arr, kind: int, params: Arr, cstate: Arr, queue: Arr, delay: int,
     c0: int, c1: int, sub: int, dt: float, stride: int, noise: Arr, trim: Arr, total: int,
 ) -> None:  # fmt: skip
-    """Fly N vehicles through controller samples ``c0 .. c1 - 1`` with a compiled law in the loop.
+    """Fly N vehicles through controller samples ``c0 .. c1 - 1`` with a compiled law in the loop
+    (compiled as :data:`fly` and :data:`fly_stack`, see :func:`flight_kernel`).
 
     The same sequence as the Python path, sample for sample: measure (state plus ``noise[j, c - c0]``),
     the law's command, the ``delay``-sample FIFO ``queue`` (N, delay, n), then ``sub`` physics steps.
@@ -467,3 +470,23 @@ def fly(
         _store(j, s, w, S, W, X, xe)
         for q in range(cst.shape[0]):
             cstate[j, q] = cst[q]
+
+
+def _with_law(fn: Any, name: str, law: Any) -> Any:
+    """``fn`` as its own function ``name`` whose ``law_step`` is ``law``: one source, two kernels (numba
+    binds a kernel's globals when it compiles, and caches each function under its own name)."""
+    out = types.FunctionType(fn.__code__, {**fn.__globals__, "law_step": law}, name, fn.__defaults__)
+    out.__qualname__, out.__doc__, out.__annotations__ = name, fn.__doc__, fn.__annotations__
+    return out
+
+
+#: :func:`_fly` with the linear laws (LQR, LQI, the observer laws, the PD cascade): the default study's.
+fly = compiled(_with_law(_fly, "fly", linear_law_step))
+#: :func:`_fly` with every law, the flight stacks' cascades included, whose compile it doubles (50 s
+#: against 25 s from an empty cache here, 2026-12-21).
+fly_stack = compiled(_with_law(_fly, "fly_stack", law_step))
+
+
+def flight_kernel(kind: int) -> Any:
+    """The compiled flight for a law of ``kind``: a study that flies no flight stack never compiles one."""
+    return fly_stack if kind in (LAW_PX4, LAW_CRAZYFLIE) else fly

@@ -282,10 +282,11 @@ def run(
     sat = np.zeros(N)
     if law is not None:
         cstate = np.zeros((N, STATE_LEN))
+        fly = kernel.flight_kernel(law.kind)
         for c0 in range(0, n_ctrl, CHUNK):
             c1 = min(n_ctrl, c0 + CHUNK)
             noise = _noise_chunk(rngs, std, c1 - c0)
-            kernel.fly(
+            fly(
                 S, W, X, P, D, limits, status, event_t, rec["x"], rec["q"], rec["w"], rec["f"], rec["cmd"], sat,
                 law.kind, law.params, cstate, queue, delay, c0, c1, sub, dt, stride, noise.reshape(N, -1, 12),
                 trim, total,
