@@ -75,16 +75,16 @@ def _dense_disk_margin(loop: object, channel: int) -> float:
     dt = loop.dt  # type: ignore[attr-defined]
     sys = control.ss(A, B, -C, np.zeros((1, 1)), dt=dt)
 
-    def half_st(w: float) -> float:
-        L = complex(np.squeeze(sys(np.exp(1j * w * dt))))
-        return abs((1 - L) / (2 * (1 + L)))
+    def half_st(w: float | np.ndarray) -> float | np.ndarray:
+        L = np.squeeze(sys(np.exp(1j * np.asarray(w) * dt)))  # python-control evaluates a whole grid at once
+        return np.abs((1 - L) / (2 * (1 + L)))
 
     w = np.logspace(-3, math.log10(math.pi / dt), 6000)
-    vals = [half_st(x) for x in w]
+    vals = half_st(w)
     k = int(np.argmax(vals))
     lo, hi = w[max(k - 1, 0)], w[min(k + 1, len(w) - 1)]
-    best = minimize_scalar(lambda x: -half_st(x), bounds=(lo, hi), method="bounded", options={"xatol": 1e-10})
-    return 1.0 / max(vals[k], -best.fun)
+    best = minimize_scalar(lambda x: -float(half_st(x)), bounds=(lo, hi), method="bounded", options={"xatol": 1e-10})
+    return 1.0 / max(float(vals[k]), -best.fun)
 
 
 @pytest.mark.parametrize(
@@ -99,12 +99,20 @@ def test_the_disk_margin_equals_an_independent_evaluation_on_both_symmetric_chan
 ) -> None:
     setup = quadctl.load_study(IDEAL).setup
     plant = flown_plant(setup.plant, Mismatch(mass_scale=mass_scale, motor_time_constant=tau))
+    independent: dict[int, float] = {}
+    first = None
     for grid in (800, 2000):  # the sweep's grid and the report's
         s = loop_summary(setup, plant, grid_points=grid)
         mx, my = s.margins[1].disk_margin, s.margins[2].disk_margin
         assert mx == pytest.approx(my, rel=1e-9)
+        # The grid is how the loop is searched, not which loop: the independent value is computed once.
+        loops = [broken_loop(s.loop, ch) for ch in (1, 2)]
+        first = first or loops
+        assert all(np.array_equal(a, b) for x, y in zip(first, loops, strict=True) for a, b in zip(x, y, strict=True))
         for ch in (1, 2):
-            assert s.margins[ch].disk_margin == pytest.approx(_dense_disk_margin(s.loop, ch), abs=1e-6)
+            if ch not in independent:
+                independent[ch] = _dense_disk_margin(s.loop, ch)
+            assert s.margins[ch].disk_margin == pytest.approx(independent[ch], abs=1e-6)
 
 
 def _json(args: list[str]) -> tuple[int, dict]:
