@@ -12,13 +12,17 @@ processes sharing the two cores): about 40 s of analysis, 39 s of ``fly`` and 10
 ``fly_stack``.
 
 Once every part succeeds, a marker named by the kernel sources' digest and this CPU is left in the cache folder:
-a later call finds it and returns at once. Kernels the two parts do not reach still compile where first used.
+a later call finds it and returns at once. Where the marker is missing but an installed quadctl (a wheel, whose
+build ran this) has it, the installed kernels are those of the same sources on this CPU: they are copied
+instead of compiled (CI installs the wheel, then tests the checkout). Kernels the parts do not reach still
+compile where first used.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import shutil
 import subprocess
 import sys
 
@@ -39,6 +43,31 @@ def marker() -> str:
     features = hashlib.sha256(llvm.get_host_cpu_features().flatten().encode()).hexdigest()[:8]
     cpu = f"{llvm.get_host_cpu_name()}-{features}"
     return os.path.join(folder, f"warm-{_kernel_sources_digest()[:16]}-{cpu}")
+
+
+def _installed_kernels() -> str:
+    """The ``_kernels`` folder of the installed distribution of quadctl (for an editable install, a path that
+    need not exist)."""
+    from importlib import metadata
+
+    try:
+        return os.path.abspath(str(metadata.distribution("quadctl").locate_file("quadctl/_kernels")))
+    except metadata.PackageNotFoundError:
+        return ""
+
+
+def _adopt(done: str) -> bool:
+    """Copy the installed package's kernels where ``done`` (:func:`marker`) says they belong, if that package
+    holds the same marker; False when it does not (module docstring)."""
+    here, there = os.path.dirname(done), _installed_kernels()
+    if not there or os.path.abspath(there) == os.path.abspath(here):
+        return False
+    if not os.path.exists(os.path.join(there, os.path.basename(done))):
+        return False
+    shutil.copytree(there, here, dirs_exist_ok=True)
+    print(f"quadctl's numba kernels: the installed package's, compiled for these sources on this CPU ({there})",
+          file=sys.stderr)  # fmt: skip
+    return True
 
 
 def _analysis() -> None:
@@ -78,7 +107,7 @@ def main(argv: list[str]) -> int:
         {"analysis": _analysis, "flight": _flight, "stacks": _stacks}[argv[0]]()
         return 0
     done = marker()
-    if os.path.exists(done):
+    if os.path.exists(done) or _adopt(done):
         return 0
     print("compiling quadctl's numba kernels (about a minute, once per checkout or install)", file=sys.stderr)
     procs = [subprocess.Popen([sys.executable, "-m", "quadctl._warm", part]) for part in _PARTS]

@@ -72,3 +72,35 @@ def test_the_warm_up_marker_names_the_kernel_sources_and_a_present_one_skips_the
     Path(warm.marker()).touch()
     monkeypatch.setattr(subprocess, "Popen", refuse)
     assert warm.main([]) == 0
+
+
+def test_the_warm_up_adopts_an_installed_package_s_kernels_only_under_its_own_marker(
+    tmp_path: Path, monkeypatch: Any
+) -> None:
+    """CI installs the wheel (whose build compiled the kernels) and tests the checkout: the warm-up copies the
+    installed kernels where they carry this checkout's marker, and compiles where they do not."""
+    import quadctl._warm as warm
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
+    installed = tmp_path / "site" / "quadctl" / "_kernels"
+    (installed / "sim").mkdir(parents=True)
+    (installed / "sim" / "kernel.fly-1.py311.nbi").write_text("index")
+    monkeypatch.setattr(warm, "_installed_kernels", lambda: str(installed))
+    started: list[list[str]] = []
+
+    class Done:
+        def __init__(self, args: list[str]) -> None:
+            started.append(args)
+
+        def wait(self) -> int:
+            return 0
+
+    monkeypatch.setattr(subprocess, "Popen", Done)
+    (installed / "warm-0000000000000000-othercpu").touch()  # another build's marker
+    assert warm.main([]) == 0 and len(started) == len(warm._PARTS)  # compiled
+    Path(warm.marker()).unlink()
+    started.clear()
+    (installed / os.path.basename(warm.marker())).touch()
+    assert warm.main([]) == 0 and started == []  # adopted, not compiled
+    assert (tmp_path / "cache" / "sim" / "kernel.fly-1.py311.nbi").read_text() == "index"
+    assert os.path.exists(warm.marker())
