@@ -27,9 +27,11 @@ that passes (searched downward) is named in the error.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import itertools
 import math
-from collections.abc import Callable
+import types
+from collections.abc import Callable, Mapping
 from typing import Literal
 
 import numpy as np
@@ -142,8 +144,12 @@ class CascadePlacement:
 # --- the sampled axis: plant x law, with one loop broken -------------------------------------------------
 
 
-def _plant(model: AxisModel) -> tuple[np.ndarray, np.ndarray, dict[str, int]]:
-    """ZOH plant of the axis and its state indices (``m`` the lagged input, absent for ideal motors)."""
+@functools.lru_cache(maxsize=64)
+def _plant(model: AxisModel) -> tuple[np.ndarray, np.ndarray, Mapping[str, int]]:
+    """ZOH plant of the axis and its state indices (``m`` the lagged input, absent for ideal motors).
+
+    Cached (read-only arrays): a placement evaluates hundreds of gains on the same few axis models, and the
+    matrix exponential was a third of its time."""
     names = ["p", "v"] + ([] if model.vertical else ["th", "w"]) + (["m"] if model.tau > 0 else [])
     idx = {k: i for i, k in enumerate(names)}
     n = len(names)
@@ -159,7 +165,9 @@ def _plant(model: AxisModel) -> tuple[np.ndarray, np.ndarray, dict[str, int]]:
     else:
         B[last, 0] = 1.0
     Ad, Bd = zoh(A, B, model.dt)
-    return Ad, Bd, idx
+    Ad.setflags(write=False)
+    Bd.setflags(write=False)
+    return Ad, Bd, types.MappingProxyType(idx)
 
 
 def axis_loop(
@@ -288,11 +296,9 @@ def _responses(model: AxisModel, g: AxisGains, stage: Stage, w: np.ndarray) -> n
     k = _stage_states(ix, stage, model.vertical)
     A, B, T = A[np.ix_(k, k)], B[k], T[:, k]
     z = np.exp(1j * w * model.dt)
-    eye = np.eye(len(k))
-    out = np.empty((T.shape[0], len(w)), dtype=complex)
-    for i, zi in enumerate(z):
-        out[:, i] = -(T @ np.linalg.solve(zi * eye - A, B))[:, 0]
-    return out
+    # One LAPACK solve per frequency, in one call: (len(w), n, n) systems against B (n, 1).
+    X = np.linalg.solve(z[:, None, None] * np.eye(len(k)) - A, np.broadcast_to(B, (len(w), *B.shape)))
+    return -(T @ X)[:, :, 0].T
 
 
 def _stable(model: AxisModel, g: AxisGains, stage: Stage) -> bool:
