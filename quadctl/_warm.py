@@ -45,29 +45,26 @@ def marker() -> str:
     return os.path.join(folder, f"warm-{_kernel_sources_digest()[:16]}-{cpu}")
 
 
-def _installed_kernels() -> str:
-    """The ``_kernels`` folder of the installed distribution of quadctl (for an editable install, a path that
-    need not exist)."""
+def _installed_kernels() -> list[str]:
+    """The ``_kernels`` folders of every installed distribution of quadctl on the path (a checkout built in
+    place lists its own ``quadctl.egg-info`` too; an editable install's folder need not exist)."""
     from importlib import metadata
 
-    try:
-        return os.path.abspath(str(metadata.distribution("quadctl").locate_file("quadctl/_kernels")))
-    except metadata.PackageNotFoundError:
-        return ""
+    found = (os.path.abspath(str(d.locate_file("quadctl/_kernels"))) for d in metadata.distributions(name="quadctl"))
+    return list(dict.fromkeys(found))
 
 
 def _adopt(done: str) -> bool:
-    """Copy the installed package's kernels where ``done`` (:func:`marker`) says they belong, if that package
-    holds the same marker; False when it does not (module docstring)."""
-    here, there = os.path.dirname(done), _installed_kernels()
-    if not there or os.path.abspath(there) == os.path.abspath(here):
-        return False
-    if not os.path.exists(os.path.join(there, os.path.basename(done))):
-        return False
-    shutil.copytree(there, here, dirs_exist_ok=True)
-    print(f"quadctl's numba kernels: the installed package's, compiled for these sources on this CPU ({there})",
-          file=sys.stderr)  # fmt: skip
-    return True
+    """Copy an installed package's kernels where ``done`` (:func:`marker`) says they belong, if that package
+    holds the same marker; False when none does (module docstring)."""
+    here = os.path.abspath(os.path.dirname(done))
+    for there in _installed_kernels():
+        if there != here and os.path.exists(os.path.join(there, os.path.basename(done))):
+            shutil.copytree(there, here, dirs_exist_ok=True)
+            print(f"quadctl's numba kernels: the installed package's, compiled for these sources on this CPU ({there})",
+                  file=sys.stderr)  # fmt: skip
+            return True
+    return False
 
 
 def _analysis() -> None:

@@ -85,7 +85,7 @@ def test_the_warm_up_adopts_an_installed_package_s_kernels_only_under_its_own_ma
     installed = tmp_path / "site" / "quadctl" / "_kernels"
     (installed / "sim").mkdir(parents=True)
     (installed / "sim" / "kernel.fly-1.py311.nbi").write_text("index")
-    monkeypatch.setattr(warm, "_installed_kernels", lambda: str(installed))
+    monkeypatch.setattr(warm, "_installed_kernels", lambda: [str(tmp_path / "elsewhere"), str(installed)])
     started: list[list[str]] = []
 
     class Done:
