@@ -1,7 +1,7 @@
 """Rewrite tests/slow.txt from a whole-suite run's durations: ``pytest --durations=0 > LOG``, then
 ``python scripts/measure_slow.py LOG --commit SHA``.
 
-A test is listed when its setup and call took 6 s or more together. Notebooks are not listed (the root
+A test is listed when its setup and call took 2 s or more together. Notebooks are not listed (the root
 conftest.py marks every notebook slow), and neither is a test marked slow in its own file.
 """
 
@@ -14,7 +14,7 @@ import re
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-SLOW_S = 6.0
+SLOW_S = 2.0
 _LINE = re.compile(r"^\s*([\d.]+)s (setup|call|teardown)\s+(\S+)")
 
 
@@ -52,7 +52,7 @@ def main() -> None:
     )
     today = datetime.date.today().isoformat()
     head = [
-        "# Tests marked slow by measurement (the root conftest.py reads this file): setup and call took 6 s or",
+        "# Tests marked slow by measurement (the root conftest.py reads this file): setup and call took 2 s or",
         f"# more together in `pytest --durations=0` at {args.commit}, {today} on the 2-core machine (a fresh clone).",
         "# A test marked in its own file (@pytest.mark.slow) is not listed, nor are the notebooks (all slow).",
         "# Re-measure with scripts/measure_slow.py when a test's time moves.",
