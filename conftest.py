@@ -18,13 +18,19 @@ SLOW_LIST = ROOT / "tests" / "slow.txt"
 def measured_slow() -> set[str]:
     """The node ids tests/slow.txt lists."""
     lines = SLOW_LIST.read_text(encoding="utf-8").splitlines()
-    return {line.split()[1] for line in lines if line.strip() and not line.startswith("#")}
+    return {line.split(None, 1)[1].strip() for line in lines if line.strip() and not line.startswith("#")}
 
 
-def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+#: Every node id this session collected, before ``-m``/``-k`` deselect any (read by tests/test_style.py).
+COLLECTED = pytest.StashKey[frozenset[str]]()
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Marks ``slow`` the notebooks (executed by nbmake, seconds each) and the tests tests/slow.txt lists, so
     that ``pytest -m "not slow"`` is the quick set (a hook in tests/conftest.py never saw the notebooks: a
     conftest reaches only the folder it sits in)."""
+    config.stash[COLLECTED] = frozenset(item.nodeid for item in items)
     slow = measured_slow()
     for item in items:
         if item.nodeid.endswith(".ipynb") or ".ipynb::" in item.nodeid or item.nodeid in slow:

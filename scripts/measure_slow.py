@@ -15,7 +15,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SLOW_S = 2.0
-_LINE = re.compile(r"^\s*([\d.]+)s (setup|call|teardown)\s+(\S+)")
+_LINE = re.compile(r"^\s*([\d.]+)s (setup|call|teardown)\s+(.+?)\s*$")
 
 
 def durations(log: str) -> dict[str, float]:
@@ -46,6 +46,10 @@ def main() -> None:
     parser.add_argument("--commit", required=True)
     args = parser.parse_args()
     times = durations(Path(args.log).read_text(encoding="utf-8"))
+    # An id that embeds the checkout's absolute path names the test only in that checkout.
+    for node in [n for n in times if "[/" in n]:
+        print(f"not listed, its id holds an absolute path (give the parametrisation ids): {node}")
+        del times[node]
     slow = sorted(
         ((t, n) for n, t in times.items() if t >= SLOW_S and ".ipynb" not in n and not marked_in_file(n)),
         reverse=True,

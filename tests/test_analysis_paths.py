@@ -194,7 +194,11 @@ MISMATCHES = [
 ]  # fmt: skip
 
 
-@pytest.mark.parametrize(("path", "mismatch", "built", "pm", "pm_design", "passes"), MISMATCHES)
+@pytest.mark.parametrize(
+    ("path", "mismatch", "built", "pm", "pm_design", "passes"),
+    MISMATCHES,
+    ids=["ideal-lag", "hummingbird-lag", "lqi-mass"],
+)
 def test_the_report_judges_the_flown_loop_equal_to_the_frozen_law_on_that_vehicle(
     tmp_path: Path, path: str, mismatch: str, built: str, pm: float | None, pm_design: float | None,
     passes: bool | None,

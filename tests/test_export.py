@@ -36,7 +36,7 @@ def _export(tmp_path: Path, study: str | None, to: str, suffix: str, *sets: str)
 
 
 @pytest.mark.parametrize(("to", "suffix"), [("yaml", ".yaml"), ("json", ".json")])
-@pytest.mark.parametrize("study", [IDEAL, str(ROOT / "configs" / "crazyflie_lqi.yaml")])
+@pytest.mark.parametrize("study", [IDEAL, str(ROOT / "configs" / "crazyflie_lqi.yaml")], ids=["ideal", "lqi"])
 def test_frozen_gains_reload_as_the_same_design(tmp_path: Path, to: str, suffix: str, study: str | None) -> None:
     gains = _export(tmp_path, study, to, suffix)
     if to == "json":

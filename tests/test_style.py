@@ -42,15 +42,16 @@ def test_no_test_or_notebook_asserts_on_wall_clock_time() -> None:
 
 def test_every_test_the_slow_list_names_exists(request: pytest.FixtureRequest) -> None:
     """tests/slow.txt marks tests slow by node id: a renamed or removed test must leave it too, or the quick
-    set would silently grow back. The names are looked up in this session's collection (every xdist worker
-    collects the whole suite); a file this session did not collect is collected in a subprocess."""
+    set would silently grow back. The names are looked up in this session's collection before ``-m`` or
+    ``-k`` deselected any (every xdist worker collects the whole suite); a file this session did not collect
+    is collected in a subprocess."""
     import sys
 
-    from conftest import measured_slow
+    from conftest import COLLECTED, measured_slow
 
     listed = measured_slow()
-    session = {item.nodeid for item in request.session.items}
-    files = {item.nodeid.split("::", 1)[0] for item in request.session.items}
+    session = set(request.config.stash[COLLECTED])
+    files = {nodeid.split("::", 1)[0] for nodeid in session}
     elsewhere = sorted({name.split("::", 1)[0] for name in listed} - files)
     collected = set(session)
     if elsewhere:
