@@ -7,9 +7,9 @@ subprocess a test starts before they were cached would compile them again.
 Three processes compile at once: the analysis kernels (the loop summaries of the default study and of the
 stock Crazyflie study, and the MPC's active-set solve, which no study of the default kind calls); the flight
 of the linear laws (``fly``), then the default report (the orbit and metrics kernels); and the flight of the
-flight stacks' cascades (``fly_stack``). From an empty cache here on 2026-12-21 (numba's compile events, two
-processes sharing the two cores): about 40 s of analysis, 39 s of ``fly`` and 10 s after it, and 33 s of
-``fly_stack``.
+flight stacks' cascades (``fly_stack``). From an empty cache here on 2026-12-21 the three took 63 s (numba's
+compile events in an earlier run of two processes on the two cores: about 40 s of analysis, 39 s of ``fly``
+and 10 s after it, and 33 s of ``fly_stack``).
 
 Once every part succeeds, a marker named by the kernel sources' digest and this CPU is left in the cache folder:
 a later call finds it and returns at once. Where the marker is missing but an installed quadctl (a wheel, whose
