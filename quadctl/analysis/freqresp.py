@@ -346,27 +346,26 @@ def direct_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, dt: float | Non
     b = np.asarray(B, dtype=float)[:, 0].astype(complex)
     c = np.asarray(C, dtype=float)[0]
     eye = np.eye(n)
-    solve = _sparse_solver(A) if n >= SPARSE_FROM and np.count_nonzero(A) <= 0.1 * n * n else None
+    # z I - A = (z - 1) I + (I - A), with z - 1 = expm1(j w dt) to full relative accuracy.
+    base = -A if dt is None else eye - A
+    solve = _sparse_solver(base) if n >= SPARSE_FROM and np.count_nonzero(A) <= 0.1 * n * n else None
     out = np.empty(len(w), dtype=complex)
     for k, x in enumerate(np.asarray(w, dtype=float)):
-        # z I - A = (z - 1) I + (I - A), with z - 1 = expm1(j w dt) to full relative accuracy.
-        shift, base = (1j * x, -A) if dt is None else (complex(np.expm1(1j * x * dt)), eye - A)
-        out[k] = -(c @ (np.linalg.solve(shift * eye + base, b) if solve is None else solve(shift, dt, b)))
+        shift = 1j * x if dt is None else complex(np.expm1(1j * x * dt))
+        out[k] = -(c @ (np.linalg.solve(shift * eye + base, b) if solve is None else solve(shift, b)))
     return out
 
 
-def _sparse_solver(A: np.ndarray) -> Any:
-    """``(shift, dt, b) -> (shift I + base)^-1 b`` by SuperLU, ``base`` = ``-A`` (continuous, ``dt`` None) or
-    ``I - A`` (sampled), as :func:`direct_response` forms them."""
+def _sparse_solver(base: np.ndarray) -> Any:
+    """``(shift, b) -> (shift I + base)^-1 b`` by SuperLU (``base`` as :func:`direct_response` forms it)."""
     import scipy.sparse as sparse
     from scipy.sparse.linalg import splu
 
-    n = A.shape[0]
-    eye = sparse.identity(n, dtype=complex, format="csc")
-    bases = {True: sparse.csc_matrix(-A, dtype=complex), False: (eye - sparse.csc_matrix(A, dtype=complex)).tocsc()}
+    eye = sparse.identity(base.shape[0], dtype=complex, format="csc")
+    M0 = sparse.csc_matrix(base, dtype=complex)
 
-    def solve(shift: complex, dt: float | None, b: np.ndarray) -> np.ndarray:
-        return np.asarray(splu((shift * eye + bases[dt is None]).tocsc()).solve(b))
+    def solve(shift: complex, b: np.ndarray) -> np.ndarray:
+        return np.asarray(splu((shift * eye + M0).tocsc()).solve(b))
 
     return solve
 

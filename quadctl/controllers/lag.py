@@ -202,7 +202,7 @@ def lag_design(
     qi = integral_weights(spec, path) if isinstance(spec, LQISpec) else None
     h = 0 if qi is None else len(qi)
     A, B, Ad, Bd = _augmented_model(lin.A, lin.B, tau, dt, int(delay_steps), h)
-    K = _delayed_lqr(spec, lin, tau, dt, int(delay_steps), qi, path)
+    K = _delayed_lqr(spec, A, B, int(delay_steps), dt, qi, path)
     a = math.exp(-dt / tau)
     f_o = DEFAULT_OBSERVER_HZ if spec.observer_bandwidth_hz is None else spec.observer_bandwidth_hz
     pole = math.exp(-2.0 * math.pi * f_o * dt)
@@ -272,9 +272,16 @@ PREDICTOR_DELAY = 8
 
 
 def _delayed_lqr(
-    spec: LQRSpec | LQISpec | MPCSpec, lin: Any, tau: float, dt: float, d: int, qi: np.ndarray | None, path: str
+    spec: LQRSpec | LQISpec | MPCSpec,
+    A: np.ndarray,
+    B: np.ndarray,
+    d: int,
+    dt: float,
+    qi: np.ndarray | None,
+    path: str,
 ) -> np.ndarray:
-    """The discrete LQR gain over :func:`_augmented_model`'s state, by the predictor where it is exact.
+    """The discrete LQR gain (period ``dt`` [s]) over :func:`_augmented_model`'s state ``(A, B)`` with ``d``
+    commands in flight, by the predictor where it is exact.
 
     Nothing weighs the commands in flight, so with no cross weight the optimal law is the delay-free
     problem's ``u[k] = -K0 z[k+d]``, ``z`` = ``[dx, w, xi]`` predicted ``d`` samples on from the commands
@@ -288,15 +295,18 @@ def _delayed_lqr(
     round-off (3e-8 of the gain at one sample, tests/test_public_api.py asks 1e-9). A cross weight
     couples ``u[k]`` with ``dx[k]``, not with the prediction: that design solves the augmented equation.
     """
-    m, h = lin.B.shape[1], 0 if qi is None else len(qi)
-    weights = _augmented_weights(spec, m, 12 + m + d * m + h, qi, path)
-    if d <= PREDICTOR_DELAY or weights[2] is not None:
-        A, B, _, _ = _augmented_model(lin.A, lin.B, tau, dt, d, h)
-        return design_lqr(A, B, *weights, dt)
-    A0, B0, _, _ = _augmented_model(lin.A, lin.B, tau, dt, 0, h)
-    K0 = design_lqr(A0, B0, *_augmented_weights(spec, m, 12 + m + h, qi, path), dt)
+    m = B.shape[1]
     n0 = 12 + m
-    K = np.zeros((m, 12 + m + d * m + h))
+    weights = _augmented_weights(spec, m, A.shape[0], qi, path)
+    if d <= PREDICTOR_DELAY or weights[2] is not None:
+        return design_lqr(A, B, *weights, dt)
+    # The delay-free model is the augmented one without its delay line: the oldest command's column is B0.
+    keep = np.r_[0:n0, n0 + d * m : A.shape[0]]
+    A0 = A[np.ix_(keep, keep)]
+    B0 = np.zeros((len(keep), m))
+    B0[:n0] = A[:n0, n0 : n0 + m]
+    K0 = design_lqr(A0, B0, *_augmented_weights(spec, m, len(keep), qi, path), dt)
+    K = np.zeros((m, A.shape[0]))
     G = K0.copy()  # K0 A0^i, from i = 0
     for j in range(d - 1, -1, -1):  # the slot of u[k-d+j] gets K0 A0^(d-1-j) B0
         K[:, n0 + j * m : n0 + (j + 1) * m] = G @ B0
