@@ -9,7 +9,9 @@ is ``+k_moment w_i^2`` about b3). The mixer maps rotor thrusts to the wrench
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import functools
 import math
 from collections.abc import Callable, Mapping
 from importlib import resources
@@ -516,11 +518,19 @@ def preset_names() -> list[str]:
     return sorted(f.name[:-5] for f in files if f.name.endswith(".yaml"))
 
 
+@functools.cache
+def _preset_mapping(name: str) -> Any:
+    """A preset's parsed file, once per process: presets are package data, and parsing the Crazyflie's
+    (its identified covariances, ~1100 nodes) took 30 ms of each 76 ms tuner evaluation (cProfile of a
+    60-point ``quadctl tune`` on the default study, 2026-12-21): 2.1 s of 4.7 s."""
+    text = resources.files("quadctl").joinpath("presets").joinpath(f"{name}.yaml").read_text(encoding="utf-8")
+    return parse_yaml(text, f"preset {name}")
+
+
 def vehicle_mapping(source: str, base_dir: Path | None = None, path: str = "vehicle") -> dict[str, Any]:
     """The raw mapping of a preset name or a vehicle YAML file (relative paths against ``base_dir``)."""
     if source in preset_names():
-        text = resources.files("quadctl").joinpath("presets").joinpath(f"{source}.yaml").read_text(encoding="utf-8")
-        data = parse_yaml(text, f"preset {source}")
+        data = copy.deepcopy(_preset_mapping(source))  # the caller may edit its copy
     else:
         p = Path(source)
         if base_dir is not None and not p.is_absolute():

@@ -76,3 +76,19 @@ def test_the_old_crazyflie_numbers_are_kept_under_their_own_name() -> None:
     old = quadctl.load_vehicle("crazyflie_rotorpy")
     assert old.motor_time_constant == 0.0 and old.mass == 0.030  # RotorPy crazyflie_params.py
     assert "RotorPy" in old.spec.source
+
+
+def test_a_preset_is_parsed_once_and_each_caller_gets_its_own_copy() -> None:
+    """The parsed preset is kept for the process (a tuner built one vehicle per candidate, parsing the
+    Crazyflie's file each time); editing the mapping one call returned changes neither the next call's nor
+    the vehicle built from the name."""
+    from quadctl.vehicle import vehicle_mapping
+
+    first = vehicle_mapping("crazyflie")
+    mass = first["mass"]
+    first["mass"] = 2 * mass
+    first["rotors"].clear()
+    again = vehicle_mapping("crazyflie")
+    assert again["mass"] == mass and again["rotors"]
+    assert quadctl.load_vehicle("crazyflie").mass == mass
+    assert yaml.safe_load((Path(quadctl.__file__).parent / "presets" / "crazyflie.yaml").read_text()) == again
