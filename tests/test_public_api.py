@@ -30,6 +30,26 @@ def test_the_public_names_are_these_and_each_resolves() -> None:
         assert getattr(quadctl, name) is not None, name
 
 
+def test_import_quadctl_loads_nothing_until_a_name_is_used() -> None:
+    """Issue 34: ``import quadctl`` took 0.31 s (numpy, scipy, pydantic for the plant and the vehicle). Now
+    every public name loads on first use, the static list is the lazy table, and ``quadctl.linearize`` stays
+    the function when the submodule of that name is imported."""
+    import subprocess
+
+    code = (
+        "import sys, quadctl\n"
+        "print(sorted(m for m in ('numpy', 'scipy', 'pydantic', 'numba', 'control') if m in sys.modules))\n"
+        "import quadctl.analysis.setup\n"
+        "print(callable(quadctl.linearize), quadctl.sim.__name__, quadctl.Quadrotor.__module__)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split("\n")
+    assert out[:2] == ["[]", "True quadctl.sim quadctl.plant"]
+    assert quadctl.__all__ == ["ConfigError", "DesignError", "QuadctlError", "SingularityError", "__version__",
+                               *quadctl._LAZY]  # fmt: skip
+    with pytest.raises(AttributeError, match="no attribute 'nowhere'"):
+        quadctl.nowhere  # noqa: B018
+
+
 @pytest.mark.parametrize(("old", "new", "name"), [
     ("quadctl.montecarlo", "quadctl.explore.sweep", "sweep"),
     ("quadctl.roa", "quadctl.explore.roa", "region_of_attraction"),
