@@ -546,3 +546,17 @@ def test_a_long_delay_s_sparse_direct_solve_is_the_dense_one(dt: float | None, m
     dense = fr.direct_response(A, B, C, dt, w)
     assert np.max(np.abs(sparse - dense) / np.abs(dense)) < 1e-11
     assert not np.array_equal(sparse, dense)  # two different solves, not one twice
+
+
+def test_the_stacked_dense_direct_solve_is_the_solve_at_each_frequency_to_the_bit() -> None:
+    """``direct_response`` solves every frequency in one stacked LAPACK call: the same L, bit for bit, as
+    one ``np.linalg.solve`` of ``(z - 1) I + (I - A)`` per frequency (the default study's Mz loop)."""
+    from quadctl.analysis.freqresp import direct_response
+
+    A, B, C, dt = _mz_loop()
+    w = np.geomspace(1e-4, 0.99 * math.pi / dt, 9)
+    n = A.shape[0]
+    b = B[:, 0].astype(complex)
+    one_by_one = [-(C[0] @ np.linalg.solve(complex(np.expm1(1j * x * dt)) * np.eye(n) + (np.eye(n) - A), b)) for x in w]
+    np.testing.assert_array_equal(direct_response(A, B, C, dt, w), np.array(one_by_one))
+    np.testing.assert_array_equal(direct_response(A, B, C, dt, w[3:4]), np.array(one_by_one[3:4]))

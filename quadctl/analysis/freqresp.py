@@ -348,12 +348,14 @@ def direct_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, dt: float | Non
     eye = np.eye(n)
     # z I - A = (z - 1) I + (I - A), with z - 1 = expm1(j w dt) to full relative accuracy.
     base = -A if dt is None else eye - A
-    solve = _sparse_solver(base) if n >= SPARSE_FROM and np.count_nonzero(A) <= 0.1 * n * n else None
-    out = np.empty(len(w), dtype=complex)
-    for k, x in enumerate(np.asarray(w, dtype=float)):
-        shift = 1j * x if dt is None else complex(np.expm1(1j * x * dt))
-        out[k] = -(c @ (np.linalg.solve(shift * eye + base, b) if solve is None else solve(shift, b)))
-    return out
+    sparse = n >= SPARSE_FROM and np.count_nonzero(A) <= 0.1 * n * n
+    shifts = [1j * x if dt is None else complex(np.expm1(1j * x * dt)) for x in np.asarray(w, dtype=float).tolist()]
+    if sparse:
+        solve = _sparse_solver(base)
+        return np.array([-(c @ solve(shift, b)) for shift in shifts], dtype=complex)
+    # Every frequency in one stacked LAPACK call (the same solve per matrix as one call each).
+    X = np.linalg.solve(np.asarray(shifts)[:, None, None] * eye + base, np.broadcast_to(b, (len(shifts), n))[..., None])
+    return np.array([-(c @ x) for x in X[..., 0]], dtype=complex)
 
 
 def _sparse_solver(base: np.ndarray) -> Any:

@@ -579,20 +579,19 @@ def _confirmed(
     L is real by symmetry (w = 0, the Nyquist frequency) have no sign change to test and stand.
     """
     pairs = list(zip(mg.all_phase_crossovers.tolist(), mg.all_gain_margins.tolist(), strict=True))
-    if direct is None or not pairs:
+    tested = [x for x, _ in pairs if x not in real]
+    if direct is None or not tested:
         return pairs
-    kept = []
-    for x, g in pairs:
-        if x in real:
-            kept.append((x, g))
-            continue
-        k = int(np.clip(np.searchsorted(grid, x) - 1, 1, len(grid) - 3))
-        probe = direct(grid[[k - 1, k, k + 1, k + 2]])
-        inner = np.sign(probe[1].imag) != np.sign(probe[2].imag) and probe[1].real + probe[2].real < 0
-        outer = np.sign(probe[0].imag) != np.sign(probe[3].imag) and probe[0].real + probe[3].real < 0
-        if inner or outer:
-            kept.append((x, g))
-    return kept
+    # The four grid points around each tested crossing, all in one direct evaluation.
+    at = np.clip(np.searchsorted(grid, tested) - 1, 1, len(grid) - 3)
+    probes = direct(grid[(at[:, None] + np.arange(-1, 3)).ravel()]).reshape(len(tested), 4)
+    stands = dict(zip(tested, (_sign_change(p[1], p[2]) or _sign_change(p[0], p[3]) for p in probes), strict=True))
+    return [(x, g) for x, g in pairs if x in real or stands[x]]
+
+
+def _sign_change(a: complex, b: complex) -> bool:
+    """Does Im L change sign from ``a`` to ``b`` with Re L < 0 there (a phase crossing between them)?"""
+    return bool(np.sign(a.imag) != np.sign(b.imag) and a.real + b.real < 0)
 
 
 def _response_margins(
@@ -610,9 +609,15 @@ def _response_margins(
     phase crossing (:func:`_confirmed`)."""
     dt = L.dt
     grid = frequency_grid(dt, grid_points) if w is None else w
+    nyquist = _nyquist(dt)
+    if pre is None:
+        # L on the grid once, for the margins' search and the sensitivity peaks alike (on the Hessenberg
+        # path each evaluation is an O(n^2) solve: a long delay's 420-state loop spent 4.1 s of its 19 s
+        # report evaluating the grid a second time, cProfile 2026-12-21).
+        pre = L(grid if nyquist is None else np.concatenate([grid, nyquist]))
     # One pass serves both searches: the margins' grid, and for the disk margin the same grid up to the
     # Nyquist frequency itself (a sampled loop's |S - T| often peaks there).
-    mg, peak = _analyse(L, grid, _nyquist(dt), pre)
+    mg, peak = _analyse(L, grid, nyquist, pre)
     peaks = sensitivity_peaks(L, grid, pre)
     reasons: dict[str, str] = {}
     pairs = [(x, g) for x, g in _confirmed(mg, grid, _real_points(L), direct) if math.isfinite(g) and g > 0]
