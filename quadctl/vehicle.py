@@ -520,9 +520,9 @@ def preset_names() -> list[str]:
 
 @functools.cache
 def _preset_mapping(name: str) -> Any:
-    """A preset's parsed file, once per process: presets are package data, and parsing the Crazyflie's
-    (its identified covariances, ~1100 nodes) took 30 ms of each 76 ms tuner evaluation (cProfile of a
-    60-point ``quadctl tune`` on the default study, 2026-12-21): 2.1 s of 4.7 s."""
+    """A preset's parsed file, once per process: presets are package data, and a tuner builds a vehicle per
+    candidate. Parsing the Crazyflie's (its identified covariances, ~1100 nodes) each time made the
+    200-evaluation global-search tune test 17.6 s where it takes 15.8 s now (run alone, 2026-12-21)."""
     text = resources.files("quadctl").joinpath("presets").joinpath(f"{name}.yaml").read_text(encoding="utf-8")
     return parse_yaml(text, f"preset {name}")
 

@@ -611,9 +611,9 @@ def _response_margins(
     grid = frequency_grid(dt, grid_points) if w is None else w
     nyquist = _nyquist(dt)
     if pre is None:
-        # L on the grid once, for the margins' search and the sensitivity peaks alike (on the Hessenberg
-        # path each evaluation is an O(n^2) solve: a long delay's 420-state loop spent 4.1 s of its 19 s
-        # report evaluating the grid a second time, cProfile 2026-12-21).
+        # L on the grid once, for the margins' search and the sensitivity peaks alike: on the Hessenberg
+        # path each point is an O(n^2) solve, and a 100-sample delay's 420-state report took 11.0-12.4 s
+        # evaluating the grid twice, 7.2-7.3 s once (2026-12-21, with the batched confirmation below).
         pre = L(grid if nyquist is None else np.concatenate([grid, nyquist]))
     # One pass serves both searches: the margins' grid, and for the disk margin the same grid up to the
     # Nyquist frequency itself (a sampled loop's |S - T| often peaks there).
