@@ -1,8 +1,9 @@
-"""Suite-wide rules (this file sits at the root so that they reach notebooks/ as well as tests/): the slow mark,
-and the kernels compiled once before the workers start."""
+"""Suite-wide rules (this file sits at the root so that they reach notebooks/ as well as tests/): the package
+under test is this checkout's, the slow mark, and the kernels compiled once before the workers start."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -35,6 +36,16 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         if item.nodeid.endswith(".ipynb") or ".ipynb::" in item.nodeid or item.nodeid in slow:
             item.add_marker(pytest.mark.slow)
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Every process the suite starts imports this checkout's quadctl: a notebook's kernel runs in
+    notebooks/ and a subprocess test may run elsewhere, where ``import quadctl`` would find the installed
+    package instead (another checkout's, for an editable install of it, which then compiled its own kernels
+    beside the suite: notebook 01 took 36 s where it takes 8)."""
+    path = os.environ.get("PYTHONPATH", "")
+    if str(ROOT) not in path.split(os.pathsep):
+        os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), path) if p)
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:

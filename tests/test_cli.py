@@ -250,14 +250,11 @@ def test_real_subprocess_one_line_and_debug(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_default_report_runs_from_any_folder(tmp_path: Path) -> None:
-    # The bundled default study is package data: no checkout-relative paths. The package is this checkout's
-    # (an editable install of another one would otherwise be tested, and compile its own kernels: 40 s).
-    import os
-
+    # The bundled default study is package data: no checkout-relative paths. (The package is this checkout's
+    # from any folder: the root conftest.py puts it on PYTHONPATH.)
     proc = subprocess.run(
         [sys.executable, "-m", "quadctl.cli", "report", "--format", "json"],
         cwd=tmp_path,
-        env={**os.environ, "PYTHONPATH": str(ROOT)},
         capture_output=True,
         text=True,
         timeout=300,

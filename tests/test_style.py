@@ -62,3 +62,13 @@ def test_every_test_the_slow_list_names_exists(request: pytest.FixtureRequest) -
         )  # fmt: skip
         collected |= {line for line in out.stdout.splitlines() if "::" in line}
     assert sorted(listed - collected) == [], out.stderr if elsewhere else ""
+
+
+def test_a_process_the_suite_starts_anywhere_imports_this_checkout(tmp_path: Path) -> None:
+    """A notebook's kernel (run in notebooks/) or a subprocess run from another folder tests this checkout's
+    quadctl, not whichever one is installed (the root conftest.py puts the checkout on PYTHONPATH)."""
+    import sys
+
+    code = "import quadctl; print(quadctl.__file__)"
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True)
+    assert Path(out.stdout.strip()).resolve() == ROOT / "quadctl" / "__init__.py"
