@@ -87,9 +87,8 @@ __all__ = [
 ]
 
 # Loaded on first use: numpy, scipy and pydantic made ``import quadctl`` 0.31 s (benchmarks/bench_cli.py,
-# 2026-12-21), the simulator pulls in
-# numba, the analysis python-control. They are public (in ``__all__``, so the API reference and ``from
-# quadctl import *`` see them) without being imported here.
+# 2026-12-21), the simulator pulls in numba, the analysis python-control. They are public (in ``__all__``, so
+# the API reference and ``from quadctl import *`` see them) without being imported here.
 _LAZY: dict[str, str] = {
     "LinearModel": "quadctl.linearize",
     "linearize": "quadctl.linearize",
@@ -135,7 +134,7 @@ def __getattr__(name: str) -> Any:
         value = getattr(import_module(_LAZY[name]), name)
         globals()[name] = value  # found directly from now on (and by tools that read the namespace: pdoc)
         return value
-    if not name.startswith("__") and find_spec(f"{__name__}.{name}") is not None:
+    if not name.startswith("__") and "." not in name and find_spec(f"{__name__}.{name}") is not None:
         return import_module(f"{__name__}.{name}")  # a submodule: importing it binds it here too
     raise AttributeError(f"module 'quadctl' has no attribute {name!r}")
 

@@ -48,6 +48,7 @@ def test_import_quadctl_loads_nothing_until_a_name_is_used() -> None:
                                *quadctl._LAZY]  # fmt: skip
     with pytest.raises(AttributeError, match="no attribute 'nowhere'"):
         quadctl.nowhere  # noqa: B018
+    assert not hasattr(quadctl, "nowhere.sub")  # a dotted name is no submodule lookup (and no ImportError)
 
 
 @pytest.mark.parametrize(("old", "new", "name"), [
