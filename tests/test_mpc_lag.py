@@ -91,7 +91,7 @@ def test_the_motor_thrusts_the_mpc_predicts_are_bounded(rng: np.random.Generator
 
 def test_the_rigid_body_mpc_fails_on_the_measured_vehicle() -> None:
     """The teaching contrast: designed on ideal motors, judged on the measured Crazyflie. The verdict is the
-    linear loop's; no flight is needed for it (notebook 05 flies this design: it flips within 1.5 s)."""
+    linear loop's; no flight is needed for it (notebook 05 flies this design: past 90 deg of tilt at 0.41 s)."""
     overrides = ["controller.design_model=rigid_body", "steps=[]", "simulation.initial_offset={}"]
     rep = quadctl.load_study(MPC, overrides=overrides).report()
     assert rep.recovery is None

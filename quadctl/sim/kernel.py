@@ -482,8 +482,8 @@ def _with_law(fn: Any, name: str, law: Any) -> Any:
 
 #: :func:`_fly` with the linear laws (LQR, LQI, the observer laws, the PD cascade): the default study's.
 fly = compiled(_with_law(_fly, "fly", linear_law_step))
-#: :func:`_fly` with every law, the flight stacks' cascades included, whose compile it doubles (50 s
-#: against 25 s from an empty cache here, 2026-12-21).
+#: :func:`_fly` with every law, the flight stacks' cascades included, which double its compile (numba's
+#: compile events from an empty cache here, 2026-12-21: 50.2 s for this kernel, 26.8 s for ``fly``).
 fly_stack = compiled(_with_law(_fly, "fly_stack", law_step))
 
 
