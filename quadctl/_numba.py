@@ -2,7 +2,7 @@
 imports (slowly) where numba is missing.
 
 ``compiled``
-    ``njit(cache=True, error_model="numpy")``: a float division by zero gives inf/nan instead of
+    ``njit(cache=True, error_model="numpy")`` (optionally ``nogil``): a float division by zero gives inf/nan instead of
     raising. The Python error model keeps a raise path at every division, which made the 13-state
     derivative 3.5x slower (76 vs 21 ns a call here) although it never raised; the simulator turns a
     non-finite state or command into a run status anyway.
@@ -24,7 +24,7 @@ from typing import Any, TypeVar, cast
 
 from quadctl._notice import started_compiling
 
-__all__ = ["njit", "compiled", "leaf"]
+__all__ = ["njit", "compiled", "released", "leaf"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -108,9 +108,16 @@ except ImportError:  # pragma: no cover - numba is a runtime dependency
         return wrap
 
 
-def compiled(fn: F) -> F:
-    """Compile ``fn`` for the hot loops (cached, numpy error model)."""
-    return cast(F, njit(cache=True, error_model="numpy")(fn))
+def compiled(fn: F, *, nogil: bool = False) -> F:
+    """Compile ``fn`` for the hot loops (cached, numpy error model); ``nogil``: it releases the GIL while
+    it runs, so a thread of the same process can fly while another analyses (a kernel that takes
+    milliseconds: releasing and taking the GIL back costs a fraction of a microsecond a call)."""
+    return cast(F, njit(cache=True, error_model="numpy", nogil=nogil)(fn))
+
+
+def released(fn: F) -> F:
+    """``compiled(fn, nogil=True)``, as a decorator."""
+    return compiled(fn, nogil=True)
 
 
 def leaf(fn: F) -> F:

@@ -6,10 +6,10 @@ subprocess a test starts before they were cached would compile them again.
 
 Three processes compile at once: the analysis kernels (the loop summaries of the default study and of the
 stock Crazyflie study, and the MPC's active-set solve, which no study of the default kind calls); the flight
-of the linear laws (``fly``), then the default report (the orbit and metrics kernels); and the flight of the
-flight stacks' cascades (``fly_stack``). From an empty cache here on 2026-12-21 the three took 63 s (numba's
-compile events in an earlier run of two processes on the two cores: about 40 s of analysis, 39 s of ``fly``
-and 10 s after it, and 33 s of ``fly_stack``).
+of the linear laws (``fly``), then the default report (the orbit and metrics kernels) and a sweep's
+reductions of a batch; and the flight of the flight stacks' cascades (``fly_stack``). From an empty cache
+here on 2026-12-21 the three took 63 s (numba's compile events in an earlier run of two processes on the two
+cores: about 40 s of analysis, 39 s of ``fly`` and 10 s after it, and 33 s of ``fly_stack``).
 
 Once every part succeeds, a marker named by the kernel sources' digest and this CPU is left in the cache folder:
 a later call finds it and returns at once. Where the marker is missing but an installed quadctl (a wheel, whose
@@ -80,8 +80,10 @@ def _analysis() -> None:
 
 
 def _flight() -> None:
+    import numpy as np
+
     import quadctl
-    from quadctl.sim import simulate
+    from quadctl.sim import simulate, simulate_batch
 
     study = quadctl.load_study()
     study.simulate(duration=0.1)
@@ -90,6 +92,8 @@ def _flight() -> None:
     python_stepped = s.options.model_copy(update={"compiled": False})
     simulate(s.flown_plant, study.controller, s.initial_state, 0.05, python_stepped)
     study.report()  # the kernels after the flight (orbit, metrics); the analysis ones are cached by then
+    batch = simulate_batch(s.plant, study.controller, np.stack([s.initial_state] * 2), 0.05, s.options)
+    batch.peaks(), batch.axis(2, 0.0)  # a sweep's reductions of each batch
 
 
 def _stacks() -> None:

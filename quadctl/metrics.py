@@ -26,7 +26,14 @@ import numpy as np
 
 from quadctl._numba import leaf
 
-__all__ = ["StepMetrics", "at_rotor_limit", "limit_fraction", "saturated_fraction", "step_metrics"]
+__all__ = [
+    "StepMetrics",
+    "at_rotor_limit",
+    "limit_fraction",
+    "rotor_limit_fraction",
+    "saturated_fraction",
+    "step_metrics",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -193,11 +200,12 @@ def limit_fraction(thrust: np.ndarray, fmin: np.ndarray, fmax: np.ndarray) -> fl
         [N].
     """
     t = np.ascontiguousarray(thrust, dtype=float)
-    return _limit_fraction(t, np.ascontiguousarray(fmin, dtype=float), np.ascontiguousarray(fmax, dtype=float))
+    return rotor_limit_fraction(t, np.ascontiguousarray(fmin, dtype=float), np.ascontiguousarray(fmax, dtype=float))
 
 
 @leaf
-def _limit_fraction(thrust: np.ndarray, fmin: np.ndarray, fmax: np.ndarray) -> float:
+def rotor_limit_fraction(thrust: np.ndarray, fmin: np.ndarray, fmax: np.ndarray) -> float:
+    """:func:`limit_fraction` for compiled callers (float arrays, ``thrust`` (k, n) with k >= 1)."""
     hits = 0
     for k in range(thrust.shape[0]):
         for i in range(thrust.shape[1]):

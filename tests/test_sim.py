@@ -394,6 +394,33 @@ def test_limit_fraction_is_the_mean_of_the_limit_mask(rng: np.random.Generator) 
     assert limit_fraction(thrust, fmin, fmax) == at_rotor_limit(thrust, fmin, fmax).mean() > 0.2
 
 
+def test_batch_peaks_and_axis_equal_the_per_run_figures(cf: quadctl.Quadrotor) -> None:
+    """A sweep reduces each batch in compiled passes (``BatchResult.peaks``, ``.axis``): the same figures,
+    bit for bit, as each run's own arrays give (``tilt_angle``, ``thrust.max()``, ``limit_fraction``,
+    ``signal``), over its valid samples only: a crashed run's held tail and an unwrapped yaw included."""
+    from quadctl.metrics import limit_fraction
+    from quadctl.sim.result import tilt_angle
+    from quadctl.states import YAW, signal
+
+    eq = cf.hover((0, 0, 1))
+    ctrl = StateFeedback(cf, lqr_gain(cf, eq), eq, rate_hz=500.0)
+    x0 = np.stack([initial_state(eq, attitude=(0.4, -0.2, 3.0)), initial_state(eq, position=(0.5, 0, 0)),
+                   initial_state(eq, position=(0, 0, -0.5))])  # fmt: skip
+    x0[2, 8] = -20.0  # thrown down at the ground: it crashes, its tail holds the last sample
+    batch = simulate_batch(cf, ctrl, x0, 1.0, bounds=Bounds(ground_z=0.0))
+    assert batch.status[2] == "crashed" and batch.n_valid[2] < batch.x.shape[1]
+    peaks = batch.peaks()
+    for j in range(batch.n_runs):
+        n = int(batch.n_valid[j])
+        th = batch.thrust[j, :n]
+        fmin, fmax = batch.thrust_min[j], batch.thrust_max[j]
+        expect = [tilt_angle(batch.quat[j, :n]).max(), th.max(), limit_fraction(th, fmin, fmax)]
+        assert peaks[j].tolist() == [float(v) for v in expect], j
+        for index in (0, 2, YAW):
+            np.testing.assert_array_equal(batch.axis(index, 0.25)[j], signal(batch.x[j], index) - 0.25)
+    assert peaks[0, 0] > 0.4 and peaks[0, 2] > 0.0  # a real tilt, recovered from at the thrust limits
+
+
 def test_reused_recordings_equal_fresh_ones(cf: quadctl.Quadrotor) -> None:
     """Batches flown one after another into the same buffers give what fresh buffers give, also when a
     run ends early (its tail is the last real sample, not the earlier batch's) and on the Python path."""

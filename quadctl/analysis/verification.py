@@ -21,6 +21,8 @@ from quadctl.states import signal, wrap_angle
 __all__ = [
     "StepFigures",
     "StepResult",
+    "RecordedRun",
+    "recorded_run",
     "linear_step",
     "linear_tail",
     "verify_step",
@@ -69,12 +71,7 @@ class StepFigures:
         measured against the loop's steady state ``final`` (``size`` by default); ``tail``: the linear
         loop's ``y - final`` after the run (:func:`linear_tail`), which a settled response stays within
         the band over."""
-        return StepFigures(
-            metrics=step_metrics(t, y, size, final=final, tail=tail),
-            peak_tilt_deg=float(np.degrees(tilt.max())),
-            peak_thrust=float(thrust.max()),
-            saturation=limit_fraction(thrust, fmin, fmax),
-        )
+        return RecordedRun.of(t, y, tilt, thrust, fmin, fmax).figures(size, final, tail)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON view: the metrics (without the step itself) and the peaks."""
@@ -82,6 +79,45 @@ class StepFigures:
         d.pop("step")
         d.update(peak_tilt_deg=self.peak_tilt_deg, peak_thrust=self.peak_thrust, saturation=self.saturation)
         return d
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class RecordedRun:
+    """A response reduced to what its :class:`StepFigures` need besides the loop's rest point and tail:
+    a sweep reduces each run of a batch while it flies (the batch's buffers are reused by the next),
+    and measures it once the analysis of its sample is done.
+
+    Attributes
+    ----------
+    t : ndarray, shape (k,)
+        [s].
+    y : ndarray, shape (k,)
+        The stepped axis, relative to where the step started [m or rad].
+    peak_tilt_deg, peak_thrust, saturation : float
+        As in :class:`StepFigures`.
+    """
+
+    t: np.ndarray
+    y: np.ndarray
+    peak_tilt_deg: float
+    peak_thrust: float
+    saturation: float
+
+    @staticmethod
+    def of(
+        t: np.ndarray, y: np.ndarray, tilt: np.ndarray, thrust: np.ndarray, fmin: np.ndarray, fmax: np.ndarray
+    ) -> RecordedRun:
+        """The response ``y(t)`` with its tilt (k,) [rad], thrusts (k, n) [N] and rotor limits (n,) [N]."""
+        return RecordedRun(t, y, float(np.degrees(tilt.max())), float(thrust.max()), limit_fraction(thrust, fmin, fmax))
+
+    def figures(self, size: float, final: float | None = None, tail: np.ndarray | None = None) -> StepFigures:
+        """:meth:`StepFigures.of` of this response to a step of ``size``."""
+        return StepFigures(
+            metrics=step_metrics(self.t, self.y, size, final=final, tail=tail),
+            peak_tilt_deg=self.peak_tilt_deg,
+            peak_thrust=self.peak_thrust,
+            saturation=self.saturation,
+        )
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -282,10 +318,23 @@ def recorded_figures(
     """:func:`nonlinear_figures` of a run's recordings: times ``t`` (k,) [s], states ``x`` (k, 12),
     quaternions (k, 4), thrusts (k, n) [N] and the rotor limits (n,) [N] (a sweep reads them from its
     batch without building a :class:`~quadctl.sim.result.SimResult` per run)."""
-    y = signal(x, index) - start
-    if len(t) < 2:
-        return y, None
-    return y, StepFigures.of(t, y, size, tilt_angle(quat), thrust, fmin, fmax, final, tail)
+    run = recorded_run(t, x, quat, thrust, fmin, fmax, index, start)
+    return run.y, run.figures(size, final, tail) if len(t) >= 2 else None
+
+
+def recorded_run(
+    t: np.ndarray,
+    x: np.ndarray,
+    quat: np.ndarray,
+    thrust: np.ndarray,
+    fmin: np.ndarray,
+    fmax: np.ndarray,
+    index: int,
+    start: float,
+) -> RecordedRun:
+    """A run's recordings (as :func:`recorded_figures` takes them) reduced to a :class:`RecordedRun` of
+    state ``index`` from ``start``."""
+    return RecordedRun.of(t, signal(x, index) - start, tilt_angle(quat), thrust, fmin, fmax)
 
 
 def verify_step(

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import multiprocessing
 import re
 from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager
+from typing import Any
 
 from quadctl.errors import ConfigError
 from quadctl.explore.results import SampleResult
@@ -20,18 +23,28 @@ BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 def run_local(payload: str, chunks: list[list[int]], tick: Callable[[int], None]) -> Iterator[list[SampleResult]]:
     recordings = Recordings()
-    for c in chunks:
-        res = evaluate_chunk(payload, c, recordings)
-        tick(len(c))
-        yield res
+    # Single-threaded BLAS while the sweep runs, as in the pool's workers: OpenBLAS's threads spin on the
+    # second core through every small product of the analysis, where the chunk's flight runs meanwhile
+    # (quadctl.explore.samples), and the process's own setting comes back when the sweep ends.
+    with _single_threaded_blas():
+        for c in chunks:
+            res = evaluate_chunk(payload, c, recordings)
+            tick(len(c))
+            yield res
 
 
-def _single_threaded_blas() -> None:
+def _single_threaded_blas() -> AbstractContextManager[Any]:
+    """Limit every BLAS this process has loaded, and the one scipy.linalg brings, to one thread; the
+    limiter restores them on exit (a pool worker keeps it). Both numpy and scipy carry an OpenBLAS of
+    their own, and threadpoolctl reaches only libraries already loaded: limited before the analysis
+    first imported scipy.linalg, scipy's kept two threads that spun on both cores."""
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:  # pragma: no cover - a dependency; without it the pool still works, slower
-        return
-    threadpool_limits(1)
+        return contextlib.nullcontext()
+    import scipy.linalg  # noqa: F401 - its BLAS loaded, so that the limit reaches it
+
+    return threadpool_limits(1)
 
 
 def split_tasks(chunks: list[list[int]], workers: int) -> list[list[list[int]]]:

@@ -3,10 +3,12 @@ one analysis (:func:`quadctl.analysis.summary.loop_summary`), reduced to figures
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from functools import lru_cache
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 
@@ -14,7 +16,14 @@ from quadctl.analysis.margins import ChannelMargins, worst_margin
 from quadctl.analysis.requirements import check_requirements
 from quadctl.analysis.setup import Setup, Step
 from quadctl.analysis.summary import LoopSummary, loop_summary
-from quadctl.analysis.verification import StepFigures, linear_tail, mpc_counts, recorded_figures, step_reference
+from quadctl.analysis.verification import (
+    RecordedRun,
+    StepFigures,
+    linear_tail,
+    mpc_counts,
+    recorded_run,
+    step_reference,
+)
 from quadctl.config import SimulationSpec, StudySpec, set_path
 from quadctl.controllers.mpc import MPC
 from quadctl.distributions import SweepSpec
@@ -25,7 +34,7 @@ from quadctl.plant import Quadrotor
 from quadctl.sim import simulate, simulate_batch
 from quadctl.sim.loop import Recordings
 from quadctl.sim.options import flown_plant
-from quadctl.sim.result import tilt_angle
+from quadctl.sim.result import BatchResult, tilt_angle
 from quadctl.study import Study, load_study
 from quadctl.validation import validate
 
@@ -153,133 +162,204 @@ def _redesigned(study: Study, base: dict[str, Any], spec: SweepSpec, index: int)
     return SampleResult(index, values, not failed and status == "ok", status, reason, runs, linear)
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class _World:
+    """A sample's world: its simulation options and the vehicle it flies."""
+
+    spec: SimulationSpec
+    plant: Quadrotor
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class _Flown:
+    """One flown run of a sample, reduced as it flies: how it ended, and its recovery figures or (a step)
+    its :class:`~quadctl.analysis.verification.RecordedRun`, which needs the sample's analysis to be
+    measured."""
+
+    status: str
+    message: str
+    counts: dict[str, Any] | None
+    recovery: RunFigures | None = None
+    recorded: RecordedRun | None = None
+
+
 def _world_only(
     study: Study, base: dict[str, Any], spec: SweepSpec, indices: list[int], recordings: Recordings
 ) -> list[SampleResult]:
+    """The samples ``indices`` flown with the nominal design. A compiled law's flights release the GIL, so
+    they fly in a thread while this one analyses the same samples (their analysis does not depend on
+    them); a law flown in Python (the MPC) flies after its analysis."""
     setup: Setup = study.setup
-    eq = setup.equilibrium
-    worlds: dict[int, tuple[SimulationSpec, Quadrotor] | str] = {}
     drawn = {i: spec.values(i) for i in indices}
-    summaries: dict[int, tuple[LoopSummary, np.ndarray]] = {}
+    worlds = _sample_worlds(setup, base, drawn)
+    valid = {i: w for i, w in worlds.items() if isinstance(w, _World)}
+    steps: list[Step | None] = [None, *setup.steps]
+    if isinstance(setup.design.controller, MPC):
+        summaries = _summaries(setup, valid)
+        flown = _fly_worlds(setup, valid, steps, recordings, one_at_a_time=True)
+    else:
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            flying = pool.submit(_fly_worlds, setup, valid, steps, recordings, one_at_a_time=False)
+            summaries = _summaries(setup, valid)
+            flown = flying.result()
+    out = []
     for i in indices:
-        sim_data = copy_json(base["simulation"])
-        doc = {"simulation": sim_data}
+        summary = summaries.get(i, worlds[i])
+        if isinstance(summary, str):
+            out.append(SampleResult(i, drawn[i], False, "invalid", summary, (), LinearFigures()))
+        else:
+            out.append(_sample_result(setup, i, drawn[i], summary, [flown[(i, k)] for k in range(len(steps))], steps))
+    return out
+
+
+def _sample_worlds(setup: Setup, base: dict[str, Any], drawn: dict[int, dict[str, Any]]) -> dict[int, _World | str]:
+    """Each sample's world (its drawn values set into the study's ``simulation``), or why it is invalid."""
+    worlds: dict[int, _World | str] = {}
+    for i, values in drawn.items():
+        doc = {"simulation": copy_json(base["simulation"])}
         try:
-            for path, v in drawn[i].items():
+            for path, v in values.items():
                 set_path(doc, path, v, where=f"sweep.vary.{path}")
             sim_spec = validate(SimulationSpec, doc["simulation"], prefix=("simulation",))
-            flown = flown_plant(setup.plant, sim_spec.mismatch)
-            worlds[i] = (sim_spec, flown)
-            # The one analysis of the law on this sample's world (as `quadctl report` judges it).
+            worlds[i] = _World(sim_spec, flown_plant(setup.plant, sim_spec.mismatch))
+        except QuadctlError as exc:
+            worlds[i] = str(exc)
+    return worlds
+
+
+def _summaries(setup: Setup, worlds: dict[int, _World]) -> dict[int, tuple[LoopSummary, np.ndarray] | str]:
+    """The one analysis of the law on each world (as `quadctl report` judges it) with its rest point, or
+    why it cannot be analysed."""
+    out: dict[int, tuple[LoopSummary, np.ndarray] | str] = {}
+    for i, w in worlds.items():
+        try:
             summary = loop_summary(
                 setup,
-                flown,
-                delay_steps=sim_spec.delay_steps,
-                physics_rate_hz=sim_spec.physics_rate_hz,
+                w.plant,
+                delay_steps=w.spec.delay_steps,
+                physics_rate_hz=w.spec.physics_rate_hz,
                 grid_points=SWEEP_GRID,
                 cascade=setup.requirements.cascade is not None,
             )
-            summaries[i] = (summary, summary.rest_point(setup, flown, sim_spec.disturbances))
+            out[i] = (summary, summary.rest_point(setup, w.plant, w.spec.disturbances))
         except QuadctlError as exc:
-            worlds[i] = str(exc)
-    steps: list[Step | None] = [None, *setup.steps]
-    one_at_a_time = isinstance(setup.design.controller, MPC)
-    # Flown runs, batched per group of samples that share their simulation options.
-    figures: dict[tuple[int, int], RunFigures] = {}
-    fig_objs: dict[tuple[int, int], StepFigures | None] = {}
-    run_status: dict[tuple[int, int], tuple[str, str, dict[str, Any] | None]] = {}
+            out[i] = str(exc)
+    return out
+
+
+def _fly_worlds(
+    setup: Setup, worlds: dict[int, _World], steps: list[Step | None], recordings: Recordings, *, one_at_a_time: bool
+) -> dict[tuple[int, int], _Flown]:
+    """Every run of every world, ``(sample, run)`` to its :class:`_Flown`: batched per group of samples that
+    share their simulation options, or (``one_at_a_time``: a law with per-run solver state, the MPC) each
+    sample alone with the noise stream its batch run would have had, its fallbacks counted per run."""
+    eq = setup.equilibrium
+    flown: dict[tuple[int, int], _Flown] = {}
     groups: dict[str, list[int]] = {}
     for i, w in worlds.items():
-        if not isinstance(w, str):
-            groups.setdefault(w[0].options().model_dump_json(), []).append(i)
+        groups.setdefault(w.spec.options().model_dump_json(), []).append(i)
     for members in groups.values():
-        world = [cast(tuple[SimulationSpec, Quadrotor], worlds[i]) for i in members]
-        options = world[0][0].options()
-        vehicles = [w[1].vehicle for w in world]
-        offsets = np.stack([w[0].initial_offset.vector() for w in world])
+        world = [worlds[i] for i in members]
+        options = world[0].spec.options()
+        offsets = np.stack([w.spec.initial_offset.vector() for w in world])
         for k, step in enumerate(steps):
             starts = eq.x + offsets if step is None else np.tile(eq.x, (len(world), 1))
-            if step is None:
-                pos, yaw = np.array(eq.position, dtype=float), eq.yaw
-                idx, size = 0, 0.0
-            else:
-                pos, yaw, size = step_reference(setup, step)
-                idx = step.index
+            pos, yaw = (np.array(eq.position, dtype=float), eq.yaw) if step is None else step_reference(setup, step)[:2]
             if one_at_a_time:
-                # A law with per-run solver state (the MPC) flies each sample alone, with the noise stream
-                # its batch run would have had; its fallbacks are counted per run.
-                sims = [
-                    simulate(
-                        w[1],
-                        setup.design.with_reference(pos, yaw),
-                        starts[j],
-                        setup.duration,
-                        options.model_copy(update={"run_index": i}),
-                        reference=pos,
+                for i, w, x0 in zip(members, world, starts, strict=True):
+                    opts = options.model_copy(update={"run_index": i})
+                    sim = simulate(
+                        w.plant, setup.design.with_reference(pos, yaw), x0, setup.duration, opts, reference=pos
                     )
-                    for j, (i, w) in enumerate(zip(members, world, strict=True))
-                ]
-            else:
-                ctrl = setup.design.with_reference(pos, yaw)
-                batch = simulate_batch(
-                    setup.plant, ctrl, starts, setup.duration, options, vehicles=vehicles, reference=pos,
-                    run_indices=members, recordings=recordings,
-                )  # fmt: skip
-            for j, i in enumerate(members):
-                # Each run's figures from its valid samples, read off the batch (a SimResult per run would
-                # also compute the wrench at every sample, which nothing here reads).
-                if one_at_a_time:
-                    sim = sims[j]
-                    t, x, quat, thrust = sim.t, sim.x, sim.quat, sim.thrust
-                    fmin, fmax = sim.thrust_min, sim.thrust_max
-                    run_status[(i, k)] = (sim.status, sim.message, mpc_counts(sim.controller_info))
-                else:
-                    n = int(batch.n_valid[j])
-                    t, x, quat, thrust = batch.t[:n], batch.x[j, :n], batch.quat[j, :n], batch.thrust[j, :n]
-                    fmin, fmax = batch.thrust_min[j], batch.thrust_max[j]
-                    # A batch's runs carry no controller info (BatchResult.run gives each an empty one).
-                    run_status[(i, k)] = (batch.status[j], batch.message[j], None)
-                if step is None:
-                    figures[(i, k)] = _recovery_figures(x, quat, thrust, fmin, fmax, pos)
-                    fig_objs[(i, k)] = None
-                else:
-                    start = float(eq.x[idx])
-                    final = size + float(summaries[i][1][idx])
-                    loop_i = summaries[i][0]
-                    tail = linear_tail(loop_i.loop, idx, size, float(t[-1])) if loop_i.stable else None
-                    _, fig_objs[(i, k)] = recorded_figures(
-                        t, x, quat, thrust, fmin, fmax, idx, start, size, final, tail
-                    )
-                    figures[(i, k)] = _run_figures(fig_objs[(i, k)])
-    out = []
-    for i in indices:
-        w = worlds[i]
-        values = drawn[i]
-        if isinstance(w, str):
-            out.append(SampleResult(i, values, False, "invalid", w, (), LinearFigures()))
-            continue
-        sim_spec, _ = w
-        summary = summaries[i][0]
-        v, rate, damping, margins = summary.verdict, summary.decay_rate_1_s, summary.min_damping, summary.margins
-        outcomes = []
-        runs = []
-        for k, step in enumerate(steps):
-            st, _msg, counts = run_status[(i, k)]
-            outcomes.append(RunOutcome("recovery" if step is None else step.axis, st, fig_objs[(i, k)], counts))
-            runs.append(figures[(i, k)])
-        judged = summary.judged_margins
-        reqs = check_requirements(setup.requirements, damping, judged, outcomes[1:], v, summary.cascade, outcomes[0])
-        failed = [r.name for r in reqs if not r.passed]
-        bad = next((k for k, o in enumerate(outcomes) if o.status != "ok"), None)
-        if v != "stable" and "closed loop" not in " ".join(failed):
-            failed.append(f"closed loop {v}")
-        status = "ok" if bad is None else outcomes[bad].status
-        reason = "; ".join(failed) if failed else ("" if bad is None else run_status[(i, bad)][1])
-        success = not failed and bad is None
-        out.append(
-            SampleResult(i, values, success, status, reason, tuple(runs), _linear_figures(v, rate, damping, margins))
-        )
+                    flown[(i, k)] = _reduced(
+                        setup, step, pos, sim.t, sim.x, sim.quat, sim.thrust, sim.thrust_min, sim.thrust_max,
+                        (sim.status, sim.message, mpc_counts(sim.controller_info)),
+                    )  # fmt: skip
+                continue
+            batch = simulate_batch(
+                setup.plant, setup.design.with_reference(pos, yaw), starts, setup.duration, options,
+                vehicles=[w.plant.vehicle for w in world], reference=pos, run_indices=members, recordings=recordings,
+            )  # fmt: skip
+            flown.update(_batch_reduced(setup, step, pos, batch, members, k))
+    return flown
+
+
+def _reduced(
+    setup: Setup,
+    step: Step | None,
+    pos: np.ndarray,
+    t: np.ndarray,
+    x: np.ndarray,
+    quat: np.ndarray,
+    thrust: np.ndarray,
+    fmin: np.ndarray,
+    fmax: np.ndarray,
+    end: tuple[str, str, dict[str, Any] | None],
+) -> _Flown:
+    """One run flown alone (``x`` (k, 12), ``quat`` (k, 4), ``thrust`` (k, n)) reduced to a :class:`_Flown`
+    (``pos``: the position it flew to [m], ``end``: its status, message and MPC counts)."""
+    if step is None:
+        return _Flown(*end, recovery=_recovery_figures(x, quat, thrust, fmin, fmax, pos))
+    start = float(setup.equilibrium.x[step.index])
+    return _Flown(*end, recorded=recorded_run(t, x, quat, thrust, fmin, fmax, step.index, start))
+
+
+def _batch_reduced(
+    setup: Setup, step: Step | None, pos: np.ndarray, batch: BatchResult, members: list[int], k: int
+) -> dict[tuple[int, int], _Flown]:
+    """Each run ``j`` of ``batch`` (sample ``members[j]``, run ``k``) reduced to a :class:`_Flown` from its
+    valid samples, in compiled passes (:meth:`~quadctl.sim.result.BatchResult.peaks`): this runs in the
+    flying thread, which must not wait for the GIL per run. The batch's buffers are the next batch's."""
+    peaks = batch.peaks()
+    ys = None if step is None else batch.axis(step.index, float(setup.equilibrium.x[step.index]))
+    out = {}
+    for j, i in enumerate(members):
+        # A batch's runs carry no controller info (BatchResult.run gives each an empty one).
+        end = (batch.status[j], batch.message[j], None)
+        n = int(batch.n_valid[j])
+        tilt, top, sat = (float(v) for v in peaks[j])
+        if ys is None:
+            final = float(np.linalg.norm(batch.x[j, n - 1, 0:3] - pos))
+            fig = RunFigures(final_error=final, peak_tilt_deg=float(np.degrees(tilt)), peak_thrust=top, saturation=sat)
+            out[(i, k)] = _Flown(*end, recovery=fig)
+        else:
+            run = RecordedRun(batch.t[:n], ys[j, :n], float(np.degrees(tilt)), top, sat)
+            out[(i, k)] = _Flown(*end, recorded=run)
     return out
+
+
+def _sample_result(
+    setup: Setup,
+    i: int,
+    values: dict[str, Any],
+    summary: tuple[LoopSummary, np.ndarray],
+    flown: list[_Flown],
+    steps: list[Step | None],
+) -> SampleResult:
+    """Sample ``i``'s result: its runs measured against its loop (rest point, tail), its requirements."""
+    loop, rest = summary
+    outcomes, runs = [], []
+    for step, run in zip(steps, flown, strict=True):
+        fig = None
+        if run.recorded is not None and step is not None:
+            size = step_reference(setup, step)[2]
+            rec = run.recorded
+            tail = linear_tail(loop.loop, step.index, size, float(rec.t[-1])) if loop.stable else None
+            fig = rec.figures(size, size + float(rest[step.index]), tail) if len(rec.t) >= 2 else None
+        outcomes.append(RunOutcome("recovery" if step is None else step.axis, run.status, fig, run.counts))
+        runs.append(run.recovery if run.recovery is not None else _run_figures(fig))
+    v, rate, damping, margins = loop.verdict, loop.decay_rate_1_s, loop.min_damping, loop.margins
+    reqs = check_requirements(
+        setup.requirements, damping, loop.judged_margins, outcomes[1:], v, loop.cascade, outcomes[0]
+    )
+    failed = [r.name for r in reqs if not r.passed]
+    bad = next((k for k, o in enumerate(outcomes) if o.status != "ok"), None)
+    if v != "stable" and "closed loop" not in " ".join(failed):
+        failed.append(f"closed loop {v}")
+    status = "ok" if bad is None else outcomes[bad].status
+    reason = "; ".join(failed) if failed else ("" if bad is None else flown[bad].message)
+    success = not failed and bad is None
+    return SampleResult(i, values, success, status, reason, tuple(runs), _linear_figures(v, rate, damping, margins))
 
 
 # -- executors -----------------------------------------------------------------------------------------------

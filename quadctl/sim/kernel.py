@@ -480,11 +480,12 @@ def _with_law(fn: Any, name: str, law: Any) -> Any:
     return out
 
 
+# Both kernels release the GIL: a sweep flies a chunk in a thread while the main thread analyses it.
 #: :func:`_fly` with the linear laws (LQR, LQI, the observer laws, the PD cascade): the default study's.
-fly = compiled(_with_law(_fly, "fly", linear_law_step))
+fly = compiled(_with_law(_fly, "fly", linear_law_step), nogil=True)
 #: :func:`_fly` with every law, the flight stacks' cascades included, which double its compile (numba's
 #: compile events from an empty cache here, 2026-12-21: 50.2 s for this kernel, 26.8 s for ``fly``).
-fly_stack = compiled(_with_law(_fly, "fly_stack", law_step))
+fly_stack = compiled(_with_law(_fly, "fly_stack", law_step), nogil=True)
 
 
 def flight_kernel(kind: int) -> Any:

@@ -8,10 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
+from quadctl._numba import released
 from quadctl.controllers.info import ControllerInfo
 from quadctl.files import write_bytes_atomic, write_text_atomic
-from quadctl.metrics import StepMetrics, saturated_fraction, step_metrics
-from quadctl.states import STATE_NAMES, signal, state_index
+from quadctl.metrics import StepMetrics, rotor_limit_fraction, saturated_fraction, step_metrics
+from quadctl.states import STATE_NAMES, YAW, signal, state_index
 
 __all__ = ["SimResult", "BatchResult", "STATUSES", "tilt_angle"]
 
@@ -187,3 +188,54 @@ class BatchResult:
     def max_tilt(self) -> np.ndarray:
         """Per-run maximum tilt [rad], shape (runs,)."""
         return tilt_angle(self.quat).max(axis=1)
+
+    def peaks(self) -> np.ndarray:
+        """Per run, over its valid samples: peak tilt [rad], peak rotor thrust [N] and the fraction of
+        samples with a rotor at a thrust limit (:func:`~quadctl.metrics.limit_fraction`), (runs, 3).
+
+        One compiled pass that releases the GIL: a sweep reduces each batch in the thread that flies it,
+        where every numpy call over a run's samples would wait for the analysing thread to hand the GIL
+        back (5 ms each, ``sys.getswitchinterval``). The same figures, bit for bit, as ``tilt_angle``'s
+        maximum, ``thrust.max()`` and ``limit_fraction`` of each run (``tests/test_sim.py``).
+        """
+        out = np.empty((self.n_runs, 3))
+        _peaks(self.quat, self.thrust, self.n_valid.astype(np.int64), self.thrust_min, self.thrust_max, out)
+        # The tilt's largest angle is the arccos of its smallest cosine (arccos decreases monotonically).
+        out[:, 0] = np.arccos(out[:, 0])
+        return out
+
+    def axis(self, index: int, start: float) -> np.ndarray:
+        """State ``index`` of every run less ``start``, (runs, samples), as :func:`~quadctl.states.signal`
+        gives it (the yaw unwrapped); a copy, in one compiled pass for the other states (:meth:`peaks`)."""
+        if index == YAW:
+            return np.unwrap(self.x[:, :, index], axis=1) - start
+        out = np.empty(self.x.shape[:2])
+        _column(self.x, index, start, out)
+        return out
+
+
+@released
+def _peaks(quat: np.ndarray, thrust: np.ndarray, n_valid: np.ndarray, fmin: np.ndarray, fmax: np.ndarray,
+           out: np.ndarray) -> None:  # fmt: skip
+    """Into ``out`` (N, 3): each run's smallest tilt cosine (``tilt_angle``'s clipped ``R[2, 2]``), peak
+    thrust and :func:`~quadctl.metrics.limit_fraction` over its first ``n_valid`` samples."""
+    for j in range(quat.shape[0]):
+        n = n_valid[j]
+        c_min = np.inf
+        peak = -np.inf
+        for k in range(n):
+            c = min(max(1.0 - 2.0 * (quat[j, k, 1] ** 2 + quat[j, k, 2] ** 2), -1.0), 1.0)
+            c_min = min(c_min, c)
+            for i in range(thrust.shape[2]):
+                peak = max(peak, thrust[j, k, i])
+        out[j, 0] = c_min
+        out[j, 1] = peak
+        out[j, 2] = rotor_limit_fraction(thrust[j, :n], fmin[j], fmax[j])
+
+
+@released
+def _column(x: np.ndarray, index: int, start: float, out: np.ndarray) -> None:
+    """``x[:, :, index] - start`` into ``out`` (N, K)."""
+    for j in range(x.shape[0]):
+        for k in range(x.shape[1]):
+            out[j, k] = x[j, k, index] - start
