@@ -204,7 +204,8 @@ def _world_only(
             flown = flying.result()
     out = []
     for i in indices:
-        summary = summaries.get(i, worlds[i])
+        world = worlds[i]
+        summary = summaries[i] if isinstance(world, _World) else world
         if isinstance(summary, str):
             out.append(SampleResult(i, drawn[i], False, "invalid", summary, (), LinearFigures()))
         else:
