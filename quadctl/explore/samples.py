@@ -32,7 +32,7 @@ from quadctl.explore.results import LinearFigures, RunFigures, RunOutcome, Sampl
 from quadctl.metrics import limit_fraction
 from quadctl.plant import Quadrotor
 from quadctl.sim import simulate, simulate_batch
-from quadctl.sim.loop import Recordings
+from quadctl.sim.loop import Recordings, last_sample_time
 from quadctl.sim.options import flown_plant
 from quadctl.sim.result import BatchResult, tilt_angle
 from quadctl.study import Study, load_study
@@ -228,10 +228,34 @@ def _sample_worlds(setup: Setup, base: dict[str, Any], drawn: dict[int, dict[str
     return worlds
 
 
-def _summaries(setup: Setup, worlds: dict[int, _World]) -> dict[int, tuple[LoopSummary, np.ndarray] | str]:
-    """The one analysis of the law on each world (as `quadctl report` judges it) with its rest point, or
-    why it cannot be analysed."""
-    out: dict[int, tuple[LoopSummary, np.ndarray] | str] = {}
+@dataclasses.dataclass(frozen=True, eq=False)
+class _Analysis:
+    """A sample's one analysis: its loop's summary, the rest point under its world's bias (12,), and each
+    step's linear tail after a run that flies to its end at ``end`` [s] (None: an unstable loop)."""
+
+    summary: LoopSummary
+    rest: np.ndarray
+    end: float
+    tails: tuple[np.ndarray | None, ...]
+
+    def tail(self, setup: Setup, k: int, end: float) -> np.ndarray | None:
+        """Step ``k``'s tail after a run that ended at ``end`` [s]: the one computed ahead for a run flown
+        to its end, or (a run that ended early) computed now."""
+        if end == self.end:
+            return self.tails[k]
+        return _tail(setup, self.summary, setup.steps[k], end)
+
+
+def _tail(setup: Setup, summary: LoopSummary, step: Step, end: float) -> np.ndarray | None:
+    if not summary.stable:
+        return None
+    return linear_tail(summary.loop, step.index, step_reference(setup, step)[2], end)
+
+
+def _summaries(setup: Setup, worlds: dict[int, _World]) -> dict[int, _Analysis | str]:
+    """The one analysis of the law on each world (as `quadctl report` judges it), or why it cannot be
+    analysed; with each step's tail after a full run, while the runs fly (:func:`_world_only`)."""
+    out: dict[int, _Analysis | str] = {}
     for i, w in worlds.items():
         try:
             summary = loop_summary(
@@ -242,9 +266,12 @@ def _summaries(setup: Setup, worlds: dict[int, _World]) -> dict[int, tuple[LoopS
                 grid_points=SWEEP_GRID,
                 cascade=setup.requirements.cascade is not None,
             )
-            out[i] = (summary, summary.rest_point(setup, w.plant, w.spec.disturbances))
+            rest = summary.rest_point(setup, w.plant, w.spec.disturbances)
         except QuadctlError as exc:
             out[i] = str(exc)
+            continue
+        end = last_sample_time(setup.duration, w.spec.options())
+        out[i] = _Analysis(summary, rest, end, tuple(_tail(setup, summary, s, end) for s in setup.steps))
     return out
 
 
@@ -330,29 +357,23 @@ def _batch_reduced(
 
 
 def _sample_result(
-    setup: Setup,
-    i: int,
-    values: dict[str, Any],
-    summary: tuple[LoopSummary, np.ndarray],
-    flown: list[_Flown],
-    steps: list[Step | None],
+    setup: Setup, i: int, values: dict[str, Any], analysis: _Analysis, flown: list[_Flown], steps: list[Step | None]
 ) -> SampleResult:
     """Sample ``i``'s result: its runs measured against its loop (rest point, tail), its requirements."""
-    loop, rest = summary
+    loop, rest = analysis.summary, analysis.rest
     outcomes, runs = [], []
-    for step, run in zip(steps, flown, strict=True):
+    for k, (step, run) in enumerate(zip(steps, flown, strict=True)):
         fig = None
         if run.recorded is not None and step is not None:
             size = step_reference(setup, step)[2]
             rec = run.recorded
-            tail = linear_tail(loop.loop, step.index, size, float(rec.t[-1])) if loop.stable else None
+            tail = analysis.tail(setup, k - 1, float(rec.t[-1]))
             fig = rec.figures(size, size + float(rest[step.index]), tail) if len(rec.t) >= 2 else None
         outcomes.append(RunOutcome("recovery" if step is None else step.axis, run.status, fig, run.counts))
         runs.append(run.recovery if run.recovery is not None else _run_figures(fig))
     v, rate, damping, margins = loop.verdict, loop.decay_rate_1_s, loop.min_damping, loop.margins
-    reqs = check_requirements(
-        setup.requirements, damping, loop.judged_margins, outcomes[1:], v, loop.cascade, outcomes[0]
-    )
+    judged = loop.judged_margins
+    reqs = check_requirements(setup.requirements, damping, judged, outcomes[1:], v, loop.cascade, outcomes[0])
     failed = [r.name for r in reqs if not r.passed]
     bad = next((k for k, o in enumerate(outcomes) if o.status != "ok"), None)
     if v != "stable" and "closed loop" not in " ".join(failed):

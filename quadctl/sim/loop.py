@@ -36,7 +36,7 @@ from quadctl.sim.adaptive import advance_adaptive
 from quadctl.sim.disturbances import encode
 from quadctl.sim.options import SimOptions, substeps
 
-__all__ = ["RawRun", "Recordings", "run"]
+__all__ = ["RawRun", "Recordings", "run", "last_sample_time"]
 
 #: Controller samples per noise chunk (bounds the noise buffer to CHUNK x 12 floats per run).
 CHUNK = 4096
@@ -87,10 +87,23 @@ def budget_runs(n_runs: int, duration: float, options: SimOptions, n_rotors: int
     ``n_runs`` such runs fit the budgets together (:func:`check_budget`): a report checks all its steps
     at once, since it keeps every step's recording.
     """
-    total = math.ceil(duration * options.physics_rate_hz - 1e-9)
-    samples = total // record_stride(options.physics_rate_hz, options.output_rate_hz) + 1
+    total, samples = _run_length(duration, options)
     check_budget(n_runs, total, samples, n_rotors, options.physics_rate_hz)
     return total, samples
+
+
+def _run_length(duration: float, options: SimOptions) -> tuple[int, int]:
+    """``(physics steps, recorded samples)`` of one run of ``duration`` [s]."""
+    total = math.ceil(duration * options.physics_rate_hz - 1e-9)
+    return total, total // record_stride(options.physics_rate_hz, options.output_rate_hz) + 1
+
+
+def last_sample_time(duration: float, options: SimOptions) -> float:
+    """When a run of ``duration`` [s] that flies to its end records its last sample [s]: its result's
+    ``t[-1]``, bit for bit, known before it flies."""
+    samples = _run_length(duration, options)[1]
+    step_t = record_stride(options.physics_rate_hz, options.output_rate_hz) * (1.0 / options.physics_rate_hz)
+    return (samples - 1) * step_t
 
 
 #: What is recorded per sample: state, quaternion, and per rotor speed, thrust and command.
