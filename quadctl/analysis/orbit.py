@@ -17,15 +17,20 @@ def _orbit(E: np.ndarray, x0: np.ndarray, k: int, index: int) -> np.ndarray:
     n = x0.shape[0]
     width = n if index < 0 else 1
     out = np.empty((k, width))
+    # E x as a sum of E's columns, each a contiguous row of E^T: the inner loop runs over the rows of
+    # y, independent of each other, so it compiles to vector instructions, and each y[r] still adds its
+    # terms in column order, so the sums are those of the row-by-row dot products, bit for bit. A
+    # 4000-sample orbit of 24 states took 0.46 ms here against 3.4 ms as dot products (2026-12-21).
+    Et = np.ascontiguousarray(E.T)
     x = x0.copy()
     y = np.empty(n)
     for i in range(k):
         if i > 0:
-            for r in range(n):
-                acc = 0.0
-                for c in range(n):
-                    acc += E[r, c] * x[c]
-                y[r] = acc
+            y[:] = 0.0
+            for c in range(n):
+                xc = x[c]
+                for r in range(n):
+                    y[r] += Et[c, r] * xc
             x, y = y, x
         if index < 0:
             out[i] = x
