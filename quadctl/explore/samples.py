@@ -105,25 +105,28 @@ def _nominal(payload: str) -> tuple[Study, SweepSpec]:
     return study, validate(SweepSpec, data["sweep"], prefix=("sweep",))
 
 
-def evaluate_chunk(payload: str, indices: Sequence[int], recordings: Recordings | None = None) -> list[SampleResult]:
+def evaluate_chunk(
+    payload: str, indices: Sequence[int], recordings: Recordings | None = None, *, overlap: bool = True
+) -> list[SampleResult]:
     """Evaluate the samples ``indices`` of a sweep (``payload``: see :func:`sweep`). Top-level and pure
     in its arguments, so a process pool or a Dask worker can run it. ``recordings``: buffers the
     chunk's batch runs record into (reused by a caller that evaluates many chunks; the results do not
-    depend on them)."""
+    depend on them). ``overlap``: fly the chunk in a thread while this one analyses it (a process that
+    has a core to spare; the pool's workers have none)."""
     study, spec = _nominal(payload)
     base = study.document()
     redesign = any(p.split(".")[0].split("[")[0] in _DESIGN_PREFIXES for p in spec.vary)
     if redesign:
         return [_redesigned(study, base, spec, i) for i in indices]
-    return _world_only(study, base, spec, list(indices), Recordings() if recordings is None else recordings)
+    return _world_only(study, base, spec, list(indices), Recordings() if recordings is None else recordings, overlap)
 
 
-def evaluate_chunks(payload: str, chunks: Sequence[Sequence[int]]) -> list[SampleResult]:
+def evaluate_chunks(payload: str, chunks: Sequence[Sequence[int]], overlap: bool = False) -> list[SampleResult]:
     """:func:`evaluate_chunk` of each of ``chunks`` in turn, their batch runs recording into the same
     buffers: the unit of work a pool or cluster worker is given (a chunk each would give every chunk
-    fresh buffers)."""
+    fresh buffers). Its chunks fly in this thread (``overlap``: see :func:`evaluate_chunk`)."""
     recordings = Recordings()
-    return [r for c in chunks for r in evaluate_chunk(payload, c, recordings)]
+    return [r for c in chunks for r in evaluate_chunk(payload, c, recordings, overlap=overlap)]
 
 
 def copy_json(data: Any) -> Any:
@@ -184,19 +187,20 @@ class _Flown:
 
 
 def _world_only(
-    study: Study, base: dict[str, Any], spec: SweepSpec, indices: list[int], recordings: Recordings
+    study: Study, base: dict[str, Any], spec: SweepSpec, indices: list[int], recordings: Recordings, overlap: bool
 ) -> list[SampleResult]:
     """The samples ``indices`` flown with the nominal design. A compiled law's flights release the GIL, so
-    they fly in a thread while this one analyses the same samples (their analysis does not depend on
-    them); a law flown in Python (the MPC) flies after its analysis."""
+    with ``overlap`` they fly in a thread while this one analyses the same samples (their analysis does
+    not depend on them); a law flown in Python (the MPC) flies after its analysis."""
     setup: Setup = study.setup
     drawn = {i: spec.values(i) for i in indices}
     worlds = _sample_worlds(setup, base, drawn)
     valid = {i: w for i, w in worlds.items() if isinstance(w, _World)}
     steps: list[Step | None] = [None, *setup.steps]
-    if isinstance(setup.design.controller, MPC):
+    one_at_a_time = isinstance(setup.design.controller, MPC)
+    if one_at_a_time or not overlap:
         summaries = _summaries(setup, valid)
-        flown = _fly_worlds(setup, valid, steps, recordings, one_at_a_time=True)
+        flown = _fly_worlds(setup, valid, steps, recordings, one_at_a_time=one_at_a_time)
     else:
         with ThreadPoolExecutor(max_workers=1) as pool:
             flying = pool.submit(_fly_worlds, setup, valid, steps, recordings, one_at_a_time=False)
