@@ -110,6 +110,20 @@ def test_same_seed_gives_identical_json_on_every_executor() -> None:
     assert json.dumps(local, sort_keys=True) == json.dumps(_body(study, chunk_size=16), sort_keys=True)
 
 
+def test_a_chunk_flown_beside_its_analysis_gives_what_one_flown_after_it_gives() -> None:
+    """In-process, a chunk's compiled flights fly in a thread while its samples are analysed, and each
+    step's linear tail is computed for a run that flies to its end; a pool worker flies after the
+    analysis. The JSON is the same, also where runs end early (a velocity bound most steps break:
+    their tails are computed again from where they ended)."""
+    study = _study(f"{MASS}: {{normal: {{mean: 1.0, std: 0.3, low: 0.6, high: 1.4}}}}", samples=6,
+                   extra=("simulation.duration=2", "simulation.bounds.velocity=0.9"))  # fmt: skip
+    local = sweep(study)
+    assert sum(s.status == "diverged" for s in local.samples) >= 3, [s.status for s in local.samples]
+    assert any(s.status == "ok" for s in local.samples)
+    pooled = sweep(study, executor="process", workers=2, chunk_size=2)
+    assert repr(pooled.samples) == repr(local.samples)  # every figure of every run, to the last digit
+
+
 def test_a_local_dask_worker_is_set_up_like_a_pool_worker() -> None:
     """A LocalCluster worker forked from this process inherits its BLAS threads (the environment the
     cluster passes is read only by a fresh interpreter): the setup run on each worker makes BLAS
