@@ -4,11 +4,11 @@ The sweep: the bundled default study (Crazyflie, discrete LQR at 500 Hz, one-sam
 1 kHz physics, mass (normal, 10 %) and roll offset (uniform, +-10 deg) varied; each sample flies a
 recovery from its offset and the study's z step, and gets its perturbed loop's eigenvalues and margins.
 
-Rows: in-process executor; process pool (2 workers); Dask LocalCluster (2 workers, when
-``distributed`` is installed); the in-process executor on the same study without its step, so a
-sample is one 5 s run (the issue's "10,000 samples x 5 s" read literally); peak RSS of an
-in-process sweep of ``--rss-samples`` samples (a fresh process); ``tune`` with a 200-evaluation
-budget on the default study.
+Rows: in-process executor (a chunk's flights in a second thread beside its analysis); process pool
+(2 workers); Dask LocalCluster (2 workers, when ``distributed`` is installed); the in-process executor
+on the same study without its step, so a sample is one 5 s run (the issue's "10,000 samples x 5 s"
+read literally); peak RSS of an in-process sweep of ``--rss-samples`` samples (a fresh process);
+``tune`` with a 200-evaluation budget on the default study.
 
 Run: ``python benchmarks/bench_sweep.py [--samples N] [--rounds R] [--rss-samples N] [--rss-duration S]``.
 With ``--rounds R`` the four sweep rows run R times, interleaved, and each row is its best round.

@@ -73,7 +73,7 @@ def sweep(
         In-process batches, a local process pool, or a Dask cluster (``scheduler`` address, or a
         ``LocalCluster`` of ``workers`` processes when None).
     chunk_size : int, optional
-        Samples per chunk (default: 256 in-process, else spread over the workers).
+        Samples per chunk (default: 64 in-process, else spread over the workers, at most 64).
     only : sequence of int, optional
         Evaluate just these sample indices (each exactly as in the full sweep).
     progress : callable, optional
