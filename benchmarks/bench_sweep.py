@@ -5,13 +5,13 @@ The sweep: the bundled default study (Crazyflie, discrete LQR at 500 Hz, one-sam
 recovery from its offset and the study's z step, and gets its perturbed loop's eigenvalues and margins.
 
 Rows: in-process executor (a chunk's flights in a second thread beside its analysis); process pool
-(2 workers); Dask LocalCluster (2 workers, when ``distributed`` is installed); the in-process executor
-on the same study without its step, so a sample is one 5 s run (the issue's "10,000 samples x 5 s"
-read literally); peak RSS of an in-process sweep of ``--rss-samples`` samples (a fresh process);
-``tune`` with a 200-evaluation budget on the default study.
+(2 workers); Dask LocalCluster (2 workers, when ``distributed`` is installed); the same study without
+its step, so a sample is one 5 s run (the issue's "10,000 samples x 5 s" read literally), in-process
+and on the pool, with the wall 10^4 samples take at that rate; peak RSS of an in-process sweep of
+``--rss-samples`` samples (a fresh process); ``tune`` with a 200-evaluation budget on the default study.
 
 Run: ``python benchmarks/bench_sweep.py [--samples N] [--rounds R] [--rss-samples N] [--rss-duration S]``.
-With ``--rounds R`` the four sweep rows run R times, interleaved, and each row is its best round.
+With ``--rounds R`` the five sweep rows run R times, interleaved, and each row is its best round.
 """
 
 from __future__ import annotations
@@ -62,6 +62,8 @@ def rss_probe(samples: int, duration: float) -> float:
 
 
 _ONE_RUN = "in-process, one run per sample (no steps: the recovery only)"
+_ONE_RUN_POOL = "process pool, 2 workers, one run per sample"
+_ONE_RUNS = (_ONE_RUN, _ONE_RUN_POOL)
 
 
 def main() -> None:
@@ -69,7 +71,7 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=2000)
     ap.add_argument("--rss-samples", type=int, default=20000)
     # Peak RSS is bounded by streaming chunks, not by run length: shorter runs make 100k samples affordable.
-    ap.add_argument("--rounds", type=int, default=1, help="rounds of the three executors, interleaved")
+    ap.add_argument("--rounds", type=int, default=1, help="rounds of the sweep rows, interleaved")
     ap.add_argument("--rss-duration", type=float, default=5.0, help="run length of the RSS probe [s]")
     args = ap.parse_args()
     st = study(args.samples)
@@ -80,6 +82,7 @@ def main() -> None:
         ("process pool, 2 workers", {"executor": "process", "workers": 2}),
         ("Dask LocalCluster, 2 workers", {"executor": "dask", "workers": 2}),
         (_ONE_RUN, {}),
+        (_ONE_RUN_POOL, {"executor": "process", "workers": 2}),
     )
     # Rounds interleave the executors, so a slow spell of the machine (timings here drift by up to 2x
     # over minutes) hits them alike; each row gives its best round and the range over the rounds.
@@ -89,7 +92,7 @@ def main() -> None:
         for name, kw in executors:
             try:
                 t0 = time.perf_counter()
-                res = sweep(one_run if name == _ONE_RUN else st, **kw)
+                res = sweep(one_run if name in _ONE_RUNS else st, **kw)
                 walls[name].append(time.perf_counter() - t0)
                 notes[name] = f"success {100 * res.success_rate:.1f} %"
             except quadctl.QuadctlError as exc:
@@ -101,11 +104,14 @@ def main() -> None:
             rows.append((name, "-", "-", "-", notes[name]))
             continue
         w = best[name]
-        steps = args.samples * steps_per_sample(one_run if name == _ONE_RUN else st)
+        steps = args.samples * steps_per_sample(one_run if name in _ONE_RUNS else st)
         spread = (
             f"best of {len(walls[name])}: {min(walls[name]):.1f}-{max(walls[name]):.1f} s; " if args.rounds > 1 else ""
         )
-        ratio = "" if name == _ONE_RUN else f"; {best['in-process (local)'] / w:.2f}x in-process"
+        ratio = "" if name in _ONE_RUNS else f"; {best['in-process (local)'] / w:.2f}x in-process"
+        if name in _ONE_RUNS:
+            # The issue's 10^4 samples x 5 s at this rate: chunks stream, so the wall grows with the samples.
+            ratio = f"; 10^4 samples at this rate: {1e4 * w / args.samples:.0f} s (goal 15 s on the pool)"
         if name.startswith("Dask") and "process pool, 2 workers" in best:
             ratio += f", {100 * (w / best['process pool, 2 workers'] - 1):.0f} % behind the pool"
         rows.append(
