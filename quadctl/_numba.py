@@ -60,7 +60,7 @@ try:
                 path = _os.path.join(root, name)
                 with open(path, "rb") as fh:
                     text = fh.read()
-                if b"@compiled" in text or b"@leaf" in text or b"njit(" in text:
+                if b"@compiled" in text or b"@released" in text or b"@leaf" in text or b"njit(" in text:
                     digest.update(_os.path.relpath(path, _PACKAGE).encode() + b"\0" + text + b"\0")
         return digest.hexdigest()
 

@@ -104,3 +104,25 @@ def test_the_warm_up_adopts_an_installed_package_s_kernels_only_under_its_own_ma
     assert warm.main([]) == 0 and started == []  # adopted, not compiled
     assert (tmp_path / "cache" / "sim" / "kernel.fly-1.py311.nbi").read_text() == "index"
     assert os.path.exists(warm.marker())
+
+
+def test_every_file_that_defines_a_kernel_is_in_the_cache_key(tmp_path: Path, monkeypatch: Any) -> None:
+    """A kernel inlines the kernels it calls from other files, so the cache key is every kernel source
+    together: an edit to any file that defines one (with ``@compiled``, ``@released``, ``@leaf`` or
+    ``compiled(...)``) must change it, or a stale kernel would load."""
+    import re
+
+    import quadctl._numba as shim
+
+    package = _copy(tmp_path) / "quadctl"
+    monkeypatch.setattr(shim, "_PACKAGE", str(package))
+    digest = shim._kernel_sources_digest.__wrapped__
+    defines = re.compile(rb"^@(compiled|released|leaf)\b|^\w+ = compiled\(", re.M)
+    files = [p for p in sorted(package.rglob("*.py")) if defines.search(p.read_bytes())]
+    assert package / "sim" / "result.py" in files and len(files) >= 8, files
+    before = digest()
+    for path in files:
+        path.write_bytes(path.read_bytes() + b"\n# edited\n")
+        after = digest()
+        assert after != before, path
+        before = after
