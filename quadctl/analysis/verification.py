@@ -28,7 +28,6 @@ __all__ = [
     "verify_step",
     "design_loop",
     "mpc_counts",
-    "recorded_figures",
     "nonlinear_figures",
     "step_reference",
 ]
@@ -297,44 +296,14 @@ def nonlinear_figures(
     """The stepped signal of a run relative to ``start`` and its figures (None before a second sample),
     measured against the loop's steady state ``final`` (relative to ``start``; ``size`` by default), and
     ``tail`` (:func:`linear_tail`)."""
-    return recorded_figures(
-        sim.t, sim.x, sim.quat, sim.thrust, sim.thrust_min, sim.thrust_max, index, start, size, final, tail
-    )
+    run = recorded_run(sim, index, start)
+    return run.y, run.figures(size, final, tail) if len(sim.t) >= 2 else None
 
 
-def recorded_figures(
-    t: np.ndarray,
-    x: np.ndarray,
-    quat: np.ndarray,
-    thrust: np.ndarray,
-    fmin: np.ndarray,
-    fmax: np.ndarray,
-    index: int,
-    start: float,
-    size: float,
-    final: float | None = None,
-    tail: np.ndarray | None = None,
-) -> tuple[np.ndarray, StepFigures | None]:
-    """:func:`nonlinear_figures` of a run's recordings: times ``t`` (k,) [s], states ``x`` (k, 12),
-    quaternions (k, 4), thrusts (k, n) [N] and the rotor limits (n,) [N] (a sweep reads them from its
-    batch without building a :class:`~quadctl.sim.result.SimResult` per run)."""
-    run = recorded_run(t, x, quat, thrust, fmin, fmax, index, start)
-    return run.y, run.figures(size, final, tail) if len(t) >= 2 else None
-
-
-def recorded_run(
-    t: np.ndarray,
-    x: np.ndarray,
-    quat: np.ndarray,
-    thrust: np.ndarray,
-    fmin: np.ndarray,
-    fmax: np.ndarray,
-    index: int,
-    start: float,
-) -> RecordedRun:
-    """A run's recordings (as :func:`recorded_figures` takes them) reduced to a :class:`RecordedRun` of
-    state ``index`` from ``start``."""
-    return RecordedRun.of(t, signal(x, index) - start, tilt_angle(quat), thrust, fmin, fmax)
+def recorded_run(sim: SimResult, index: int, start: float) -> RecordedRun:
+    """A run reduced to the :class:`RecordedRun` of its state ``index`` from ``start``."""
+    y = signal(sim.x, index) - start
+    return RecordedRun.of(sim.t, y, tilt_angle(sim.quat), sim.thrust, sim.thrust_min, sim.thrust_max)
 
 
 def verify_step(

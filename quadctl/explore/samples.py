@@ -34,7 +34,7 @@ from quadctl.plant import Quadrotor
 from quadctl.sim import simulate, simulate_batch
 from quadctl.sim.loop import Recordings, last_sample_time
 from quadctl.sim.options import flown_plant
-from quadctl.sim.result import BatchResult, tilt_angle
+from quadctl.sim.result import BatchResult, SimResult, tilt_angle
 from quadctl.study import Study, load_study
 from quadctl.validation import validate
 
@@ -67,20 +67,13 @@ def _run_figures(fig: StepFigures | None) -> RunFigures:
     )
 
 
-def _recovery_run(run: Any, target: np.ndarray) -> RunFigures:
+def _recovery_run(run: SimResult, target: np.ndarray) -> RunFigures:
     """Figures of a recovery run: final distance to the target, peaks and saturation."""
-    return _recovery_figures(run.x, run.quat, run.thrust, run.thrust_min, run.thrust_max, target)
-
-
-def _recovery_figures(
-    x: np.ndarray, quat: np.ndarray, thrust: np.ndarray, fmin: np.ndarray, fmax: np.ndarray, target: np.ndarray
-) -> RunFigures:
-    """:func:`_recovery_run` of a run's recordings (states (k, 12), quaternions (k, 4), thrusts (k, n))."""
     return RunFigures(
-        final_error=float(np.linalg.norm(x[-1, 0:3] - target)),
-        peak_tilt_deg=float(np.degrees(float(tilt_angle(quat).max()))),
-        peak_thrust=float(thrust.max()),
-        saturation=limit_fraction(thrust, fmin, fmax),
+        final_error=float(np.linalg.norm(run.x[-1, 0:3] - target)),
+        peak_tilt_deg=float(np.degrees(float(tilt_angle(run.quat).max()))),
+        peak_thrust=float(run.thrust.max()),
+        saturation=limit_fraction(run.thrust, run.thrust_min, run.thrust_max),
     )
 
 
@@ -303,10 +296,7 @@ def _fly_worlds(
                     sim = simulate(
                         w.plant, setup.design.with_reference(pos, yaw), x0, setup.duration, opts, reference=pos
                     )
-                    flown[(i, k)] = _reduced(
-                        setup, step, pos, sim.t, sim.x, sim.quat, sim.thrust, sim.thrust_min, sim.thrust_max,
-                        (sim.status, sim.message, mpc_counts(sim.controller_info)),
-                    )  # fmt: skip
+                    flown[(i, k)] = _reduced(setup, step, pos, sim)
                 continue
             batch = simulate_batch(
                 setup.plant, setup.design.with_reference(pos, yaw), starts, setup.duration, options,
@@ -316,24 +306,12 @@ def _fly_worlds(
     return flown
 
 
-def _reduced(
-    setup: Setup,
-    step: Step | None,
-    pos: np.ndarray,
-    t: np.ndarray,
-    x: np.ndarray,
-    quat: np.ndarray,
-    thrust: np.ndarray,
-    fmin: np.ndarray,
-    fmax: np.ndarray,
-    end: tuple[str, str, dict[str, Any] | None],
-) -> _Flown:
-    """One run flown alone (``x`` (k, 12), ``quat`` (k, 4), ``thrust`` (k, n)) reduced to a :class:`_Flown`
-    (``pos``: the position it flew to [m], ``end``: its status, message and MPC counts)."""
+def _reduced(setup: Setup, step: Step | None, pos: np.ndarray, sim: SimResult) -> _Flown:
+    """One run flown alone reduced to a :class:`_Flown` (``pos``: the position it flew to [m])."""
+    end = (sim.status, sim.message, mpc_counts(sim.controller_info))
     if step is None:
-        return _Flown(*end, recovery=_recovery_figures(x, quat, thrust, fmin, fmax, pos))
-    start = float(setup.equilibrium.x[step.index])
-    return _Flown(*end, recorded=recorded_run(t, x, quat, thrust, fmin, fmax, step.index, start))
+        return _Flown(*end, recovery=_recovery_run(sim, pos))
+    return _Flown(*end, recorded=recorded_run(sim, step.index, float(setup.equilibrium.x[step.index])))
 
 
 def _batch_reduced(
