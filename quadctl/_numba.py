@@ -91,6 +91,27 @@ try:
                 return None
             return super().from_function(py_func, py_file)
 
+    from numba.core.runtime import rtsys as _rtsys
+
+    class _LoadingCache(_caching.FunctionCache):
+        """numba's cache of compile results, except that loading one does not refresh the compiler.
+
+        numba refreshes its target context before every load: it imports and installs every lowering
+        and typing registry (0.23-0.34 s a process here, the largest part of loading the report's first
+        kernel). A loaded kernel is machine code linked against numba's runtime alone, so only the
+        runtime is initialised here; a kernel that is compiled still gets the full refresh, since
+        numba's compiler does it itself (``numba.core.compiler.CompilerBase``)."""
+
+        def load_overload(self, sig: Any, target_context: Any) -> Any:
+            _rtsys.initialize(target_context)
+            with self._guard_against_spurious_io_errors():
+                return self._load_overload(sig, target_context)
+
+    def _cached_jit(fn: Any, **options: Any) -> Any:
+        dispatcher = njit(cache=True, error_model="numpy", **options)(fn)
+        dispatcher._cache = _LoadingCache(dispatcher.py_func)
+        return dispatcher
+
     # After NUMBA_CACHE_DIR (a user's explicit choice still wins), before numba's __pycache__ locator.
     _impl = getattr(_caching, "CacheImpl", None) or getattr(_caching, "_CacheImpl")  # noqa: B009 (0.68 / before)
     _locators = _impl._locator_classes
@@ -107,12 +128,15 @@ except ImportError:  # pragma: no cover - numba is a runtime dependency
 
         return wrap
 
+    def _cached_jit(fn: Any, **options: Any) -> Any:
+        return fn
+
 
 def compiled(fn: F, *, nogil: bool = False) -> F:
     """Compile ``fn`` for the hot loops (cached, numpy error model); ``nogil``: it releases the GIL while
     it runs, so a thread of the same process can fly while another analyses (a kernel that takes
     milliseconds: releasing and taking the GIL back costs a fraction of a microsecond a call)."""
-    return cast(F, njit(cache=True, error_model="numpy", nogil=nogil)(fn))
+    return cast(F, _cached_jit(fn, nogil=nogil))
 
 
 def released(fn: F) -> F:
@@ -124,4 +148,4 @@ def leaf(fn: F) -> F:
     """Compile a non-allocating ``fn`` without reference counting (module docstring)."""
     # ``_nrt`` is numba's target option for reference counting (numba.core.options.TargetOptions).
     no_refcount: dict[str, Any] = {"_nrt": False}
-    return cast(F, njit(cache=True, error_model="numpy", **no_refcount)(fn))
+    return cast(F, _cached_jit(fn, **no_refcount))

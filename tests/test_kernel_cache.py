@@ -126,3 +126,37 @@ def test_every_file_that_defines_a_kernel_is_in_the_cache_key(tmp_path: Path, mo
         after = digest()
         assert after != before, path
         before = after
+
+
+_LOAD_THEN_COMPILE = (
+    "import sys, numpy as np, quadctl.metrics as m\n"
+    "from numba.core import event\n"
+    "seen = []\n"
+    "class L(event.Listener):\n"
+    "    def on_start(self, ev): seen.append(1)\n"
+    "    def on_end(self, ev): pass\n"
+    "event.register('numba:compile', L())\n"
+    "u = np.array([[0.5, 3.0, 1.0, 1.0], [1.5, 1.0, 1.0, 1.0]])\n"
+    "print(m.limit_fraction(u, np.zeros(4), np.full(4, 2.0)), bool(seen))\n"
+    "print('numba.np.linalg' in sys.modules)\n"
+    "import numba\n"
+    "solve = numba.njit(lambda a, b: np.linalg.solve(a, b))\n"
+    "print(solve(np.array([[2.0, 0.0], [0.0, 4.0]]), np.array([2.0, 2.0])).tolist())\n"
+)
+
+
+def test_a_cached_kernel_loads_without_the_compiler_s_refresh_and_compiling_still_works() -> None:
+    """Loading a cached kernel initialises numba's runtime only, not its compiler's registries
+    (``_numba._LoadingCache``: numba's own refresh cost about a third of the report's wall); a kernel
+    compiled afterwards in the same process still gets them, from numba's compiler."""
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["PYTHONPATH"] = str(ROOT)
+    _run(ROOT)  # the package's own cache holds the kernel (compiled here if it did not)
+    out = subprocess.run(
+        [sys.executable, "-c", _LOAD_THEN_COMPILE], env=env, cwd=ROOT, capture_output=True, text=True, check=True
+    )
+    fraction, registries, solved = out.stdout.strip().splitlines()
+    # The first sample has a rotor beyond its limit (3.0 > fmax = 2.0), the second none: 1 / 2.
+    assert fraction == "0.5 False"  # the right figure, loaded, not compiled
+    assert registries == "False"  # numba.np.linalg is one of the registries refresh() imports
+    assert solved == "[1.0, 0.5]"
