@@ -108,7 +108,9 @@ try:
                 return self._load_overload(sig, target_context)
 
     def _cached_jit(fn: Any, **options: Any) -> Any:
-        dispatcher = njit(cache=True, error_model="numpy", **options)(fn)
+        # ``cache=True`` would build numba's own cache first (a locator search and a test file written in
+        # the cache folder, per kernel); the dispatcher gets the loading cache instead.
+        dispatcher = njit(error_model="numpy", **options)(fn)
         dispatcher._cache = _LoadingCache(dispatcher.py_func)
         return dispatcher
 

@@ -82,14 +82,12 @@ def build_controller(
     DesignError
         A design that cannot work (e.g. Riccati without a stabilising solution).
     """
-    from quadctl.controllers.lqr import LQI, LQR
-    from quadctl.controllers.mpc import MPC
-    from quadctl.controllers.pd_cascade import build_cascade
-    from quadctl.controllers.px4 import PX4Cascade
-
+    # Each family imported where it is built: a study loads only its own (and its compiled laws).
     s = parse_controller_spec(spec, path)
     eq = plant.hover() if equilibrium is None else equilibrium
     if isinstance(s, PX4Spec):
+        from quadctl.controllers.px4 import PX4Cascade
+
         return PX4Cascade(plant, eq, s, path=path, base_dir=base_dir)
     if isinstance(s, CrazyflieSpec):
         from quadctl.controllers.crazyflie import CrazyflieCascade
@@ -112,15 +110,19 @@ def build_controller(
         from quadctl.controllers.lag import LagAugmentedLQR
 
         return LagAugmentedLQR(plant, eq, s, delay_steps=delay_steps, path=path)
-    if isinstance(s, LQRSpec):
-        return LQR(plant, eq, s, path=path)
-    if isinstance(s, LQISpec):
-        return LQI(plant, eq, s, path=path)
+    if isinstance(s, (LQRSpec, LQISpec)):
+        from quadctl.controllers.lqr import LQI, LQR
+
+        return LQR(plant, eq, s, path=path) if isinstance(s, LQRSpec) else LQI(plant, eq, s, path=path)
     if isinstance(s, PDCascadeSpec):
+        from quadctl.controllers.pd_cascade import build_cascade
+
         return build_cascade(plant, eq, s, path=path, delay_steps=delay_steps)
     assert isinstance(s, MPCSpec), type(s)
     if s.design_model == "lag_augmented":
         from quadctl.controllers.mpc_lag import LagAugmentedMPC
 
         return LagAugmentedMPC(plant, eq, s, delay_steps=delay_steps, path=path)
+    from quadctl.controllers.mpc import MPC
+
     return MPC(plant, eq, s, path=path)
