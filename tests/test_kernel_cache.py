@@ -138,10 +138,10 @@ _LOAD_THEN_COMPILE = (
     "event.register('numba:compile', L())\n"
     "u = np.array([[0.5, 3.0, 1.0, 1.0], [1.5, 1.0, 1.0, 1.0]])\n"
     "print(m.limit_fraction(u, np.zeros(4), np.full(4, 2.0)), bool(seen))\n"
-    "print('numba.np.linalg' in sys.modules)\n"
+    "print('numba.np.arraymath' in sys.modules)\n"
     "import numba\n"
-    "solve = numba.njit(lambda a, b: np.linalg.solve(a, b))\n"
-    "print(solve(np.array([[2.0, 0.0], [0.0, 4.0]]), np.array([2.0, 2.0])).tolist())\n"
+    "total = numba.njit(lambda a: np.cumsum(a))\n"
+    "print(total(np.array([2.0, 0.5, 1.0])).tolist(), 'numba.np.arraymath' in sys.modules)\n"
 )
 
 
@@ -155,8 +155,8 @@ def test_a_cached_kernel_loads_without_the_compiler_s_refresh_and_compiling_stil
     out = subprocess.run(
         [sys.executable, "-c", _LOAD_THEN_COMPILE], env=env, cwd=ROOT, capture_output=True, text=True, check=True
     )
-    fraction, registries, solved = out.stdout.strip().splitlines()
+    fraction, registries, compiled = out.stdout.strip().splitlines()
     # The first sample has a rotor beyond its limit (3.0 > fmax = 2.0), the second none: 1 / 2.
     assert fraction == "0.5 False"  # the right figure, loaded, not compiled
-    assert registries == "False"  # numba.np.linalg is one of the registries refresh() imports
-    assert solved == "[1.0, 0.5]"
+    assert registries == "False"  # numba.np.arraymath is one of the registries refresh() imports
+    assert compiled == "[2.0, 2.5, 3.5] True"  # np.cumsum's lowering is in it: the compiler refreshed
