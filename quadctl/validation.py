@@ -37,7 +37,7 @@ Matrix = Annotated[list[list[float]], AfterValidator(_rectangular)]
 class StrictModel(BaseModel):
     """Frozen pydantic model that rejects unknown keys with a did-you-mean hint."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=False, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False, allow_inf_nan=False, defer_build=True)
 
     # The field names, and those that may hold a boolean: fixed per class, so derived once when the class
     # is built rather than on every validation (a sweep validates thousands of documents).
