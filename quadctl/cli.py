@@ -1031,10 +1031,18 @@ def main() -> None:
             err=True,
         )
 
-    with warnings.catch_warnings(), compile_notice(compiling):
-        if not debug:
-            warnings.showwarning = one_line
-        _run_app()
+    try:
+        with warnings.catch_warnings(), compile_notice(compiling):
+            if not debug:
+                warnings.showwarning = one_line
+            _run_app()
+    finally:
+        # The command is done and its process ends. Left to the interpreter's shutdown, the last collection
+        # frees every object in a reference cycle that numba, llvmlite, scipy and pydantic built, each
+        # through its finaliser (0.25-0.3 s of a 1.4-1.9 s report here); frozen, the OS reclaims them.
+        import gc
+
+        gc.freeze()
 
 
 def _run_app() -> None:
