@@ -252,7 +252,7 @@ class _Crossing:
 
 def _bode(broken: tuple[np.ndarray, np.ndarray, np.ndarray, float | None], m: Any, title: str) -> Any:
     """One Bode figure of ``L = -C (sI - A)^-1 B`` (or in z) with the margins ``m`` marked."""
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+    from matplotlib.ticker import FuncFormatter, NullLocator
 
     from quadctl.analysis.margins import LoopResponse
 
@@ -297,13 +297,35 @@ def _bode(broken: tuple[np.ndarray, np.ndarray, np.ndarray, float | None], m: An
     a1.legend(fontsize=8)
     a2.legend(fontsize=8)
     for a in (a1, a2):
-        # Minor ticks at 2 and 5 per decade only: a full 2..9 set is most of the figure's drawing time.
-        a.xaxis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))
-        a.xaxis.set_minor_formatter(NullFormatter())
         # Plain decimals (0.01 ... 1000) rather than 10^k: no mathtext layout, the slowest text there is.
         a.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-        a.grid(True, which="both", alpha=0.3)
+        a.xaxis.set_minor_locator(NullLocator())
+        a.grid(True, alpha=0.3)
+        _decade_grid(a)
     return fig
+
+
+def _decade_grid(ax: Any, subs: tuple[float, ...] = (2.0, 5.0)) -> None:
+    """The log axis's grid at ``subs`` x 10^k, styled as its major grid, as one line collection.
+
+    Drawn as minor ticks' grid lines, each line is a tick of three lines and two texts: the four Bode
+    figures' minor ticks were about a fifth of their drawing time."""
+    from matplotlib import rcParams
+    from matplotlib.collections import LineCollection
+
+    lo, hi = ax.get_xlim()
+    decades = range(math.floor(math.log10(lo)), math.ceil(math.log10(hi)) + 1)
+    xs = [k * 10.0**d for d in decades for k in subs if lo <= k * 10.0**d <= hi]
+    grid = LineCollection(
+        [[(x, 0.0), (x, 1.0)] for x in xs],
+        transform=ax.get_xaxis_transform(),  # x in data, y across the axes
+        colors=rcParams["grid.color"],
+        linewidths=rcParams["grid.linewidth"],
+        linestyles=rcParams["grid.linestyle"],
+        alpha=0.3,
+        zorder=1.5,  # where matplotlib draws grid lines (axes.axisbelow "line"): under the data
+    )
+    ax.add_collection(grid, autolim=False)
 
 
 def report_figures(report: StabilityReport) -> Iterator[tuple[str, Any]]:
