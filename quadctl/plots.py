@@ -44,6 +44,13 @@ def _save(fig: Any, path: Path, where: str = "--plots") -> Path:
 _ROTOR_STYLES = ("-", "--", "-.", ":")
 
 
+def _title(ax: Any, text: str, **kwargs: Any) -> None:
+    """``ax.set_title`` at the axes' top edge, fixed: no figure here has ticks or labels on top, which is
+    all matplotlib's automatic placement looks for, and that search measured every tick label of the
+    figure each draw (a twentieth of the report's figures' work); the page is the same byte for byte."""
+    ax.set_title(text, y=1.0, **kwargs)
+
+
 def _thrusts(ax: Any, t: np.ndarray, thrust: np.ndarray, fmin: np.ndarray, fmax: np.ndarray) -> None:
     # Colour and line style both vary, so the four traces stay apart where they overlap (hover).
     for i in range(thrust.shape[1]):
@@ -133,7 +140,7 @@ def pole_figure(report: StabilityReport) -> Any:
     ax_s.set_xlabel("Re(s) [1/s]")
     ax_s.set_ylabel("Im(s) [rad/s]")
     title = "s-plane" if dt is None else "s-plane equivalent (ln z / T)"
-    ax_s.set_title(f"Poles, {title}: {report.verdict}", fontsize=10)
+    _title(ax_s, f"Poles, {title}: {report.verdict}", fontsize=10)
     ax_s.grid(True, alpha=0.3)
     ax_s.legend(loc="lower left", fontsize=8)
     if dt is not None:
@@ -157,7 +164,7 @@ def pole_figure(report: StabilityReport) -> Any:
         ax_z.set_aspect("equal")
         ax_z.set_xlabel("Re(z)")
         ax_z.set_ylabel("Im(z)")
-        ax_z.set_title(f"z-plane at {1 / dt:g} Hz (dotted: ζ = 0.2 … 0.8)")
+        _title(ax_z, f"z-plane at {1 / dt:g} Hz (dotted: ζ = 0.2 … 0.8)")
         ax_z.grid(True, alpha=0.3)
         ax_z.legend(loc="lower left", fontsize=8)
     return fig
@@ -184,7 +191,7 @@ def step_figures(report: StabilityReport) -> Iterator[tuple[str, Any]]:
             a1.plot([], [], " ", label=s.linear_reason)
         a1.axhline(s.flown_size, color="k", lw=0.6, ls=":", label="set-point")
         a1.set_ylabel(f"{s.axis} - {s.axis}0 [{unit}]")
-        a1.set_title(f"Step {s.axis} = {s.flown_size:.3g} {unit}")
+        _title(a1, f"Step {s.axis} = {s.flown_size:.3g} {unit}")
         a1.legend(fontsize=8)
         a2.plot(s.sim.t[::stride], np.degrees(s.sim.tilt[::stride]), color="C4", label="tilt (nonlinear)")
         limit = report.study.get("requirements", {}).get("max_tilt_deg")
@@ -194,7 +201,7 @@ def step_figures(report: StabilityReport) -> Iterator[tuple[str, Any]]:
         a2.legend(fontsize=8)
         _thrusts(a3, s.sim.t[::stride], s.sim.thrust[::stride], s.sim.thrust_min, s.sim.thrust_max)
         a3.set_xlabel("t [s]")
-        a3.set_title("Applied rotor thrusts (nonlinear run)")
+        _title(a3, "Applied rotor thrusts (nonlinear run)")
         a3.legend(ncol=5, fontsize=8)
         for a in (a1, a2, a3):
             a.grid(True, alpha=0.3)
@@ -217,7 +224,7 @@ def compare_figure(reports: Sequence[Any], names: Sequence[str]) -> Any:
             ax.plot(s.sim.t[::stride], s.nonlinear_y[::stride], label=f"{name} ({s.status})")
         ax.axhline(s0.flown_size, color="k", lw=0.6, ls=":", label="set-point")
         ax.set_ylabel(f"{s0.axis} - {s0.axis}0 [{unit}]")
-        ax.set_title(f"Step {s0.axis} = {s0.flown_size:.3g} {unit} (nonlinear runs)")
+        _title(ax, f"Step {s0.axis} = {s0.flown_size:.3g} {unit} (nonlinear runs)")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
     axes[-1, 0].set_xlabel("t [s]")
@@ -274,7 +281,7 @@ def _bode(broken: tuple[np.ndarray, np.ndarray, np.ndarray, float | None], m: An
     if m.gain_margin_db is not None and m.gain_margin_db < 0:
         gm += " (gain reduction)"
     pm = "∞" if m.phase_margin_deg is None else f"{m.phase_margin_deg:.1f}"
-    a1.set_title(f"{title}: GM {gm}, PM {pm} deg")
+    _title(a1, f"{title}: GM {gm}, PM {pm} deg")
     a2.semilogx(w, ph, label="∠L")
     for k in range(math.floor((ph.min() + 180) / 360), math.ceil((ph.max() + 180) / 360) + 1):
         a2.axhline(-180 + 360 * k, color="k", lw=0.6, ls=":")
@@ -371,7 +378,7 @@ def plot_simulation(result: Any, path: str | Path) -> Path:
     for i, n in enumerate("xyz"):
         axes[0].plot(result.t, result.x[:, i], label=n)
     axes[0].set_ylabel("position [m]")
-    axes[0].set_title(f"Simulation: {result.status} ({result.message})")
+    _title(axes[0], f"Simulation: {result.status} ({result.message})")
     for i, n in enumerate(("roll φ", "pitch θ", "yaw ψ")):
         axes[1].plot(result.t, np.degrees(result.x[:, 3 + i]), label=n)
     axes[1].set_ylabel("attitude [deg]")
@@ -439,7 +446,7 @@ def roa_figure(res: Any) -> Any:
     ax.plot(*res.nominal, "k+", ms=12, mew=2, label="nominal initial offset")
     ax.set_xlabel(VARIABLES[res.x.name][2])
     ax.set_ylabel(VARIABLES[res.y.name][2])
-    ax.set_title(f"Region of attraction: {res.study} ({100 * res.recovered.mean():.0f} % of cells recover)")
+    _title(ax, f"Region of attraction: {res.study} ({100 * res.recovered.mean():.0f} % of cells recover)")
     ax.grid(True, alpha=0.3)
     # Inside the axes any corner covers part of the boundary on some study: below them it covers nothing.
     ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3, frameon=False)
@@ -472,7 +479,7 @@ def identification_plots(ident: Any, folder: Path) -> list[Path]:
     ax.plot([lo, hi], [lo, hi], "k--", lw=0.8, label="equal")
     ax.set_xlabel("measured vertical force m a_z [N]")
     ax.set_ylabel(f"fitted rotor thrust sum (T_m = {1e3 * tau.value:.1f} ms) [N]")
-    ax.set_title("Thrust fit (fit data)")
+    _title(ax, "Thrust fit (fit data)")
     ax.legend()
     ax.grid(True, alpha=0.3)
     paths.append(_save(fig, folder / "identify_thrust_fit.png"))
@@ -497,7 +504,7 @@ def identification_plots(ident: Any, folder: Path) -> list[Path]:
             ax.plot(xs, slopes[k] * xs + float(np.mean(tq) - slopes[k] * np.mean(acc)), "C3", lw=1.2)
         ax.set_xlabel(f"{name} angular acceleration [rad/s^2]")
         ax.set_ylabel("modelled torque [N m]" if k < 2 else "modelled torque / kappa [N]")
-        ax.set_title(f"{name}: slope {slopes[k]:.3g}")
+        _title(ax, f"{name}: slope {slopes[k]:.3g}")
         ax.grid(True, alpha=0.3)
     paths.append(_save(fig, folder / "identify_torque.png"))
     if d.replay_t.size:
