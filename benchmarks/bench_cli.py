@@ -13,8 +13,9 @@ figures from one run are compared):
 * ``quadctl.load_study().report()`` in-process, warm: what a tuner or a sweep pays per design, against
   the fixed numpy reference workload (``benchmarks/reference.py``) timed in the same run (target: the
   report <= 1.0x the reference);
-* with ``--cold``: the first run as a new user has it. A wheel is built (its build compiles the default
-  report's kernels into the package) and installed into a fresh virtual environment; there the first
+* with ``--cold``: the first run as a new user has it. A wheel is built from a copy of the source as a
+  fresh clone has it (its build compiles the default report's kernels into the package) and installed
+  into a fresh virtual environment; there the first
   ``quadctl report`` is timed against the first ``python -c "import control"`` of the same environment,
   and the first ``quadctl report`` with an empty ``NUMBA_CACHE_DIR`` (numba then compiles every kernel;
   the status line says so).
@@ -61,12 +62,21 @@ def _times(cmd: list[str], repeat: int) -> list[float]:
     return out
 
 
+#: What a fresh clone does not have: a checkout's compiled kernels would be copied into the wheel, and its
+#: build would then find them and compile nothing (13.8 s instead of 55 s here).
+_NOT_IN_A_CLONE = shutil.ignore_patterns(
+    ".git", "_kernels", "__pycache__", "build", "dist", "*.egg-info", ".*_cache", ".hypothesis", ".venv", ".ci-venv"
+)
+
+
 def _cold_rows() -> list[tuple[str, list[float], str]]:
-    """First runs in a fresh virtual environment with quadctl installed from a wheel built here."""
+    """First runs in a fresh virtual environment with quadctl installed from a wheel built here, from the
+    source as a fresh clone has it."""
     with tempfile.TemporaryDirectory() as tmp:
-        wheels, venv = Path(tmp) / "wheels", Path(tmp) / "venv"
+        wheels, venv, source = Path(tmp) / "wheels", Path(tmp) / "venv", Path(tmp) / "source"
+        shutil.copytree(ROOT, source, ignore=_NOT_IN_A_CLONE)
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "pip", "wheel", str(ROOT), "--no-deps", "-q", "-w", str(wheels)],
+        subprocess.run([sys.executable, "-m", "pip", "wheel", str(source), "--no-deps", "-q", "-w", str(wheels)],
                        check=True, capture_output=True, env=ENV)  # fmt: skip
         build = time.perf_counter() - t0
         subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, env=ENV)
