@@ -97,10 +97,11 @@ try:
         """numba's cache of compile results, except that loading one does not refresh the compiler.
 
         numba refreshes its target context before every load: it imports and installs every lowering
-        and typing registry (0.23-0.34 s a process here, the largest part of loading the report's first
-        kernel). A loaded kernel is machine code linked against numba's runtime alone, so only the
-        runtime is initialised here; a kernel that is compiled still gets the full refresh, since
-        numba's compiler does it itself (``numba.core.compiler.CompilerBase``)."""
+        and typing registry (0.23-0.34 s the first time in a process here, and again in part at each
+        later load; ``quadctl report`` took 2.51-3.20 s with it against 1.41-2.33 s without). A loaded
+        kernel is machine code linked against numba's runtime alone, so only the runtime is initialised
+        here; a kernel that is compiled still gets the full refresh, since numba's compiler does it
+        itself (``numba.core.compiler.CompilerBase``)."""
 
         def load_overload(self, sig: Any, target_context: Any) -> Any:
             _rtsys.initialize(target_context)

@@ -1039,7 +1039,7 @@ def main() -> None:
     finally:
         # The command is done and its process ends. Left to the interpreter's shutdown, the last collection
         # frees every object in a reference cycle that numba, llvmlite, scipy and pydantic built, each
-        # through its finaliser (0.25-0.3 s of a 1.4-1.9 s report here); frozen, the OS reclaims them.
+        # through its finaliser (0.22-0.30 s of a 1.4-1.9 s report here); frozen, the OS reclaims them.
         import gc
 
         gc.freeze()

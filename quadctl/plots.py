@@ -315,8 +315,8 @@ def _bode(broken: tuple[np.ndarray, np.ndarray, np.ndarray, float | None], m: An
 def _decade_grid(ax: Any, subs: tuple[float, ...] = (2.0, 5.0)) -> None:
     """The log axis's grid at ``subs`` x 10^k, styled as its major grid, as one line collection.
 
-    Drawn as minor ticks' grid lines, each line is a tick of three lines and two texts: the four Bode
-    figures' minor ticks were about a fifth of their drawing time."""
+    Drawn as minor ticks' grid lines, each line was a tick of three lines and two texts: without them the
+    report's eight figures take 13 % fewer Python calls to draw (2.66 M against 3.07 M)."""
     from matplotlib import rcParams
     from matplotlib.collections import LineCollection
 

@@ -147,7 +147,8 @@ _LOAD_THEN_COMPILE = (
 
 def test_a_cached_kernel_loads_without_the_compiler_s_refresh_and_compiling_still_works() -> None:
     """Loading a cached kernel initialises numba's runtime only, not its compiler's registries
-    (``_numba._LoadingCache``: numba's own refresh cost about a third of the report's wall); a kernel
+    (``_numba._LoadingCache``: with numba's refresh before each load, ``quadctl report`` took 2.51-3.20 s
+    against 1.41-2.33 s without, alternating); a kernel
     compiled afterwards in the same process still gets them, from numba's compiler."""
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env["PYTHONPATH"] = str(ROOT)
