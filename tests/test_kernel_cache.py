@@ -11,15 +11,19 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
-_RUN = (
-    "import numpy as np, quadctl.metrics as m\n"
+# Records in ``seen`` whether numba compiled anything (a kernel loaded from its cache does not).
+_LISTEN = (
     "from numba.core import event\n"
     "seen = []\n"
     "class L(event.Listener):\n"
     "    def on_start(self, ev): seen.append(1)\n"
     "    def on_end(self, ev): pass\n"
     "event.register('numba:compile', L())\n"
-    "m.limit_fraction(np.ones((5, 4)), np.zeros(4), np.full(4, 2.0))\n"
+)
+_RUN = (
+    "import numpy as np, quadctl.metrics as m\n"
+    + _LISTEN
+    + "m.limit_fraction(np.ones((5, 4)), np.zeros(4), np.full(4, 2.0))\n"
     "print('compiled' if seen else 'cached')\n"
 )
 
@@ -130,13 +134,8 @@ def test_every_file_that_defines_a_kernel_is_in_the_cache_key(tmp_path: Path, mo
 
 _LOAD_THEN_COMPILE = (
     "import sys, numpy as np, quadctl.metrics as m\n"
-    "from numba.core import event\n"
-    "seen = []\n"
-    "class L(event.Listener):\n"
-    "    def on_start(self, ev): seen.append(1)\n"
-    "    def on_end(self, ev): pass\n"
-    "event.register('numba:compile', L())\n"
-    "u = np.array([[0.5, 3.0, 1.0, 1.0], [1.5, 1.0, 1.0, 1.0]])\n"
+    + _LISTEN
+    + "u = np.array([[0.5, 3.0, 1.0, 1.0], [1.5, 1.0, 1.0, 1.0]])\n"
     "print(m.limit_fraction(u, np.zeros(4), np.full(4, 2.0)), bool(seen))\n"
     "print('numba.np.arraymath' in sys.modules)\n"
     "import numba\n"
