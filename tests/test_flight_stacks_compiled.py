@@ -10,7 +10,15 @@ import numpy as np
 import pytest
 
 import quadctl
-from quadctl.controllers.compiled import LAW_CRAZYFLIE, LAW_PX4, LAW_WORK, OBSERVER_STATES, STATE_LEN
+from quadctl.controllers.compiled import (
+    LAW_CRAZYFLIE,
+    LAW_PX4,
+    LAW_SCRATCH,
+    LAW_WORK,
+    OBSERVER_STATES,
+    STATE_LEN,
+    observer_rows,
+)
 from quadctl.controllers.compiled_crazyflie import STATE_NEEDED as CRAZYFLIE_STATE
 from quadctl.controllers.compiled_px4 import STATE_NEEDED as PX4_STATE
 from quadctl.controllers.crazyflie import CrazyflieCascade
@@ -99,7 +107,11 @@ def test_the_compiled_law_moves_with_the_set_point(name: str) -> None:
 
 def test_the_compiled_laws_fit_the_simulators_state_and_scratch() -> None:
     assert STATE_LEN >= max(PX4_STATE, CRAZYFLIE_STATE)
-    assert LAW_WORK + OBSERVER_STATES >= 50  # px4_step's scratch (the Crazyflie's needs 15 + n)
+    assert LAW_SCRATCH >= 50  # px4_step's scratch (the Crazyflie's needs 15 + n)
+    # The observer law's z = [s, e] before LAW_WORK, its padded product rows after it, for any rotor count.
+    assert OBSERVER_STATES + 12 <= LAW_WORK
+    for n in range(1, 13):
+        assert all(LAW_WORK + observer_rows(n, q) <= LAW_SCRATCH + n for q in range(OBSERVER_STATES + 1))
     for name, kind in (("px4-default", LAW_PX4), ("crazyflie-stock", LAW_CRAZYFLIE)):
         _, law, _ = _law(name)
         assert law.compiled_law().kind == kind

@@ -13,11 +13,15 @@ Layouts (``n`` rotors):
     Kt (n x 12), Ki (n x 4)]``; ``F = f_ref - Kt e - Ki xi`` with ``e = x - x_ref`` (yaw wrapped)
     and ``xi`` the integrals of the x, y, z, yaw errors.
 ``LAW_OBSERVER`` (lag-augmented LQR and LQI, :mod:`quadctl.controllers.lag`)
-    ``[n, m, q, h0, h, x_ref (12), f_ref (n), fmin (n), fmax (n), T (n x m), M (m x n), Cc (m x q),
-    Dc (m x 12), As (q x q), Bs (q x 12), Es (q x m)]``; ``du = Cc s + Dc e``, ``F = clip(f_ref + T du)``,
-    then ``s <- As s + Bs e + Es M (F - f_ref)``: the law's q states (observer, integrators, commands in
-    flight) at the head of the state vector. States ``h0 .. h0 + h`` are integrators that hold while a
-    rotor is clipped (anti-windup; ``h = 0``: none), the held samples counted at ``HELD``.
+    ``[n, m, q, h0, h, x_ref (12), f_ref (n), fmin (n), fmax (n), G^T ((q + 12) x r), E (q x n)]``:
+    the law ``du = Cc s + Dc e``, ``F = clip(f_ref + T du)``, ``s <- As s + Bs e + Es M (F - f_ref)`` with
+    its products taken ahead (:meth:`~quadctl.controllers.lag.LagAugmentedLQR.compiled_law`):
+    ``G = [[T Cc, T Dc], [As + E T Cc, Bs + E T Dc]]`` and ``E = Es M``, so that ``F = clip(f_ref + G_1 z)``
+    and ``s <- G_2 z + E (F - f_ref - G_1 z)`` for ``z = [s, e]`` (the same law; round-off apart), G
+    stored by columns with ``r = observer_rows(n, q)`` rows, the last ``r - n - q`` zero. The law's q
+    states (observer, integrators, commands in flight) sit at the head of the state vector. States
+    ``h0 .. h0 + h`` are integrators that hold while a rotor is clipped (anti-windup; ``h = 0``: none),
+    the held samples counted at ``HELD``.
 ``LAW_CASCADE`` (PD cascade)
     ``[n, integ_mode, rate_hz, split, tilt_comp, gyro, max_tilt, max_acc, m, g, ref (4),
     kp_pos, kd_pos, ki_pos, kp_att, kd_att, rate_p, rate_i (3 each), I (9), Minv (n x 4), fmin (n),
@@ -55,7 +59,9 @@ __all__ = [
     "LAW_PX4",
     "LAW_CRAZYFLIE",
     "LAW_WORK",
+    "LAW_SCRATCH",
     "OBSERVER_STATES",
+    "observer_rows",
     "law_step",
     "linear_law_step",
     "STATE_LEN",
@@ -73,10 +79,12 @@ STATE_LEN = max(34, _PX4_STATE, _CRAZYFLIE_STATE)
 HELD = 20
 _RATE_MEMORY = 21
 _PHASE = 30
-#: Scratch floats a law needs besides ``n`` for its rotor thrusts (see :func:`law_step`).
+#: Where a law's rotor thrusts start in its scratch (see :func:`law_step`).
 LAW_WORK = 32
 #: Most states a ``LAW_OBSERVER`` law may have to run compiled (they share the state vector, before HELD).
 OBSERVER_STATES = 20
+#: Scratch floats a law needs besides ``n`` (its thrusts, the observer's state and padding rows after them).
+LAW_SCRATCH = LAW_WORK + OBSERVER_STATES + 3
 _TWO_PI = 2.0 * math.pi
 
 
@@ -295,57 +303,55 @@ def _cascade(p: np.ndarray, st: np.ndarray, t: float, x: np.ndarray, out: np.nda
 
 @leaf
 def _observer(p: np.ndarray, st: np.ndarray, x: np.ndarray, out: np.ndarray, work: np.ndarray) -> None:
-    n, m, q, h0, h = int(p[0]), int(p[1]), int(p[2]), int(p[3]), int(p[4])
+    n, q, h0, h = int(p[0]), int(p[2]), int(p[3]), int(p[4])
     o_x = 5
     o_f = o_x + 12
     o_lo, o_hi = o_f + n, o_f + 2 * n
-    o_t = o_f + 3 * n
-    o_m = o_t + n * m
-    o_c = o_m + m * n
-    o_d = o_c + m * q
-    o_as = o_d + m * 12
-    o_bs = o_as + q * q
-    o_es = o_bs + q * 12
-    # work: e (12) at 0, du (m) at 12, the given command (m) at 12 + m, thrusts at LAW_WORK.
+    o_g = o_f + 3 * n
+    z = q + 12
+    rows = observer_rows(n, q)
+    o_e = o_g + rows * z
+    # work: z = [s (q), e (12)] at 0; G z at LAW_WORK: the thrusts (n) less f_ref, then the new state (q).
+    for k in range(q):
+        work[k] = st[k]
     for k in range(12):
-        work[k] = x[k] - p[o_x + k]
-    work[5] = _wrap(work[5])
-    for i in range(m):
-        acc = 0.0
-        for k in range(q):
-            acc += p[o_c + i * q + k] * st[k]
-        for k in range(12):
-            acc += p[o_d + i * 12 + k] * work[k]
-        work[12 + i] = acc
+        work[q + k] = x[k] - p[o_x + k]
+    work[q + 5] = _wrap(work[q + 5])
+    # G z four rows at a time from G's columns: four independent sums, one vector multiply-add per entry
+    # of z, each row summed in the order of a plain dot product (the law took 290 ns a sample in the
+    # flight as four ordered row products, 2026-12-21).
+    for i in range(0, rows, 4):
+        a0, a1, a2, a3 = 0.0, 0.0, 0.0, 0.0
+        for k in range(z):
+            zk = work[k]
+            c = o_g + k * rows + i
+            a0 += p[c] * zk
+            a1 += p[c + 1] * zk
+            a2 += p[c + 2] * zk
+            a3 += p[c + 3] * zk
+        o = LAW_WORK + i
+        work[o], work[o + 1], work[o + 2], work[o + 3] = a0, a1, a2, a3
     for i in range(n):
-        acc = 0.0
-        for k in range(m):
-            acc += p[o_t + i * m + k] * work[12 + k]
-        work[LAW_WORK + i] = p[o_f + i] + acc
+        work[LAW_WORK + i] += p[o_f + i]
     free = _clip_into(work, LAW_WORK, p, o_lo, o_hi, out)
-    g = 12 + m
-    for i in range(m):
-        acc = 0.0
-        for k in range(n):
-            acc += p[o_m + i * n + k] * (out[k] - p[o_f + k])
-        work[g + i] = acc
-    # The new state goes to scratch after the thrusts first: its update reads the old one.
+    hold = h > 0 and not free
     o_new = LAW_WORK + n
     for i in range(q):
-        acc = 0.0
-        for k in range(q):
-            acc += p[o_as + i * q + k] * st[k]
-        for k in range(12):
-            acc += p[o_bs + i * 12 + k] * work[k]
-        for k in range(m):
-            acc += p[o_es + i * m + k] * work[g + k]
-        work[o_new + i] = acc
-    hold = h > 0 and not free
-    for i in range(q):
+        v = work[o_new + i]
+        if not free:  # the rotors were given the clipped thrusts: E (out - F) on top of the free update
+            for k in range(n):
+                v += p[o_e + i * n + k] * (out[k] - work[LAW_WORK + k])
         if not (hold and h0 <= i < h0 + h):
-            st[i] = work[o_new + i]
+            st[i] = v
     if hold:
         st[HELD] += 1.0
+
+
+@leaf
+def observer_rows(n: int, q: int) -> int:
+    """Rows of a ``LAW_OBSERVER`` law's product ``G`` for n rotors and q states: ``n + q``, padded with
+    zero rows to a multiple of four (:func:`_observer` sums four rows at a time)."""
+    return (n + q + 3) // 4 * 4
 
 
 @leaf
@@ -356,7 +362,7 @@ def law_step(
 
     ``st`` (``STATE_LEN``,) is the law's internal state (integrators), updated in place;
     ``st[20]`` counts samples whose integration anti-windup held. ``work`` is scratch space of
-    ``LAW_WORK + n + OBSERVER_STATES`` floats, allocated once by the caller.
+    ``LAW_SCRATCH + n`` floats, allocated once by the caller.
     """
     if kind == LAW_PX4:
         px4_step(p, st, x, out, work)

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from quadctl.controllers.base import LinearController, StateFeedback
-from quadctl.controllers.compiled import LAW_OBSERVER, OBSERVER_STATES, CompiledLaw
+from quadctl.controllers.compiled import LAW_OBSERVER, OBSERVER_STATES, CompiledLaw, observer_rows
 from quadctl.controllers.info import IntegratorInfo
 from quadctl.controllers.lqr import INTEGRAL_NAMES, INTEGRATED, design_lqr
 from quadctl.controllers.spec import (
@@ -400,8 +400,14 @@ class LagAugmentedLQR(StateFeedback):
         held = self.design.integral_slice
         h = held.stop - held.start if self.anti_windup else 0
         head = [n, m, q, held.start, h]
-        parts = [head, self._x_ref, self._f_ref, self._fmin, self._fmax, self._to_thrusts.ravel(),
-                 self._from_thrusts.ravel(), Cc.ravel(), Dc.ravel(), As.ravel(), Bs.ravel(), Es.ravel()]  # fmt: skip
+        # The law's products taken once (the layout in quadctl.controllers.compiled): the thrusts and the
+        # state update from one product over [s, e] each sample, and the given command's part of the
+        # update (E) applied only when a rotor was clipped.
+        T, E = self._to_thrusts, Es @ self._from_thrusts
+        thrusts = T @ np.hstack([Cc, Dc])
+        G = np.zeros((observer_rows(n, q), q + 12))
+        G[:n], G[n : n + q] = thrusts, np.hstack([As, Bs]) + E @ thrusts
+        parts = [head, self._x_ref, self._f_ref, self._fmin, self._fmax, G.T, E]
         params = np.concatenate([np.asarray(a, dtype=float).ravel() for a in parts])
         return CompiledLaw(LAW_OBSERVER, params, counts_held=self.design.Ki is not None)
 

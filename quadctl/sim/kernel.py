@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from quadctl._numba import compiled, leaf
-from quadctl.controllers.compiled import LAW_CRAZYFLIE, LAW_PX4, LAW_WORK, OBSERVER_STATES, law_step, linear_law_step
+from quadctl.controllers.compiled import LAW_CRAZYFLIE, LAW_PX4, LAW_SCRATCH, law_step, linear_law_step
 
 __all__ = [
     "PARAM_LEN",
@@ -182,6 +182,15 @@ def _toward(w0: float, wc: float, decay: float) -> float:
 
 
 @leaf
+def decays(tau: float, dt: float, dec: Arr) -> None:
+    """The motor's decays (:func:`_decay`) over an RK4 step's stages, 0, dt / 2 and dt [s], into ``dec``
+    (3,): once per vehicle rather than three exponentials per rotor per step (14 % of the default's
+    batch flight) or per controller sample (a further 2-4 %, 2026-12-21); ``rotor_speed_at``'s own
+    expression, so the speeds are the same to the last bit."""
+    dec[0], dec[1], dec[2] = _decay(tau, 0.0), _decay(tau, 0.5 * dt), _decay(tau, dt)
+
+
+@leaf
 def _euler(s: np.ndarray, x: np.ndarray) -> None:
     """12-state (Z-X-Y angles) of a 13-state into x."""
     qw, qx, qy, qz = s[3], s[4], s[5], s[6]
@@ -220,7 +229,7 @@ def scratch(n: int) -> tuple[Arr, Arr, Arr, Arr, Arr, Arr, Arr, Arr, Arr]:
 def _interval(
     j: int, s: Arr, w: Arr, cmd: Arr, t0: float, dt: float, nsteps: int, p: Arr, D: Arr, lim: Arr, status: Arr,
     event_t: Arr, rec_x: Arr, rec_q: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr, sat: Arr, k0: int, stride: int,
-    k1: Arr, k2: Arr, k3: Arr, k4: Arr, tmp: Arr, F: Arr, wc: Arr, fap: Arr, xe: Arr,
+    k1: Arr, k2: Arr, k3: Arr, k4: Arr, tmp: Arr, F: Arr, wc: Arr, fap: Arr, xe: Arr, dec: Arr,
 ) -> None:  # fmt: skip
     """Advance vehicle j (state ``s`` (13,), rotor speeds ``w`` (n,), parameters ``p``, bounds ``lim``, all
     its own rows, updated in place) by ``nsteps`` RK4 steps of ``dt`` from ``t0`` with the held thrust
@@ -229,19 +238,17 @@ def _interval(
 
     The rows come in as arrays of their own (copied once per vehicle by :func:`fly`, where a row view
     taken per sample would be reference counted) and the scratch (``k1`` .. ``xe``, from
-    :func:`scratch`) is allocated once by the caller: this runs once per controller sample. On return
-    ``xe`` holds the Euler 12-state of the final state.
+    :func:`scratch`) is allocated once by the caller: this runs once per controller sample. ``dec``
+    holds the motor's decays over 0, dt / 2 and dt (:func:`decays`, once per vehicle). On return ``xe``
+    holds the Euler 12-state of the final state.
     """
     n = w.shape[0]
-    kF, wmin, wmax, tau = p[2], p[3], p[4], p[5]
+    kF, wmin, wmax = p[2], p[3], p[4]
     fmin, fmax = kF * (wmin * wmin), kF * (wmax * wmax)
     for i in range(n):
         c = min(max(cmd[i], fmin), fmax)
         wc[i] = math.sqrt(c / kF)
-    # The motor's decay over the stages, once per interval rather than three exponentials per rotor per
-    # step (the default's batch flight ran 14 % faster): ``rotor_speed_at``'s own expression, so the
-    # speeds are the same to the last bit.
-    e0, e_half, e_full = _decay(tau, 0.0), _decay(tau, 0.5 * dt), _decay(tau, dt)
+    e0, e_half, e_full = dec[0], dec[1], dec[2]
     fresh = False
     for k in range(nsteps):
         t = t0 + k * dt
@@ -359,17 +366,18 @@ def advance(
     """
     n = W.shape[1]
     k1, k2, k3, k4, tmp, F, wc, fap, xe = scratch(n)
-    s, w, u = np.empty(13), np.empty(n), np.empty(n)
+    s, w, u, dec = np.empty(13), np.empty(n), np.empty(n), np.empty(3)
     p, lim = np.empty(P.shape[1]), np.empty(limits.shape[1])
     for j in range(S.shape[0]):
         if status[j] != 0:
             continue
         _load(j, S, W, P, limits, s, w, p, lim)
+        decays(p[5], dt, dec)
         for i in range(n):
             u[i] = cmd[j, i]
         _interval(
             j, s, w, u, t0, dt, nsteps, p, D, lim, status, event_t, rec_x, rec_q, rec_w, rec_f, rec_cmd, sat, k0,
-            stride, k1, k2, k3, k4, tmp, F, wc, fap, xe,
+            stride, k1, k2, k3, k4, tmp, F, wc, fap, xe, dec,
         )  # fmt: skip
         _store(j, s, w, S, W, X, xe)
 
@@ -418,15 +426,16 @@ def _fly(
     cmd = np.empty(n)
     applied = np.empty(n)
     tr = np.empty(n)
-    law_work = np.empty(LAW_WORK + n + OBSERVER_STATES)
+    law_work = np.empty(LAW_SCRATCH + n)
     k1, k2, k3, k4, tmp, F, wc, fap, xe = scratch(n)
-    s, w = np.empty(13), np.empty(n)
+    s, w, dec = np.empty(13), np.empty(n), np.empty(3)
     p, lim, cst = np.empty(P.shape[1]), np.empty(limits.shape[1]), np.empty(cstate.shape[1])
     noisy = noise.shape[1] > 0
     for j in range(S.shape[0]):
         if status[j] != 0:
             continue
         _load(j, S, W, P, limits, s, w, p, lim)
+        decays(p[5], dt, dec)
         for q in range(cst.shape[0]):
             cst[q] = cstate[j, q]
         for q in range(12):
@@ -462,7 +471,7 @@ def _fly(
                     applied[i] = cmd[i]
             _interval(
                 j, s, w, applied, t, dt, min(sub, total - c * sub), p, D, lim, status, event_t, rec_x, rec_q,
-                rec_w, rec_f, rec_cmd, sat, c * sub, stride, k1, k2, k3, k4, tmp, F, wc, fap, xe,
+                rec_w, rec_f, rec_cmd, sat, c * sub, stride, k1, k2, k3, k4, tmp, F, wc, fap, xe, dec,
             )  # fmt: skip
             # xe is now the measured state of the next sample: where this interval ended.
             if status[j] != 0:
