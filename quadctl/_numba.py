@@ -12,9 +12,7 @@ imports (slowly) where numba is missing.
     increments and decrements an atomic count on every array argument it passes on: one such layer
     between the simulation loop and the law cost 55 ns a call here. A leaf can neither allocate an
     array nor return one it was not given (numba refuses to compile it), so the flag cannot hide a
-    leak. ``leaf(reassociate=True)`` also lets the compiler reorder the function's sums (LLVM's
-    ``reassoc`` and ``contract``: vector lanes and fused multiply-adds, no other fast-math licence), for
-    the matrix-vector products of a law: in order, each sum waits on the last addition's latency.
+    leak.
 """
 
 from __future__ import annotations
@@ -22,7 +20,7 @@ from __future__ import annotations
 import functools
 import hashlib
 from collections.abc import Callable
-from typing import Any, TypeVar, cast, overload
+from typing import Any, TypeVar, cast
 
 from quadctl._notice import started_compiling
 
@@ -149,21 +147,8 @@ def released(fn: F) -> F:
     return compiled(fn, nogil=True)
 
 
-@overload
-def leaf(fn: F) -> F: ...
-
-
-@overload
-def leaf(*, reassociate: bool) -> Callable[[F], F]: ...
-
-
-def leaf(fn: F | None = None, *, reassociate: bool = False) -> F | Callable[[F], F]:
-    """Compile a non-allocating ``fn`` without reference counting; ``reassociate``: its sums may be
-    reordered (module docstring)."""
+def leaf(fn: F) -> F:
+    """Compile a non-allocating ``fn`` without reference counting (module docstring)."""
     # ``_nrt`` is numba's target option for reference counting (numba.core.options.TargetOptions).
-    options: dict[str, Any] = {"_nrt": False}
-    if reassociate:
-        options["fastmath"] = {"reassoc", "contract"}
-    if fn is None:
-        return lambda f: cast(F, _cached_jit(f, **options))
-    return cast(F, _cached_jit(fn, **options))
+    no_refcount: dict[str, Any] = {"_nrt": False}
+    return cast(F, _cached_jit(fn, **no_refcount))
