@@ -12,7 +12,9 @@ imports (slowly) where numba is missing.
     increments and decrements an atomic count on every array argument it passes on: one such layer
     between the simulation loop and the law cost 55 ns a call here. A leaf can neither allocate an
     array nor return one it was not given (numba refuses to compile it), so the flag cannot hide a
-    leak.
+    leak. ``leaf(inline=True)`` has numba inline it into each kernel that calls it, for a function
+    called several times in a hot loop: passing its arrays costs a call more than a short body (the
+    rigid-body derivative, four calls an RK4 step: a batch flight's physics took 17 % less inlined).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from __future__ import annotations
 import functools
 import hashlib
 from collections.abc import Callable
-from typing import Any, TypeVar, cast
+from typing import Any, TypeVar, cast, overload
 
 from quadctl._notice import started_compiling
 
@@ -147,8 +149,21 @@ def released(fn: F) -> F:
     return compiled(fn, nogil=True)
 
 
-def leaf(fn: F) -> F:
-    """Compile a non-allocating ``fn`` without reference counting (module docstring)."""
+@overload
+def leaf(fn: F) -> F: ...
+
+
+@overload
+def leaf(*, inline: bool) -> Callable[[F], F]: ...
+
+
+def leaf(fn: F | None = None, *, inline: bool = False) -> F | Callable[[F], F]:
+    """Compile a non-allocating ``fn`` without reference counting; ``inline``: into every kernel that
+    calls it (module docstring)."""
     # ``_nrt`` is numba's target option for reference counting (numba.core.options.TargetOptions).
-    no_refcount: dict[str, Any] = {"_nrt": False}
-    return cast(F, _cached_jit(fn, **no_refcount))
+    options: dict[str, Any] = {"_nrt": False}
+    if inline:
+        options["inline"] = "always"
+    if fn is None:
+        return lambda f: cast(F, _cached_jit(f, **options))
+    return cast(F, _cached_jit(fn, **options))
