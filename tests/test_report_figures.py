@@ -548,15 +548,20 @@ def test_a_long_delay_s_sparse_direct_solve_is_the_dense_one(dt: float | None, m
     assert not np.array_equal(sparse, dense)  # two different solves, not one twice
 
 
-def test_the_stacked_dense_direct_solve_is_the_solve_at_each_frequency_to_the_bit() -> None:
-    """``direct_response`` solves every frequency in one stacked LAPACK call: the same L, bit for bit, as
-    one ``np.linalg.solve`` of ``(z - 1) I + (I - A)`` per frequency (the default study's Mz loop)."""
+def test_the_compiled_dense_direct_solve_is_lapack_s_solve_at_each_frequency() -> None:
+    """``direct_response`` factors ``(z - 1) I + (I - A)`` by a compiled LU with partial pivoting: the L of
+    one ``np.linalg.solve`` per frequency to 1e-13 (the default study's Mz loop, |L| from 7e-5 to 8e9;
+    4e-14 measured, 2026-12-21), and the sign of Im L that the crossings' confirmation reads."""
     from quadctl.analysis.freqresp import direct_response
 
     A, B, C, dt = _mz_loop()
-    w = np.geomspace(1e-4, 0.99 * math.pi / dt, 9)
+    w = np.geomspace(1e-4, 0.99 * math.pi / dt, 40)
     n = A.shape[0]
     b = B[:, 0].astype(complex)
-    one_by_one = [-(C[0] @ np.linalg.solve(complex(np.expm1(1j * x * dt)) * np.eye(n) + (np.eye(n) - A), b)) for x in w]
-    np.testing.assert_array_equal(direct_response(A, B, C, dt, w), np.array(one_by_one))
-    np.testing.assert_array_equal(direct_response(A, B, C, dt, w[3:4]), np.array(one_by_one[3:4]))
+    one_by_one = np.array(
+        [-(C[0] @ np.linalg.solve(complex(np.expm1(1j * x * dt)) * np.eye(n) + (np.eye(n) - A), b)) for x in w]
+    )
+    got = direct_response(A, B, C, dt, w)
+    assert np.max(np.abs(got - one_by_one) / np.abs(one_by_one)) < 1e-13
+    assert np.array_equal(np.sign(got.imag), np.sign(one_by_one.imag))
+    np.testing.assert_array_equal(direct_response(A, B, C, dt, w[3:4]), got[3:4])

@@ -343,7 +343,7 @@ def direct_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, dt: float | Non
     """
     A = np.asarray(A, dtype=float)
     n = A.shape[0]
-    b = np.asarray(B, dtype=float)[:, 0].astype(complex)
+    b = np.asarray(B, dtype=float)[:, 0]
     c = np.asarray(C, dtype=float)[0]
     eye = np.eye(n)
     # z I - A = (z - 1) I + (I - A), with z - 1 = expm1(j w dt) to full relative accuracy.
@@ -352,10 +352,27 @@ def direct_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, dt: float | Non
     shifts = [1j * x if dt is None else complex(np.expm1(1j * x * dt)) for x in np.asarray(w, dtype=float).tolist()]
     if sparse:
         solve = _sparse_solver(base)
-        return np.array([-(c @ solve(shift, b)) for shift in shifts], dtype=complex)
-    # Every frequency in one stacked LAPACK call (the same solve per matrix as one call each).
-    X = np.linalg.solve(np.asarray(shifts)[:, None, None] * eye + base, np.broadcast_to(b, (len(shifts), n))[..., None])
-    return np.array([-(c @ x) for x in X[..., 0]], dtype=complex)
+        return np.array([-(c @ solve(shift, b.astype(complex))) for shift in shifts], dtype=complex)
+    # Compiled LU with partial pivoting of shift I + base, as LAPACK's: the few solves that confirm a
+    # channel's crossings cost 0.25 ms in numpy's stacked call on the default's 24-state loops, most of
+    # it the call and its arrays (2026-12-21). _dense_solve factors s I - M, hence M = -base.
+    return _direct_many(np.ascontiguousarray(-base), b[None, :].copy(), c, np.asarray(shifts, dtype=complex))
+
+
+@compiled
+def _direct_many(M0: np.ndarray, B: np.ndarray, c: np.ndarray, shifts: np.ndarray) -> np.ndarray:
+    """``-c (shift I - M0)^-1 b`` at each of ``shifts``, ``B`` (1, n) holding b (see :func:`direct_response`)."""
+    n = M0.shape[0]
+    M = np.empty((n, n), dtype=np.complex128)
+    X = np.empty((n, 1), dtype=np.complex128)
+    out = np.empty(shifts.shape[0], dtype=np.complex128)
+    for k in range(shifts.shape[0]):
+        _dense_solve(M0, shifts[k], B, M, X)
+        acc = 0.0 + 0.0j
+        for i in range(n):
+            acc += c[i] * X[i, 0]
+        out[k] = -acc
+    return out
 
 
 def _sparse_solver(base: np.ndarray) -> Any:
