@@ -220,10 +220,47 @@ def _s_mag(Lw: complex) -> float:
 
 @leaf
 def _t_mag(Lw: complex) -> float:
-    """``|T| = |L / (1 + L)|``; 1 where L is infinite."""
+    """``|T| = |L / (1 + L)|``; 1 where L is infinite, inf where ``L = -1`` (numba raises on that division)."""
     if math.isinf(Lw.real) or math.isinf(Lw.imag):
         return 1.0
+    if Lw == -1.0:
+        return math.inf
     return abs(Lw / (1.0 + Lw))
+
+
+@compiled
+def _grid_peaks(data: Any, pts: np.ndarray, Lw: np.ndarray) -> np.ndarray:
+    """The peaks of |S| and |T| (rows) over L given at the frequencies ``pts`` [rad/s]: ``[peak, at,
+    finite]`` each, the largest grid value (NaN counted as 0, the first of equal ones) refined by golden
+    section to 1e-12 between its neighbours in frequency; not finite: ``at`` is where it is infinite."""
+    args = (data, scratch_space(data[1].shape[0]))
+    st = np.empty(STATE)
+    n = pts.shape[0]
+    order = np.argsort(pts)
+    rank = np.empty(n, dtype=np.int64)
+    for j in range(n):
+        rank[order[j]] = j
+    out = np.empty((2, 3))
+    for row in range(2):
+        kind = _S_MAG if row == 0 else _T_MAG
+        best, k = -1.0, 0
+        for i in range(n):
+            v = _s_mag(Lw[i]) if row == 0 else _t_mag(Lw[i])
+            if v != v:
+                v = 0.0
+            if v > best:
+                best, k = v, i
+        out[row, 0], out[row, 1], out[row, 2] = best, pts[k], 1.0
+        if not math.isfinite(best):
+            out[row, 2] = 0.0
+            continue
+        j = rank[k]
+        lo, hi = pts[order[max(j - 1, 0)]], pts[order[min(j + 1, n - 1)]]
+        if hi > lo:
+            x_at, f_at = _golden(kind, lo, hi, 1e-12, args, st)
+            if f_at > best:
+                out[row, 0], out[row, 1] = f_at, x_at
+    return out
 
 
 @leaf
@@ -237,12 +274,6 @@ def _golden(kind: int, lo: float, hi: float, xtol: float, args: Any, st: np.ndar
         fx = _objective(kind, peak_asked(st), args)
         done = peak_update(st, fx, fx)
     return peak_best(st)
-
-
-@compiled
-def _refined_peak(data: Any, kind: int, lo: float, hi: float) -> tuple[float, float]:
-    """:func:`_golden` to 1e-12 on the transfer ``data`` (:attr:`LoopResponse.data`), from Python."""
-    return _golden(kind, lo, hi, 1e-12, (data, scratch_space(data[1].shape[0])), np.empty(STATE))
 
 
 @leaf
@@ -687,7 +718,7 @@ def sensitivity_peaks(
 ) -> tuple[tuple[float | None, float | None], tuple[float | None, float | None]]:
     """``((Ms, w_s), (Mt, w_t))``: the peaks of ``|S| = |1 / (1 + L)|`` and ``|T| = |L / (1 + L)|`` over
     ``w`` and, for a sampled loop, the Nyquist frequency [-, rad/s], each refined by a golden-section
-    search (compiled, :func:`_refined_peak`) between the grid points around the largest
+    search (compiled, :func:`_grid_peaks`) between the grid points around the largest
     value. ``pre``: L on ``w`` then at the Nyquist frequency, when already evaluated. None where
     ``1 + L`` vanishes (the stability boundary).
     """
@@ -695,28 +726,7 @@ def sensitivity_peaks(
     if L.dt is not None:
         pts = np.concatenate([pts, [math.pi / L.dt]])
     Lw = np.asarray(pre) if pre is not None and len(pre) == len(pts) else L(pts)
-
-    def s_mag(z: np.ndarray) -> np.ndarray:
-        return np.where(np.isinf(z), 0.0, 1.0 / np.abs(1.0 + z))  # S -> 0 where L is infinite (an integrator)
-
-    def t_mag(z: np.ndarray) -> np.ndarray:
-        return np.where(np.isinf(z), 1.0, np.abs(z / (1.0 + z)))  # T -> 1 there
-
-    out: list[tuple[float | None, float | None]] = []
-    order = np.argsort(pts)
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        for f, kind in ((s_mag, _S_MAG), (t_mag, _T_MAG)):
-            vals = np.nan_to_num(f(Lw), nan=0.0, posinf=math.inf)
-            k = int(np.argmax(vals))
-            if not math.isfinite(vals[k]):
-                out.append((None, float(pts[k])))
-                continue
-            best, at = float(vals[k]), float(pts[k])
-            j = int(np.nonzero(order == k)[0][0])
-            lo, hi = float(pts[order[max(j - 1, 0)]]), float(pts[order[min(j + 1, len(pts) - 1)]])
-            if hi > lo:
-                x_at, f_at = _refined_peak(L.data, kind, lo, hi)
-                if f_at > best:
-                    best, at = f_at, x_at
-            out.append((best, at))
-    return out[0], out[1]
+    # One compiled pass (0.2 ms a channel in numpy's masked arrays and the refinement's two calls).
+    peaks = _grid_peaks(L.data, np.ascontiguousarray(pts), np.ascontiguousarray(Lw, dtype=complex))
+    s, t = ((float(p), float(at)) if finite else (None, float(at)) for p, at, finite in peaks.tolist())
+    return s, t
