@@ -4,11 +4,13 @@ The sweep: the bundled default study (Crazyflie, discrete LQR at 500 Hz, one-sam
 1 kHz physics, mass (normal, 10 %) and roll offset (uniform, +-10 deg) varied; each sample flies a
 recovery from its offset and the study's z step, and gets its perturbed loop's eigenvalues and margins.
 
-Rows: in-process executor (a chunk's flights in a second thread beside its analysis); process pool
-(2 workers); Dask LocalCluster (2 workers, when ``distributed`` is installed); the same study without
-its step, so a sample is one 5 s run (the issue's "10,000 samples x 5 s" read literally), in-process
-and on the pool, with the wall 10^4 samples take at that rate; peak RSS of an in-process sweep of
-``--rss-samples`` samples (a fresh process); ``tune`` with a 200-evaluation budget on the default study.
+Rows: the batch flight alone (the default study's law and delay, 64 vehicles from a 0.1 rad roll offset
+for 5 s, the way a sweep's chunk flies: ns per vehicle-step, best of 7); in-process executor (a chunk's
+flights in a second thread beside its analysis); process pool (2 workers); Dask LocalCluster (2 workers,
+when ``distributed`` is installed); the same study without its step, so a sample is one 5 s run (the
+issue's "10,000 samples x 5 s" read literally), in-process and on the pool, with the wall 10^4 samples
+take at that rate; peak RSS of an in-process sweep of ``--rss-samples`` samples (a fresh process);
+``tune`` with a 200-evaluation budget on the default study.
 
 Run: ``python benchmarks/bench_sweep.py [--samples N] [--rounds R] [--rss-samples N] [--rss-duration S]``.
 With ``--rounds R`` the five sweep rows run R times, interleaved, and each row is its best round.
@@ -21,6 +23,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 from rich.console import Console
 from rich.table import Table
 
@@ -43,6 +46,25 @@ def study(samples: int, duration: float = 5.0, steps: bool = True) -> quadctl.St
     )
     flown = OVERRIDES if steps else ["steps=[]", linear]
     return quadctl.load_study(overrides=[*flown, f"simulation.duration={duration}", SECTION % samples])
+
+
+def flight_ns_per_step(st: quadctl.Study, vehicles: int = 64, repeats: int = 7) -> float:
+    """The compiled batch flight alone: ns per vehicle-step of ``vehicles`` runs of the study's design from
+    a 0.1 rad roll offset, over its duration (best of ``repeats``, after one to load the kernel)."""
+    from quadctl.sim import simulate_batch
+    from quadctl.sim.loop import Recordings
+
+    s = st.setup
+    x0 = np.tile(s.equilibrium.x, (vehicles, 1))
+    x0[:, 3] += 0.1
+    # The recording buffers reused, as a sweep's chunks reuse them: fresh ones are 70 MB to zero each time.
+    recordings = Recordings()
+    walls = []
+    for _ in range(repeats + 1):
+        t0 = time.perf_counter()
+        simulate_batch(s.plant, s.design.controller, x0, s.duration, s.options, recordings=recordings)
+        walls.append(time.perf_counter() - t0)
+    return 1e9 * min(walls[1:]) / (vehicles * round(s.duration * s.options.physics_rate_hz))
 
 
 def steps_per_sample(st: quadctl.Study) -> int:
@@ -77,6 +99,7 @@ def main() -> None:
     st = study(args.samples)
     one_run = study(args.samples, steps=False)
     sweep(study(4))  # compiled kernels loaded
+    flight = flight_ns_per_step(st)
     executors = (
         ("in-process (local)", {}),
         ("process pool, 2 workers", {"executor": "process", "workers": 2}),
@@ -98,7 +121,7 @@ def main() -> None:
             except quadctl.QuadctlError as exc:
                 notes[name] = str(exc)
     best = {name: min(w) for name, w in walls.items() if w}
-    rows = []
+    rows = [("batch flight alone, 64 vehicles x 5 s", "-", "-", f"{1e3 / flight:.2f}", f"{flight:.0f} ns a step")]
     for name, _ in executors:
         if name not in best:
             rows.append((name, "-", "-", "-", notes[name]))
