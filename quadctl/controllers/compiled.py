@@ -317,9 +317,9 @@ def _observer(p: np.ndarray, st: np.ndarray, x: np.ndarray, out: np.ndarray, wor
     for k in range(12):
         work[q + k] = x[k] - p[o_x + k]
     work[q + 5] = _wrap(work[q + 5])
-    # G z four rows at a time from G's columns: four independent sums, one vector multiply-add per entry
-    # of z, each row summed in the order of a plain dot product (the law took 290 ns a sample in the
-    # flight as four ordered row products, 2026-12-21).
+    # G z four rows at a time from G's columns: four independent sums, each row summed in the order of a
+    # plain dot product. In the default's flight the law took 306-324 ns a sample as four ordered products
+    # and 192-236 ns this way (against a constant command, 2026-12-21).
     for i in range(0, rows, 4):
         a0, a1, a2, a3 = 0.0, 0.0, 0.0, 0.0
         for k in range(z):
