@@ -3,6 +3,7 @@ against python-control's own evaluation of them."""
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -85,3 +86,20 @@ def test_control_margin_on_the_loops_frd_gives_the_reports_margins(name: str) ->
         assert pm == pytest.approx(m.phase_margin_deg, abs=0.01), m.channel
         if m.gain_margin_db is not None:
             assert 20 * np.log10(gm) == pytest.approx(m.gain_margin_db, abs=0.01), m.channel
+
+
+def test_the_sensitivity_peaks_keep_their_rules_on_the_boundary_at_an_integrator_and_on_nan() -> None:
+    """``sensitivity_peaks`` (one compiled pass): where ``L = -1`` on the grid both peaks are None at that
+    frequency; an infinite L (an integrator's pole) counts as |S| = 0 and |T| = 1, a NaN as 0; the largest
+    grid value is refined between its neighbours on the loop's own L (here ``L = 2 / (s + 1)``, whose |S|
+    grows to the grid's end at 10 rad/s: sqrt(101 / 109) there, in closed form)."""
+    from quadctl.analysis.freqresp import LoopResponse
+    from quadctl.analysis.margins import sensitivity_peaks
+
+    L = LoopResponse.of(np.array([[-1.0]]), np.array([[1.0]]), np.array([[2.0]]), np.zeros((1, 1)), None)
+    w = np.array([0.1, 1.0, 10.0])
+    on_boundary = np.array([-1.0 + 0j, complex(np.inf, 0.0), complex(np.nan, np.nan)])
+    assert sensitivity_peaks(L, w, on_boundary) == ((None, 0.1), (None, 0.1))
+    (ms, ws), (mt, wt) = sensitivity_peaks(L, w, np.array([complex(np.inf, 0.0), complex(np.nan, np.nan), 0.5]))
+    assert (mt, wt) == (1.0, 0.1)  # T = 1 at the integrator beats the refined |T| = |2 / (jw + 3)| < 1
+    assert ms == pytest.approx(math.sqrt(101 / 109), rel=1e-9) and ws == pytest.approx(10.0, rel=1e-6)
