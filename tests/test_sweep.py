@@ -111,10 +111,11 @@ def test_same_seed_gives_identical_json_on_every_executor() -> None:
 
 
 def test_a_chunk_flown_beside_its_analysis_gives_what_one_flown_after_it_gives() -> None:
-    """In-process, a chunk's compiled flights fly in a thread while its samples are analysed, and each
+    """In-process, the chunks' compiled flights fly in a thread a chunk ahead of their analysis, and each
     step's linear tail is computed for a run that flies to its end; a pool worker flies after the
-    analysis. The JSON is the same, also where runs end early (a velocity bound most steps break:
-    their tails are computed again from where they ended)."""
+    analysis. The JSON is the same, also where runs end early (a velocity bound most steps break: their
+    tails are computed again from where they ended), and with one sample a chunk (each chunk measured
+    while the next flies into the same recording buffers)."""
     study = _study(f"{MASS}: {{normal: {{mean: 1.0, std: 0.3, low: 0.6, high: 1.4}}}}", samples=6,
                    extra=("simulation.duration=2", "simulation.bounds.velocity=0.9"))  # fmt: skip
     local = sweep(study)
@@ -122,6 +123,7 @@ def test_a_chunk_flown_beside_its_analysis_gives_what_one_flown_after_it_gives()
     assert any(s.status == "ok" for s in local.samples)
     pooled = sweep(study, executor="process", workers=2, chunk_size=2)
     assert repr(pooled.samples) == repr(local.samples)  # every figure of every run, to the last digit
+    assert repr(sweep(study, chunk_size=1).samples) == repr(local.samples)
 
 
 def test_a_local_dask_worker_is_set_up_like_a_pool_worker() -> None:

@@ -13,8 +13,7 @@ from typing import Any
 
 from quadctl.errors import ConfigError
 from quadctl.explore.results import SampleResult
-from quadctl.explore.samples import evaluate_chunk, evaluate_chunks
-from quadctl.sim.loop import Recordings
+from quadctl.explore.samples import evaluate_chunks, evaluate_overlapped
 
 __all__ = ["run_local", "run_process", "run_dask", "split_tasks", "dask_worker_setup", "BLAS_THREADS"]
 
@@ -22,13 +21,12 @@ BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def run_local(payload: str, chunks: list[list[int]], tick: Callable[[int], None]) -> Iterator[list[SampleResult]]:
-    recordings = Recordings()
     # Single-threaded BLAS while the sweep runs, as in the pool's workers: OpenBLAS's threads spin on the
-    # second core through every small product of the analysis, where the chunk's flight runs meanwhile
-    # (quadctl.explore.samples), and the process's own setting comes back when the sweep ends.
+    # second core through every small product of the analysis, where the chunks' flights run meanwhile
+    # (quadctl.explore.samples.evaluate_overlapped), and the process's own setting comes back when the
+    # sweep ends.
     with _single_threaded_blas():
-        for c in chunks:
-            res = evaluate_chunk(payload, c, recordings)
+        for c, res in zip(chunks, evaluate_overlapped(payload, chunks), strict=True):
             tick(len(c))
             yield res
 

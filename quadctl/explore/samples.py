@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Iterator, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from functools import lru_cache
 from typing import Any
 
@@ -38,7 +38,7 @@ from quadctl.sim.result import BatchResult, SimResult, tilt_angle
 from quadctl.study import Study, load_study
 from quadctl.validation import validate
 
-__all__ = ["evaluate_chunk", "evaluate_chunks", "SWEEP_GRID", "copy_json", "run_label"]
+__all__ = ["evaluate_chunk", "evaluate_chunks", "evaluate_overlapped", "SWEEP_GRID", "copy_json", "run_label"]
 
 _DESIGN_PREFIXES = ("vehicle", "controller", "hover")
 # Frequencies bracketing each sample's crossings (refined to round-off after): 2 % steps over 7 decades.
@@ -179,6 +179,28 @@ class _Flown:
     recorded: RecordedRun | None = None
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class _Chunk:
+    """A chunk's samples ready to fly and analyse: their drawn values, and each one's world (or why it is
+    invalid); ``valid``: the worlds alone."""
+
+    indices: list[int]
+    drawn: dict[int, dict[str, Any]]
+    worlds: dict[int, _World | str]
+    valid: dict[int, _World]
+
+
+def _chunk(setup: Setup, base: dict[str, Any], spec: SweepSpec, indices: Sequence[int]) -> _Chunk:
+    drawn = {i: spec.values(i) for i in indices}
+    worlds = _sample_worlds(setup, base, drawn)
+    return _Chunk(list(indices), drawn, worlds, {i: w for i, w in worlds.items() if isinstance(w, _World)})
+
+
+def _steps(setup: Setup) -> list[Step | None]:
+    """A sample's runs: the recovery (None), then the study's steps."""
+    return [None, *setup.steps]
+
+
 def _world_only(
     study: Study, base: dict[str, Any], spec: SweepSpec, indices: list[int], recordings: Recordings, overlap: bool
 ) -> list[SampleResult]:
@@ -186,27 +208,68 @@ def _world_only(
     with ``overlap`` they fly in a thread while this one analyses the same samples (their analysis does
     not depend on them); a law flown in Python (the MPC) flies after its analysis."""
     setup: Setup = study.setup
-    drawn = {i: spec.values(i) for i in indices}
-    worlds = _sample_worlds(setup, base, drawn)
-    valid = {i: w for i, w in worlds.items() if isinstance(w, _World)}
-    steps: list[Step | None] = [None, *setup.steps]
+    chunk = _chunk(setup, base, spec, indices)
+    steps = _steps(setup)
     one_at_a_time = isinstance(setup.design.controller, MPC)
     if one_at_a_time or not overlap:
-        summaries = _summaries(setup, valid)
-        flown = _fly_worlds(setup, valid, steps, recordings, one_at_a_time=one_at_a_time)
+        summaries = _summaries(setup, chunk.valid)
+        flown = _fly_worlds(setup, chunk.valid, steps, recordings, one_at_a_time=one_at_a_time)
     else:
         with ThreadPoolExecutor(max_workers=1) as pool:
-            flying = pool.submit(_fly_worlds, setup, valid, steps, recordings, one_at_a_time=False)
-            summaries = _summaries(setup, valid)
+            flying = pool.submit(_fly_worlds, setup, chunk.valid, steps, recordings, one_at_a_time=False)
+            summaries = _summaries(setup, chunk.valid)
             flown = flying.result()
+    return _chunk_results(setup, chunk, summaries, flown)
+
+
+def evaluate_overlapped(payload: str, chunks: Sequence[Sequence[int]]) -> Iterator[list[SampleResult]]:
+    """:func:`evaluate_chunk` of each of ``chunks`` in turn (the same results), the flights a chunk ahead:
+    while this thread analyses a chunk and then measures its runs, the next chunk's compiled flights fly
+    in a second thread, so neither waits at each chunk's end for the other. The flights share one set of
+    recording buffers: they fly one after another, and each batch is reduced where it flew
+    (:func:`_batch_reduced`), so nothing this thread reads points into them. Laws flown in Python (the
+    MPC) and redesigned samples go one chunk at a time, as in :func:`evaluate_chunk`."""
+    study, spec = _nominal(payload)
+    setup: Setup = study.setup
+    redesign = any(p.split(".")[0].split("[")[0] in _DESIGN_PREFIXES for p in spec.vary)
+    if redesign or isinstance(setup.design.controller, MPC):
+        recordings = Recordings()
+        for c in chunks:
+            yield evaluate_chunk(payload, c, recordings)
+        return
+    base = study.document()
+    steps = _steps(setup)
+    recordings = Recordings()
+    with ThreadPoolExecutor(max_workers=1) as pool:
+
+        def fly(k: int) -> tuple[_Chunk, Future[dict[tuple[int, int], _Flown]]]:
+            chunk = _chunk(setup, base, spec, chunks[k])
+            return chunk, pool.submit(_fly_worlds, setup, chunk.valid, steps, recordings, one_at_a_time=False)
+
+        ahead = fly(0) if chunks else None
+        for k in range(len(chunks)):
+            assert ahead is not None
+            chunk, flying = ahead
+            # Queued behind this chunk's flights.
+            ahead = fly(k + 1) if k + 1 < len(chunks) else None
+            summaries = _summaries(setup, chunk.valid)
+            yield _chunk_results(setup, chunk, summaries, flying.result())
+
+
+def _chunk_results(
+    setup: Setup, chunk: _Chunk, summaries: dict[int, _Analysis | str], flown: dict[tuple[int, int], _Flown]
+) -> list[SampleResult]:
+    """Each sample's result from its analysis and its flown runs (or why it is invalid), in index order."""
+    steps = _steps(setup)
     out = []
-    for i in indices:
-        world = worlds[i]
+    for i in chunk.indices:
+        world = chunk.worlds[i]
         summary = summaries[i] if isinstance(world, _World) else world
         if isinstance(summary, str):
-            out.append(SampleResult(i, drawn[i], False, "invalid", summary, (), LinearFigures()))
+            out.append(SampleResult(i, chunk.drawn[i], False, "invalid", summary, (), LinearFigures()))
         else:
-            out.append(_sample_result(setup, i, drawn[i], summary, [flown[(i, k)] for k in range(len(steps))], steps))
+            runs = [flown[(i, k)] for k in range(len(steps))]
+            out.append(_sample_result(setup, i, chunk.drawn[i], summary, runs, steps))
     return out
 
 
