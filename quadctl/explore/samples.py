@@ -108,10 +108,14 @@ def evaluate_chunk(
     has a core to spare; the pool's workers have none)."""
     study, spec = _nominal(payload)
     base = study.document()
-    redesign = any(p.split(".")[0].split("[")[0] in _DESIGN_PREFIXES for p in spec.vary)
-    if redesign:
+    if _redesigns(spec):
         return [_redesigned(study, base, spec, i) for i in indices]
     return _world_only(study, base, spec, list(indices), Recordings() if recordings is None else recordings, overlap)
+
+
+def _redesigns(spec: SweepSpec) -> bool:
+    """Does the sweep vary a design field (the vehicle designed for, the controller, the hover point)?"""
+    return any(p.split(".")[0].split("[")[0] in _DESIGN_PREFIXES for p in spec.vary)
 
 
 def evaluate_chunks(payload: str, chunks: Sequence[Sequence[int]], overlap: bool = False) -> list[SampleResult]:
@@ -231,8 +235,7 @@ def evaluate_overlapped(payload: str, chunks: Sequence[Sequence[int]]) -> Iterat
     MPC) and redesigned samples go one chunk at a time, as in :func:`evaluate_chunk`."""
     study, spec = _nominal(payload)
     setup: Setup = study.setup
-    redesign = any(p.split(".")[0].split("[")[0] in _DESIGN_PREFIXES for p in spec.vary)
-    if redesign or isinstance(setup.design.controller, MPC):
+    if _redesigns(spec) or isinstance(setup.design.controller, MPC):
         recordings = Recordings()
         for c in chunks:
             yield evaluate_chunk(payload, c, recordings)
