@@ -104,13 +104,17 @@ def evaluate_chunk(
     """Evaluate the samples ``indices`` of a sweep (``payload``: see :func:`sweep`). Top-level and pure
     in its arguments, so a process pool or a Dask worker can run it. ``recordings``: buffers the
     chunk's batch runs record into (reused by a caller that evaluates many chunks; the results do not
-    depend on them). ``overlap``: fly the chunk in a thread while this one analyses it (a process that
-    has a core to spare; the pool's workers have none)."""
+    depend on them). ``overlap``: fly the chunk in a thread while this one analyses it
+    (:func:`evaluate_overlapped` of this one chunk: a process that has a core to spare; the pool's
+    workers have none)."""
+    recordings = Recordings() if recordings is None else recordings
+    if overlap:
+        return [r for part in evaluate_overlapped(payload, [indices], recordings) for r in part]
     study, spec = _nominal(payload)
     base = study.document()
     if _redesigns(spec):
         return [_redesigned(study, base, spec, i) for i in indices]
-    return _world_only(study, base, spec, list(indices), Recordings() if recordings is None else recordings, overlap)
+    return _world_only(study, base, spec, list(indices), recordings)
 
 
 def _redesigns(spec: SweepSpec) -> bool:
@@ -206,43 +210,38 @@ def _steps(setup: Setup) -> list[Step | None]:
 
 
 def _world_only(
-    study: Study, base: dict[str, Any], spec: SweepSpec, indices: list[int], recordings: Recordings, overlap: bool
+    study: Study, base: dict[str, Any], spec: SweepSpec, indices: list[int], recordings: Recordings
 ) -> list[SampleResult]:
-    """The samples ``indices`` flown with the nominal design. A compiled law's flights release the GIL, so
-    with ``overlap`` they fly in a thread while this one analyses the same samples (their analysis does
-    not depend on them); a law flown in Python (the MPC) flies after its analysis."""
+    """The samples ``indices`` flown with the nominal design, after their analysis, in this thread (a law
+    flown in Python, the MPC, one sample at a time)."""
     setup: Setup = study.setup
     chunk = _chunk(setup, base, spec, indices)
     steps = _steps(setup)
     one_at_a_time = isinstance(setup.design.controller, MPC)
-    if one_at_a_time or not overlap:
-        summaries = _summaries(setup, chunk.valid)
-        flown = _fly_worlds(setup, chunk.valid, steps, recordings, one_at_a_time=one_at_a_time)
-    else:
-        with ThreadPoolExecutor(max_workers=1) as pool:
-            flying = pool.submit(_fly_worlds, setup, chunk.valid, steps, recordings, one_at_a_time=False)
-            summaries = _summaries(setup, chunk.valid)
-            flown = flying.result()
+    summaries = _summaries(setup, chunk.valid)
+    flown = _fly_worlds(setup, chunk.valid, steps, recordings, one_at_a_time=one_at_a_time)
     return _chunk_results(setup, chunk, summaries, flown)
 
 
-def evaluate_overlapped(payload: str, chunks: Sequence[Sequence[int]]) -> Iterator[list[SampleResult]]:
+def evaluate_overlapped(
+    payload: str, chunks: Sequence[Sequence[int]], recordings: Recordings | None = None
+) -> Iterator[list[SampleResult]]:
     """:func:`evaluate_chunk` of each of ``chunks`` in turn (the same results), the flights a chunk ahead:
     while this thread analyses a chunk and then measures its runs, the next chunk's compiled flights fly
     in a second thread, so neither waits at each chunk's end for the other. The flights share one set of
     recording buffers: they fly one after another, and each batch is reduced where it flew
     (:func:`_batch_reduced`), so nothing this thread reads points into them. Laws flown in Python (the
-    MPC) and redesigned samples go one chunk at a time, as in :func:`evaluate_chunk`."""
+    MPC) and redesigned samples go one chunk at a time, flown after their analysis. ``recordings``: the
+    buffers (fresh by default)."""
     study, spec = _nominal(payload)
     setup: Setup = study.setup
+    recordings = Recordings() if recordings is None else recordings
     if _redesigns(spec) or isinstance(setup.design.controller, MPC):
-        recordings = Recordings()
         for c in chunks:
-            yield evaluate_chunk(payload, c, recordings)
+            yield evaluate_chunk(payload, c, recordings, overlap=False)
         return
     base = study.document()
     steps = _steps(setup)
-    recordings = Recordings()
     with ThreadPoolExecutor(max_workers=1) as pool:
 
         def fly(k: int) -> tuple[_Chunk, Future[dict[tuple[int, int], _Flown]]]:
