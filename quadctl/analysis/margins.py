@@ -32,6 +32,8 @@ import numpy as np
 from quadctl._numba import compiled, leaf
 from quadctl.analysis.closed_loop import ClosedLoop, broken_loop, channel_ports
 from quadctl.analysis.freqresp import (
+    BAND,
+    FAST_RTOL,
     LoopResponse,
     closed_agrees,
     closed_eigen,
@@ -236,7 +238,11 @@ def _grid_peaks(data: Any, pts: np.ndarray, Lw: np.ndarray) -> np.ndarray:
     args = (data, scratch_space(data[1].shape[0]))
     st = np.empty(STATE)
     n = pts.shape[0]
-    order = np.argsort(pts)
+    ascending = True
+    for j in range(n - 1):
+        ascending &= pts[j] <= pts[j + 1]
+    # The report's points are ascending (the grid, then the Nyquist frequency): no sort to pay for.
+    order = np.arange(n) if ascending else np.argsort(pts)
     rank = np.empty(n, dtype=np.int64)
     for j in range(n):
         rank[order[j]] = j
@@ -543,7 +549,7 @@ def all_channel_margins(
             empty = np.zeros((0, 0))
             L = LoopResponse(H=empty, b=bs[i], c=cs[i], d=0.0, dt=loop.dt, poles=lam, residues=residues[i])
             direct = functools.partial(_direct_channel, loop, i)
-            out.append(_response_margins(n, L, grid_points, w, pre[i], direct=direct))
+            out.append(_response_margins(n, L, grid_points, w, pre[i], direct=direct, checked=True))
         else:
             out.append(channel_margins(loop, i, grid_points=grid_points, eigen=eigen))
     return tuple(out)
@@ -593,7 +599,11 @@ def _direct_channel(loop: ClosedLoop, channel: int, w: np.ndarray) -> np.ndarray
 
 
 def _confirmed(
-    mg: Margins, grid: np.ndarray, real: Sequence[float], direct: Callable[[np.ndarray], np.ndarray] | None
+    mg: Margins,
+    grid: np.ndarray,
+    real: Sequence[float],
+    direct: Callable[[np.ndarray], np.ndarray] | None,
+    checked: np.ndarray | None = None,
 ) -> list[tuple[float, float]]:
     """The phase crossings ``(frequency, gain-margin factor)`` of ``mg`` that a direct evaluation confirms.
 
@@ -608,16 +618,48 @@ def _confirmed(
     A genuine crossing has |Im L| / |L| of about the grid step (1e-2) there, far above any form's
     round-off; a round-off one has the sign the 50-digit solve gives, on both sides. The points where
     L is real by symmetry (w = 0, the Nyquist frequency) have no sign change to test and stand.
+
+    ``checked``: L on ``grid`` by a modal form that :func:`closed_agrees` checked against a direct solve.
+    Where its values at both grid points around a crossing are in the checked band and their Im L and
+    Re L exceed the checked error bound a thousandfold (:func:`_sure`), no round-off can have made the
+    sign change, and the crossing stands untested: on the default study every crossing (|Im L| / |L|
+    of 1.8e-3 to 2.7e-2 at the grid points, 2026-12-22) and 0.65 ms of a sweep sample's 2.5 ms analysis.
     """
     pairs = list(zip(mg.all_phase_crossovers.tolist(), mg.all_gain_margins.tolist(), strict=True))
     tested = [x for x, _ in pairs if x not in real]
+    if checked is not None and tested:
+        k = np.searchsorted(grid, tested) - 1
+        inside = (k >= 0) & (k < len(grid) - 1)
+        tested = [x for x, j, i in zip(tested, k.tolist(), inside.tolist(), strict=True)
+                  if not (i and _sure(complex(checked[j]), complex(checked[j + 1])))]  # fmt: skip
     if direct is None or not tested:
         return pairs
     # The four grid points around each tested crossing, all in one direct evaluation.
     at = np.clip(np.searchsorted(grid, tested) - 1, 1, len(grid) - 3)
     probes = direct(grid[(at[:, None] + np.arange(-1, 3)).ravel()]).reshape(len(tested), 4)
     stands = dict(zip(tested, (_sign_change(p[1], p[2]) or _sign_change(p[0], p[3]) for p in probes), strict=True))
-    return [(x, g) for x, g in pairs if x in real or stands[x]]
+    return [(x, g) for x, g in pairs if x in real or stands.get(x, True)]
+
+
+#: How many times the checked modal form's error bound Im L and Re L must exceed for their signs to be
+#: certain (:func:`_sure`).
+_SURE = 1e3
+
+
+def _sure(a: complex, b: complex) -> bool:
+    """Are the signs of Im L at ``a`` and ``b`` (the checked modal form's L at two grid points), and of
+    their Re L's sum, beyond its round-off? Inside the band ``|L| <= BAND`` the form agrees with a
+    direct solve to ``FAST_RTOL (|L| + 1) max(1, |1 + L|)`` (:func:`~quadctl.analysis.freqresp.reproduces`,
+    checked to a quarter of it on 24 points a decade); outside it nothing is certain."""
+    bounds = []
+    for z in (a, b):
+        if not abs(z) <= BAND:
+            return False
+        bound = _SURE * FAST_RTOL * (abs(z) + 1.0) * max(1.0, abs(1.0 + z))
+        if not abs(z.imag) > bound:
+            return False
+        bounds.append(bound)
+    return abs(a.real + b.real) > bounds[0] + bounds[1]
 
 
 def _sign_change(a: complex, b: complex) -> bool:
@@ -633,11 +675,13 @@ def _response_margins(
     pre: np.ndarray | None = None,
     *,
     direct: Callable[[np.ndarray], np.ndarray] | None = None,
+    checked: bool = False,
 ) -> ChannelMargins:
     """The :class:`ChannelMargins` of the loop transfer ``L`` (see :func:`loop_margins`); ``w``: the
     grid of ``grid_points`` frequencies, and ``pre``: L on it then at the Nyquist frequency, when the
     caller has them; ``direct``: L at given frequencies by :func:`direct_response`, which confirms each
-    phase crossing (:func:`_confirmed`)."""
+    phase crossing (:func:`_confirmed`) that ``pre`` leaves in doubt when ``checked`` (``pre`` is the modal
+    form :func:`closed_agrees` accepted)."""
     dt = L.dt
     grid = frequency_grid(dt, grid_points) if w is None else w
     nyquist = _nyquist(dt)
@@ -651,7 +695,8 @@ def _response_margins(
     mg, peak = _analyse(L, grid, nyquist, pre)
     peaks = sensitivity_peaks(L, grid, pre)
     reasons: dict[str, str] = {}
-    pairs = [(x, g) for x, g in _confirmed(mg, grid, _real_points(L), direct) if math.isfinite(g) and g > 0]
+    confirmed = _confirmed(mg, grid, _real_points(L), direct, pre[: len(grid)] if checked else None)
+    pairs = [(x, g) for x, g in confirmed if math.isfinite(g) and g > 0]
     dbs = [20 * math.log10(g) for _, g in pairs]
     crossings = tuple(Crossing(float(x), d) for (x, _), d in zip(pairs, dbs, strict=True))
     lower = max((d for d in dbs if d < 0), default=None)
