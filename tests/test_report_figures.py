@@ -487,7 +487,7 @@ def test_a_crossing_the_fast_form_found_in_round_off_next_to_minus_180_deg_is_no
     A, B, C, dt = _mz_loop()
     L = LoopResponse.of(A, B, -C, np.zeros((1, 1)), dt)
     w = frequency_grid(dt, 2000)
-    found, _ = _analyse(L, w, _nyquist(dt))
+    found = _analyse(L, w, _nyquist(dt)).margins
     assert len(found.all_phase_crossovers) == 1
     x, g = float(found.all_phase_crossovers[0]), float(found.all_gain_margins[0])
     assert x == pytest.approx(280.00, abs=0.01)
@@ -502,19 +502,20 @@ def test_a_crossing_the_fast_form_found_in_round_off_next_to_minus_180_deg_is_no
 
 
 def test_a_crossing_the_checked_modal_form_is_sure_of_stands_without_a_direct_solve() -> None:
-    """Given the checked modal form's L on the grid, the genuine crossing at 280 rad/s (|L| = 0.02 to 0.06,
-    Im L / |L| about 1e-2 at its grid points: far beyond the form's round-off) is not solved again; the
+    """On a checked modal form's L, the genuine crossing at 280 rad/s (|L| = 0.02 to 0.06, Im L / |L| about
+    1e-2 at its grid points: far beyond the form's round-off) is certain and not solved again; the
     round-off one at 3.47e-4 rad/s (|L| = 7.6e8, beyond the checked band) still is, and is refused. A
-    form that leaves Im L within its error bound at either point gets the direct test too."""
+    form that leaves Im L within its error bound at either point, or is not checked, is not certain."""
     from quadctl.analysis.freqresp import FAST_RTOL, LoopResponse, direct_response, frequency_grid
-    from quadctl.analysis.margins import _SURE, Margins, _confirmed, _real_points, _sure
+    from quadctl.analysis.margins import _SURE, Margins, _analyse, _confirmed, _nyquist, _real_points, _sure
 
     A, B, C, dt = _mz_loop()
     L = LoopResponse.of(A, B, -C, np.zeros((1, 1)), dt)
     w = frequency_grid(dt, 2000)
-    pre = L(w)
-    x = 280.00
-    g = 1.0 / abs(direct_response(A, B, C, dt, np.array([x]))[0])
+    found = _analyse(L, w, _nyquist(dt), checked=True)
+    (x,) = found.sure
+    assert x == pytest.approx(280.00, abs=0.01) and not _analyse(L, w, _nyquist(dt)).sure
+    g = float(found.margins.all_gain_margins[list(found.margins.all_phase_crossovers).index(x)])
     spurious = 3.47e-4
     g_spurious = 1.0 / abs(direct_response(A, B, C, dt, np.array([spurious]))[0])
     fooled = Margins(g, 61.1, x, 1.0, 0.07, np.zeros(0), np.zeros(0), np.array([g_spurious, g]),
@@ -525,13 +526,12 @@ def test_a_crossing_the_checked_modal_form_is_sure_of_stands_without_a_direct_so
         asked.append(f)
         return direct_response(A, B, C, dt, f)
 
-    assert _confirmed(fooled, w, _real_points(L), direct, pre) == [(x, g)]
+    assert _confirmed(fooled, w, _real_points(L), direct, found.sure) == [(x, g)]
     assert len(asked) == 1 and len(asked[0]) == 4 and asked[0].max() < 1e-3  # only the spurious one's probes
-    k = int(np.searchsorted(w, x)) - 1
-    assert _sure(complex(pre[k]), complex(pre[k + 1]))
     # Im L within a thousand times the form's error bound: not sure, whatever its sign.
     z = complex(-0.5, 0.9 * _SURE * FAST_RTOL * 1.5 * 1.0)
     assert not _sure(z, complex(-0.5, -0.01)) and not _sure(complex(-0.5, -0.01), z)
+    assert _sure(complex(-0.5, 2 * z.imag), complex(-0.5, -0.01))
     assert not _sure(complex(-200.0, 5.0), complex(-200.0, -5.0))  # beyond the checked band |L| <= 100
 
 

@@ -24,7 +24,7 @@ import cmath
 import dataclasses
 import functools
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from typing import Any
 
 import numpy as np
@@ -233,20 +233,30 @@ def _t_mag(Lw: complex) -> float:
 @compiled
 def _grid_peaks(data: Any, pts: np.ndarray, Lw: np.ndarray) -> np.ndarray:
     """The peaks of |S| and |T| (rows) over L given at the frequencies ``pts`` [rad/s]: ``[peak, at,
-    finite]`` each, the largest grid value (NaN counted as 0, the first of equal ones) refined by golden
-    section to 1e-12 between its neighbours in frequency; not finite: ``at`` is where it is infinite."""
-    args = (data, scratch_space(data[1].shape[0]))
-    st = np.empty(STATE)
-    n = pts.shape[0]
-    ascending = True
-    for j in range(n - 1):
-        ascending &= pts[j] <= pts[j + 1]
-    # The report's points are ascending (the grid, then the Nyquist frequency): no sort to pay for.
-    order = np.arange(n) if ascending else np.argsort(pts)
-    rank = np.empty(n, dtype=np.int64)
-    for j in range(n):
-        rank[order[j]] = j
+    finite]`` each (:func:`_peaks_into`)."""
     out = np.empty((2, 3))
+    _peaks_into((data, scratch_space(data[1].shape[0])), np.empty(STATE), pts, Lw, _order(pts), out)
+    return out
+
+
+@compiled
+def _order(pts: np.ndarray) -> np.ndarray:
+    """The indices that sort ``pts``: the report's points are ascending already (the grid, then the
+    Nyquist frequency), and then no sort is paid for."""
+    for j in range(pts.shape[0] - 1):
+        if not pts[j] <= pts[j + 1]:
+            return np.argsort(pts)
+    return np.arange(pts.shape[0])
+
+
+@leaf
+def _peaks_into(args: Any, st: np.ndarray, pts: np.ndarray, Lw: np.ndarray, order: np.ndarray, out: np.ndarray) -> None:
+    """Into ``out`` (2, 3): the peaks of |S| and |T| (rows) over L given at the frequencies ``pts``
+    [rad/s], ``[peak, at, finite]`` each: the largest grid value (NaN counted as 0, the first of equal
+    ones) refined by golden section to 1e-12 between its neighbours in frequency (``order``: the
+    indices that sort ``pts``); not finite: ``at`` is where it is infinite. ``args``: L's data and
+    scratch (:func:`response_at`); ``st``: a solver state."""
+    n = pts.shape[0]
     for row in range(2):
         kind = _S_MAG if row == 0 else _T_MAG
         best, k = -1.0, 0
@@ -260,13 +270,14 @@ def _grid_peaks(data: Any, pts: np.ndarray, Lw: np.ndarray) -> np.ndarray:
         if not math.isfinite(best):
             out[row, 2] = 0.0
             continue
-        j = rank[k]
+        j = 0
+        while order[j] != k:
+            j += 1
         lo, hi = pts[order[max(j - 1, 0)]], pts[order[min(j + 1, n - 1)]]
         if hi > lo:
             x_at, f_at = _golden(kind, lo, hi, 1e-12, args, st)
             if f_at > best:
                 out[row, 0], out[row, 1] = f_at, x_at
-    return out
 
 
 @leaf
@@ -319,16 +330,18 @@ def _refine_root(kind: int, a: float, b: float, args: Any, st: np.ndarray) -> fl
 
 @compiled
 def _search(
-    data: Any, w: np.ndarray, extra: np.ndarray, real: np.ndarray, pre: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    data: Any, w: np.ndarray, extra: np.ndarray, real: np.ndarray, pre: np.ndarray, checked: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
     """Everything the margins need from L, in one compiled pass over the grid ``w`` [rad/s].
 
-    Returns the gain crossovers and L there; the phase crossings (sign changes of Im L with Re L < 0)
-    and L there; L at the points ``real`` (where L is real by symmetry); and the peak of
-    ``|S - T| / 2`` over ``w`` and the points ``extra`` (the Nyquist frequency), refined by golden
-    section between the grid neighbours of the largest value (inf when it is not finite somewhere: the
-    loop is on the stability boundary). ``pre``: L already evaluated on ``w`` then ``extra`` (by
-    :func:`modal_grid`), or empty.
+    Returns the gain crossovers and L there; the phase crossings (sign changes of Im L with Re L < 0),
+    L there, and whether each is certain (:func:`_sure` of L at its two grid points; only when
+    ``checked``: ``pre`` is a modal form :func:`closed_agrees` accepted); L at the points ``real``
+    (where L is real by symmetry); the peak of ``|S - T| / 2`` over ``w`` and the points ``extra``
+    (the Nyquist frequency), refined by golden section between the grid neighbours of the largest
+    value (inf when it is not finite somewhere: the loop is on the stability boundary); and the peaks
+    of |S| and |T| over the same points (:func:`_peaks_into`). ``pre``: L already evaluated on ``w``
+    then ``extra`` (by :func:`modal_grid`), or empty.
     """
     args = (data, scratch_space(data[1].shape[0]))
     st = np.empty(STATE)
@@ -342,33 +355,40 @@ def _search(
     for k in range(ne):
         wd[nw + k] = extra[k]
         resp[nw + k] = pre[nw + k] if given else response_at(extra[k], args)
+    mag = np.empty(nw)
+    for k in range(nw):
+        mag[k] = abs(resp[k])
     wc = np.empty(nw)
     Lc = np.empty(nw, dtype=np.complex128)
     wp = np.empty(nw)
     Lp = np.empty(nw, dtype=np.complex128)
+    sure = np.zeros(nw, dtype=np.bool_)
     nc = npc = 0
     for k in range(nw - 1):
-        if _sign(abs(resp[k]) - 1.0) != _sign(abs(resp[k + 1]) - 1.0):
+        if _sign(mag[k] - 1.0) != _sign(mag[k + 1] - 1.0):
             wc[nc] = _refine_root(_GAIN, w[k], w[k + 1], args, st)
             Lc[nc] = response_at(wc[nc], args)
             nc += 1
         if _sign(resp[k].imag) != _sign(resp[k + 1].imag) and resp[k].real + resp[k + 1].real < 0:
-            lo, hi = min(abs(resp[k]), abs(resp[k + 1])), max(abs(resp[k]), abs(resp[k + 1]))
+            lo, hi = min(mag[k], mag[k + 1]), max(mag[k], mag[k + 1])
             if lo > _SKIP_ABOVE or hi < _SKIP_BELOW:
                 continue
             wp[npc] = _refine_root(_IMAG, w[k], w[k + 1], args, st)
             Lp[npc] = response_at(wp[npc], args)
+            sure[npc] = checked and _sure(resp[k], resp[k + 1])
             npc += 1
     Lr = np.empty(real.shape[0], dtype=np.complex128)
     for k in range(real.shape[0]):
         Lr[k] = response_at(real[k], args)
+    peaks = np.empty((2, 3))
+    _peaks_into(args, st, wd, resp, _order(wd), peaks)
     # The disk margin's peak.
     best = -1.0
     kbest = 0
     for k in range(nw + ne):
         v = _half_s_minus_t(resp[k])
         if not math.isfinite(v):
-            return wc[:nc], Lc[:nc], wp[:npc], Lp[:npc], Lr, math.inf
+            return wc[:nc], Lc[:nc], wp[:npc], Lp[:npc], sure[:npc], Lr, math.inf, peaks
         if v > best:
             best, kbest = v, k
     lo, hi = wd[max(kbest - 1, 0)], wd[min(kbest + 1, nw + ne - 1)]
@@ -378,7 +398,25 @@ def _search(
         peak = peak_value(st)
         if math.isfinite(peak):
             best = max(best, peak)
-    return wc[:nc], Lc[:nc], wp[:npc], Lp[:npc], Lr, best
+    return wc[:nc], Lc[:nc], wp[:npc], Lp[:npc], sure[:npc], Lr, best, peaks
+
+
+#: How many times the checked modal form's error bound Im L and Re L must exceed for their signs to be
+#: certain (:func:`_sure`).
+_SURE = 1e3
+
+
+@leaf
+def _sure(a: complex, b: complex) -> bool:
+    """Are the signs of Im L at ``a`` and ``b`` (the checked modal form's L at two grid points), and of
+    their Re L's sum, beyond its round-off? Inside the band ``|L| <= BAND`` the form agrees with a
+    direct solve to ``FAST_RTOL (|L| + 1) max(1, |1 + L|)`` (:func:`~quadctl.analysis.freqresp.reproduces`,
+    checked to a quarter of it on 24 points a decade); outside it nothing is certain."""
+    if not (abs(a) <= BAND and abs(b) <= BAND):
+        return False
+    bound_a = _SURE * FAST_RTOL * (abs(a) + 1.0) * max(1.0, abs(1.0 + a))
+    bound_b = _SURE * FAST_RTOL * (abs(b) + 1.0) * max(1.0, abs(1.0 + b))
+    return abs(a.imag) > bound_a and abs(b.imag) > bound_b and abs(a.real + b.real) > bound_a + bound_b
 
 
 def ss_margins(
@@ -389,22 +427,53 @@ def ss_margins(
 
 
 def _margins(L: LoopResponse, w: np.ndarray | None = None) -> Margins:
-    return _analyse(L, frequency_grid(L.dt) if w is None else w)[0]
+    return _analyse(L, frequency_grid(L.dt) if w is None else w).margins
+
+
+#: The peaks of |S| and |T|: ``((Ms, w_s), (Mt, w_t))`` [-, rad/s], a peak None where ``1 + L`` vanishes.
+Peaks = tuple[tuple[float | None, float | None], tuple[float | None, float | None]]
+
+
+@dataclasses.dataclass(frozen=True)
+class _Found:
+    """What one compiled pass over L on a grid finds (:func:`_search`).
+
+    Attributes
+    ----------
+    margins : Margins
+    disk_peak : float
+        The peak of ``|S - T| / 2`` (inf on the stability boundary).
+    peaks : Peaks
+        |S| and |T| (:func:`sensitivity_peaks`).
+    sure : frozenset of float
+        The phase crossings [rad/s] a checked modal form is certain of (:func:`_confirmed`).
+    """
+
+    margins: Margins
+    disk_peak: float
+    peaks: Peaks
+    sure: frozenset[float]
 
 
 def _analyse(
-    L: LoopResponse, w: np.ndarray, disk_extra: np.ndarray | None = None, pre: np.ndarray | None = None
-) -> tuple[Margins, float]:
-    """The classical margins on the grid ``w``, and the disk margin's peak of ``|S - T| / 2`` over ``w``
-    and the points ``disk_extra`` (see :func:`_search`; ``pre``: L there, when already evaluated)."""
+    L: LoopResponse,
+    w: np.ndarray,
+    disk_extra: np.ndarray | None = None,
+    pre: np.ndarray | None = None,
+    checked: bool = False,
+) -> _Found:
+    """The classical margins on the grid ``w``, the disk margin's peak of ``|S - T| / 2`` and the peaks of
+    |S| and |T| over ``w`` and the points ``disk_extra`` (see :func:`_search`; ``pre``: L there, when
+    already evaluated, by a modal form :func:`closed_agrees` accepted when ``checked``)."""
     real = np.array(_real_points(L))
     extra = np.zeros(0) if disk_extra is None else disk_extra
     given = np.zeros(0, dtype=complex) if pre is None else np.ascontiguousarray(pre)
-    wc_a, at_wc_a, cands_a, at_c_a, at_real_a, peak = _search(
-        L.data, np.ascontiguousarray(w, dtype=float), extra, real, given
+    wc_a, at_wc_a, cands_a, at_c_a, sure_a, at_real_a, peak, st_peaks = _search(
+        L.data, np.ascontiguousarray(w, dtype=float), extra, real, given, checked
     )
     # A handful of crossings: plain floats are cheaper than numpy calls on arrays this small.
     wc, at_wc, cands, at_c = wc_a.tolist(), at_wc_a.tolist(), cands_a.tolist(), at_c_a.tolist()
+    sure = frozenset(x for x, y in zip(cands, sure_a.tolist(), strict=True) if y)
     # L is real at w = 0 and, for a sampled loop, at the Nyquist frequency pi/T (z = 1 and z = -1):
     # a crossing can sit exactly there, where no sign change of Im L announces it.
     pairs = list(zip(cands, at_c, strict=True))
@@ -431,7 +500,13 @@ def _analyse(
     else:
         pm, wgc, dm = math.inf, math.nan, math.inf
     margins = Margins(gm, pm, wpc, wgc, dm, np.array(PM), np.array(wc), np.array(GM), np.array(w180))
-    return margins, float(peak)
+    return _Found(margins, float(peak), _peak_pairs(st_peaks), sure)
+
+
+def _peak_pairs(peaks: np.ndarray) -> Peaks:
+    """:data:`Peaks` from the compiled ``[peak, at, finite]`` rows of |S| and |T| (:func:`_peaks_into`)."""
+    s, t = ((float(p), float(at)) if finite else (None, float(at)) for p, at, finite in peaks.tolist())
+    return s, t
 
 
 def _disk_alpha(peak: float) -> float:
@@ -460,7 +535,7 @@ def disk_margin(L: LoopResponse, w: np.ndarray | None = None) -> float:
     """
     # Up to the Nyquist frequency itself: a sampled loop's |S - T| often peaks there.
     w = np.logspace(-3, math.log10(1e4 if L.dt is None else math.pi / L.dt), 400) if w is None else w
-    return _disk_alpha(_analyse(L, w)[1])
+    return _disk_alpha(_analyse(L, w).disk_peak)
 
 
 def disk_intervals(alpha: float) -> tuple[tuple[float, float | None], float]:
@@ -603,7 +678,7 @@ def _confirmed(
     grid: np.ndarray,
     real: Sequence[float],
     direct: Callable[[np.ndarray], np.ndarray] | None,
-    checked: np.ndarray | None = None,
+    sure: Collection[float] = (),
 ) -> list[tuple[float, float]]:
     """The phase crossings ``(frequency, gain-margin factor)`` of ``mg`` that a direct evaluation confirms.
 
@@ -619,19 +694,15 @@ def _confirmed(
     round-off; a round-off one has the sign the 50-digit solve gives, on both sides. The points where
     L is real by symmetry (w = 0, the Nyquist frequency) have no sign change to test and stand.
 
-    ``checked``: L on ``grid`` by a modal form that :func:`closed_agrees` checked against a direct solve.
-    Where its values at both grid points around a crossing are in the checked band and their Im L and
-    Re L exceed the checked error bound a thousandfold (:func:`_sure`), no round-off can have made the
-    sign change, and the crossing stands untested: on the default study every crossing (|Im L| / |L|
-    of 1.8e-3 to 2.7e-2 at the grid points, 2026-12-22) and 0.65 ms of a sweep sample's 2.5 ms analysis.
+    ``sure``: the crossings found on a modal form that :func:`closed_agrees` checked against a direct
+    solve, where its values at both grid points around the crossing are in the checked band and their
+    Im L and Re L exceed the checked error bound a thousandfold (:func:`_sure`): no round-off can have
+    made that sign change, and the crossing stands untested. On the default study that is every
+    crossing (|Im L| / |L| of 1.8e-3 to 2.7e-2 at the grid points, 2026-12-22), and 0.65 ms of a sweep
+    sample's 2.5 ms analysis.
     """
     pairs = list(zip(mg.all_phase_crossovers.tolist(), mg.all_gain_margins.tolist(), strict=True))
-    tested = [x for x, _ in pairs if x not in real]
-    if checked is not None and tested:
-        k = np.searchsorted(grid, tested) - 1
-        inside = (k >= 0) & (k < len(grid) - 1)
-        tested = [x for x, j, i in zip(tested, k.tolist(), inside.tolist(), strict=True)
-                  if not (i and _sure(complex(checked[j]), complex(checked[j + 1])))]  # fmt: skip
+    tested = [x for x, _ in pairs if x not in real and x not in sure]
     if direct is None or not tested:
         return pairs
     # The four grid points around each tested crossing, all in one direct evaluation.
@@ -639,27 +710,6 @@ def _confirmed(
     probes = direct(grid[(at[:, None] + np.arange(-1, 3)).ravel()]).reshape(len(tested), 4)
     stands = dict(zip(tested, (_sign_change(p[1], p[2]) or _sign_change(p[0], p[3]) for p in probes), strict=True))
     return [(x, g) for x, g in pairs if x in real or stands.get(x, True)]
-
-
-#: How many times the checked modal form's error bound Im L and Re L must exceed for their signs to be
-#: certain (:func:`_sure`).
-_SURE = 1e3
-
-
-def _sure(a: complex, b: complex) -> bool:
-    """Are the signs of Im L at ``a`` and ``b`` (the checked modal form's L at two grid points), and of
-    their Re L's sum, beyond its round-off? Inside the band ``|L| <= BAND`` the form agrees with a
-    direct solve to ``FAST_RTOL (|L| + 1) max(1, |1 + L|)`` (:func:`~quadctl.analysis.freqresp.reproduces`,
-    checked to a quarter of it on 24 points a decade); outside it nothing is certain."""
-    bounds = []
-    for z in (a, b):
-        if not abs(z) <= BAND:
-            return False
-        bound = _SURE * FAST_RTOL * (abs(z) + 1.0) * max(1.0, abs(1.0 + z))
-        if not abs(z.imag) > bound:
-            return False
-        bounds.append(bound)
-    return abs(a.real + b.real) > bounds[0] + bounds[1]
 
 
 def _sign_change(a: complex, b: complex) -> bool:
@@ -692,11 +742,10 @@ def _response_margins(
         pre = L(grid if nyquist is None else np.concatenate([grid, nyquist]))
     # One pass serves both searches: the margins' grid, and for the disk margin the same grid up to the
     # Nyquist frequency itself (a sampled loop's |S - T| often peaks there).
-    mg, peak = _analyse(L, grid, nyquist, pre)
-    peaks = sensitivity_peaks(L, grid, pre)
+    found = _analyse(L, grid, nyquist, pre, checked)
+    mg, peak, peaks = found.margins, found.disk_peak, found.peaks
     reasons: dict[str, str] = {}
-    confirmed = _confirmed(mg, grid, _real_points(L), direct, pre[: len(grid)] if checked else None)
-    pairs = [(x, g) for x, g in confirmed if math.isfinite(g) and g > 0]
+    pairs = [(x, g) for x, g in _confirmed(mg, grid, _real_points(L), direct, found.sure) if math.isfinite(g) and g > 0]
     dbs = [20 * math.log10(g) for _, g in pairs]
     crossings = tuple(Crossing(float(x), d) for (x, _), d in zip(pairs, dbs, strict=True))
     lower = max((d for d in dbs if d < 0), default=None)
@@ -758,9 +807,7 @@ def worst_margin(margins: Sequence[ChannelMargins], attr: str) -> float | None:
     return min(vals, key=abs) if attr == "gain_margin_db" else min(vals)
 
 
-def sensitivity_peaks(
-    L: LoopResponse, w: np.ndarray, pre: np.ndarray | None = None
-) -> tuple[tuple[float | None, float | None], tuple[float | None, float | None]]:
+def sensitivity_peaks(L: LoopResponse, w: np.ndarray, pre: np.ndarray | None = None) -> Peaks:
     """``((Ms, w_s), (Mt, w_t))``: the peaks of ``|S| = |1 / (1 + L)|`` and ``|T| = |L / (1 + L)|`` over
     ``w`` and, for a sampled loop, the Nyquist frequency [-, rad/s], each refined by a golden-section
     search (compiled, :func:`_grid_peaks`) between the grid points around the largest
@@ -772,6 +819,4 @@ def sensitivity_peaks(
         pts = np.concatenate([pts, [math.pi / L.dt]])
     Lw = np.asarray(pre) if pre is not None and len(pre) == len(pts) else L(pts)
     # One compiled pass (0.2 ms a channel in numpy's masked arrays and the refinement's two calls).
-    peaks = _grid_peaks(L.data, np.ascontiguousarray(pts), np.ascontiguousarray(Lw, dtype=complex))
-    s, t = ((float(p), float(at)) if finite else (None, float(at)) for p, at, finite in peaks.tolist())
-    return s, t
+    return _peak_pairs(_grid_peaks(L.data, np.ascontiguousarray(pts), np.ascontiguousarray(Lw, dtype=complex)))
