@@ -236,10 +236,17 @@ def loop_summary(
         worst = max(worst, v_f, key=SEVERITY.__getitem__)
     multirate = None
     law = setup.design.controller
-    if isinstance(law, CascadeLaw):
+    # A runtime protocol check inspects the law's attributes each time (13 us): once.
+    cascade_law = law if isinstance(law, CascadeLaw) else None
+    if cascade_law is not None:
         # The outer loops at their own rates, exactly: the periodic loop's verdict stands if it is worse.
         multirate = multirate_loop(
-            law, lin, float(np.abs(ev).max()), motor_time_constant=tau, delay_steps=delay, single_rate_dt=loop.dt
+            cascade_law,
+            lin,
+            float(np.abs(ev).max()),
+            motor_time_constant=tau,
+            delay_steps=delay,
+            single_rate_dt=loop.dt,
         )
         if multirate is not None:
             worst = max(worst, multirate.verdict, key=SEVERITY.__getitem__)
@@ -249,8 +256,8 @@ def loop_summary(
         () if at_axes is None else all_channel_margins(at_axes, stable=worst == "stable", grid_points=grid_points)
     )
     loops: tuple[CascadeLoop, ...] = ()
-    if cascade and isinstance(law, CascadeLaw):
-        loops = cascade_loops(law, lin, motor_time_constant=tau, delay_steps=delay)
+    if cascade and cascade_law is not None:
+        loops = cascade_loops(cascade_law, lin, motor_time_constant=tau, delay_steps=delay)
     return LoopSummary(
         thrust_model=lin,
         loop=loop,
