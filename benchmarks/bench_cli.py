@@ -1,7 +1,8 @@
 """Wall time of the analysis: ``quadctl report`` from a shell, in-process, and the imports it rests on.
 
 Rows, all in the same run on the same machine (timings here vary ~2x between days, so only
-figures from one run are compared):
+figures from one run are compared; the shell rows run in interleaved rounds, each command once a round,
+so that a slow spell of a few minutes hits them alike):
 
 * ``quadctl report`` on the bundled default study, a fresh process per run (interpreter start,
   imports, design, analysis, three nonlinear steps, rendering), as a user or a CI job sees it;
@@ -62,6 +63,17 @@ def _times(cmd: list[str], repeat: int) -> list[float]:
     return out
 
 
+def _interleaved(cmds: dict[str, list[str]], repeat: int) -> dict[str, list[float]]:
+    """Each command's wall times over ``repeat`` rounds, every round running each command once in turn:
+    this machine's speed drifts by up to 2x within minutes, and a row timed all at once could sit in a
+    slow spell its peer missed (one run here: the text report's median 1.82 s against its best 1.10 s)."""
+    out: dict[str, list[float]] = {name: [] for name in cmds}
+    for _ in range(repeat):
+        for name, cmd in cmds.items():
+            out[name] += _times(cmd, 1)
+    return out
+
+
 #: What a fresh clone does not have: a checkout's compiled kernels would be copied into the wheel, and its
 #: build would then find them and compile nothing (13.8 s instead of 55 s here).
 _NOT_IN_A_CLONE = shutil.ignore_patterns(
@@ -107,15 +119,18 @@ def main() -> None:
     exe = shutil.which("quadctl")
     base = [exe] if exe else [sys.executable, "-m", "quadctl.cli"]
     subprocess.run([*base, "report", "--format", "json"], capture_output=True, check=False, env=ENV)  # warm caches
-    rows: list[tuple[str, list[float], str]] = []
-    for fmt in ("text", "json"):
-        rows.append((f"quadctl report --format {fmt}", _times([*base, "report", "--format", fmt], args.repeat), ""))
     with tempfile.TemporaryDirectory() as tmp:
         page = str(Path(tmp) / "report.html")
-        html = _times([*base, "report", "--format", "html", "-o", page], args.repeat)
-    rows.append(("quadctl report --format html -o FILE", html, "<= 3 s"))
-    rows.append(('python -c "import control"', _times([sys.executable, "-c", "import control"], args.repeat), "peer"))
-    rows.append(('python -c "import quadctl"', _times([sys.executable, "-c", "import quadctl"], args.repeat), ""))
+        shell = {
+            "quadctl report --format text": [*base, "report", "--format", "text"],
+            "quadctl report --format json": [*base, "report", "--format", "json"],
+            "quadctl report --format html -o FILE": [*base, "report", "--format", "html", "-o", page],
+            'python -c "import control"': [sys.executable, "-c", "import control"],
+            'python -c "import quadctl"': [sys.executable, "-c", "import quadctl"],
+        }
+        walls = _interleaved(shell, args.repeat)
+    notes = {"quadctl report --format html -o FILE": "<= 3 s", 'python -c "import control"': "peer"}
+    rows: list[tuple[str, list[float], str]] = [(name, walls[name], notes.get(name, "")) for name in shell]
     probe = "import time; t = time.perf_counter(); import quadctl; print(time.perf_counter() - t)"
     inside = [
         float(subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True, env=ENV).stdout)
@@ -145,7 +160,12 @@ def main() -> None:
     Console(width=120).print(table)
     report = statistics.median(rows[0][1])
     control = statistics.median(rows[3][1])
-    print(f"quadctl report / import control (medians): {report / control:.2f}")
+    # Each round's own ratio too: its two runs are seconds apart.
+    per_round = sorted(r / c for r, c in zip(rows[0][1], rows[3][1], strict=True))
+    print(
+        f"quadctl report / import control (medians): {report / control:.2f} "
+        f"(round by round: {per_round[0]:.2f}-{per_round[-1]:.2f}, median {statistics.median(per_round):.2f})"
+    )
     ratio = statistics.median(warm) / statistics.median(reference)
     print(f"in-process report / reference workload (medians): {ratio:.2f}")
 
