@@ -163,12 +163,6 @@ def derivative(s: np.ndarray, F: np.ndarray, t: float, p: np.ndarray, D: np.ndar
 
 
 @leaf
-def rotor_speed_at(w0: float, wc: float, tau: float, dt: float) -> float:
-    """Speed after dt [s] of a first-order motor from w0 toward the held command wc (exact)."""
-    return _toward(w0, wc, _decay(tau, dt))
-
-
-@leaf
 def _decay(tau: float, dt: float) -> float:
     """``exp(-dt / tau)``, the part of a first-order motor's distance to its command left after dt [s];
     -1 flags ideal motors (``tau <= 0``: at the command at once)."""
@@ -187,8 +181,7 @@ def _toward(w0: float, wc: float, decay: float) -> float:
 def decays(tau: float, dt: float, dec: Arr) -> None:
     """The motor's decays (:func:`_decay`) over an RK4 step's stages, 0, dt / 2 and dt [s], into ``dec``
     (3,): once per vehicle rather than three exponentials per rotor per step (14 % of the default's
-    batch flight) or per controller sample (a further 2-4 %, 2026-12-21); ``rotor_speed_at``'s own
-    expression, so the speeds are the same to the last bit."""
+    batch flight) or per controller sample (a further 2-4 %, 2026-12-21)."""
     dec[0], dec[1], dec[2] = _decay(tau, 0.0), _decay(tau, 0.5 * dt), _decay(tau, dt)
 
 
