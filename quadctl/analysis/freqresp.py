@@ -38,8 +38,9 @@ __all__ = [
 
 # How closely the modal form must reproduce the Hessenberg solve, relative to |L| + 1, to be used.
 FAST_RTOL = 1e-11
-# What the check asks on its grid (24 points a decade): between the points the error grows, by up to 2.3x
-# measured (the lag-aware MPC's My loop: 8.1e-12 on the grid, 1.9e-11 on 20 000 points a decade).
+# What the check asks on its grid (24 log-spaced points from 1e-4 rad/s to the Nyquist frequency, or 1e4
+# rad/s): between the points the error grows, by up to 2.3x measured (the lag-aware MPC's My loop: 8.1e-12
+# on the grid, 1.9e-11 on 20 000 points a decade).
 CHECK_RTOL = FAST_RTOL / 4
 # |L| up to which that agreement is required (see LoopResponse.of).
 BAND = 1e2

@@ -411,7 +411,8 @@ def _sure(a: complex, b: complex) -> bool:
     """Are the signs of Im L at ``a`` and ``b`` (the checked modal form's L at two grid points), and of
     their Re L's sum, beyond its round-off? Inside the band ``|L| <= BAND`` the form agrees with a
     direct solve to ``FAST_RTOL (|L| + 1) max(1, |1 + L|)`` (:func:`~quadctl.analysis.freqresp.reproduces`,
-    checked to a quarter of it on 24 points a decade); outside it nothing is certain."""
+    checked to a quarter of it at 24 points from 1e-4 rad/s to the Nyquist frequency, and measured to grow
+    at most 2.3x between them); outside it nothing is certain."""
     if not (abs(a) <= BAND and abs(b) <= BAND):
         return False
     bound_a = _SURE * FAST_RTOL * (abs(a) + 1.0) * max(1.0, abs(1.0 + a))
