@@ -511,6 +511,7 @@ def test_a_crossing_the_checked_modal_form_is_sure_of_stands_without_a_direct_so
 
     A, B, C, dt = _mz_loop()
     L = LoopResponse.of(A, B, -C, np.zeros((1, 1)), dt)
+    assert L.poles is not None  # the closed loop's partial fractions, checked against the Hessenberg solve
     w = frequency_grid(dt, 2000)
     found = _analyse(L, w, _nyquist(dt), checked=True)
     (x,) = found.sure
