@@ -352,8 +352,8 @@ def direct_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, dt: float | Non
     sparse = n >= SPARSE_FROM and np.count_nonzero(A) <= 0.1 * n * n
     shifts = [1j * x if dt is None else complex(np.expm1(1j * x * dt)) for x in np.asarray(w, dtype=float).tolist()]
     if sparse:
-        solve = _sparse_solver(base)
-        return np.array([-(c @ solve(shift, b.astype(complex))) for shift in shifts], dtype=complex)
+        solve, rhs = _sparse_solver(base), b.astype(complex)
+        return np.array([-(c @ solve(shift, rhs)) for shift in shifts], dtype=complex)
     # Compiled LU with partial pivoting of shift I + base, as LAPACK's: the few solves that confirm a
     # channel's crossings cost 0.25 ms in numpy's stacked call on the default's 24-state loops, most of
     # it the call and its arrays (2026-12-21). _dense_solve factors s I - M, hence M = -base.
