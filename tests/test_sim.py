@@ -421,6 +421,40 @@ def test_batch_peaks_and_axis_equal_the_per_run_figures(cf: quadctl.Quadrotor) -
     assert peaks[0, 0] > 0.4 and peaks[0, 2] > 0.0  # a real tilt, recovered from at the thrust limits
 
 
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_batch_flown_for_its_figures_alone_gives_what_its_recording_gives(
+    cf: quadctl.Quadrotor, compiled: bool
+) -> None:
+    """``simulate_batch_figures`` keeps no recording: each run's figures are tallied as it flies. They equal,
+    bit for bit, what the recorded batch's arrays give over each run's valid samples (peak tilt, peak
+    thrust, the fraction at a thrust limit, the last position), at a 2 kHz physics rate that records every
+    second step, for a run that crashes between two recorded steps, one at the thrust limits and one that
+    recovers, on the compiled law and on the Python path."""
+    from quadctl.metrics import limit_fraction
+    from quadctl.sim import simulate_batch_figures
+    from quadctl.sim.result import tilt_angle
+
+    eq = cf.hover((0, 0, 1))
+    ctrl = StateFeedback(cf, lqr_gain(cf, eq), eq, rate_hz=500.0)
+    x0 = np.stack([initial_state(eq, attitude=(0.4, -0.2, 3.0)), initial_state(eq, position=(0.5, 0, 0)),
+                   initial_state(eq, position=(0, 0, -0.5))])  # fmt: skip
+    x0[2, 8] = -20.0
+    kw = dict(bounds=Bounds(ground_z=0.0), physics_rate_hz=2000.0, compiled=compiled)
+    batch = simulate_batch(cf, ctrl, x0, 1.0, **kw)
+    figures = simulate_batch_figures(cf, ctrl, x0, 1.0, **kw)
+    assert batch.status == figures.status and batch.message == figures.message
+    assert batch.status[2] == "crashed" and batch.n_valid[2] < batch.x.shape[1]
+    np.testing.assert_array_equal(figures.n_valid, batch.n_valid)
+    for j in range(batch.n_runs):
+        n = int(batch.n_valid[j])
+        th, fmin, fmax = batch.thrust[j, :n], batch.thrust_min[j], batch.thrust_max[j]
+        expect = [tilt_angle(batch.quat[j, :n]).max(), th.max(), limit_fraction(th, fmin, fmax)]
+        got = [figures.peak_tilt[j], figures.peak_thrust[j], figures.limit_fraction[j]]
+        assert [float(v) for v in got] == [float(v) for v in expect], j
+        assert figures.final_position[j].tolist() == batch.x[j, n - 1, 0:3].tolist(), j
+    assert figures.limit_fraction[0] > 0.0 and figures.peak_tilt[0] > 0.4
+
+
 def test_reused_recordings_equal_fresh_ones(cf: quadctl.Quadrotor) -> None:
     """Batches flown one after another into the same buffers give what fresh buffers give, also when a
     run ends early (its tail is the last real sample, not the earlier batch's) and on the Python path."""

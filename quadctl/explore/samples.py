@@ -31,10 +31,10 @@ from quadctl.errors import QuadctlError
 from quadctl.explore.results import LinearFigures, RunFigures, RunOutcome, SampleResult
 from quadctl.metrics import limit_fraction
 from quadctl.plant import Quadrotor
-from quadctl.sim import simulate, simulate_batch
+from quadctl.sim import simulate, simulate_batch, simulate_batch_figures
 from quadctl.sim.loop import Recordings, last_sample_time
 from quadctl.sim.options import flown_plant
-from quadctl.sim.result import BatchResult, SimResult, tilt_angle
+from quadctl.sim.result import BatchFigures, BatchResult, SimResult, tilt_angle
 from quadctl.study import Study, load_study
 from quadctl.validation import validate
 
@@ -230,7 +230,7 @@ def evaluate_overlapped(
     while this thread analyses a chunk and then measures its runs, the next chunk's compiled flights fly
     in a second thread, so neither waits at each chunk's end for the other. The flights share one set of
     recording buffers: they fly one after another, and each batch is reduced where it flew
-    (:func:`_batch_reduced`), so nothing this thread reads points into them. Laws flown in Python (the
+    (:func:`_steps_reduced`), so nothing this thread reads points into them. Laws flown in Python (the
     MPC) and redesigned samples go one chunk at a time, flown after their analysis. ``recordings``: the
     buffers (fresh by default)."""
     study, spec = _nominal(payload)
@@ -363,11 +363,20 @@ def _fly_worlds(
                     )
                     flown[(i, k)] = _reduced(setup, step, pos, sim)
                 continue
+            law, vehicles = setup.design.with_reference(pos, yaw), [w.plant.vehicle for w in world]
+            if step is None:
+                # A recovery is judged by its figures alone: nothing of it is recorded.
+                figures = simulate_batch_figures(
+                    setup.plant, law, starts, setup.duration, options, vehicles=vehicles, reference=pos,
+                    run_indices=members,
+                )  # fmt: skip
+                flown.update(_recoveries(figures, pos, members))
+                continue
             batch = simulate_batch(
-                setup.plant, setup.design.with_reference(pos, yaw), starts, setup.duration, options,
-                vehicles=[w.plant.vehicle for w in world], reference=pos, run_indices=members, recordings=recordings,
+                setup.plant, law, starts, setup.duration, options, vehicles=vehicles, reference=pos,
+                run_indices=members, recordings=recordings,
             )  # fmt: skip
-            flown.update(_batch_reduced(setup, step, pos, batch, members, k))
+            flown.update(_steps_reduced(setup, step, batch, members, k))
     return flown
 
 
@@ -379,27 +388,37 @@ def _reduced(setup: Setup, step: Step | None, pos: np.ndarray, sim: SimResult) -
     return _Flown(*end, recorded=recorded_run(sim, step.index, float(setup.equilibrium.x[step.index])))
 
 
-def _batch_reduced(
-    setup: Setup, step: Step | None, pos: np.ndarray, batch: BatchResult, members: list[int], k: int
-) -> dict[tuple[int, int], _Flown]:
-    """Each run ``j`` of ``batch`` (sample ``members[j]``, run ``k``) reduced to a :class:`_Flown` from its
-    valid samples, in compiled passes (:meth:`~quadctl.sim.result.BatchResult.peaks`): this runs in the
-    flying thread, which must not wait for the GIL per run. The batch's buffers are the next batch's."""
-    peaks = batch.peaks()
-    ys = None if step is None else batch.axis(step.index, float(setup.equilibrium.x[step.index]))
+def _recoveries(figures: BatchFigures, pos: np.ndarray, members: list[int]) -> dict[tuple[int, int], _Flown]:
+    """Each recovery run ``j`` of a batch (sample ``members[j]``, run 0) as a :class:`_Flown`: its figures,
+    reduced as it flew (``pos``: where it flew to [m])."""
     out = {}
     for j, i in enumerate(members):
         # A batch's runs carry no controller info (BatchResult.run gives each an empty one).
-        end = (batch.status[j], batch.message[j], None)
+        fig = RunFigures(
+            final_error=float(np.linalg.norm(figures.final_position[j] - pos)),
+            peak_tilt_deg=float(np.degrees(figures.peak_tilt[j])),
+            peak_thrust=float(figures.peak_thrust[j]),
+            saturation=float(figures.limit_fraction[j]),
+        )
+        out[(i, 0)] = _Flown(figures.status[j], figures.message[j], None, recovery=fig)
+    return out
+
+
+def _steps_reduced(
+    setup: Setup, step: Step, batch: BatchResult, members: list[int], k: int
+) -> dict[tuple[int, int], _Flown]:
+    """Each run ``j`` of a step's ``batch`` (sample ``members[j]``, run ``k``) reduced to a :class:`_Flown`
+    from its valid samples: its axis in a compiled pass (:meth:`~quadctl.sim.result.BatchResult.axis`)
+    and its figures as reduced in flight, since this runs in the flying thread, which must not wait for
+    the GIL per run. The batch's buffers are the next batch's."""
+    f = batch.figures
+    ys = batch.axis(step.index, float(setup.equilibrium.x[step.index]))
+    out = {}
+    for j, i in enumerate(members):
         n = int(batch.n_valid[j])
-        tilt, top, sat = (float(v) for v in peaks[j])
-        if ys is None:
-            final = float(np.linalg.norm(batch.x[j, n - 1, 0:3] - pos))
-            fig = RunFigures(final_error=final, peak_tilt_deg=float(np.degrees(tilt)), peak_thrust=top, saturation=sat)
-            out[(i, k)] = _Flown(*end, recovery=fig)
-        else:
-            run = RecordedRun(batch.t[:n], ys[j, :n], float(np.degrees(tilt)), top, sat)
-            out[(i, k)] = _Flown(*end, recorded=run)
+        tilt = float(np.degrees(f.peak_tilt[j]))
+        run = RecordedRun(batch.t[:n], ys[j, :n], tilt, float(f.peak_thrust[j]), float(f.limit_fraction[j]))
+        out[(i, k)] = _Flown(batch.status[j], batch.message[j], None, recorded=run)
     return out
 
 

@@ -22,12 +22,13 @@ from __future__ import annotations
 
 from quadctl.sim.disturbances import Disturbance
 from quadctl.sim.options import Bounds, Mismatch, SimOptions
-from quadctl.sim.result import BatchResult, SimResult
-from quadctl.sim.simulate import initial_state, simulate, simulate_batch
+from quadctl.sim.result import BatchFigures, BatchResult, SimResult
+from quadctl.sim.simulate import initial_state, simulate, simulate_batch, simulate_batch_figures
 
 __all__ = [
     "simulate",
     "simulate_batch",
+    "simulate_batch_figures",
     "initial_state",
     "SimOptions",
     "Mismatch",
@@ -35,4 +36,5 @@ __all__ = [
     "Disturbance",
     "SimResult",
     "BatchResult",
+    "BatchFigures",
 ]

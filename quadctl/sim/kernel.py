@@ -23,6 +23,9 @@ __all__ = [
     "PARAM_LEN",
     "pack_params",
     "advance",
+    "reduce_sample",
+    "new_tallies",
+    "TALLY_LEN",
     "fly",
     "fly_stack",
     "flight_kernel",
@@ -40,6 +43,9 @@ Arr = np.ndarray
 _EDGE = 1e-9  # s
 # Parameter vector: m, g, kF, w_min, w_max, tau, I (9), I^-1 (9), then the 4 x n mixer row-major.
 _HEAD = 24
+#: A run's tallies over its recorded samples (:func:`reduce_sample`): saturated samples, smallest tilt
+#: cosine, peak thrust [N], samples with a rotor at a thrust limit, position at the last one (3) [m].
+TALLY_LEN = 7
 
 
 def PARAM_LEN(n_rotors: int) -> int:
@@ -223,13 +229,14 @@ def scratch(n: int) -> tuple[Arr, Arr, Arr, Arr, Arr, Arr, Arr, Arr, Arr]:
 @leaf
 def _interval(
     j: int, s: Arr, w: Arr, cmd: Arr, t0: float, dt: float, nsteps: int, p: Arr, D: Arr, lim: Arr, status: Arr,
-    event_t: Arr, rec_x: Arr, rec_q: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr, sat: Arr, k0: int, stride: int,
+    event_t: Arr, rec_x: Arr, rec_q: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr, tally: Arr, k0: int, stride: int,
     k1: Arr, k2: Arr, k3: Arr, k4: Arr, tmp: Arr, F: Arr, wc: Arr, fap: Arr, xe: Arr, dec: Arr,
 ) -> None:  # fmt: skip
     """Advance vehicle j (state ``s`` (13,), rotor speeds ``w`` (n,), parameters ``p``, bounds ``lim``, all
     its own rows, updated in place) by ``nsteps`` RK4 steps of ``dt`` from ``t0`` with the held thrust
-    command ``cmd`` (n,); its status, event time and recordings are row ``j`` of those arrays, and
-    ``sat[j]`` counts its recorded samples with a rotor at, or commanded to or beyond, a thrust limit.
+    command ``cmd`` (n,); its status, event time, recordings and tallies (:func:`reduce_sample`) are row
+    ``j`` of those arrays. It records ``lim[8]`` samples a run, of which the ``rec_*`` buffers keep the
+    first ``rec_x.shape[1]`` (all, or only the first for a caller that keeps none): every one is tallied.
 
     The rows come in as arrays of their own (copied once per vehicle by :func:`fly`, where a row view
     taken per sample would be reference counted) and the scratch (``k1`` .. ``xe``, from
@@ -290,19 +297,19 @@ def _interval(
         fresh = False
         if g % stride == 0 or status[j] != 0:
             r = g // stride if g % stride == 0 else g // stride + 1
-            if r < rec_x.shape[1]:
-                _euler(s, xe)
-                fresh = True
-                for q in range(12):
-                    rec_x[j, r, q] = xe[q]
-                for q in range(4):
-                    rec_q[j, r, q] = s[3 + q]
-                for i in range(n):
-                    rec_w[j, r, i] = w[i]
-                    rec_f[j, r, i] = fap[i]
-                    rec_cmd[j, r, i] = cmd[i]
-                if _saturated(fap, cmd, fmin, fmax):
-                    sat[j] += 1.0
+            if r < lim[8]:
+                if r < rec_x.shape[1]:
+                    _euler(s, xe)
+                    fresh = True
+                    for q in range(12):
+                        rec_x[j, r, q] = xe[q]
+                    for q in range(4):
+                        rec_q[j, r, q] = s[3 + q]
+                    for i in range(n):
+                        rec_w[j, r, i] = w[i]
+                        rec_f[j, r, i] = fap[i]
+                        rec_cmd[j, r, i] = cmd[i]
+                reduce_sample(j, s, fap, cmd, fmin, fmax, tally)
         if status[j] != 0:
             break
     # On return xe holds the Euler 12-state of where the interval ended (the next measurement).
@@ -311,22 +318,49 @@ def _interval(
 
 
 @leaf
-def _saturated(thrust: Arr, cmd: Arr, fmin: float, fmax: float) -> bool:
-    """Is a rotor at, or commanded to or beyond, a thrust limit (within 1e-9 of the upper limit)? The test
-    of :func:`quadctl.metrics.saturated_fraction`, one sample at a time."""
+def reduce_sample(j: int, s: Arr, thrust: Arr, cmd: Arr, fmin: float, fmax: float, tally: Arr) -> None:
+    """Tally one recorded sample of run j (state ``s`` (13,), applied and commanded thrusts ``thrust``,
+    ``cmd`` (n,) [N], rotor limits ``fmin``, ``fmax`` [N]) into ``tally[j]`` (:data:`TALLY_LEN`): a
+    saturated sample (a rotor at, or commanded to or beyond, a thrust limit, within 1e-9 of it: the test of
+    :func:`quadctl.metrics.saturated_fraction`), the tilt's cosine (``tilt_angle``'s clipped ``R[2, 2]``), the
+    thrust's peak, a rotor at a limit (:func:`~quadctl.metrics.limit_fraction`'s test) and the position:
+    the figures a sweep reads off a run's recording, without keeping it (:func:`new_tallies`)."""
+    tally[j, 1] = min(tally[j, 1], min(max(1.0 - 2.0 * (s[4] ** 2 + s[5] ** 2), -1.0), 1.0))
+    # One pass over the rotors for both tests: at a limit, and (the rotor or its command) saturated.
     tol = 1e-9 * fmax
+    top, hi, lo = tally[j, 2], fmax - tol, fmin + tol
+    at_limit = False
+    saturated = False
     for i in range(thrust.shape[0]):
-        if thrust[i] >= fmax - tol or thrust[i] <= fmin + tol or cmd[i] >= fmax - tol or cmd[i] <= fmin + tol:
-            return True
-    return False
+        top = max(top, thrust[i])
+        if thrust[i] >= hi or thrust[i] <= lo:
+            at_limit = True
+        elif cmd[i] >= hi or cmd[i] <= lo:
+            saturated = True
+    tally[j, 2] = top
+    if at_limit or saturated:
+        tally[j, 0] += 1.0
+    if at_limit:
+        tally[j, 3] += 1.0
+    for q in range(3):
+        tally[j, 4 + q] = s[q]
+
+
+def new_tallies(runs: int) -> np.ndarray:
+    """Tallies (runs, :data:`TALLY_LEN`) before a run's first sample: none saturated, no tilt, no thrust."""
+    tally = np.zeros((runs, TALLY_LEN))
+    tally[:, 1] = np.inf
+    tally[:, 2] = -np.inf
+    return tally
 
 
 @leaf
 def start_motors(
-    j: int, w: Arr, trim: Arr, cmd: Arr, p: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr, sat: Arr, F: Arr
+    j: int, s: Arr, w: Arr, trim: Arr, cmd: Arr, p: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr, tally: Arr, F: Arr
 ) -> None:
-    """Motor speeds ``w`` (n,) of vehicle j (parameters ``p``) at t = 0: steady state at the trim thrusts
-    ``trim`` (n,) (saturated); recorded at 0 with the first command ``cmd`` (n,) (``F`` (n,): scratch)."""
+    """Motor speeds ``w`` (n,) of vehicle j (parameters ``p``, state ``s`` (13,)) at t = 0: steady state at
+    the trim thrusts ``trim`` (n,) (saturated); recorded at 0 with the first command ``cmd`` (n,), and
+    tallied (:func:`reduce_sample`; ``F`` (n,): scratch)."""
     kF, wmin, wmax = p[2], p[3], p[4]
     fmin, fmax = kF * (wmin * wmin), kF * (wmax * wmax)
     for i in range(w.shape[0]):
@@ -336,14 +370,13 @@ def start_motors(
         rec_w[j, 0, i] = w[i]
         rec_f[j, 0, i] = F[i]
         rec_cmd[j, 0, i] = cmd[i]
-    if _saturated(F, cmd, fmin, fmax):
-        sat[j] += 1.0
+    reduce_sample(j, s, F, cmd, fmin, fmax, tally)
 
 
 @compiled
 def advance(
     S: Arr, W: Arr, cmd: Arr, t0: float, dt: float, nsteps: int, P: Arr, D: Arr, limits: Arr, status: Arr,
-    event_t: Arr, X: Arr, rec_x: Arr, rec_q: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr, sat: Arr, k0: int,
+    event_t: Arr, X: Arr, rec_x: Arr, rec_q: Arr, rec_w: Arr, rec_f: Arr, rec_cmd: Arr, tally: Arr, k0: int,
     stride: int,
 ) -> None:  # fmt: skip
     """Advance N vehicles by ``nsteps`` RK4 steps of ``dt`` from time ``t0`` with held thrust commands.
@@ -353,11 +386,12 @@ def advance(
     S : (N, 13) state, updated in place.          W : (N, n) rotor speeds [rad/s], in place.
     cmd : (N, n) commanded thrusts [N] (clipped to the rotor limits here).
     P : (N, PARAM_LEN) parameters.                 D : (d, 10) disturbance table.
-    limits : (N, 8) per run: [pos_bound, vel_bound, rate_bound, ground_z, ground_on, x_ref, y_ref, z_ref].
+    limits : (N, 9) per run: [pos_bound, vel_bound, rate_bound, ground_z, ground_on, x_ref, y_ref, z_ref,
+        recorded samples (the ``rec_*`` buffers keep the first ``rec_x.shape[1]`` of them)].
     status : (N,) int, 0 ok / 1 diverged / 2 crashed; runs already ended are skipped.
     event_t : (N,) time of the status change [s].   X : (N, 12) latest Euler state, written.
     rec_* : recordings (N, K, .) written at global steps k0+k+1 that are multiples of ``stride``.
-    sat : (N,) recorded samples with a rotor at, or commanded to or beyond, a thrust limit, counted on.
+    tally : (N, TALLY_LEN) each run's recorded samples tallied (:func:`reduce_sample`), folded on.
     """
     n = W.shape[1]
     k1, k2, k3, k4, tmp, F, wc, fap, xe = scratch(n)
@@ -371,7 +405,7 @@ def advance(
         for i in range(n):
             u[i] = cmd[j, i]
         _interval(
-            j, s, w, u, t0, dt, nsteps, p, D, lim, status, event_t, rec_x, rec_q, rec_w, rec_f, rec_cmd, sat, k0,
+            j, s, w, u, t0, dt, nsteps, p, D, lim, status, event_t, rec_x, rec_q, rec_w, rec_f, rec_cmd, tally, k0,
             stride, k1, k2, k3, k4, tmp, F, wc, fap, xe, dec,
         )  # fmt: skip
         _store(j, s, w, S, W, X, xe)
@@ -404,7 +438,7 @@ def _store(j: int, s: Arr, w: Arr, S: Arr, W: Arr, X: Arr, xe: Arr) -> None:
 
 def _fly(
     S: Arr, W: Arr, X: Arr, P: Arr, D: Arr, limits: Arr, status: Arr, event_t: Arr, rec_x: Arr, rec_q: Arr,
-    rec_w: Arr, rec_f: Arr, rec_cmd: Arr, sat: Arr, kind: int, params: Arr, cstate: Arr, queue: Arr, delay: int,
+    rec_w: Arr, rec_f: Arr, rec_cmd: Arr, tally: Arr, kind: int, params: Arr, cstate: Arr, queue: Arr, delay: int,
     c0: int, c1: int, sub: int, dt: float, stride: int, noise: Arr, trim: Arr, total: int,
 ) -> None:  # fmt: skip
     """Fly N vehicles through controller samples ``c0 .. c1 - 1`` with a compiled law in the loop
@@ -414,7 +448,7 @@ def _fly(
     the law's command, the ``delay``-sample FIFO ``queue`` (N, delay, n), then ``sub`` physics steps.
     Motors and the FIFO start at the trim thrusts ``trim`` (N, n); the run ends after ``total``
     physics steps (the last sample's interval may be shorter). ``cstate`` (N, STATE_LEN) holds each
-    run's law state; ``sat`` counts saturated samples as :func:`advance` does.
+    run's law state; ``tally`` is :func:`advance`'s.
     """
     n = W.shape[1]
     meas = np.empty(12)
@@ -448,7 +482,7 @@ def _fly(
             if c == 0:
                 for i in range(n):
                     tr[i] = trim[j, i]
-                start_motors(j, w, tr, cmd, p, rec_w, rec_f, rec_cmd, sat, F)
+                start_motors(j, s, w, tr, cmd, p, rec_w, rec_f, rec_cmd, tally, F)
                 for k in range(delay):
                     for i in range(n):
                         queue[j, k, i] = tr[i]
@@ -466,7 +500,7 @@ def _fly(
                     applied[i] = cmd[i]
             _interval(
                 j, s, w, applied, t, dt, min(sub, total - c * sub), p, D, lim, status, event_t, rec_x, rec_q,
-                rec_w, rec_f, rec_cmd, sat, c * sub, stride, k1, k2, k3, k4, tmp, F, wc, fap, xe, dec,
+                rec_w, rec_f, rec_cmd, tally, c * sub, stride, k1, k2, k3, k4, tmp, F, wc, fap, xe, dec,
             )  # fmt: skip
             # xe is now the measured state of the next sample: where this interval ended.
             if status[j] != 0:

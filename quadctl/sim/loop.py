@@ -82,13 +82,16 @@ def check_budget(n_runs: int, total_steps: int, samples: int, n_rotors: int, phy
         )
 
 
-def budget_runs(n_runs: int, duration: float, options: SimOptions, n_rotors: int) -> tuple[int, int]:
+def budget_runs(
+    n_runs: int, duration: float, options: SimOptions, n_rotors: int, *, recorded: bool = True
+) -> tuple[int, int]:
     """``(physics steps, recorded samples)`` of one run of ``duration`` [s], after checking that
     ``n_runs`` such runs fit the budgets together (:func:`check_budget`): a report checks all its steps
-    at once, since it keeps every step's recording.
+    at once, since it keeps every step's recording. ``recorded=False``: runs that keep no recording
+    (:func:`run`'s ``keep``), held to the time budget alone.
     """
     total, samples = _run_length(duration, options)
-    check_budget(n_runs, total, samples, n_rotors, options.physics_rate_hz)
+    check_budget(n_runs, total, samples if recorded else 1, n_rotors, options.physics_rate_hz)
     return total, samples
 
 
@@ -158,6 +161,11 @@ class RawRun:
         Times of those samples [s].
     controller_info : list of ControllerInfo or None
         Per run: what the controller reports at the end (``info()``; the compiled path's counts).
+    samples : int
+        Samples each run records (``rec`` keeps them all, or only the first: :func:`run`'s ``keep``).
+    tally : ndarray, shape (N, TALLY_LEN)
+        The RK4 paths' tallies of every recorded sample of each run
+        (:func:`~quadctl.sim.kernel.reduce_sample`).
     """
 
     rec: dict[str, np.ndarray]
@@ -172,14 +180,18 @@ class RawRun:
     duration: float = 0.0
     detail: str = ""
     saturation: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    samples: int = 0
+    tally: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, kernel.TALLY_LEN)))
 
     def __post_init__(self) -> None:
         if self.saturation.size == 0:
             object.__setattr__(self, "saturation", np.zeros(len(self.status)))
+        if self.samples == 0:
+            object.__setattr__(self, "samples", self.rec["x"].shape[1])
 
     @property
     def n_samples(self) -> int:
-        return self.rec["x"].shape[1]
+        return self.samples
 
     def valid_samples(self) -> np.ndarray:
         """Recorded samples that are real, per run: up to the end event (divergence or crash is
@@ -226,6 +238,7 @@ def run(
     reference: Sequence[float] | np.ndarray | None = None,
     run_indices: Sequence[int] | None = None,
     recordings: Recordings | None = None,
+    keep: bool = True,
 ) -> RawRun:
     """Fly ``len(plants)`` runs from the initial 12-states ``X0`` (N, 12) for ``duration`` [s].
 
@@ -234,15 +247,19 @@ def run(
     gives each run its noise stream ``[seed, index]`` (default: ``run_index + i``); ``recordings``
     gives the buffers to record into (default: new ones). The run lasts
     ``ceil(duration * physics_rate_hz)`` physics steps; the last controller sample may be cut short.
+    ``keep=False`` (the RK4 paths): record only the first sample and reduce the rest as they are
+    recorded (:attr:`RawRun.tally`), for a caller that needs the runs' figures alone.
     """
     N = X0.shape[0]
     n = plants[0].n_inputs
+    if not keep and options.method != "rk4":
+        raise ValueError("only the RK4 paths reduce their samples as they record them (keep=False)")
     if not (math.isfinite(duration) and duration > 0):
         raise ConfigError("simulation.duration", "must be > 0 [s]", duration)
     options.check()
     sub = substeps(options.physics_rate_hz, controller.rate_hz)
     dt = 1.0 / options.physics_rate_hz
-    total, K = budget_runs(N, duration, options, n)
+    total, K = budget_runs(N, duration, options, n, recorded=keep)
     n_ctrl = math.ceil(total / sub)
     stride = record_stride(options.physics_rate_hz, options.output_rate_hz)
     std = options.noise_vector
@@ -270,7 +287,8 @@ def run(
         -np.inf if ground is None else ground,
         float(ground is not None),
     ]
-    limits = np.column_stack([np.tile(head, (N, 1)), ref])
+    # The last column: the samples a run records, of which the buffers may keep fewer (keep=False).
+    limits = np.column_stack([np.tile(head, (N, 1)), ref, np.full(N, float(K))])
     limits[:, 0] += np.linalg.norm(X0[:, 0:3] - ref, axis=1)
     fmin = np.stack([p.vehicle.thrust_min for p in plants])
     fmax = np.stack([p.vehicle.thrust_max for p in plants])
@@ -278,7 +296,9 @@ def run(
     event_t = np.full(N, np.nan)
     X = X0.copy()
     W = np.zeros((N, n))
-    if recordings is None:
+    if not keep:
+        rec = {k: np.zeros((N, 1, d or n)) for k, d in _RECORDED}
+    elif recordings is None:
         rec = {k: np.zeros((N, K, d or n)) for k, d in _RECORDED}
     else:
         rec = recordings.take(N, K, n)
@@ -291,8 +311,8 @@ def run(
     info_t: list[float] = []
     shape_error: list[str] = []
     controller_info: list[ControllerInfo | None]
-    # Recorded samples with a rotor at or beyond a thrust limit, counted as the RK4 paths record them.
-    sat = np.zeros(N)
+    # Each run's tallies of its recorded samples (saturated, peaks, last position) as the RK4 paths record them.
+    tally = kernel.new_tallies(N)
     if law is not None:
         cstate = np.zeros((N, STATE_LEN))
         fly = kernel.flight_kernel(law.kind)
@@ -300,7 +320,7 @@ def run(
             c1 = min(n_ctrl, c0 + CHUNK)
             noise = _noise_chunk(rngs, std, c1 - c0)
             fly(
-                S, W, X, P, D, limits, status, event_t, rec["x"], rec["q"], rec["w"], rec["f"], rec["cmd"], sat,
+                S, W, X, P, D, limits, status, event_t, rec["x"], rec["q"], rec["w"], rec["f"], rec["cmd"], tally,
                 law.kind, law.params, cstate, queue, delay, c0, c1, sub, dt, stride, noise.reshape(N, -1, 12),
                 trim, total,
             )  # fmt: skip
@@ -308,7 +328,7 @@ def run(
         controller_info = [IntegratorInfo(int(h)) if law.counts_held else None for h in held]
     else:
         _python_loop(
-            controller, S, W, X, P, D, limits, status, event_t, rec, sat, queue, delay, n_ctrl, sub, dt, stride,
+            controller, S, W, X, P, D, limits, status, event_t, rec, tally, queue, delay, n_ctrl, sub, dt, stride,
             rngs, std, options, batched, info, info_t, trim, total, shape_error,
         )  # fmt: skip
         controller_info = [controller.info()] * N
@@ -326,9 +346,11 @@ def run(
         controller_info=controller_info,
         duration=total * dt,
         detail=shape_error[0] if shape_error else "",
+        samples=K,
+        tally=tally,
     )
     # The adaptive integrators record without counting: their fraction comes from the recordings.
-    _mark_saturated(raw, bounds.max_saturation, sat / K if options.method == "rk4" else None)
+    _mark_saturated(raw, bounds.max_saturation, tally[:, 0] / K if options.method == "rk4" else None)
     return raw
 
 
@@ -357,7 +379,7 @@ def _python_loop(
     status: np.ndarray,
     event_t: np.ndarray,
     rec: dict[str, np.ndarray],
-    sat: np.ndarray,
+    tally: np.ndarray,
     queue: np.ndarray,
     delay: int,
     n_ctrl: int,
@@ -392,7 +414,7 @@ def _python_loop(
             if c == 0:
                 for j in range(N):
                     kernel.start_motors(
-                        j, W[j], trim[j], trim[j], P[j], rec["w"], rec["f"], rec["cmd"], sat, np.empty(n)
+                        j, S[j], W[j], trim[j], trim[j], P[j], rec["w"], rec["f"], rec["cmd"], tally, np.empty(n)
                     )
             break
         cmd = cmd.reshape(N, n)
@@ -408,7 +430,9 @@ def _python_loop(
             cmd = np.where(np.isfinite(cmd), cmd, 0.0)
         if c == 0:
             for j in range(N):
-                kernel.start_motors(j, W[j], trim[j], cmd[j], P[j], rec["w"], rec["f"], rec["cmd"], sat, np.empty(n))
+                kernel.start_motors(
+                    j, S[j], W[j], trim[j], cmd[j], P[j], rec["w"], rec["f"], rec["cmd"], tally, np.empty(n)
+                )
             queue[:, :delay] = trim[:, None, :]
         if delay:
             slot = c % delay
@@ -420,7 +444,7 @@ def _python_loop(
         if options.method == "rk4":
             kernel.advance(
                 S, W, applied, t, dt, steps, P, D, limits, status, event_t, X, rec["x"], rec["q"], rec["w"], rec["f"],
-                rec["cmd"], sat, c * sub, stride,
+                rec["cmd"], tally, c * sub, stride,
             )  # fmt: skip
         else:
             advance_adaptive(

@@ -11,10 +11,10 @@ import numpy as np
 from quadctl._numba import released
 from quadctl.controllers.info import ControllerInfo
 from quadctl.files import write_bytes_atomic, write_text_atomic
-from quadctl.metrics import StepMetrics, rotor_limit_fraction, saturated_fraction, step_metrics
+from quadctl.metrics import StepMetrics, saturated_fraction, step_metrics
 from quadctl.states import STATE_NAMES, YAW, signal, state_index
 
-__all__ = ["SimResult", "BatchResult", "STATUSES", "tilt_angle"]
+__all__ = ["SimResult", "BatchResult", "BatchFigures", "STATUSES", "tilt_angle"]
 
 STATUSES = ("ok", "diverged", "crashed", "controller_error", "saturated")
 
@@ -141,12 +141,58 @@ class SimResult:
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
+class BatchFigures:
+    """What N runs flown together came to, over each run's valid samples, reduced in the compiled loop as
+    it recorded them (:func:`~quadctl.sim.kernel.reduce_sample`): the figures a sweep reads off a run, the
+    same bit for bit as its recording gives (``tests/test_sim.py``), with or without the recording kept.
+
+    Attributes
+    ----------
+    status, message : tuple of str
+        Per run, as :class:`BatchResult`'s.
+    n_valid : ndarray of int, shape (N,)
+        Recorded samples that are real.
+    peak_tilt : ndarray, shape (N,)
+        Largest tilt [rad] (:func:`tilt_angle`).
+    peak_thrust : ndarray, shape (N,)
+        Largest applied rotor thrust [N].
+    limit_fraction : ndarray, shape (N,)
+        Fraction of the samples with a rotor at a thrust limit (:func:`~quadctl.metrics.limit_fraction`).
+    final_position : ndarray, shape (N, 3)
+        Position at the last valid sample [m].
+    """
+
+    status: tuple[str, ...]
+    message: tuple[str, ...]
+    n_valid: np.ndarray
+    peak_tilt: np.ndarray
+    peak_thrust: np.ndarray
+    limit_fraction: np.ndarray
+    final_position: np.ndarray
+
+    @classmethod
+    def of(cls, tally: np.ndarray, status: tuple[str, ...], message: tuple[str, ...], n_valid: np.ndarray
+           ) -> BatchFigures:  # fmt: skip
+        """From the loop's tallies ``tally`` (N, TALLY_LEN) (:func:`~quadctl.sim.kernel.reduce_sample`)."""
+        # The tilt's largest angle is the arccos of its smallest cosine (arccos decreases monotonically).
+        return cls(
+            status=status,
+            message=message,
+            n_valid=n_valid,
+            peak_tilt=np.arccos(tally[:, 1]),
+            peak_thrust=tally[:, 2].copy(),
+            limit_fraction=tally[:, 3] / n_valid,
+            final_position=tally[:, 4:7].copy(),
+        )
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
 class BatchResult:
     """N runs flown together. Arrays have a leading run axis; ``x`` is (runs, samples, 12).
 
     After a run ends early (diverged or crashed) its samples hold the last state;
     ``n_valid[i]`` says how many samples of run i are real. ``mixer`` is
-    (runs, 4, n), one per flown vehicle.
+    (runs, 4, n), one per flown vehicle. ``figures``: the runs' figures, reduced as they flew.
     """
 
     t: np.ndarray
@@ -161,6 +207,7 @@ class BatchResult:
     status: tuple[str, ...]
     message: tuple[str, ...]
     n_valid: np.ndarray
+    figures: BatchFigures
 
     @property
     def n_runs(self) -> int:
@@ -191,18 +238,12 @@ class BatchResult:
 
     def peaks(self) -> np.ndarray:
         """Per run, over its valid samples: peak tilt [rad], peak rotor thrust [N] and the fraction of
-        samples with a rotor at a thrust limit (:func:`~quadctl.metrics.limit_fraction`), (runs, 3).
-
-        One compiled pass that releases the GIL: a sweep reduces each batch in the thread that flies it,
-        where every numpy call over a run's samples would wait for the analysing thread to hand the GIL
-        back (5 ms each, ``sys.getswitchinterval``). The same figures, bit for bit, as ``tilt_angle``'s
+        samples with a rotor at a thrust limit (:func:`~quadctl.metrics.limit_fraction`), (runs, 3):
+        :attr:`figures`, reduced as the runs flew. The same figures, bit for bit, as ``tilt_angle``'s
         maximum, ``thrust.max()`` and ``limit_fraction`` of each run (``tests/test_sim.py``).
         """
-        out = np.empty((self.n_runs, 3))
-        _peaks(self.quat, self.thrust, self.n_valid.astype(np.int64), self.thrust_min, self.thrust_max, out)
-        # The tilt's largest angle is the arccos of its smallest cosine (arccos decreases monotonically).
-        out[:, 0] = np.arccos(out[:, 0])
-        return out
+        f = self.figures
+        return np.column_stack([f.peak_tilt, f.peak_thrust, f.limit_fraction])
 
     def axis(self, index: int, start: float) -> np.ndarray:
         """State ``index`` of every run less ``start``, (runs, samples), as :func:`~quadctl.states.signal`
@@ -212,25 +253,6 @@ class BatchResult:
         out = np.empty(self.x.shape[:2])
         _column(self.x, index, start, out)
         return out
-
-
-@released
-def _peaks(quat: np.ndarray, thrust: np.ndarray, n_valid: np.ndarray, fmin: np.ndarray, fmax: np.ndarray,
-           out: np.ndarray) -> None:  # fmt: skip
-    """Into ``out`` (N, 3): each run's smallest tilt cosine (``tilt_angle``'s clipped ``R[2, 2]``), peak
-    thrust and :func:`~quadctl.metrics.limit_fraction` over its first ``n_valid`` samples."""
-    for j in range(quat.shape[0]):
-        n = n_valid[j]
-        c_min = np.inf
-        peak = -np.inf
-        for k in range(n):
-            c = min(max(1.0 - 2.0 * (quat[j, k, 1] ** 2 + quat[j, k, 2] ** 2), -1.0), 1.0)
-            c_min = min(c_min, c)
-            for i in range(thrust.shape[2]):
-                peak = max(peak, thrust[j, k, i])
-        out[j, 0] = c_min
-        out[j, 1] = peak
-        out[j, 2] = rotor_limit_fraction(thrust[j, :n], fmin[j], fmax[j])
 
 
 @released

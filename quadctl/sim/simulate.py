@@ -15,10 +15,10 @@ from quadctl.sim import kernel
 from quadctl.sim.disturbances import Disturbance
 from quadctl.sim.loop import RawRun, Recordings, run
 from quadctl.sim.options import Bounds, Method, Mismatch, SimOptions, flown_plant
-from quadctl.sim.result import STATUSES, BatchResult, SimResult
+from quadctl.sim.result import STATUSES, BatchFigures, BatchResult, SimResult
 from quadctl.vehicle import Vehicle
 
-__all__ = ["simulate", "simulate_batch", "initial_state"]
+__all__ = ["simulate", "simulate_batch", "simulate_batch_figures", "initial_state"]
 
 
 def initial_state(
@@ -219,6 +219,72 @@ def simulate_batch(
         ``x`` has shape (runs, samples, 12).
     """
     opts = _options(options, shortcuts)
+    raw, plants = _batch(plant, controller_or_gain, x0s, duration, opts, vehicles, reference, run_indices, recordings)
+    rec, status = raw.rec, raw.status
+    n_valid = raw.valid_samples()
+    for i in np.nonzero(status)[0]:
+        # Hold the last real sample so the arrays never carry zeros or NaN past the end of a run.
+        for key in rec:
+            rec[key][i, n_valid[i] :] = rec[key][i, n_valid[i] - 1]
+    figures = _figures(raw, n_valid, opts)
+    return BatchResult(
+        t=np.arange(raw.n_samples) * raw.step_t,
+        x=rec["x"],
+        quat=rec["q"],
+        thrust_cmd=rec["cmd"],
+        thrust=rec["f"],
+        rotor_speed=rec["w"],
+        thrust_min=raw.fmin,
+        thrust_max=raw.fmax,
+        mixer=np.stack([p.vehicle.mixer for p in plants]),
+        status=figures.status,
+        message=figures.message,
+        n_valid=n_valid,
+        figures=figures,
+    )
+
+
+def simulate_batch_figures(
+    plant: Quadrotor,
+    controller_or_gain: Controller | np.ndarray,
+    x0s: np.ndarray,
+    duration: float,
+    options: SimOptions | None = None,
+    *,
+    vehicles: Sequence[Vehicle] | None = None,
+    reference: Sequence[float] | np.ndarray | None = None,
+    run_indices: Sequence[int] | None = None,
+    **shortcuts: Unpack[Shortcuts],
+) -> BatchFigures:
+    """:func:`simulate_batch`'s runs, flown the same, with nothing recorded: each run's figures
+    (:class:`~quadctl.sim.result.BatchFigures`: how it ended, its peak tilt and thrust, its time at a
+    thrust limit, where it ended) reduced as it flies. What a sweep needs of its recovery runs, without
+    writing and reading back every sample (``benchmarks/bench_sweep.py``). Arguments as
+    :func:`simulate_batch`'s."""
+    opts = _options(options, shortcuts)
+    raw, _ = _batch(plant, controller_or_gain, x0s, duration, opts, vehicles, reference, run_indices, None, keep=False)
+    return _figures(raw, raw.valid_samples(), opts)
+
+
+def _figures(raw: RawRun, n_valid: np.ndarray, opts: SimOptions) -> BatchFigures:
+    status = tuple(STATUSES[s] for s in raw.status)
+    return BatchFigures.of(raw.tally, status, tuple(_messages(raw, opts.bounds)), n_valid)
+
+
+def _batch(
+    plant: Quadrotor,
+    controller_or_gain: Controller | np.ndarray,
+    x0s: np.ndarray,
+    duration: float,
+    opts: SimOptions,
+    vehicles: Sequence[Vehicle] | None,
+    reference: Sequence[float] | np.ndarray | None,
+    run_indices: Sequence[int] | None,
+    recordings: Recordings | None,
+    *,
+    keep: bool = True,
+) -> tuple[RawRun, list[Quadrotor]]:
+    """The batch's runs flown (:func:`~quadctl.sim.loop.run`), with the plant each flew."""
     if opts.method != "rk4":
         raise ConfigError("simulation.method", "batch runs integrate with rk4", opts.method)
     ctrl = as_controller(plant, controller_or_gain)
@@ -238,25 +304,6 @@ def simulate_batch(
     X0 = _x0_array(np.atleast_2d(X0), len(plants))
     raw = run(
         plants, ctrl, X0, duration, opts, batched=True, reference=reference, run_indices=run_indices,
-        recordings=recordings,
+        recordings=recordings, keep=keep,
     )  # fmt: skip
-    rec, status = raw.rec, raw.status
-    n_valid = raw.valid_samples()
-    for i in np.nonzero(status)[0]:
-        # Hold the last real sample so the arrays never carry zeros or NaN past the end of a run.
-        for key in rec:
-            rec[key][i, n_valid[i] :] = rec[key][i, n_valid[i] - 1]
-    return BatchResult(
-        t=np.arange(raw.n_samples) * raw.step_t,
-        x=rec["x"],
-        quat=rec["q"],
-        thrust_cmd=rec["cmd"],
-        thrust=rec["f"],
-        rotor_speed=rec["w"],
-        thrust_min=raw.fmin,
-        thrust_max=raw.fmax,
-        mixer=np.stack([p.vehicle.mixer for p in plants]),
-        status=tuple(STATUSES[s] for s in status),
-        message=tuple(_messages(raw, opts.bounds)),
-        n_valid=n_valid,
-    )
+    return raw, plants
