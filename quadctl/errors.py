@@ -7,7 +7,7 @@ turn it into one clear line and exit code 2 instead of a traceback.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Literal
+from typing import Any, Literal
 
 __all__ = ["QuadctlError", "ConfigError", "DesignError", "SingularityError", "format_path"]
 
@@ -64,6 +64,19 @@ class ConfigError(QuadctlError, ValueError):
         if value is not ...:
             text += f", got {value!r}"
         super().__init__(text)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # Rebuilt from its fields where it crosses a process (a sweep's pool or Dask worker raises it):
+        # the default rebuilds an exception from its one message, which this constructor does not take.
+        return (_config_error, (self.path, self.message, self.value, self.kind, self.loc))
+
+
+def _config_error(
+    path: str, message: str, value: object, kind: ConfigErrorKind, loc: tuple[str | int, ...] | None
+) -> ConfigError:
+    err = ConfigError(path, message, value, kind=kind)
+    err.loc = loc
+    return err
 
 
 class DesignError(QuadctlError):

@@ -1,4 +1,5 @@
-"""What a sweep may vary, checked before any work; --only's printed commands reproduce the sample."""
+"""What a sweep may vary, and every draw checked (the first invalid one is exit 2); --only's printed
+commands reproduce the sample."""
 
 from __future__ import annotations
 
@@ -36,7 +37,7 @@ def _study(tmp_path: Path, vary: dict[str, object], samples: int = 20) -> Path:
         ({"simulation.mismatch.mass_scale": {"normal": {"mean": 0.3, "std": 0.5}}}, "which is not valid there"),
     ],
 )
-def test_fields_outside_the_world_and_invalid_draws_are_exit_2_before_any_work(
+def test_fields_outside_the_world_and_invalid_draws_are_exit_2(
     tmp_path: Path, vary: dict[str, object], words: str
 ) -> None:
     res = runner.invoke(app, ["sweep", str(_study(tmp_path, vary))])
@@ -45,6 +46,35 @@ def test_fields_outside_the_world_and_invalid_draws_are_exit_2_before_any_work(
     assert "\n" not in line and f"sweep.vary.{next(iter(vary))}" in line and words in line, line
     if "not valid there" in words:
         assert "sample " in line and "sample 0 " not in line  # the first invalid sample is named
+
+
+def test_a_world_draw_is_checked_where_its_world_is_built_on_every_executor(tmp_path: Path) -> None:
+    """A world draw is checked where a worker builds the world (once per sample, not again up front):
+    the first invalid sample ends the sweep with the same ConfigError in-process and on the pool, whose
+    tasks after it are dropped; every earlier draw is one the vehicle can hover in."""
+    import quadctl
+    from quadctl.errors import ConfigError
+    from quadctl.explore.sweep import sweep
+    from quadctl.sim.options import Mismatch, flown_plant
+
+    # A 25 % mass spread leaves about one draw in forty outside what the Crazyflie can hover at.
+    vary = {"simulation.mismatch.mass_scale": {"normal": {"mean": 1.0, "std": 0.25}}}
+    study = quadctl.load_study(_study(tmp_path, vary, samples=400))
+    errors, done = [], []
+    for kw in ({}, {"executor": "process", "workers": 2}):
+        with pytest.raises(ConfigError) as info:
+            sweep(study, progress=lambda d, n: done.append(d), **kw)
+        errors.append(info.value)
+    assert errors[0].path == errors[1].path == "sweep.vary.simulation.mismatch.mass_scale"
+    assert str(errors[0]) == str(errors[1]) and "; bound the distribution" in str(errors[0])
+    first = int(str(errors[0]).split("sample ", 1)[1].split(" ", 1)[0])
+    assert 0 < first < 200 and max(done, default=0) < 400
+    spec = study.spec.sweep
+    assert spec is not None
+    for i in range(first):
+        flown_plant(study.setup.plant, Mismatch(mass_scale=spec.values(i)["simulation.mismatch.mass_scale"]))
+    with pytest.raises(ConfigError):
+        flown_plant(study.setup.plant, Mismatch(mass_scale=spec.values(first)["simulation.mismatch.mass_scale"]))
 
 
 @pytest.mark.parametrize(

@@ -63,10 +63,16 @@ def run_process(
     work = split_tasks(chunks, workers)
     with pool:
         futures = [pool.submit(evaluate_chunks, payload, t) for t in work]
-        for f, t in zip(futures, work, strict=True):
-            res = f.result()
-            tick(sum(len(c) for c in t))
-            yield res
+        try:
+            for f, t in zip(futures, work, strict=True):
+                res = f.result()
+                tick(sum(len(c) for c in t))
+                yield res
+        except BaseException:
+            # A sample's ConfigError (an invalid draw) or an interrupt ends the sweep: the tasks not yet
+            # started are dropped rather than run before the pool can close.
+            pool.shutdown(cancel_futures=True)
+            raise
 
 
 def dask_worker_setup() -> None:

@@ -27,7 +27,7 @@ from quadctl.analysis.verification import (
 from quadctl.config import SimulationSpec, StudySpec, set_path
 from quadctl.controllers.mpc import MPC
 from quadctl.distributions import SweepSpec
-from quadctl.errors import QuadctlError
+from quadctl.errors import ConfigError, QuadctlError
 from quadctl.explore.results import LinearFigures, RunFigures, RunOutcome, SampleResult
 from quadctl.metrics import limit_fraction
 from quadctl.plant import Quadrotor
@@ -38,7 +38,15 @@ from quadctl.sim.result import BatchFigures, BatchResult, SimResult, tilt_angle
 from quadctl.study import Study, load_study
 from quadctl.validation import validate
 
-__all__ = ["evaluate_chunk", "evaluate_chunks", "evaluate_overlapped", "SWEEP_GRID", "copy_json", "run_label"]
+__all__ = [
+    "evaluate_chunk",
+    "evaluate_chunks",
+    "evaluate_overlapped",
+    "SWEEP_GRID",
+    "copy_json",
+    "draw_error",
+    "run_label",
+]
 
 _DESIGN_PREFIXES = ("vehicle", "controller", "hover")
 # Frequencies bracketing each sample's crossings (refined to round-off after): 2 % steps over 7 decades.
@@ -189,19 +197,16 @@ class _Flown:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class _Chunk:
-    """A chunk's samples ready to fly and analyse: their drawn values, and each one's world (or why it is
-    invalid); ``valid``: the worlds alone."""
+    """A chunk's samples ready to fly and analyse: their drawn values and each one's world."""
 
     indices: list[int]
     drawn: dict[int, dict[str, Any]]
-    worlds: dict[int, _World | str]
-    valid: dict[int, _World]
+    worlds: dict[int, _World]
 
 
 def _chunk(setup: Setup, base: dict[str, Any], spec: SweepSpec, indices: Sequence[int]) -> _Chunk:
     drawn = {i: spec.values(i) for i in indices}
-    worlds = _sample_worlds(setup, base, drawn)
-    return _Chunk(list(indices), drawn, worlds, {i: w for i, w in worlds.items() if isinstance(w, _World)})
+    return _Chunk(list(indices), drawn, _sample_worlds(setup, base, spec, drawn))
 
 
 def _steps(setup: Setup) -> list[Step | None]:
@@ -218,8 +223,8 @@ def _world_only(
     chunk = _chunk(setup, base, spec, indices)
     steps = _steps(setup)
     one_at_a_time = isinstance(setup.design.controller, MPC)
-    summaries = _summaries(setup, chunk.valid)
-    flown = _fly_worlds(setup, chunk.valid, steps, recordings, one_at_a_time=one_at_a_time)
+    summaries = _summaries(setup, chunk.worlds)
+    flown = _fly_worlds(setup, chunk.worlds, steps, recordings, one_at_a_time=one_at_a_time)
     return _chunk_results(setup, chunk, summaries, flown)
 
 
@@ -246,7 +251,7 @@ def evaluate_overlapped(
 
         def fly(k: int) -> tuple[_Chunk, Future[dict[tuple[int, int], _Flown]]]:
             chunk = _chunk(setup, base, spec, chunks[k])
-            return chunk, pool.submit(_fly_worlds, setup, chunk.valid, steps, recordings, one_at_a_time=False)
+            return chunk, pool.submit(_fly_worlds, setup, chunk.worlds, steps, recordings, one_at_a_time=False)
 
         ahead = fly(0) if chunks else None
         for k in range(len(chunks)):
@@ -254,19 +259,19 @@ def evaluate_overlapped(
             chunk, flying = ahead
             # Queued behind this chunk's flights.
             ahead = fly(k + 1) if k + 1 < len(chunks) else None
-            summaries = _summaries(setup, chunk.valid)
+            summaries = _summaries(setup, chunk.worlds)
             yield _chunk_results(setup, chunk, summaries, flying.result())
 
 
 def _chunk_results(
     setup: Setup, chunk: _Chunk, summaries: dict[int, _Analysis | str], flown: dict[tuple[int, int], _Flown]
 ) -> list[SampleResult]:
-    """Each sample's result from its analysis and its flown runs (or why it is invalid), in index order."""
+    """Each sample's result from its analysis and its flown runs (or why it cannot be analysed), in index
+    order."""
     steps = _steps(setup)
     out = []
     for i in chunk.indices:
-        world = chunk.worlds[i]
-        summary = summaries[i] if isinstance(world, _World) else world
+        summary = summaries[i]
         if isinstance(summary, str):
             out.append(SampleResult(i, chunk.drawn[i], False, "invalid", summary, (), LinearFigures()))
         else:
@@ -275,19 +280,44 @@ def _chunk_results(
     return out
 
 
-def _sample_worlds(setup: Setup, base: dict[str, Any], drawn: dict[int, dict[str, Any]]) -> dict[int, _World | str]:
-    """Each sample's world (its drawn values set into the study's ``simulation``), or why it is invalid."""
-    worlds: dict[int, _World | str] = {}
+def _sample_worlds(
+    setup: Setup, base: dict[str, Any], spec: SweepSpec, drawn: dict[int, dict[str, Any]]
+) -> dict[int, _World]:
+    """Each sample's world: its drawn values set into the study's ``simulation``, validated, and the
+    vehicle it flies (one it can hover in).
+
+    Raises
+    ------
+    ConfigError
+        For the first sample whose draw is not a world (:func:`draw_error`): the user's error, not a
+        failed sample. This is the sweep's check of every world draw, made where the world is built.
+    """
+    worlds: dict[int, _World] = {}
     for i, values in drawn.items():
         doc = {"simulation": copy_json(base["simulation"])}
+        for path, v in values.items():
+            set_path(doc, path, v, where=f"sweep.vary.{path}")
         try:
-            for path, v in values.items():
-                set_path(doc, path, v, where=f"sweep.vary.{path}")
             sim_spec = validate(SimulationSpec, doc["simulation"], prefix=("simulation",))
             worlds[i] = _World(sim_spec, flown_plant(setup.plant, sim_spec.mismatch))
-        except QuadctlError as exc:
-            worlds[i] = str(exc)
+        except ConfigError as exc:
+            raise draw_error(spec, i, values, exc) from None
     return worlds
+
+
+def draw_error(spec: SweepSpec, index: int, values: dict[str, Any], exc: ConfigError) -> ConfigError:
+    """Sample ``index``'s draw ``values`` refused with ``exc``, as the sweep reports it: under
+    ``sweep.vary.<path>`` of the field it drew, naming the sample and its value (and, for a normal, how to
+    bound it), or that the path names no study field."""
+    path = next((p for p in values if exc.path.startswith(p.split("[", 1)[0])), next(iter(values)))
+    if exc.kind in ("unknown", "missing"):
+        return ConfigError(f"sweep.vary.{path}", f"names no study field ({exc})")
+    dist = spec.vary[path]
+    bounded = not isinstance(dist, str) and dist.normal is not None
+    hint = "; bound the distribution (normal: {mean, std, low, high})" if bounded else ""
+    return ConfigError(
+        f"sweep.vary.{path}", f"sample {index} draws {values[path]!r}, which is not valid there ({exc}){hint}"
+    )
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -34,14 +34,13 @@ from typing import Any
 
 import numpy as np
 
-from quadctl.config import SimulationSpec, StudySpec, schema_defaults, set_path
+from quadctl.config import StudySpec, schema_defaults, set_path
 from quadctl.distributions import Distribution, SweepSpec
 from quadctl.errors import ConfigError
 from quadctl.explore.executors import run_dask, run_local, run_process
 from quadctl.explore.results import Executor, SampleResult, SweepResult
-from quadctl.explore.samples import copy_json, run_label
+from quadctl.explore.samples import copy_json, draw_error, run_label
 from quadctl.explore.uncertainty import UncertaintyBox
-from quadctl.sim.options import flown_plant
 from quadctl.study import Study
 from quadctl.validation import validate
 
@@ -109,7 +108,8 @@ def sweep(
     indices = list(range(spec.samples)) if only is None else sorted(set(only))
     if only is not None and any(not 0 <= i < spec.samples for i in indices):
         raise ConfigError("--only", f"sample indices are 0 .. {spec.samples - 1}", list(only))
-    # Every sample's draw is checked up front: an invalid one is the user's error, not a failed sample.
+    # An invalid draw is the user's error, not a failed sample: a design draw is checked here, a world's
+    # where its sample's world is built (the first invalid one ends the sweep with its ConfigError).
     _check_paths(study, spec, indices)
     if workers is not None and not 1 <= workers <= MAX_WORKERS:
         raise ConfigError("--workers", f"must be a whole number from 1 to {MAX_WORKERS}", workers)
@@ -208,10 +208,11 @@ def _identified_vehicles(study: Study, spec: SweepSpec) -> SweepSpec:
 
 
 def _check_paths(study: Study, spec: SweepSpec, indices: Sequence[int]) -> None:
-    """Every ``sweep.vary`` path is a world or design field, and every sample's draw is valid there (and,
-    for a world, one the vehicle can hover in): checked before any work, naming the first invalid sample
-    and field. A design field's draw is checked against the schema here; whether it can be designed is
-    each sample's own outcome.
+    """Every ``sweep.vary`` path is a world or design field and, where one is a design field, every
+    sample's draw is valid in the study's schema: checked before any work, naming the first invalid sample
+    and field. Whether a design draw can be designed is each sample's own outcome. A world draw is
+    checked where its world is built, with the vehicle it flies (``quadctl.explore.samples``): a sweep of
+    the world builds each world once, in the worker that flies it.
 
     Raises
     ------
@@ -226,33 +227,21 @@ def _check_paths(study: Study, spec: SweepSpec, indices: Sequence[int]) -> None:
                 "noise, initial_offset, initial_rotor_thrusts) or a design field (vehicle, controller, hover); "
                 "requirements, steps and the run's settings are the test",
             )
+    if all(_field_kind(p) == "world" for p in spec.vary):
+        return
     base = study.document()
     base.pop("sweep", None)
     base.pop("uncertainty", None)
-    world_only = all(_field_kind(p) == "world" for p in spec.vary)
     defaults = schema_defaults()
-    plant = study.setup.plant
     for i in indices:
         values = spec.values(i)
-        doc = {"simulation": copy_json(base["simulation"])} if world_only else copy_json(base)
+        doc = copy_json(base)
         for path, v in values.items():
             set_path(doc, path, v, where=f"sweep.vary.{path}", defaults=defaults)
         try:
-            if world_only:
-                sim = validate(SimulationSpec, doc["simulation"], prefix=("simulation",))
-                flown_plant(plant, sim.mismatch)  # a world the vehicle cannot hover in is not a world
-            else:
-                validate(StudySpec, doc)
+            validate(StudySpec, doc)
         except ConfigError as exc:
-            path = next((p for p in values if exc.path.startswith(p.split("[", 1)[0])), next(iter(values)))
-            if exc.kind in ("unknown", "missing"):
-                raise ConfigError(f"sweep.vary.{path}", f"names no study field ({exc})") from None
-            dist = spec.vary[path]
-            bounded = not isinstance(dist, str) and dist.normal is not None
-            hint = "; bound the distribution (normal: {mean, std, low, high})" if bounded else ""
-            raise ConfigError(
-                f"sweep.vary.{path}", f"sample {i} draws {values[path]!r}, which is not valid there ({exc}){hint}"
-            ) from None
+            raise draw_error(spec, i, values, exc) from None
 
 
 def overrides_for(result: SampleResult) -> list[str]:
