@@ -8,11 +8,13 @@ Rows: the batch flight alone (the default study's law and delay, 64 vehicles fro
 for 5 s, the way a sweep's chunk flies: ns per vehicle-step, best of 7); in-process executor (a chunk's
 flights in a second thread beside its analysis); process pool (2 workers); Dask LocalCluster (2 workers,
 when ``distributed`` is installed); the same study without its step, so a sample is one 5 s run (the
-issue's "10,000 samples x 5 s" read literally), in-process and on the pool, with the wall 10^4 samples
-take at that rate; peak RSS of an in-process sweep of ``--rss-samples`` samples (a fresh process);
-``tune`` with a 200-evaluation budget on the default study.
+issue's "10,000 samples x 5 s" read literally), in-process and on the pool, of ``--one-run-samples``
+samples (10^4 flies the issue's sweep itself; fewer give the wall 10^4 would take at that rate); peak
+RSS of an in-process sweep of ``--rss-samples`` samples (a fresh process); ``tune`` with a 200-evaluation
+budget on the default study.
 
-Run: ``python benchmarks/bench_sweep.py [--samples N] [--rounds R] [--rss-samples N] [--rss-duration S]``.
+Run: ``python benchmarks/bench_sweep.py [--samples N] [--one-run-samples N] [--rounds R] [--rss-samples N]
+[--rss-duration S]``.
 With ``--rounds R`` the five sweep rows run R times, interleaved, and each row is its best round.
 """
 
@@ -91,13 +93,15 @@ _ONE_RUNS = (_ONE_RUN, _ONE_RUN_POOL)
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--samples", type=int, default=2000)
+    ap.add_argument("--one-run-samples", type=int, default=None, help="samples of the one-run rows (--samples)")
     ap.add_argument("--rss-samples", type=int, default=20000)
     # Peak RSS is bounded by streaming chunks, not by run length: shorter runs make 100k samples affordable.
     ap.add_argument("--rounds", type=int, default=1, help="rounds of the sweep rows, interleaved")
     ap.add_argument("--rss-duration", type=float, default=5.0, help="run length of the RSS probe [s]")
     args = ap.parse_args()
     st = study(args.samples)
-    one_run = study(args.samples, steps=False)
+    one_runs = args.samples if args.one_run_samples is None else args.one_run_samples
+    one_run = study(one_runs, steps=False)
     sweep(study(4))  # compiled kernels loaded
     flight = flight_ns_per_step(st)
     executors = (
@@ -127,19 +131,20 @@ def main() -> None:
             rows.append((name, "-", "-", "-", notes[name]))
             continue
         w = best[name]
-        steps = args.samples * steps_per_sample(one_run if name in _ONE_RUNS else st)
+        n = one_runs if name in _ONE_RUNS else args.samples
+        steps = n * steps_per_sample(one_run if name in _ONE_RUNS else st)
         spread = (
             f"best of {len(walls[name])}: {min(walls[name]):.1f}-{max(walls[name]):.1f} s; " if args.rounds > 1 else ""
         )
         ratio = "" if name in _ONE_RUNS else f"; {best['in-process (local)'] / w:.2f}x in-process"
         if name in _ONE_RUNS:
-            # The issue's 10^4 samples x 5 s at this rate: chunks stream, so the wall grows with the samples.
-            ratio = f"; 10^4 samples at this rate: {1e4 * w / args.samples:.0f} s (goal 15 s on the pool)"
+            # The issue's 10^4 samples x 5 s, flown or at this rate: chunks stream, so the wall grows with the
+            # samples (a shorter sweep's fixed costs, the pool's start among them, count five times over).
+            took = f"{w:.1f} s" if n == 10_000 else f"at this rate {1e4 * w / n:.0f} s"
+            ratio = f"; 10^4 samples: {took} (goal 15 s on the pool)"
         if name.startswith("Dask") and "process pool, 2 workers" in best:
             ratio += f", {100 * (w / best['process pool, 2 workers'] - 1):.0f} % behind the pool"
-        rows.append(
-            (name, f"{w:.2f}", f"{args.samples / w:.0f}", f"{steps / w / 1e6:.2f}", f"{spread}{notes[name]}{ratio}")
-        )
+        rows.append((name, f"{w:.2f}", f"{n / w:.0f}", f"{steps / w / 1e6:.2f}", f"{spread}{notes[name]}{ratio}"))
     rss = rss_probe(args.rss_samples, args.rss_duration)
     what = f"peak RSS, in-process sweep of {args.rss_samples} samples x {args.rss_duration:g} s runs"
     rows.append((what, "-", "-", "-", f"{rss:.0f} MB"))
