@@ -297,7 +297,12 @@ def _all_margins(rep: quadctl.StabilityReport) -> list[tuple[str, object]]:
 
 def test_the_tuned_parameters_meet_the_margins_on_every_loop_and_axis() -> None:
     """configs/crazyflie/crazyflie_tuned.yaml: PM >= 45 deg, GM >= 6 dB both sides, delay margin >= 10 ms on
-    each cascade loop's every axis, each axis channel and each rotor of the measured Crazyflie."""
+    each cascade loop's every axis, each axis channel and each rotor of the measured Crazyflie.
+
+    And no phase crossing at w = 0: every loop here keeps a multiple integrator, so L has a pole there and a
+    fast form's L is round-off of either sign (rotors F2 and F4 reported "crossings" of -222.7 and -218.0 dB
+    at |L| ~ 1e11, the rate loop's pitch and yaw their lower gain margins of -200.8 and -202.8 dB); the
+    direct solve there gives |L| ~ 1e18."""
     rep = quadctl.load_study(ROOT / "configs" / "crazyflie" / "crazyflie_tuned.yaml", overrides=["steps=[]"]).report()
     assert rep.verdict == "stable" and rep.multirate is not None and rep.multirate.verdict == "stable"
     for name, m in _all_margins(rep):
@@ -305,6 +310,7 @@ def test_the_tuned_parameters_meet_the_margins_on_every_loop_and_axis() -> None:
         assert m.delay_margin_s >= 0.010, name  # type: ignore[attr-defined]
         for gm in (m.gain_margin_lower_db, m.gain_margin_upper_db):  # type: ignore[attr-defined]
             assert gm is None or abs(gm) >= 6.0, name
+        assert all(c.frequency_rad_s > 0.0 for c in m.crossings), name  # type: ignore[attr-defined]
 
 
 def test_tune_searches_the_firmware_parameters(tmp_path: Path) -> None:

@@ -474,14 +474,17 @@ def _analyse(
     )
     # A handful of crossings: plain floats are cheaper than numpy calls on arrays this small.
     wc, at_wc, cands, at_c = wc_a.tolist(), at_wc_a.tolist(), cands_a.tolist(), at_c_a.tolist()
-    sure = frozenset(x for x, y in zip(cands, sure_a.tolist(), strict=True) if y)
     # L is real at w = 0 and, for a sampled loop, at the Nyquist frequency pi/T (z = 1 and z = -1):
-    # a crossing can sit exactly there, where no sign change of Im L announces it.
-    pairs = list(zip(cands, at_c, strict=True))
-    pairs += [(x, z) for x, z in zip(real.tolist(), at_real_a.tolist(), strict=True) if x not in cands]
-    # |L| beyond 1e12 is a pole on the point (infinite L); below 1e-12 it is a zero of L, whose sign of
-    # Re L is round-off (a "crossing" at the Nyquist frequency with a gain margin of 330 dB).
-    kept = sorted(((x, z) for x, z in pairs if z.real < 0 and 1.0 / _FINITE < abs(z) < _FINITE), key=lambda p: p[0])
+    # a crossing can sit exactly there, where no sign change of Im L announces it. The checked modal
+    # form is sure of its value there inside its checked band (|L| <= BAND), as of a crossing
+    # :func:`_sure` accepts; anywhere else :func:`_confirmed` evaluates L there again.
+    at_real = [(x, z) for x, z in zip(real.tolist(), at_real_a.tolist(), strict=True) if x not in cands]
+    sure = frozenset(
+        [x for x, y in zip(cands, sure_a.tolist(), strict=True) if y]
+        + [x for x, z in at_real if checked and abs(z) <= BAND and _crossing_value(z)]
+    )
+    pairs = list(zip(cands, at_c, strict=True)) + at_real
+    kept = sorted(((x, z) for x, z in pairs if _crossing_value(z)), key=lambda p: p[0])
     w180 = [x for x, _ in kept]
     GM = [1.0 / abs(z) for _, z in kept]
     PM = [math.degrees(cmath.phase(z)) % 360.0 - 180.0 for z in at_wc]
@@ -502,6 +505,13 @@ def _analyse(
         pm, wgc, dm = math.inf, math.nan, math.inf
     margins = Margins(gm, pm, wpc, wgc, dm, np.array(PM), np.array(wc), np.array(GM), np.array(w180))
     return _Found(margins, float(peak), _peak_pairs(st_peaks), sure)
+
+
+def _crossing_value(z: complex) -> bool:
+    """Is L = ``z`` at a phase crossing one that counts: Re L < 0, and |L| neither beyond 1e12 (a pole on
+    the point: infinite L) nor below 1e-12 (a zero of L, whose sign of Re L is round-off: a "crossing" at
+    the Nyquist frequency with a gain margin of 330 dB)?"""
+    return z.real < 0 and 1.0 / _FINITE < abs(z) < _FINITE
 
 
 def _peak_pairs(peaks: np.ndarray) -> Peaks:
@@ -692,8 +702,13 @@ def _confirmed(
     :func:`direct_response`, which keeps the integrators exact: it stands if Im L changes sign, with
     Re L < 0, between the grid points around it (or the next ones out, where it sits on a grid point).
     A genuine crossing has |Im L| / |L| of about the grid step (1e-2) there, far above any form's
-    round-off; a round-off one has the sign the 50-digit solve gives, on both sides. The points where
-    L is real by symmetry (w = 0, the Nyquist frequency) have no sign change to test and stand.
+    round-off; a round-off one has the sign the 50-digit solve gives, on both sides. At the points where
+    L is real by symmetry (w = 0, the Nyquist frequency) there is no sign change to test: L is evaluated
+    there again, and the crossing stands if the direct value still counts (Re L < 0, |L| < 1e12). A loop
+    whose broken channel keeps a multiple integrator has a pole of L at w = 0, where a fast form's L is
+    a round-off value of either sign: on ``configs/crazyflie/crazyflie_tuned.yaml`` two rotor
+    channels reported a crossing there with gain margins of -222.7 and -218.0 dB, at |L| of about 1e11,
+    where the direct solve gives 1e18 (2026-12-22).
 
     ``sure``: the crossings found on a modal form that :func:`closed_agrees` checked against a direct
     solve, where its values at both grid points around the crossing are in the checked band and their
@@ -703,14 +718,18 @@ def _confirmed(
     sample's 2.5 ms analysis.
     """
     pairs = list(zip(mg.all_phase_crossovers.tolist(), mg.all_gain_margins.tolist(), strict=True))
-    tested = [x for x, _ in pairs if x not in real and x not in sure]
-    if direct is None or not tested:
+    between = [x for x, _ in pairs if x not in real and x not in sure]
+    on = [x for x, _ in pairs if x in real and x not in sure]
+    if direct is None or not (between or on):
         return pairs
-    # The four grid points around each tested crossing, all in one direct evaluation.
-    at = np.clip(np.searchsorted(grid, tested) - 1, 1, len(grid) - 3)
-    probes = direct(grid[(at[:, None] + np.arange(-1, 3)).ravel()]).reshape(len(tested), 4)
-    stands = dict(zip(tested, (_sign_change(p[1], p[2]) or _sign_change(p[0], p[3]) for p in probes), strict=True))
-    return [(x, g) for x, g in pairs if x in real or stands.get(x, True)]
+    # The four grid points around each crossing between them, and each real point itself, in one
+    # direct evaluation.
+    at = np.clip(np.searchsorted(grid, between) - 1, 1, len(grid) - 3)
+    probes = direct(np.concatenate([grid[(at[:, None] + np.arange(-1, 3)).ravel()], on]))
+    around = probes[: 4 * len(between)].reshape(len(between), 4)
+    stands = {x: _sign_change(p[1], p[2]) or _sign_change(p[0], p[3]) for x, p in zip(between, around, strict=True)}
+    stands.update((x, _crossing_value(complex(z))) for x, z in zip(on, probes[4 * len(between) :], strict=True))
+    return [(x, g) for x, g in pairs if stands.get(x, True)]
 
 
 def _sign_change(a: complex, b: complex) -> bool:
