@@ -189,8 +189,8 @@ def at_rotor_limit(thrust: np.ndarray, fmin: np.ndarray, fmax: np.ndarray) -> np
 
 def limit_fraction(thrust: np.ndarray, fmin: np.ndarray, fmax: np.ndarray) -> float:
     """Fraction of the samples of one run where a rotor is at a thrust limit: ``at_rotor_limit(...).mean()``
-    in one compiled pass (a sweep takes it twice per sample; the array form made 13 ns per sample of
-    temporaries).
+    in one compiled pass (a sweep of a law flown in Python takes it for every run; the array form made 13 ns
+    per sample of temporaries).
 
     Parameters
     ----------
@@ -205,7 +205,8 @@ def limit_fraction(thrust: np.ndarray, fmin: np.ndarray, fmax: np.ndarray) -> fl
 
 @leaf
 def rotor_limit_fraction(thrust: np.ndarray, fmin: np.ndarray, fmax: np.ndarray) -> float:
-    """:func:`limit_fraction` for compiled callers (float arrays, ``thrust`` (k, n) with k >= 1)."""
+    """:func:`limit_fraction`'s compiled pass (float arrays, ``thrust`` (k, n) with k >= 1). The compiled
+    flight applies the same test sample by sample as it records (:func:`quadctl.sim.kernel.reduce_sample`)."""
     hits = 0
     for k in range(thrust.shape[0]):
         for i in range(thrust.shape[1]):
