@@ -296,10 +296,9 @@ def run(
     event_t = np.full(N, np.nan)
     X = X0.copy()
     W = np.zeros((N, n))
-    if not keep:
-        rec = {k: np.zeros((N, 1, d or n)) for k, d in _RECORDED}
-    elif recordings is None:
-        rec = {k: np.zeros((N, K, d or n)) for k, d in _RECORDED}
+    if recordings is None or not keep:
+        # A run that keeps no recording keeps its first sample (the start, written below).
+        rec = {k: np.zeros((N, K if keep else 1, d or n)) for k, d in _RECORDED}
     else:
         rec = recordings.take(N, K, n)
     delay = options.delay_steps
