@@ -253,19 +253,13 @@ def _order(pts: np.ndarray) -> np.ndarray:
 def _peaks_into(args: Any, st: np.ndarray, pts: np.ndarray, Lw: np.ndarray, order: np.ndarray, out: np.ndarray) -> None:
     """Into ``out`` (2, 3): the peaks of |S| and |T| (rows) over L given at the frequencies ``pts``
     [rad/s], ``[peak, at, finite]`` each: the largest grid value (NaN counted as 0, the first of equal
-    ones) refined by golden section to 1e-12 between its neighbours in frequency (``order``: the
-    indices that sort ``pts``); not finite: ``at`` is where it is infinite. ``args``: L's data and
-    scratch (:func:`response_at`); ``st``: a solver state."""
+    ones: :func:`_grid_max`) refined by golden section to 1e-12 between its neighbours in frequency
+    (``order``: the indices that sort ``pts``); not finite: ``at`` is where it is infinite. ``args``:
+    L's data and scratch (:func:`response_at`); ``st``: a solver state."""
     n = pts.shape[0]
     for row in range(2):
         kind = _S_MAG if row == 0 else _T_MAG
-        best, k = -1.0, 0
-        for i in range(n):
-            v = _s_mag(Lw[i]) if row == 0 else _t_mag(Lw[i])
-            if v != v:
-                v = 0.0
-            if v > best:
-                best, k = v, i
+        best, k = _grid_max(kind, Lw)
         out[row, 0], out[row, 1], out[row, 2] = best, pts[k], 1.0
         if not math.isfinite(best):
             out[row, 2] = 0.0
@@ -278,6 +272,73 @@ def _peaks_into(args: Any, st: np.ndarray, pts: np.ndarray, Lw: np.ndarray, orde
             x_at, f_at = _golden(kind, lo, hi, 1e-12, args, st)
             if f_at > best:
                 out[row, 0], out[row, 1] = f_at, x_at
+
+
+#: How far (relative) a squared magnitude from ``re^2 + im^2`` may be from the square of the same
+#: magnitude by ``abs`` (a hypot) and a complex division: a few rounding errors, 4e-15 at most. Grid
+#: values whose squares are within this of the largest are evaluated exactly (:func:`_grid_max`).
+_NEAR = 1e-12
+#: Below this a squared magnitude has lost relative accuracy to underflow: evaluated exactly.
+_TINY = 1e-280
+
+
+@leaf
+def _exact(kind: int, Lw: complex) -> float:
+    """|S|, |T| or |S - T| / 2 (``kind``) at L = ``Lw``, as :func:`_objective` evaluates them."""
+    if kind == _S_MAG:
+        return _s_mag(Lw)
+    if kind == _T_MAG:
+        return _t_mag(Lw)
+    return _half_s_minus_t(Lw)
+
+
+@leaf
+def _square(kind: int, Lw: complex) -> float:
+    """The square of :func:`_exact` to within ``_NEAR`` (relative) from squared magnitudes, with no hypot
+    and no complex division (a sixth of their time on the 801 points of a sweep's grid); NaN where only
+    the exact value tells (L not finite, ``1 + L = 0``, an overflow, or a square below ``_TINY``)."""
+    a, b = Lw.real, Lw.imag
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return math.nan
+    p2 = (1.0 + a) * (1.0 + a) + b * b
+    if kind == _S_MAG:
+        num = 1.0
+    elif kind == _T_MAG:
+        num = a * a + b * b
+    else:
+        num = 0.25 * ((1.0 - a) * (1.0 - a) + b * b)
+    v = num / p2
+    if not (_TINY < v < math.inf):
+        return math.nan
+    return v
+
+
+@leaf
+def _grid_max(kind: int, Lw: np.ndarray) -> tuple[float, int]:
+    """``(value, index)`` of the largest of :func:`_exact` ``kind`` over ``Lw``: NaN counted as 0, the first
+    of equal ones. Exactly what a pass of :func:`_exact` over every point gives, with :func:`_exact`
+    evaluated only where :func:`_square` is within ``_NEAR`` of the largest square or cannot tell: every
+    point that can hold the largest value, so the same index and value to the last bit."""
+    n = Lw.shape[0]
+    top = 0.0
+    for i in range(n):
+        q = _square(kind, Lw[i])
+        if q != q:
+            v = _exact(kind, Lw[i])
+            q = v * v if v == v else 0.0
+        if q > top:
+            top = q
+    cut = top * (1.0 - _NEAR)
+    best, k = -1.0, 0
+    for i in range(n):
+        q = _square(kind, Lw[i])
+        if q != q or q >= cut:
+            v = _exact(kind, Lw[i])
+            if v != v:
+                v = 0.0
+            if v > best:
+                best, k = v, i
+    return best, k
 
 
 @leaf
@@ -303,6 +364,18 @@ def _half_s_minus_t(Lw: complex) -> float:
     if math.isinf(Lw.real) or math.isinf(Lw.imag):
         return 0.5
     return abs((1.0 - Lw) / (2.0 * (1.0 + Lw)))
+
+
+@leaf
+def _gain_side(Lw: complex) -> float:
+    """``_sign(|L| - 1)`` at L = ``Lw`` (NaN for NaN), from ``|L|^2`` where that is clearly away from 1
+    (beyond ``_NEAR``), and from ``abs`` (a hypot, a sixth of a sweep's grid pass) only near it."""
+    m2 = Lw.real * Lw.real + Lw.imag * Lw.imag
+    if m2 > 1.0 + _NEAR:
+        return 1.0
+    if m2 < 1.0 - _NEAR:
+        return -1.0
+    return _sign(abs(Lw) - 1.0)
 
 
 @leaf
@@ -355,9 +428,9 @@ def _search(
     for k in range(ne):
         wd[nw + k] = extra[k]
         resp[nw + k] = pre[nw + k] if given else response_at(extra[k], args)
-    mag = np.empty(nw)
+    side = np.empty(nw)
     for k in range(nw):
-        mag[k] = abs(resp[k])
+        side[k] = _gain_side(resp[k])
     wc = np.empty(nw)
     Lc = np.empty(nw, dtype=np.complex128)
     wp = np.empty(nw)
@@ -365,12 +438,12 @@ def _search(
     sure = np.zeros(nw, dtype=np.bool_)
     nc = npc = 0
     for k in range(nw - 1):
-        if _sign(mag[k] - 1.0) != _sign(mag[k + 1] - 1.0):
+        if side[k] != side[k + 1]:
             wc[nc] = _refine_root(_GAIN, w[k], w[k + 1], args, st)
             Lc[nc] = response_at(wc[nc], args)
             nc += 1
         if _sign(resp[k].imag) != _sign(resp[k + 1].imag) and resp[k].real + resp[k + 1].real < 0:
-            lo, hi = min(mag[k], mag[k + 1]), max(mag[k], mag[k + 1])
+            lo, hi = min(abs(resp[k]), abs(resp[k + 1])), max(abs(resp[k]), abs(resp[k + 1]))
             if lo > _SKIP_ABOVE or hi < _SKIP_BELOW:
                 continue
             wp[npc] = _refine_root(_IMAG, w[k], w[k + 1], args, st)
@@ -382,15 +455,12 @@ def _search(
         Lr[k] = response_at(real[k], args)
     peaks = np.empty((2, 3))
     _peaks_into(args, st, wd, resp, _order(wd), peaks)
-    # The disk margin's peak.
-    best = -1.0
-    kbest = 0
+    # The disk margin's peak: inf where |S - T| is not finite anywhere (where the square cannot tell).
     for k in range(nw + ne):
-        v = _half_s_minus_t(resp[k])
-        if not math.isfinite(v):
+        q = _square(_HALF_ST, resp[k])
+        if q != q and not math.isfinite(_half_s_minus_t(resp[k])):
             return wc[:nc], Lc[:nc], wp[:npc], Lp[:npc], sure[:npc], Lr, math.inf, peaks
-        if v > best:
-            best, kbest = v, k
+    best, kbest = _grid_max(_HALF_ST, resp)
     lo, hi = wd[max(kbest - 1, 0)], wd[min(kbest + 1, nw + ne - 1)]
     if hi > lo:
         # Near its peak |S - T| is quadratic in w: locating w to 1e-7 puts the sup within ~1e-14.
