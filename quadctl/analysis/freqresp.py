@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import cmath
 import dataclasses
+import functools
 import math
 from typing import Any
 
@@ -391,6 +392,14 @@ def _sparse_solver(base: np.ndarray) -> Any:
 
 
 def frequency_grid(dt: float | None, n: int = 2000) -> np.ndarray:
+    """The margins' ``n`` log-spaced frequencies [rad/s] from 1e-4 rad/s to just below the Nyquist frequency
+    (to 1e4 rad/s for a continuous loop), shape (n,): a fresh copy of the grid made once per rate and size
+    (``np.logspace`` took 25-60 us a call, and a sweep sample asks for two grids per loop)."""
+    return _grid(None if dt is None else float(dt), int(n)).copy()
+
+
+@functools.lru_cache(maxsize=32)
+def _grid(dt: float | None, n: int) -> np.ndarray:
     hi = 1e4 if dt is None else 0.9999 * math.pi / dt
     return np.logspace(-4, math.log10(hi), n)
 

@@ -205,11 +205,7 @@ def _objective(kind: int, x: float, args: Any) -> float:
         return abs(Lw) - 1.0
     if kind == _IMAG:
         return Lw.imag
-    if kind == _S_MAG:
-        return _s_mag(Lw)
-    if kind == _T_MAG:
-        return _t_mag(Lw)
-    return _half_s_minus_t(Lw)
+    return _exact(kind, Lw)
 
 
 @leaf
@@ -284,7 +280,7 @@ _TINY = 1e-280
 
 @leaf
 def _exact(kind: int, Lw: complex) -> float:
-    """|S|, |T| or |S - T| / 2 (``kind``) at L = ``Lw``, as :func:`_objective` evaluates them."""
+    """|S|, |T| or |S - T| / 2 (``kind``) at L = ``Lw``."""
     if kind == _S_MAG:
         return _s_mag(Lw)
     if kind == _T_MAG:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, Literal, Protocol, TypeVar, runtime_checkable
 
@@ -376,7 +377,12 @@ class LinearController:
         oldest command in flight (which the delay line would deliver now), so the loop needs no second
         copy of the commands (its modes at z = 0 would be defective and nothing else).
 
-        Only for ``in_flight > 0`` and a loop whose delay is ``in_flight`` samples."""
+        Only for ``in_flight > 0`` and a loop whose delay is ``in_flight`` samples. Made once per law
+        (every sweep sample closes the same law's loop)."""
+        return self._applying
+
+    @functools.cached_property
+    def _applying(self) -> LinearController:
         m = self.Dc.shape[0]
         q = self.n_states
         C = np.zeros((m, q))
