@@ -319,7 +319,7 @@ class Quadrotor:
         solve ``mixer @ F = [m g, 0, 0, 0]``.
         """
         pos = np.asarray(position, dtype=float)
-        if pos.shape != (3,) or not np.all(np.isfinite(pos)):
+        if pos.shape != (3,) or not np.isfinite(pos).all():
             raise ConfigError("hover.position", "must be 3 finite numbers [m]", [float(v) for v in np.ravel(pos)])
         if not np.isfinite(yaw):
             raise ConfigError("hover.yaw", "must be a finite angle [rad]", float(yaw))

@@ -223,7 +223,7 @@ def euler_rate_matrix_inv(phi: np.ndarray, theta: np.ndarray, *, check: bool = T
     """
     cf, sf = np.cos(phi), np.sin(phi)
     ct, st = np.cos(theta), np.sin(theta)
-    if check and np.any(np.abs(cf) < SINGULARITY_TOL):
+    if check and (np.abs(cf) < SINGULARITY_TOL).any():
         bad = np.asarray(phi, dtype=float).ravel()[int(np.argmin(np.abs(np.ravel(cf))))]
         raise SingularityError(float(bad), SINGULARITY_TOL)
     tf = sf / cf

@@ -448,7 +448,7 @@ def vehicle_from_spec(spec: VehicleSpec, *, path: str = "vehicle", like: Vehicle
             )
         mixer_inv = _pinv(u, sv, vt)
     hover = mixer_inv @ np.array([spec.mass * spec.gravity, 0.0, 0.0, 0.0])
-    if np.any(hover < 0):
+    if (hover < 0).any():
         # Not a speed limit but the geometry: no rotor can pull downward.
         raise ConfigError(
             where("rotors.positions"),
@@ -458,14 +458,14 @@ def vehicle_from_spec(spec: VehicleSpec, *, path: str = "vehicle", like: Vehicle
         )
     t_min = np.full(len(signs), spec.k_thrust * spec.rotor_speed.min**2)
     t_max = np.full(len(signs), spec.k_thrust * spec.rotor_speed.max**2)
-    if np.any(hover > t_max):
+    if (hover > t_max).any():
         raise ConfigError(
             where("rotor_speed.max"),
             f"too low to hover: hover needs {hover.max():.4g} N per rotor but the maximum thrust is "
             f"{t_max[0]:.4g} N (rotor speed >= {math.sqrt(hover.max() / spec.k_thrust):.4g} rad/s needed)",
             spec.rotor_speed.max,
         )
-    if np.any(hover < t_min):
+    if (hover < t_min).any():
         raise ConfigError(
             where("rotor_speed.min"),
             f"too high to hover: hover needs {hover.min():.4g} N per rotor but the minimum thrust is {t_min[0]:.4g} N",

@@ -121,7 +121,7 @@ class LoopSummary:
         controller at its own rest (``Ac xi + Bc x = 0``, or ``xi = Ac xi + Bc x`` when sampled),
         whatever the lag, delay or sample rate. Zero bias gives zero: the set-point.
         """
-        if not np.any(bias):
+        if not np.asarray(bias).any():
             return np.zeros(12)
         lin, ctrl, T = self.thrust_model, self.loop.ctrl, self.loop.T
         q = ctrl.Ac.shape[0]
