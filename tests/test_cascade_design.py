@@ -187,3 +187,33 @@ def test_a_slower_position_loop_is_flown_as_its_per_sample_maps_and_judged_over_
     one = quadctl.load_study(STUDY, overrides=["controller.position_hz=500", "steps=[]"]).report()
     assert one.multirate is None
     np.testing.assert_allclose(np.sort_complex(one.eigenvalues), np.sort_complex(rep.eigenvalues), atol=1e-12)
+
+
+@pytest.mark.parametrize("vertical", [False, True], ids=["rotational", "vertical"])
+def test_each_loop_term_is_the_resolvent_of_its_sampled_axis(vertical: bool) -> None:
+    """The placement reads each term of a broken loop, ``-T (zI - A)^-1 B``, from the direct solve the margins
+    confirm their crossings with (:mod:`quadctl.resolvent`). On every stage of an axis with the measured
+    Crazyflie's 71.5 ms lag, one sample of delay and (rotational) the 80 Hz gyro filter at 500 Hz, it is one
+    LAPACK solve of ``(z - 1) I + (I - A)`` per frequency (``z - 1`` as expm1) to the forward error two
+    backward-stable solves can differ by, ``cond eps |T| max |x|`` (measured: under 0.4 % of it; 1.5e-11 of the
+    rate loop's integral term at 0.014 rad/s, where the integrators make the solve's condition 3.8e6)."""
+    from quadctl.controllers import cascade_design as cd
+    from quadctl.controllers.filters import lowpass2_coefficients
+
+    lowpass = None if vertical else lowpass2_coefficients(500.0, 80.0)
+    model = cd.AxisModel(vertical=vertical, tau=0.0715, dt=1 / 500, delay=1, lowpass=lowpass)
+    g = cd.AxisGains(rate_p=120.0, rate_i=40.0, rate_d=0.4, kp_att=8.0, kp=4.0, kd=3.0, ki=0.5)
+    w = np.geomspace(1e-2, 0.999 * np.pi * 500, 300)
+    zm1 = np.expm1(1j * w * model.dt)
+    for stage in ("position",) if vertical else ("rate", "attitude", "position"):
+        A, B, T, ix = cd.axis_loop(model, g, stage)  # type: ignore[arg-type]
+        k = cd._stage_states(ix, stage, model.vertical)  # type: ignore[arg-type]
+        A, B, T = A[np.ix_(k, k)], B[k], T[:, k]
+        eye = np.eye(len(k))
+        M = zm1[:, None, None] * eye + (eye - A)
+        X = np.linalg.solve(M, np.broadcast_to(B, (len(w), *B.shape)))[:, :, 0]
+        lapack = -(T @ X.T)
+        got = cd._responses(model, g, stage, w)  # type: ignore[arg-type]
+        assert got.shape == lapack.shape == (len(T), len(w))
+        bound = np.linalg.cond(M)[None, :] * np.finfo(float).eps * np.abs(T).sum(axis=1)[:, None]
+        assert np.all(np.abs(got - lapack) <= bound * np.abs(X).max(axis=1)[None, :]), stage

@@ -11,7 +11,8 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "quadctl"
 
-# DESIGN.md's order, lowest first: errors -> vehicle -> rotations -> plant -> linearize -> controllers/ ->
+# DESIGN.md's order, lowest first: errors -> vehicle -> rotations -> plant -> linearize (with the resolvent a
+# design and the margins both solve) -> controllers/ ->
 # sim/ -> analysis/ -> study -> (explore/, bridge/, identify/) -> report, plots -> cli (with _warm, the
 # build's compile ahead, which runs studies as the CLI does). The foundations (errors, validation, files,
 # states, tables, the numba shim, named records) sit under everything.
@@ -28,7 +29,7 @@ LAYERS: list[tuple[str, ...]] = [
     ),
     ("quadctl.vehicle", "quadctl.rotations", "quadctl.distributions"),
     ("quadctl.plant",),
-    ("quadctl.linearize", "quadctl.metrics"),
+    ("quadctl.linearize", "quadctl.resolvent", "quadctl.metrics"),
     ("quadctl.controllers",),
     ("quadctl.sim",),
     ("quadctl.analysis",),

@@ -562,6 +562,7 @@ def test_a_long_delay_s_sparse_direct_solve_is_the_dense_one(dt: float | None, m
     """From ``SPARSE_FROM`` states a sparse ``A`` (a delay line's shift register) is solved by SuperLU: the
     same L as the dense solve, on a loop of a 12-state body with a 100-sample delay line."""
     import quadctl.analysis.freqresp as fr
+    import quadctl.resolvent as rs
 
     rng = np.random.default_rng(7)
     n0, d = 12, 100
@@ -575,9 +576,9 @@ def test_a_long_delay_s_sparse_direct_solve_is_the_dense_one(dt: float | None, m
     B[n - 1, 0] = 1.0
     C = rng.normal(size=(1, n))
     w = np.geomspace(1e-3, 1e3, 25)
-    assert n >= fr.SPARSE_FROM and np.count_nonzero(A) <= 0.1 * n * n
+    assert n >= rs.SPARSE_FROM and np.count_nonzero(A) <= 0.1 * n * n
     sparse = fr.direct_response(A, B, C, dt, w)
-    monkeypatch.setattr(fr, "SPARSE_FROM", n + 1)
+    monkeypatch.setattr(rs, "SPARSE_FROM", n + 1)
     dense = fr.direct_response(A, B, C, dt, w)
     assert np.max(np.abs(sparse - dense) / np.abs(dense)) < 1e-11
     assert not np.array_equal(sparse, dense)  # two different solves, not one twice
@@ -600,3 +601,26 @@ def test_the_compiled_dense_direct_solve_is_lapack_s_solve_at_each_frequency() -
     assert np.max(np.abs(got - one_by_one) / np.abs(one_by_one)) < 1e-13
     assert np.array_equal(np.sign(got.imag), np.sign(one_by_one.imag))
     np.testing.assert_array_equal(direct_response(A, B, C, dt, w[3:4]), got[3:4])
+
+
+@pytest.mark.parametrize("states", [24, 112], ids=["dense", "sparse"])
+def test_the_resolvent_of_several_outputs_is_each_output_s_to_the_last_bit(states: int) -> None:
+    """``quadctl.resolvent.direct_responses`` of p output rows is p one-output solves, bit for bit: what a
+    cascade's placement reads (its loop terms) and what the margins confirm a crossing with (one output)."""
+    from quadctl.analysis.freqresp import direct_response
+    from quadctl.resolvent import SPARSE_FROM, direct_responses
+
+    rng = np.random.default_rng(11)
+    A = np.zeros((states, states))
+    A[:12, :12] = rng.normal(size=(12, 12)) - 3.0 * np.eye(12)
+    A[12:, 12:] = np.diag(rng.uniform(0.1, 0.9, states - 12))
+    A[12:, :12] = rng.normal(size=(states - 12, 12)) * (rng.random((states - 12, 12)) < 0.05)
+    B = rng.normal(size=(states, 2))
+    C = rng.normal(size=(3, states))
+    w = np.geomspace(1e-3, 1e3, 30)
+    assert (states >= SPARSE_FROM and np.count_nonzero(A) <= 0.1 * states**2) == (states == 112)  # the sparse path
+    for dt in (None, 0.002):
+        many = direct_responses(A, B, C, dt, w)
+        assert many.shape == (3, len(w))
+        for r in range(3):
+            np.testing.assert_array_equal(many[r], direct_response(A, B, C[r : r + 1], dt, w))

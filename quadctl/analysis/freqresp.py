@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from quadctl._numba import compiled, leaf
+from quadctl.resolvent import dense_solve, direct_responses
 
 __all__ = [
     "LoopResponse",
@@ -325,70 +326,18 @@ def frequency_response(
     return LoopResponse.of(A, B, C, D, dt)(w)
 
 
-#: States from which :func:`direct_response` solves sparse where ``A`` is (a long delay's shift register).
-SPARSE_FROM = 64
-
-
 def direct_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, dt: float | None, w: np.ndarray) -> np.ndarray:
     """``L = -C (sI - A)^-1 B`` of a broken loop at the frequencies ``w`` [rad/s] (or in z), by an LU solve
-    in the loop's own coordinates, shape (len(w),) complex.
+    in the loop's own coordinates, shape (len(w),) complex: :func:`quadctl.resolvent.direct_responses` of
+    its one output.
 
     Slower than the modal and Hessenberg forms, and more accurate next to a multiple integrator: the
     integrators' exact entries of ``A`` are kept (a similarity transform smears them, and a Jordan
     block at s = 0 or z = 1 turns that round-off into its square root), and a sampled loop's ``z - 1``
     on the unit circle is formed as ``expm1`` rather than as a difference of two numbers near 1. Used to
     confirm the few phase crossings the fast forms find (by the margins module, :mod:`quadctl.analysis.margins`).
-
-    From ``SPARSE_FROM`` states, an ``A`` with at most a tenth of its entries nonzero is factored sparse
-    (SuperLU, partial pivoting: the same coordinates and entries): a 100-sample delay's 420-state loop has
-    1393 nonzeros, and its solves took a sixth of the dense ones' time, to 1.5e-14 of L (2026-12-21).
     """
-    A = np.asarray(A, dtype=float)
-    n = A.shape[0]
-    b = np.asarray(B, dtype=float)[:, 0]
-    c = np.asarray(C, dtype=float)[0]
-    eye = np.eye(n)
-    # z I - A = (z - 1) I + (I - A), with z - 1 = expm1(j w dt) to full relative accuracy.
-    base = -A if dt is None else eye - A
-    sparse = n >= SPARSE_FROM and np.count_nonzero(A) <= 0.1 * n * n
-    shifts = [1j * x if dt is None else complex(np.expm1(1j * x * dt)) for x in np.asarray(w, dtype=float).tolist()]
-    if sparse:
-        solve, rhs = _sparse_solver(base), b.astype(complex)
-        return np.array([-(c @ solve(shift, rhs)) for shift in shifts], dtype=complex)
-    # Compiled LU with partial pivoting of shift I + base, as LAPACK's: the few solves that confirm a
-    # channel's crossings cost 0.25 ms in numpy's stacked call on the default's 24-state loops, most of
-    # it the call and its arrays (2026-12-21). _dense_solve factors s I - M, hence M = -base.
-    return _direct_many(np.ascontiguousarray(-base), b[None, :].copy(), c, np.asarray(shifts, dtype=complex))
-
-
-@compiled
-def _direct_many(M0: np.ndarray, B: np.ndarray, c: np.ndarray, shifts: np.ndarray) -> np.ndarray:
-    """``-c (shift I - M0)^-1 b`` at each of ``shifts``, ``B`` (1, n) holding b (see :func:`direct_response`)."""
-    n = M0.shape[0]
-    M = np.empty((n, n), dtype=np.complex128)
-    X = np.empty((n, 1), dtype=np.complex128)
-    out = np.empty(shifts.shape[0], dtype=np.complex128)
-    for k in range(shifts.shape[0]):
-        _dense_solve(M0, shifts[k], B, M, X)
-        acc = 0.0 + 0.0j
-        for i in range(n):
-            acc += c[i] * X[i, 0]
-        out[k] = -acc
-    return out
-
-
-def _sparse_solver(base: np.ndarray) -> Any:
-    """``(shift, b) -> (shift I + base)^-1 b`` by SuperLU (``base`` as :func:`direct_response` forms it)."""
-    import scipy.sparse as sparse
-    from scipy.sparse.linalg import splu
-
-    eye = sparse.identity(base.shape[0], dtype=complex, format="csc")
-    M0 = sparse.csc_matrix(base, dtype=complex)
-
-    def solve(shift: complex, b: np.ndarray) -> np.ndarray:
-        return np.asarray(splu((shift * eye + M0).tocsc()).solve(b))
-
-    return solve
+    return direct_responses(A, B, np.asarray(C, dtype=float)[:1], dt, w)[0]
 
 
 def frequency_grid(dt: float | None, n: int = 2000) -> np.ndarray:
@@ -402,48 +351,6 @@ def frequency_grid(dt: float | None, n: int = 2000) -> np.ndarray:
 def _grid(dt: float | None, n: int) -> np.ndarray:
     hi = 1e4 if dt is None else 0.9999 * math.pi / dt
     return np.logspace(-4, math.log10(hi), n)
-
-
-@leaf
-def _dense_solve(A: np.ndarray, s: complex, B: np.ndarray, M: np.ndarray, X: np.ndarray) -> None:
-    """``X = (s I - A)^-1 B^T`` for the rows of ``B`` (m, n), by Gaussian elimination with partial
-    pivoting in the scratch ``M`` (n, n) complex; ``X`` (n, m) complex."""
-    n, m = A.shape[0], B.shape[0]
-    for i in range(n):
-        for k in range(n):
-            M[i, k] = -A[i, k]
-        M[i, i] += s
-        for j in range(m):
-            X[i, j] = B[j, i]
-    for col in range(n):
-        piv, best = col, abs(M[col, col])
-        for i in range(col + 1, n):
-            if abs(M[i, col]) > best:
-                piv, best = i, abs(M[i, col])
-        if piv != col:
-            for k in range(n):
-                M[col, k], M[piv, k] = M[piv, k], M[col, k]
-            for j in range(m):
-                X[col, j], X[piv, j] = X[piv, j], X[col, j]
-        d = M[col, col]
-        if d == 0:
-            d = 1e-300
-        for i in range(col + 1, n):
-            f = M[i, col] / d
-            if f != 0:
-                for k in range(col + 1, n):
-                    M[i, k] -= f * M[col, k]
-                for j in range(m):
-                    X[i, j] -= f * X[col, j]
-    for i in range(n - 1, -1, -1):
-        d = M[i, i]
-        if d == 0:
-            d = 1e-300
-        for j in range(m):
-            acc = X[i, j]
-            for k in range(i + 1, n):
-                acc -= M[i, k] * X[k, j]
-            X[i, j] = acc / d
 
 
 @compiled
@@ -461,7 +368,7 @@ def closed_agrees(
     work = scratch_space(0)
     for k in range(w.shape[0]):
         s = complex(0.0, w[k]) if dt == 0.0 else cmath.exp(complex(0.0, w[k] * dt))
-        _dense_solve(A, s, bs, M, X)
+        dense_solve(A, s, bs, M, X)
         for i in range(m):
             T = 0.0 + 0.0j
             for q in range(n):

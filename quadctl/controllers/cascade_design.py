@@ -41,6 +41,7 @@ from quadctl.controllers.spec import AttitudeGains, CascadeDesign, LoopGains, Lo
 from quadctl.errors import ConfigError
 from quadctl.linearize import zoh
 from quadctl.plant import Quadrotor
+from quadctl.resolvent import direct_responses
 
 __all__ = ["AxisGains", "CascadePlacement", "LoopFigures", "axis_loop", "place_cascade"]
 
@@ -294,11 +295,7 @@ def _responses(model: AxisModel, g: AxisGains, stage: Stage, w: np.ndarray) -> n
     """Each term's loop response ``-T (zI - A)^-1 B`` at ``w`` [rad/s]: shape (terms, len(w))."""
     A, B, T, ix = axis_loop(model, g, stage)
     k = _stage_states(ix, stage, model.vertical)
-    A, B, T = A[np.ix_(k, k)], B[k], T[:, k]
-    z = np.exp(1j * w * model.dt)
-    # One LAPACK solve per frequency, in one call: (len(w), n, n) systems against B (n, 1).
-    X = np.linalg.solve(z[:, None, None] * np.eye(len(k)) - A, np.broadcast_to(B, (len(w), *B.shape)))
-    return -(T @ X)[:, :, 0].T
+    return direct_responses(A[np.ix_(k, k)], B[k], T[:, k], model.dt, w)
 
 
 def _stable(model: AxisModel, g: AxisGains, stage: Stage) -> bool:
