@@ -13,8 +13,11 @@ samples (10^4 flies the issue's sweep itself; fewer give the wall 10^4 would tak
 RSS of an in-process sweep of ``--rss-samples`` samples (a fresh process); ``tune`` with a 200-evaluation
 budget on the default study.
 
+A one-run sample's time by stage in one process (``--stage-samples``: world, analysis, flight, result),
+against the 3.0 ms of CPU a sample that 10^4 samples in 15 s on two workers allow.
+
 Run: ``python benchmarks/bench_sweep.py [--samples N] [--one-run-samples N] [--rounds R] [--rss-samples N]
-[--rss-duration S]``.
+[--rss-duration S] [--stage-samples N]``.
 With ``--rounds R`` the five sweep rows run R times, interleaved, and each row is its best round.
 """
 
@@ -85,6 +88,56 @@ def rss_probe(samples: int, duration: float) -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
+def stage_split(samples: int) -> dict[str, float]:
+    """A one-run sample's time in one process by stage [ms a sample]: its world (the draw set into the study,
+    validated, and its vehicle), its analysis (the loop's verdict, damping and margins), its flight and its
+    result. The stages of ``quadctl.explore.samples._world_only`` called one after the other on the sweep's
+    own chunks of ``samples`` samples, with one BLAS thread as a pool worker runs (best of two passes); the
+    sweep's payload and chunks are taken from :func:`sweep` by standing in for its local executor."""
+    import importlib
+
+    from quadctl.explore import executors
+    from quadctl.explore import samples as stages
+    from quadctl.sim.loop import Recordings
+
+    # The module, not the function quadctl.explore exports under its name.
+    sweep_module = importlib.import_module("quadctl.explore.sweep")
+
+    taken: dict[str, object] = {}
+
+    def take(payload: str, chunks: list[list[int]], tick: object) -> list[object]:
+        taken.update(payload=payload, chunks=chunks)
+        return []
+
+    local = sweep_module.run_local
+    sweep_module.run_local = take  # type: ignore[assignment]
+    try:
+        sweep(study(samples, steps=False))
+    finally:
+        sweep_module.run_local = local
+    nominal, spec = stages._nominal(str(taken["payload"]))
+    setup, base, runs, recordings = nominal.setup, nominal.document(), stages._steps(nominal.setup), Recordings()
+    best: dict[str, float] = {}
+    with executors._single_threaded_blas():
+        for _ in range(2):
+            spent = dict.fromkeys(("world", "analysis", "flight", "result"), 0.0)
+            for indices in taken["chunks"]:  # type: ignore[attr-defined]
+                t0 = time.perf_counter()
+                chunk = stages._chunk(setup, base, spec, indices)
+                t1 = time.perf_counter()
+                analysed = stages._summaries(setup, chunk.worlds)
+                t2 = time.perf_counter()
+                flown = stages._fly_worlds(setup, chunk.worlds, runs, recordings, one_at_a_time=False)
+                t3 = time.perf_counter()
+                stages._chunk_results(setup, chunk, analysed, flown)
+                t4 = time.perf_counter()
+                for k, dt in zip(spent, (t1 - t0, t2 - t1, t3 - t2, t4 - t3), strict=True):
+                    spent[k] += dt
+            if not best or sum(spent.values()) < sum(best.values()):
+                best = spent
+    return {k: 1e3 * v / samples for k, v in best.items()}
+
+
 _ONE_RUN = "in-process, one run per sample (no steps: the recovery only)"
 _ONE_RUN_POOL = "process pool, 2 workers, one run per sample"
 _ONE_RUNS = (_ONE_RUN, _ONE_RUN_POOL)
@@ -98,6 +151,7 @@ def main() -> None:
     # Peak RSS is bounded by streaming chunks, not by run length: shorter runs make 100k samples affordable.
     ap.add_argument("--rounds", type=int, default=1, help="rounds of the sweep rows, interleaved")
     ap.add_argument("--rss-duration", type=float, default=5.0, help="run length of the RSS probe [s]")
+    ap.add_argument("--stage-samples", type=int, default=640, help="samples of the per-stage split (0: none)")
     args = ap.parse_args()
     st = study(args.samples)
     one_runs = args.samples if args.one_run_samples is None else args.one_run_samples
@@ -145,6 +199,19 @@ def main() -> None:
         if name.startswith("Dask") and "process pool, 2 workers" in best:
             ratio += f", {100 * (w / best['process pool, 2 workers'] - 1):.0f} % behind the pool"
         rows.append((name, f"{w:.2f}", f"{n / w:.0f}", f"{steps / w / 1e6:.2f}", f"{spread}{notes[name]}{ratio}"))
+    if args.stage_samples > 0:
+        split = stage_split(args.stage_samples)
+        parts = ", ".join(f"{k} {v:.2f}" for k, v in split.items())
+        # 15 s for 10^4 samples on two workers is 3.0 ms of CPU a sample, at most.
+        rows.append(
+            (
+                f"one-run sample by stage, one process ({args.stage_samples} samples)",
+                "-",
+                f"{1e3 / sum(split.values()):.0f}",
+                "-",
+                f"ms a sample: {parts}; total {sum(split.values()):.2f} (15 s on 2 workers: 3.0)",
+            )
+        )
     rss = rss_probe(args.rss_samples, args.rss_duration)
     what = f"peak RSS, in-process sweep of {args.rss_samples} samples x {args.rss_duration:g} s runs"
     rows.append((what, "-", "-", "-", f"{rss:.0f} MB"))
