@@ -65,3 +65,15 @@ def test_the_side_of_the_unit_circle_is_the_hypots_next_to_it() -> None:
         want = M._sign(abs(complex(z)) - 1.0)
         got = M._gain_side(complex(z))
         assert got == want or (math.isnan(got) and math.isnan(want)), z
+
+
+def test_a_frequency_grid_handed_out_is_the_caller_s_own() -> None:
+    """The grids are made once per rate and size; a caller that writes into one does not change the next."""
+    from quadctl.analysis.freqresp import frequency_grid
+
+    first = frequency_grid(0.002, 800)
+    want = np.logspace(-4, math.log10(0.9999 * math.pi / 0.002), 800)
+    np.testing.assert_array_equal(first, want)
+    first[:] = 0.0
+    np.testing.assert_array_equal(frequency_grid(0.002, 800), want)
+    np.testing.assert_array_equal(frequency_grid(None, 24), np.logspace(-4, 4, 24))
