@@ -75,13 +75,27 @@ def _run_figures(fig: StepFigures | None) -> RunFigures:
     )
 
 
-def _recovery_run(run: SimResult, target: np.ndarray) -> RunFigures:
-    """Figures of a recovery run: final distance to the target, peaks and saturation."""
+def _recovery_figures(
+    final_position: np.ndarray, target: np.ndarray, peak_tilt: float, peak_thrust: float, saturation: float
+) -> RunFigures:
+    """Figures of a recovery run: its final distance to ``target`` [m], its peak tilt (given in rad), peak
+    thrust [N] and time at a thrust limit, however they were measured (recorded or reduced in flight)."""
     return RunFigures(
-        final_error=float(np.linalg.norm(run.x[-1, 0:3] - target)),
-        peak_tilt_deg=float(np.degrees(float(tilt_angle(run.quat).max()))),
-        peak_thrust=float(run.thrust.max()),
-        saturation=limit_fraction(run.thrust, run.thrust_min, run.thrust_max),
+        final_error=float(np.linalg.norm(final_position - target)),
+        peak_tilt_deg=float(np.degrees(peak_tilt)),
+        peak_thrust=float(peak_thrust),
+        saturation=float(saturation),
+    )
+
+
+def _recovery_run(run: SimResult, target: np.ndarray) -> RunFigures:
+    """Figures of a recovery run flown alone, from its recording."""
+    return _recovery_figures(
+        run.x[-1, 0:3],
+        target,
+        float(tilt_angle(run.quat).max()),
+        float(run.thrust.max()),
+        limit_fraction(run.thrust, run.thrust_min, run.thrust_max),
     )
 
 
@@ -424,11 +438,8 @@ def _recoveries(figures: BatchFigures, pos: np.ndarray, members: list[int]) -> d
     out = {}
     for j, i in enumerate(members):
         # A batch's runs carry no controller info (BatchResult.run gives each an empty one).
-        fig = RunFigures(
-            final_error=float(np.linalg.norm(figures.final_position[j] - pos)),
-            peak_tilt_deg=float(np.degrees(figures.peak_tilt[j])),
-            peak_thrust=float(figures.peak_thrust[j]),
-            saturation=float(figures.limit_fraction[j]),
+        fig = _recovery_figures(
+            figures.final_position[j], pos, figures.peak_tilt[j], figures.peak_thrust[j], figures.limit_fraction[j]
         )
         out[(i, 0)] = _Flown(figures.status[j], figures.message[j], None, recovery=fig)
     return out
